@@ -1,0 +1,5 @@
+autoshaper_test(shaping_tests
+  SOURCES
+    shaper_test.cpp
+  LIBS autoshaper::shaping
+  LABELS shaping)

@@ -1,0 +1,1 @@
+# The `autoshaper` command: one executable, one source file per subcommand.
