@@ -1,4 +1,6 @@
 autoshaper_module(shaping
   SOURCES
     src/shaper.cpp
+    src/sensitivity.cpp
+    src/designs.cpp
   DEPS Eigen3::Eigen fmt::fmt)
