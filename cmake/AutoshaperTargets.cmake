@@ -1,7 +1,7 @@
 # Project-wide target settings: warnings, sanitizers.
 
 set(AUTOSHAPER_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion
-    -Wnon-virtual-dtor -Wold-style-cast -Woverloaded-virtual -Wnull-dereference)
+    -Wnon-virtual-dtor -Wold-style-cast -Woverloaded-virtual)
 
 if(AUTOSHAPER_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer

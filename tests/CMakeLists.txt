@@ -10,6 +10,8 @@ function(autoshaper_test name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${ARG_LABELS}")
 endfunction()
 
+add_subdirectory(support)
+
 foreach(module shaping identification can_io plugin tools vcan)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
     add_subdirectory(${module})

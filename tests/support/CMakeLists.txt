@@ -1,0 +1,5 @@
+# Test helpers shared by the module tests.
+add_library(autoshaper_test_allocation_counter OBJECT allocation_counter.cpp)
+target_include_directories(autoshaper_test_allocation_counter PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+autoshaper_defaults(autoshaper_test_allocation_counter)
+add_library(autoshaper::test_allocation_counter ALIAS autoshaper_test_allocation_counter)
