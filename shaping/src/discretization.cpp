@@ -129,23 +129,33 @@ GridSolution solve_on_grid(const Shaper& shaper, double sample_period_s,
   std::vector<Eigen::VectorXd> rows{Eigen::VectorXd::Ones(n)};
   std::vector<double> rhs{1.0};
   for (const Mode& m : options.design_modes) {
-    const int order = options.derivative_order >= 0 ? options.derivative_order
-                                                    : satisfied_derivative_order(shaper, m);
+    // Order 1 at least: a design that is not zero-vibration at this mode (EI's hump) keeps
+    // its value and slope there.
+    const int order = options.derivative_order >= 0
+                          ? options.derivative_order
+                          : std::max(1, satisfied_derivative_order(shaper, m));
     const double wd = m.damped_frequency_rad_s();
     const double zw = m.damping_ratio * m.natural_frequency_rad_s;
+    const double t_scale = std::max(tn, sample_period_s);
+    auto weight = [&](double t, int p) { return std::pow(t / t_scale, p) * std::exp(zw * (t - tn)); };
     for (int p = 0; p <= order; ++p) {
       Eigen::VectorXd rc(n), rs(n);
       for (Eigen::Index j = 0; j < n; ++j) {
         const double t =
             static_cast<double>(samples[static_cast<std::size_t>(j)]) * sample_period_s;
-        const double w = std::pow(t / std::max(tn, sample_period_s), p) * std::exp(zw * (t - tn));
-        rc[j] = w * std::cos(wd * t);
-        rs[j] = w * std::sin(wd * t);
+        rc[j] = weight(t, p) * std::cos(wd * t);
+        rs[j] = weight(t, p) * std::sin(wd * t);
+      }
+      // The continuous shaper's own values of (9)-(10): zero for an exact design.
+      double c = 0.0, s = 0.0;
+      for (const Impulse& imp : shaper.impulses()) {
+        c += imp.amplitude * weight(imp.time_s, p) * std::cos(wd * imp.time_s);
+        s += imp.amplitude * weight(imp.time_s, p) * std::sin(wd * imp.time_s);
       }
       rows.push_back(rc);
       rows.push_back(rs);
-      rhs.push_back(0.0);
-      rhs.push_back(0.0);
+      rhs.push_back(c);
+      rhs.push_back(s);
     }
   }
 

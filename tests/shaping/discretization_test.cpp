@@ -70,6 +70,26 @@ TEST(Discretization, MultiModeShaperKeepsBothModes) {
   EXPECT_LT(residual_vibration(split, b), 1e-9);
 }
 
+TEST(Discretization, KeepsTheHumpOfAnEiShaper) {
+  const Mode m = Mode::from_hz(10.3, 0.05);
+  const Shaper ei = ei_shaper(m, 0.05);
+  const Shaper split = discretize(ei, kTs, {.design_modes = {m}});
+  ASSERT_TRUE(on_grid(split, kTs));
+  // The vibration left after the shaper, e^{-ζωt}·sqrt(C² + S²), is the continuous one's.
+  // (V (12) itself also carries e^{-ζω t_N}, which moves with the last impulse.)
+  const ResidualComponents r = residual_components(split, m), r0 = residual_components(ei, m);
+  EXPECT_NEAR(r.c, r0.c, 1e-12);
+  EXPECT_NEAR(r.s, r0.s, 1e-12);
+  const ResidualComponents d = residual_components_domega(split, m);
+  const ResidualComponents d0 = residual_components_domega(ei, m);
+  EXPECT_NEAR(d.c, d0.c, 1e-12);
+  EXPECT_NEAR(d.s, d0.s, 1e-12);
+  const auto band = insensitivity_band(split, m, 0.051);
+  const auto ideal = insensitivity_band(ei, m, 0.051);
+  ASSERT_TRUE(band && ideal);
+  EXPECT_NEAR(band->width_ratio(), ideal->width_ratio(), 0.01);
+}
+
 TEST(Discretization, RejectsABadPeriod) {
   const Shaper s = zvd_shaper({10.0, 0.1});
   EXPECT_THROW(discretize(s, 0.0, {}), InvalidArgument);

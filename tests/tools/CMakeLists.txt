@@ -1,0 +1,43 @@
+# The autoshaper command as a user runs it: exit codes and messages.
+set(EXPECT ${CMAKE_CURRENT_SOURCE_DIR}/expect)
+
+# autoshaper_cli_test(name CODE REGEX ARGS...)
+function(autoshaper_cli_test name code regex)
+  add_test(NAME cli.${name} COMMAND ${EXPECT} ${code} ${regex} -- $<TARGET_FILE:autoshaper> ${ARGN})
+  set_tests_properties(cli.${name} PROPERTIES LABELS tools)
+endfunction()
+
+autoshaper_cli_test(design_paper_example 0 "0\\.510310 +0\\.451924"
+  design --shaper zvd --frequency-hz 1 --damping 0.2)
+autoshaper_cli_test(design_json_keys 0 "\"duration_s\": 1\\.0206"
+  design --shaper zvd --frequency-hz 1 --damping 0.2 --json)
+autoshaper_cli_test(design_discretized 0 "\"sample_period_s\": 0\\.001"
+  design --shaper zvd --frequency-hz 73 --damping 0.05 --sample-period-s 0.001 --json)
+autoshaper_cli_test(design_negative_frequency 2 "^autoshaper design: --frequency-hz must be finite and > 0, got -1$"
+  design --frequency-hz -1 --damping 0.1)
+autoshaper_cli_test(design_nan_frequency 2 "--frequency-hz must be finite and > 0, got nan"
+  design --frequency-hz nan --damping 0.1)
+autoshaper_cli_test(design_text_frequency 2 "Could not convert: --frequency-hz = abc"
+  design --frequency-hz abc --damping 0.1)
+autoshaper_cli_test(design_damping_one 2 "--damping must be in \\[0, 1\\), got 1"
+  design --frequency-hz 5 --damping 1)
+autoshaper_cli_test(design_missing_damping 2 "--damping is required"
+  design --frequency-hz 5)
+autoshaper_cli_test(design_unknown_shaper 2 "unknown shaper 'zvx'"
+  design --shaper zvx --frequency-hz 5 --damping 0.1)
+autoshaper_cli_test(design_bad_period 2 "--sample-period-s must be finite and > 0, got 0"
+  design --frequency-hz 5 --damping 0.1 --sample-period-s 0)
+autoshaper_cli_test(design_unknown_flag 2 "--frobnicate"
+  design --frequency-hz 5 --damping 0.1 --frobnicate)
+autoshaper_cli_test(no_command 2 "subcommand")
+autoshaper_cli_test(help 0 "sensitivity" --help)
+autoshaper_cli_test(sensitivity_table 0 "zvd +3 +1\\.02062"
+  sensitivity --frequency-hz 1 --damping 0.2)
+autoshaper_cli_test(sensitivity_bad_ratio 2 "--to-ratio \\(0\\.5\\) must be above --from-ratio \\(1\\)"
+  sensitivity --frequency-hz 1 --damping 0.2 --from-ratio 1 --to-ratio 0.5)
+autoshaper_cli_test(sensitivity_bad_plot_name 2 "must end in \\.png or \\.svg"
+  sensitivity --frequency-hz 1 --damping 0.2 --plot ${CMAKE_CURRENT_BINARY_DIR}/x.jpg)
+autoshaper_cli_test(sensitivity_plot 0 "plot written"
+  sensitivity --shaper zv,zvd,ei --frequency-hz 1 --damping 0.2 --plot ${CMAKE_CURRENT_BINARY_DIR}/fig1.png)
+autoshaper_cli_test(sensitivity_csv_unwritable 2 "--csv: cannot write"
+  sensitivity --frequency-hz 1 --damping 0.2 --csv /nonexistent/dir/x.csv)

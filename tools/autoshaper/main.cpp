@@ -1,0 +1,71 @@
+// autoshaper: design, analyse and identify input shapers for CAN servo axes.
+#include <cstdio>
+#include <exception>
+
+#include <fmt/format.h>
+
+#include "autoshaper/shaping/shaper.hpp"
+#include "autoshaper/tools/report.hpp"
+#include "commands.hpp"
+
+namespace autoshaper::cli {
+
+double require_finite(const std::string& flag, double value) {
+  if (!std::isfinite(value)) throw UsageError(fmt::format("{} must be a finite number, got {}", flag, value));
+  return value;
+}
+
+double require_positive(const std::string& flag, double value) {
+  if (!std::isfinite(value) || value <= 0.0) {
+    throw UsageError(fmt::format("{} must be finite and > 0, got {}", flag, value));
+  }
+  return value;
+}
+
+double require_damping(const std::string& flag, double value) {
+  if (!std::isfinite(value) || value < 0.0 || value >= 1.0) {
+    throw UsageError(fmt::format("{} must be in [0, 1), got {}", flag, value));
+  }
+  return value;
+}
+
+}  // namespace autoshaper::cli
+
+int main(int argc, char** argv) {
+  using namespace autoshaper;
+  CLI::App app{
+      "autoshaper: input shapers for CAN servo axes.\n"
+      "Exit codes: 0 ok, 1 internal or environment error, 2 bad flag, value or input,\n"
+      "3 no confident estimate (identify)."};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", "autoshaper 0.1.0");
+  cli::Runner run;
+  cli::add_design_command(app, run);
+  cli::add_sensitivity_command(app, run);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    std::fprintf(stderr, "autoshaper: %s\nRun 'autoshaper --help' or 'autoshaper COMMAND --help'.\n",
+                 e.what());
+    return tools::kExitBadInput;
+  }
+  const std::string command = app.get_subcommands().empty() ? "" : app.get_subcommands().front()->get_name();
+  try {
+    return run();
+  } catch (const cli::UsageError& e) {
+    std::fprintf(stderr, "autoshaper %s: %s\n", command.c_str(), e.what());
+    return tools::kExitBadInput;
+  } catch (const shaping::InvalidArgument& e) {
+    std::fprintf(stderr, "autoshaper %s: %s\n", command.c_str(), e.what());
+    return tools::kExitBadInput;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "autoshaper %s: %s\n", command.c_str(), e.what());
+    return tools::kExitInternal;
+  }
+}
