@@ -1,4 +1,6 @@
 autoshaper_module(shaping
   SOURCES
     src/shaper.cpp
-  DEPS Eigen3::Eigen fmt::fmt)
+    src/numerical_design.cpp
+  DEPS Eigen3::Eigen fmt::fmt
+  PRIVATE_DEPS Ceres::ceres)

@@ -1,0 +1,708 @@
+// The numerical designer: minimum duration subject to the constraint blocks, by an augmented
+// Lagrangian method (ALM) over bounded Ceres least-squares problems.
+//
+// Unknowns: the gaps δ_i = (t_{i+1} - t_i) / T_ref >= 0 (so t_1 = 0 and the times stay
+// ordered) and the amplitudes A_i within their bounds, both as Ceres parameter blocks with
+// box bounds. T_ref is the longest damped period among the blocks. The objective is
+// ½ (t_N / T_ref)², minimised with t_N; the equalities g = 0 and inequalities h <= 0 enter as
+//   ½ μ |g + λ/μ|²  and  ½ μ |max(0, h + ν/μ)|²,
+// which are least-squares terms, with the usual updates λ += μ g, ν = max(0, ν + μ h), and μ
+// raised tenfold when the violation does not fall by 4. Every start ends at a local minimum
+// of the duration; the shortest feasible one over the starts is kept. For (c), V is then
+// scanned on a fine grid, its peaks between samples located and added as samples, and the
+// problem re-solved until no peak exceeds the tolerance (an exchange method for the
+// semi-infinite constraint).
+#include "autoshaper/shaping/numerical_design.hpp"
+
+#include <ceres/ceres.h>
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cstdlib>
+#include <cstdio>
+#include <array>
+#include <cmath>
+#include <complex>
+#include <memory>
+#include <numbers>
+
+#include "numerical_residuals.hpp"
+
+namespace autoshaper::shaping {
+namespace {
+
+using internal::ConstraintSpec;
+using internal::EqualityBlock;
+using internal::InsensitivitySample;
+
+constexpr int kMaxImpulses = 32;
+constexpr int kJetStride = 10;
+// (c) samples are enforced at V_tol (1 - kDesignMargin) so the result is strictly inside.
+constexpr double kDesignMargin = 1e-6;
+constexpr int kFineFactor = 16;
+constexpr int kMaxExchanges = 8;
+// Initial ALM penalty μ: large enough that the multipliers converge in a few outer steps
+// (the rate is about 1/μ), small enough for a well-conditioned first inner problem.
+constexpr double kInitialPenalty = 1e3;
+
+struct AlmState {
+  std::vector<double> lambda_eq;
+  std::vector<double> lambda_in;
+  double mu = 10.0;
+};
+
+// All residuals in one block: objective, equalities, inequalities, shifted by the multipliers.
+class AlmResidual {
+ public:
+  AlmResidual(const ConstraintSpec* spec, const AlmState* state, int n, double t_ref_s)
+      : spec_(spec), state_(state), n_(n), t_ref_s_(t_ref_s) {}
+
+  template <typename T>
+  bool operator()(T const* const* params, T* residuals) const {
+    const T* delta = params[0];
+    const T* amps = params[1];
+    std::array<T, kMaxImpulses> t;
+    t[0] = T(0.0);
+    for (int i = 1; i < n_; ++i) {
+      const auto k = static_cast<std::size_t>(i);
+      t[k] = t[k - 1] + delta[k - 1] * t_ref_s_;
+    }
+    const std::size_t neq = spec_->equality_count();
+    const std::size_t nin = spec_->inequality_count();
+    std::vector<T> eq(neq);
+    std::vector<T> in(nin);
+    internal::evaluate_constraints(*spec_, t.data(), amps, n_, eq.data(), in.data());
+
+    const double mu = state_->mu;
+    const double root_mu = std::sqrt(mu);
+    residuals[0] = t[static_cast<std::size_t>(n_ - 1)] / t_ref_s_;
+    for (std::size_t j = 0; j < neq; ++j) {
+      residuals[1 + j] = root_mu * (eq[j] + state_->lambda_eq[j] / mu);
+    }
+    for (std::size_t j = 0; j < nin; ++j) {
+      const T shifted = in[j] + state_->lambda_in[j] / mu;
+      residuals[1 + neq + j] = shifted > T(0.0) ? root_mu * shifted : T(0.0);
+    }
+    return true;
+  }
+
+ private:
+  const ConstraintSpec* spec_;
+  const AlmState* state_;
+  int n_;
+  double t_ref_s_;
+};
+
+struct Candidate {
+  std::vector<double> delta;  // gaps in units of T_ref
+  std::vector<double> amps;
+  double duration = std::numeric_limits<double>::infinity();  // t_N / T_ref
+  double violation = std::numeric_limits<double>::infinity();
+  bool feasible = false;
+};
+
+std::vector<double> times_from(const std::vector<double>& delta, double t_ref_s) {
+  std::vector<double> t(delta.size() + 1, 0.0);
+  for (std::size_t i = 0; i < delta.size(); ++i) t[i + 1] = t[i] + delta[i] * t_ref_s;
+  return t;
+}
+
+double max_violation(const std::vector<double>& eq, const std::vector<double>& in) {
+  double v = 0.0;
+  for (double g : eq) v = std::max(v, std::abs(g));
+  for (double h : in) v = std::max(v, h);
+  return v;
+}
+
+// V (12) at (ω, ζ) for impulses at t (seconds) with amplitudes a.
+double vibration(const std::vector<double>& t, const std::vector<double>& a, double omega,
+                 double zeta) {
+  const double wd = omega * std::sqrt(1.0 - zeta * zeta);
+  double re = 0.0;
+  double im = 0.0;
+  for (std::size_t i = 0; i < t.size(); ++i) {
+    const double g = a[i] * std::exp(zeta * omega * (t[i] - t.back()));
+    re += g * std::cos(wd * t[i]);
+    im += g * std::sin(wd * t[i]);
+  }
+  return std::hypot(re, im);
+}
+
+struct Peak {
+  double omega = 0.0;
+  double zeta = 0.0;
+  double value = 0.0;
+};
+
+int auto_damping_samples(const ModeConstraint& c, double z_lo, double z_hi) {
+  return z_hi > z_lo ? std::max(c.damping_samples, 2) : 1;
+}
+
+double damping_lo(const ModeConstraint& c) {
+  return c.damping_lo.value_or(c.mode.damping_ratio);
+}
+double damping_hi(const ModeConstraint& c) {
+  return c.damping_hi.value_or(c.mode.damping_ratio);
+}
+
+std::vector<double> damping_grid(const ModeConstraint& c) {
+  const double lo = damping_lo(c);
+  const double hi = damping_hi(c);
+  const int m = auto_damping_samples(c, lo, hi);
+  std::vector<double> z;
+  for (int j = 0; j < m; ++j) {
+    z.push_back(m == 1 ? lo : lo + (hi - lo) * static_cast<double>(j) / (m - 1));
+  }
+  return z;
+}
+
+// The local maxima of V over a (c) block's band, on a grid kFineFactor times finer than the
+// block's samples and refined by golden-section search; the band ends count as candidates.
+std::vector<Peak> find_peaks(const std::vector<double>& t, const std::vector<double>& a,
+                             const ModeConstraint& c) {
+  std::vector<Peak> peaks;
+  const double lo = c.frequency_lo_rad_s;
+  const double hi = c.frequency_hi_rad_s;
+  const int m = kFineFactor * (c.frequency_samples - 1) + 1;
+  const double h = (hi - lo) / (m - 1);
+  std::vector<double> v(static_cast<std::size_t>(m));
+  for (double zeta : damping_grid(c)) {
+    for (int j = 0; j < m; ++j) {
+      v[static_cast<std::size_t>(j)] = vibration(t, a, lo + h * j, zeta);
+    }
+    for (int j = 0; j < m; ++j) {
+      const auto k = static_cast<std::size_t>(j);
+      const bool left_ok = j == 0 || v[k] >= v[k - 1];
+      const bool right_ok = j == m - 1 || v[k] >= v[k + 1];
+      if (!left_ok || !right_ok) continue;
+      if (j == 0 || j == m - 1) {
+        peaks.push_back({lo + h * j, zeta, v[k]});
+        continue;
+      }
+      // Golden-section search for the maximum on [ω_{j-1}, ω_{j+1}].
+      double x0 = lo + h * (j - 1);
+      double x3 = lo + h * (j + 1);
+      const double r = (std::sqrt(5.0) - 1.0) / 2.0;
+      double x1 = x3 - r * (x3 - x0);
+      double x2 = x0 + r * (x3 - x0);
+      double f1 = vibration(t, a, x1, zeta);
+      double f2 = vibration(t, a, x2, zeta);
+      for (int it = 0; it < 60 && (x3 - x0) > 1e-13 * hi; ++it) {
+        if (f1 < f2) {
+          x0 = x1;
+          x1 = x2;
+          f1 = f2;
+          x2 = x0 + r * (x3 - x0);
+          f2 = vibration(t, a, x2, zeta);
+        } else {
+          x3 = x2;
+          x2 = x1;
+          f2 = f1;
+          x1 = x3 - r * (x3 - x0);
+          f1 = vibration(t, a, x1, zeta);
+        }
+      }
+      const double x = f1 > f2 ? x1 : x2;
+      peaks.push_back({x, zeta, std::max({f1, f2, v[k]})});
+    }
+  }
+  return peaks;
+}
+
+// Relative excess (V² - V_tol²) / (2 V_tol²), the unit of the (c) constraints.
+double excess(double v, double tol) { return (v * v - tol * tol) / (2.0 * tol * tol); }
+
+int required_impulses(const NumericalDesignOptions& o) {
+  int n = 1;
+  for (const ModeConstraint& c : o.constraints) {
+    n += c.type == ConstraintType::kSpecifiedInsensitivity ? 1 : std::max(c.derivative_order, 0) + 1;
+  }
+  return n;
+}
+
+class Designer {
+ public:
+  explicit Designer(const NumericalDesignOptions& o) : o_(o) {
+    t_ref_s_ = 0.0;
+    for (const ModeConstraint& c : o_.constraints) {
+      const double wd = c.type == ConstraintType::kSpecifiedInsensitivity
+                            ? c.frequency_lo_rad_s *
+                                  std::sqrt(1.0 - damping_hi(c) * damping_hi(c))
+                            : c.mode.damped_frequency_rad_s();
+      t_ref_s_ = std::max(t_ref_s_, 2.0 * std::numbers::pi / wd);
+      if (c.type == ConstraintType::kSpecifiedInsensitivity) {
+        for (double zeta : damping_grid(c)) {
+          for (int j = 0; j < c.frequency_samples; ++j) {
+            const double w = c.frequency_lo_rad_s + (c.frequency_hi_rad_s - c.frequency_lo_rad_s) *
+                                                        static_cast<double>(j) /
+                                                        (c.frequency_samples - 1);
+            base_spec_.samples.push_back(
+                {w, zeta, c.vibration_tolerance * (1.0 - kDesignMargin)});
+          }
+        }
+      } else {
+        base_spec_.blocks.push_back(
+            {c.mode.natural_frequency_rad_s, c.mode.damping_ratio, c.derivative_order,
+             c.type == ConstraintType::kZeroVibrationDerivatives});
+      }
+      // Expected duration of a ZV-D^n-like answer, in units of T_ref.
+      const double half_periods =
+          c.type == ConstraintType::kSpecifiedInsensitivity ? 2.0 : c.derivative_order + 1.0;
+      const double period = 2.0 * std::numbers::pi / c.mode.natural_frequency_rad_s;
+      expected_span_s_ += 0.5 * half_periods * period;
+      expected_impulses_ += c.type == ConstraintType::kSpecifiedInsensitivity
+                                ? 2
+                                : c.derivative_order + 1;
+    }
+  }
+
+  NumericalDesignSummary run() {
+    NumericalDesignSummary out;
+    const int n_min = std::max(2, required_impulses(o_));
+    std::vector<int> counts;
+    if (o_.impulse_count) {
+      counts.push_back(*o_.impulse_count);
+    } else {
+      for (int n = n_min; n <= std::max(n_min, o_.max_impulses); ++n) counts.push_back(n);
+    }
+
+    Candidate best;
+    int best_n = counts.front();
+    for (int n : counts) {
+      Candidate c = solve_count(n);
+      if (c.feasible && best.feasible && c.duration > 0.99 * best.duration) break;
+      if (better(c, best)) {
+        best = std::move(c);
+        best_n = n;
+      }
+    }
+    out.impulse_count = best_n;
+    finish(best, &out);
+    return out;
+  }
+
+ private:
+  static bool better(const Candidate& a, const Candidate& b) {
+    if (a.feasible != b.feasible) return a.feasible;
+    if (a.feasible) return a.duration < b.duration;
+    return a.violation < b.violation;
+  }
+
+  // The best of the starts for n impulses, with the (c) exchange refinement.
+  Candidate solve_count(int n) {
+    Candidate best;
+    for (int s = 0; s < o_.num_starts; ++s) {
+      Candidate start = starting_guess(n, s);
+      Candidate c = run_alm(base_spec_, n, std::move(start));
+      ++starts_;
+      if (better(c, best)) best = std::move(c);
+    }
+    if (!has_insensitivity()) return best;
+
+    ConstraintSpec spec = base_spec_;
+    for (int round = 0; round < kMaxExchanges; ++round) {
+      const std::vector<double> t = times_from(best.delta, t_ref_s_);
+      bool added_violating = false;
+      for (const ModeConstraint& c : o_.constraints) {
+        if (c.type != ConstraintType::kSpecifiedInsensitivity) continue;
+        const double tol = c.vibration_tolerance * (1.0 - kDesignMargin);
+        for (const Peak& p : find_peaks(t, best.amps, c)) {
+          const double g = excess(p.value, tol);
+          if (g < -1e-3) continue;  // far from active: no need to watch it
+          const bool known = std::any_of(
+              spec.samples.begin(), spec.samples.end(), [&](const InsensitivitySample& q) {
+                return q.zeta == p.zeta && std::abs(q.omega - p.omega) <= 1e-9 * p.omega;
+              });
+          if (known) continue;
+          spec.samples.push_back({p.omega, p.zeta, tol});
+          if (g > o_.constraint_tolerance) added_violating = true;
+        }
+      }
+      if (!added_violating) break;
+      Candidate refined = run_alm(spec, n, best);
+      // Keep the refined solution even if longer: the old one violated a peak.
+      best = std::move(refined);
+    }
+    // Judge feasibility on the refined grid too.
+    if (best.feasible) best.feasible = fine_excess(best) <= o_.constraint_tolerance;
+    return best;
+  }
+
+  bool has_insensitivity() const { return !base_spec_.samples.empty(); }
+
+  // The largest excess of V over V_tol (design tolerance) at the peaks of every (c) block.
+  double fine_excess(const Candidate& c) const {
+    const std::vector<double> t = times_from(c.delta, t_ref_s_);
+    double worst = -std::numeric_limits<double>::infinity();
+    for (const ModeConstraint& m : o_.constraints) {
+      if (m.type != ConstraintType::kSpecifiedInsensitivity) continue;
+      for (const Peak& p : find_peaks(t, c.amps, m)) {
+        worst = std::max(worst, excess(p.value, m.vibration_tolerance * (1.0 - kDesignMargin)));
+      }
+    }
+    return worst;
+  }
+
+  // Start s for n impulses: equally spaced times over a scaled expected duration, with
+  // binomial (undamped ZV-D^n), uniform or alternating-sign amplitudes.
+  Candidate starting_guess(int n, int s) const {
+    const bool negative = o_.amplitude_lower_bound < 0.0;
+    static constexpr std::array<double, 4> kScales = {1.0, 0.75, 1.3, 0.55};
+    // Duration grows with the impulses beyond those the constraints need, as ZV-D^n's does.
+    const double per_impulse = expected_span_s_ / std::max(expected_impulses_, 1);
+    double span = per_impulse * (n - 1) / t_ref_s_;
+    int pattern = 0;  // 0 binomial, 1 uniform, 2 alternating
+    const auto idx = static_cast<std::size_t>(s);
+    if (negative) {
+      // Alternate: sign-alternating on a shorter span, then binomial.
+      pattern = s % 2 == 0 ? 2 : 0;
+      span *= (pattern == 2 ? 0.6 : 1.0) * kScales[(idx / 2) % kScales.size()];
+    } else {
+      pattern = static_cast<int>((idx / kScales.size()) % 2);
+      span *= kScales[idx % kScales.size()];
+    }
+    Candidate c;
+    const auto count = static_cast<std::size_t>(n);
+    c.delta.assign(count - 1, span / (n - 1));
+    c.amps.assign(count, 1.0 / n);
+    if (pattern == 0) {
+      double binom = 1.0;
+      double sum = 0.0;
+      for (std::size_t i = 0; i < count; ++i) {
+        c.amps[i] = binom;
+        sum += binom;
+        binom = binom * static_cast<double>(count - 1 - i) / static_cast<double>(i + 1);
+      }
+      for (double& a : c.amps) a /= sum;
+    } else if (pattern == 2) {
+      const double mag = std::min(1.0, -o_.amplitude_lower_bound);
+      double sum = 0.0;
+      for (std::size_t i = 0; i < count; ++i) {
+        c.amps[i] = i % 2 == 0 ? 1.0 : -mag;
+        sum += c.amps[i];
+      }
+      // Put the remainder on the first impulse so that the sum is 1.
+      c.amps[0] += 1.0 - sum;
+    }
+    for (double& a : c.amps) {
+      a = std::clamp(a, o_.amplitude_lower_bound, o_.amplitude_upper_bound);
+    }
+    return c;
+  }
+
+  Candidate run_alm(const ConstraintSpec& spec, int n, Candidate x) {
+    const std::size_t neq = spec.equality_count();
+    const std::size_t nin = spec.inequality_count();
+    AlmState state;
+    state.lambda_eq.assign(neq, 0.0);
+    state.lambda_in.assign(nin, 0.0);
+    state.mu = kInitialPenalty;
+
+    ceres::Problem problem;
+    auto* cost = new ceres::DynamicAutoDiffCostFunction<AlmResidual, kJetStride>(
+        new AlmResidual(&spec, &state, n, t_ref_s_));
+    cost->AddParameterBlock(n - 1);
+    cost->AddParameterBlock(n);
+    cost->SetNumResiduals(static_cast<int>(1 + neq + nin));
+    problem.AddResidualBlock(cost, nullptr, x.delta.data(), x.amps.data());
+    const double max_gap = 4.0 * std::max(1.0, expected_span_s_ / t_ref_s_) + 1.0;
+    for (int i = 0; i < n - 1; ++i) {
+      problem.SetParameterLowerBound(x.delta.data(), i, 0.0);
+      problem.SetParameterUpperBound(x.delta.data(), i, max_gap);
+    }
+    for (int i = 0; i < n; ++i) {
+      problem.SetParameterLowerBound(x.amps.data(), i, o_.amplitude_lower_bound);
+      if (std::isfinite(o_.amplitude_upper_bound)) {
+        problem.SetParameterUpperBound(x.amps.data(), i, o_.amplitude_upper_bound);
+      }
+    }
+
+    ceres::Solver::Options so;
+    so.linear_solver_type = ceres::DENSE_QR;
+    so.max_num_iterations = o_.max_solver_iterations;
+    so.function_tolerance = 1e-15;
+    so.gradient_tolerance = 1e-16;
+    so.parameter_tolerance = 1e-14;
+    so.logging_type = ceres::SILENT;
+    so.minimizer_progress_to_stdout = false;
+    so.num_threads = 1;
+
+    std::vector<double> eq(neq);
+    std::vector<double> in(nin);
+    double prev_violation = std::numeric_limits<double>::infinity();
+    double prev_duration = std::numeric_limits<double>::infinity();
+    int stalled = 0;
+    for (int outer = 0; outer < o_.max_outer_iterations; ++outer) {
+      ceres::Solver::Summary summary;
+      ceres::Solve(so, &problem, &summary);
+      iterations_ += summary.num_successful_steps + summary.num_unsuccessful_steps;
+      ++outer_iterations_;
+
+      const std::vector<double> t = times_from(x.delta, t_ref_s_);
+      internal::evaluate_constraints(spec, t.data(), x.amps.data(), n, eq.data(), in.data());
+      const double violation = max_violation(eq, in);
+      const double duration = t.back() / t_ref_s_;
+      for (std::size_t j = 0; j < neq; ++j) state.lambda_eq[j] += state.mu * eq[j];
+      for (std::size_t j = 0; j < nin; ++j) {
+        state.lambda_in[j] = std::max(0.0, state.lambda_in[j] + state.mu * in[j]);
+      }
+      x.violation = violation;
+      x.duration = duration;
+      if (std::getenv("AS_DEBUG")) fmt::print(stderr, "outer {} mu {:.3g} viol {:.3g} dur {:.9f} it {} term {}\n", outer, state.mu, violation, duration, summary.iterations.size(), summary.BriefReport());
+      if (!std::isfinite(violation)) break;
+      if (violation <= o_.constraint_tolerance &&
+          std::abs(duration - prev_duration) <= 1e-9 * std::max(1.0, duration)) {
+        break;
+      }
+      // Stuck at an infeasible stationary point of the penalty: give this start up.
+      stalled = state.mu >= 1e6 && violation > 0.9 * prev_violation ? stalled + 1 : 0;
+      if (stalled >= 3) break;
+      if (violation > 0.25 * prev_violation) state.mu = std::min(state.mu * 10.0, 1e12);
+      prev_violation = violation;
+      prev_duration = duration;
+    }
+    x.feasible = x.violation <= o_.constraint_tolerance;
+    return x;
+  }
+
+  void finish(const Candidate& best, NumericalDesignSummary* out) const {
+    // Clean up: merge coincident impulses, drop zero ones, shift to t_1 = 0 (a common delay
+    // leaves (a), (b) and (c) unchanged), renormalise the sum.
+    const std::vector<double> t = times_from(best.delta, t_ref_s_);
+    std::vector<Impulse> impulses;
+    for (std::size_t i = 0; i < t.size(); ++i) {
+      if (!impulses.empty() && t[i] - impulses.back().time_s <= 1e-9 * t_ref_s_) {
+        impulses.back().amplitude += best.amps[i];
+      } else {
+        impulses.push_back({t[i], best.amps[i]});
+      }
+    }
+    std::erase_if(impulses, [](const Impulse& p) { return std::abs(p.amplitude) <= 1e-10; });
+    if (impulses.empty()) impulses.push_back({0.0, 1.0});
+    const double shift = impulses.front().time_s;
+    double sum = 0.0;
+    for (Impulse& p : impulses) {
+      p.time_s -= shift;
+      sum += p.amplitude;
+    }
+    for (Impulse& p : impulses) p.amplitude /= sum;
+    impulses.front().time_s = 0.0;
+    out->shaper = Shaper(o_.name, impulses);
+
+    // Residuals of the shaper as returned, with the real tolerances (no design margin).
+    std::vector<double> ts;
+    std::vector<double> as;
+    for (const Impulse& p : out->shaper.impulses()) {
+      ts.push_back(p.time_s);
+      as.push_back(p.amplitude);
+    }
+    ConstraintSpec spec = base_spec_;
+    for (InsensitivitySample& s : spec.samples) s.tolerance /= (1.0 - kDesignMargin);
+    std::vector<double> eq(spec.equality_count());
+    std::vector<double> in(spec.inequality_count());
+    internal::evaluate_constraints(spec, ts.data(), as.data(), static_cast<int>(ts.size()),
+                                   eq.data(), in.data());
+    double norm2 = 0.0;
+    double worst = 0.0;
+    for (double g : eq) {
+      norm2 += g * g;
+      worst = std::max(worst, std::abs(g));
+    }
+    for (double h : in) {
+      norm2 += std::max(0.0, h) * std::max(0.0, h);
+      worst = std::max(worst, h);
+    }
+    for (const ModeConstraint& c : o_.constraints) {
+      if (c.type != ConstraintType::kSpecifiedInsensitivity) continue;
+      for (const Peak& p : find_peaks(ts, as, c)) {
+        const double h = excess(p.value, c.vibration_tolerance);
+        norm2 += std::max(0.0, h) * std::max(0.0, h);
+        worst = std::max(worst, h);
+      }
+    }
+    out->final_residual_norm = std::sqrt(norm2);
+    out->constraint_violation = worst;
+    out->iterations = iterations_;
+    out->outer_iterations = outer_iterations_;
+    out->starts = starts_;
+    const bool ok = best.feasible && worst <= 100.0 * o_.constraint_tolerance;
+    out->termination = ok ? DesignTermination::kConverged : DesignTermination::kNoConvergence;
+    out->message =
+        ok ? fmt::format("converged: {} impulses, duration {:.6g} s", out->shaper.size(),
+                         out->shaper.duration_s())
+           : fmt::format(
+                 "no start met the constraints (largest violation {:.3g} > tolerance {:.3g}); "
+                 "try more impulses, more starts or negative amplitudes",
+                 worst, o_.constraint_tolerance);
+  }
+
+  const NumericalDesignOptions& o_;
+  ConstraintSpec base_spec_;
+  double t_ref_s_ = 1.0;
+  double expected_span_s_ = 0.0;
+  int expected_impulses_ = 0;
+  int iterations_ = 0;
+  int outer_iterations_ = 0;
+  int starts_ = 0;
+};
+
+bool fail(std::string* error, std::string message) {
+  if (error != nullptr) *error = std::move(message);
+  return false;
+}
+
+}  // namespace
+
+ModeConstraint ModeConstraint::zero_derivatives(const Mode& mode, int order) {
+  ModeConstraint c;
+  c.type = ConstraintType::kZeroDerivatives;
+  c.mode = mode;
+  c.derivative_order = order;
+  return c;
+}
+
+ModeConstraint ModeConstraint::zero_vibration_derivatives(const Mode& mode, int order) {
+  ModeConstraint c = zero_derivatives(mode, order);
+  c.type = ConstraintType::kZeroVibrationDerivatives;
+  return c;
+}
+
+ModeConstraint ModeConstraint::specified_insensitivity(const Mode& mode, double lo_ratio,
+                                                       double hi_ratio, double tolerance) {
+  ModeConstraint c;
+  c.type = ConstraintType::kSpecifiedInsensitivity;
+  c.mode = mode;
+  c.vibration_tolerance = tolerance;
+  c.frequency_lo_rad_s = lo_ratio * mode.natural_frequency_rad_s;
+  c.frequency_hi_rad_s = hi_ratio * mode.natural_frequency_rad_s;
+  return c;
+}
+
+bool NumericalDesignOptions::is_valid(std::string* error) const {
+  if (constraints.empty()) return fail(error, "constraints: at least one block is needed");
+  for (std::size_t i = 0; i < constraints.size(); ++i) {
+    const ModeConstraint& c = constraints[i];
+    const std::string where = fmt::format("constraints[{}]", i);
+    try {
+      validate_mode(c.mode, where + ".mode");
+    } catch (const InvalidArgument& e) {
+      return fail(error, e.what());
+    }
+    if (c.type != ConstraintType::kSpecifiedInsensitivity) {
+      if (c.derivative_order < 0) {
+        return fail(error, fmt::format("{}.derivative_order must be >= 0, got {}", where,
+                                       c.derivative_order));
+      }
+      continue;
+    }
+    if (!std::isfinite(c.vibration_tolerance) || c.vibration_tolerance <= 0.0 ||
+        c.vibration_tolerance >= 1.0) {
+      return fail(error, fmt::format("{}.vibration_tolerance must be in (0, 1), got {}", where,
+                                     c.vibration_tolerance));
+    }
+    if (!std::isfinite(c.frequency_lo_rad_s) || c.frequency_lo_rad_s <= 0.0) {
+      return fail(error, fmt::format("{}.frequency_lo_rad_s must be finite and > 0, got {}",
+                                     where, c.frequency_lo_rad_s));
+    }
+    if (!std::isfinite(c.frequency_hi_rad_s) || c.frequency_hi_rad_s <= c.frequency_lo_rad_s) {
+      return fail(error,
+                  fmt::format("{}.frequency_hi_rad_s must be finite and > frequency_lo_rad_s "
+                              "({}), got {}",
+                              where, c.frequency_lo_rad_s, c.frequency_hi_rad_s));
+    }
+    const double z_lo = c.damping_lo.value_or(c.mode.damping_ratio);
+    const double z_hi = c.damping_hi.value_or(c.mode.damping_ratio);
+    if (!std::isfinite(z_lo) || z_lo < 0.0 || z_lo >= 1.0) {
+      return fail(error, fmt::format("{}.damping_lo must be in [0, 1), got {}", where, z_lo));
+    }
+    if (!std::isfinite(z_hi) || z_hi < z_lo || z_hi >= 1.0) {
+      return fail(error, fmt::format("{}.damping_hi must be in [damping_lo ({}), 1), got {}",
+                                     where, z_lo, z_hi));
+    }
+    if (c.frequency_samples < 2 || c.frequency_samples > 10000) {
+      return fail(error, fmt::format("{}.frequency_samples must be in [2, 10000], got {}", where,
+                                     c.frequency_samples));
+    }
+    if (c.damping_samples < 1 || c.damping_samples > 1000) {
+      return fail(error, fmt::format("{}.damping_samples must be in [1, 1000], got {}", where,
+                                     c.damping_samples));
+    }
+  }
+  const int needed = std::max(2, required_impulses(*this));
+  if (impulse_count) {
+    if (*impulse_count < needed) {
+      return fail(error, fmt::format("impulse_count {} is too few for the constraints (they "
+                                     "need at least {})",
+                                     *impulse_count, needed));
+    }
+    if (*impulse_count > kMaxImpulses) {
+      return fail(error, fmt::format("impulse_count must be <= {}, got {}", kMaxImpulses,
+                                     *impulse_count));
+    }
+  } else if (max_impulses > kMaxImpulses || needed > kMaxImpulses) {
+    return fail(error, fmt::format("max_impulses must be <= {} and the constraints need {}, got "
+                                   "{}",
+                                   kMaxImpulses, needed, max_impulses));
+  }
+  if (!std::isfinite(amplitude_lower_bound) || amplitude_lower_bound > 0.0) {
+    return fail(error, fmt::format("amplitude_lower_bound must be finite and <= 0, got {}",
+                                   amplitude_lower_bound));
+  }
+  if (std::isnan(amplitude_upper_bound) || amplitude_upper_bound < 1.0) {
+    return fail(error, fmt::format("amplitude_upper_bound must be >= 1, got {}",
+                                   amplitude_upper_bound));
+  }
+  if (!std::isfinite(constraint_tolerance) || constraint_tolerance <= 0.0) {
+    return fail(error, fmt::format("constraint_tolerance must be finite and > 0, got {}",
+                                   constraint_tolerance));
+  }
+  if (num_starts < 1 || num_starts > 8) {
+    return fail(error, fmt::format("num_starts must be in [1, 8], got {}", num_starts));
+  }
+  if (max_outer_iterations < 1) {
+    return fail(error, fmt::format("max_outer_iterations must be >= 1, got {}",
+                                   max_outer_iterations));
+  }
+  if (max_solver_iterations < 1) {
+    return fail(error, fmt::format("max_solver_iterations must be >= 1, got {}",
+                                   max_solver_iterations));
+  }
+  return true;
+}
+
+std::string NumericalDesignSummary::brief_report() const {
+  return fmt::format(
+      "{}: N = {} ({} after clean-up), duration {:.6g} s, violation {:.3g}, residual norm "
+      "{:.3g}, {} starts, {} outer / {} solver iterations",
+      converged() ? "CONVERGED" : "NO_CONVERGENCE", impulse_count, shaper.size(),
+      shaper.duration_s(), constraint_violation, final_residual_norm, starts, outer_iterations,
+      iterations);
+}
+
+NumericalDesignSummary design_numerical(const NumericalDesignOptions& options) {
+  std::string error;
+  if (!options.is_valid(&error)) throw InvalidArgument("numerical design: " + error);
+  Designer designer(options);
+  return designer.run();
+}
+
+double vibration_derivative_limit(std::span<const Impulse> impulses, const Mode& mode,
+                                  int order) {
+  validate_mode(mode);
+  if (order < 0) {
+    throw InvalidArgument(fmt::format("derivative order must be >= 0, got {}", order));
+  }
+  if (impulses.empty()) throw InvalidArgument("vibration_derivative_limit: no impulses");
+  const double w = mode.natural_frequency_rad_s;
+  const double z = mode.damping_ratio;
+  const double wd = mode.damped_frequency_rad_s();
+  const double t_n = impulses.back().time_s;
+  std::complex<double> sum = 0.0;
+  for (const Impulse& p : impulses) {
+    sum += p.amplitude * std::pow(p.time_s, order) * std::exp(z * w * (p.time_s - t_n)) *
+           std::polar(1.0, wd * p.time_s);
+  }
+  return std::abs(sum);
+}
+
+}  // namespace autoshaper::shaping

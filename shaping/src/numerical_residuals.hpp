@@ -1,0 +1,124 @@
+// Constraint residuals of the numerical designer, templated on the scalar so that Ceres can
+// differentiate them automatically (T = ceres::Jet) and the designer can evaluate them plainly
+// (T = double). Internal to shaping/src.
+#pragma once
+
+#include <cmath>
+#include <cstddef>
+#include <numbers>
+#include <vector>
+
+namespace autoshaper::shaping::internal {
+
+// One (a) or (b) block: the equalities at one design point.
+struct EqualityBlock {
+  double omega = 0.0;          // ω_m, rad/s
+  double zeta = 0.0;           // ζ_m
+  int order = 0;               // p
+  bool vibration_form = false;  // false: (a) pairs (9)-(10); true: (b) scalar limits of d^kV/dω^k
+};
+
+// One (c) sample: V(ω, ζ) <= tolerance.
+struct InsensitivitySample {
+  double omega = 0.0;
+  double zeta = 0.0;
+  double tolerance = 0.0;
+};
+
+struct ConstraintSpec {
+  std::vector<EqualityBlock> blocks;
+  std::vector<InsensitivitySample> samples;
+
+  // 1 (the sum of amplitudes) + 2(p + 1) per (a) block + (2 + p) per (b) block.
+  std::size_t equality_count() const {
+    std::size_t n = 1;
+    for (const EqualityBlock& b : blocks) {
+      n += b.vibration_form ? static_cast<std::size_t>(2 + b.order)
+                            : static_cast<std::size_t>(2 * (b.order + 1));
+    }
+    return n;
+  }
+  std::size_t inequality_count() const { return samples.size(); }
+};
+
+// Below this the (b) residual |z| is smoothed to sqrt(|z|² + ε²) - ε, whose derivative is
+// defined at z = 0 (autodiff of sqrt at 0 is not).
+inline constexpr double kNormSmoothing = 1e-14;
+
+// Evaluates, for impulses at times t[0..n) (seconds, t[0] = 0, non-decreasing) with
+// amplitudes a[0..n):
+//  eq[0]   = sum a - 1;
+//  (a) block, k = 0..p: Re and Im of  sum_i a_i w_k(t_i) e^{ζωt_i} e^{iω_d t_i}   (3)-(4), (9)-(10)
+//  (b) block: k = 0 as (a), then for k = 1..p the scalar
+//          e^{-ζωt_N} |sum_i a_i w_k(t_i) e^{ζωt_i} e^{iω_d t_i}|,  the limit of d^kV/dω^k
+//          (see vibration_derivative_limit) in the same scaled units;
+//  with w_k(t) = (ω_d t / π)^k / k!: t^k made dimensionless so that every order weighs
+//  about the same;
+//  ineq[j] = (V_j² - tol_j²) / (2 tol_j²) for sample j, V_j = V(ω_j, ζ_j) (12); about the
+//  relative excess of V over its tolerance, and smooth where V = 0.
+template <typename T>
+void evaluate_constraints(const ConstraintSpec& spec, const T* t, const T* a, int n, T* eq,
+                          T* ineq) {
+  using std::cos;
+  using std::exp;
+  using std::sin;
+  using std::sqrt;
+  const std::size_t count = static_cast<std::size_t>(n);
+  const T& t_last = t[count - 1];
+
+  T sum = T(0.0);
+  for (std::size_t i = 0; i < count; ++i) sum += a[i];
+  std::size_t e = 0;
+  eq[e++] = sum - 1.0;
+
+  for (const EqualityBlock& b : spec.blocks) {
+    const double wd = b.omega * std::sqrt(1.0 - b.zeta * b.zeta);
+    const std::size_t orders = static_cast<std::size_t>(b.order) + 1;
+    // Accumulate every order in one pass over the impulses.
+    std::vector<T> re(orders, T(0.0));
+    std::vector<T> im(orders, T(0.0));
+    for (std::size_t i = 0; i < count; ++i) {
+      const T grow = a[i] * exp(b.zeta * b.omega * t[i]);
+      const T c = grow * cos(wd * t[i]);
+      const T s = grow * sin(wd * t[i]);
+      const T x = t[i] * (wd / std::numbers::pi);
+      T w = T(1.0);
+      for (std::size_t k = 0; k < orders; ++k) {
+        if (k > 0) w = w * x / static_cast<double>(k);
+        re[k] += w * c;
+        im[k] += w * s;
+      }
+    }
+    eq[e++] = re[0];
+    eq[e++] = im[0];
+    if (!b.vibration_form) {
+      for (std::size_t k = 1; k < orders; ++k) {
+        eq[e++] = re[k];
+        eq[e++] = im[k];
+      }
+    } else {
+      const T decay = exp(-b.zeta * b.omega * t_last);
+      for (std::size_t k = 1; k < orders; ++k) {
+        eq[e++] = decay * (sqrt(re[k] * re[k] + im[k] * im[k] + kNormSmoothing * kNormSmoothing) -
+                           kNormSmoothing);
+      }
+    }
+  }
+
+  for (std::size_t j = 0; j < spec.samples.size(); ++j) {
+    const InsensitivitySample& p = spec.samples[j];
+    const double wd = p.omega * std::sqrt(1.0 - p.zeta * p.zeta);
+    T re = T(0.0);
+    T im = T(0.0);
+    for (std::size_t i = 0; i < count; ++i) {
+      // e^{-ζωt_N} folded into each term: every factor stays <= 1.
+      const T grow = a[i] * exp(p.zeta * p.omega * (t[i] - t_last));
+      re += grow * cos(wd * t[i]);
+      im += grow * sin(wd * t[i]);
+    }
+    const double tol2 = p.tolerance * p.tolerance;
+    ineq[j] = (re * re + im * im - tol2) / (2.0 * tol2);
+  }
+}
+
+}  // namespace autoshaper::shaping::internal
