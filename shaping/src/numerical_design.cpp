@@ -18,13 +18,12 @@
 #include <fmt/format.h>
 
 #include <algorithm>
-#include <cstdlib>
-#include <cstdio>
 #include <array>
 #include <cmath>
 #include <complex>
 #include <memory>
 #include <numbers>
+#include <numeric>
 
 #include "numerical_residuals.hpp"
 
@@ -41,6 +40,10 @@ constexpr int kJetStride = 10;
 constexpr double kDesignMargin = 1e-6;
 constexpr int kFineFactor = 16;
 constexpr int kMaxExchanges = 8;
+// Starting guesses: these multiples of the expected duration.
+constexpr std::array<double, 4> kStartScales = {1.0, 0.85, 1.2, 0.7};
+// (c): the bisection on the duration stops at this relative width.
+constexpr double kDurationResolution = 1e-5;
 // Initial ALM penalty μ: large enough that the multipliers converge in a few outer steps
 // (the rate is about 1/μ), small enough for a well-conditioned first inner problem.
 constexpr double kInitialPenalty = 1e3;
@@ -91,6 +94,43 @@ class AlmResidual {
   const AlmState* state_;
   int n_;
   double t_ref_s_;
+};
+
+// Feasibility within a duration D (in units of T_ref): the excess of t_N / T_ref over D, the
+// equalities and the excess of every (c) sample over its tolerance, all zero at a feasible
+// point. The bound is t_N <= D, not t_N = D: with a fixed impulse count a longer shaper is not
+// always feasible (its band shifts), but a bound makes feasibility monotone in D.
+class FeasibilityResidual {
+ public:
+  FeasibilityResidual(const ConstraintSpec* spec, int n, double t_ref_s, double duration)
+      : spec_(spec), n_(n), t_ref_s_(t_ref_s), duration_(duration) {}
+
+  template <typename T>
+  bool operator()(T const* const* params, T* residuals) const {
+    std::array<T, kMaxImpulses> t;
+    t[0] = T(0.0);
+    for (std::size_t k = 1; k < static_cast<std::size_t>(n_); ++k) {
+      t[k] = t[k - 1] + params[0][k - 1] * t_ref_s_;
+    }
+    const std::size_t neq = spec_->equality_count();
+    const std::size_t nin = spec_->inequality_count();
+    std::vector<T> eq(neq);
+    std::vector<T> in(nin);
+    internal::evaluate_constraints(*spec_, t.data(), params[1], n_, eq.data(), in.data());
+    const T over = t[static_cast<std::size_t>(n_ - 1)] / t_ref_s_ - duration_;
+    residuals[0] = over > T(0.0) ? over : T(0.0);
+    for (std::size_t j = 0; j < neq; ++j) residuals[1 + j] = eq[j];
+    for (std::size_t j = 0; j < nin; ++j) {
+      residuals[1 + neq + j] = in[j] > T(0.0) ? in[j] : T(0.0);
+    }
+    return true;
+  }
+
+ private:
+  const ConstraintSpec* spec_;
+  int n_;
+  double t_ref_s_;
+  double duration_;
 };
 
 struct Candidate {
@@ -245,14 +285,17 @@ class Designer {
             {c.mode.natural_frequency_rad_s, c.mode.damping_ratio, c.derivative_order,
              c.type == ConstraintType::kZeroVibrationDerivatives});
       }
-      // Expected duration of a ZV-D^n-like answer, in units of T_ref.
-      const double half_periods =
-          c.type == ConstraintType::kSpecifiedInsensitivity ? 2.0 : c.derivative_order + 1.0;
+      // Expected duration: ZV-D^p's (p + 1) half periods for (a), (b); for (c) about what the
+      // ZV-D^n and EI family need for the band's width w = (ω_hi - ω_lo) / ω_m at 5 %
+      // (ZVD: w 0.29 in 1 period, EI 0.40 in 1, 2-hump EI 0.73 in 1.5): (0.5 + 1.25 w) periods.
       const double period = 2.0 * std::numbers::pi / c.mode.natural_frequency_rad_s;
-      expected_span_s_ += 0.5 * half_periods * period;
-      expected_impulses_ += c.type == ConstraintType::kSpecifiedInsensitivity
-                                ? 2
-                                : c.derivative_order + 1;
+      if (c.type == ConstraintType::kSpecifiedInsensitivity) {
+        const double width =
+            (c.frequency_hi_rad_s - c.frequency_lo_rad_s) / c.mode.natural_frequency_rad_s;
+        band_span_s_ += (0.5 + 1.25 * width) * period;
+      } else {
+        derivative_span_s_ += 0.5 * (c.derivative_order + 1.0) * period;
+      }
     }
   }
 
@@ -269,7 +312,7 @@ class Designer {
     Candidate best;
     int best_n = counts.front();
     for (int n : counts) {
-      Candidate c = solve_count(n);
+      Candidate c = has_insensitivity() ? solve_band(n) : solve_count(n);
       if (c.feasible && best.feasible && c.duration > 0.99 * best.duration) break;
       if (better(c, best)) {
         best = std::move(c);
@@ -297,69 +340,172 @@ class Designer {
       ++starts_;
       if (better(c, best)) best = std::move(c);
     }
-    if (!has_insensitivity()) return best;
+    return best;
+  }
 
+  // With (c) blocks: the shortest duration D at which the feasibility problem (all
+  // constraints, t_N = D) is solved, by bisection. A first feasible D is sought upwards from
+  // the expected duration with every start; then D is bisected down, each trial warm-started
+  // from the shortest feasible solution so far. The samples grow with the peaks found
+  // between them (exchange method) and are kept across trials.
+  Candidate solve_band(int n) {
     ConstraintSpec spec = base_spec_;
+    Candidate best;  // feasible, or the least violating
+    double d = expected_span_s(n) / t_ref_s_;
+    for (int k = 0; k < 8 && !best.feasible; ++k, d *= 1.25) {
+      for (int s = 0; s < o_.num_starts; ++s) {
+        Candidate start = starting_guess(n, s);
+        const double span = std::accumulate(start.delta.begin(), start.delta.end(), 0.0);
+        for (double& g : start.delta) g *= d / span * (start_scale(s));
+        Candidate c = feasible_at(&spec, n, d, std::move(start));
+        ++starts_;
+        if (better(c, best)) best = std::move(c);
+        if (best.feasible) break;
+      }
+    }
+    if (!best.feasible) return best;
+    double hi = best.duration;
+    double lo = 0.5 * hi;
+    for (int it = 0; it < 40 && hi - lo > kDurationResolution * hi; ++it) {
+      const double mid = 0.5 * (lo + hi);
+      Candidate c = feasible_at(&spec, n, mid, best);
+      for (int s = 0; s < o_.num_starts && !c.feasible; ++s) {
+        c = feasible_at(&spec, n, mid, starting_guess(n, s));
+        ++starts_;
+      }
+      if (c.feasible) {
+        hi = std::min(mid, c.duration);
+        best = std::move(c);
+      } else {
+        lo = mid;
+      }
+    }
+    // Polish: a local minimisation of the duration from the bisection's answer, which can
+    // slip along the narrow feasible set where the fixed-duration solves could not.
     for (int round = 0; round < kMaxExchanges; ++round) {
-      const std::vector<double> t = times_from(best.delta, t_ref_s_);
+      Candidate polished = run_alm(spec, n, best);
+      if (!polished.feasible || polished.duration >= best.duration) break;
+      const double shorter = polished.duration;
+      Candidate checked = feasible_at(&spec, n, shorter, std::move(polished));
+      if (!checked.feasible || checked.duration >= best.duration) break;
+      best = std::move(checked);
+    }
+    return best;
+  }
+
+  // Solves the feasibility problem at duration d from x (rescaled to d), adding the peaks of
+  // V between the samples of `spec` until none exceeds its tolerance.
+  Candidate feasible_at(ConstraintSpec* spec, int n, double d, Candidate x) {
+    const double span = std::accumulate(x.delta.begin(), x.delta.end(), 0.0);
+    if (span > d) {
+      for (double& g : x.delta) g *= d / span;
+    }
+    for (int round = 0; round < kMaxExchanges; ++round) {
+      x = solve_feasibility(*spec, n, d, std::move(x));
+      if (!x.feasible) return x;
+      const std::vector<double> t = times_from(x.delta, t_ref_s_);
       bool added_violating = false;
       for (const ModeConstraint& c : o_.constraints) {
         if (c.type != ConstraintType::kSpecifiedInsensitivity) continue;
         const double tol = c.vibration_tolerance * (1.0 - kDesignMargin);
-        for (const Peak& p : find_peaks(t, best.amps, c)) {
+        for (const Peak& p : find_peaks(t, x.amps, c)) {
           const double g = excess(p.value, tol);
-          if (g < -1e-3) continue;  // far from active: no need to watch it
+          if (g < -1e-2) continue;  // far from active: no need to watch it
           const bool known = std::any_of(
-              spec.samples.begin(), spec.samples.end(), [&](const InsensitivitySample& q) {
+              spec->samples.begin(), spec->samples.end(), [&](const InsensitivitySample& q) {
                 return q.zeta == p.zeta && std::abs(q.omega - p.omega) <= 1e-9 * p.omega;
               });
           if (known) continue;
-          spec.samples.push_back({p.omega, p.zeta, tol});
+          spec->samples.push_back({p.omega, p.zeta, tol});
           if (g > o_.constraint_tolerance) added_violating = true;
         }
       }
-      if (!added_violating) break;
-      Candidate refined = run_alm(spec, n, best);
-      // Keep the refined solution even if longer: the old one violated a peak.
-      best = std::move(refined);
+      if (!added_violating) return x;
     }
-    // Judge feasibility on the refined grid too.
-    if (best.feasible) best.feasible = fine_excess(best) <= o_.constraint_tolerance;
-    return best;
+    x.feasible = false;
+    return x;
+  }
+
+  Candidate solve_feasibility(const ConstraintSpec& spec, int n, double d, Candidate x) {
+    const std::size_t neq = spec.equality_count();
+    const std::size_t nin = spec.inequality_count();
+    ceres::Problem problem;
+    auto* cost = new ceres::DynamicAutoDiffCostFunction<FeasibilityResidual, kJetStride>(
+        new FeasibilityResidual(&spec, n, t_ref_s_, d));
+    cost->AddParameterBlock(n - 1);
+    cost->AddParameterBlock(n);
+    cost->SetNumResiduals(static_cast<int>(1 + neq + nin));
+    problem.AddResidualBlock(cost, nullptr, x.delta.data(), x.amps.data());
+    set_bounds(&problem, n, &x);
+    ceres::Solver::Summary summary;
+    ceres::Solve(solver_options(), &problem, &summary);
+    iterations_ += summary.num_successful_steps + summary.num_unsuccessful_steps;
+    ++outer_iterations_;
+    const std::vector<double> t = times_from(x.delta, t_ref_s_);
+    std::vector<double> eq(neq);
+    std::vector<double> in(nin);
+    internal::evaluate_constraints(spec, t.data(), x.amps.data(), n, eq.data(), in.data());
+    x.duration = t.back() / t_ref_s_;
+    x.violation = std::max(max_violation(eq, in), x.duration - d);
+    x.feasible = x.violation <= o_.constraint_tolerance;
+    return x;
+  }
+
+  void set_bounds(ceres::Problem* problem, int n, Candidate* x) const {
+    const double max_gap = 4.0 * std::max(1.0, expected_span_s(n) / t_ref_s_) + 1.0;
+    for (int i = 0; i < n - 1; ++i) {
+      problem->SetParameterLowerBound(x->delta.data(), i, 0.0);
+      problem->SetParameterUpperBound(x->delta.data(), i, max_gap);
+    }
+    for (int i = 0; i < n; ++i) {
+      problem->SetParameterLowerBound(x->amps.data(), i, o_.amplitude_lower_bound);
+      if (std::isfinite(o_.amplitude_upper_bound)) {
+        problem->SetParameterUpperBound(x->amps.data(), i, o_.amplitude_upper_bound);
+      }
+    }
+  }
+
+  ceres::Solver::Options solver_options() const {
+    ceres::Solver::Options so;
+    so.linear_solver_type = ceres::DENSE_QR;
+    so.max_num_iterations = o_.max_solver_iterations;
+    so.function_tolerance = 1e-15;
+    so.gradient_tolerance = 1e-16;
+    so.parameter_tolerance = 1e-14;
+    so.logging_type = ceres::SILENT;
+    so.minimizer_progress_to_stdout = false;
+    so.num_threads = 1;
+    return so;
   }
 
   bool has_insensitivity() const { return !base_spec_.samples.empty(); }
 
-  // The largest excess of V over V_tol (design tolerance) at the peaks of every (c) block.
-  double fine_excess(const Candidate& c) const {
-    const std::vector<double> t = times_from(c.delta, t_ref_s_);
-    double worst = -std::numeric_limits<double>::infinity();
-    for (const ModeConstraint& m : o_.constraints) {
-      if (m.type != ConstraintType::kSpecifiedInsensitivity) continue;
-      for (const Peak& p : find_peaks(t, c.amps, m)) {
-        worst = std::max(worst, excess(p.value, m.vibration_tolerance * (1.0 - kDesignMargin)));
-      }
-    }
-    return worst;
+  // The scale start s applies to the expected duration.
+  double start_scale(int s) const {
+    const auto idx = static_cast<std::size_t>(s);
+    return o_.amplitude_lower_bound < 0.0 ? kStartScales[(idx / 2) % kStartScales.size()]
+                                          : kStartScales[idx % kStartScales.size()];
   }
+
+  // The duration the starting guesses aim at: that of the convolution of the single-block
+  // answers, which bounds the optimum from above whatever the impulse count (extra impulses
+  // can only shorten it).
+  double expected_span_s(int /*n*/) const { return derivative_span_s_ + band_span_s_; }
 
   // Start s for n impulses: equally spaced times over a scaled expected duration, with
   // binomial (undamped ZV-D^n), uniform or alternating-sign amplitudes.
   Candidate starting_guess(int n, int s) const {
     const bool negative = o_.amplitude_lower_bound < 0.0;
-    static constexpr std::array<double, 4> kScales = {1.0, 0.75, 1.3, 0.55};
-    // Duration grows with the impulses beyond those the constraints need, as ZV-D^n's does.
-    const double per_impulse = expected_span_s_ / std::max(expected_impulses_, 1);
-    double span = per_impulse * (n - 1) / t_ref_s_;
+    double span = expected_span_s(n) / t_ref_s_;
     int pattern = 0;  // 0 binomial, 1 uniform, 2 alternating
     const auto idx = static_cast<std::size_t>(s);
     if (negative) {
       // Alternate: sign-alternating on a shorter span, then binomial.
       pattern = s % 2 == 0 ? 2 : 0;
-      span *= (pattern == 2 ? 0.6 : 1.0) * kScales[(idx / 2) % kScales.size()];
+      span *= (pattern == 2 ? 0.6 : 1.0) * start_scale(s);
     } else {
-      pattern = static_cast<int>((idx / kScales.size()) % 2);
-      span *= kScales[idx % kScales.size()];
+      pattern = static_cast<int>((idx / kStartScales.size()) % 2);
+      span *= start_scale(s);
     }
     Candidate c;
     const auto count = static_cast<std::size_t>(n);
@@ -405,27 +551,8 @@ class Designer {
     cost->AddParameterBlock(n);
     cost->SetNumResiduals(static_cast<int>(1 + neq + nin));
     problem.AddResidualBlock(cost, nullptr, x.delta.data(), x.amps.data());
-    const double max_gap = 4.0 * std::max(1.0, expected_span_s_ / t_ref_s_) + 1.0;
-    for (int i = 0; i < n - 1; ++i) {
-      problem.SetParameterLowerBound(x.delta.data(), i, 0.0);
-      problem.SetParameterUpperBound(x.delta.data(), i, max_gap);
-    }
-    for (int i = 0; i < n; ++i) {
-      problem.SetParameterLowerBound(x.amps.data(), i, o_.amplitude_lower_bound);
-      if (std::isfinite(o_.amplitude_upper_bound)) {
-        problem.SetParameterUpperBound(x.amps.data(), i, o_.amplitude_upper_bound);
-      }
-    }
-
-    ceres::Solver::Options so;
-    so.linear_solver_type = ceres::DENSE_QR;
-    so.max_num_iterations = o_.max_solver_iterations;
-    so.function_tolerance = 1e-15;
-    so.gradient_tolerance = 1e-16;
-    so.parameter_tolerance = 1e-14;
-    so.logging_type = ceres::SILENT;
-    so.minimizer_progress_to_stdout = false;
-    so.num_threads = 1;
+    set_bounds(&problem, n, &x);
+    ceres::Solver::Options so = solver_options();
 
     std::vector<double> eq(neq);
     std::vector<double> in(nin);
@@ -448,7 +575,6 @@ class Designer {
       }
       x.violation = violation;
       x.duration = duration;
-      if (std::getenv("AS_DEBUG")) fmt::print(stderr, "outer {} mu {:.3g} viol {:.3g} dur {:.9f} it {} term {}\n", outer, state.mu, violation, duration, summary.iterations.size(), summary.BriefReport());
       if (!std::isfinite(violation)) break;
       if (violation <= o_.constraint_tolerance &&
           std::abs(duration - prev_duration) <= 1e-9 * std::max(1.0, duration)) {
@@ -467,7 +593,7 @@ class Designer {
 
   void finish(const Candidate& best, NumericalDesignSummary* out) const {
     // Clean up: merge coincident impulses, drop zero ones, shift to t_1 = 0 (a common delay
-    // leaves (a), (b) and (c) unchanged), renormalise the sum.
+    // leaves (a), (b) and (c) unchanged), make the sum exactly 1.
     const std::vector<double> t = times_from(best.delta, t_ref_s_);
     std::vector<Impulse> impulses;
     for (std::size_t i = 0; i < t.size(); ++i) {
@@ -485,7 +611,19 @@ class Designer {
       p.time_s -= shift;
       sum += p.amplitude;
     }
-    for (Impulse& p : impulses) p.amplitude /= sum;
+    // The sum's rounding goes to the impulse farthest from its bounds, so none is pushed past
+    // one.
+    std::size_t roomiest = 0;
+    double room = -std::numeric_limits<double>::infinity();
+    for (std::size_t i = 0; i < impulses.size(); ++i) {
+      const double r = std::min(impulses[i].amplitude - o_.amplitude_lower_bound,
+                                o_.amplitude_upper_bound - impulses[i].amplitude);
+      if (r > room) {
+        room = r;
+        roomiest = i;
+      }
+    }
+    impulses[roomiest].amplitude += 1.0 - sum;
     impulses.front().time_s = 0.0;
     out->shaper = Shaper(o_.name, impulses);
 
@@ -539,8 +677,8 @@ class Designer {
   const NumericalDesignOptions& o_;
   ConstraintSpec base_spec_;
   double t_ref_s_ = 1.0;
-  double expected_span_s_ = 0.0;
-  int expected_impulses_ = 0;
+  double derivative_span_s_ = 0.0;
+  double band_span_s_ = 0.0;
   int iterations_ = 0;
   int outer_iterations_ = 0;
   int starts_ = 0;

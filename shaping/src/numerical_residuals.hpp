@@ -45,6 +45,28 @@ struct ConstraintSpec {
 // defined at z = 0 (autodiff of sqrt at 0 is not).
 inline constexpr double kNormSmoothing = 1e-14;
 
+// (V² - tol²) / (2 tol²) for one (c) sample, V = V(ω, ζ) (12): about the relative excess of V
+// over its tolerance, and smooth where V = 0.
+template <typename T>
+T sample_excess(const InsensitivitySample& p, const T* t, const T* a, int n) {
+  using std::cos;
+  using std::exp;
+  using std::sin;
+  const std::size_t count = static_cast<std::size_t>(n);
+  const T& t_last = t[count - 1];
+  const double wd = p.omega * std::sqrt(1.0 - p.zeta * p.zeta);
+  T re = T(0.0);
+  T im = T(0.0);
+  for (std::size_t i = 0; i < count; ++i) {
+    // e^{-ζωt_N} folded into each term: every factor stays <= 1.
+    const T grow = a[i] * exp(p.zeta * p.omega * (t[i] - t_last));
+    re += grow * cos(wd * t[i]);
+    im += grow * sin(wd * t[i]);
+  }
+  const double tol2 = p.tolerance * p.tolerance;
+  return (re * re + im * im - tol2) / (2.0 * tol2);
+}
+
 // Evaluates, for impulses at times t[0..n) (seconds, t[0] = 0, non-decreasing) with
 // amplitudes a[0..n):
 //  eq[0]   = sum a - 1;
@@ -54,11 +76,10 @@ inline constexpr double kNormSmoothing = 1e-14;
 //          (see vibration_derivative_limit) in the same scaled units;
 //  with w_k(t) = (ω_d t / π)^k / k!: t^k made dimensionless so that every order weighs
 //  about the same;
-//  ineq[j] = (V_j² - tol_j²) / (2 tol_j²) for sample j, V_j = V(ω_j, ζ_j) (12); about the
-//  relative excess of V over its tolerance, and smooth where V = 0.
+//  ineq[j] = sample_excess(sample j), unless with_samples is false (ineq unused).
 template <typename T>
 void evaluate_constraints(const ConstraintSpec& spec, const T* t, const T* a, int n, T* eq,
-                          T* ineq) {
+                          T* ineq, bool with_samples = true) {
   using std::cos;
   using std::exp;
   using std::sin;
@@ -105,19 +126,9 @@ void evaluate_constraints(const ConstraintSpec& spec, const T* t, const T* a, in
     }
   }
 
+  if (!with_samples) return;
   for (std::size_t j = 0; j < spec.samples.size(); ++j) {
-    const InsensitivitySample& p = spec.samples[j];
-    const double wd = p.omega * std::sqrt(1.0 - p.zeta * p.zeta);
-    T re = T(0.0);
-    T im = T(0.0);
-    for (std::size_t i = 0; i < count; ++i) {
-      // e^{-ζωt_N} folded into each term: every factor stays <= 1.
-      const T grow = a[i] * exp(p.zeta * p.omega * (t[i] - t_last));
-      re += grow * cos(wd * t[i]);
-      im += grow * sin(wd * t[i]);
-    }
-    const double tol2 = p.tolerance * p.tolerance;
-    ineq[j] = (re * re + im * im - tol2) / (2.0 * tol2);
+    ineq[j] = sample_excess(spec.samples[j], t, a, n);
   }
 }
 

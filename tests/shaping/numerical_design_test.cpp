@@ -5,6 +5,7 @@
 #include <cmath>
 #include <complex>
 #include <limits>
+#include <numeric>
 #include <numbers>
 #include <string>
 #include <vector>
@@ -160,11 +161,299 @@ TEST(NumericalDesign, AutomaticImpulseCountIsTheFewestNeeded) {
 
 TEST(NumericalDesign, IsDeterministic) {
   const NumericalDesignOptions o = single(
-      ModeConstraint::specified_insensitivity(Mode::from_hz(2.0, 0.0), 0.8, 1.2, 0.05), 4);
+      ModeConstraint::specified_insensitivity(Mode::from_hz(2.0, 0.0), 0.81, 1.19, 0.05), 3);
   const NumericalDesignSummary a = design_numerical(o);
   const NumericalDesignSummary b = design_numerical(o);
   EXPECT_EQ(a.shaper, b.shaper);
   EXPECT_EQ(a.iterations, b.iterations);
+}
+
+// V on a fine grid, independent of the designer's samples: the largest value over the band.
+double max_vibration(const Shaper& s, double lo, double hi, double zeta, int points = 20001) {
+  double worst = 0.0;
+  for (int j = 0; j < points; ++j) {
+    worst = std::max(worst, vibration(s, lo + (hi - lo) * j / (points - 1), zeta));
+  }
+  return worst;
+}
+
+TEST(NumericalDesign, SpecifiedInsensitivityBeatsZvdWhereEiDoes) {
+  // ζ = 0, V <= 5 % over 0.81 - 1.19 of ω_m: inside EI's exact 5 % band (0.8007 - 1.1993 at one
+  // period), so a 3-impulse shaper a little shorter than ZVD exists; ZVD itself (0.857 - 1.143)
+  // does not meet it.
+  const Mode m = Mode::from_hz(1.0, 0.0);
+  const double w = m.natural_frequency_rad_s;
+  const NumericalDesignSummary r =
+      design_numerical(single(ModeConstraint::specified_insensitivity(m, 0.81, 1.19, 0.05), 3));
+  ASSERT_TRUE(r.converged()) << r.brief_report();
+  EXPECT_LE(max_vibration(r.shaper, 0.81 * w, 1.19 * w, 0.0), 0.05);
+  EXPECT_LE(r.shaper.duration_s(), 1.0);  // ZVD at 1 Hz, ζ = 0: one period
+  EXPECT_GT(max_vibration(Shaper("zvd", zvdn(m, 1)), 0.81 * w, 1.19 * w, 0.0), 0.05);
+}
+
+TEST(NumericalDesign, SpecifiedInsensitivityHoldsOverTheBandOnAFineGrid) {
+  // The brief's case, ζ = 0, V <= 5 % over 0.8 - 1.2 of ω_m. EI's exact 5 % band at one
+  // period is 0.8007 - 1.1993, so this band needs a shaper a little longer than ZVD: the
+  // designer's answer is within 1 % of one period (ZVD's duration), automatic impulse count.
+  const Mode m = Mode::from_hz(1.0, 0.0);
+  const double w = m.natural_frequency_rad_s;
+  const NumericalDesignSummary r =
+      design_numerical(single(ModeConstraint::specified_insensitivity(m, 0.8, 1.2, 0.05)));
+  ASSERT_TRUE(r.converged()) << r.brief_report();
+  EXPECT_LE(max_vibration(r.shaper, 0.8 * w, 1.2 * w, 0.0), 0.05);
+  EXPECT_LE(r.shaper.duration_s(), 1.01);
+  EXPECT_LE(r.constraint_violation, 0.0);  // the design margin keeps V strictly inside
+}
+
+TEST(NumericalDesign, SpecifiedInsensitivityHoldsOverADampingRange) {
+  const Mode m = Mode::from_hz(5.0, 0.05);
+  ModeConstraint c = ModeConstraint::specified_insensitivity(m, 0.85, 1.15, 0.05);
+  c.damping_lo = 0.0;
+  c.damping_hi = 0.1;
+  c.damping_samples = 3;
+  const NumericalDesignSummary r = design_numerical(single(c, 4));
+  ASSERT_TRUE(r.converged()) << r.brief_report();
+  const double w = m.natural_frequency_rad_s;
+  for (double zeta : {0.0, 0.05, 0.1}) {  // the damping samples
+    EXPECT_LE(max_vibration(r.shaper, 0.85 * w, 1.15 * w, zeta), 0.05) << zeta;
+  }
+  // A design for the nominal damping only is allowed to be shorter, not longer.
+  const NumericalDesignSummary nominal =
+      design_numerical(single(ModeConstraint::specified_insensitivity(m, 0.85, 1.15, 0.05), 4));
+  ASSERT_TRUE(nominal.converged()) << nominal.brief_report();
+  EXPECT_LE(nominal.shaper.duration_s(), r.shaper.duration_s() * (1.0 + 1e-6));
+}
+
+TEST(NumericalDesign, ReportsNoConvergenceWhenTheConstraintsCannotBeMet) {
+  // Two impulses cannot hold V under 5 % over ±20 % (ZV's band is ±3 %).
+  const Mode m = Mode::from_hz(1.0, 0.0);
+  const NumericalDesignSummary r =
+      design_numerical(single(ModeConstraint::specified_insensitivity(m, 0.8, 1.2, 0.05), 2));
+  EXPECT_FALSE(r.converged());
+  EXPECT_EQ(r.termination, DesignTermination::kNoConvergence);
+  EXPECT_GT(r.constraint_violation, 1e-3);
+  EXPECT_FALSE(r.message.empty());
+  EXPECT_NE(r.brief_report().find("NO_CONVERGENCE"), std::string::npos);
+  EXPECT_NEAR(std::accumulate(r.shaper.impulses().begin(), r.shaper.impulses().end(), 0.0,
+                              [](double acc, const Impulse& p) { return acc + p.amplitude; }),
+              1.0, 1e-12);  // still a valid shaper
+}
+
+TEST(NumericalDesign, TwoModesAtOnceMeetBothAndBeatConvolvedZvds) {
+  const Mode low = Mode::from_hz(4.0, 0.02);
+  const Mode high = Mode::from_hz(11.0, 0.05);
+  NumericalDesignOptions o;
+  o.constraints = {ModeConstraint::zero_derivatives(low, 1),
+                   ModeConstraint::zero_derivatives(high, 1)};
+  const NumericalDesignSummary r = design_numerical(o);
+  ASSERT_TRUE(r.converged()) << r.brief_report();
+  EXPECT_EQ(r.impulse_count, 5);  // 1 + 2 + 2
+  for (const Mode& m : {low, high}) {
+    EXPECT_LT(vibration(r.shaper, m.natural_frequency_rad_s, m.damping_ratio), 1e-9);
+    EXPECT_LT(vibration_derivative_limit(r.shaper.impulses(), m, 1), 1e-9);
+    // And V stays small near each mode (flat, not just zero at one point).
+    EXPECT_LT(vibration(r.shaper, 1.02 * m.natural_frequency_rad_s, m.damping_ratio), 0.01);
+  }
+  const Shaper convolved = Shaper("zvd4", zvdn(low, 1)).convolve(Shaper("zvd11", zvdn(high, 1)));
+  EXPECT_LE(r.shaper.duration_s(), convolved.duration_s());
+  EXPECT_FALSE(r.shaper.has_negative_amplitudes());
+}
+
+TEST(NumericalDesign, NegativeAmplitudesGiveAShorterShaper) {
+  const Mode m = Mode::from_hz(1.0, 0.0);
+  for (int order : {0, 1}) {
+    NumericalDesignOptions o = single(ModeConstraint::zero_derivatives(m, order), 2 * order + 3);
+    const NumericalDesignSummary positive = design_numerical(o);
+    o.amplitude_lower_bound = -1.0;
+    o.amplitude_upper_bound = 1.0;
+    const NumericalDesignSummary negative = design_numerical(o);
+    ASSERT_TRUE(positive.converged()) << positive.brief_report();
+    ASSERT_TRUE(negative.converged()) << negative.brief_report();
+    EXPECT_FALSE(positive.shaper.has_negative_amplitudes());
+    EXPECT_TRUE(negative.shaper.has_negative_amplitudes());
+    EXPECT_LT(negative.shaper.duration_s(), 0.8 * positive.shaper.duration_s()) << order;
+    for (const Impulse& p : negative.shaper.impulses()) {
+      EXPECT_GE(p.amplitude, -1.0 - 1e-12);
+      EXPECT_LE(p.amplitude, 1.0 + 1e-12);
+    }
+    for (int p = 0; p <= order; ++p) {
+      EXPECT_LT(std::abs(derivative_residual(negative.shaper, m, p)), 1e-9);
+    }
+  }
+}
+
+TEST(NumericalDesign, UnityMagnitudeZvIsAThirdOfAPeriod) {
+  // The known unity-magnitude ZV shaper for ζ = 0: 1, -1, 1 at 0, T/6, T/3.
+  const Mode m = Mode::from_hz(2.0, 0.0);
+  NumericalDesignOptions o = single(ModeConstraint::zero_derivatives(m, 0), 3);
+  o.amplitude_lower_bound = -1.0;
+  o.amplitude_upper_bound = 1.0;
+  const NumericalDesignSummary r = design_numerical(o);
+  ASSERT_TRUE(r.converged()) << r.brief_report();
+  expect_same_impulses(r.shaper, {{0.0, 1.0}, {1.0 / 12.0, -1.0}, {1.0 / 6.0, 1.0}}, 1e-7);
+}
+
+TEST(NumericalDesign, ExtraImpulsesDoNotLengthenThePositiveZvd) {
+  // ZVD is the shortest positive shaper for (a) with p = 1 whatever the number of impulses.
+  const NumericalDesignSummary r =
+      design_numerical(single(ModeConstraint::zero_derivatives(kPaperMode, 1), 5));
+  ASSERT_TRUE(r.converged()) << r.brief_report();
+  EXPECT_NEAR(r.shaper.duration_s(), 2.0 * kPi / kPaperMode.damped_frequency_rad_s(), 1e-6);
+}
+
+// The limit of d^kV/dω^k at the design point, against finite differences of V.
+TEST(VibrationDerivativeLimit, FirstOrderIsEq25AndMatchesAOneSidedDifference) {
+  // ZV for ζ = 0.2, ω = 2π: (25) = 0.17604 (DESIGN.md).
+  const Shaper zv("zv", zvdn(kPaperMode, 0));
+  const double limit = vibration_derivative_limit(zv.impulses(), kPaperMode, 1);
+  EXPECT_NEAR(limit, 0.17604, 5e-6);
+  const double w = kPaperMode.natural_frequency_rad_s;
+  const double h = 1e-6 * w;
+  EXPECT_NEAR((vibration(zv, w + h, 0.2) - vibration(zv, w, 0.2)) / h, limit, 1e-5);
+}
+
+TEST(VibrationDerivativeLimit, SecondOrderMatchesTheCurvatureOfZvd) {
+  // ZVD: R and R' vanish, so V(ω_m + h) ≈ V''|h|²/2 on both sides.
+  const Shaper zvd("zvd", zvdn(kPaperMode, 1));
+  const double limit = vibration_derivative_limit(zvd.impulses(), kPaperMode, 2);
+  EXPECT_GT(limit, 0.01);
+  const double w = kPaperMode.natural_frequency_rad_s;
+  for (double h : {1e-4 * w, -1e-4 * w}) {
+    EXPECT_NEAR(2.0 * vibration(zvd, w + h, 0.2) / (h * h), limit, 1e-3 * limit) << h;
+  }
+  // Lower orders vanish for ZVD, V itself too.
+  EXPECT_LT(vibration_derivative_limit(zvd.impulses(), kPaperMode, 0), 1e-12);
+  EXPECT_LT(vibration_derivative_limit(zvd.impulses(), kPaperMode, 1), 1e-12);
+}
+
+TEST(VibrationDerivativeLimit, ThirdOrderMatchesZvdd) {
+  const Shaper zvdd("zvdd", zvdn(kPaperMode, 2));
+  const double limit = vibration_derivative_limit(zvdd.impulses(), kPaperMode, 3);
+  const double w = kPaperMode.natural_frequency_rad_s;
+  const double h = 1e-3 * w;
+  EXPECT_NEAR(6.0 * vibration(zvdd, w + h, 0.2) / (h * h * h), limit, 1e-2 * limit);
+}
+
+TEST(VibrationDerivativeLimit, RejectsBadInput) {
+  const Shaper zv("zv", zvdn(kPaperMode, 0));
+  EXPECT_THROW(vibration_derivative_limit(zv.impulses(), kPaperMode, -1), InvalidArgument);
+  EXPECT_THROW(vibration_derivative_limit(zv.impulses(), Mode{-1.0, 0.1}, 1), InvalidArgument);
+}
+
+// Every bad input gives InvalidArgument naming the field.
+void expect_rejected(const NumericalDesignOptions& o, const std::string& field) {
+  std::string error;
+  EXPECT_FALSE(o.is_valid(&error)) << field;
+  EXPECT_NE(error.find(field), std::string::npos) << "message '" << error << "' lacks " << field;
+  try {
+    design_numerical(o);
+    ADD_FAILURE() << "no exception for " << field;
+  } catch (const InvalidArgument& e) {
+    EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
+  }
+}
+
+TEST(NumericalDesign, RejectsEveryBadInputNamingTheField) {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const double inf = std::numeric_limits<double>::infinity();
+  const NumericalDesignOptions good = single(ModeConstraint::zero_derivatives(kPaperMode, 1));
+  const NumericalDesignOptions good_c = single(
+      ModeConstraint::specified_insensitivity(Mode::from_hz(1.0, 0.0), 0.8, 1.2, 0.05));
+  std::string error;
+  ASSERT_TRUE(good.is_valid(&error)) << error;
+  ASSERT_TRUE(good_c.is_valid(&error)) << error;
+
+  NumericalDesignOptions o;
+  expect_rejected(o, "constraints");
+  for (double w : {0.0, -1.0, nan, inf}) {
+    o = good;
+    o.constraints[0].mode.natural_frequency_rad_s = w;
+    expect_rejected(o, "constraints[0].mode");
+  }
+  for (double z : {-0.1, 1.0, 1.5, nan}) {
+    o = good;
+    o.constraints[0].mode.damping_ratio = z;
+    expect_rejected(o, "constraints[0].mode");
+  }
+  o = good;
+  o.constraints.push_back(ModeConstraint::zero_derivatives(Mode{nan, 0.0}, 1));
+  expect_rejected(o, "constraints[1].mode");
+  o = good;
+  o.constraints[0].derivative_order = -1;
+  expect_rejected(o, "derivative_order");
+  o = good;
+  o.impulse_count = 2;  // ZVD needs 3
+  expect_rejected(o, "impulse_count");
+  o = good;
+  o.impulse_count = 1000;
+  expect_rejected(o, "impulse_count");
+  o = good;
+  o.constraints.push_back(ModeConstraint::zero_derivatives(Mode::from_hz(3.0, 0.0), 1));
+  o.impulse_count = 4;  // two ZVD blocks need 5
+  expect_rejected(o, "impulse_count");
+  o = good;
+  o.max_impulses = 100;
+  expect_rejected(o, "max_impulses");
+  for (double lo : {0.5, nan, -inf}) {
+    o = good;
+    o.amplitude_lower_bound = lo;
+    expect_rejected(o, "amplitude_lower_bound");
+  }
+  for (double hi : {0.5, nan}) {
+    o = good;
+    o.amplitude_upper_bound = hi;
+    expect_rejected(o, "amplitude_upper_bound");
+  }
+  for (double tol : {0.0, -1.0, nan}) {
+    o = good;
+    o.constraint_tolerance = tol;
+    expect_rejected(o, "constraint_tolerance");
+  }
+  o = good;
+  o.num_starts = 0;
+  expect_rejected(o, "num_starts");
+  o = good;
+  o.max_outer_iterations = 0;
+  expect_rejected(o, "max_outer_iterations");
+  o = good;
+  o.max_solver_iterations = 0;
+  expect_rejected(o, "max_solver_iterations");
+
+  // (c) fields.
+  for (double v : {0.0, 1.0, -0.05, nan}) {
+    o = good_c;
+    o.constraints[0].vibration_tolerance = v;
+    expect_rejected(o, "vibration_tolerance");
+  }
+  for (double lo : {0.0, -1.0, nan}) {
+    o = good_c;
+    o.constraints[0].frequency_lo_rad_s = lo;
+    expect_rejected(o, "frequency_lo_rad_s");
+  }
+  o = good_c;
+  o.constraints[0].frequency_hi_rad_s = o.constraints[0].frequency_lo_rad_s;  // ω_lo >= ω_hi
+  expect_rejected(o, "frequency_hi_rad_s");
+  o = good_c;
+  o.constraints[0].frequency_hi_rad_s = inf;
+  expect_rejected(o, "frequency_hi_rad_s");
+  for (double z : {-0.1, 1.0, nan}) {
+    o = good_c;
+    o.constraints[0].damping_lo = z;
+    expect_rejected(o, "damping_lo");
+  }
+  o = good_c;
+  o.constraints[0].damping_lo = 0.1;
+  o.constraints[0].damping_hi = 0.05;
+  expect_rejected(o, "damping_hi");
+  o = good_c;
+  o.constraints[0].damping_hi = 1.0;
+  expect_rejected(o, "damping_hi");
+  o = good_c;
+  o.constraints[0].frequency_samples = 1;
+  expect_rejected(o, "frequency_samples");
+  o = good_c;
+  o.constraints[0].damping_samples = 0;
+  expect_rejected(o, "damping_samples");
 }
 
 }  // namespace

@@ -110,7 +110,8 @@ struct NumericalDesignSummary {
   DesignTermination termination = DesignTermination::kNoConvergence;
   std::string message;
   // The designed shaper (impulses closer than 1e-9 of a period merged, zero amplitudes
-  // dropped, amplitudes renormalised to sum 1). Always a valid Shaper.
+  // dropped, the sum made exactly 1 on the impulse farthest from its bounds). Always a valid
+  // Shaper.
   Shaper shaper;
   // Euclidean norm of the constraint residuals of `shaper` (equalities, and the excess of
   // the (c) samples over their tolerance), evaluated after clean-up.
