@@ -1,5 +1,8 @@
 #include "autoshaper/shaping/numerical_design.hpp"
 
+#include "autoshaper/shaping/designs.hpp"
+#include "autoshaper/shaping/sensitivity.hpp"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -18,7 +21,7 @@ constexpr double kPi = std::numbers::pi;
 // Independent reference implementations (not the designer's residual code).
 
 // R(ω) = C + iS (3)-(4) with the plant's actual ω and ζ.
-std::complex<double> residual(const Shaper& s, double omega, double zeta) {
+std::complex<double> reference_residual(const Shaper& s, double omega, double zeta) {
   const double wd = omega * std::sqrt(1.0 - zeta * zeta);
   std::complex<double> r = 0.0;
   for (const Impulse& p : s.impulses()) {
@@ -28,12 +31,12 @@ std::complex<double> residual(const Shaper& s, double omega, double zeta) {
 }
 
 // V (12).
-double vibration(const Shaper& s, double omega, double zeta) {
-  return std::exp(-zeta * omega * s.duration_s()) * std::abs(residual(s, omega, zeta));
+double reference_vibration(const Shaper& s, double omega, double zeta) {
+  return std::exp(-zeta * omega * s.duration_s()) * std::abs(reference_residual(s, omega, zeta));
 }
 
 // The p-th derivative residual (9)-(10) as a complex number, made dimensionless.
-std::complex<double> derivative_residual(const Shaper& s, const Mode& m, int p) {
+std::complex<double> reference_derivative_residual(const Shaper& s, const Mode& m, int p) {
   const double wd = m.damped_frequency_rad_s();
   std::complex<double> r = 0.0;
   for (const Impulse& q : s.impulses()) {
@@ -116,7 +119,7 @@ TEST(NumericalDesign, ZeroVibrationDerivativeGivesTheSameShaperAsZeroDerivatives
                        1e-7);
   expect_same_impulses(b.shaper, zvdn(kPaperMode, 1), 1e-7);
   // (b)'s own constraints: V = 0 and dV/dω = 0 (25) at the design point.
-  EXPECT_LT(vibration(b.shaper, kPaperMode.natural_frequency_rad_s, 0.2), 1e-9);
+  EXPECT_LT(reference_vibration(b.shaper, kPaperMode.natural_frequency_rad_s, 0.2), 1e-9);
   EXPECT_LT(vibration_derivative_limit(b.shaper.impulses(), kPaperMode, 1), 1e-9);
 }
 
@@ -145,8 +148,8 @@ TEST(NumericalDesign, ResultMeetsTheDerivativeResidualsIndependently) {
   const NumericalDesignSummary r =
       design_numerical(single(ModeConstraint::zero_derivatives(m, 2), 4));
   ASSERT_TRUE(r.converged()) << r.brief_report();
-  for (int p = 0; p <= 2; ++p) EXPECT_LT(std::abs(derivative_residual(r.shaper, m, p)), 1e-9);
-  EXPECT_GT(std::abs(derivative_residual(r.shaper, m, 3)), 1e-3);  // not more than asked
+  for (int p = 0; p <= 2; ++p) EXPECT_LT(std::abs(reference_derivative_residual(r.shaper, m, p)), 1e-9);
+  EXPECT_GT(std::abs(reference_derivative_residual(r.shaper, m, 3)), 1e-3);  // not more than asked
   EXPECT_LE(r.constraint_violation, 1e-9);
   EXPECT_LE(r.final_residual_norm, 1e-9);
 }
@@ -169,10 +172,10 @@ TEST(NumericalDesign, IsDeterministic) {
 }
 
 // V on a fine grid, independent of the designer's samples: the largest value over the band.
-double max_vibration(const Shaper& s, double lo, double hi, double zeta, int points = 20001) {
+double max_reference_vibration(const Shaper& s, double lo, double hi, double zeta, int points = 20001) {
   double worst = 0.0;
   for (int j = 0; j < points; ++j) {
-    worst = std::max(worst, vibration(s, lo + (hi - lo) * j / (points - 1), zeta));
+    worst = std::max(worst, reference_vibration(s, lo + (hi - lo) * j / (points - 1), zeta));
   }
   return worst;
 }
@@ -186,9 +189,9 @@ TEST(NumericalDesign, SpecifiedInsensitivityBeatsZvdWhereEiDoes) {
   const NumericalDesignSummary r =
       design_numerical(single(ModeConstraint::specified_insensitivity(m, 0.81, 1.19, 0.05), 3));
   ASSERT_TRUE(r.converged()) << r.brief_report();
-  EXPECT_LE(max_vibration(r.shaper, 0.81 * w, 1.19 * w, 0.0), 0.05);
+  EXPECT_LE(max_reference_vibration(r.shaper, 0.81 * w, 1.19 * w, 0.0), 0.05);
   EXPECT_LE(r.shaper.duration_s(), 1.0);  // ZVD at 1 Hz, ζ = 0: one period
-  EXPECT_GT(max_vibration(Shaper("zvd", zvdn(m, 1)), 0.81 * w, 1.19 * w, 0.0), 0.05);
+  EXPECT_GT(max_reference_vibration(Shaper("zvd", zvdn(m, 1)), 0.81 * w, 1.19 * w, 0.0), 0.05);
 }
 
 TEST(NumericalDesign, SpecifiedInsensitivityHoldsOverTheBandOnAFineGrid) {
@@ -200,7 +203,7 @@ TEST(NumericalDesign, SpecifiedInsensitivityHoldsOverTheBandOnAFineGrid) {
   const NumericalDesignSummary r =
       design_numerical(single(ModeConstraint::specified_insensitivity(m, 0.8, 1.2, 0.05)));
   ASSERT_TRUE(r.converged()) << r.brief_report();
-  EXPECT_LE(max_vibration(r.shaper, 0.8 * w, 1.2 * w, 0.0), 0.05);
+  EXPECT_LE(max_reference_vibration(r.shaper, 0.8 * w, 1.2 * w, 0.0), 0.05);
   EXPECT_LE(r.shaper.duration_s(), 1.01);
   EXPECT_LE(r.constraint_violation, 0.0);  // the design margin keeps V strictly inside
 }
@@ -215,7 +218,7 @@ TEST(NumericalDesign, SpecifiedInsensitivityHoldsOverADampingRange) {
   ASSERT_TRUE(r.converged()) << r.brief_report();
   const double w = m.natural_frequency_rad_s;
   for (double zeta : {0.0, 0.05, 0.1}) {  // the damping samples
-    EXPECT_LE(max_vibration(r.shaper, 0.85 * w, 1.15 * w, zeta), 0.05) << zeta;
+    EXPECT_LE(max_reference_vibration(r.shaper, 0.85 * w, 1.15 * w, zeta), 0.05) << zeta;
   }
   // A design for the nominal damping only is allowed to be shorter, not longer.
   const NumericalDesignSummary nominal =
@@ -249,10 +252,10 @@ TEST(NumericalDesign, TwoModesAtOnceMeetBothAndBeatConvolvedZvds) {
   ASSERT_TRUE(r.converged()) << r.brief_report();
   EXPECT_EQ(r.impulse_count, 5);  // 1 + 2 + 2
   for (const Mode& m : {low, high}) {
-    EXPECT_LT(vibration(r.shaper, m.natural_frequency_rad_s, m.damping_ratio), 1e-9);
+    EXPECT_LT(reference_vibration(r.shaper, m.natural_frequency_rad_s, m.damping_ratio), 1e-9);
     EXPECT_LT(vibration_derivative_limit(r.shaper.impulses(), m, 1), 1e-9);
     // And V stays small near each mode (flat, not just zero at one point).
-    EXPECT_LT(vibration(r.shaper, 1.02 * m.natural_frequency_rad_s, m.damping_ratio), 0.01);
+    EXPECT_LT(reference_vibration(r.shaper, 1.02 * m.natural_frequency_rad_s, m.damping_ratio), 0.01);
   }
   const Shaper convolved = Shaper("zvd4", zvdn(low, 1)).convolve(Shaper("zvd11", zvdn(high, 1)));
   EXPECT_LE(r.shaper.duration_s(), convolved.duration_s());
@@ -277,7 +280,7 @@ TEST(NumericalDesign, NegativeAmplitudesGiveAShorterShaper) {
       EXPECT_LE(p.amplitude, 1.0 + 1e-12);
     }
     for (int p = 0; p <= order; ++p) {
-      EXPECT_LT(std::abs(derivative_residual(negative.shaper, m, p)), 1e-9);
+      EXPECT_LT(std::abs(reference_derivative_residual(negative.shaper, m, p)), 1e-9);
     }
   }
 }
@@ -309,7 +312,7 @@ TEST(VibrationDerivativeLimit, FirstOrderIsEq25AndMatchesAOneSidedDifference) {
   EXPECT_NEAR(limit, 0.17604, 5e-6);
   const double w = kPaperMode.natural_frequency_rad_s;
   const double h = 1e-6 * w;
-  EXPECT_NEAR((vibration(zv, w + h, 0.2) - vibration(zv, w, 0.2)) / h, limit, 1e-5);
+  EXPECT_NEAR((reference_vibration(zv, w + h, 0.2) - reference_vibration(zv, w, 0.2)) / h, limit, 1e-5);
 }
 
 TEST(VibrationDerivativeLimit, SecondOrderMatchesTheCurvatureOfZvd) {
@@ -319,7 +322,7 @@ TEST(VibrationDerivativeLimit, SecondOrderMatchesTheCurvatureOfZvd) {
   EXPECT_GT(limit, 0.01);
   const double w = kPaperMode.natural_frequency_rad_s;
   for (double h : {1e-4 * w, -1e-4 * w}) {
-    EXPECT_NEAR(2.0 * vibration(zvd, w + h, 0.2) / (h * h), limit, 1e-3 * limit) << h;
+    EXPECT_NEAR(2.0 * reference_vibration(zvd, w + h, 0.2) / (h * h), limit, 1e-3 * limit) << h;
   }
   // Lower orders vanish for ZVD, V itself too.
   EXPECT_LT(vibration_derivative_limit(zvd.impulses(), kPaperMode, 0), 1e-12);
@@ -331,13 +334,60 @@ TEST(VibrationDerivativeLimit, ThirdOrderMatchesZvdd) {
   const double limit = vibration_derivative_limit(zvdd.impulses(), kPaperMode, 3);
   const double w = kPaperMode.natural_frequency_rad_s;
   const double h = 1e-3 * w;
-  EXPECT_NEAR(6.0 * vibration(zvdd, w + h, 0.2) / (h * h * h), limit, 1e-2 * limit);
+  EXPECT_NEAR(6.0 * reference_vibration(zvdd, w + h, 0.2) / (h * h * h), limit, 1e-2 * limit);
 }
 
 TEST(VibrationDerivativeLimit, RejectsBadInput) {
   const Shaper zv("zv", zvdn(kPaperMode, 0));
   EXPECT_THROW(vibration_derivative_limit(zv.impulses(), kPaperMode, -1), InvalidArgument);
   EXPECT_THROW(vibration_derivative_limit(zv.impulses(), Mode{-1.0, 0.1}, 1), InvalidArgument);
+}
+
+// Against the closed forms and the sensitivity module of the library.
+TEST(NumericalDesign, MatchesTheLibrarysClosedFormZvFamily) {
+  for (const Mode& m : {kPaperMode, Mode::from_hz(12.0, 0.0), Mode::from_hz(0.5, 0.4)}) {
+    for (int p : {0, 1, 2}) {
+      for (ConstraintType type :
+           {ConstraintType::kZeroDerivatives, ConstraintType::kZeroVibrationDerivatives}) {
+        ModeConstraint c = ModeConstraint::zero_derivatives(m, p);
+        c.type = type;
+        const NumericalDesignSummary r = design_numerical(single(c));
+        ASSERT_TRUE(r.converged()) << r.brief_report();
+        const Shaper closed = zv_dn_shaper(m, p);
+        const double scale = closed.duration_s();
+        ASSERT_EQ(r.shaper.size(), closed.size());
+        for (std::size_t i = 0; i < closed.size(); ++i) {
+          EXPECT_NEAR(r.shaper.impulses()[i].time_s, closed.impulses()[i].time_s, 1e-7 * scale);
+          EXPECT_NEAR(r.shaper.impulses()[i].amplitude, closed.impulses()[i].amplitude, 1e-7);
+        }
+      }
+    }
+  }
+}
+
+TEST(VibrationDerivativeLimit, FirstOrderAgreesWithTheSensitivityModule) {
+  for (const Shaper& s : {zv_shaper(kPaperMode), mzv_shaper(kPaperMode)}) {
+    EXPECT_NEAR(vibration_derivative_limit(s.impulses(), kPaperMode, 1),
+                residual_vibration_domega(s, kPaperMode), 1e-9);
+  }
+}
+
+TEST(NumericalDesign, SpecifiedInsensitivityOverEisBandIsNoLongerThanEi) {
+  // EI meets V <= 5 % over its own band, so the shortest 3-impulse shaper for that band
+  // (slightly narrowed for the design margin) is no longer than EI; with damping too.
+  for (const Mode& m : {Mode::from_hz(1.0, 0.0), Mode::from_hz(3.0, 0.1)}) {
+    const Shaper ei = ei_shaper(m, 0.05);
+    const std::optional<InsensitivityBand> band = insensitivity_band(ei, m, 0.05);
+    ASSERT_TRUE(band.has_value());
+    const double lo = band->low_ratio + 1e-4;
+    const double hi = band->high_ratio - 1e-4;
+    const NumericalDesignSummary r = design_numerical(
+        single(ModeConstraint::specified_insensitivity(m, lo, hi, 0.05), 3));
+    ASSERT_TRUE(r.converged()) << r.brief_report();
+    EXPECT_LE(r.shaper.duration_s(), ei.duration_s() * (1.0 + 1e-4));
+    const double w = m.natural_frequency_rad_s;
+    EXPECT_LE(max_reference_vibration(r.shaper, lo * w, hi * w, m.damping_ratio), 0.05);
+  }
 }
 
 // Every bad input gives InvalidArgument naming the field.
