@@ -5,4 +5,6 @@ autoshaper_module(shaping
     src/designs.cpp
     src/discretization.cpp
     src/streaming.cpp
-  DEPS Eigen3::Eigen fmt::fmt)
+    src/numerical_design.cpp
+  DEPS Eigen3::Eigen fmt::fmt
+  PRIVATE_DEPS Ceres::ceres)
