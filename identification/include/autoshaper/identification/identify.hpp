@@ -1,0 +1,167 @@
+// Identification of flexible modes (ω_n, ζ) with their uncertainty from free decays, and the
+// confidence gate that decides whether the data support an estimate at all.
+//
+// Two callers:
+//  - online (the plugin's worker thread): a DecaySegmenter cuts windows as moves end;
+//    estimate_decay() gives each window's modes (or the reason there are none), and a
+//    ModeTracker (tracker.hpp) follows them across moves.
+//  - offline (the `identify` command): StreamingIdentifier consumes a whole recording sample by
+//    sample in bounded memory and returns one IdentificationResult; identify(Recording) wraps it
+//    for data already in memory.
+//
+// Pipeline per window: content checks (clipped, disturbed, gaps) -> matrix pencil on the
+// longest gap-free run (no starting guess) -> Ceres refinement at the real timestamps ->
+// covariance scaled by σ̂² (widened when encoder quantization dominates the noise) -> gate.
+// Offline, window estimates must agree (χ² test with a tolerance for real variation between
+// moves); the agreeing windows (at most max_windows_in_fit, the strongest) are then refined
+// jointly and gated again.
+#pragma once
+
+#include <cstddef>
+#include <optional>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "autoshaper/identification/matrix_pencil.hpp"
+#include "autoshaper/identification/refiner.hpp"
+#include "autoshaper/identification/segmentation.hpp"
+#include "autoshaper/identification/types.hpp"
+
+namespace autoshaper::identification {
+
+struct ConfidenceOptions {
+  // F statistic of the fitted modes against the offset(+drift)-only model must exceed
+  // f_per_log_samples·ln(N/2) (N samples fitted): 25 at N = 1000, where the 95th percentile on
+  // pure noise was 5.4; the log tracks the growth of the best-of-many-frequencies statistic
+  // on noise with N. The same threshold applies to each mode's own share.
+  double f_per_log_samples = 4.0;
+  // Each mode: std(ζ)/ζ at most this.
+  double max_relative_damping_std = 0.3;
+  // Each mode: 0 < ζ < max_damping_ratio.
+  double max_damping_ratio = 0.5;
+  // Each mode: damped cycles spanned by the window (f_d × duration) at least this.
+  double min_cycles = 2.0;
+  // Residual whiteness (portmanteau over whiteness_lags lags, 99.9 % χ² quantile). Skipped
+  // when quantization dominates the noise (its error is not white).
+  bool check_whiteness = true;
+  std::size_t whiteness_lags = 10;
+  // Residual RMS in the first quarter of a window over that in the last quarter at most this:
+  // residuals that follow the vibration mean an unmodelled mode or a wrong model.
+  double max_residual_imbalance = 2.0;
+  // Noise RMS measured on a quiet stretch, if known: the residual RMS may exceed it by at most
+  // max_noise_floor_ratio.
+  std::optional<double> noise_floor;
+  double max_noise_floor_ratio = 1.5;
+  // Agreement across windows: χ² of the window estimates about their weighted mean, each
+  // variance inflated by (tolerance × value)² for real variation from move to move (position
+  // along the axis), at the 99.9 % quantile; outlying windows are dropped as inconsistent and
+  // at least half the confident windows must remain.
+  double agreement_frequency_tolerance = 0.02;
+  double agreement_damping_tolerance = 0.25;
+
+  bool is_valid(std::string* error) const;
+};
+
+enum class Signal { measured, secondary };
+
+struct IdentificationOptions {
+  int max_modes = 3;               // modes fitted at most (ordered by contribution)
+  double min_frequency_hz = 0.5;   // band of interest
+  double max_frequency_hz = 0.0;   // 0: 0.45 × the sample rate
+  // Encoder resolution: the quantization step is 1 / counts_per_unit (measured units). Unset:
+  // detected from the data (every sample change a multiple of the smallest).
+  std::optional<double> counts_per_unit;
+  Signal signal = Signal::measured;
+  // Offline: the joint fit uses at most this many windows (the strongest); bounds memory.
+  std::size_t max_windows_in_fit = 8;
+  SegmentationOptions segmentation;
+  PencilOptions pencil;  // band, max_modes are taken from the fields above
+  RefinerOptions refiner;
+  ConfidenceOptions confidence;
+
+  bool is_valid(std::string* error) const;
+};
+
+// The fit of one window, for plots and diagnostics.
+struct FittedWindow {
+  FreeDecay decay;
+  std::vector<DampedMode> modes;  // as fitted (the jointly fitted modes offline)
+  WindowCoefficients coefficients;
+  double model(double time_s) const;  // fitted s(t) at an absolute time, same units as value
+};
+
+// Result for one free decay.
+struct DecayEstimate {
+  double start_s = 0.0;
+  std::vector<ModeEstimate> modes;  // confident modes by contribution; empty: see reason
+  std::optional<RejectedWindow> rejection;  // set when modes is empty
+  double noise_std = 0.0;         // σ̂ of the residuals
+  double f_statistic = 0.0;       // of the fitted modes (0 when no fit)
+  double f_threshold = 0.0;
+  double quantization_step = 0.0;  // 0 when the data are not quantized (or unknown)
+  bool quantization_limited = false;
+  double uncertainty_widening = 1.0;  // factor applied to the standard deviations
+  FittedWindow fit;                   // empty modes when nothing was fitted
+
+  bool confident() const { return !modes.empty(); }
+};
+
+struct IdentificationResult {
+  std::vector<ModeEstimate> modes;  // confident modes by contribution; empty: see reason
+  std::string no_confidence_reason;
+  std::size_t windows_seen = 0;
+  std::size_t windows_used = 0;
+  std::vector<RejectedWindow> windows_rejected;
+  std::size_t moves = 0;
+  double noise_std = 0.0;
+  double quantization_step = 0.0;
+  bool quantization_limited = false;
+  std::vector<std::string> notes;  // e.g. uncertainty widened for quantization
+  std::vector<FittedWindow> fits;  // the windows of the final fit (at most max_windows_in_fit)
+
+  bool confident() const { return !modes.empty(); }
+};
+
+// Identifies one free decay (the online path). Options must be valid (assertion).
+DecayEstimate estimate_decay(const FreeDecay& decay, const IdentificationOptions& options);
+
+// Joint identification over several already segmented decays (checks, agreement, joint fit).
+IdentificationResult identify_decays(std::span<const FreeDecay> decays,
+                                     const IdentificationOptions& options);
+
+// Streams a recording: push samples in time order (see DecaySegmenter), then finish().
+// Memory: the current window plus at most max_windows_in_fit windows and one small estimate
+// per window.
+class StreamingIdentifier {
+ public:
+  // Throws shaping::InvalidArgument when the options are not valid.
+  explicit StreamingIdentifier(IdentificationOptions options = {});
+
+  void push_target(double time_s, double target);
+  // The signal selected by options.signal; the other is ignored.
+  void push_measured(double time_s, double value);
+  void push_secondary(double time_s, double value);
+
+  // Closes the last window and returns the result. Call once.
+  IdentificationResult finish();
+
+  std::size_t windows_seen() const { return windows_seen_; }  // progress indication
+
+ private:
+  void drain();
+  void add(FreeDecay&& decay);
+
+  IdentificationOptions options_;
+  DecaySegmenter segmenter_;
+  std::size_t windows_seen_ = 0;
+  std::vector<DecayEstimate> estimates_;  // confident windows (fit.decay emptied unless kept)
+  std::vector<RejectedWindow> rejected_;
+  double last_quantization_step_ = 0.0;
+};
+
+// Whole in-memory recording (wraps StreamingIdentifier).
+IdentificationResult identify(const Recording& recording,
+                              const IdentificationOptions& options = {});
+
+}  // namespace autoshaper::identification

@@ -1,0 +1,83 @@
+// Nonlinear least-squares refinement (Ceres) of a sum of exponentially damped sinusoids plus
+// offset (and optionally a slow linear drift), evaluated at the real sample times, over
+// several windows jointly: (ω_n, ζ) of each mode are shared by all windows, the linear
+// coefficients (cosine, sine per mode, offset, drift) belong to each window.
+//
+//   s_w(τ) = Σ_m e^{-ζ_m ω_m τ} (a_wm cos(ω_dm τ) + b_wm sin(ω_dm τ)) + c_w + d_w τ,
+//   τ = t - start_w,  ω_dm = ω_m √(1 - ζ_m²).
+//
+// (a, b) carry amplitude and phase (A = √(a² + b²)) without a phase wrap; the nonlinear
+// parameters are (ω_n, ζ) directly, with analytic Jacobians.
+#pragma once
+
+#include <Eigen/Core>
+#include <cstddef>
+#include <span>
+#include <string>
+#include <vector>
+
+namespace autoshaper::identification {
+
+struct DampedMode {
+  double natural_frequency_rad_s = 0.0;
+  double damping_ratio = 0.0;
+};
+
+// Linear coefficients of one window's model.
+struct WindowCoefficients {
+  std::vector<double> cos_coeff;  // a_m, one per mode
+  std::vector<double> sin_coeff;  // b_m
+  double offset = 0.0;            // c
+  double drift = 0.0;             // d (units/s); 0 when drift is not fitted
+
+  double amplitude(std::size_t mode) const;  // √(a² + b²): the mode's amplitude at τ = 0
+};
+
+// A window's samples as seen by the estimators (no copy).
+struct DecayView {
+  double start_s = 0.0;
+  std::span<const double> time_s;  // absolute
+  std::span<const double> value;
+};
+
+// One mode's part of the model at τ.
+double mode_component(const DampedMode& mode, double cos_coeff, double sin_coeff, double tau);
+// The whole model of one window at τ.
+double decay_model(std::span<const DampedMode> modes, const WindowCoefficients& c, double tau);
+
+// Linear least squares of the coefficients for fixed modes (the variable-projection step; it
+// initializes the refiner). Returns the residual sum of squares in *rss when not null.
+WindowCoefficients fit_coefficients(const DecayView& window, std::span<const DampedMode> modes,
+                                    bool fit_drift, double* rss = nullptr);
+
+struct RefinerOptions {
+  bool fit_drift = true;          // fit a linear drift per window (slow creep, thermal)
+  int max_iterations = 60;        // Levenberg-Marquardt iterations
+  double function_tolerance = 1e-12;
+  double parameter_tolerance = 1e-12;
+  double max_damping_ratio = 0.95;  // upper bound of ζ during the fit
+  bool compute_covariance = true;
+
+  bool is_valid(std::string* error) const;
+};
+
+struct RefinerResult {
+  bool converged = false;  // the solver ended with a usable solution
+  std::string message;     // solver's termination message, or why nothing was done
+  std::vector<DampedMode> modes;
+  // Per mode, covariance of (ω_n [rad/s], ζ) = σ̂²·[(JᵀJ)⁻¹] block, σ̂² = RSS / (N - P).
+  std::vector<Eigen::Matrix2d> covariance;
+  bool covariance_ok = false;
+  std::vector<WindowCoefficients> windows;
+  double rss = 0.0;
+  std::size_t num_samples = 0;
+  std::size_t num_parameters = 0;
+  double noise_variance = 0.0;  // σ̂²
+  int iterations = 0;
+};
+
+RefinerResult refine_decays(std::span<const DecayView> windows,
+                            std::span<const DampedMode> initial,
+                            const RefinerOptions& options = {});
+
+}  // namespace autoshaper::identification

@@ -1,0 +1,89 @@
+// Plain value types shared by the identification module: input series, free-decay windows,
+// the reasons a window is rejected, and the estimate of one flexible mode.
+#pragma once
+
+#include <Eigen/Core>
+#include <cstddef>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "autoshaper/shaping/shaper.hpp"
+
+namespace autoshaper::identification {
+
+// One signal sampled at its own timestamps (seconds, non-decreasing). Spacing may be irregular
+// (bus jitter) and have gaps (dropped frames): every estimator here works at the real times.
+struct TimeSeries {
+  std::vector<double> time_s;
+  std::vector<double> value;
+
+  std::size_t size() const { return time_s.size(); }
+  bool empty() const { return time_s.empty(); }
+  void push_back(double t, double v) {
+    time_s.push_back(t);
+    value.push_back(v);
+  }
+};
+
+// A whole recording held in memory (tests, small logs). Large logs are streamed through
+// `StreamingIdentifier` instead, which keeps only the current window.
+struct Recording {
+  TimeSeries target;    // commanded position (tells where moves end and start)
+  TimeSeries measured;  // measured load position, same units as the target
+  // Optional second signal (following error, accelerometer), used when
+  // IdentificationOptions::signal == Signal::secondary.
+  std::optional<TimeSeries> secondary;
+};
+
+// A free decay: the measured signal from the end of one move (target at rest) to the start of
+// the next, with the rest position subtracted. Times are absolute; the models use
+// τ = time_s - start_s, so start_s is the decay's time origin.
+struct FreeDecay {
+  double start_s = 0.0;        // move end (first sample time of the target at rest)
+  double end_s = 0.0;          // next move start, end of data, or start_s + max_window_s
+  double rest_position = 0.0;  // target at rest, subtracted from value
+  std::vector<double> time_s;  // absolute sample times, non-decreasing
+  std::vector<double> value;   // measured - rest_position
+
+  std::size_t size() const { return time_s.size(); }
+  double duration_s() const { return time_s.empty() ? 0.0 : time_s.back() - start_s; }
+};
+
+enum class RejectionReason {
+  too_short,       // shorter than min_window_s or fewer than min_samples samples
+  too_many_gaps,   // no gap-free uniform run long enough for the initializer
+  no_oscillation,  // no damped oscillation in band stands out of the noise
+  clipped,         // the signal sits on a limit (saturated sensor or drive)
+  disturbed,       // the vibration grows inside the window: not a free decay
+  low_confidence,  // a mode was fitted but the confidence gate refused it
+  inconsistent,    // disagrees with the other windows of the recording
+};
+
+// snake_case name of a reason, as printed in --json output.
+std::string_view to_string(RejectionReason reason);
+
+struct RejectedWindow {
+  double start_s = 0.0;
+  RejectionReason reason = RejectionReason::too_short;
+  std::string detail;  // human-readable: what was measured against which limit
+};
+
+// One flexible mode identified with its uncertainty.
+struct ModeEstimate {
+  double frequency_hz = 0.0;       // undamped natural frequency ω_n / 2π
+  double damping_ratio = 0.0;      // ζ
+  double frequency_std_hz = 0.0;   // standard deviation of frequency_hz
+  double damping_ratio_std = 0.0;  // standard deviation of ζ
+  double amplitude = 0.0;          // vibration amplitude at the move end (measured units,
+                                   // mean over the windows used)
+  double contribution = 0.0;       // share of the fitted residual-vibration energy, 0..1
+  Eigen::Matrix2d covariance = Eigen::Matrix2d::Zero();  // of (ω_n [rad/s], ζ), widened as
+                                                         // reported (quantization)
+
+  double natural_frequency_rad_s() const;
+  shaping::Mode mode() const;
+};
+
+}  // namespace autoshaper::identification

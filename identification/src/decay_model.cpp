@@ -1,0 +1,59 @@
+#include <Eigen/Dense>
+#include <cmath>
+
+#include "autoshaper/identification/refiner.hpp"
+
+namespace autoshaper::identification {
+
+double WindowCoefficients::amplitude(std::size_t mode) const {
+  return std::hypot(cos_coeff.at(mode), sin_coeff.at(mode));
+}
+
+double mode_component(const DampedMode& mode, double cos_coeff, double sin_coeff, double tau) {
+  const double wn = mode.natural_frequency_rad_s;
+  const double z = mode.damping_ratio;
+  const double wd = wn * std::sqrt(1.0 - z * z);
+  return std::exp(-z * wn * tau) * (cos_coeff * std::cos(wd * tau) + sin_coeff * std::sin(wd * tau));
+}
+
+double decay_model(std::span<const DampedMode> modes, const WindowCoefficients& c, double tau) {
+  double s = c.offset + c.drift * tau;
+  for (std::size_t m = 0; m < modes.size(); ++m) {
+    s += mode_component(modes[m], c.cos_coeff[m], c.sin_coeff[m], tau);
+  }
+  return s;
+}
+
+WindowCoefficients fit_coefficients(const DecayView& window, std::span<const DampedMode> modes,
+                                    bool fit_drift, double* rss) {
+  const auto n = static_cast<Eigen::Index>(window.time_s.size());
+  const auto nm = static_cast<Eigen::Index>(modes.size());
+  const Eigen::Index p = 2 * nm + 1 + (fit_drift ? 1 : 0);
+  Eigen::MatrixXd a(n, p);
+  Eigen::VectorXd y(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const double tau = window.time_s[static_cast<std::size_t>(i)] - window.start_s;
+    for (Eigen::Index m = 0; m < nm; ++m) {
+      const DampedMode& md = modes[static_cast<std::size_t>(m)];
+      const double wd = md.natural_frequency_rad_s * std::sqrt(1.0 - md.damping_ratio * md.damping_ratio);
+      const double e = std::exp(-md.damping_ratio * md.natural_frequency_rad_s * tau);
+      a(i, 2 * m) = e * std::cos(wd * tau);
+      a(i, 2 * m + 1) = e * std::sin(wd * tau);
+    }
+    a(i, 2 * nm) = 1.0;
+    if (fit_drift) a(i, 2 * nm + 1) = tau;
+    y(i) = window.value[static_cast<std::size_t>(i)];
+  }
+  const Eigen::VectorXd x = a.colPivHouseholderQr().solve(y);
+  WindowCoefficients c;
+  for (Eigen::Index m = 0; m < nm; ++m) {
+    c.cos_coeff.push_back(x(2 * m));
+    c.sin_coeff.push_back(x(2 * m + 1));
+  }
+  c.offset = x(2 * nm);
+  c.drift = fit_drift ? x(2 * nm + 1) : 0.0;
+  if (rss) *rss = (a * x - y).squaredNorm();
+  return c;
+}
+
+}  // namespace autoshaper::identification

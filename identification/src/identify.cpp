@@ -1,0 +1,750 @@
+#include "autoshaper/identification/identify.hpp"
+
+#include <algorithm>
+#include <cassert>
+#include <cmath>
+#include <fmt/format.h>
+#include <map>
+#include <numbers>
+
+namespace autoshaper::identification {
+
+namespace {
+
+constexpr double kTwoPi = 2.0 * std::numbers::pi;
+
+bool fail_with(std::string* error, std::string message) {
+  if (error) *error = std::move(message);
+  return false;
+}
+
+// 99.9 % quantile of χ²(dof), Wilson-Hilferty approximation (within 1 % for dof >= 3).
+double chi2_quantile_999(double dof) {
+  const double z = 3.0902;
+  const double a = 2.0 / (9.0 * dof);
+  const double c = 1.0 - a + z * std::sqrt(a);
+  return dof * c * c * c;
+}
+
+double f_threshold(const ConfidenceOptions& c, std::size_t samples) {
+  return c.f_per_log_samples * std::log(std::max(static_cast<double>(samples) / 2.0, 2.0));
+}
+
+double damped_hz(const DampedMode& m) {
+  return m.natural_frequency_rad_s * std::sqrt(1.0 - m.damping_ratio * m.damping_ratio) / kTwoPi;
+}
+
+struct Band {
+  double lo_hz;
+  double hi_hz;
+};
+
+// What a fit needs to know about its data besides the samples.
+struct Context {
+  const IdentificationOptions* options;
+  Band band;
+  double quantization_step;  // 0 unknown
+};
+
+struct FitStats {
+  double rss0 = 0.0;  // offset(+drift)-only model
+  std::vector<double> mode_energy;
+  std::vector<double> mode_amplitude;  // mean over windows
+  double whiteness = 0.0;
+  double whiteness_dof = 0.0;
+  double imbalance = 0.0;  // max over windows
+  double max_duration_s = 0.0;
+};
+
+FitStats fit_stats(std::span<const DecayView> views, const RefinerResult& fit, bool drift,
+                   std::size_t lags) {
+  FitStats s;
+  const std::size_t nm = fit.modes.size();
+  s.mode_energy.assign(nm, 0.0);
+  s.mode_amplitude.assign(nm, 0.0);
+  std::vector<double> r;
+  for (std::size_t w = 0; w < views.size(); ++w) {
+    const DecayView& v = views[w];
+    double rss0 = 0.0;
+    fit_coefficients(v, {}, drift, &rss0);
+    s.rss0 += rss0;
+    const WindowCoefficients& c = fit.windows[w];
+    for (std::size_t m = 0; m < nm; ++m) s.mode_amplitude[m] += c.amplitude(m) / static_cast<double>(views.size());
+    const std::size_t n = v.time_s.size();
+    r.resize(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      const double tau = v.time_s[i] - v.start_s;
+      double model = c.offset + c.drift * tau;
+      for (std::size_t m = 0; m < nm; ++m) {
+        const double u = mode_component(fit.modes[m], c.cos_coeff[m], c.sin_coeff[m], tau);
+        s.mode_energy[m] += u * u;
+        model += u;
+      }
+      r[i] = v.value[i] - model;
+    }
+    s.max_duration_s = std::max(s.max_duration_s, v.time_s.back() - v.start_s);
+    double r0 = 0.0;
+    for (const double x : r) r0 += x * x;
+    if (r0 > 0.0 && n > 2 * lags) {
+      double q = 0.0;
+      for (std::size_t k = 1; k <= lags; ++k) {
+        double rk = 0.0;
+        for (std::size_t i = k; i < n; ++i) rk += r[i] * r[i - k];
+        q += (rk / r0) * (rk / r0);
+      }
+      s.whiteness += static_cast<double>(n) * q;
+      s.whiteness_dof += static_cast<double>(lags);
+    }
+    const std::size_t quarter = n / 4;
+    if (quarter >= 8) {
+      double first = 0.0;
+      double last = 0.0;
+      for (std::size_t i = 0; i < quarter; ++i) first += r[i] * r[i];
+      for (std::size_t i = n - quarter; i < n; ++i) last += r[i] * r[i];
+      if (last > 0.0) s.imbalance = std::max(s.imbalance, std::sqrt(first / last));
+    }
+  }
+  return s;
+}
+
+struct Outcome {
+  RefinerResult fit;
+  FitStats stats;
+  std::vector<ModeEstimate> modes;  // by contribution
+  std::vector<DampedMode> fitted;   // same order as fit.modes
+  std::optional<RejectionReason> reason;
+  std::string detail;
+  double f_statistic = 0.0;
+  double f_thr = 0.0;
+  bool quantization_limited = false;
+  double widening = 1.0;
+};
+
+// One pass: refine, then drop modes that fail their own checks and refit, until every mode
+// passes or none is left. Overall checks (F, whiteness, residual balance) follow.
+Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> init,
+                     const Context& ctx) {
+  const IdentificationOptions& opt = *ctx.options;
+  const ConfidenceOptions& conf = opt.confidence;
+  Outcome out;
+  for (int pass = 0; pass <= opt.max_modes + 1; ++pass) {
+    out = Outcome{};
+    out.fit = refine_decays(views, init, opt.refiner);
+    if (!out.fit.converged) {
+      out.reason = RejectionReason::low_confidence;
+      out.detail = fmt::format("the refinement failed: {}", out.fit.message);
+      return out;
+    }
+    out.stats = fit_stats(views, out.fit, opt.refiner.fit_drift, conf.whiteness_lags);
+    const double sigma2 = out.fit.noise_variance;
+    const std::size_t n = out.fit.num_samples;
+    out.f_thr = f_threshold(conf, n);
+    const double q = ctx.quantization_step;
+    const double sigma = std::sqrt(sigma2);
+    double max_amp = 0.0;
+    for (const double a : out.stats.mode_amplitude) max_amp = std::max(max_amp, a);
+    // Quantization dominates when the analog noise is below about q/2 (residual RMS below
+    // √(q²/4 + q²/12)) and the signal spans few counts: the error is then deterministic and
+    // correlated, and σ̂²(JᵀJ)⁻¹ is too optimistic (2.4× in ζ at 8 counts).
+    out.quantization_limited = q > 0.0 && sigma < 0.58 * q && max_amp < 100.0 * q;
+
+    std::vector<std::size_t> keep;
+    std::string first_failure;
+    std::optional<RejectionReason> first_reason;
+    std::size_t strongest = 0;
+    for (std::size_t m = 0; m < out.fit.modes.size(); ++m)
+      if (out.stats.mode_energy[m] > out.stats.mode_energy[strongest]) strongest = m;
+    for (std::size_t m = 0; m < out.fit.modes.size(); ++m) {
+      const DampedMode& md = out.fit.modes[m];
+      const double f = md.natural_frequency_rad_s / kTwoPi;
+      const double zeta = md.damping_ratio;
+      const double dof = 2.0 + 2.0 * static_cast<double>(views.size());
+      const double f_mode = sigma2 > 0.0 ? out.stats.mode_energy[m] / dof / sigma2 : 0.0;
+      double widening = 1.0;
+      if (out.quantization_limited && out.stats.mode_amplitude[m] > 0.0) {
+        widening = std::clamp(std::sqrt(1.0 + 40.0 * q / out.stats.mode_amplitude[m]), 1.0, 3.0);
+      }
+      const Eigen::Matrix2d cov = out.fit.covariance[m] * widening * widening;
+      const double zeta_std = std::sqrt(std::max(cov(1, 1), 0.0));
+      const double cycles = damped_hz(md) * out.stats.max_duration_s;
+      std::string why;
+      RejectionReason reason = RejectionReason::low_confidence;
+      if (!(f_mode >= out.f_thr)) {
+        why = fmt::format("mode at {:.3f} Hz does not stand out of the noise (F = {:.3g} < {:.3g})",
+                          f, f_mode, out.f_thr);
+        reason = RejectionReason::no_oscillation;
+      } else if (!(zeta > 1e-5 && zeta < conf.max_damping_ratio)) {
+        why = fmt::format("mode at {:.3f} Hz: damping ratio {:.4g} outside (0, {:.3g})", f, zeta,
+                          conf.max_damping_ratio);
+      } else if (f < ctx.band.lo_hz || f > ctx.band.hi_hz) {
+        why = fmt::format("mode at {:.3f} Hz outside the band [{:.3g}, {:.3g}] Hz", f,
+                          ctx.band.lo_hz, ctx.band.hi_hz);
+      } else if (cycles < conf.min_cycles) {
+        why = fmt::format("mode at {:.3f} Hz: only {:.2f} cycles observed (need {:.3g})", f,
+                          cycles, conf.min_cycles);
+      } else if (!out.fit.covariance_ok) {
+        why = fmt::format("mode at {:.3f} Hz: covariance not computable (ill-conditioned fit)", f);
+      } else if (!(zeta_std / zeta <= conf.max_relative_damping_std)) {
+        why = fmt::format("mode at {:.3f} Hz: std(ζ)/ζ = {:.3g} above {:.3g}", f, zeta_std / zeta,
+                          conf.max_relative_damping_std);
+      }
+      if (why.empty()) {
+        keep.push_back(m);
+        ModeEstimate e;
+        e.frequency_hz = f;
+        e.damping_ratio = zeta;
+        e.covariance = cov;
+        e.frequency_std_hz = std::sqrt(std::max(cov(0, 0), 0.0)) / kTwoPi;
+        e.damping_ratio_std = zeta_std;
+        e.amplitude = out.stats.mode_amplitude[m];
+        out.modes.push_back(e);
+        out.widening = std::max(out.widening, widening);
+      } else if (!first_reason || m == strongest) {
+        first_failure = why;
+        first_reason = reason;
+      }
+    }
+    if (keep.size() == out.fit.modes.size()) break;
+    if (keep.empty()) {
+      out.modes.clear();
+      out.reason = first_reason;
+      out.detail = first_failure;
+      return out;
+    }
+    std::vector<DampedMode> next;
+    for (const std::size_t m : keep) next.push_back(out.fit.modes[m]);
+    init = std::move(next);
+  }
+  out.fitted = out.fit.modes;
+
+  // Overall checks.
+  const double sigma2 = out.fit.noise_variance;
+  const double p1 = static_cast<double>(out.fit.num_parameters) -
+                    static_cast<double>(views.size()) * (opt.refiner.fit_drift ? 2.0 : 1.0);
+  out.f_statistic = sigma2 > 0.0 ? (out.stats.rss0 - out.fit.rss) / p1 / sigma2 : 0.0;
+  auto refuse = [&](RejectionReason reason, std::string detail) {
+    out.modes.clear();
+    out.reason = reason;
+    out.detail = std::move(detail);
+    return out;
+  };
+  if (!(out.f_statistic >= out.f_thr)) {
+    return refuse(RejectionReason::no_oscillation,
+                  fmt::format("no oscillation stands out of the noise (F = {:.3g} < {:.3g})",
+                              out.f_statistic, out.f_thr));
+  }
+  if (conf.check_whiteness && !out.quantization_limited && out.stats.whiteness_dof > 0.0) {
+    const double limit = chi2_quantile_999(out.stats.whiteness_dof);
+    if (out.stats.whiteness > limit) {
+      return refuse(RejectionReason::low_confidence,
+                    fmt::format("residuals are not white (portmanteau {:.4g} > {:.4g}): "
+                                "unmodelled dynamics or coloured noise",
+                                out.stats.whiteness, limit));
+    }
+  }
+  if (out.stats.imbalance > conf.max_residual_imbalance) {
+    return refuse(RejectionReason::low_confidence,
+                  fmt::format("residuals follow the vibration (RMS first/last quarter {:.3g} > "
+                              "{:.3g}): wrong model",
+                              out.stats.imbalance, conf.max_residual_imbalance));
+  }
+  if (conf.noise_floor) {
+    const double ratio = std::sqrt(sigma2) / *conf.noise_floor;
+    if (ratio > conf.max_noise_floor_ratio) {
+      return refuse(RejectionReason::low_confidence,
+                    fmt::format("residual RMS is {:.3g}× the noise floor (limit {:.3g})", ratio,
+                                conf.max_noise_floor_ratio));
+    }
+  }
+  // Order by contribution to the residual vibration.
+  double total = 0.0;
+  for (const double e : out.stats.mode_energy) total += e;
+  std::vector<std::size_t> order(out.modes.size());
+  for (std::size_t i = 0; i < order.size(); ++i) {
+    order[i] = i;
+    out.modes[i].contribution = total > 0.0 ? out.stats.mode_energy[i] / total : 0.0;
+  }
+  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+    return out.stats.mode_energy[a] > out.stats.mode_energy[b];
+  });
+  std::vector<ModeEstimate> sorted;
+  for (const std::size_t i : order) sorted.push_back(out.modes[i]);
+  out.modes = std::move(sorted);
+  return out;
+}
+
+// Modes in the residual of the fitted model that the first pencil missed (a weak mode hidden
+// by a strong one): pencil on the residual's longest gap-free run.
+std::vector<DampedMode> residual_modes(const DecayView& view, const Outcome& out,
+                                       const Context& ctx) {
+  std::vector<DampedMode> found;
+  const UniformRun run = longest_uniform_run(view.time_s, ctx.options->segmentation.max_filled_gap);
+  if (run.grid_length < 48) return found;
+  std::vector<double> residual(view.time_s.size());
+  for (std::size_t i = 0; i < residual.size(); ++i) {
+    residual[i] = view.value[i] - decay_model(out.fit.modes, out.fit.windows[0], view.time_s[i] - view.start_s);
+  }
+  const std::vector<double> r = uniform_run_values(view.time_s, residual, run);
+  PencilOptions po = ctx.options->pencil;
+  po.max_modes = ctx.options->max_modes;
+  po.min_frequency_hz = ctx.band.lo_hz;
+  po.max_frequency_hz = ctx.band.hi_hz;
+  const PencilResult p = matrix_pencil(r, run.sample_period_s, po);
+  for (const PencilMode& pm : p.modes) {
+    const bool known = std::any_of(out.fit.modes.begin(), out.fit.modes.end(), [&](const DampedMode& m) {
+      return std::abs(m.natural_frequency_rad_s - pm.natural_frequency_rad_s) <
+             0.05 * pm.natural_frequency_rad_s;
+    });
+    if (!known) found.push_back(DampedMode{pm.natural_frequency_rad_s, pm.damping_ratio});
+  }
+  return found;
+}
+
+Outcome fit_with_search(std::span<const DecayView> views, std::vector<DampedMode> init,
+                        const Context& ctx) {
+  Outcome out = fit_and_gate(views, init, ctx);
+  const auto max_modes = static_cast<std::size_t>(ctx.options->max_modes);
+  if (out.fit.converged && !out.fit.modes.empty() && out.fit.modes.size() < max_modes) {
+    std::vector<DampedMode> extra = residual_modes(views[0], out, ctx);
+    if (!extra.empty()) {
+      std::vector<DampedMode> more = out.fit.modes;
+      for (const DampedMode& m : extra)
+        if (more.size() < max_modes) more.push_back(m);
+      Outcome bigger = fit_and_gate(views, more, ctx);
+      if (bigger.fit.converged && (bigger.modes.size() > out.modes.size() ||
+                                   (out.modes.empty() && !bigger.modes.empty()))) {
+        out = std::move(bigger);
+      }
+    }
+  }
+  return out;
+}
+
+Band band_for(const IdentificationOptions& o, double sample_period_s) {
+  const double nyquist_hi = sample_period_s > 0.0 ? 0.45 / sample_period_s : 1e9;
+  const double hi = o.max_frequency_hz > 0.0 ? std::min(o.max_frequency_hz, nyquist_hi) : nyquist_hi;
+  return Band{o.min_frequency_hz, hi};
+}
+
+double quantization_for(const IdentificationOptions& o, std::span<const double> values) {
+  if (o.counts_per_unit) return 1.0 / *o.counts_per_unit;
+  return detect_quantization_step(values).value_or(0.0);
+}
+
+DecayView view_of(const FreeDecay& d) { return DecayView{d.start_s, d.time_s, d.value}; }
+
+}  // namespace
+
+bool ConfidenceOptions::is_valid(std::string* error) const {
+  if (!(f_per_log_samples > 0.0))
+    return fail_with(error, fmt::format("confidence.f_per_log_samples must be > 0, got {}",
+                                        f_per_log_samples));
+  if (!(max_relative_damping_std > 0.0))
+    return fail_with(error, "confidence.max_relative_damping_std must be > 0");
+  if (!(max_damping_ratio > 0.0 && max_damping_ratio < 1.0))
+    return fail_with(error, fmt::format("confidence.max_damping_ratio must be in (0, 1), got {}",
+                                        max_damping_ratio));
+  if (!(min_cycles >= 0.0)) return fail_with(error, "confidence.min_cycles must be >= 0");
+  if (whiteness_lags < 1) return fail_with(error, "confidence.whiteness_lags must be >= 1");
+  if (!(max_residual_imbalance > 1.0))
+    return fail_with(error, "confidence.max_residual_imbalance must be > 1");
+  if (noise_floor && !(*noise_floor > 0.0))
+    return fail_with(error, "confidence.noise_floor must be > 0 when given");
+  if (!(max_noise_floor_ratio >= 1.0))
+    return fail_with(error, "confidence.max_noise_floor_ratio must be >= 1");
+  if (!(agreement_frequency_tolerance >= 0.0) || !(agreement_damping_tolerance >= 0.0))
+    return fail_with(error, "confidence agreement tolerances must be >= 0");
+  return true;
+}
+
+bool IdentificationOptions::is_valid(std::string* error) const {
+  if (max_modes < 1 || max_modes > 8)
+    return fail_with(error, fmt::format("max_modes must be in 1..8, got {}", max_modes));
+  if (!(min_frequency_hz >= 0.0) || !(max_frequency_hz >= 0.0) ||
+      (max_frequency_hz > 0.0 && max_frequency_hz <= min_frequency_hz))
+    return fail_with(error, fmt::format("band [{}, {}] Hz is not valid (max 0 means automatic)",
+                                        min_frequency_hz, max_frequency_hz));
+  if (counts_per_unit && !(*counts_per_unit > 0.0 && std::isfinite(*counts_per_unit)))
+    return fail_with(error, fmt::format("counts_per_unit must be finite and > 0, got {}",
+                                        *counts_per_unit));
+  if (max_windows_in_fit < 1) return fail_with(error, "max_windows_in_fit must be >= 1");
+  PencilOptions p = pencil;
+  p.max_modes = max_modes;
+  p.min_frequency_hz = 0.0;
+  p.max_frequency_hz = 0.0;
+  return segmentation.is_valid(error) && p.is_valid(error) && refiner.is_valid(error) &&
+         confidence.is_valid(error);
+}
+
+double FittedWindow::model(double time_s) const {
+  return decay.rest_position + decay_model(modes, coefficients, time_s - decay.start_s);
+}
+
+DecayEstimate estimate_decay(const FreeDecay& decay, const IdentificationOptions& options) {
+  assert(options.is_valid(nullptr));
+  DecayEstimate est;
+  est.start_s = decay.start_s;
+  est.fit.decay = decay;
+  est.quantization_step = quantization_for(options, decay.value);
+  if (auto rejected = check_free_decay(decay, options.segmentation, est.quantization_step)) {
+    est.rejection = std::move(rejected);
+    return est;
+  }
+  const UniformRun run = longest_uniform_run(decay.time_s, options.segmentation.max_filled_gap);
+  const Band band = band_for(options, run.sample_period_s);
+  PencilOptions po = options.pencil;
+  po.max_modes = options.max_modes;
+  po.min_frequency_hz = band.lo_hz;
+  po.max_frequency_hz = band.hi_hz;
+  const PencilResult pencil =
+      matrix_pencil(uniform_run_values(decay.time_s, decay.value, run), run.sample_period_s, po);
+  est.noise_std = pencil.noise_std;
+  if (pencil.modes.empty()) {
+    est.rejection = RejectedWindow{
+        decay.start_s, RejectionReason::no_oscillation,
+        fmt::format("no damped oscillation in [{:.3g}, {:.3g}] Hz above the noise (model order "
+                    "{} from the singular values)",
+                    band.lo_hz, band.hi_hz, pencil.model_order)};
+    return est;
+  }
+  std::vector<DampedMode> init;
+  for (const PencilMode& m : pencil.modes) init.push_back({m.natural_frequency_rad_s, m.damping_ratio});
+  const Context ctx{&options, band, est.quantization_step};
+  const DecayView view = view_of(decay);
+  Outcome out = fit_with_search(std::span<const DecayView>(&view, 1), init, ctx);
+  est.noise_std = std::sqrt(out.fit.noise_variance);
+  est.f_statistic = out.f_statistic;
+  est.f_threshold = out.f_thr;
+  est.quantization_limited = out.quantization_limited;
+  est.uncertainty_widening = out.widening;
+  est.fit.modes = out.fit.modes;
+  if (!out.fit.windows.empty()) est.fit.coefficients = out.fit.windows[0];
+  if (out.reason) {
+    est.rejection = RejectedWindow{decay.start_s, *out.reason, out.detail};
+    return est;
+  }
+  est.modes = std::move(out.modes);
+  return est;
+}
+
+namespace {
+
+// Agreement across windows and the joint fit. `estimates` are confident window estimates;
+// those whose fit.decay holds samples may enter the joint fit.
+IdentificationResult combine(std::vector<DecayEstimate>& estimates,
+                             std::vector<RejectedWindow> rejected, std::size_t seen,
+                             std::size_t moves, const IdentificationOptions& options) {
+  IdentificationResult result;
+  result.windows_seen = seen;
+  result.moves = moves;
+  auto finish_without = [&](std::string why) {
+    result.no_confidence_reason = std::move(why);
+    result.windows_rejected = std::move(rejected);
+    std::sort(result.windows_rejected.begin(), result.windows_rejected.end(),
+              [](const RejectedWindow& a, const RejectedWindow& b) { return a.start_s < b.start_s; });
+    return result;
+  };
+  if (estimates.empty()) {
+    if (seen == 0) {
+      return finish_without(moves == 0 ? "no moves: the target never changes"
+                                       : "no free decay after a move");
+    }
+    std::map<std::string_view, std::size_t> counts;
+    for (const auto& r : rejected) ++counts[to_string(r.reason)];
+    std::string summary;
+    for (const auto& [name, count] : counts)
+      summary += fmt::format("{}{} {}", summary.empty() ? "" : ", ", count, name);
+    std::string first = rejected.empty() ? "" : fmt::format("; first: {}", rejected.front().detail);
+    return finish_without(fmt::format("no window holds a confident mode ({} windows: {}){}", seen,
+                                      summary, first));
+  }
+
+  // Cluster all window modes by frequency (within 10 %).
+  struct Member {
+    std::size_t window;
+    const ModeEstimate* mode;
+  };
+  std::vector<Member> all;
+  for (std::size_t w = 0; w < estimates.size(); ++w)
+    for (const auto& m : estimates[w].modes) all.push_back({w, &m});
+  std::sort(all.begin(), all.end(), [](const Member& a, const Member& b) {
+    return a.mode->frequency_hz < b.mode->frequency_hz;
+  });
+  std::vector<std::vector<Member>> clusters;
+  for (const Member& m : all) {
+    if (clusters.empty() ||
+        std::log(m.mode->frequency_hz / clusters.back().back().mode->frequency_hz) > 0.1) {
+      clusters.emplace_back();
+    }
+    clusters.back().push_back(m);
+  }
+  std::vector<bool> consistent(estimates.size(), true);
+  const double n_windows = static_cast<double>(estimates.size());
+  // A window whose dominant mode is in a cluster most windows do not share is inconsistent.
+  for (const auto& c : clusters) {
+    std::vector<bool> in(estimates.size(), false);
+    for (const Member& m : c) in[m.window] = true;
+    const double support = static_cast<double>(std::count(in.begin(), in.end(), true));
+    if (support * 2.0 < n_windows) {
+      for (const Member& m : c) {
+        if (m.mode == &estimates[m.window].modes.front() && consistent[m.window]) {
+          consistent[m.window] = false;
+          rejected.push_back(RejectedWindow{
+              estimates[m.window].start_s, RejectionReason::inconsistent,
+              fmt::format("dominant mode at {:.3f} Hz seen in only {} of {} windows",
+                          m.mode->frequency_hz, support, estimates.size())});
+        }
+      }
+    }
+  }
+  // χ² agreement within each majority cluster; drop the worst outlier until it passes.
+  const ConfidenceOptions& conf = options.confidence;
+  std::vector<DampedMode> init;
+  std::vector<double> init_weight;
+  for (auto& c : clusters) {
+    for (;;) {
+      std::vector<const Member*> live;
+      for (const Member& m : c)
+        if (consistent[m.window]) live.push_back(&m);
+      if (live.size() * 2 < static_cast<std::size_t>(std::count(consistent.begin(), consistent.end(), true)) ||
+          live.empty())
+        break;
+      double wf = 0.0, sf = 0.0, wz = 0.0, sz = 0.0;
+      auto var_f = [&](const ModeEstimate& e, double mean) {
+        return e.frequency_std_hz * e.frequency_std_hz +
+               std::pow(conf.agreement_frequency_tolerance * mean, 2);
+      };
+      auto var_z = [&](const ModeEstimate& e, double mean) {
+        return e.damping_ratio_std * e.damping_ratio_std +
+               std::pow(conf.agreement_damping_tolerance * mean, 2);
+      };
+      double mf0 = 0.0, mz0 = 0.0;
+      for (const Member* m : live) {
+        mf0 += m->mode->frequency_hz;
+        mz0 += m->mode->damping_ratio;
+      }
+      mf0 /= static_cast<double>(live.size());
+      mz0 /= static_cast<double>(live.size());
+      for (const Member* m : live) {
+        const double a = 1.0 / var_f(*m->mode, mf0);
+        const double b = 1.0 / var_z(*m->mode, mz0);
+        wf += a;
+        sf += a * m->mode->frequency_hz;
+        wz += b;
+        sz += b * m->mode->damping_ratio;
+      }
+      const double mf = sf / wf;
+      const double mz = sz / wz;
+      double chi2 = 0.0;
+      double worst = 0.0;
+      const Member* worst_m = nullptr;
+      for (const Member* m : live) {
+        const double df = std::pow(m->mode->frequency_hz - mf, 2) / var_f(*m->mode, mf);
+        const double dz = std::pow(m->mode->damping_ratio - mz, 2) / var_z(*m->mode, mz);
+        chi2 += df + dz;
+        if (df + dz > worst) {
+          worst = df + dz;
+          worst_m = m;
+        }
+      }
+      const double dof = 2.0 * (static_cast<double>(live.size()) - 1.0);
+      if (live.size() < 2 || chi2 <= chi2_quantile_999(std::max(dof, 1.0))) {
+        init.push_back(DampedMode{kTwoPi * mf, mz});
+        double weight = 0.0;
+        for (const Member* m : live) weight += m->mode->contribution;
+        init_weight.push_back(weight);
+        break;
+      }
+      consistent[worst_m->window] = false;
+      rejected.push_back(RejectedWindow{
+          estimates[worst_m->window].start_s, RejectionReason::inconsistent,
+          fmt::format("mode at {:.3f} Hz, ζ = {:.4f} disagrees with the other windows "
+                      "({:.3f} Hz, ζ = {:.4f}; χ² {:.3g})",
+                      worst_m->mode->frequency_hz, worst_m->mode->damping_ratio, mf, mz, worst)});
+    }
+  }
+  const std::size_t n_consistent = static_cast<std::size_t>(std::count(consistent.begin(), consistent.end(), true));
+  if (n_consistent * 2 < estimates.size() || init.empty()) {
+    return finish_without(fmt::format(
+        "the windows disagree: only {} of {} confident windows are consistent with each other",
+        n_consistent, estimates.size()));
+  }
+  // Modes by total contribution, at most max_modes.
+  std::vector<std::size_t> order(init.size());
+  for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::sort(order.begin(), order.end(), [&](auto a, auto b) { return init_weight[a] > init_weight[b]; });
+  std::vector<DampedMode> joint_init;
+  for (std::size_t i = 0; i < order.size() && joint_init.size() < static_cast<std::size_t>(options.max_modes); ++i)
+    joint_init.push_back(init[order[i]]);
+
+  // Joint fit over the consistent windows that kept their samples.
+  std::vector<DecayView> views;
+  std::vector<std::size_t> used;
+  double q = 0.0;
+  double min_dt = 1e300;
+  for (std::size_t w = 0; w < estimates.size(); ++w) {
+    if (!consistent[w] || estimates[w].fit.decay.time_s.empty()) continue;
+    views.push_back(view_of(estimates[w].fit.decay));
+    used.push_back(w);
+    q = std::max(q, estimates[w].quantization_step);
+    min_dt = std::min(min_dt, median_sample_period(estimates[w].fit.decay.time_s));
+  }
+  // The longest window first (the residual-mode search looks at the first).
+  std::vector<std::size_t> idx(views.size());
+  for (std::size_t i = 0; i < idx.size(); ++i) idx[i] = i;
+  std::sort(idx.begin(), idx.end(), [&](auto a, auto b) { return views[a].time_s.size() > views[b].time_s.size(); });
+  std::vector<DecayView> sorted_views;
+  std::vector<std::size_t> sorted_used;
+  for (const auto i : idx) {
+    sorted_views.push_back(views[i]);
+    sorted_used.push_back(used[i]);
+  }
+  const Context ctx{&options, band_for(options, min_dt), q};
+  Outcome out = fit_with_search(sorted_views, joint_init, ctx);
+  result.noise_std = std::sqrt(out.fit.noise_variance);
+  result.quantization_step = q;
+  result.quantization_limited = out.quantization_limited;
+  for (std::size_t i = 0; i < sorted_used.size() && i < out.fit.windows.size(); ++i) {
+    FittedWindow fw;
+    fw.decay = estimates[sorted_used[i]].fit.decay;
+    fw.modes = out.fit.modes;
+    fw.coefficients = out.fit.windows[i];
+    result.fits.push_back(std::move(fw));
+  }
+  if (out.reason) {
+    return finish_without(fmt::format("the joint fit of {} windows was refused: {}",
+                                      sorted_views.size(), out.detail));
+  }
+  result.modes = std::move(out.modes);
+  result.windows_used = sorted_views.size();
+  if (n_consistent > sorted_views.size()) {
+    result.notes.push_back(fmt::format(
+        "{} more windows agreed but were not refitted (max_windows_in_fit = {})",
+        n_consistent - sorted_views.size(), options.max_windows_in_fit));
+  }
+  if (out.quantization_limited) {
+    result.notes.push_back(fmt::format(
+        "quantization-limited: the signal spans few counts and the analog noise is below half "
+        "a count (step {:.4g}); uncertainty widened ×{:.2f}",
+        q, out.widening));
+  }
+  result.windows_rejected = std::move(rejected);
+  std::sort(result.windows_rejected.begin(), result.windows_rejected.end(),
+            [](const RejectedWindow& a, const RejectedWindow& b) { return a.start_s < b.start_s; });
+  return result;
+}
+
+// Keeps the samples of at most `keep` estimates, the ones with the largest F statistic.
+void bound_memory(std::vector<DecayEstimate>& estimates, std::size_t keep) {
+  std::size_t with = 0;
+  std::size_t weakest = 0;
+  double weakest_f = 1e300;
+  for (std::size_t i = 0; i < estimates.size(); ++i) {
+    if (estimates[i].fit.decay.time_s.empty()) continue;
+    ++with;
+    if (estimates[i].f_statistic < weakest_f) {
+      weakest_f = estimates[i].f_statistic;
+      weakest = i;
+    }
+  }
+  if (with > keep) {
+    FreeDecay& d = estimates[weakest].fit.decay;
+    d.time_s = {};
+    d.value = {};
+  }
+}
+
+}  // namespace
+
+IdentificationResult identify_decays(std::span<const FreeDecay> decays,
+                                     const IdentificationOptions& options) {
+  std::vector<DecayEstimate> estimates;
+  std::vector<RejectedWindow> rejected;
+  for (const FreeDecay& d : decays) {
+    DecayEstimate e = estimate_decay(d, options);
+    if (e.confident()) {
+      estimates.push_back(std::move(e));
+      bound_memory(estimates, options.max_windows_in_fit);
+    } else {
+      rejected.push_back(*e.rejection);
+    }
+  }
+  return combine(estimates, std::move(rejected), decays.size(), decays.size(), options);
+}
+
+StreamingIdentifier::StreamingIdentifier(IdentificationOptions options)
+    : options_(std::move(options)), segmenter_(options_.segmentation) {
+  std::string error;
+  if (!options_.is_valid(&error)) throw shaping::InvalidArgument(error);
+}
+
+void StreamingIdentifier::push_target(double time_s, double target) {
+  segmenter_.push_target(time_s, target);
+  drain();
+}
+
+void StreamingIdentifier::push_measured(double time_s, double value) {
+  if (options_.signal != Signal::measured) return;
+  segmenter_.push_measured(time_s, value);
+  drain();
+}
+
+void StreamingIdentifier::push_secondary(double time_s, double value) {
+  if (options_.signal != Signal::secondary) return;
+  segmenter_.push_measured(time_s, value);
+  drain();
+}
+
+void StreamingIdentifier::drain() {
+  if (segmenter_.pending_windows() == 0) return;
+  FreeDecay d;
+  while (segmenter_.pop_window(d)) add(std::move(d));
+}
+
+void StreamingIdentifier::add(FreeDecay&& decay) {
+  ++windows_seen_;
+  DecayEstimate e = estimate_decay(decay, options_);
+  if (e.confident()) {
+    estimates_.push_back(std::move(e));
+    bound_memory(estimates_, options_.max_windows_in_fit);
+  } else {
+    rejected_.push_back(*e.rejection);
+  }
+}
+
+IdentificationResult StreamingIdentifier::finish() {
+  segmenter_.finish();
+  drain();
+  std::vector<RejectedWindow> rejected = segmenter_.take_rejected();
+  const std::size_t segmenter_rejected = rejected.size();
+  for (auto& r : rejected_) rejected.push_back(std::move(r));
+  rejected_.clear();
+  // Windows the segmenter rejected (too short) were seen too.
+  const std::size_t seen = windows_seen_ + segmenter_rejected;
+  return combine(estimates_, std::move(rejected), seen, segmenter_.moves_seen(), options_);
+}
+
+IdentificationResult identify(const Recording& recording, const IdentificationOptions& options) {
+  StreamingIdentifier id(options);
+  const bool secondary = options.signal == Signal::secondary;
+  const TimeSeries* signal = secondary && recording.secondary ? &*recording.secondary : &recording.measured;
+  std::size_t i = 0;
+  std::size_t j = 0;
+  while (i < recording.target.size() || j < signal->size()) {
+    const bool take_target = j >= signal->size() ||
+                             (i < recording.target.size() && recording.target.time_s[i] <= signal->time_s[j]);
+    if (take_target) {
+      id.push_target(recording.target.time_s[i], recording.target.value[i]);
+      ++i;
+    } else if (secondary) {
+      id.push_secondary(signal->time_s[j], signal->value[j]);
+      ++j;
+    } else {
+      id.push_measured(signal->time_s[j], signal->value[j]);
+      ++j;
+    }
+  }
+  return id.finish();
+}
+
+}  // namespace autoshaper::identification

@@ -1,0 +1,194 @@
+// The only translation unit that includes Ceres (its headers compile slowly).
+#include "autoshaper/identification/refiner.hpp"
+
+#include <ceres/ceres.h>
+#include <ceres/covariance.h>
+
+#include <Eigen/Dense>
+#include <cmath>
+#include <fmt/format.h>
+#include <memory>
+
+namespace autoshaper::identification {
+
+bool RefinerOptions::is_valid(std::string* error) const {
+  auto fail = [error](std::string message) {
+    if (error) *error = std::move(message);
+    return false;
+  };
+  if (max_iterations < 1)
+    return fail(fmt::format("refiner.max_iterations must be >= 1, got {}", max_iterations));
+  if (!(function_tolerance > 0.0) || !(parameter_tolerance > 0.0))
+    return fail("refiner tolerances must be > 0");
+  if (!(max_damping_ratio > 0.0 && max_damping_ratio < 1.0))
+    return fail(
+        fmt::format("refiner.max_damping_ratio must be in (0, 1), got {}", max_damping_ratio));
+  return true;
+}
+
+namespace {
+
+// Residuals r_i = s(τ_i) - y_i of one window. Parameter blocks: one (ω_n, ζ) block per mode,
+// then the window's linear block [a_0, b_0, a_1, b_1, ..., c, (d)].
+class WindowCost final : public ceres::CostFunction {
+ public:
+  WindowCost(const DecayView& window, std::size_t modes, bool fit_drift)
+      : window_(window), modes_(modes), drift_(fit_drift) {
+    set_num_residuals(static_cast<int>(window.time_s.size()));
+    for (std::size_t m = 0; m < modes; ++m) mutable_parameter_block_sizes()->push_back(2);
+    mutable_parameter_block_sizes()->push_back(static_cast<int>(linear_size()));
+  }
+
+  std::size_t linear_size() const { return 2 * modes_ + 1 + (drift_ ? 1 : 0); }
+
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override {
+    const std::size_t n = window_.time_s.size();
+    const double* lin = parameters[modes_];
+    const std::size_t nl = linear_size();
+    for (std::size_t i = 0; i < n; ++i) {
+      const double tau = window_.time_s[i] - window_.start_s;
+      double s = lin[2 * modes_] + (drift_ ? lin[2 * modes_ + 1] * tau : 0.0);
+      for (std::size_t m = 0; m < modes_; ++m) {
+        const double wn = parameters[m][0];
+        const double z = parameters[m][1];
+        const double beta = std::sqrt(std::max(1.0 - z * z, 1e-12));
+        const double wd = wn * beta;
+        const double e = std::exp(-z * wn * tau);
+        const double c = std::cos(wd * tau);
+        const double sn = std::sin(wd * tau);
+        const double a = lin[2 * m];
+        const double b = lin[2 * m + 1];
+        const double u = e * (a * c + b * sn);
+        s += u;
+        if (jacobians) {
+          const double du_dalpha = -tau * u;
+          const double du_dwd = tau * e * (-a * sn + b * c);
+          if (jacobians[m]) {
+            jacobians[m][2 * i] = z * du_dalpha + beta * du_dwd;
+            jacobians[m][2 * i + 1] = wn * du_dalpha - (wn * z / beta) * du_dwd;
+          }
+          if (jacobians[modes_]) {
+            jacobians[modes_][nl * i + 2 * m] = e * c;
+            jacobians[modes_][nl * i + 2 * m + 1] = e * sn;
+          }
+        }
+      }
+      if (jacobians && jacobians[modes_]) {
+        jacobians[modes_][nl * i + 2 * modes_] = 1.0;
+        if (drift_) jacobians[modes_][nl * i + 2 * modes_ + 1] = tau;
+      }
+      residuals[i] = s - window_.value[i];
+    }
+    return true;
+  }
+
+ private:
+  DecayView window_;
+  std::size_t modes_;
+  bool drift_;
+};
+
+}  // namespace
+
+RefinerResult refine_decays(std::span<const DecayView> windows,
+                            std::span<const DampedMode> initial, const RefinerOptions& options) {
+  RefinerResult result;
+  const std::size_t nm = initial.size();
+  if (windows.empty() || nm == 0) {
+    result.message = "nothing to refine (no window or no initial mode)";
+    return result;
+  }
+  std::vector<std::array<double, 2>> mode_params(nm);
+  for (std::size_t m = 0; m < nm; ++m) {
+    mode_params[m] = {initial[m].natural_frequency_rad_s,
+                      std::clamp(initial[m].damping_ratio, 1e-4, options.max_damping_ratio)};
+  }
+  const std::size_t nl = 2 * nm + 1 + (options.fit_drift ? 1 : 0);
+  std::vector<std::vector<double>> linear(windows.size(), std::vector<double>(nl, 0.0));
+  std::size_t samples = 0;
+
+  ceres::Problem::Options problem_options;
+  problem_options.cost_function_ownership = ceres::TAKE_OWNERSHIP;
+  ceres::Problem problem(problem_options);
+  for (std::size_t w = 0; w < windows.size(); ++w) {
+    const WindowCoefficients c0 = fit_coefficients(windows[w], initial, options.fit_drift);
+    for (std::size_t m = 0; m < nm; ++m) {
+      linear[w][2 * m] = c0.cos_coeff[m];
+      linear[w][2 * m + 1] = c0.sin_coeff[m];
+    }
+    linear[w][2 * nm] = c0.offset;
+    if (options.fit_drift) linear[w][2 * nm + 1] = c0.drift;
+    samples += windows[w].time_s.size();
+    std::vector<double*> blocks;
+    for (std::size_t m = 0; m < nm; ++m) blocks.push_back(mode_params[m].data());
+    blocks.push_back(linear[w].data());
+    problem.AddResidualBlock(new WindowCost(windows[w], nm, options.fit_drift), nullptr, blocks);
+  }
+  for (std::size_t m = 0; m < nm; ++m) {
+    const double w0 = mode_params[m][0];
+    problem.SetParameterLowerBound(mode_params[m].data(), 0, 0.5 * w0);
+    problem.SetParameterUpperBound(mode_params[m].data(), 0, 2.0 * w0);
+    problem.SetParameterLowerBound(mode_params[m].data(), 1, 1e-6);
+    problem.SetParameterUpperBound(mode_params[m].data(), 1, options.max_damping_ratio);
+  }
+  result.num_samples = samples;
+  result.num_parameters = 2 * nm + nl * windows.size();
+  if (samples <= result.num_parameters) {
+    result.message = fmt::format("{} samples for {} parameters", samples, result.num_parameters);
+    return result;
+  }
+
+  ceres::Solver::Options solver_options;
+  solver_options.linear_solver_type = ceres::DENSE_QR;
+  solver_options.max_num_iterations = options.max_iterations;
+  solver_options.function_tolerance = options.function_tolerance;
+  solver_options.parameter_tolerance = options.parameter_tolerance;
+  solver_options.gradient_tolerance = 1e-14;
+  solver_options.logging_type = ceres::SILENT;
+  solver_options.minimizer_progress_to_stdout = false;
+  solver_options.num_threads = 1;
+  ceres::Solver::Summary summary;
+  ceres::Solve(solver_options, &problem, &summary);
+  result.converged = summary.IsSolutionUsable();
+  result.message = summary.message;
+  result.iterations = static_cast<int>(summary.iterations.size());
+  result.rss = 2.0 * summary.final_cost;
+  result.noise_variance =
+      result.rss / static_cast<double>(result.num_samples - result.num_parameters);
+  for (std::size_t m = 0; m < nm; ++m) {
+    result.modes.push_back(DampedMode{mode_params[m][0], mode_params[m][1]});
+  }
+  for (std::size_t w = 0; w < windows.size(); ++w) {
+    WindowCoefficients c;
+    for (std::size_t m = 0; m < nm; ++m) {
+      c.cos_coeff.push_back(linear[w][2 * m]);
+      c.sin_coeff.push_back(linear[w][2 * m + 1]);
+    }
+    c.offset = linear[w][2 * nm];
+    c.drift = options.fit_drift ? linear[w][2 * nm + 1] : 0.0;
+    result.windows.push_back(std::move(c));
+  }
+  result.covariance.assign(nm, Eigen::Matrix2d::Zero());
+  if (!result.converged || !options.compute_covariance) return result;
+
+  // ceres::Covariance gives (JᵀJ)⁻¹, i.e. unit-variance residuals: scale by σ̂².
+  ceres::Covariance::Options cov_options;
+  cov_options.algorithm_type = ceres::DENSE_SVD;
+  cov_options.num_threads = 1;
+  ceres::Covariance covariance(cov_options);
+  std::vector<std::pair<const double*, const double*>> pairs;
+  for (std::size_t m = 0; m < nm; ++m) pairs.emplace_back(mode_params[m].data(), mode_params[m].data());
+  if (!covariance.Compute(pairs, &problem)) return result;
+  result.covariance_ok = true;
+  for (std::size_t m = 0; m < nm; ++m) {
+    double block[4];
+    covariance.GetCovarianceBlock(mode_params[m].data(), mode_params[m].data(), block);
+    Eigen::Matrix2d c;
+    c << block[0], block[1], block[2], block[3];
+    result.covariance[m] = c * result.noise_variance;
+  }
+  return result;
+}
+
+}  // namespace autoshaper::identification

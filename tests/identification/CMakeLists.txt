@@ -1,0 +1,12 @@
+autoshaper_test(identification_tests
+  SOURCES
+    synth.cpp
+    pencil_test.cpp
+    segmentation_test.cpp
+    identify_test.cpp
+    crlb_test.cpp
+    tracker_test.cpp
+    csv_reader_test.cpp
+    baselines_test.cpp
+  LIBS autoshaper::identification
+  LABELS identification)

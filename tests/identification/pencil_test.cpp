@@ -1,0 +1,69 @@
+#include <gtest/gtest.h>
+
+#include <numbers>
+
+#include "autoshaper/identification/matrix_pencil.hpp"
+#include "synth.hpp"
+
+namespace autoshaper::identification {
+namespace {
+
+using testing::SynthMode;
+using testing::SynthOptions;
+using testing::synth_decay;
+
+constexpr double kTwoPi = 2.0 * std::numbers::pi;
+
+TEST(MatrixPencil, FindsOneModeWithoutStartingGuess) {
+  SynthOptions o;
+  o.noise_std = 0.01;
+  const FreeDecay d = synth_decay({{20.37, 0.03, 1.0, 0.4}}, o);
+  const PencilResult r = matrix_pencil(d.value, 1e-3);
+  ASSERT_EQ(r.modes.size(), 1u);
+  EXPECT_NEAR(r.modes[0].natural_frequency_rad_s / kTwoPi, 20.37, 0.05);
+  EXPECT_NEAR(r.modes[0].damping_ratio, 0.03, 0.003);
+}
+
+TEST(MatrixPencil, FindsBothModesOfATwoModeDecay) {
+  SynthOptions o;
+  o.noise_std = 0.01;
+  const FreeDecay d = synth_decay({{20.0, 0.02, 1.0, 0.0}, {47.0, 0.03, 0.4, 1.0}}, o);
+  const PencilResult r = matrix_pencil(d.value, 1e-3);
+  ASSERT_EQ(r.modes.size(), 2u);
+  EXPECT_NEAR(r.modes[0].natural_frequency_rad_s / kTwoPi, 20.0, 0.1);
+  EXPECT_NEAR(r.modes[1].natural_frequency_rad_s / kTwoPi, 47.0, 0.2);
+}
+
+TEST(MatrixPencil, FindsNoModeInPureNoise) {
+  int found = 0;
+  for (std::uint64_t seed = 1; seed <= 20; ++seed) {
+    SynthOptions o;
+    o.noise_std = 1.0;
+    o.seed = seed;
+    const FreeDecay d = synth_decay({}, o);
+    found += matrix_pencil(d.value, 1e-3).modes.empty() ? 0 : 1;
+  }
+  EXPECT_LE(found, 1);
+}
+
+TEST(MatrixPencil, DropsModesOutsideTheBand) {
+  SynthOptions o;
+  const FreeDecay d = synth_decay({{20.0, 0.02, 1.0, 0.0}, {120.0, 0.02, 1.0, 0.0}}, o);
+  PencilOptions po;
+  po.max_frequency_hz = 60.0;
+  const PencilResult r = matrix_pencil(d.value, 1e-3, po);
+  ASSERT_EQ(r.modes.size(), 1u);
+  EXPECT_NEAR(r.modes[0].natural_frequency_rad_s / kTwoPi, 20.0, 0.1);
+}
+
+TEST(MatrixPencil, DefaultOptionsAreValid) {
+  std::string error;
+  EXPECT_TRUE(PencilOptions{}.is_valid(&error)) << error;
+  PencilOptions bad;
+  bad.threshold_factor = 0.0;
+  EXPECT_FALSE(bad.is_valid(&error));
+  EXPECT_NE(error.find("threshold_factor"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace autoshaper::identification
