@@ -1,4 +1,6 @@
 include(GoogleTest)
+# autoshaper_vcan_test() for the modules' SocketCAN tests; defined before the modules are added.
+include(${CMAKE_CURRENT_SOURCE_DIR}/vcan/VcanTest.cmake)
 
 # autoshaper_test(name SOURCES ... LIBS ... [LABELS ...]): one GoogleTest binary whose
 # tests are registered with ctest one by one.
