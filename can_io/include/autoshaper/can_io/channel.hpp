@@ -21,6 +21,23 @@ struct CanFilter {
   bool invert = false;
 };
 
+// Exactly one standard (11-bit) data frame id: mask CAN_EFF_FLAG | CAN_RTR_FLAG | CAN_SFF_MASK.
+CanFilter exact_standard_id(std::uint32_t id) noexcept;
+// Exactly one extended (29-bit) data frame id.
+CanFilter exact_extended_id(std::uint32_t id) noexcept;
+// Standard data frames whose id matches `id` on the bits of `mask` (e.g. 0x180, 0x780 for all
+// TPDO1s).
+CanFilter standard_id_mask(std::uint32_t id, std::uint32_t mask) noexcept;
+// Everything (the SocketCAN default after bind).
+inline constexpr CanFilter kAcceptAll{0, 0, false};
+
+// SocketCAN's rule for one filter, applied to socketcan_id(frame).
+bool filter_matches(const CanFilter& filter, std::uint32_t socketcan_id) noexcept;
+// A data/remote frame passes when any filter matches (all of them with join, as
+// CAN_RAW_JOIN_FILTERS); an empty list passes nothing. Error frames are not subject to filters.
+bool filters_accept(std::span<const CanFilter> filters, const CanFrame& frame,
+                    bool join = false) noexcept;
+
 struct ChannelStats {
   std::uint64_t frames_received = 0;
   std::uint64_t frames_sent = 0;
