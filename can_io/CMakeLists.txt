@@ -1,6 +1,7 @@
 autoshaper_module(can_io
   SOURCES
     src/bus_error.cpp
+    src/candump.cpp
     src/channel.cpp
     src/channel_poller.cpp
     src/errors.cpp

@@ -64,7 +64,7 @@ std::string describe(const BusErrorEvent& event) {
   static constexpr const char* kClasses[] = {
       "tx-timeout", "lost-arbitration", "controller-problem", "protocol-violation",
       "transceiver-status", "no-acknowledgement-on-tx", "bus-off", "bus-error",
-      "restarted-after-bus-off", "error-counters"};
+      "restarted-after-bus-off"};  // kCounters shows as error-counter-tx-rx below
   static constexpr const char* kController[] = {"rx-overflow",      "tx-overflow",
                                                 "rx-error-warning", "tx-error-warning",
                                                 "rx-error-passive", "tx-error-passive",
