@@ -372,11 +372,11 @@ TEST_F(Vcan, FiltersPassOnlyMatchingFramesAndEmptyFiltersNothing) {
   CanFrame rtr = classic(0x181, {});
   rtr.remote = true;
   tx.send(rtr);  // the exact-id mask includes CAN_RTR_FLAG: not passed
-  tx.send(classic(0x7FF, {0xEE}));  // last one, passes the 0x700 mask
+  tx.send(classic(0x77F, {0xEE}));  // last one, passes the 0x700/0x780 mask
   std::vector<std::uint8_t> got;
   while (auto r = receive_within(rx_ch, 2s)) {
     got.push_back(r->frame.data[0]);
-    if (r->frame.id == 0x7FF) break;
+    if (r->frame.id == 0x77F) break;
   }
   EXPECT_EQ(got, (std::vector<std::uint8_t>{1, 4, 5, 0xEE}));
   ReceivedFrame rx;
