@@ -523,25 +523,90 @@ TEST_F(Vcan, InterfaceDownIsReportedAsNetworkDown) {
   ASSERT_EQ(geteuid(), 0u) << "this test sets vcan1 down and needs root (the VM runs as root)";
   SocketCanChannel ch("vcan1");
   ASSERT_EQ(run({"ip", "link", "set", "vcan1", "down"}), 0);
-  std::error_code ec;
-  const bool sent = ch.send(classic(0x181, {1}), ec);
-  EXPECT_EQ(run({"ip", "link", "set", "vcan1", "up"}), 0) << "could not bring vcan1 back up";
-  EXPECT_FALSE(sent);
-  EXPECT_EQ(ec, std::errc::network_down) << ec.message();
-  try {
-    ASSERT_EQ(run({"ip", "link", "set", "vcan1", "down"}), 0);
-    ch.send(classic(0x181, {1}));
-    ADD_FAILURE() << "no exception";
-  } catch (const std::system_error& e) {
-    EXPECT_NE(std::string(e.what()).find("vcan1: cannot send frame 0x181"), std::string::npos)
-        << e.what();
-  }
-  EXPECT_EQ(run({"ip", "link", "set", "vcan1", "up"}), 0);
-  // After the interface is back, the channel works again.
+  // The kernel flags the bound socket (sk_err = ENETDOWN): the next receive reports it.
+  std::error_code rx_ec;
   ReceivedFrame rx;
-  while (ch.receive(rx, ec)) {
+  const bool got = ch.receive(rx, rx_ec);
+  // Sends fail while the interface is down, every time.
+  std::error_code ec1, ec2;
+  const bool sent1 = ch.send(classic(0x181, {1}), ec1);
+  const bool sent2 = ch.send(classic(0x181, {1}), ec2);
+  std::string thrown;
+  try {
+    ch.send(classic(0x181, {1}));
+  } catch (const std::system_error& e) {
+    thrown = e.what();
   }
+  EXPECT_EQ(run({"ip", "link", "set", "vcan1", "up"}), 0) << "could not bring vcan1 back up";
+  EXPECT_FALSE(got);
+  EXPECT_EQ(rx_ec, std::errc::network_down) << rx_ec.message();
+  EXPECT_FALSE(sent1);
+  EXPECT_EQ(ec1, std::errc::network_down) << ec1.message();
+  EXPECT_FALSE(sent2);
+  EXPECT_EQ(ec2, std::errc::network_down) << ec2.message();
+  EXPECT_NE(thrown.find("vcan1: cannot send frame 0x181: Network is down"), std::string::npos)
+      << "'" << thrown << "'";
+  // After the interface is back, the channel works again.
+  std::error_code ec;
+  EXPECT_FALSE(ch.receive(rx, ec));
+  EXPECT_FALSE(ec) << ec.message();
   EXPECT_TRUE(ch.send(classic(0x181, {2}), ec)) << ec.message();
+}
+
+TEST_F(Vcan, ClassicOnlyInterfaceRefusesFdFrames) {
+  ASSERT_EQ(geteuid(), 0u) << "this test changes vcan2's MTU and needs root";
+  ASSERT_NE(if_nametoindex("vcan2"), 0u) << "vcan2 is missing (the VM brings up vcan0..vcan3)";
+  ASSERT_EQ(run({"ip", "link", "set", "vcan2", "down"}), 0);
+  ASSERT_EQ(run({"ip", "link", "set", "vcan2", "mtu", "16"}), 0);
+  ASSERT_EQ(run({"ip", "link", "set", "vcan2", "up"}), 0);
+  SocketCanChannel ch("vcan2");
+  const int mtu = ch.interface_mtu();
+  CanFrame fd = classic(0x123, {1, 2, 3});
+  fd.fd = true;
+  std::error_code ec;
+  const bool fd_sent = ch.send(fd, ec);
+  const std::error_code fd_ec = ec;
+  const bool classic_sent = ch.send(classic(0x123, {1, 2, 3}), ec);
+  run({"ip", "link", "set", "vcan2", "down"});
+  run({"ip", "link", "set", "vcan2", "mtu", "72"});
+  run({"ip", "link", "set", "vcan2", "up"});
+  EXPECT_EQ(mtu, 16);
+  EXPECT_FALSE(fd_sent);
+  EXPECT_EQ(fd_ec, CanErrc::fd_not_supported) << fd_ec.message();
+  EXPECT_TRUE(classic_sent) << ec.message();
+}
+
+TEST_F(Vcan, RawDlcOfClassicFramesPassesThrough) {
+  SocketCanChannel tx("vcan0", SocketCanOptions{.filters = {}});
+  SocketCanChannel rx_ch("vcan0");
+  CanFrame f = classic(0x123, {1, 2, 3, 4, 5, 6, 7, 8});
+  f.raw_dlc = 13;
+  tx.send(f);
+  auto rx = receive_within(rx_ch, 5s);
+  ASSERT_TRUE(rx);
+  EXPECT_EQ(rx->frame, f) << format_frame_text(rx->frame);
+}
+
+TEST_F(Vcan, CandumpExtraInfoMarksFramesFromThisHostWithT) {
+  SocketCanChannel ch("vcan0");
+  auto dump = std::make_unique<Peer>(std::vector<std::string>{"candump", "-L", "-x", "vcan0"});
+  std::optional<std::string> marker;
+  const auto deadline = Clock::now() + 10s;
+  while (!marker && Clock::now() < deadline) {
+    ch.send(classic(kStartMarker, {0xAA}));
+    while (auto line = dump->read_line(100ms)) {
+      if (line->find("7F0#AA") != std::string::npos) {
+        marker = line;
+        break;
+      }
+    }
+  }
+  ASSERT_TRUE(marker) << "candump -L -x printed nothing";
+  CandumpRecord r;
+  std::string error;
+  ASSERT_TRUE(parse_candump_line(*marker, r, &error)) << *marker << ": " << error;
+  EXPECT_EQ(r.direction, Direction::transmitted) << *marker;
+  EXPECT_TRUE(r.to_received().own);
 }
 
 }  // namespace
