@@ -1,0 +1,77 @@
+// Runs a Cia402Master (or any sans-IO protocol object) over a CanChannel: the SocketCAN
+// channel or the in-process bus. Uses only the channel's non-throwing calls, so it is fit for
+// the cycle: a full transmit queue ("busy") parks frames in a bounded backlog that goes out
+// first on the next call; other send or receive errors (ENETDOWN...) go to the master as
+// channel errors, which stop the axes and queue an event. Nothing allocates after
+// construction.
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <system_error>
+#include <vector>
+
+#include "autoshaper/can_io/canopen.hpp"
+#include "autoshaper/can_io/channel.hpp"
+#include "autoshaper/can_io/cia402_master.hpp"
+
+namespace autoshaper::can_io {
+
+// A FrameSink that sends on a channel, with a bounded backlog for a busy transmit queue.
+class ChannelSink final : public FrameSink {
+ public:
+  explicit ChannelSink(CanChannel& channel, std::size_t backlog_capacity = 64);
+
+  // Sends (after the backlog), or parks the frame when the channel is busy. False when the
+  // backlog is full or the channel failed (see last_error()).
+  bool push(const CanFrame& frame) noexcept override;
+  // Sends what the backlog holds, oldest first, until the channel is busy again.
+  void flush() noexcept;
+
+  std::size_t backlog() const { return count_; }
+  std::uint64_t busy_count() const { return busy_; }
+  std::uint64_t dropped() const { return dropped_; }
+  // The latest error that was not "busy"; take_error() clears it.
+  std::error_code last_error() const { return error_; }
+  std::error_code take_error() noexcept;
+
+ private:
+  bool send_now(const CanFrame& frame) noexcept;  // false: busy or failed
+
+  CanChannel& channel_;
+  std::vector<CanFrame> ring_;
+  std::size_t head_ = 0;
+  std::size_t count_ = 0;
+  std::uint64_t busy_ = 0;
+  std::uint64_t dropped_ = 0;
+  std::error_code error_;
+};
+
+bool is_transmit_busy(std::error_code ec) noexcept;
+
+class Cia402ChannelRunner {
+ public:
+  Cia402ChannelRunner(Cia402Master& master, CanChannel& channel,
+                      std::size_t backlog_capacity = 64,
+                      std::size_t max_frames_per_receive = 4096);
+
+  // Hands every pending received frame (up to the limit) to the master.
+  void receive(std::chrono::nanoseconds now) noexcept;
+  // receive(), backlog, then the master's cycle (SYNC + RPDOs) onto the channel.
+  CycleStatus cycle(std::chrono::nanoseconds now) noexcept;
+  // receive(), then the master's poll (bring-up steps, SDO) onto the channel.
+  void poll(std::chrono::nanoseconds now) noexcept;
+
+  Cia402Master& master() { return master_; }
+  ChannelSink& sink() { return sink_; }
+
+ private:
+  void report_send_error(std::chrono::nanoseconds now) noexcept;
+
+  Cia402Master& master_;
+  CanChannel& channel_;
+  ChannelSink sink_;
+  std::size_t max_frames_per_receive_;
+};
+
+}  // namespace autoshaper::can_io

@@ -1,0 +1,139 @@
+// The drive side of the protocol, for the virtual axis and for tests: a CANopen node with its
+// NMT state machine, boot-up and heartbeat producer (0x1017), an expedited SDO server for the
+// objects a CSP axis uses, the CiA 402 power state machine driven by the controlword, and
+// cyclic synchronous position: on each SYNC the target received since the previous SYNC
+// becomes the set-point, the plant turns it into an actual position, and TPDO1/TPDO2 go out.
+//
+// Sans-IO like the master: frames in through on_frame, out through a FrameSink, time passed
+// in. Nothing allocates after construction; the plant is called once per SYNC while the
+// drive is operation enabled (or quick-stopping).
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <functional>
+
+#include "autoshaper/can_io/canopen.hpp"
+#include "autoshaper/can_io/cia402.hpp"
+#include "autoshaper/can_io/pdo.hpp"
+
+namespace autoshaper::can_io {
+
+// target position (counts) -> actual position (counts), called once per SYNC. A physical model
+// advances its state by one interpolation period per call.
+using Cia402Plant = std::function<std::int32_t(std::int32_t target_counts)>;
+
+// The trivial plant: the actual position is the target.
+Cia402Plant follow_target_plant();
+
+struct Cia402DriveOptions {
+  std::uint8_t node = 1;
+  std::int32_t initial_position_counts = 0;
+  // 0x1017 after power-on and reset communication (0: no heartbeat until configured).
+  std::uint16_t default_heartbeat_ms = 0;
+  // 0x1000: profile 402, servo drive.
+  std::uint32_t device_type = 0x00020192;
+  // false: 0x6061 does not follow 0x6060, as a drive that refuses the mode (for tests).
+  bool confirm_mode = true;
+};
+
+struct Cia402DriveStats {
+  std::uint64_t syncs = 0;
+  std::uint64_t rpdos = 0;
+  std::uint64_t rpdo_length_errors = 0;  // answered with EMCY 0x8210
+  std::uint64_t sdo_requests = 0;
+  std::uint64_t sdo_aborts_sent = 0;
+  std::uint64_t heartbeats_sent = 0;
+};
+
+class Cia402Drive {
+ public:
+  Cia402Drive(Cia402DriveOptions options, Cia402Plant plant);
+
+  std::uint8_t node() const { return options_.node; }
+
+  // Power on: sends the boot-up message and enters pre-operational.
+  void power_on(std::chrono::nanoseconds now, FrameSink& out) noexcept;
+  // Handles NMT, SYNC, RPDOs and SDO requests addressed to this node; ignores the rest.
+  void on_frame(const CanFrame& frame, std::chrono::nanoseconds now, FrameSink& out) noexcept;
+  // The heartbeat producer.
+  void poll(std::chrono::nanoseconds now, FrameSink& out) noexcept;
+
+  // Simulation: a fault with this EMCY error code (e.g. 0x2310 overcurrent). `persistent`
+  // faults survive a fault reset until clear_fault_condition().
+  void raise_fault(std::uint16_t error_code, std::chrono::nanoseconds now, FrameSink& out,
+                   bool persistent = false) noexcept;
+  void clear_fault_condition() noexcept { fault_persistent_ = false; }
+
+  NmtState nmt_state() const { return nmt_; }
+  bool powered() const { return powered_; }
+  Cia402State state() const { return state_; }
+  std::uint16_t statusword() const;
+  std::uint16_t controlword() const { return controlword_; }
+  std::int8_t mode() const { return mode_; }
+  std::int8_t mode_display() const { return mode_display_; }
+  std::int32_t position_counts() const { return position_; }
+  std::int32_t setpoint_counts() const { return setpoint_; }
+  std::int32_t following_error_counts() const { return setpoint_ - position_; }
+  std::uint16_t heartbeat_ms() const { return heartbeat_ms_; }
+  InterpolationPeriod interpolation_period() const { return interpolation_; }
+  const PdoMapping& mapping() const { return mapping_; }
+  std::uint16_t error_code() const { return error_code_; }
+  const Cia402DriveStats& stats() const { return stats_; }
+
+  // Object dictionary access as the SDO server does it. Return 0 or an SDO abort code.
+  std::uint32_t read_object(std::uint16_t index, std::uint8_t sub, std::uint32_t& value,
+                            std::uint8_t& size) const noexcept;
+  // `size` 0: not indicated (the object's size is taken).
+  std::uint32_t write_object(std::uint16_t index, std::uint8_t sub, std::uint32_t value,
+                             std::uint8_t size) noexcept;
+
+ private:
+  void reset_communication() noexcept;
+  void reset_application() noexcept;
+  void boot(std::chrono::nanoseconds now, FrameSink& out) noexcept;
+  void on_nmt(const CanFrame& f, std::chrono::nanoseconds now, FrameSink& out) noexcept;
+  void on_sdo(const CanFrame& f, FrameSink& out) noexcept;
+  void on_sync(std::chrono::nanoseconds now, FrameSink& out) noexcept;
+  void on_rpdo(const CanFrame& f, FrameSink& out) noexcept;
+  void apply_controlword(std::uint16_t cw) noexcept;
+  void send_tpdo(const PdoConfig& pdo, std::uint32_t& counter, FrameSink& out) noexcept;
+  std::uint32_t object_raw(std::uint16_t index) const noexcept;
+  std::uint32_t write_pdo_object(PdoConfig& pdo, bool receive, bool mapping_object,
+                                 std::uint8_t sub, std::uint32_t value) noexcept;
+  void send_emcy(std::uint16_t code, std::uint8_t reg, FrameSink& out) noexcept;
+
+  Cia402DriveOptions options_;
+  Cia402Plant plant_;
+  bool powered_ = false;
+  NmtState nmt_ = NmtState::boot_up;
+  std::chrono::nanoseconds next_heartbeat_{0};
+  std::chrono::nanoseconds now_{0};
+
+  // Communication parameters
+  std::uint16_t heartbeat_ms_ = 0;
+  PdoMapping mapping_;
+  std::uint32_t tpdo1_sync_count_ = 0;
+  std::uint32_t tpdo2_sync_count_ = 0;
+
+  // Application
+  Cia402State state_ = Cia402State::switch_on_disabled;
+  std::uint16_t controlword_ = 0;
+  std::int8_t mode_ = 0;
+  std::int8_t mode_display_ = 0;
+  InterpolationPeriod interpolation_{1, -3};
+  std::int32_t position_ = 0;
+  std::int32_t previous_position_ = 0;
+  std::int32_t setpoint_ = 0;
+  std::int32_t target_ = 0;          // 0x607A as last written
+  std::int32_t velocity_ = 0;        // counts/s
+  bool rpdo_pending_ = false;        // an RPDO arrived since the last SYNC
+  std::uint16_t pending_controlword_ = 0;
+  std::uint16_t error_code_ = 0;     // 0x603F
+  std::uint8_t error_register_ = 0;  // 0x1001
+  bool fault_persistent_ = false;
+  bool fault_reset_emcy_ = false;    // send EMCY 0x0000 after a fault reset
+  Cia402DriveStats stats_;
+};
+
+}  // namespace autoshaper::can_io

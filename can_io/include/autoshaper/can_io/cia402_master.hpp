@@ -1,0 +1,312 @@
+// The host side of a CiA 402 bus: one Cia402Master per bus, several drives (axes) on it.
+// Sans-IO: received frames go in through on_frame(), frames to send come out into a
+// FrameSink, and time is passed in, so that tests connect a master to drives directly with
+// full control of time. Cia402ChannelRunner (cia402_channel.hpp) runs it over a CanChannel.
+//
+// Bring-up of each axis (bring_up()): NMT reset communication and wait for the boot-up; in
+// pre-operational SDO writes 0x6060 = 8 (CSP), 0x60C2 (interpolation period = cycle period),
+// 0x1017 (heartbeat) and, where configured, the PDO mapping; NMT start; SDO read 0x6061 must
+// be 8; wait for TPDO1 and set the target to the actual position; fault reset if the drive
+// shows a fault (bit 7 low first, then the rising edge); controlword 0x06 -> 0x07 -> 0x0F,
+// checking the statusword after each step. Each step has a timeout; a failure names the node
+// and the step (bring_up_error()).
+//
+// Each cycle (cycle(now)): SYNC, then RPDO1 (controlword, target) for every axis past NMT
+// start. TPDO1/TPDO2 arriving in between update the axis state with their receive timestamps.
+// Monitoring: heartbeat consumer, EMCY, bus-off, the statusword's fault bit, missing TPDOs:
+// each quick-stops the affected axes (controlword 0x02, target held) and is queued as an
+// event. cycle(), poll() and on_frame() never allocate, block or throw.
+#pragma once
+
+#include <array>
+#include <chrono>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <system_error>
+#include <vector>
+
+#include "autoshaper/can_io/canopen.hpp"
+#include "autoshaper/can_io/cia402.hpp"
+#include "autoshaper/can_io/pdo.hpp"
+#include "autoshaper/can_io/sdo_client.hpp"
+
+namespace autoshaper::can_io {
+
+struct Cia402AxisConfig {
+  std::uint8_t node = 0;                  // 1..127
+  // A mapping written to the drive during bring-up; without one the drive's default mapping
+  // (PdoMapping::default_for(node)) is assumed and not written.
+  std::optional<PdoMapping> mapping;
+  // Written to 0x1017; the master expects heartbeats at this period (0: not monitored).
+  std::uint16_t heartbeat_producer_ms = 100;
+  // Heartbeat consumer timeout; 0: 3 x heartbeat_producer_ms.
+  std::chrono::nanoseconds heartbeat_timeout{0};
+};
+
+struct Cia402MasterOptions {
+  // SYNC period; also written to 0x60C2 (must be representable: n x 10^e s, n <= 255).
+  std::chrono::nanoseconds cycle_period = std::chrono::milliseconds(1);
+  std::uint32_t sync_cob_id = kSyncCobId;
+  // 0: SYNC without counter; 2..240: SYNC carries a counter 1..overflow (CiA 301 0x1019).
+  std::uint8_t sync_counter_overflow = 0;
+  SdoClientOptions sdo{};
+  // Bring-up starts with NMT reset communication and waits for the boot-up message; false:
+  // NMT enter pre-operational and go on at once.
+  bool reset_communication = true;
+  std::chrono::nanoseconds boot_timeout = std::chrono::seconds(2);
+  // Time allowed for each statusword transition, for the first TPDO1 after NMT start, and for
+  // a fault reset.
+  std::chrono::nanoseconds state_timeout = std::chrono::milliseconds(500);
+  // Consecutive cycles without TPDO1 before an enabled axis is stopped (0: never).
+  unsigned max_missing_cycles = 3;
+  // Capacity of the event queue; further events are counted as dropped.
+  std::size_t event_capacity = 256;
+  // Wrong-length PDOs and unknown COB-IDs are counted always, reported at most this often.
+  std::chrono::nanoseconds report_interval = std::chrono::seconds(1);
+};
+
+// What an axis is doing.
+enum class AxisPhase : std::uint8_t {
+  idle,              // not brought up
+  resetting,         // NMT reset communication sent, waiting for the boot-up
+  configuring,       // SDO writes in pre-operational
+  checking_mode,     // NMT start sent, reading 0x6061
+  waiting_position,  // waiting for the first TPDO1
+  fault_reset_low,   // controlword without bit 7 before the rising edge
+  fault_reset_high,  // controlword 0x80, waiting for the fault to clear
+  disabling,         // from quick stop active: disable voltage (0x00) -> switch on disabled
+  shutting_down,     // 0x06 -> ready to switch on
+  switching_on,      // 0x07 -> switched on
+  enabling,          // 0x0F -> operation enabled
+  enabled,           // operation enabled: the host's target goes out every cycle
+  stopped,           // quick-stopped after an event; recover() or bring_up() to resume
+  failed,            // bring-up failed; bring_up_error() says where
+};
+std::string_view to_string(AxisPhase phase) noexcept;
+
+struct Cia402AxisState {
+  std::uint8_t node = 0;
+  AxisPhase phase = AxisPhase::idle;
+  // From TPDO1 / TPDO2 (whichever maps the object), with the frames' receive timestamps.
+  std::uint16_t statusword = 0;
+  Cia402State drive_state = Cia402State::unknown;
+  bool have_position = false;
+  std::int32_t position_counts = 0;
+  std::chrono::nanoseconds position_time{0};
+  std::int32_t following_error_counts = 0;
+  std::chrono::nanoseconds following_error_time{0};
+  std::int32_t velocity_counts_s = 0;
+  // Sent in RPDO1.
+  std::uint16_t controlword = 0;
+  std::int32_t target_counts = 0;
+  // TPDO bookkeeping.
+  std::uint64_t tpdo1_received = 0;
+  std::uint64_t tpdo2_received = 0;
+  std::uint32_t missing_cycles = 0;      // consecutive cycles without TPDO1
+  std::uint64_t missing_total = 0;
+  std::uint64_t wrong_length_pdos = 0;
+  // Heartbeat consumer.
+  bool heartbeat_seen = false;
+  NmtState nmt_state = NmtState::boot_up;
+  std::chrono::nanoseconds last_heartbeat{0};
+  bool heartbeat_lost = false;
+  // Last EMCY.
+  std::uint16_t last_emcy_code = 0;
+  std::uint64_t emcy_count = 0;
+
+  bool enabled() const { return phase == AxisPhase::enabled; }
+  std::chrono::nanoseconds position_age(std::chrono::nanoseconds now) const {
+    return now - position_time;
+  }
+};
+
+enum class Cia402EventKind : std::uint8_t {
+  axis_enabled,         // bring-up or recovery reached operation enabled
+  bring_up_failed,      // bring_up_error(axis) has the message
+  heartbeat_lost,       // no heartbeat within the consumer timeout
+  nmt_state_changed,    // the heartbeat shows another state than operational (or a boot-up)
+  emcy,                 // an EMCY with an error code
+  emcy_reset,           // an EMCY with code 0x0000: the drive's error was reset
+  drive_fault,          // the statusword of an enabled axis shows a fault
+  drive_state_changed,  // the drive left operation enabled by itself
+  tpdo_missing,         // max_missing_cycles cycles without TPDO1
+  wrong_length_pdo,     // a TPDO with a payload that does not fit its mapping
+  unknown_cob_id,       // frames nobody on this master expects
+  bus_off,              // the channel reported bus-off
+  channel_error,        // the channel failed to send or receive (interface down...)
+  malformed_frame,      // an EMCY or heartbeat that does not decode (a malformed EMCY stops)
+};
+std::string_view to_string(Cia402EventKind kind) noexcept;
+
+struct Cia402Event {
+  Cia402EventKind kind = Cia402EventKind::axis_enabled;
+  std::chrono::nanoseconds time{0};
+  int axis = -1;                     // -1: the whole bus
+  std::uint8_t node = 0;
+  bool stopped = false;              // the event quick-stopped the axis (or all axes)
+  std::uint16_t code = 0;            // EMCY error code, or the statusword
+  std::uint8_t error_register = 0;   // EMCY
+  std::array<std::uint8_t, 5> vendor{};
+  std::uint32_t cob_id = 0;          // wrong length / unknown COB-ID
+  std::uint8_t length = 0;
+  std::uint8_t expected_length = 0;
+  std::uint64_t count = 0;           // running count for counted conditions
+  NmtState nmt_state = NmtState::boot_up;
+  std::error_code error;             // channel_error, bring_up_failed
+};
+
+// One line a person can read: "node 3 (axis 2): EMCY 0x2310 (current), register 0x03, vendor
+// 00 00 00 00 00; axis quick-stopped".
+std::string describe(const Cia402Event& event);
+
+struct Cia402MasterStats {
+  std::uint64_t cycles = 0;
+  std::uint64_t frames_received = 0;
+  std::uint64_t unknown_cob_ids = 0;
+  std::uint64_t wrong_length_pdos = 0;
+  std::uint64_t malformed_frames = 0;   // EMCY / heartbeat / SDO that do not decode
+  std::uint64_t error_frames = 0;
+  std::uint64_t transmit_refused = 0;   // frames the sink did not accept
+  std::uint64_t events_dropped = 0;     // event queue full
+};
+
+enum class CycleStatus : std::uint8_t {
+  ok,
+  transmit_refused,  // the sink refused at least one frame (counted in stats)
+};
+
+class Cia402Master {
+ public:
+  // Throws std::invalid_argument with a message naming the field when the configuration is
+  // not valid (see validate()).
+  Cia402Master(Cia402MasterOptions options, std::vector<Cia402AxisConfig> axes);
+
+  // Checks options and axes: node ids 1..127 and distinct, a representable cycle period,
+  // mappings that carry controlword + target (RPDO1) and statusword + position (TPDO1), no
+  // COB-ID used twice.
+  static bool validate(const Cia402MasterOptions& options,
+                       const std::vector<Cia402AxisConfig>& axes, std::string* error);
+
+  const Cia402MasterOptions& options() const { return options_; }
+  std::size_t axis_count() const { return axes_.size(); }
+  const Cia402AxisConfig& axis_config(std::size_t axis) const;
+  const Cia402AxisState& axis(std::size_t axis) const;
+  // The axis with this node id, or -1.
+  int find_axis(std::uint8_t node) const;
+
+  // Starts (or restarts) the full bring-up of one axis or of all axes.
+  void bring_up(std::size_t axis, std::chrono::nanoseconds now);
+  void bring_up_all(std::chrono::nanoseconds now);
+  // A stopped or failed axis past NMT start: fault reset if needed, then 0x06 -> 0x07 -> 0x0F
+  // with the target set to the actual position. False if the axis is not in such a state.
+  bool recover(std::size_t axis, std::chrono::nanoseconds now);
+  // Quick stop on the host's request (no event is queued).
+  void quick_stop(std::size_t axis) noexcept;
+  bool bringing_up(std::size_t axis) const;
+  bool all_enabled() const;
+  bool any_bringing_up() const;
+  // Why bring-up failed: "node 3: bring-up step 'SDO write 0x6060:00 (modes of operation =
+  // CSP)' failed: ...". Empty if it did not fail.
+  std::string bring_up_error(std::size_t axis) const;
+
+  // The target for the next RPDO1 of an enabled axis. False (ignored) when not enabled: a
+  // stopped axis holds its target.
+  bool set_target(std::size_t axis, std::int32_t target_counts) noexcept;
+
+  // A received frame. Own frames (transmit confirmations) are ignored.
+  void on_frame(const ReceivedFrame& frame) noexcept;
+  // Events from the channel layer.
+  void on_bus_off(std::chrono::nanoseconds now) noexcept;
+  void on_channel_error(std::error_code error, std::chrono::nanoseconds now) noexcept;
+
+  // Bring-up steps, SDO timeouts, monitoring. Safe to call any time (e.g. between cycles).
+  void poll(std::chrono::nanoseconds now, FrameSink& out) noexcept;
+  // One cycle: poll(), then SYNC, then RPDO1 for each axis past NMT start.
+  CycleStatus cycle(std::chrono::nanoseconds now, FrameSink& out) noexcept;
+
+  // The SDO client of an axis, for the host's own transfers while the axis is not bringing up
+  // (poll() drives its timeouts).
+  SdoClient& sdo(std::size_t axis);
+
+  bool pop_event(Cia402Event& out) noexcept;
+  std::size_t pending_events() const { return event_count_; }
+  const Cia402MasterStats& stats() const { return stats_; }
+
+ private:
+  enum class Route : std::uint8_t { none, tpdo1, tpdo2, emcy, heartbeat, sdo };
+  struct SdoStep {
+    bool write = true;
+    std::uint16_t index = 0;
+    std::uint8_t subindex = 0;
+    std::uint32_t value = 0;
+    std::uint8_t size = 0;
+    const char* what = "";
+  };
+  struct Failure {
+    AxisPhase phase = AxisPhase::idle;
+    std::size_t sdo_step = 0;
+    SdoResult sdo{};
+    bool sdo_failed = false;
+    std::uint16_t statusword = 0;
+    bool have_statusword = false;
+    std::int8_t mode_read = 0;
+    bool mode_mismatch = false;
+    Cia402EventKind interrupted_by{};
+    bool interrupted = false;
+  };
+  struct Axis {
+    Axis(const Cia402AxisConfig& c, const PdoMapping& m, const SdoClientOptions& o)
+        : config(c), mapping(m), sdo(c.node, o) {}
+    Cia402AxisConfig config;
+    PdoMapping mapping;
+    std::vector<SdoStep> steps;
+    SdoClient sdo;
+    Cia402AxisState state;
+    std::size_t step = 0;
+    std::chrono::nanoseconds deadline{0};
+    std::chrono::nanoseconds heartbeat_timeout{0};
+    unsigned phase_cycles = 0;
+    bool boot_seen = false;
+    bool tpdo1_this_cycle = false;
+    bool rpdo_active = false;      // RPDO1 goes out every cycle
+    bool host_target_set = false;
+    bool nmt_sent = false;         // the phase's NMT command went out
+    bool nmt_started = false;      // NMT start was sent: heartbeat and PDOs are monitored
+    bool sdo_started = false;      // the SDO client's transfer is a bring-up step
+    std::chrono::nanoseconds last_length_report{-1};
+    Failure failure;
+  };
+
+  void enter(Axis& a, AxisPhase phase, std::chrono::nanoseconds now) noexcept;
+  void start_enable_sequence(Axis& a, std::chrono::nanoseconds now) noexcept;
+  void advance(std::size_t i, std::chrono::nanoseconds now, FrameSink& out) noexcept;
+  void fail(std::size_t i, std::chrono::nanoseconds now) noexcept;
+  void stop_axis(std::size_t i, Cia402EventKind reason, std::chrono::nanoseconds now) noexcept;
+  void stop_all(Cia402EventKind reason, std::chrono::nanoseconds now) noexcept;
+  void monitor(std::size_t i, std::chrono::nanoseconds now) noexcept;
+  void on_tpdo(std::size_t i, Route route, const ReceivedFrame& rx) noexcept;
+  void on_emcy(std::size_t i, const CanFrame& f) noexcept;
+  void report_malformed(std::size_t i, const CanFrame& f, const DecodeStatus& s) noexcept;
+  void on_heartbeat(std::size_t i, const CanFrame& f) noexcept;
+  void push_event(const Cia402Event& e) noexcept;
+  Cia402Event axis_event(Cia402EventKind kind, std::size_t i) const noexcept;
+  bool push(FrameSink& out, const CanFrame& f) noexcept;
+
+  Cia402MasterOptions options_;
+  InterpolationPeriod interpolation_{};
+  std::vector<Axis> axes_;
+  std::array<std::uint16_t, 2048> routes_{};  // COB-ID -> Route << 8 | axis
+  std::vector<Cia402Event> events_;             // ring buffer, capacity fixed at construction
+  std::size_t event_head_ = 0;
+  std::size_t event_count_ = 0;
+  std::chrono::nanoseconds now_{0};             // the latest time given to poll()/cycle()
+  std::uint8_t sync_counter_ = 0;
+  EmcyMessage last_emcy_{};                     // for the event stop_axis() queues
+  std::chrono::nanoseconds last_unknown_report_{-1};
+  std::error_code last_channel_error_;
+  std::chrono::nanoseconds last_channel_error_time_{-1};
+  Cia402MasterStats stats_;
+};
+
+}  // namespace autoshaper::can_io

@@ -1,0 +1,86 @@
+// An SDO client for expedited transfers to one node, sans-IO: requests go into a FrameSink,
+// replies come in through on_frame, time comes in through poll(now). One transfer is
+// outstanding at a time; a timeout resends the request up to `retries` times, then aborts
+// the transfer on the server (0x05040000) and fails. Nothing here allocates.
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <string>
+#include <system_error>
+
+#include "autoshaper/can_io/canopen.hpp"
+
+namespace autoshaper::can_io {
+
+struct SdoClientOptions {
+  // Time to wait for a reply before resending the request.
+  std::chrono::nanoseconds timeout = std::chrono::milliseconds(50);
+  // Resends after a timeout, before the transfer fails (0: one attempt only).
+  unsigned retries = 2;
+};
+
+enum class SdoStatus : std::uint8_t { idle, pending, done, failed };
+
+struct SdoResult {
+  std::error_code error;            // CanopenErrc on failure, clear on success
+  bool write = false;
+  std::uint16_t index = 0;
+  std::uint8_t subindex = 0;
+  std::uint32_t value = 0;          // the value read (or written)
+  std::uint8_t size = 0;            // bytes read (0: server did not indicate, value has 4 bytes)
+  std::uint32_t abort_code = 0;     // for sdo_abort (from the server or sent by the client)
+  unsigned attempts = 0;            // requests sent
+  SdoMessage reply{};               // the offending reply, for wrong_object / unexpected_reply
+};
+
+// "node 3: SDO write 0x6060:00 = 0x8 aborted by the server: 0x06090030 (invalid value for
+// parameter)", "node 3: SDO read 0x6061:00 timed out after 3 attempts of 50 ms", ...
+std::string describe(const SdoResult& result, std::uint8_t node);
+
+class SdoClient {
+ public:
+  explicit SdoClient(std::uint8_t node, SdoClientOptions options = {});
+
+  std::uint8_t node() const { return node_; }
+  const SdoClientOptions& options() const { return options_; }
+
+  // Start a transfer. Return false (and leave everything as it was) when one is pending;
+  // a finished result is discarded. `size` is 1, 2 or 4 (3 is valid CANopen too).
+  bool read(std::uint16_t index, std::uint8_t subindex, std::chrono::nanoseconds now,
+            FrameSink& out) noexcept;
+  bool write(std::uint16_t index, std::uint8_t subindex, std::uint32_t value, std::uint8_t size,
+             std::chrono::nanoseconds now, FrameSink& out) noexcept;
+
+  // Consumes the frame if it is an SDO reply from this node (COB-ID 0x580 + node) and returns
+  // true; other frames are left alone (false).
+  bool on_frame(const CanFrame& frame) noexcept;
+  // Timeouts, retries, and aborts owed to the server.
+  void poll(std::chrono::nanoseconds now, FrameSink& out) noexcept;
+
+  SdoStatus status() const { return status_; }
+  bool busy() const { return status_ == SdoStatus::pending; }
+  const SdoResult& result() const { return result_; }
+  // Back to idle after reading a result.
+  void acknowledge() noexcept;
+
+  // Replies that arrived while no transfer was pending.
+  std::uint64_t stray_replies() const { return stray_replies_; }
+
+ private:
+  bool start(bool write, std::uint16_t index, std::uint8_t subindex, std::uint32_t value,
+             std::uint8_t size, std::chrono::nanoseconds now, FrameSink& out) noexcept;
+  bool send_request(std::chrono::nanoseconds now, FrameSink& out) noexcept;
+  void fail(CanopenErrc e) noexcept;
+
+  std::uint8_t node_;
+  SdoClientOptions options_;
+  SdoStatus status_ = SdoStatus::idle;
+  SdoResult result_;
+  std::chrono::nanoseconds deadline_{0};
+  bool owe_abort_ = false;           // an abort to send to the server on the next poll
+  std::uint32_t owed_abort_code_ = 0;
+  std::uint64_t stray_replies_ = 0;
+};
+
+}  // namespace autoshaper::can_io

@@ -1,0 +1,112 @@
+#include "autoshaper/can_io/cia402_channel.hpp"
+
+#include <cassert>
+
+namespace autoshaper::can_io {
+
+bool is_transmit_busy(std::error_code ec) noexcept {
+  return ec == std::errc::no_buffer_space || ec == std::errc::operation_would_block ||
+         ec == std::errc::resource_unavailable_try_again;
+}
+
+ChannelSink::ChannelSink(CanChannel& channel, std::size_t backlog_capacity)
+    : channel_(channel), ring_(backlog_capacity) {
+  assert(backlog_capacity > 0);
+}
+
+bool ChannelSink::send_now(const CanFrame& frame) noexcept {
+  std::error_code ec;
+  if (channel_.send(frame, ec)) return true;
+  if (is_transmit_busy(ec)) {
+    ++busy_;
+  } else {
+    error_ = ec ? ec : std::make_error_code(std::errc::io_error);
+  }
+  return false;
+}
+
+void ChannelSink::flush() noexcept {
+  while (count_ > 0) {
+    std::error_code ec;
+    if (!channel_.send(ring_[head_], ec)) {
+      if (is_transmit_busy(ec)) {
+        ++busy_;
+        return;
+      }
+      // A hard error: the frame is lost with the link.
+      error_ = ec ? ec : std::make_error_code(std::errc::io_error);
+      ++dropped_;
+    }
+    head_ = (head_ + 1) % ring_.size();
+    --count_;
+  }
+}
+
+bool ChannelSink::push(const CanFrame& frame) noexcept {
+  flush();
+  if (count_ == 0) {
+    std::error_code ec;
+    if (channel_.send(frame, ec)) return true;
+    if (!is_transmit_busy(ec)) {
+      error_ = ec ? ec : std::make_error_code(std::errc::io_error);
+      ++dropped_;
+      return false;
+    }
+    ++busy_;
+  }
+  if (count_ == ring_.size()) {
+    ++dropped_;
+    return false;
+  }
+  ring_[(head_ + count_) % ring_.size()] = frame;
+  ++count_;
+  return true;
+}
+
+std::error_code ChannelSink::take_error() noexcept {
+  const std::error_code e = error_;
+  error_.clear();
+  return e;
+}
+
+Cia402ChannelRunner::Cia402ChannelRunner(Cia402Master& master, CanChannel& channel,
+                                         std::size_t backlog_capacity,
+                                         std::size_t max_frames_per_receive)
+    : master_(master),
+      channel_(channel),
+      sink_(channel, backlog_capacity),
+      max_frames_per_receive_(max_frames_per_receive) {}
+
+void Cia402ChannelRunner::receive(std::chrono::nanoseconds now) noexcept {
+  ReceivedFrame rx;
+  for (std::size_t n = 0; n < max_frames_per_receive_; ++n) {
+    std::error_code ec;
+    if (channel_.receive(rx, ec)) {
+      master_.on_frame(rx);
+      continue;
+    }
+    if (ec) master_.on_channel_error(ec, now);
+    return;
+  }
+}
+
+void Cia402ChannelRunner::report_send_error(std::chrono::nanoseconds now) noexcept {
+  if (const std::error_code ec = sink_.take_error()) master_.on_channel_error(ec, now);
+}
+
+CycleStatus Cia402ChannelRunner::cycle(std::chrono::nanoseconds now) noexcept {
+  receive(now);
+  sink_.flush();
+  const CycleStatus s = master_.cycle(now, sink_);
+  report_send_error(now);
+  return s;
+}
+
+void Cia402ChannelRunner::poll(std::chrono::nanoseconds now) noexcept {
+  receive(now);
+  sink_.flush();
+  master_.poll(now, sink_);
+  report_send_error(now);
+}
+
+}  // namespace autoshaper::can_io
