@@ -1,0 +1,71 @@
+// The real-time path allocates nothing: the master's cycle (SYNC + RPDOs) and the consumption
+// of TPDOs, with 8 enabled axes, counted by a replaced global operator new.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cstdlib>
+#include <new>
+
+#include "cia402_harness.hpp"
+
+// GCC flags free() in replaced operator delete as mismatched with operator new: it is ours.
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+
+namespace {
+std::atomic<long> g_allocations{0};
+}
+
+void* operator new(std::size_t size) {
+  g_allocations.fetch_add(1, std::memory_order_relaxed);
+  if (void* p = std::malloc(size == 0 ? 1 : size)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t size) { return operator new(size); }
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+
+namespace autoshaper::can_io {
+namespace {
+
+using namespace std::chrono_literals;
+
+TEST(Cia402RealTime, CycleAndTpdoConsumptionAllocateNothing) {
+  testing::Harness h({1, 2, 3, 4, 5, 6, 7, 8});
+  ASSERT_TRUE(h.bring_up());
+  h.run(10);  // warm the harness's own buffers
+  // Drive frames of one cycle, produced outside the measured region.
+  FrameOutbox master_out(64);
+  FrameOutbox drive_out(64);
+  std::vector<ReceivedFrame> replies;
+  replies.reserve(64);
+  const long before = g_allocations.load();
+  for (int k = 0; k < 1000; ++k) {
+    h.now += 1ms;
+    master_out.clear();
+    for (std::size_t i = 0; i < 8; ++i) h.master.set_target(i, k);
+    h.master.cycle(h.now, master_out);
+    drive_out.clear();
+    for (const auto& f : master_out.frames()) {
+      for (auto& d : h.drives) d->on_frame(f, h.now, drive_out);
+    }
+    for (auto& d : h.drives) d->poll(h.now, drive_out);
+    for (const auto& f : drive_out.frames()) h.master.on_frame({f, h.now + 50us, false});
+  }
+  const long after = g_allocations.load();
+  EXPECT_EQ(after - before, 0);
+  EXPECT_TRUE(h.master.all_enabled());
+  EXPECT_EQ(h.master.axis(7).position_counts, 998);
+  EXPECT_EQ(h.master.stats().transmit_refused, 0u);
+}
+
+TEST(Cia402RealTime, TheCounterSeesAllocations) {
+  const long before = g_allocations.load();
+  void* p = ::operator new(16);  // a new-expression could be elided
+  ::operator delete(p);
+  EXPECT_EQ(g_allocations.load() - before, 1);
+}
+
+}  // namespace
+}  // namespace autoshaper::can_io

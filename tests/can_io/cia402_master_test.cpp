@@ -1,0 +1,556 @@
+#include "autoshaper/can_io/cia402_master.hpp"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <stdexcept>
+
+#include "cia402_harness.hpp"
+
+namespace autoshaper::can_io {
+namespace {
+
+using namespace std::chrono_literals;
+using namespace cia402;
+using testing::axes_for;
+using testing::Harness;
+
+bool contains(const std::string& s, const std::string& part) {
+  return s.find(part) != std::string::npos;
+}
+
+// ---- configuration ----
+
+TEST(Cia402MasterConfig, DefaultsWithOneAxisAreValid) {
+  std::string error;
+  EXPECT_TRUE(Cia402Master::validate({}, axes_for({1}), &error)) << error;
+}
+
+TEST(Cia402MasterConfig, RejectsADuplicateNode) {
+  std::string error;
+  EXPECT_FALSE(Cia402Master::validate({}, axes_for({4, 4}), &error));
+  EXPECT_TRUE(contains(error, "node 4")) << error;
+}
+
+TEST(Cia402MasterConfig, RejectsNodeZero) {
+  std::string error;
+  EXPECT_FALSE(Cia402Master::validate({}, axes_for({0}), &error));
+  EXPECT_TRUE(contains(error, "node id 0")) << error;
+}
+
+TEST(Cia402MasterConfig, RejectsAPeriodThatDoesNotFit60C2) {
+  Cia402MasterOptions o;
+  o.cycle_period = 1234567ns;
+  std::string error;
+  EXPECT_FALSE(Cia402Master::validate(o, axes_for({1}), &error));
+  EXPECT_TRUE(contains(error, "cycle_period")) << error;
+}
+
+TEST(Cia402MasterConfig, RejectsAnRpdoWithoutTarget) {
+  auto axes = axes_for({1});
+  PdoMapping m = PdoMapping::default_for(1);
+  m.rpdo1 = make_pdo(0x201, {{kControlword, 0, 16}});
+  axes[0].mapping = m;
+  std::string error;
+  EXPECT_FALSE(Cia402Master::validate({}, axes, &error));
+  EXPECT_TRUE(contains(error, "0x607A")) << error;
+}
+
+TEST(Cia402MasterConfig, RejectsACobIdUsedTwice) {
+  auto axes = axes_for({1, 2});
+  PdoMapping m = PdoMapping::default_for(2);
+  m.tpdo1.cob_id = 0x181;  // node 1's TPDO1
+  axes[1].mapping = m;
+  std::string error;
+  EXPECT_FALSE(Cia402Master::validate({}, axes, &error));
+  EXPECT_TRUE(contains(error, "0x181")) << error;
+}
+
+TEST(Cia402MasterConfig, ConstructorThrowsWithTheMessage) {
+  try {
+    Cia402Master m({}, axes_for({200}));
+    FAIL() << "no exception";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_TRUE(contains(e.what(), "node id 200")) << e.what();
+  }
+}
+
+// ---- bring-up ----
+
+TEST(Cia402MasterBringUp, EnablesOneDrive) {
+  Harness h({1});
+  ASSERT_TRUE(h.bring_up()) << h.master.bring_up_error(0);
+  EXPECT_EQ(h.drive(0).state(), Cia402State::operation_enabled);
+  EXPECT_EQ(h.drive(0).nmt_state(), NmtState::operational);
+  EXPECT_EQ(h.drive(0).mode(), 8);
+  EXPECT_EQ(h.drive(0).heartbeat_ms(), 10);
+  EXPECT_EQ(h.drive(0).interpolation_period().value, 1);
+  EXPECT_EQ(h.drive(0).interpolation_period().index, -3);
+  EXPECT_TRUE(Harness::has(h.events(), Cia402EventKind::axis_enabled));
+}
+
+TEST(Cia402MasterBringUp, EnablesThreeDrives) {
+  Harness h({1, 2, 3});
+  ASSERT_TRUE(h.bring_up());
+  for (std::size_t i = 0; i < 3; ++i) {
+    EXPECT_EQ(h.drive(i).state(), Cia402State::operation_enabled) << i;
+    EXPECT_TRUE(h.master.axis(i).enabled()) << i;
+  }
+  const auto ev = h.events();
+  EXPECT_EQ(std::count_if(ev.begin(), ev.end(),
+                          [](const Cia402Event& e) {
+                            return e.kind == Cia402EventKind::axis_enabled;
+                          }),
+            3);
+}
+
+TEST(Cia402MasterBringUp, SetsTheTargetToTheActualPositionBeforeEnabling) {
+  Harness h({1}, [](Cia402DriveOptions& d) { d.initial_position_counts = 12345; });
+  ASSERT_TRUE(h.bring_up());
+  EXPECT_EQ(h.master.axis(0).target_counts, 12345);
+  EXPECT_EQ(h.drive(0).setpoint_counts(), 12345);
+  EXPECT_EQ(h.drive(0).position_counts(), 12345);
+}
+
+TEST(Cia402MasterBringUp, StepsTheControlwordAndChecksEachState) {
+  Harness h({1});
+  h.record = true;
+  ASSERT_TRUE(h.bring_up());
+  std::vector<std::uint16_t> cws;
+  for (const auto& f : h.bus_log) {
+    if (f.id == 0x201 && (cws.empty() || cws.back() != get_u16(f.data.data()))) {
+      cws.push_back(get_u16(f.data.data()));
+    }
+  }
+  EXPECT_EQ(cws, (std::vector<std::uint16_t>{0x06, 0x07, 0x0F}));
+}
+
+TEST(Cia402MasterBringUp, SendsResetCommunicationThenStart) {
+  Harness h({1});
+  h.record = true;
+  ASSERT_TRUE(h.bring_up());
+  std::vector<std::uint8_t> nmt;
+  for (const auto& f : h.bus_log) {
+    if (f.id == 0x000) nmt.push_back(f.data[0]);
+  }
+  EXPECT_EQ(nmt, (std::vector<std::uint8_t>{0x82, 0x01}));
+}
+
+TEST(Cia402MasterBringUp, WritesAConfiguredPdoMapping) {
+  auto axes = axes_for({1});
+  PdoMapping m;
+  m.rpdo1 = make_pdo(0x301, {{kControlword, 0, 16}, {kTargetPosition, 0, 32}});
+  m.tpdo1 = make_pdo(0x1A1, {{kStatusword, 0, 16}, {kPositionActual, 0, 32}});
+  m.tpdo2 = make_pdo(0x2A1, {{kFollowingError, 0, 32}, {kVelocityActual, 0, 32}});
+  axes[0].mapping = m;
+  Harness h({}, axes);
+  ASSERT_TRUE(h.bring_up()) << h.master.bring_up_error(0);
+  EXPECT_EQ(h.drive(0).mapping(), m);
+  EXPECT_GT(h.master.axis(0).tpdo2_received, 0u);
+}
+
+TEST(Cia402MasterBringUp, ResetsAFaultWithARisingEdge) {
+  Harness h({1});
+  h.record = true;
+  h.power_on();
+  h.drive(0).raise_fault(0x3210, h.now, h.drive_out);
+  h.deliver();
+  h.master.bring_up_all(h.now);
+  ASSERT_TRUE(h.run_until([&] { return !h.master.any_bringing_up(); }));
+  ASSERT_TRUE(h.master.all_enabled()) << h.master.bring_up_error(0);
+  std::vector<std::uint16_t> cws;
+  for (const auto& f : h.bus_log) {
+    if (f.id == 0x201 && (cws.empty() || cws.back() != get_u16(f.data.data()))) {
+      cws.push_back(get_u16(f.data.data()));
+    }
+  }
+  EXPECT_EQ(cws, (std::vector<std::uint16_t>{0x00, 0x80, 0x06, 0x07, 0x0F}));
+}
+
+TEST(Cia402MasterBringUp, FailsOnADriveStuckInFault) {
+  Harness h({2});
+  h.power_on();
+  h.drive(0).raise_fault(0x4310, h.now, h.drive_out, true);
+  h.deliver();
+  h.master.bring_up_all(h.now);
+  ASSERT_TRUE(h.run_until([&] { return !h.master.any_bringing_up(); }));
+  EXPECT_EQ(h.master.axis(0).phase, AxisPhase::failed);
+  const std::string e = h.master.bring_up_error(0);
+  EXPECT_TRUE(contains(e, "node 2")) << e;
+  EXPECT_TRUE(contains(e, "fault did not clear")) << e;
+  EXPECT_TRUE(Harness::has(h.events(), Cia402EventKind::bring_up_failed));
+}
+
+TEST(Cia402MasterBringUp, FailsWithATimeoutOnADriveThatNeverAnswers) {
+  Harness h({1, 5});
+  h.dead.insert(5);
+  ASSERT_FALSE(h.bring_up());
+  EXPECT_TRUE(h.master.axis(0).enabled());
+  EXPECT_EQ(h.master.axis(1).phase, AxisPhase::failed);
+  const std::string e = h.master.bring_up_error(1);
+  EXPECT_TRUE(contains(e, "node 5")) << e;
+  EXPECT_TRUE(contains(e, "no boot-up message within 2000 ms")) << e;
+}
+
+TEST(Cia402MasterBringUp, NamesTheSdoStepWhenTheDriveStaysSilent) {
+  Cia402MasterOptions o;
+  o.reset_communication = false;
+  Harness h(o, axes_for({5}));
+  h.dead.insert(5);
+  ASSERT_FALSE(h.bring_up());
+  const std::string e = h.master.bring_up_error(0);
+  EXPECT_TRUE(contains(e, "node 5: step 'SDO write 0x6060:00")) << e;
+  EXPECT_TRUE(contains(e, "timed out")) << e;
+}
+
+TEST(Cia402MasterBringUp, ReportsAnSdoAbortWithItsMeaning) {
+  Harness h({1});
+  h.to_master_filter = [](CanFrame& f) {
+    if (f.id == 0x581 && get_u16(f.data.data() + 1) == kProducerHeartbeat) {
+      f.data[0] = 0x80;
+      put_u32(f.data.data() + 4, sdo_abort::kInvalidValue);
+    }
+    return true;
+  };
+  ASSERT_FALSE(h.bring_up());
+  const std::string e = h.master.bring_up_error(0);
+  EXPECT_TRUE(contains(e, "0x1017:00")) << e;
+  EXPECT_TRUE(contains(e, "0x06090030 (invalid value for parameter)")) << e;
+}
+
+TEST(Cia402MasterBringUp, FailsWhenTheModeIsNotConfirmed) {
+  Harness h({1}, [](Cia402DriveOptions& d) { d.confirm_mode = false; });
+  ASSERT_FALSE(h.bring_up());
+  const std::string e = h.master.bring_up_error(0);
+  EXPECT_TRUE(contains(e, "0x6061")) << e;
+  EXPECT_TRUE(contains(e, "is 0, expected 8")) << e;
+}
+
+TEST(Cia402MasterBringUp, FailsWhenNoTpdoArrives) {
+  Harness h({1});
+  h.to_master_filter = [](CanFrame& f) { return f.id != 0x181; };
+  ASSERT_FALSE(h.bring_up());
+  const std::string e = h.master.bring_up_error(0);
+  EXPECT_TRUE(contains(e, "no TPDO1 (COB-ID 0x181)")) << e;
+}
+
+TEST(Cia402MasterBringUp, FailsWhenTheDriveDoesNotSwitchOn) {
+  Harness h({1});
+  // The drive never sees a controlword: it stays in switch on disabled.
+  h.to_drive_filter = [](CanFrame& f) { return f.id != 0x201; };
+  ASSERT_FALSE(h.bring_up());
+  const std::string e = h.master.bring_up_error(0);
+  EXPECT_TRUE(contains(e, "controlword 0x06 (shutdown)")) << e;
+  EXPECT_TRUE(contains(e, "did not reach 'ready to switch on' within 500 ms")) << e;
+  EXPECT_TRUE(contains(e, "statusword 0x0240: switch on disabled")) << e;
+}
+
+// ---- cycle ----
+
+TEST(Cia402MasterCycle, SendsSyncThenOneRpdoPerAxis) {
+  Harness h({1, 2});
+  ASSERT_TRUE(h.bring_up());
+  FrameOutbox out(16);
+  h.master.cycle(h.now + 1ms, out);
+  ASSERT_EQ(out.size(), 3u);
+  EXPECT_EQ(out.frames()[0].id, 0x080u);
+  EXPECT_EQ(out.frames()[0].len, 0);
+  EXPECT_EQ(out.frames()[1].id, 0x201u);
+  EXPECT_EQ(out.frames()[2].id, 0x202u);
+  Rpdo1 r;
+  ASSERT_TRUE(decode_rpdo1(out.frames()[1], 1, r));
+  EXPECT_EQ(r.controlword, 0x0F);
+}
+
+TEST(Cia402MasterCycle, SendsTheSyncCounter) {
+  Cia402MasterOptions o;
+  o.sync_counter_overflow = 3;
+  Cia402Master m(o, axes_for({1}));
+  FrameOutbox out(16);
+  std::vector<int> counters;
+  for (int i = 0; i < 4; ++i) {
+    out.clear();
+    m.cycle(std::chrono::milliseconds(i), out);
+    ASSERT_EQ(out.frames()[0].len, 1);
+    counters.push_back(out.frames()[0].data[0]);
+  }
+  EXPECT_EQ(counters, (std::vector<int>{1, 2, 3, 1}));
+}
+
+TEST(Cia402MasterCycle, MovesTheDriveToTheHostTarget) {
+  Harness h({1});
+  ASSERT_TRUE(h.bring_up());
+  ASSERT_TRUE(h.master.set_target(0, 4242));
+  h.step();  // RPDO with 4242 goes out after SYNC k
+  EXPECT_EQ(h.drive(0).position_counts(), 0);
+  h.step();  // set-point at SYNC k+1
+  EXPECT_EQ(h.drive(0).position_counts(), 4242);
+  EXPECT_EQ(h.master.axis(0).position_counts, 4242);
+}
+
+TEST(Cia402MasterCycle, RecordsReceiveTimestamps) {
+  Harness h({1});
+  ASSERT_TRUE(h.bring_up());
+  h.step();
+  EXPECT_EQ(h.master.axis(0).position_time, h.now + 100us);
+  EXPECT_EQ(h.master.axis(0).following_error_time, h.now + 100us);
+  EXPECT_EQ(h.master.axis(0).position_age(h.now + 1ms), 900us);
+}
+
+TEST(Cia402MasterCycle, RefusesTargetsWhenNotEnabled) {
+  Cia402Master m({}, axes_for({1}));
+  EXPECT_FALSE(m.set_target(0, 5));
+}
+
+TEST(Cia402MasterCycle, ReportsARefusingSink) {
+  Cia402Master m({}, axes_for({1}));
+  FrameOutbox out(0);
+  EXPECT_EQ(m.cycle(1ms, out), CycleStatus::transmit_refused);
+  EXPECT_EQ(m.stats().transmit_refused, 1u);
+}
+
+// ---- monitoring ----
+
+void expect_quick_stop(Harness& h, std::size_t axis, std::int32_t held) {
+  FrameOutbox out(16);
+  h.master.cycle(h.now + 1ms, out);
+  bool found = false;
+  for (const auto& f : out.frames()) {
+    Rpdo1 r;
+    if (decode_rpdo1(f, h.master.axis(axis).node, r)) {
+      found = true;
+      EXPECT_EQ(r.controlword, kCwQuickStop);
+      EXPECT_EQ(r.target_counts, held);
+    }
+  }
+  EXPECT_TRUE(found);
+}
+
+TEST(Cia402MasterMonitoring, LostHeartbeatStopsTheAxisAndIsReported) {
+  Harness h({1, 2});
+  ASSERT_TRUE(h.bring_up());
+  ASSERT_TRUE(h.master.set_target(1, 77));
+  h.run(3);
+  h.events();
+  h.to_master_filter = [](CanFrame& f) { return f.id != 0x702; };
+  h.run(40);  // timeout 3 x 10 ms
+  const auto ev = h.events();
+  ASSERT_TRUE(Harness::has(ev, Cia402EventKind::heartbeat_lost));
+  for (const auto& e : ev) {
+    if (e.kind == Cia402EventKind::heartbeat_lost) {
+      EXPECT_EQ(e.node, 2);
+      EXPECT_TRUE(e.stopped);
+      EXPECT_EQ(describe(e), "node 2 (axis 1): heartbeat lost; axis quick-stopped");
+    }
+  }
+  EXPECT_EQ(h.master.axis(1).phase, AxisPhase::stopped);
+  EXPECT_TRUE(h.master.axis(0).enabled());
+  EXPECT_FALSE(h.master.set_target(1, 1000));
+  expect_quick_stop(h, 1, 77);
+}
+
+TEST(Cia402MasterMonitoring, EmcyStopsTheAxisAndIsReported) {
+  Harness h({1});
+  ASSERT_TRUE(h.bring_up());
+  h.events();
+  EmcyMessage m;
+  m.node = 1;
+  m.error_code = 0x7500;
+  m.error_register = 0x11;
+  h.drive_out.push(encode_emcy(m));  // an EMCY without a fault of the drive
+  h.deliver();
+  const auto ev = h.events();
+  ASSERT_EQ(ev.size(), 1u);
+  EXPECT_EQ(ev[0].kind, Cia402EventKind::emcy);
+  EXPECT_EQ(ev[0].code, 0x7500);
+  EXPECT_TRUE(ev[0].stopped);
+  EXPECT_TRUE(contains(describe(ev[0]), "EMCY 0x7500 (additional modules), error register 0x11"));
+  EXPECT_EQ(h.master.axis(0).phase, AxisPhase::stopped);
+  expect_quick_stop(h, 0, 0);
+}
+
+TEST(Cia402MasterMonitoring, EmcyErrorResetDoesNotStop) {
+  Harness h({1});
+  ASSERT_TRUE(h.bring_up());
+  h.events();
+  EmcyMessage m;
+  m.node = 1;
+  h.drive_out.push(encode_emcy(m));
+  h.deliver();
+  EXPECT_TRUE(Harness::has(h.events(), Cia402EventKind::emcy_reset));
+  EXPECT_TRUE(h.master.axis(0).enabled());
+}
+
+TEST(Cia402MasterMonitoring, DriveFaultStopsTheAxis) {
+  Harness h({1});
+  ASSERT_TRUE(h.bring_up());
+  h.events();
+  h.drive(0).raise_fault(0x2310, h.now, h.drive_out);
+  h.deliver();
+  h.run(2);
+  const auto ev = h.events();
+  EXPECT_TRUE(Harness::has(ev, Cia402EventKind::emcy));
+  EXPECT_EQ(h.master.axis(0).phase, AxisPhase::stopped);
+  EXPECT_EQ(h.master.axis(0).last_emcy_code, 0x2310);
+}
+
+TEST(Cia402MasterMonitoring, FaultBitAloneStopsTheAxis) {
+  Harness h({1});
+  ASSERT_TRUE(h.bring_up());
+  h.events();
+  h.to_master_filter = [](CanFrame& f) { return f.id != 0x081; };  // EMCY lost
+  h.drive(0).raise_fault(0x2310, h.now, h.drive_out);
+  h.deliver();
+  h.run(2);
+  EXPECT_TRUE(Harness::has(h.events(), Cia402EventKind::drive_fault));
+  EXPECT_EQ(h.master.axis(0).phase, AxisPhase::stopped);
+}
+
+TEST(Cia402MasterMonitoring, RecoversAfterAFault) {
+  Harness h({1});
+  ASSERT_TRUE(h.bring_up());
+  h.drive(0).raise_fault(0x2310, h.now, h.drive_out);
+  h.deliver();
+  h.run(2);
+  ASSERT_EQ(h.master.axis(0).phase, AxisPhase::stopped);
+  ASSERT_TRUE(h.master.recover(0, h.now));
+  ASSERT_TRUE(h.run_until([&] { return h.master.axis(0).enabled(); }, 200));
+  EXPECT_EQ(h.drive(0).state(), Cia402State::operation_enabled);
+}
+
+TEST(Cia402MasterMonitoring, BusOffStopsAllAxes) {
+  Harness h({1, 2, 3});
+  ASSERT_TRUE(h.bring_up());
+  h.events();
+  h.master.on_bus_off(h.now);
+  for (std::size_t i = 0; i < 3; ++i) EXPECT_EQ(h.master.axis(i).phase, AxisPhase::stopped);
+  const auto ev = h.events();
+  ASSERT_EQ(ev.size(), 1u);
+  EXPECT_EQ(ev[0].kind, Cia402EventKind::bus_off);
+  EXPECT_EQ(describe(ev[0]), "bus: bus-off; all axes quick-stopped");
+}
+
+TEST(Cia402MasterMonitoring, BusOffErrorFrameStopsAllAxes) {
+  Harness h({1, 2});
+  ASSERT_TRUE(h.bring_up());
+  ReceivedFrame rx;
+  rx.frame.error = true;
+  rx.frame.id = kErrorFlag | 0x40;
+  rx.frame.len = 8;
+  h.master.on_frame(rx);
+  EXPECT_EQ(h.master.axis(0).phase, AxisPhase::stopped);
+  EXPECT_EQ(h.master.axis(1).phase, AxisPhase::stopped);
+  EXPECT_EQ(h.master.stats().error_frames, 1u);
+}
+
+TEST(Cia402MasterMonitoring, ChannelErrorStopsAllAxes) {
+  Harness h({1});
+  ASSERT_TRUE(h.bring_up());
+  h.events();
+  h.master.on_channel_error(std::make_error_code(std::errc::network_down), h.now);
+  EXPECT_EQ(h.master.axis(0).phase, AxisPhase::stopped);
+  const auto ev = h.events();
+  ASSERT_EQ(ev.size(), 1u);
+  EXPECT_EQ(ev[0].kind, Cia402EventKind::channel_error);
+  EXPECT_TRUE(contains(describe(ev[0]), "channel error"));
+}
+
+TEST(Cia402MasterMonitoring, CountsAndReportsAWrongLengthTpdo) {
+  Harness h({1});
+  ASSERT_TRUE(h.bring_up());
+  h.events();
+  h.to_master_filter = [](CanFrame& f) {
+    if (f.id == 0x181) f.len = 5;
+    return true;
+  };
+  h.step();
+  h.step();
+  EXPECT_EQ(h.master.axis(0).wrong_length_pdos, 2u);
+  EXPECT_EQ(h.master.stats().wrong_length_pdos, 2u);
+  const auto ev = h.events();
+  ASSERT_TRUE(Harness::has(ev, Cia402EventKind::wrong_length_pdo));
+  for (const auto& e : ev) {
+    if (e.kind == Cia402EventKind::wrong_length_pdo) {
+      EXPECT_EQ(describe(e),
+                "node 1 (axis 0): PDO COB-ID 0x181 with 5 bytes, mapping has 6 (1 so far)");
+    }
+  }
+}
+
+TEST(Cia402MasterMonitoring, StopsAfterTooManyMissingTpdos) {
+  Harness h({1});
+  ASSERT_TRUE(h.bring_up());
+  h.events();
+  h.to_master_filter = [](CanFrame& f) { return f.id != 0x181; };
+  h.run(5);
+  EXPECT_EQ(h.master.axis(0).phase, AxisPhase::stopped);
+  EXPECT_GE(h.master.axis(0).missing_total, 3u);
+  EXPECT_TRUE(Harness::has(h.events(), Cia402EventKind::tpdo_missing));
+}
+
+TEST(Cia402MasterMonitoring, CountsAndReportsUnknownCobIds) {
+  Harness h({1});
+  ReceivedFrame rx;
+  rx.frame = make_frame(0x3F0, std::array<std::uint8_t, 2>{1, 2});
+  h.master.on_frame(rx);
+  h.master.on_frame(rx);
+  EXPECT_EQ(h.master.stats().unknown_cob_ids, 2u);
+  const auto ev = h.events();
+  ASSERT_EQ(ev.size(), 1u);  // rate-limited
+  EXPECT_EQ(ev[0].kind, Cia402EventKind::unknown_cob_id);
+  EXPECT_EQ(ev[0].cob_id, 0x3F0u);
+}
+
+TEST(Cia402MasterMonitoring, IgnoresOwnFrames) {
+  Harness h({1});
+  ReceivedFrame rx;
+  rx.frame = encode_sync({});
+  rx.own = true;
+  h.master.on_frame(rx);
+  EXPECT_EQ(h.master.stats().unknown_cob_ids, 0u);
+}
+
+TEST(Cia402MasterMonitoring, MalformedEmcyStops) {
+  Harness h({1});
+  ASSERT_TRUE(h.bring_up());
+  h.events();
+  ReceivedFrame rx;
+  rx.frame = make_frame(0x081, std::array<std::uint8_t, 3>{0x10, 0x23, 0x01});
+  h.master.on_frame(rx);
+  EXPECT_EQ(h.master.axis(0).phase, AxisPhase::stopped);
+  EXPECT_TRUE(Harness::has(h.events(), Cia402EventKind::malformed_frame));
+}
+
+TEST(Cia402MasterMonitoring, DriveRebootIsReported) {
+  Harness h({1});
+  ASSERT_TRUE(h.bring_up());
+  h.events();
+  h.drive(0).power_on(h.now, h.drive_out);
+  h.deliver();
+  const auto ev = h.events();
+  ASSERT_TRUE(Harness::has(ev, Cia402EventKind::nmt_state_changed));
+  EXPECT_EQ(h.master.axis(0).phase, AxisPhase::stopped);
+}
+
+TEST(Cia402MasterMonitoring, CountsDroppedEvents) {
+  Cia402MasterOptions o;
+  o.event_capacity = 1;
+  Cia402Master m(o, axes_for({1}));
+  m.on_bus_off(0ns);
+  m.on_bus_off(1ns);
+  EXPECT_EQ(m.pending_events(), 1u);
+  EXPECT_EQ(m.stats().events_dropped, 1u);
+}
+
+TEST(Cia402MasterHost, RunsTwoBusesIndependently) {
+  Harness a({1, 2});
+  Harness b({1});
+  ASSERT_TRUE(a.bring_up());
+  ASSERT_TRUE(b.bring_up());
+  a.master.on_bus_off(a.now);
+  EXPECT_EQ(a.master.axis(0).phase, AxisPhase::stopped);
+  EXPECT_TRUE(b.master.axis(0).enabled());
+}
+
+}  // namespace
+}  // namespace autoshaper::can_io

@@ -1,0 +1,266 @@
+// The SDO client against the drive's SDO server, frames moved by hand.
+#include "autoshaper/can_io/sdo_client.hpp"
+
+#include <gtest/gtest.h>
+
+#include "autoshaper/can_io/cia402_drive.hpp"
+
+namespace autoshaper::can_io {
+namespace {
+
+using namespace std::chrono_literals;
+using std::chrono::nanoseconds;
+
+class SdoClientTest : public ::testing::Test {
+ protected:
+  SdoClientTest() : drive({.node = 3, .initial_position_counts = -42}, follow_target_plant()) {
+    drive.power_on(now, to_client);
+    to_client.clear();
+  }
+
+  // Moves requests to the server and replies back, `drop_requests` requests lost first.
+  void exchange() {
+    for (const auto& f : to_server.frames()) {
+      sent.push_back(f);
+      if (drop_requests > 0) {
+        --drop_requests;
+        continue;
+      }
+      drive.on_frame(f, now, to_client);
+    }
+    to_server.clear();
+    for (const auto& f : to_client.frames()) {
+      CanFrame g = f;
+      if (rewrite) rewrite(g);
+      client.on_frame(g);
+    }
+    to_client.clear();
+  }
+
+  // Runs until the transfer finishes, advancing time in 10 ms steps.
+  void finish() {
+    exchange();
+    for (int i = 0; i < 100 && client.busy(); ++i) {
+      now += 10ms;
+      client.poll(now, to_server);
+      exchange();
+    }
+    client.poll(now, to_server);
+    exchange();
+  }
+
+  nanoseconds now{5s};
+  Cia402Drive drive;
+  SdoClient client{3, {50ms, 2}};
+  FrameOutbox to_server{16};
+  FrameOutbox to_client{16};
+  std::vector<CanFrame> sent;
+  int drop_requests = 0;
+  std::function<void(CanFrame&)> rewrite;
+};
+
+TEST_F(SdoClientTest, ReadsATwoByteObject) {
+  ASSERT_TRUE(client.read(0x6041, 0, now, to_server));
+  finish();
+  ASSERT_EQ(client.status(), SdoStatus::done);
+  EXPECT_EQ(client.result().size, 2);
+  EXPECT_EQ(client.result().value, drive.statusword());
+}
+
+TEST_F(SdoClientTest, ReadsAFourByteSignedObject) {
+  ASSERT_TRUE(client.read(0x6064, 0, now, to_server));
+  finish();
+  ASSERT_EQ(client.status(), SdoStatus::done);
+  EXPECT_EQ(client.result().size, 4);
+  EXPECT_EQ(static_cast<std::int32_t>(client.result().value), -42);
+}
+
+TEST_F(SdoClientTest, ReadsAOneByteObject) {
+  ASSERT_TRUE(client.read(0x60C2, 0, now, to_server));
+  finish();
+  ASSERT_EQ(client.status(), SdoStatus::done);
+  EXPECT_EQ(client.result().size, 1);
+  EXPECT_EQ(client.result().value, 2u);
+}
+
+TEST_F(SdoClientTest, WritesOneByte) {
+  ASSERT_TRUE(client.write(0x6060, 0, 8, 1, now, to_server));
+  finish();
+  EXPECT_EQ(client.status(), SdoStatus::done);
+  EXPECT_EQ(drive.mode(), 8);
+  EXPECT_EQ(drive.mode_display(), 8);
+}
+
+TEST_F(SdoClientTest, WritesTwoBytes) {
+  ASSERT_TRUE(client.write(0x1017, 0, 250, 2, now, to_server));
+  finish();
+  EXPECT_EQ(client.status(), SdoStatus::done);
+  EXPECT_EQ(drive.heartbeat_ms(), 250);
+}
+
+TEST_F(SdoClientTest, WritesFourBytes) {
+  ASSERT_TRUE(client.write(0x607A, 0, static_cast<std::uint32_t>(-1000), 4, now, to_server));
+  finish();
+  EXPECT_EQ(client.status(), SdoStatus::done);
+  std::uint32_t v = 0;
+  std::uint8_t size = 0;
+  ASSERT_EQ(drive.read_object(0x607A, 0, v, size), 0u);
+  EXPECT_EQ(static_cast<std::int32_t>(v), -1000);
+}
+
+TEST_F(SdoClientTest, ReportsANonexistentObjectWithItsMeaning) {
+  ASSERT_TRUE(client.read(0x2000, 0, now, to_server));
+  finish();
+  ASSERT_EQ(client.status(), SdoStatus::failed);
+  EXPECT_EQ(client.result().error, std::error_code(CanopenErrc::sdo_abort));
+  EXPECT_EQ(client.result().abort_code, sdo_abort::kNoObject);
+  EXPECT_EQ(describe(client.result(), 3),
+            "node 3: SDO read 0x2000:00 aborted by the server: 0x06020000 (object does not exist "
+            "in the object dictionary)");
+}
+
+TEST_F(SdoClientTest, ReportsAWriteToAReadOnlyObject) {
+  ASSERT_TRUE(client.write(0x6041, 0, 0, 2, now, to_server));
+  finish();
+  EXPECT_EQ(client.result().abort_code, sdo_abort::kReadOnly);
+}
+
+TEST_F(SdoClientTest, ReportsANonexistentSubindex) {
+  ASSERT_TRUE(client.read(0x60C2, 3, now, to_server));
+  finish();
+  EXPECT_EQ(client.result().abort_code, sdo_abort::kNoSubindex);
+}
+
+TEST_F(SdoClientTest, ReportsAWriteOfTheWrongLength) {
+  ASSERT_TRUE(client.write(0x6060, 0, 8, 2, now, to_server));
+  finish();
+  EXPECT_EQ(client.result().abort_code, sdo_abort::kLengthTooHigh);
+  ASSERT_TRUE(client.write(0x607A, 0, 8, 2, now, to_server));
+  finish();
+  EXPECT_EQ(client.result().abort_code, sdo_abort::kLengthTooLow);
+}
+
+TEST_F(SdoClientTest, ReportsAnInvalidMode) {
+  ASSERT_TRUE(client.write(0x6060, 0, 1, 1, now, to_server));
+  finish();
+  EXPECT_EQ(client.result().abort_code, sdo_abort::kInvalidValue);
+}
+
+TEST_F(SdoClientTest, RetriesAfterATimeout) {
+  drop_requests = 1;
+  ASSERT_TRUE(client.read(0x6041, 0, now, to_server));
+  finish();
+  EXPECT_EQ(client.status(), SdoStatus::done);
+  EXPECT_EQ(client.result().attempts, 2u);
+}
+
+TEST_F(SdoClientTest, FailsAfterTheLastRetryAndAbortsTheServer) {
+  drop_requests = 100;
+  ASSERT_TRUE(client.read(0x6041, 0, now, to_server));
+  finish();
+  ASSERT_EQ(client.status(), SdoStatus::failed);
+  EXPECT_EQ(client.result().error, std::error_code(CanopenErrc::sdo_timeout));
+  EXPECT_EQ(client.result().attempts, 3u);
+  ASSERT_EQ(sent.size(), 4u);  // three requests and the abort
+  EXPECT_EQ(sent.back().data[0], 0x80);
+  EXPECT_EQ(get_u32(sent.back().data.data() + 4), sdo_abort::kTimeout);
+  EXPECT_EQ(describe(client.result(), 3),
+            "node 3: SDO read 0x6041:00 timed out: no reply after 3 attempt(s)");
+}
+
+TEST_F(SdoClientTest, RejectsAReplyForAnotherObject) {
+  rewrite = [](CanFrame& f) { f.data[3] = 1; };  // subindex 1 instead of 0
+  ASSERT_TRUE(client.read(0x6041, 0, now, to_server));
+  finish();
+  ASSERT_EQ(client.status(), SdoStatus::failed);
+  EXPECT_EQ(client.result().error, std::error_code(CanopenErrc::sdo_wrong_object));
+  EXPECT_NE(describe(client.result(), 3).find("0x6041:01"), std::string::npos);
+}
+
+TEST_F(SdoClientTest, RejectsASegmentReply) {
+  rewrite = [](CanFrame& f) { f.data[0] = 0x10; };  // upload segment with toggle bit
+  ASSERT_TRUE(client.read(0x6041, 0, now, to_server));
+  finish();
+  EXPECT_EQ(client.result().error, std::error_code(CanopenErrc::sdo_unexpected_reply));
+}
+
+TEST_F(SdoClientTest, RejectsAWriteReplyToARead) {
+  rewrite = [](CanFrame& f) { f.data[0] = 0x60; };
+  ASSERT_TRUE(client.read(0x6041, 0, now, to_server));
+  finish();
+  EXPECT_EQ(client.result().error, std::error_code(CanopenErrc::sdo_unexpected_reply));
+}
+
+TEST_F(SdoClientTest, RejectsASegmentedUploadAndReleasesTheServer) {
+  rewrite = [](CanFrame& f) { f.data[0] = 0x41; };
+  ASSERT_TRUE(client.read(0x6041, 0, now, to_server));
+  finish();
+  EXPECT_EQ(client.result().error, std::error_code(CanopenErrc::sdo_not_expedited));
+  ASSERT_FALSE(sent.empty());
+  EXPECT_EQ(sent.back().data[0], 0x80);
+  EXPECT_EQ(get_u32(sent.back().data.data() + 4), sdo_abort::kInvalidCommand);
+}
+
+TEST_F(SdoClientTest, RejectsAShortReply) {
+  rewrite = [](CanFrame& f) { f.len = 5; };
+  ASSERT_TRUE(client.read(0x6041, 0, now, to_server));
+  finish();
+  EXPECT_EQ(client.result().error, std::error_code(CanopenErrc::sdo_unexpected_reply));
+}
+
+TEST_F(SdoClientTest, ReportsAToggleAbortByName) {
+  rewrite = [](CanFrame& f) {
+    f.data[0] = 0x80;
+    put_u32(f.data.data() + 4, sdo_abort::kToggleBit);
+  };
+  ASSERT_TRUE(client.read(0x6041, 0, now, to_server));
+  finish();
+  EXPECT_NE(describe(client.result(), 3).find("toggle bit not alternated"), std::string::npos);
+}
+
+TEST_F(SdoClientTest, AllowsOneTransferAtATime) {
+  ASSERT_TRUE(client.read(0x6041, 0, now, to_server));
+  EXPECT_FALSE(client.read(0x6064, 0, now, to_server));
+  EXPECT_FALSE(client.write(0x6060, 0, 8, 1, now, to_server));
+  finish();
+  EXPECT_EQ(client.result().index, 0x6041);
+}
+
+TEST_F(SdoClientTest, CountsStrayReplies) {
+  client.on_frame(encode_sdo_download_reply(3, 0x6060, 0));
+  EXPECT_EQ(client.stray_replies(), 1u);
+  EXPECT_EQ(client.status(), SdoStatus::idle);
+}
+
+TEST_F(SdoClientTest, IgnoresOtherNodes) {
+  EXPECT_FALSE(client.on_frame(encode_sdo_download_reply(4, 0x6060, 0)));
+}
+
+TEST(SdoServer, AbortsASegmentedDownload) {
+  Cia402Drive drive({.node = 1}, follow_target_plant());
+  FrameOutbox out(8);
+  drive.power_on(0ns, out);
+  out.clear();
+  CanFrame f = encode_sdo_download_request(1, 0x6060, 0, 0, 4);
+  f.data[0] = 0x21;  // initiate segmented download
+  drive.on_frame(f, 0ns, out);
+  ASSERT_EQ(out.size(), 1u);
+  EXPECT_EQ(out.frames()[0].data[0], 0x80);
+  EXPECT_EQ(get_u32(out.frames()[0].data.data() + 4), sdo_abort::kInvalidCommand);
+}
+
+TEST(SdoServer, AcceptsAWriteWithoutSizeIndicated) {
+  Cia402Drive drive({.node = 1}, follow_target_plant());
+  FrameOutbox out(8);
+  drive.power_on(0ns, out);
+  out.clear();
+  CanFrame f = encode_sdo_download_request(1, 0x1017, 0, 100, 4);
+  f.data[0] = 0x22;
+  drive.on_frame(f, 0ns, out);
+  ASSERT_EQ(out.size(), 1u);
+  EXPECT_EQ(out.frames()[0].data[0], 0x60);
+  EXPECT_EQ(drive.heartbeat_ms(), 100);
+}
+
+}  // namespace
+}  // namespace autoshaper::can_io
