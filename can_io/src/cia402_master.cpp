@@ -396,8 +396,12 @@ bool Cia402Master::recover(std::size_t i, nanoseconds now) {
       !a.nmt_started || !a.state.have_position) {
     return false;
   }
+  if (a.state.heartbeat_lost ||
+      (a.state.heartbeat_seen && a.state.nmt_state != NmtState::operational)) {
+    bring_up(i, now);  // the node is gone or left operational: start from NMT
+    return true;
+  }
   a.failure = {};
-  a.state.heartbeat_lost = false;
   a.state.missing_cycles = 0;
   start_enable_sequence(a, now);
   return true;

@@ -418,6 +418,29 @@ TEST(Cia402MasterMonitoring, RecoversAfterAFault) {
   EXPECT_EQ(h.drive(0).state(), Cia402State::operation_enabled);
 }
 
+TEST(Cia402MasterMonitoring, RecoversFromAQuickStop) {
+  Harness h({1});
+  ASSERT_TRUE(h.bring_up());
+  h.master.on_bus_off(h.now);
+  h.run(3);
+  ASSERT_EQ(h.drive(0).state(), Cia402State::quick_stop_active);
+  ASSERT_TRUE(h.master.recover(0, h.now));
+  ASSERT_TRUE(h.run_until([&] { return h.master.axis(0).enabled(); }, 200));
+  EXPECT_EQ(h.drive(0).state(), Cia402State::operation_enabled);
+}
+
+TEST(Cia402MasterMonitoring, RecoversARebootedDriveWithAFullBringUp) {
+  Harness h({1});
+  ASSERT_TRUE(h.bring_up());
+  h.drive(0).power_on(h.now, h.drive_out);
+  h.deliver();
+  ASSERT_EQ(h.master.axis(0).phase, AxisPhase::stopped);
+  ASSERT_TRUE(h.master.recover(0, h.now));
+  EXPECT_EQ(h.master.axis(0).phase, AxisPhase::resetting);
+  ASSERT_TRUE(h.run_until([&] { return h.master.axis(0).enabled(); }, 500));
+  EXPECT_EQ(h.drive(0).mode(), 8);
+}
+
 TEST(Cia402MasterMonitoring, BusOffStopsAllAxes) {
   Harness h({1, 2, 3});
   ASSERT_TRUE(h.bring_up());

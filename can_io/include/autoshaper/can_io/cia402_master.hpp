@@ -199,7 +199,9 @@ class Cia402Master {
   void bring_up(std::size_t axis, std::chrono::nanoseconds now);
   void bring_up_all(std::chrono::nanoseconds now);
   // A stopped or failed axis past NMT start: fault reset if needed, then 0x06 -> 0x07 -> 0x0F
-  // with the target set to the actual position. False if the axis is not in such a state.
+  // with the target set to the actual position; if its heartbeat was lost or shows another
+  // NMT state than operational, the full bring-up instead. False if the axis is not stopped
+  // or failed, or never got past NMT start (use bring_up()).
   bool recover(std::size_t axis, std::chrono::nanoseconds now);
   // Quick stop on the host's request (no event is queued).
   void quick_stop(std::size_t axis) noexcept;
