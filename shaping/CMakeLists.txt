@@ -5,6 +5,7 @@ autoshaper_module(shaping
     src/designs.cpp
     src/discretization.cpp
     src/streaming.cpp
+    src/robust_design.cpp
     src/numerical_design.cpp
   DEPS Eigen3::Eigen fmt::fmt
   PRIVATE_DEPS Ceres::ceres)

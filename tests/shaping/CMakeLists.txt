@@ -3,6 +3,7 @@ autoshaper_test(shaping_tests
     shaper_test.cpp
     design_test.cpp
     discretization_test.cpp
+    robust_design_test.cpp
     numerical_design_test.cpp
   LIBS autoshaper::shaping
   LABELS shaping)

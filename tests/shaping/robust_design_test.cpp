@@ -1,0 +1,75 @@
+#include "autoshaper/shaping/robust_design.hpp"
+
+#include <gtest/gtest.h>
+
+#include "autoshaper/shaping/sensitivity.hpp"
+
+namespace autoshaper::shaping {
+namespace {
+
+UncertainMode uncertain(double f_hz, double zeta, double f_std_rel, double zeta_std = 0.0) {
+  const Mode m = Mode::from_hz(f_hz, zeta);
+  return {m, f_std_rel * m.natural_frequency_rad_s, zeta_std};
+}
+
+// The worst V over the ±3σ band on a grid finer than the designer's.
+double worst_on_fine_grid(const Shaper& s, const UncertainMode& m) {
+  const double w = m.estimate.natural_frequency_rad_s, dw = 3 * m.frequency_std_rad_s;
+  return worst_residual_vibration(s, w - dw, w + dw, std::max(0.0, m.estimate.damping_ratio - 3 * m.damping_std),
+                                  m.estimate.damping_ratio + 3 * m.damping_std, 1001, 9)
+      .v;
+}
+
+TEST(RobustDesign, MoreUncertaintyBuysMoreDerivatives) {
+  int previous = -1;
+  for (double rel : {0.001, 0.02, 0.06, 0.09}) {
+    const UncertainMode m = uncertain(10.0, 0.05, rel);
+    const RobustDesign d = design_robust_shaper(std::span(&m, 1));
+    ASSERT_TRUE(d.meets_tolerance) << rel << ": " << d.reason;
+    ASSERT_EQ(d.derivatives.size(), 1u);
+    EXPECT_GE(d.derivatives[0], previous) << rel;
+    previous = d.derivatives[0];
+    EXPECT_LE(worst_on_fine_grid(d.shaper, m), 0.05 + 1e-3) << rel;
+    // And it is the shortest: one derivative fewer would not do.
+    if (d.derivatives[0] > 0) {
+      RobustDesignOptions fewer;
+      fewer.max_derivatives = d.derivatives[0] - 1;
+      EXPECT_FALSE(design_robust_shaper(std::span(&m, 1), fewer).meets_tolerance) << rel;
+    }
+  }
+  EXPECT_EQ(previous, 3);  // ±27 % needs ZVDDD (band 0.687-1.313 at 5 %)
+}
+
+TEST(RobustDesign, DurationBoundIsEnforcedWithAReason) {
+  const UncertainMode m = uncertain(2.0, 0.02, 0.08);
+  RobustDesignOptions o;
+  o.max_duration_s = 0.6;  // ZVD at 2 Hz lasts 0.5 s, ZVDD 0.75 s
+  const RobustDesign d = design_robust_shaper(std::span(&m, 1), o);
+  EXPECT_FALSE(d.meets_tolerance);
+  EXPECT_LE(d.shaper.duration_s(), 0.6);
+  EXPECT_NE(d.reason.find("mode 1"), std::string::npos) << d.reason;
+  o.max_duration_s = 0.1;  // not even ZV
+  EXPECT_THROW(design_robust_shaper(std::span(&m, 1), o), InvalidArgument);
+}
+
+TEST(RobustDesign, TwoModesAreShapedTogether) {
+  const UncertainMode modes[] = {uncertain(4.0, 0.02, 0.01), uncertain(11.0, 0.05, 0.03)};
+  const RobustDesign d = design_robust_shaper(modes);
+  ASSERT_TRUE(d.meets_tolerance) << d.reason;
+  EXPECT_EQ(d.derivatives.size(), 2u);
+  for (const UncertainMode& m : modes) EXPECT_LE(worst_on_fine_grid(d.shaper, m), 0.05 + 1e-3);
+  EXPECT_EQ(d.name().find('*') != std::string::npos, true);
+}
+
+TEST(RobustDesign, RejectsBadInput) {
+  const UncertainMode bad = uncertain(10.0, 0.05, -0.1);
+  EXPECT_THROW(design_robust_shaper(std::span(&bad, 1)), InvalidArgument);
+  RobustDesignOptions o;
+  o.vibration_tolerance = 0.0;
+  std::string error;
+  EXPECT_FALSE(o.is_valid(&error));
+  EXPECT_NE(error.find("vibration_tolerance"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace autoshaper::shaping
