@@ -9,6 +9,8 @@ autoshaper_defaults(autoshaper_tools_support)
 add_executable(autoshaper
   autoshaper/main.cpp
   autoshaper/design_command.cpp
-  autoshaper/sensitivity_command.cpp)
-target_link_libraries(autoshaper PRIVATE autoshaper::tools_support CLI11::CLI11)
+  autoshaper/sensitivity_command.cpp
+  autoshaper/identify_command.cpp)
+target_link_libraries(autoshaper PRIVATE autoshaper::tools_support autoshaper::identification
+  autoshaper::can_io CLI11::CLI11)
 autoshaper_defaults(autoshaper)

@@ -93,8 +93,10 @@ void DecaySegmenter::push_measured(double time_s, double value) {
   if (!moved_) return;
   const double tau = time_s - rest_start_s_;
   if (tau < options_.settle_delay_s || tau >= options_.max_window_s) return;
-  // A measured sample after the target has held one more period means the move has ended.
-  if (tau > 0.0) in_move_ = false;
+  // The move has ended once the target has held as long as a rest must (a shorter hold is a
+  // pause inside the move). Comparing with 0 instead counted every sample of a move as a move
+  // when the measurement comes a little after the target of the same cycle (as on a bus).
+  if (tau >= options_.min_reported_rest_s) in_move_ = false;
   current_.time_s.push_back(time_s);
   current_.value.push_back(value - current_.rest_position);
 }

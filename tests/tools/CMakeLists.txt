@@ -41,3 +41,9 @@ autoshaper_cli_test(sensitivity_plot 0 "plot written"
   sensitivity --shaper zv,zvd,ei --frequency-hz 1 --damping 0.2 --plot ${CMAKE_CURRENT_BINARY_DIR}/fig1.png)
 autoshaper_cli_test(sensitivity_csv_unwritable 2 "--csv: cannot write"
   sensitivity --frequency-hz 1 --damping 0.2 --csv /nonexistent/dir/x.csv)
+
+add_executable(identify_cli_tests identify_cli_test.cpp)
+target_link_libraries(identify_cli_tests PRIVATE GTest::gtest GTest::gtest_main fmt::fmt nlohmann_json::nlohmann_json)
+target_compile_definitions(identify_cli_tests PRIVATE AUTOSHAPER_BINARY="$<TARGET_FILE:autoshaper>")
+add_dependencies(identify_cli_tests autoshaper)
+gtest_discover_tests(identify_cli_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS tools)

@@ -26,5 +26,6 @@ double require_damping(const std::string& flag, double value);
 
 void add_design_command(CLI::App& app, Runner& run);
 void add_sensitivity_command(CLI::App& app, Runner& run);
+void add_identify_command(CLI::App& app, Runner& run);
 
 }  // namespace autoshaper::cli

@@ -42,6 +42,7 @@ int main(int argc, char** argv) {
   cli::Runner run;
   cli::add_design_command(app, run);
   cli::add_sensitivity_command(app, run);
+  cli::add_identify_command(app, run);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

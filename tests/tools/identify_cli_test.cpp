@@ -1,0 +1,232 @@
+// `autoshaper identify` end to end: recordings of a simulated machine written as candump logs
+// and CSV files, identified by the real command, its JSON checked against the truth.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <sstream>
+#include <string>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#ifndef AUTOSHAPER_BINARY
+#error "AUTOSHAPER_BINARY must name the autoshaper executable"
+#endif
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Machine {
+  double frequency_hz = 7.5;
+  double damping = 0.03;
+  double noise_counts = 0.5;
+  double counts_per_unit = 1000.0;  // positions in mm, 1 µm counts
+  int moves = 4;
+  double drop_fraction = 0.0;
+  unsigned seed = 1;
+};
+
+struct Sample {
+  double t, target, measured;
+  bool dropped;
+};
+
+// Point-to-point moves of 10 mm (smooth cosine velocity, 0.25 s) every 2.5 s through one
+// mode ω²/(s² + 2ζωs + ω²), integrated with RK4 at 10 µs and sampled at 1 kHz.
+std::vector<Sample> simulate(const Machine& m) {
+  const double w = 2 * M_PI * m.frequency_hz, z = m.damping;
+  std::mt19937 rng(m.seed);
+  std::normal_distribution<double> noise(0.0, m.noise_counts / m.counts_per_unit);
+  std::uniform_real_distribution<double> u01(0.0, 1.0);
+  auto target_at = [&](double t) {
+    const int k = static_cast<int>(std::floor(t / 2.5));
+    const double local = t - 2.5 * k, start = 10.0 * std::min(k, m.moves);
+    if (k >= m.moves || local >= 0.25) return 10.0 * std::min(k + 1, m.moves) - (k >= m.moves ? 0.0 : 0.0);
+    return start + 10.0 * (local / 0.25 - std::sin(2 * M_PI * local / 0.25) / (2 * M_PI));
+  };
+  std::vector<Sample> out;
+  double x = 0, v = 0;
+  const double h = 1e-5;
+  const int per_sample = 100;
+  const double end = 2.5 * m.moves + 0.5;
+  for (int i = 0; i * 1e-3 < end; ++i) {
+    const double t = i * 1e-3;
+    const double tq = std::round((target_at(t)) * m.counts_per_unit) / m.counts_per_unit;
+    const double xq = std::round((x + noise(rng)) * m.counts_per_unit) / m.counts_per_unit;
+    out.push_back({t, tq, xq, u01(rng) < m.drop_fraction});
+    for (int s = 0; s < per_sample; ++s) {
+      const double tt = t + s * h;
+      auto acc = [&](double tx, double xx, double vv) { return w * w * (target_at(tx) - xx) - 2 * z * w * vv; };
+      const double k1x = v, k1v = acc(tt, x, v);
+      const double k2x = v + 0.5 * h * k1v, k2v = acc(tt + h / 2, x + 0.5 * h * k1x, v + 0.5 * h * k1v);
+      const double k3x = v + 0.5 * h * k2v, k3v = acc(tt + h / 2, x + 0.5 * h * k2x, v + 0.5 * h * k2v);
+      const double k4x = v + h * k3v, k4v = acc(tt + h, x + h * k3x, v + h * k3v);
+      x += h / 6 * (k1x + 2 * k2x + 2 * k3x + k4x);
+      v += h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v);
+    }
+  }
+  return out;
+}
+
+std::string le32(std::int32_t v) {
+  const auto u = static_cast<std::uint32_t>(v);
+  return fmt::format("{:02X}{:02X}{:02X}{:02X}", u & 0xFF, (u >> 8) & 0xFF, (u >> 16) & 0xFF, u >> 24);
+}
+
+void write_candump(const fs::path& path, const std::vector<Sample>& samples, double cpu, int node = 1) {
+  std::ofstream out(path);
+  const double t0 = 1765600000.0;
+  for (const Sample& s : samples) {
+    const auto target = static_cast<std::int32_t>(std::lround(s.target * cpu));
+    const auto pos = static_cast<std::int32_t>(std::lround(s.measured * cpu));
+    out << fmt::format("({:.6f}) can0 080#\n", t0 + s.t);
+    out << fmt::format("({:.6f}) can0 {:03X}#0F00{}\n", t0 + s.t + 50e-6, 0x200 + node, le32(target));
+    if (!s.dropped) out << fmt::format("({:.6f}) can0 {:03X}#3700{}\n", t0 + s.t + 120e-6, 0x180 + node, le32(pos));
+  }
+}
+
+void write_csv(const fs::path& path, const std::vector<Sample>& samples) {
+  std::ofstream out(path);
+  out << "time_s,target,measured\n";
+  for (const Sample& s : samples) {
+    if (!s.dropped) out << fmt::format("{:.6f},{:.6f},{:.6f}\n", s.t, s.target, s.measured);
+  }
+}
+
+struct CommandRun {
+  int exit_code;
+  std::string out, err;
+};
+
+CommandRun run_command(const std::string& args) {
+  const fs::path dir = fs::temp_directory_path();
+  const fs::path out = dir / fmt::format("identify-{}.out", ::getpid());
+  const fs::path err = dir / fmt::format("identify-{}.err", ::getpid());
+  const std::string cmd = fmt::format("{} {} > {} 2> {}", AUTOSHAPER_BINARY, args, out.string(), err.string());
+  const int status = std::system(cmd.c_str());
+  auto slurp = [](const fs::path& p) {
+    std::ifstream in(p);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    return ss.str();
+  };
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, slurp(out), slurp(err)};
+}
+
+class IdentifyCommand : public ::testing::Test {
+ protected:
+  fs::path dir_;
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / fmt::format("autoshaper-identify-test-{}-{}", ::getpid(),
+                                                   ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+};
+
+TEST_F(IdentifyCommand, RecoversTheModeFromACandumpLog) {
+  const Machine m;
+  const fs::path log = dir_ / "machine.log";
+  write_candump(log, simulate(m), m.counts_per_unit);
+  const CommandRun r = run_command(fmt::format("identify {} --counts-per-unit 1000 --json --plot {}", log.string(),
+                                (dir_ / "fit.png").string()));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  ASSERT_GE(j["modes"].size(), 1u);
+  const auto& mode = j["modes"][0];
+  const double f = mode["frequency_hz"], f_std = mode["frequency_std_hz"];
+  const double z = mode["damping_ratio"], z_std = mode["damping_ratio_std"];
+  EXPECT_NEAR(f, m.frequency_hz, std::max(4 * f_std, 1e-3)) << r.out;
+  EXPECT_NEAR(z, m.damping, std::max(4 * z_std, 1e-4)) << r.out;
+  EXPECT_GT(f_std, 0.0);
+  EXPECT_LT(f_std, 0.01 * m.frequency_hz);
+  EXPECT_GE(j["windows_used"].get<int>(), 2);
+  ASSERT_TRUE(j["recommended_shaper"].is_object());
+  EXPECT_LT(j["recommended_shaper"]["residual_vibration"].get<double>(), 1e-9);
+  EXPECT_TRUE(fs::file_size(dir_ / "fit.png") > 1000);
+}
+
+TEST_F(IdentifyCommand, CsvAndDroppedFramesGiveTheSameMode) {
+  Machine m;
+  m.drop_fraction = 0.1;
+  m.seed = 7;
+  const fs::path csv = dir_ / "machine.csv";
+  write_csv(csv, simulate(m));
+  const CommandRun r = run_command(fmt::format("identify {} --json", csv.string()));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  ASSERT_GE(j["modes"].size(), 1u);
+  const double f = j["modes"][0]["frequency_hz"], f_std = j["modes"][0]["frequency_std_hz"];
+  EXPECT_NEAR(f, m.frequency_hz, std::max(4 * f_std, 1e-3)) << r.out;
+}
+
+TEST_F(IdentifyCommand, NoiseOnlyGivesNoConfidentEstimateAndExitCode3) {
+  Machine m;
+  m.moves = 0;  // the axis never moves: no free decay at all
+  const fs::path log = dir_ / "still.log";
+  write_candump(log, simulate(m), m.counts_per_unit);
+  const CommandRun r = run_command(fmt::format("identify {} --json", log.string()));
+  EXPECT_EQ(r.exit_code, 3) << r.out << r.err;
+  EXPECT_NE(r.err.find("no confident estimate"), std::string::npos) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_TRUE(j["modes"].empty());
+  EXPECT_TRUE(j["recommended_shaper"].is_null());
+}
+
+TEST_F(IdentifyCommand, AMissingNodeIsNamed) {
+  const Machine m;
+  const fs::path log = dir_ / "machine.log";
+  write_candump(log, simulate(m), m.counts_per_unit);
+  const CommandRun r = run_command(fmt::format("identify {} --node 5", log.string()));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("node 5: no RPDO1 (0x205) frames"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("nodes with TPDO1: 1"), std::string::npos) << r.err;
+}
+
+TEST_F(IdentifyCommand, MalformedLinesAreSkippedAndCountedOrFailStrictly) {
+  const Machine m;
+  const fs::path log = dir_ / "machine.log";
+  write_candump(log, simulate(m), m.counts_per_unit);
+  {
+    std::ofstream out(log, std::ios::app);
+    out << "(1765600100.000000) can0 181#123\n";         // odd number of hex digits
+    out << "garbage line\n";
+    out << "(1765600100.000100) can0 181#3700\n";        // TPDO1 too short
+  }
+  const CommandRun lenient = run_command(fmt::format("identify {} --counts-per-unit 1000", log.string()));
+  EXPECT_EQ(lenient.exit_code, 0) << lenient.err;
+  EXPECT_NE(lenient.err.find("skipped 2 malformed lines, 1 frames of the wrong length"), std::string::npos) << lenient.err;
+  const CommandRun strict = run_command(fmt::format("identify {} --strict", log.string()));
+  EXPECT_EQ(strict.exit_code, 2);
+  EXPECT_NE(strict.err.find("line "), std::string::npos) << strict.err;
+}
+
+TEST_F(IdentifyCommand, BadInputsHaveClearMessages) {
+  const fs::path empty = dir_ / "empty.log";
+  std::ofstream(empty).close();
+  CommandRun r = run_command(fmt::format("identify {}", empty.string()));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("is empty"), std::string::npos) << r.err;
+  r = run_command(fmt::format("identify {}", (dir_ / "missing.log").string()));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("cannot open"), std::string::npos) << r.err;
+  r = run_command(fmt::format("identify {}", (dir_ / "data.bin").string()));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--format"), std::string::npos) << r.err;
+  const fs::path csv = dir_ / "nan.csv";
+  std::ofstream(csv) << "time_s,target,measured\n0.0,0,0\n0.001,0,nan\n";
+  r = run_command(fmt::format("identify {} --strict", csv.string()));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("line 3"), std::string::npos) << r.err;
+  r = run_command(fmt::format("identify {} --signal 181:7:i32", csv.string()));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("do not fit a classic frame"), std::string::npos) << r.err;
+}
+
+}  // namespace

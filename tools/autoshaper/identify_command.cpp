@@ -1,0 +1,426 @@
+// autoshaper identify: the flexible modes of a machine, with their uncertainty, from a
+// recording of its moves (a candump log of the bus or a CSV file), and the shaper to use.
+//
+// The file is streamed: frames are decoded one at a time into the identification's
+// StreamingIdentifier, which keeps only the current window, so a log of any size is read in
+// bounded memory. On a terminal a progress line shows how far it got.
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <set>
+
+#include <fmt/format.h>
+
+#include "autoshaper/can_io/candump.hpp"
+#include "autoshaper/identification/csv_reader.hpp"
+#include "autoshaper/identification/identify.hpp"
+#include "autoshaper/shaping/robust_design.hpp"
+#include "autoshaper/tools/plot.hpp"
+#include "autoshaper/tools/report.hpp"
+#include "commands.hpp"
+
+namespace autoshaper::cli {
+namespace {
+
+namespace id = identification;
+
+struct IdentifyOptions {
+  std::string file;
+  std::string format;  // candump | csv; empty: by extension
+  int node = 1;
+  std::string signal = "position";
+  double counts_per_unit = 1.0;
+  int max_modes = 3;
+  double min_frequency_hz = 0.5;
+  double max_frequency_hz = 0.0;
+  double tolerance = 0.05;
+  bool strict = false;
+  bool json = false;
+  std::string plot;
+};
+
+// Where a signal sits in a CAN frame: COB-ID, byte offset, type, scale.
+struct SignalSpec {
+  std::uint32_t cob_id = 0;
+  std::size_t offset = 0;
+  std::string type = "i32";
+  double scale = 1.0;
+  std::size_t size() const { return type == "i8" || type == "u8" ? 1 : type == "i16" || type == "u16" ? 2 : 4; }
+};
+
+SignalSpec parse_signal(const std::string& text, int node) {
+  if (text == "position") return {0x180u + static_cast<std::uint32_t>(node), 2, "i32", 1.0};
+  if (text == "following-error") return {0x280u + static_cast<std::uint32_t>(node), 0, "i32", 1.0};
+  // ID:OFFSET:TYPE[:SCALE]
+  std::vector<std::string> parts;
+  std::size_t start = 0;
+  for (std::size_t i = 0; i <= text.size(); ++i) {
+    if (i == text.size() || text[i] == ':') {
+      parts.push_back(text.substr(start, i - start));
+      start = i + 1;
+    }
+  }
+  const std::string usage = fmt::format(
+      "--signal '{}': expected position, following-error or ID:OFFSET:TYPE[:SCALE] "
+      "(e.g. 181:2:i32 or 381:0:i16:0.001; TYPE one of i8 u8 i16 u16 i32 u32 f32)", text);
+  if (parts.size() < 3 || parts.size() > 4) throw UsageError(usage);
+  SignalSpec s;
+  try {
+    std::size_t used = 0;
+    s.cob_id = static_cast<std::uint32_t>(std::stoul(parts[0], &used, 16));
+    if (used != parts[0].size() || s.cob_id > 0x7FF) throw UsageError(usage);
+    s.offset = std::stoul(parts[1], &used, 10);
+    if (used != parts[1].size()) throw UsageError(usage);
+    s.type = parts[2];
+    if (parts.size() == 4) {
+      s.scale = std::stod(parts[3], &used);
+      if (used != parts[3].size() || !std::isfinite(s.scale) || s.scale == 0.0) throw UsageError(usage);
+    }
+  } catch (const std::logic_error&) {
+    throw UsageError(usage);
+  }
+  static const std::set<std::string> kTypes{"i8", "u8", "i16", "u16", "i32", "u32", "f32"};
+  if (!kTypes.contains(s.type)) throw UsageError(usage);
+  if (s.offset + s.size() > 8) {
+    throw UsageError(fmt::format("--signal '{}': bytes {}..{} do not fit a classic frame", text,
+                                 s.offset, s.offset + s.size() - 1));
+  }
+  return s;
+}
+
+double extract(const can_io::CanFrame& f, const SignalSpec& s) {
+  std::uint32_t raw = 0;
+  for (std::size_t i = 0; i < s.size(); ++i) raw |= static_cast<std::uint32_t>(f.data[s.offset + i]) << (8 * i);
+  double v = 0.0;
+  if (s.type == "i8") v = static_cast<std::int8_t>(raw);
+  else if (s.type == "u8" || s.type == "u16" || s.type == "u32") v = raw;
+  else if (s.type == "i16") v = static_cast<std::int16_t>(raw);
+  else if (s.type == "i32") v = static_cast<std::int32_t>(raw);
+  else {
+    float x;
+    std::memcpy(&x, &raw, sizeof x);
+    v = x;
+  }
+  return v * s.scale;
+}
+
+// A progress line on stderr when it is a terminal, at most twice a second.
+class Progress {
+ public:
+  explicit Progress(std::uintmax_t total_bytes)
+      : total_(total_bytes), enabled_(isatty(STDERR_FILENO) == 1) {}
+  void update(std::uintmax_t bytes, std::size_t windows) {
+    if (!enabled_) return;
+    const auto now = std::chrono::steady_clock::now();
+    if (now - last_ < std::chrono::milliseconds(500)) return;
+    last_ = now;
+    std::fprintf(stderr, "\r  read %.1f of %.1f MB (%.0f %%), %zu decays  ", static_cast<double>(bytes) / 1e6, static_cast<double>(total_) / 1e6,
+                 total_ ? 100.0 * static_cast<double>(bytes) / static_cast<double>(total_) : 100.0, windows);
+  }
+  void done() {
+    if (enabled_) std::fprintf(stderr, "\r%70s\r", "");
+  }
+
+ private:
+  std::uintmax_t total_;
+  bool enabled_;
+  std::chrono::steady_clock::time_point last_{};
+};
+
+struct Counters {
+  std::uint64_t targets = 0, measurements = 0, wrong_length = 0, backwards = 0;
+  std::size_t first_wrong_length_line = 0, first_backwards_line = 0;
+  std::set<int> nodes_seen;
+  std::vector<std::string> skipped;  // first few messages of skipped lines
+  std::uint64_t skipped_lines = 0;
+  double first_time_s = 0.0;  // of the first sample, the origin of times in messages
+  bool have_first = false;
+  void saw(double t) {
+    if (!have_first) first_time_s = t, have_first = true;
+  }
+};
+
+void read_candump(std::istream& in, const IdentifyOptions& o, const SignalSpec& signal,
+                  id::StreamingIdentifier& ident, Counters& n, Progress& progress) {
+  can_io::CandumpReader reader(in, {.strict = o.strict});
+  can_io::CandumpRecord rec;
+  const std::uint32_t rpdo1 = 0x200u + static_cast<std::uint32_t>(o.node);
+  double last_target_t = -1e300, last_measured_t = -1e300;
+  const double scale = 1.0 / o.counts_per_unit;
+  for (;;) {
+    can_io::CandumpParseError error;
+    const can_io::ReadStatus st = reader.read(rec, &error);
+    if (st == can_io::ReadStatus::end_of_input) break;
+    if (st == can_io::ReadStatus::malformed) throw UsageError(fmt::format("{}: {}", o.file, error.to_string()));
+    if (st == can_io::ReadStatus::stream_error) throw std::runtime_error(fmt::format("{}: read error", o.file));
+    const can_io::CanFrame& f = rec.frame;
+    if ((n.targets + n.measurements) % 4096 == 0) progress.update(in.tellg() < 0 ? 0 : static_cast<std::uintmax_t>(in.tellg()), ident.windows_seen());
+    if (f.extended || f.remote || f.error || f.fd) continue;
+    if (f.id >= 0x181 && f.id <= 0x1FF) n.nodes_seen.insert(static_cast<int>(f.id - 0x180));
+    const double t = static_cast<double>(rec.timestamp.count()) * 1e-9;
+    auto bad_length = [&](std::size_t need) {
+      if (f.len >= need) return false;
+      if (o.strict) {
+        throw UsageError(fmt::format("{}: line {}: frame {:03X} has {} data bytes, the mapping needs {}",
+                                     o.file, rec.line, f.id, f.len, need));
+      }
+      if (n.wrong_length++ == 0) n.first_wrong_length_line = rec.line;
+      return true;
+    };
+    auto backwards = [&](double& last) {
+      if (t >= last) {
+        last = t;
+        return false;
+      }
+      if (o.strict) {
+        throw UsageError(fmt::format("{}: line {}: timestamp {:.6f} goes back in time (previous {:.6f})",
+                                     o.file, rec.line, t, last));
+      }
+      if (n.backwards++ == 0) n.first_backwards_line = rec.line;
+      return true;
+    };
+    if (f.id == rpdo1 || f.id == signal.cob_id) n.saw(t);
+    if (f.id == rpdo1) {
+      if (bad_length(6) || backwards(last_target_t)) continue;
+      const auto target = static_cast<std::int32_t>(static_cast<std::uint32_t>(f.data[2]) | static_cast<std::uint32_t>(f.data[3]) << 8 |
+                                                    static_cast<std::uint32_t>(f.data[4]) << 16 | static_cast<std::uint32_t>(f.data[5]) << 24);
+      ident.push_target(t, target * scale);
+      ++n.targets;
+    } else if (f.id == signal.cob_id) {
+      if (bad_length(signal.offset + signal.size()) || backwards(last_measured_t)) continue;
+      ident.push_measured(t, extract(f, signal) * scale);
+      ++n.measurements;
+    }
+  }
+  n.skipped_lines = reader.stats().malformed_lines;
+  for (const auto& e : reader.skipped()) n.skipped.push_back(e.to_string());
+}
+
+void read_csv(std::istream& in, const IdentifyOptions& o, id::StreamingIdentifier& ident, Counters& n,
+              Progress& progress) {
+  try {
+    id::CsvReader reader(in, {.strict = o.strict});
+    id::CsvRow row;
+    while (reader.next(row)) {
+      n.saw(row.time_s);
+      ident.push_target(row.time_s, row.target);
+      ident.push_measured(row.time_s, row.measured);
+      ++n.targets;
+      ++n.measurements;
+      if (n.targets % 4096 == 0) progress.update(in.tellg() < 0 ? 0 : static_cast<std::uintmax_t>(in.tellg()), ident.windows_seen());
+    }
+    n.skipped_lines = reader.skipped_lines();
+    for (const auto& issue : reader.issues()) n.skipped.push_back(fmt::format("line {}: {}", issue.line, issue.message));
+  } catch (const id::CsvError& e) {
+    throw UsageError(fmt::format("{}: {}", o.file, e.what()));
+  }
+}
+
+void plot_fits(const id::IdentificationResult& r, double t0, const std::string& path) {
+  tools::Figure fig;
+  std::string modes;
+  for (const auto& m : r.modes) {
+    modes += fmt::format("  {:.4f} ± {:.2g} Hz, ζ = {:.4f} ± {:.2g}", m.frequency_hz, m.frequency_std_hz,
+                         m.damping_ratio, m.damping_ratio_std);
+  }
+  fig.title = "Free decays and the fitted model:" + modes;
+  const std::size_t shown = std::min<std::size_t>(r.fits.size(), 4);
+  for (std::size_t w = 0; w < shown; ++w) {
+    const id::FittedWindow& fit = r.fits[w];
+    tools::Panel p{fmt::format("decay {} (after the move ending at {:.3f} s into the recording)", w + 1,
+                               fit.decay.start_s - t0),
+                   "time since move end [s]", "position - rest", {}, std::nullopt, std::nullopt,
+                   std::nullopt, std::nullopt, {0.0}, {}, false};
+    tools::Series measured{"measured", {}, {}, "points pt 7 ps 0.35", "#1f77b4", 1.0, false};
+    tools::Series model{"fitted model", {}, {}, "lines", "#d62728", 2.0, false};
+    tools::Series residual{"residual x10", {}, {}, "lines", "#2ca02c", 1.0, false};
+    for (std::size_t i = 0; i < fit.decay.size(); ++i) {
+      const double t = fit.decay.time_s[i], tau = t - fit.decay.start_s;
+      const double y = fit.model(t) - fit.decay.rest_position;  // model() is absolute
+      measured.x.push_back(tau);
+      measured.y.push_back(fit.decay.value[i]);
+      model.x.push_back(tau);
+      model.y.push_back(y);
+      residual.x.push_back(tau);
+      residual.y.push_back(10.0 * (fit.decay.value[i] - y));  // magnified: structure shows
+    }
+    p.series = {std::move(measured), std::move(model), std::move(residual)};
+    fig.panels.push_back(std::move(p));
+  }
+  if (fig.panels.empty()) {
+    fig.panels.push_back({"no decay was fitted", "", "", {}, {}, {}, {}, {}, {}, {}, false});
+  }
+  tools::render(fig, path);
+}
+
+int run_identify(const IdentifyOptions& o, const CLI::App& cmd) {
+  std::string format = o.format;
+  const std::string ext = std::filesystem::path(o.file).extension().string();
+  if (format.empty()) {
+    if (ext == ".log" || ext == ".candump") format = "candump";
+    else if (ext == ".csv") format = "csv";
+    else throw UsageError(fmt::format("cannot tell the format of '{}' from its name: give --format candump or --format csv", o.file));
+  }
+  if (format != "candump" && format != "csv") {
+    throw UsageError(fmt::format("--format must be candump or csv, got '{}'", format));
+  }
+  if (o.node < 1 || o.node > 127) throw UsageError(fmt::format("--node must be in 1..127, got {}", o.node));
+  require_positive("--counts-per-unit", o.counts_per_unit);
+  if (o.max_modes < 1 || o.max_modes > 6) throw UsageError(fmt::format("--max-modes must be in 1..6, got {}", o.max_modes));
+  if (!(o.tolerance > 0.0 && o.tolerance < 1.0)) {
+    throw UsageError(fmt::format("--vibration-tolerance must be in (0, 1), got {}", o.tolerance));
+  }
+  if (!o.plot.empty() && !tools::is_plot_path(o.plot)) {
+    throw UsageError(fmt::format("--plot: '{}' must end in .png or .svg", o.plot));
+  }
+  const SignalSpec signal = parse_signal(o.signal, o.node);
+  if (format == "csv" && cmd.count("--signal") > 0 && o.signal != "position") {
+    throw UsageError("--signal applies to candump logs; a CSV file has its measured column");
+  }
+
+  std::ifstream in(o.file, std::ios::binary);
+  if (!in) throw UsageError(fmt::format("cannot open '{}': {}", o.file, std::strerror(errno)));
+  std::error_code ec;
+  const std::uintmax_t size = std::filesystem::file_size(o.file, ec);
+  if (!ec && size == 0) throw UsageError(fmt::format("'{}' is empty", o.file));
+
+  id::IdentificationOptions options;
+  options.max_modes = o.max_modes;
+  options.min_frequency_hz = o.min_frequency_hz;
+  options.max_frequency_hz = o.max_frequency_hz;
+  if (cmd.count("--counts-per-unit") > 0 || format == "candump") options.counts_per_unit = o.counts_per_unit;
+  std::string error;
+  if (!options.is_valid(&error)) throw UsageError(error);
+
+  id::StreamingIdentifier ident(options);
+  Counters n;
+  Progress progress(ec ? 0 : size);
+  if (format == "candump") {
+    read_candump(in, o, signal, ident, n, progress);
+  } else {
+    read_csv(in, o, ident, n, progress);
+  }
+  progress.done();
+  if (format == "candump" && n.targets == 0) {
+    std::string seen;
+    for (int node : n.nodes_seen) seen += fmt::format("{}{}", seen.empty() ? "" : ", ", node);
+    throw UsageError(fmt::format("node {}: no RPDO1 (0x{:03X}) frames in '{}'{}", o.node, 0x200 + o.node, o.file,
+                                 seen.empty() ? std::string(" (no TPDO1 of any node either)") : "; nodes with TPDO1: " + seen));
+  }
+  if (n.measurements == 0) {
+    throw UsageError(fmt::format("no measured samples in '{}' (signal {:03X} for node {})", o.file, signal.cob_id, o.node));
+  }
+  const id::IdentificationResult r = ident.finish();
+
+  // The recommended shaper: the shortest robust one for the modes found.
+  std::optional<tools::ShaperReport> recommended;
+  std::string recommendation_note;
+  if (r.confident()) {
+    std::vector<shaping::UncertainMode> modes;
+    for (const auto& m : r.modes) {
+      modes.push_back({shaping::Mode::from_hz(m.frequency_hz, m.damping_ratio),
+                       2 * std::numbers::pi * m.frequency_std_hz, m.damping_ratio_std});
+    }
+    shaping::RobustDesignOptions ro;
+    ro.vibration_tolerance = o.tolerance;
+    const shaping::RobustDesign d = shaping::design_robust_shaper(modes, ro);
+    recommended = tools::make_report(d.name(), modes.front().estimate, d.shaper, o.tolerance);
+    if (!d.meets_tolerance) recommendation_note = d.reason;
+  }
+
+  if (o.json) {
+    nlohmann::json modes = nlohmann::json::array();
+    for (const auto& m : r.modes) {
+      modes.push_back({{"frequency_hz", m.frequency_hz},
+                       {"damping_ratio", m.damping_ratio},
+                       {"frequency_std_hz", m.frequency_std_hz},
+                       {"damping_ratio_std", m.damping_ratio_std},
+                       {"amplitude", m.amplitude},
+                       {"contribution", m.contribution}});
+    }
+    nlohmann::json rejected = nlohmann::json::array();
+    for (const auto& w : r.windows_rejected) {
+      rejected.push_back({{"start_s", w.start_s}, {"reason", std::string(id::to_string(w.reason))}, {"detail", w.detail}});
+    }
+    nlohmann::json j = {{"modes", modes},
+                        {"windows_used", r.windows_used},
+                        {"windows_seen", r.windows_seen},
+                        {"windows_rejected", rejected},
+                        {"moves", r.moves},
+                        {"noise_std", r.noise_std},
+                        {"quantization_limited", r.quantization_limited},
+                        {"notes", r.notes},
+                        {"skipped_lines", n.skipped_lines},
+                        {"wrong_length_frames", n.wrong_length},
+                        {"backwards_timestamps", n.backwards}};
+    j["recommended_shaper"] = recommended ? tools::to_json(*recommended) : nlohmann::json(nullptr);
+    if (!r.confident()) j["no_confidence_reason"] = r.no_confidence_reason;
+    if (!recommendation_note.empty()) j["recommendation_note"] = recommendation_note;
+    std::puts(j.dump(2).c_str());
+  } else {
+    std::printf("%s: %llu target and %llu measured samples, %zu moves, %zu decays (%zu used)\n", o.file.c_str(),
+                static_cast<unsigned long long>(n.targets), static_cast<unsigned long long>(n.measurements),
+                r.moves, r.windows_seen, r.windows_used);
+    if (r.confident()) {
+      std::printf("  %-3s %12s %10s %10s %10s %12s %8s\n", "#", "frequency_hz", "std", "damping", "std", "amplitude", "share");
+      for (std::size_t i = 0; i < r.modes.size(); ++i) {
+        const auto& m = r.modes[i];
+        std::printf("  %-3zu %12.5f %10.3g %10.5f %10.3g %12.5g %7.1f%%\n", i + 1, m.frequency_hz, m.frequency_std_hz,
+                    m.damping_ratio, m.damping_ratio_std, m.amplitude, 100 * m.contribution);
+      }
+    }
+    for (const auto& w : r.windows_rejected) {
+      std::printf("  rejected decay at %.3f s: %s (%s)\n", w.start_s - n.first_time_s, std::string(id::to_string(w.reason)).c_str(), w.detail.c_str());
+    }
+    for (const auto& note : r.notes) std::printf("  note: %s\n", note.c_str());
+    if (recommended) {
+      std::printf("\nrecommended: ");
+      std::fputs(tools::to_text(*recommended).c_str(), stdout);
+      if (!recommendation_note.empty()) std::printf("  note: %s\n", recommendation_note.c_str());
+    }
+  }
+  if (n.skipped_lines + n.wrong_length + n.backwards > 0) {
+    std::fprintf(stderr, "autoshaper identify: skipped %llu malformed lines, %llu frames of the wrong length%s, %llu samples going back in time%s (--strict fails on them)\n",
+                 static_cast<unsigned long long>(n.skipped_lines), static_cast<unsigned long long>(n.wrong_length),
+                 n.wrong_length ? fmt::format(" (first at line {})", n.first_wrong_length_line).c_str() : "",
+                 static_cast<unsigned long long>(n.backwards),
+                 n.backwards ? fmt::format(" (first at line {})", n.first_backwards_line).c_str() : "");
+    for (const auto& s : n.skipped) std::fprintf(stderr, "  %s\n", s.c_str());
+  }
+  if (!o.plot.empty()) plot_fits(r, n.first_time_s, o.plot);
+  if (!r.confident()) {
+    std::fprintf(stderr, "autoshaper identify: no confident estimate: %s\n", r.no_confidence_reason.c_str());
+    return tools::kExitNoConfidence;
+  }
+  return tools::kExitOk;
+}
+
+}  // namespace
+
+void add_identify_command(CLI::App& app, Runner& run) {
+  auto o = std::make_shared<IdentifyOptions>();
+  CLI::App* cmd = app.add_subcommand("identify", "Identify modes (ω, ζ ± σ) from a candump log or CSV recording");
+  cmd->add_option("FILE", o->file, "candump log (.log) or CSV with time_s,target,measured (.csv)")->required();
+  cmd->add_option("--format", o->format, "candump or csv (default: from the file name)");
+  cmd->add_option("--node", o->node, "CANopen node id of the axis (candump)")->capture_default_str();
+  cmd->add_option("--signal", o->signal,
+                  "position (TPDO1 0x180+n), following-error (TPDO2 0x280+n) or ID:OFFSET:TYPE[:SCALE]")
+      ->capture_default_str();
+  cmd->add_option("--counts-per-unit", o->counts_per_unit, "Encoder counts per position unit")->capture_default_str();
+  cmd->add_option("--max-modes", o->max_modes, "Most modes to fit")->capture_default_str();
+  cmd->add_option("--min-frequency-hz", o->min_frequency_hz, "Lowest frequency of interest")->capture_default_str();
+  cmd->add_option("--max-frequency-hz", o->max_frequency_hz, "Highest frequency of interest (0: 0.45 × sample rate)");
+  cmd->add_option("--vibration-tolerance", o->tolerance, "Tolerance for the recommended shaper")->capture_default_str();
+  cmd->add_flag("--strict", o->strict, "Fail on the first malformed line or frame instead of skipping it");
+  cmd->add_flag("--json", o->json, "Print JSON");
+  cmd->add_option("--plot", o->plot, "Write the decays with the fitted model to this .png or .svg");
+  cmd->callback([&run, o, cmd] { run = [o, cmd] { return run_identify(*o, *cmd); }; });
+}
+
+}  // namespace autoshaper::cli
