@@ -22,8 +22,10 @@ class TimingSink final : public FrameSink {
  public:
   bool push(const CanFrame& f) noexcept override {
     const auto t = Clock::now();
-    if (f.id == kSyncCobId) sync_time = t;
-    else if (f.id >= kRpdo1Base && f.id < kRpdo1Base + 0x80) last_rpdo_time = t;
+    if (f.id == kSyncCobId)
+      sync_time = t;
+    else if (f.id >= kRpdo1Base && f.id < kRpdo1Base + 0x80)
+      last_rpdo_time = t;
     frames[count++ % frames.size()] = f;
     return true;
   }
@@ -112,7 +114,8 @@ void BM_MasterCycle8Axes(benchmark::State& state) {
     bus.now += 1ms;
     for (auto& rx : tpdos) {
       rx.timestamp = bus.now;
-      if (rx.frame.id < kRpdo1Base) put_u32(rx.frame.data.data() + 2, static_cast<std::uint32_t>(k));
+      if (rx.frame.id < kRpdo1Base)
+        put_u32(rx.frame.data.data() + 2, static_cast<std::uint32_t>(k));
       bus.master.on_frame(rx);
     }
     for (std::size_t i = 0; i < Bus::kAxes; ++i) bus.master.set_target(i, k);

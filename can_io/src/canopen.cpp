@@ -14,18 +14,30 @@ class CanopenCategory final : public std::error_category {
   const char* name() const noexcept override { return "canopen"; }
   std::string message(int ev) const override {
     switch (static_cast<CanopenErrc>(ev)) {
-      case CanopenErrc::wrong_length: return "payload length does not fit the message";
-      case CanopenErrc::wrong_cob_id: return "unexpected COB-ID for this message";
-      case CanopenErrc::unsupported_frame: return "not a classic standard data frame";
-      case CanopenErrc::invalid_command: return "invalid command or state byte";
-      case CanopenErrc::sdo_abort: return "SDO transfer aborted";
-      case CanopenErrc::sdo_timeout: return "SDO transfer timed out";
-      case CanopenErrc::sdo_wrong_object: return "SDO reply for another index/subindex";
-      case CanopenErrc::sdo_unexpected_reply: return "unexpected SDO reply";
-      case CanopenErrc::sdo_not_expedited: return "SDO server answered with a segmented transfer";
-      case CanopenErrc::sdo_busy: return "an SDO transfer to this node is already outstanding";
-      case CanopenErrc::transmit_failed: return "frame could not be queued for transmission";
-      case CanopenErrc::bring_up_failed: return "CiA 402 bring-up failed";
+      case CanopenErrc::wrong_length:
+        return "payload length does not fit the message";
+      case CanopenErrc::wrong_cob_id:
+        return "unexpected COB-ID for this message";
+      case CanopenErrc::unsupported_frame:
+        return "not a classic standard data frame";
+      case CanopenErrc::invalid_command:
+        return "invalid command or state byte";
+      case CanopenErrc::sdo_abort:
+        return "SDO transfer aborted";
+      case CanopenErrc::sdo_timeout:
+        return "SDO transfer timed out";
+      case CanopenErrc::sdo_wrong_object:
+        return "SDO reply for another index/subindex";
+      case CanopenErrc::sdo_unexpected_reply:
+        return "unexpected SDO reply";
+      case CanopenErrc::sdo_not_expedited:
+        return "SDO server answered with a segmented transfer";
+      case CanopenErrc::sdo_busy:
+        return "an SDO transfer to this node is already outstanding";
+      case CanopenErrc::transmit_failed:
+        return "frame could not be queued for transmission";
+      case CanopenErrc::bring_up_failed:
+        return "CiA 402 bring-up failed";
     }
     return "unknown canopen error";
   }
@@ -47,8 +59,8 @@ std::string DecodeStatus::message() const {
   switch (error) {
     case CanopenErrc::wrong_length:
       if (expected_min == expected_max) {
-        return fmt::format("{} (COB-ID 0x{:03X}): payload of {} bytes, expected {}", what,
-                           cob_id, length, expected_min);
+        return fmt::format("{} (COB-ID 0x{:03X}): payload of {} bytes, expected {}", what, cob_id,
+                           length, expected_min);
       }
       return fmt::format("{} (COB-ID 0x{:03X}): payload of {} bytes, expected {} to {}", what,
                          cob_id, length, expected_min, expected_max);
@@ -58,9 +70,7 @@ std::string DecodeStatus::message() const {
   }
 }
 
-FrameOutbox::FrameOutbox(std::size_t capacity) : capacity_(capacity) {
-  frames_.reserve(capacity);
-}
+FrameOutbox::FrameOutbox(std::size_t capacity) : capacity_(capacity) { frames_.reserve(capacity); }
 
 bool FrameOutbox::push(const CanFrame& frame) noexcept {
   if (frames_.size() >= capacity_) {
@@ -128,8 +138,14 @@ DecodeStatus decode_nmt(const CanFrame& f, NmtMessage& out) noexcept {
   if (f.id != kNmtCobId) return status(CanopenErrc::wrong_cob_id, f, what);
   if (auto s = check_length(f, what, 2, 2); !s) return s;
   switch (f.data[0]) {
-    case 0x01: case 0x02: case 0x80: case 0x81: case 0x82: break;
-    default: return status(CanopenErrc::invalid_command, f, what);
+    case 0x01:
+    case 0x02:
+    case 0x80:
+    case 0x81:
+    case 0x82:
+      break;
+    default:
+      return status(CanopenErrc::invalid_command, f, what);
   }
   if (f.data[1] > 127) return status(CanopenErrc::invalid_command, f, what);
   out.command = static_cast<NmtCommand>(f.data[0]);
@@ -139,21 +155,30 @@ DecodeStatus decode_nmt(const CanFrame& f, NmtMessage& out) noexcept {
 
 std::string_view to_string(NmtCommand c) noexcept {
   switch (c) {
-    case NmtCommand::start: return "start";
-    case NmtCommand::stop: return "stop";
-    case NmtCommand::enter_pre_operational: return "enter pre-operational";
-    case NmtCommand::reset_node: return "reset node";
-    case NmtCommand::reset_communication: return "reset communication";
+    case NmtCommand::start:
+      return "start";
+    case NmtCommand::stop:
+      return "stop";
+    case NmtCommand::enter_pre_operational:
+      return "enter pre-operational";
+    case NmtCommand::reset_node:
+      return "reset node";
+    case NmtCommand::reset_communication:
+      return "reset communication";
   }
   return "unknown NMT command";
 }
 
 std::string_view to_string(NmtState s) noexcept {
   switch (s) {
-    case NmtState::boot_up: return "boot-up";
-    case NmtState::stopped: return "stopped";
-    case NmtState::operational: return "operational";
-    case NmtState::pre_operational: return "pre-operational";
+    case NmtState::boot_up:
+      return "boot-up";
+    case NmtState::stopped:
+      return "stopped";
+    case NmtState::operational:
+      return "operational";
+    case NmtState::pre_operational:
+      return "pre-operational";
   }
   return "unknown NMT state";
 }
@@ -193,7 +218,8 @@ CanFrame encode_emcy(const EmcyMessage& m) noexcept {
 DecodeStatus decode_emcy(const CanFrame& f, EmcyMessage& out) noexcept {
   constexpr std::string_view what = "EMCY";
   if (auto s = check_classic(f, what); !s) return s;
-  if (f.id <= kEmcyBase || f.id > kEmcyBase + 127) return status(CanopenErrc::wrong_cob_id, f, what);
+  if (f.id <= kEmcyBase || f.id > kEmcyBase + 127)
+    return status(CanopenErrc::wrong_cob_id, f, what);
   if (auto s = check_length(f, what, 8, 8); !s) return s;
   out.node = static_cast<std::uint8_t>(f.id - kEmcyBase);
   out.error_code = get_u16(f.data.data());
@@ -205,22 +231,33 @@ DecodeStatus decode_emcy(const CanFrame& f, EmcyMessage& out) noexcept {
 std::string_view emcy_class_name(std::uint16_t code) noexcept {
   if (code == 0x0000) return "error reset or no error";
   switch (code >> 12) {
-    case 0x1: return "generic error";
-    case 0x2: return "current";
-    case 0x3: return "voltage";
-    case 0x4: return "temperature";
-    case 0x5: return "device hardware";
-    case 0x6: return "device software";
-    case 0x7: return "additional modules";
+    case 0x1:
+      return "generic error";
+    case 0x2:
+      return "current";
+    case 0x3:
+      return "voltage";
+    case 0x4:
+      return "temperature";
+    case 0x5:
+      return "device hardware";
+    case 0x6:
+      return "device software";
+    case 0x7:
+      return "additional modules";
     case 0x8:
       if ((code & 0xFF00) == 0x8100) return "communication";
       if ((code & 0xFF00) == 0x8200) return "protocol error";
       if ((code & 0xFFF0) == 0x8610) return "following error";
       return "monitoring";
-    case 0x9: return "external error";
-    case 0xF: return "additional functions";
-    case 0xFF: return "device specific";
-    default: return "unknown error class";
+    case 0x9:
+      return "external error";
+    case 0xF:
+      return "additional functions";
+    case 0xFF:
+      return "device specific";
+    default:
+      return "unknown error class";
   }
 }
 
@@ -241,8 +278,13 @@ DecodeStatus decode_heartbeat(const CanFrame& f, HeartbeatMessage& out) noexcept
   if (auto s = check_length(f, what, 1, 1); !s) return s;
   // Bit 7 is the toggle bit of node guarding; heartbeats send it as 0.
   switch (f.data[0] & 0x7F) {
-    case 0x00: case 0x04: case 0x05: case 0x7F: break;
-    default: return status(CanopenErrc::invalid_command, f, what);
+    case 0x00:
+    case 0x04:
+    case 0x05:
+    case 0x7F:
+      break;
+    default:
+      return status(CanopenErrc::invalid_command, f, what);
   }
   out.node = static_cast<std::uint8_t>(f.id - kHeartbeatBase);
   out.state = static_cast<NmtState>(f.data[0] & 0x7F);
@@ -253,38 +295,70 @@ DecodeStatus decode_heartbeat(const CanFrame& f, HeartbeatMessage& out) noexcept
 
 std::string_view sdo_abort_name(std::uint32_t code) noexcept {
   switch (code) {
-    case 0x05030000: return "toggle bit not alternated";
-    case 0x05040000: return "SDO protocol timed out";
-    case 0x05040001: return "client/server command specifier not valid or unknown";
-    case 0x05040002: return "invalid block size";
-    case 0x05040003: return "invalid sequence number";
-    case 0x05040004: return "CRC error";
-    case 0x05040005: return "out of memory";
-    case 0x06010000: return "unsupported access to an object";
-    case 0x06010001: return "attempt to read a write-only object";
-    case 0x06010002: return "attempt to write a read-only object";
-    case 0x06020000: return "object does not exist in the object dictionary";
-    case 0x06040041: return "object cannot be mapped to the PDO";
-    case 0x06040042: return "number and length of mapped objects would exceed the PDO length";
-    case 0x06040043: return "general parameter incompatibility";
-    case 0x06040047: return "general internal incompatibility in the device";
-    case 0x06060000: return "access failed due to a hardware error";
-    case 0x06070010: return "data type does not match, length of service parameter does not match";
-    case 0x06070012: return "data type does not match, length of service parameter too high";
-    case 0x06070013: return "data type does not match, length of service parameter too low";
-    case 0x06090011: return "subindex does not exist";
-    case 0x06090030: return "invalid value for parameter";
-    case 0x06090031: return "value of parameter written too high";
-    case 0x06090032: return "value of parameter written too low";
-    case 0x06090036: return "maximum value is less than minimum value";
-    case 0x060A0023: return "resource not available: SDO connection";
-    case 0x08000000: return "general error";
-    case 0x08000020: return "data cannot be transferred or stored to the application";
-    case 0x08000021: return "data cannot be transferred or stored because of local control";
-    case 0x08000022: return "data cannot be transferred or stored because of the present device state";
-    case 0x08000023: return "object dictionary not present or dynamic generation failed";
-    case 0x08000024: return "no data available";
-    default: return "unknown abort code";
+    case 0x05030000:
+      return "toggle bit not alternated";
+    case 0x05040000:
+      return "SDO protocol timed out";
+    case 0x05040001:
+      return "client/server command specifier not valid or unknown";
+    case 0x05040002:
+      return "invalid block size";
+    case 0x05040003:
+      return "invalid sequence number";
+    case 0x05040004:
+      return "CRC error";
+    case 0x05040005:
+      return "out of memory";
+    case 0x06010000:
+      return "unsupported access to an object";
+    case 0x06010001:
+      return "attempt to read a write-only object";
+    case 0x06010002:
+      return "attempt to write a read-only object";
+    case 0x06020000:
+      return "object does not exist in the object dictionary";
+    case 0x06040041:
+      return "object cannot be mapped to the PDO";
+    case 0x06040042:
+      return "number and length of mapped objects would exceed the PDO length";
+    case 0x06040043:
+      return "general parameter incompatibility";
+    case 0x06040047:
+      return "general internal incompatibility in the device";
+    case 0x06060000:
+      return "access failed due to a hardware error";
+    case 0x06070010:
+      return "data type does not match, length of service parameter does not match";
+    case 0x06070012:
+      return "data type does not match, length of service parameter too high";
+    case 0x06070013:
+      return "data type does not match, length of service parameter too low";
+    case 0x06090011:
+      return "subindex does not exist";
+    case 0x06090030:
+      return "invalid value for parameter";
+    case 0x06090031:
+      return "value of parameter written too high";
+    case 0x06090032:
+      return "value of parameter written too low";
+    case 0x06090036:
+      return "maximum value is less than minimum value";
+    case 0x060A0023:
+      return "resource not available: SDO connection";
+    case 0x08000000:
+      return "general error";
+    case 0x08000020:
+      return "data cannot be transferred or stored to the application";
+    case 0x08000021:
+      return "data cannot be transferred or stored because of local control";
+    case 0x08000022:
+      return "data cannot be transferred or stored because of the present device state";
+    case 0x08000023:
+      return "object dictionary not present or dynamic generation failed";
+    case 0x08000024:
+      return "no data available";
+    default:
+      return "unknown abort code";
   }
 }
 
@@ -332,8 +406,8 @@ CanFrame encode_sdo_download_reply(std::uint8_t node, std::uint16_t index,
   return sdo_frame(kSdoReplyBase + node, 0x60, index, sub, 0);
 }
 
-CanFrame encode_sdo_abort(std::uint8_t node, bool to_server, std::uint16_t index,
-                          std::uint8_t sub, std::uint32_t code) noexcept {
+CanFrame encode_sdo_abort(std::uint8_t node, bool to_server, std::uint16_t index, std::uint8_t sub,
+                          std::uint32_t code) noexcept {
   assert(valid_node_id(node));
   return sdo_frame((to_server ? kSdoRequestBase : kSdoReplyBase) + node, 0x80, index, sub, code);
 }

@@ -109,4 +109,13 @@ void Cia402ChannelRunner::poll(std::chrono::nanoseconds now) noexcept {
   report_send_error(now);
 }
 
+bool Cia402ChannelRunner::service(std::chrono::nanoseconds now) noexcept {
+  if (master_.cycle_due(now)) {
+    cycle(now);
+    return true;
+  }
+  poll(now);
+  return false;
+}
+
 }  // namespace autoshaper::can_io

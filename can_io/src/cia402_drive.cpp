@@ -28,27 +28,42 @@ std::uint8_t mappable_size(std::uint16_t index, std::uint8_t sub, bool receive) 
   if (sub != 0) return 0;
   if (receive) {
     switch (index) {
-      case kControlword: return 2;
-      case kTargetPosition: return 4;
-      case kModesOfOperation: return 1;
-      default: return 0;
+      case kControlword:
+        return 2;
+      case kTargetPosition:
+        return 4;
+      case kModesOfOperation:
+        return 1;
+      default:
+        return 0;
     }
   }
   switch (index) {
-    case kStatusword: return 2;
-    case kPositionActual: return 4;
-    case kFollowingError: return 4;
-    case kVelocityActual: return 4;
-    case kModesOfOperationDisplay: return 1;
-    case kErrorCode: return 2;
-    default: return 0;
+    case kStatusword:
+      return 2;
+    case kPositionActual:
+      return 4;
+    case kFollowingError:
+      return 4;
+    case kVelocityActual:
+      return 4;
+    case kModesOfOperationDisplay:
+      return 1;
+    case kErrorCode:
+      return 2;
+    default:
+      return 0;
   }
 }
 
 bool is_pdo_object(std::uint16_t index) {
   switch (index) {
-    case kRpdo1Communication: case kRpdo1Mapping: case kTpdo1Communication:
-    case kTpdo2Communication: case kTpdo1Mapping: case kTpdo2Mapping:
+    case kRpdo1Communication:
+    case kRpdo1Mapping:
+    case kTpdo1Communication:
+    case kTpdo2Communication:
+    case kTpdo1Mapping:
+    case kTpdo2Mapping:
       return true;
     default:
       return false;
@@ -63,34 +78,61 @@ std::uint32_t lookup(std::uint16_t index, std::uint8_t sub, ObjectInfo& info) {
     return 0;
   };
   switch (index) {
-    case kDeviceType: return only_sub0(4, false);
-    case kErrorRegister: return only_sub0(1, false);
-    case kProducerHeartbeat: return only_sub0(2, true);
-    case kErrorCode: return only_sub0(2, false);
-    case kControlword: return only_sub0(2, true);
-    case kStatusword: return only_sub0(2, false);
-    case kModesOfOperation: return only_sub0(1, true, true);
-    case kModesOfOperationDisplay: return only_sub0(1, false, true);
-    case kPositionActual: return only_sub0(4, false, true);
-    case kVelocityActual: return only_sub0(4, false, true);
-    case kTargetPosition: return only_sub0(4, true, true);
-    case kFollowingError: return only_sub0(4, false, true);
+    case kDeviceType:
+      return only_sub0(4, false);
+    case kErrorRegister:
+      return only_sub0(1, false);
+    case kProducerHeartbeat:
+      return only_sub0(2, true);
+    case kErrorCode:
+      return only_sub0(2, false);
+    case kControlword:
+      return only_sub0(2, true);
+    case kStatusword:
+      return only_sub0(2, false);
+    case kModesOfOperation:
+      return only_sub0(1, true, true);
+    case kModesOfOperationDisplay:
+      return only_sub0(1, false, true);
+    case kPositionActual:
+      return only_sub0(4, false, true);
+    case kVelocityActual:
+      return only_sub0(4, false, true);
+    case kTargetPosition:
+      return only_sub0(4, true, true);
+    case kFollowingError:
+      return only_sub0(4, false, true);
     case kInterpolationPeriod:
-      if (sub == 0) info = {1, false, false};
-      else if (sub == 1) info = {1, true, false};
-      else if (sub == 2) info = {1, true, true};
-      else return sdo_abort::kNoSubindex;
+      if (sub == 0)
+        info = {1, false, false};
+      else if (sub == 1)
+        info = {1, true, false};
+      else if (sub == 2)
+        info = {1, true, true};
+      else
+        return sdo_abort::kNoSubindex;
       return 0;
-    case kRpdo1Communication: case kTpdo1Communication: case kTpdo2Communication:
-      if (sub == 0) info = {1, false, false};
-      else if (sub == 1) info = {4, true, false};
-      else if (sub == 2) info = {1, true, false};
-      else return sdo_abort::kNoSubindex;
+    case kRpdo1Communication:
+    case kTpdo1Communication:
+    case kTpdo2Communication:
+      if (sub == 0)
+        info = {1, false, false};
+      else if (sub == 1)
+        info = {4, true, false};
+      else if (sub == 2)
+        info = {1, true, false};
+      else
+        return sdo_abort::kNoSubindex;
       return 0;
-    case kRpdo1Mapping: case kTpdo1Mapping: case kTpdo2Mapping:
-      if (sub == 0) info = {1, true, false};
-      else if (sub <= kMaxPdoEntries) info = {4, true, false};
-      else return sdo_abort::kNoSubindex;
+    case kRpdo1Mapping:
+    case kTpdo1Mapping:
+    case kTpdo2Mapping:
+      if (sub == 0)
+        info = {1, true, false};
+      else if (sub <= kMaxPdoEntries)
+        info = {4, true, false};
+      else
+        return sdo_abort::kNoSubindex;
       return 0;
     default:
       return sdo_abort::kNoObject;
@@ -187,9 +229,15 @@ void Cia402Drive::on_nmt(const CanFrame& f, nanoseconds now, FrameSink& out) noe
   if (!decode_nmt(f, m)) return;
   if (m.node != 0 && m.node != options_.node) return;
   switch (m.command) {
-    case NmtCommand::start: nmt_ = NmtState::operational; break;
-    case NmtCommand::stop: nmt_ = NmtState::stopped; break;
-    case NmtCommand::enter_pre_operational: nmt_ = NmtState::pre_operational; break;
+    case NmtCommand::start:
+      nmt_ = NmtState::operational;
+      break;
+    case NmtCommand::stop:
+      nmt_ = NmtState::stopped;
+      break;
+    case NmtCommand::enter_pre_operational:
+      nmt_ = NmtState::pre_operational;
+      break;
     case NmtCommand::reset_node:
       reset_application();
       reset_communication();
@@ -228,11 +276,20 @@ void Cia402Drive::raise_fault(std::uint16_t code, nanoseconds now, FrameSink& ou
   error_code_ = code;
   std::uint8_t reg = 0x01;  // generic
   switch (code >> 12) {
-    case 0x2: reg |= 0x02; break;  // current
-    case 0x3: reg |= 0x04; break;  // voltage
-    case 0x4: reg |= 0x08; break;  // temperature
-    case 0x8: reg |= 0x10; break;  // communication
-    default: break;
+    case 0x2:
+      reg |= 0x02;
+      break;  // current
+    case 0x3:
+      reg |= 0x04;
+      break;  // voltage
+    case 0x4:
+      reg |= 0x08;
+      break;  // temperature
+    case 0x8:
+      reg |= 0x10;
+      break;  // communication
+    default:
+      break;
   }
   error_register_ = reg;
   state_ = Cia402State::fault_reaction_active;
@@ -263,26 +320,36 @@ void Cia402Drive::apply_controlword(std::uint16_t cw) noexcept {
       if (c == Cia402Command::shutdown) state_ = S::ready_to_switch_on;  // 2
       break;
     case S::ready_to_switch_on:
-      if (c == Cia402Command::switch_on) state_ = S::switched_on;  // 3
-      else if (c == Cia402Command::enable_operation) state_ = S::operation_enabled;  // 3 + 4
+      if (c == Cia402Command::switch_on)
+        state_ = S::switched_on;  // 3
+      else if (c == Cia402Command::enable_operation)
+        state_ = S::operation_enabled;  // 3 + 4
       else if (c == Cia402Command::disable_voltage || c == Cia402Command::quick_stop)
         state_ = S::switch_on_disabled;  // 7
       break;
     case S::switched_on:
-      if (c == Cia402Command::enable_operation) state_ = S::operation_enabled;  // 4
-      else if (c == Cia402Command::shutdown) state_ = S::ready_to_switch_on;  // 6
+      if (c == Cia402Command::enable_operation)
+        state_ = S::operation_enabled;  // 4
+      else if (c == Cia402Command::shutdown)
+        state_ = S::ready_to_switch_on;  // 6
       else if (c == Cia402Command::disable_voltage || c == Cia402Command::quick_stop)
         state_ = S::switch_on_disabled;  // 10
       break;
     case S::operation_enabled:
-      if (c == Cia402Command::switch_on) state_ = S::switched_on;  // 5
-      else if (c == Cia402Command::shutdown) state_ = S::ready_to_switch_on;  // 8
-      else if (c == Cia402Command::disable_voltage) state_ = S::switch_on_disabled;  // 9
-      else if (c == Cia402Command::quick_stop) state_ = S::quick_stop_active;  // 11
+      if (c == Cia402Command::switch_on)
+        state_ = S::switched_on;  // 5
+      else if (c == Cia402Command::shutdown)
+        state_ = S::ready_to_switch_on;  // 8
+      else if (c == Cia402Command::disable_voltage)
+        state_ = S::switch_on_disabled;  // 9
+      else if (c == Cia402Command::quick_stop)
+        state_ = S::quick_stop_active;  // 11
       break;
     case S::quick_stop_active:
-      if (c == Cia402Command::disable_voltage) state_ = S::switch_on_disabled;  // 12
-      else if (c == Cia402Command::enable_operation) state_ = S::operation_enabled;  // 16
+      if (c == Cia402Command::disable_voltage)
+        state_ = S::switch_on_disabled;  // 12
+      else if (c == Cia402Command::enable_operation)
+        state_ = S::operation_enabled;  // 16
       break;
     default:
       break;
@@ -316,10 +383,11 @@ void Cia402Drive::on_sync(nanoseconds now, FrameSink& out) noexcept {
       break;
   }
   const double period_s = static_cast<double>(interpolation_.period().count()) * 1e-9;
-  const double v = period_s > 0.0
-                       ? static_cast<double>(static_cast<std::int64_t>(position_) -
-                                             previous_position_) / period_s
-                       : 0.0;
+  const double v =
+      period_s > 0.0
+          ? static_cast<double>(static_cast<std::int64_t>(position_) - previous_position_) /
+                period_s
+          : 0.0;
   velocity_ = static_cast<std::int32_t>(
       std::clamp(v, static_cast<double>(std::numeric_limits<std::int32_t>::min()),
                  static_cast<double>(std::numeric_limits<std::int32_t>::max())));
@@ -329,13 +397,20 @@ void Cia402Drive::on_sync(nanoseconds now, FrameSink& out) noexcept {
 
 std::uint32_t Cia402Drive::object_raw(std::uint16_t index) const noexcept {
   switch (index) {
-    case kStatusword: return statusword();
-    case kPositionActual: return static_cast<std::uint32_t>(position_);
-    case kFollowingError: return static_cast<std::uint32_t>(following_error_counts());
-    case kVelocityActual: return static_cast<std::uint32_t>(velocity_);
-    case kModesOfOperationDisplay: return static_cast<std::uint8_t>(mode_display_);
-    case kErrorCode: return error_code_;
-    default: return 0;
+    case kStatusword:
+      return statusword();
+    case kPositionActual:
+      return static_cast<std::uint32_t>(position_);
+    case kFollowingError:
+      return static_cast<std::uint32_t>(following_error_counts());
+    case kVelocityActual:
+      return static_cast<std::uint32_t>(velocity_);
+    case kModesOfOperationDisplay:
+      return static_cast<std::uint8_t>(mode_display_);
+    case kErrorCode:
+      return error_code_;
+    default:
+      return 0;
   }
 }
 
@@ -363,12 +438,15 @@ void Cia402Drive::on_rpdo(const CanFrame& f, FrameSink& out) noexcept {
         pending_controlword_ = static_cast<std::uint16_t>(values[i]);
         rpdo_pending_ = true;
         break;
-      case kTargetPosition: target_ = static_cast<std::int32_t>(values[i]); break;
+      case kTargetPosition:
+        target_ = static_cast<std::int32_t>(values[i]);
+        break;
       case kModesOfOperation:
         mode_ = static_cast<std::int8_t>(values[i]);
         if (options_.confirm_mode) mode_display_ = mode_;
         break;
-      default: break;
+      default:
+        break;
     }
   }
 }
@@ -414,8 +492,8 @@ void Cia402Drive::on_sdo(const CanFrame& f, FrameSink& out) noexcept {
   ++stats_.sdo_aborts_sent;
 }
 
-std::uint32_t Cia402Drive::read_object(std::uint16_t index, std::uint8_t sub,
-                                       std::uint32_t& value, std::uint8_t& size) const noexcept {
+std::uint32_t Cia402Drive::read_object(std::uint16_t index, std::uint8_t sub, std::uint32_t& value,
+                                       std::uint8_t& size) const noexcept {
   ObjectInfo info;
   if (const auto a = lookup(index, sub, info); a != 0) return a;
   size = info.size;
@@ -429,36 +507,73 @@ std::uint32_t Cia402Drive::read_object(std::uint16_t index, std::uint8_t sub,
     return p.entries[sub - 1u].mapping_value();
   };
   switch (index) {
-    case kDeviceType: value = options_.device_type; break;
-    case kErrorRegister: value = error_register_; break;
-    case kProducerHeartbeat: value = heartbeat_ms_; break;
-    case kErrorCode: value = error_code_; break;
-    case kControlword: value = controlword_; break;
-    case kStatusword: value = statusword(); break;
-    case kModesOfOperation: value = static_cast<std::uint8_t>(mode_); break;
-    case kModesOfOperationDisplay: value = static_cast<std::uint8_t>(mode_display_); break;
-    case kPositionActual: value = static_cast<std::uint32_t>(position_); break;
-    case kVelocityActual: value = static_cast<std::uint32_t>(velocity_); break;
-    case kTargetPosition: value = static_cast<std::uint32_t>(target_); break;
-    case kFollowingError: value = static_cast<std::uint32_t>(following_error_counts()); break;
+    case kDeviceType:
+      value = options_.device_type;
+      break;
+    case kErrorRegister:
+      value = error_register_;
+      break;
+    case kProducerHeartbeat:
+      value = heartbeat_ms_;
+      break;
+    case kErrorCode:
+      value = error_code_;
+      break;
+    case kControlword:
+      value = controlword_;
+      break;
+    case kStatusword:
+      value = statusword();
+      break;
+    case kModesOfOperation:
+      value = static_cast<std::uint8_t>(mode_);
+      break;
+    case kModesOfOperationDisplay:
+      value = static_cast<std::uint8_t>(mode_display_);
+      break;
+    case kPositionActual:
+      value = static_cast<std::uint32_t>(position_);
+      break;
+    case kVelocityActual:
+      value = static_cast<std::uint32_t>(velocity_);
+      break;
+    case kTargetPosition:
+      value = static_cast<std::uint32_t>(target_);
+      break;
+    case kFollowingError:
+      value = static_cast<std::uint32_t>(following_error_counts());
+      break;
     case kInterpolationPeriod:
       value = sub == 0 ? 2u
                        : (sub == 1 ? interpolation_.value
                                    : static_cast<std::uint8_t>(interpolation_.index));
       break;
-    case kRpdo1Communication: value = pdo_comm(mapping_.rpdo1); break;
-    case kTpdo1Communication: value = pdo_comm(mapping_.tpdo1); break;
-    case kTpdo2Communication: value = pdo_comm(mapping_.tpdo2); break;
-    case kRpdo1Mapping: value = pdo_map(mapping_.rpdo1); break;
-    case kTpdo1Mapping: value = pdo_map(mapping_.tpdo1); break;
-    case kTpdo2Mapping: value = pdo_map(mapping_.tpdo2); break;
-    default: return sdo_abort::kNoObject;
+    case kRpdo1Communication:
+      value = pdo_comm(mapping_.rpdo1);
+      break;
+    case kTpdo1Communication:
+      value = pdo_comm(mapping_.tpdo1);
+      break;
+    case kTpdo2Communication:
+      value = pdo_comm(mapping_.tpdo2);
+      break;
+    case kRpdo1Mapping:
+      value = pdo_map(mapping_.rpdo1);
+      break;
+    case kTpdo1Mapping:
+      value = pdo_map(mapping_.tpdo1);
+      break;
+    case kTpdo2Mapping:
+      value = pdo_map(mapping_.tpdo2);
+      break;
+    default:
+      return sdo_abort::kNoObject;
   }
   return 0;
 }
 
-std::uint32_t Cia402Drive::write_object(std::uint16_t index, std::uint8_t sub,
-                                        std::uint32_t value, std::uint8_t size) noexcept {
+std::uint32_t Cia402Drive::write_object(std::uint16_t index, std::uint8_t sub, std::uint32_t value,
+                                        std::uint8_t size) noexcept {
   ObjectInfo info;
   if (const auto a = lookup(index, sub, info); a != 0) return a;
   if (!info.writable) return sdo_abort::kReadOnly;
@@ -467,13 +582,20 @@ std::uint32_t Cia402Drive::write_object(std::uint16_t index, std::uint8_t sub,
   if (size < info.size) return sdo_abort::kLengthTooLow;
   if (is_pdo_object(index)) {
     switch (index) {
-      case kRpdo1Communication: return write_pdo_object(mapping_.rpdo1, true, false, sub, value);
-      case kRpdo1Mapping: return write_pdo_object(mapping_.rpdo1, true, true, sub, value);
-      case kTpdo1Communication: return write_pdo_object(mapping_.tpdo1, false, false, sub, value);
-      case kTpdo1Mapping: return write_pdo_object(mapping_.tpdo1, false, true, sub, value);
-      case kTpdo2Communication: return write_pdo_object(mapping_.tpdo2, false, false, sub, value);
-      case kTpdo2Mapping: return write_pdo_object(mapping_.tpdo2, false, true, sub, value);
-      default: return sdo_abort::kNoObject;
+      case kRpdo1Communication:
+        return write_pdo_object(mapping_.rpdo1, true, false, sub, value);
+      case kRpdo1Mapping:
+        return write_pdo_object(mapping_.rpdo1, true, true, sub, value);
+      case kTpdo1Communication:
+        return write_pdo_object(mapping_.tpdo1, false, false, sub, value);
+      case kTpdo1Mapping:
+        return write_pdo_object(mapping_.tpdo1, false, true, sub, value);
+      case kTpdo2Communication:
+        return write_pdo_object(mapping_.tpdo2, false, false, sub, value);
+      case kTpdo2Mapping:
+        return write_pdo_object(mapping_.tpdo2, false, true, sub, value);
+      default:
+        return sdo_abort::kNoObject;
     }
   }
   switch (index) {

@@ -20,18 +20,36 @@ double to_ms(nanoseconds t) { return static_cast<double>(t.count()) * 1e-6; }
 bool allowed_object(std::uint16_t index, bool receive, std::uint8_t& bits) {
   if (receive) {
     switch (index) {
-      case kControlword: bits = 16; return true;
-      case kTargetPosition: bits = 32; return true;
-      case kModesOfOperation: bits = 8; return true;
-      default: return false;
+      case kControlword:
+        bits = 16;
+        return true;
+      case kTargetPosition:
+        bits = 32;
+        return true;
+      case kModesOfOperation:
+        bits = 8;
+        return true;
+      default:
+        return false;
     }
   }
   switch (index) {
-    case kStatusword: bits = 16; return true;
-    case kPositionActual: case kFollowingError: case kVelocityActual: bits = 32; return true;
-    case kModesOfOperationDisplay: bits = 8; return true;
-    case kErrorCode: bits = 16; return true;
-    default: return false;
+    case kStatusword:
+      bits = 16;
+      return true;
+    case kPositionActual:
+    case kFollowingError:
+    case kVelocityActual:
+      bits = 32;
+      return true;
+    case kModesOfOperationDisplay:
+      bits = 8;
+      return true;
+    case kErrorCode:
+      bits = 16;
+      return true;
+    default:
+      return false;
   }
 }
 
@@ -46,8 +64,8 @@ bool check_pdo(const PdoConfig& pdo, std::string_view name, bool receive, std::u
   for (const auto& entry : pdo.mapped()) {
     std::uint8_t bits = 0;
     if (!allowed_object(entry.index, receive, bits) || entry.subindex != 0) {
-      return fail(fmt::format("object 0x{:04X}:{:02X} cannot be mapped here", entry.index,
-                              entry.subindex));
+      return fail(
+          fmt::format("object 0x{:04X}:{:02X} cannot be mapped here", entry.index, entry.subindex));
     }
     if (bits != entry.bits) {
       return fail(fmt::format("object 0x{:04X} mapped with {} bits, it has {}", entry.index,
@@ -59,9 +77,12 @@ bool check_pdo(const PdoConfig& pdo, std::string_view name, bool receive, std::u
 
 bool waiting_for_state(AxisPhase p) {
   switch (p) {
-    case AxisPhase::fault_reset_low: case AxisPhase::fault_reset_high:
-    case AxisPhase::disabling: case AxisPhase::shutting_down:
-    case AxisPhase::switching_on: case AxisPhase::enabling:
+    case AxisPhase::fault_reset_low:
+    case AxisPhase::fault_reset_high:
+    case AxisPhase::disabling:
+    case AxisPhase::shutting_down:
+    case AxisPhase::switching_on:
+    case AxisPhase::enabling:
       return true;
     default:
       return false;
@@ -75,24 +96,37 @@ bool bringing_up_phase(AxisPhase p) {
 
 std::uint16_t phase_controlword(AxisPhase p) {
   switch (p) {
-    case AxisPhase::fault_reset_low: return kCwDisableVoltage;
-    case AxisPhase::fault_reset_high: return kCwFaultReset;
-    case AxisPhase::disabling: return kCwDisableVoltage;
-    case AxisPhase::shutting_down: return kCwShutdown;
-    case AxisPhase::switching_on: return kCwSwitchOn;
-    case AxisPhase::enabling: return kCwEnableOperation;
-    case AxisPhase::enabled: return kCwEnableOperation;
-    default: return kCwQuickStop;  // stopped, failed: quick stop, target held
+    case AxisPhase::fault_reset_low:
+      return kCwDisableVoltage;
+    case AxisPhase::fault_reset_high:
+      return kCwFaultReset;
+    case AxisPhase::disabling:
+      return kCwDisableVoltage;
+    case AxisPhase::shutting_down:
+      return kCwShutdown;
+    case AxisPhase::switching_on:
+      return kCwSwitchOn;
+    case AxisPhase::enabling:
+      return kCwEnableOperation;
+    case AxisPhase::enabled:
+      return kCwEnableOperation;
+    default:
+      return kCwQuickStop;  // stopped, failed: quick stop, target held
   }
 }
 
 Cia402State phase_goal(AxisPhase p) {
   switch (p) {
-    case AxisPhase::disabling: return Cia402State::switch_on_disabled;
-    case AxisPhase::shutting_down: return Cia402State::ready_to_switch_on;
-    case AxisPhase::switching_on: return Cia402State::switched_on;
-    case AxisPhase::enabling: return Cia402State::operation_enabled;
-    default: return Cia402State::unknown;
+    case AxisPhase::disabling:
+      return Cia402State::switch_on_disabled;
+    case AxisPhase::shutting_down:
+      return Cia402State::ready_to_switch_on;
+    case AxisPhase::switching_on:
+      return Cia402State::switched_on;
+    case AxisPhase::enabling:
+      return Cia402State::operation_enabled;
+    default:
+      return Cia402State::unknown;
   }
 }
 
@@ -104,50 +138,77 @@ bool is_fault(Cia402State s) {
 
 std::string_view to_string(AxisPhase p) noexcept {
   switch (p) {
-    case AxisPhase::idle: return "idle";
-    case AxisPhase::resetting: return "NMT reset communication (waiting for boot-up)";
-    case AxisPhase::configuring: return "SDO configuration in pre-operational";
-    case AxisPhase::checking_mode: return "NMT start and check of 0x6061";
-    case AxisPhase::waiting_position: return "waiting for the first TPDO1";
-    case AxisPhase::fault_reset_low: return "fault reset (bit 7 low)";
-    case AxisPhase::fault_reset_high: return "fault reset (controlword 0x80)";
-    case AxisPhase::disabling: return "controlword 0x00 (disable voltage)";
-    case AxisPhase::shutting_down: return "controlword 0x06 (shutdown)";
-    case AxisPhase::switching_on: return "controlword 0x07 (switch on)";
-    case AxisPhase::enabling: return "controlword 0x0F (enable operation)";
-    case AxisPhase::enabled: return "enabled";
-    case AxisPhase::stopped: return "stopped";
-    case AxisPhase::failed: return "failed";
+    case AxisPhase::idle:
+      return "idle";
+    case AxisPhase::resetting:
+      return "NMT reset communication (waiting for boot-up)";
+    case AxisPhase::configuring:
+      return "SDO configuration in pre-operational";
+    case AxisPhase::checking_mode:
+      return "NMT start and check of 0x6061";
+    case AxisPhase::waiting_position:
+      return "waiting for the first TPDO1";
+    case AxisPhase::fault_reset_low:
+      return "fault reset (bit 7 low)";
+    case AxisPhase::fault_reset_high:
+      return "fault reset (controlword 0x80)";
+    case AxisPhase::disabling:
+      return "controlword 0x00 (disable voltage)";
+    case AxisPhase::shutting_down:
+      return "controlword 0x06 (shutdown)";
+    case AxisPhase::switching_on:
+      return "controlword 0x07 (switch on)";
+    case AxisPhase::enabling:
+      return "controlword 0x0F (enable operation)";
+    case AxisPhase::enabled:
+      return "enabled";
+    case AxisPhase::stopped:
+      return "stopped";
+    case AxisPhase::failed:
+      return "failed";
   }
   return "unknown phase";
 }
 
 std::string_view to_string(Cia402EventKind k) noexcept {
   switch (k) {
-    case Cia402EventKind::axis_enabled: return "axis enabled";
-    case Cia402EventKind::bring_up_failed: return "bring-up failed";
-    case Cia402EventKind::heartbeat_lost: return "heartbeat lost";
-    case Cia402EventKind::nmt_state_changed: return "NMT state changed";
-    case Cia402EventKind::emcy: return "EMCY";
-    case Cia402EventKind::emcy_reset: return "EMCY error reset";
-    case Cia402EventKind::drive_fault: return "drive fault";
-    case Cia402EventKind::drive_state_changed: return "drive left operation enabled";
-    case Cia402EventKind::tpdo_missing: return "TPDO1 missing";
-    case Cia402EventKind::wrong_length_pdo: return "wrong-length PDO";
-    case Cia402EventKind::unknown_cob_id: return "unknown COB-ID";
-    case Cia402EventKind::bus_off: return "bus-off";
-    case Cia402EventKind::channel_error: return "channel error";
-    case Cia402EventKind::malformed_frame: return "malformed frame";
+    case Cia402EventKind::axis_enabled:
+      return "axis enabled";
+    case Cia402EventKind::bring_up_failed:
+      return "bring-up failed";
+    case Cia402EventKind::heartbeat_lost:
+      return "heartbeat lost";
+    case Cia402EventKind::nmt_state_changed:
+      return "NMT state changed";
+    case Cia402EventKind::emcy:
+      return "EMCY";
+    case Cia402EventKind::emcy_reset:
+      return "EMCY error reset";
+    case Cia402EventKind::drive_fault:
+      return "drive fault";
+    case Cia402EventKind::drive_state_changed:
+      return "drive left operation enabled";
+    case Cia402EventKind::tpdo_missing:
+      return "TPDO1 missing";
+    case Cia402EventKind::wrong_length_pdo:
+      return "wrong-length PDO";
+    case Cia402EventKind::unknown_cob_id:
+      return "unknown COB-ID";
+    case Cia402EventKind::bus_off:
+      return "bus-off";
+    case Cia402EventKind::channel_error:
+      return "channel error";
+    case Cia402EventKind::malformed_frame:
+      return "malformed frame";
   }
   return "unknown event";
 }
 
 std::string describe(const Cia402Event& e) {
-  const std::string where = e.axis >= 0 ? fmt::format("node {} (axis {})", e.node, e.axis)
-                                        : std::string("bus");
-  const std::string stop = e.stopped ? (e.axis >= 0 ? "; axis quick-stopped"
-                                                    : "; all axes quick-stopped")
-                                     : "";
+  const std::string where =
+      e.axis >= 0 ? fmt::format("node {} (axis {})", e.node, e.axis) : std::string("bus");
+  const std::string stop =
+      e.stopped ? (e.axis >= 0 ? "; axis quick-stopped" : "; all axes quick-stopped") : "";
   switch (e.kind) {
     case Cia402EventKind::axis_enabled:
       return fmt::format("{}: operation enabled", where);
@@ -172,8 +233,8 @@ std::string describe(const Cia402Event& e) {
     case Cia402EventKind::tpdo_missing:
       return fmt::format("{}: no TPDO1 for {} cycles{}", where, e.count, stop);
     case Cia402EventKind::wrong_length_pdo:
-      return fmt::format("{}: PDO COB-ID 0x{:03X} with {} bytes, mapping has {} ({} so far)",
-                         where, e.cob_id, e.length, e.expected_length, e.count);
+      return fmt::format("{}: PDO COB-ID 0x{:03X} with {} bytes, mapping has {} ({} so far)", where,
+                         e.cob_id, e.length, e.expected_length, e.count);
     case Cia402EventKind::unknown_cob_id:
       return fmt::format("{}: frame with unknown COB-ID 0x{:03X} ({} bytes; {} unknown so far)",
                          where, e.cob_id, e.length, e.count);
@@ -190,17 +251,18 @@ std::string describe(const Cia402Event& e) {
 
 // ---------------------------------------------------------------------------------------------
 
-bool Cia402Master::validate(const Cia402MasterOptions& o,
-                            const std::vector<Cia402AxisConfig>& axes, std::string* error) {
+bool Cia402Master::validate(const Cia402MasterOptions& o, const std::vector<Cia402AxisConfig>& axes,
+                            std::string* error) {
   auto fail = [&](std::string m) {
     if (error) *error = std::move(m);
     return false;
   };
   InterpolationPeriod ip;
   if (!to_interpolation_period(o.cycle_period, ip)) {
-    return fail(fmt::format("cycle_period {} ns cannot be written to 0x60C2 (n x 10^e s with n "
-                            "<= 255)",
-                            o.cycle_period.count()));
+    return fail(
+        fmt::format("cycle_period {} ns cannot be written to 0x60C2 (n x 10^e s with n "
+                    "<= 255)",
+                    o.cycle_period.count()));
   }
   if (o.sync_cob_id == 0 || o.sync_cob_id > kStandardIdMask) {
     return fail(fmt::format("sync_cob_id 0x{:X} is not an 11-bit COB-ID", o.sync_cob_id));
@@ -240,19 +302,19 @@ bool Cia402Master::validate(const Cia402MasterOptions& o,
       return false;
     }
     if (m.tpdo2.enabled && !check_pdo(m.tpdo2, "TPDO2", false, a.node, error)) return false;
-    if (!m.rpdo1.enabled || m.rpdo1.find(kControlword) < 0 ||
-        m.rpdo1.find(kTargetPosition) < 0) {
-      return fail(fmt::format("axis node {}: RPDO1 must be enabled and map 0x6040 and 0x607A",
-                              a.node));
+    if (!m.rpdo1.enabled || m.rpdo1.find(kControlword) < 0 || m.rpdo1.find(kTargetPosition) < 0) {
+      return fail(
+          fmt::format("axis node {}: RPDO1 must be enabled and map 0x6040 and 0x607A", a.node));
     }
     if (!m.tpdo1.enabled || m.tpdo1.find(kStatusword) < 0 || m.tpdo1.find(kPositionActual) < 0) {
-      return fail(fmt::format("axis node {}: TPDO1 must be enabled and map 0x6041 and 0x6064",
-                              a.node));
+      return fail(
+          fmt::format("axis node {}: TPDO1 must be enabled and map 0x6041 and 0x6064", a.node));
     }
     if (m.rpdo1.transmission_type != 1 || m.tpdo1.transmission_type != 1) {
-      return fail(fmt::format("axis node {}: RPDO1 and TPDO1 must use transmission type 1 "
-                              "(every SYNC)",
-                              a.node));
+      return fail(
+          fmt::format("axis node {}: RPDO1 and TPDO1 must use transmission type 1 "
+                      "(every SYNC)",
+                      a.node));
     }
     if (!claim(m.rpdo1.cob_id, a.node, "RPDO1") || !claim(m.tpdo1.cob_id, a.node, "TPDO1")) {
       return false;
@@ -277,14 +339,15 @@ Cia402Master::Cia402Master(Cia402MasterOptions options, std::vector<Cia402AxisCo
                               ? c.heartbeat_timeout
                               : std::chrono::milliseconds(3 * c.heartbeat_producer_ms);
     auto& s = a.steps;
-    s.push_back({true, kModesOfOperation, 0, static_cast<std::uint8_t>(kModeCyclicSynchronousPosition),
-                 1, "modes of operation = 8 (CSP)"});
-    s.push_back({true, kInterpolationPeriod, 1, interpolation_.value, 1,
-                 "interpolation period value"});
+    s.push_back({true, kModesOfOperation, 0,
+                 static_cast<std::uint8_t>(kModeCyclicSynchronousPosition), 1,
+                 "modes of operation = 8 (CSP)"});
+    s.push_back(
+        {true, kInterpolationPeriod, 1, interpolation_.value, 1, "interpolation period value"});
     s.push_back({true, kInterpolationPeriod, 2, static_cast<std::uint8_t>(interpolation_.index), 1,
                  "interpolation period index (power of ten)"});
-    s.push_back({true, kProducerHeartbeat, 0, c.heartbeat_producer_ms, 2,
-                 "producer heartbeat time (ms)"});
+    s.push_back(
+        {true, kProducerHeartbeat, 0, c.heartbeat_producer_ms, 2, "producer heartbeat time (ms)"});
     if (c.mapping) {
       auto add_pdo = [&](const PdoConfig& p, std::uint16_t comm, std::uint16_t map) {
         s.push_back({true, comm, 1, p.cob_id | 0x80000000u, 4, "PDO COB-ID (disable)"});
@@ -363,8 +426,8 @@ void Cia402Master::enter(Axis& a, AxisPhase phase, nanoseconds now) noexcept {
   a.state.phase = phase;
   a.phase_cycles = 0;
   a.nmt_sent = false;
-  a.deadline = now + (phase == AxisPhase::resetting ? options_.boot_timeout
-                                                    : options_.state_timeout);
+  a.deadline =
+      now + (phase == AxisPhase::resetting ? options_.boot_timeout : options_.state_timeout);
 }
 
 void Cia402Master::bring_up(std::size_t i, nanoseconds now) {
@@ -474,7 +537,7 @@ void Cia402Master::advance(std::size_t i, nanoseconds now, FrameSink& out) noexc
       if (a.boot_seen) {
         enter(a, AxisPhase::configuring, now);
         a.nmt_sent = true;  // reset communication leaves the node in pre-operational
-        break;           // start the first SDO at once
+        break;              // start the first SDO at once
       }
       if (now >= a.deadline) fail(i, now);
       return;
@@ -489,7 +552,8 @@ void Cia402Master::advance(std::size_t i, nanoseconds now, FrameSink& out) noexc
       }
       if (a.sdo_started) {
         switch (a.sdo.status()) {
-          case SdoStatus::pending: return;
+          case SdoStatus::pending:
+            return;
           case SdoStatus::failed:
             a.failure.phase = AxisPhase::configuring;
             a.failure.sdo_step = a.step;
@@ -578,9 +642,15 @@ void Cia402Master::advance(std::size_t i, nanoseconds now, FrameSink& out) noexc
       }
       if (a.phase_cycles > 0 && a.state.drive_state == phase_goal(p)) {
         switch (p) {
-          case AxisPhase::disabling: enter(a, AxisPhase::shutting_down, now); break;
-          case AxisPhase::shutting_down: enter(a, AxisPhase::switching_on, now); break;
-          case AxisPhase::switching_on: enter(a, AxisPhase::enabling, now); break;
+          case AxisPhase::disabling:
+            enter(a, AxisPhase::shutting_down, now);
+            break;
+          case AxisPhase::shutting_down:
+            enter(a, AxisPhase::switching_on, now);
+            break;
+          case AxisPhase::switching_on:
+            enter(a, AxisPhase::enabling, now);
+            break;
           default: {
             enter(a, AxisPhase::enabled, now);
             a.state.target_counts = a.state.position_counts;
@@ -622,8 +692,20 @@ void Cia402Master::poll(nanoseconds now, FrameSink& out) noexcept {
   }
 }
 
+bool Cia402Master::cycle_due(nanoseconds now) const noexcept {
+  return stats_.cycles == 0 || now >= next_cycle_;
+}
+
 CycleStatus Cia402Master::cycle(nanoseconds now, FrameSink& out) noexcept {
   const std::uint64_t refused_before = stats_.transmit_refused;
+  // The SYNC schedule: one period after the previous cycle's slot, not after its actual time,
+  // so that late calls do not accumulate drift; more than a period late starts a new schedule.
+  if (stats_.cycles == 0 || now >= next_cycle_ + options_.cycle_period) {
+    if (stats_.cycles != 0) ++stats_.cycle_overruns;
+    next_cycle_ = now + options_.cycle_period;
+  } else {
+    next_cycle_ += options_.cycle_period;
+  }
   poll(now, out);
   // TPDO1 bookkeeping for the SYNC of the previous cycle.
   if (stats_.cycles > 0) {
@@ -660,12 +742,17 @@ CycleStatus Cia402Master::cycle(nanoseconds now, FrameSink& out) noexcept {
     std::uint32_t values[kMaxPdoEntries] = {};
     for (std::size_t k = 0; k < pdo.count; ++k) {
       switch (pdo.entries[k].index) {
-        case kControlword: values[k] = a.state.controlword; break;
-        case kTargetPosition: values[k] = static_cast<std::uint32_t>(a.state.target_counts); break;
+        case kControlword:
+          values[k] = a.state.controlword;
+          break;
+        case kTargetPosition:
+          values[k] = static_cast<std::uint32_t>(a.state.target_counts);
+          break;
         case kModesOfOperation:
           values[k] = static_cast<std::uint8_t>(kModeCyclicSynchronousPosition);
           break;
-        default: break;
+        default:
+          break;
       }
     }
     push(out, pack_pdo(pdo, std::span<const std::uint32_t>(values, pdo.count)));
@@ -673,7 +760,7 @@ CycleStatus Cia402Master::cycle(nanoseconds now, FrameSink& out) noexcept {
   }
   ++stats_.cycles;
   return stats_.transmit_refused == refused_before ? CycleStatus::ok
-                                                    : CycleStatus::transmit_refused;
+                                                   : CycleStatus::transmit_refused;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -865,9 +952,14 @@ void Cia402Master::stop_axis(std::size_t i, Cia402EventKind reason, nanoseconds 
     e.error_register = last_emcy_.error_register;
     e.vendor = last_emcy_.vendor;
   }
+  const bool emergency_message =
+      reason == Cia402EventKind::emcy || reason == Cia402EventKind::malformed_frame;
   if (a.state.phase == AxisPhase::enabled) {
     a.state.phase = AxisPhase::stopped;  // cycle() sends 0x02 with the target held
     stopped = true;
+  } else if (bringing_up_phase(a.state.phase) && emergency_message) {
+    // Drives repeat active errors after a reset: the bring-up's fault reset deals with a
+    // fault, and a fault during the enable steps fails them. Report, do not abort.
   } else if (bringing_up_phase(a.state.phase)) {
     a.failure.phase = a.state.phase;
     a.failure.interrupted = true;
@@ -956,25 +1048,35 @@ bool Cia402Master::pop_event(Cia402Event& out) noexcept {
   return true;
 }
 
+std::string Cia402Master::explain(const Cia402Event& e) const {
+  std::string text = describe(e);
+  if (e.kind == Cia402EventKind::bring_up_failed && e.axis >= 0 &&
+      static_cast<std::size_t>(e.axis) < axes_.size()) {
+    const std::string why = bring_up_error(static_cast<std::size_t>(e.axis));
+    if (!why.empty()) text += ": " + why;
+  }
+  return text;
+}
+
 std::string Cia402Master::bring_up_error(std::size_t i) const {
   assert(i < axes_.size());
   const Axis& a = axes_[i];
   if (a.state.phase != AxisPhase::failed) return {};
   const Failure& f = a.failure;
   const std::uint8_t n = a.config.node;
-  const std::string sw = f.have_statusword
-                             ? fmt::format("statusword 0x{:04X}: {}", f.statusword,
-                                           to_string(decode_statusword(f.statusword)))
-                             : std::string("no statusword received");
+  const std::string sw = f.have_statusword ? fmt::format("statusword 0x{:04X}: {}", f.statusword,
+                                                         to_string(decode_statusword(f.statusword)))
+                                           : std::string("no statusword received");
   if (f.interrupted) {
     return fmt::format("node {}: bring-up interrupted during step '{}' by {}", n,
                        to_string(f.phase), to_string(f.interrupted_by));
   }
   switch (f.phase) {
     case AxisPhase::resetting:
-      return fmt::format("node {}: step '{}': no boot-up message within {} ms after NMT reset "
-                         "communication (the drive never answered)",
-                         n, to_string(f.phase), to_ms(options_.boot_timeout));
+      return fmt::format(
+          "node {}: step '{}': no boot-up message within {} ms after NMT reset "
+          "communication (the drive never answered)",
+          n, to_string(f.phase), to_ms(options_.boot_timeout));
     case AxisPhase::configuring: {
       const SdoStep& s = a.steps[std::min(f.sdo_step, a.steps.size() - 1)];
       return fmt::format("node {}: step 'SDO write 0x{:04X}:{:02X} ({})' failed: {}", n, s.index,
@@ -982,17 +1084,18 @@ std::string Cia402Master::bring_up_error(std::size_t i) const {
     }
     case AxisPhase::checking_mode:
       if (f.mode_mismatch) {
-        return fmt::format("node {}: step 'check 0x6061 after NMT start': modes of operation "
-                           "display is {}, expected 8 (cyclic synchronous position)",
-                           n, f.mode_read);
+        return fmt::format(
+            "node {}: step 'check 0x6061 after NMT start': modes of operation "
+            "display is {}, expected 8 (cyclic synchronous position)",
+            n, f.mode_read);
       }
       return fmt::format("node {}: step 'check 0x6061 after NMT start' failed: {}", n,
                          describe(f.sdo, n));
     case AxisPhase::waiting_position:
-      return fmt::format("node {}: step '{}': no TPDO1 (COB-ID 0x{:03X}) within {} ms after NMT "
-                         "start",
-                         n, to_string(f.phase), a.mapping.tpdo1.cob_id,
-                         to_ms(options_.state_timeout));
+      return fmt::format(
+          "node {}: step '{}': no TPDO1 (COB-ID 0x{:03X}) within {} ms after NMT "
+          "start",
+          n, to_string(f.phase), a.mapping.tpdo1.cob_id, to_ms(options_.state_timeout));
     case AxisPhase::fault_reset_low:
     case AxisPhase::fault_reset_high:
       return fmt::format("node {}: step '{}': the fault did not clear within {} ms ({})", n,

@@ -35,19 +35,20 @@ bool PdoConfig::is_valid(std::string* error) const {
   unsigned bits = 0;
   for (const auto& e : mapped()) {
     if (e.bits != 8 && e.bits != 16 && e.bits != 32) {
-      return fail(fmt::format("PDO 0x{:03X}: object 0x{:04X}:{:02X} mapped with {} bits, expected "
-                              "8, 16 or 32",
-                              cob_id, e.index, e.subindex, e.bits));
+      return fail(
+          fmt::format("PDO 0x{:03X}: object 0x{:04X}:{:02X} mapped with {} bits, expected "
+                      "8, 16 or 32",
+                      cob_id, e.index, e.subindex, e.bits));
     }
     bits += e.bits;
   }
   if (bits > 64) {
-    return fail(fmt::format("PDO 0x{:03X}: {} mapped bits exceed the 64 of a CAN frame", cob_id,
-                            bits));
+    return fail(
+        fmt::format("PDO 0x{:03X}: {} mapped bits exceed the 64 of a CAN frame", cob_id, bits));
   }
   if (transmission_type == 0 || transmission_type > 240) {
-    return fail(fmt::format("PDO 0x{:03X}: transmission type {} is not synchronous 1..240",
-                            cob_id, transmission_type));
+    return fail(fmt::format("PDO 0x{:03X}: transmission type {} is not synchronous 1..240", cob_id,
+                            transmission_type));
   }
   return true;
 }

@@ -7,40 +7,41 @@
 namespace autoshaper::can_io {
 
 std::string describe(const SdoResult& r, std::uint8_t node) {
-  const std::string op = r.write ? fmt::format("SDO write 0x{:04X}:{:02X} = 0x{:X}", r.index,
-                                               r.subindex, r.value)
-                                 : fmt::format("SDO read 0x{:04X}:{:02X}", r.index, r.subindex);
+  const std::string op =
+      r.write ? fmt::format("SDO write 0x{:04X}:{:02X} = 0x{:X}", r.index, r.subindex, r.value)
+              : fmt::format("SDO read 0x{:04X}:{:02X}", r.index, r.subindex);
   if (!r.error) {
     if (r.write) return fmt::format("node {}: {} done", node, op);
     return fmt::format("node {}: {} = 0x{:X} ({} bytes)", node, op, r.value, r.size);
   }
   switch (static_cast<CanopenErrc>(r.error.value())) {
     case CanopenErrc::sdo_abort:
-      return fmt::format("node {}: {} aborted by the server: 0x{:08X} ({})", node, op,
-                         r.abort_code, sdo_abort_name(r.abort_code));
+      return fmt::format("node {}: {} aborted by the server: 0x{:08X} ({})", node, op, r.abort_code,
+                         sdo_abort_name(r.abort_code));
     case CanopenErrc::sdo_timeout:
       return fmt::format("node {}: {} timed out: no reply after {} attempt(s)", node, op,
                          r.attempts);
     case CanopenErrc::sdo_wrong_object:
-      return fmt::format("node {}: {} answered for another object 0x{:04X}:{:02X} (command "
-                         "0x{:02X})",
-                         node, op, r.reply.index, r.reply.subindex, r.reply.command);
+      return fmt::format(
+          "node {}: {} answered for another object 0x{:04X}:{:02X} (command "
+          "0x{:02X})",
+          node, op, r.reply.index, r.reply.subindex, r.reply.command);
     case CanopenErrc::sdo_unexpected_reply:
       return fmt::format("node {}: {} got an unexpected reply (command 0x{:02X}: {})", node, op,
                          r.reply.command,
                          r.reply.kind == SdoKind::segment ? "segment / toggle protocol"
                                                           : "wrong command specifier");
     case CanopenErrc::sdo_not_expedited:
-      return fmt::format("node {}: {} answered with a segmented upload (command 0x{:02X}), only "
-                         "expedited transfers are supported",
-                         node, op, r.reply.command);
+      return fmt::format(
+          "node {}: {} answered with a segmented upload (command 0x{:02X}), only "
+          "expedited transfers are supported",
+          node, op, r.reply.command);
     default:
       return fmt::format("node {}: {} failed: {}", node, op, r.error.message());
   }
 }
 
-SdoClient::SdoClient(std::uint8_t node, SdoClientOptions options)
-    : node_(node), options_(options) {
+SdoClient::SdoClient(std::uint8_t node, SdoClientOptions options) : node_(node), options_(options) {
   assert(valid_node_id(node));
 }
 
@@ -70,11 +71,10 @@ bool SdoClient::start(bool write, std::uint16_t index, std::uint8_t subindex, st
 }
 
 bool SdoClient::send_request(std::chrono::nanoseconds now, FrameSink& out) noexcept {
-  const CanFrame f = result_.write ? encode_sdo_download_request(node_, result_.index,
-                                                                 result_.subindex, result_.value,
-                                                                 result_.size)
-                                   : encode_sdo_upload_request(node_, result_.index,
-                                                               result_.subindex);
+  const CanFrame f = result_.write
+                         ? encode_sdo_download_request(node_, result_.index, result_.subindex,
+                                                       result_.value, result_.size)
+                         : encode_sdo_upload_request(node_, result_.index, result_.subindex);
   ++result_.attempts;
   deadline_ = now + options_.timeout;
   // A refused frame is treated like a lost one: the timeout resends it.
@@ -152,8 +152,8 @@ bool SdoClient::on_frame(const CanFrame& frame) noexcept {
 
 void SdoClient::poll(std::chrono::nanoseconds now, FrameSink& out) noexcept {
   if (owe_abort_) {
-    if (out.push(encode_sdo_abort(node_, true, result_.index, result_.subindex,
-                                  owed_abort_code_))) {
+    if (out.push(
+            encode_sdo_abort(node_, true, result_.index, result_.subindex, owed_abort_code_))) {
       owe_abort_ = false;
     }
   }

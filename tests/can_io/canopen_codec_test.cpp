@@ -143,8 +143,8 @@ TEST(Emcy, NamesErrorClasses) {
 }
 
 TEST(Heartbeat, RoundTripsEveryState) {
-  for (auto s : {NmtState::boot_up, NmtState::stopped, NmtState::operational,
-                 NmtState::pre_operational}) {
+  for (auto s :
+       {NmtState::boot_up, NmtState::stopped, NmtState::operational, NmtState::pre_operational}) {
     const CanFrame f = encode_heartbeat({9, s});
     EXPECT_EQ(f.id, 0x709u);
     HeartbeatMessage m;
@@ -158,9 +158,9 @@ TEST(Heartbeat, RejectsEveryWrongLength) {
   for (std::uint8_t len = 0; len <= 8; ++len) {
     if (len == 1) continue;
     HeartbeatMessage m;
-    EXPECT_EQ(decode_heartbeat(with_len(encode_heartbeat({1, NmtState::operational}), len), m)
-                  .error,
-              CanopenErrc::wrong_length);
+    EXPECT_EQ(
+        decode_heartbeat(with_len(encode_heartbeat({1, NmtState::operational}), len), m).error,
+        CanopenErrc::wrong_length);
   }
 }
 

@@ -125,6 +125,15 @@ TEST_F(ChannelRunnerTest, DropsAndCountsBeyondTheBacklog) {
   EXPECT_GT(master.stats().transmit_refused, 0u);
 }
 
+TEST_F(ChannelRunnerTest, ServiceSendsSyncOnlyWhenDue) {
+  EXPECT_TRUE(runner.service(now));
+  EXPECT_FALSE(runner.service(now + 500us));
+  EXPECT_TRUE(runner.service(now + 1ms));
+  int syncs = 0;
+  for (const auto& f : channel.sent) syncs += f.id == 0x080;
+  EXPECT_EQ(syncs, 2);
+}
+
 TEST_F(ChannelRunnerTest, InterfaceDownIsAnEventAndStopsTheAxes) {
   FrameOutbox boot(8);
   d1.power_on(now, boot);

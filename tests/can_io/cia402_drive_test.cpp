@@ -12,12 +12,11 @@ using std::chrono::nanoseconds;
 class DriveTest : public ::testing::Test {
  protected:
   DriveTest()
-      : drive({.node = 2, .initial_position_counts = 500},
-              [this](std::int32_t target) {
-                ++plant_calls;
-                last_plant_target = target;
-                return target;
-              }) {}
+      : drive({.node = 2, .initial_position_counts = 500}, [this](std::int32_t target) {
+          ++plant_calls;
+          last_plant_target = target;
+          return target;
+        }) {}
 
   void boot_operational() {
     drive.power_on(now, out);

@@ -123,7 +123,7 @@ class Harness {
   std::chrono::nanoseconds now{1s};
   FrameOutbox master_out{1024};
   FrameOutbox drive_out{1024};
-  std::set<std::uint8_t> dead;  // drives that hear and say nothing
+  std::set<std::uint8_t> dead;                      // drives that hear and say nothing
   std::function<bool(CanFrame&)> to_master_filter;  // false drops; may modify
   std::function<bool(CanFrame&)> to_drive_filter;
   bool record = false;

@@ -97,11 +97,10 @@ TEST(Cia402MasterBringUp, EnablesThreeDrives) {
     EXPECT_TRUE(h.master.axis(i).enabled()) << i;
   }
   const auto ev = h.events();
-  EXPECT_EQ(std::count_if(ev.begin(), ev.end(),
-                          [](const Cia402Event& e) {
-                            return e.kind == Cia402EventKind::axis_enabled;
-                          }),
-            3);
+  EXPECT_EQ(
+      std::count_if(ev.begin(), ev.end(),
+                    [](const Cia402Event& e) { return e.kind == Cia402EventKind::axis_enabled; }),
+      3);
 }
 
 TEST(Cia402MasterBringUp, SetsTheTargetToTheActualPositionBeforeEnabling) {
@@ -295,6 +294,69 @@ TEST(Cia402MasterCycle, RecordsReceiveTimestamps) {
   EXPECT_EQ(h.master.axis(0).position_time, h.now + 100us);
   EXPECT_EQ(h.master.axis(0).following_error_time, h.now + 100us);
   EXPECT_EQ(h.master.axis(0).position_age(h.now + 1ms), 900us);
+}
+
+TEST(Cia402MasterCycle, SchedulesSyncAtTheCyclePeriodWithoutDrift) {
+  Cia402Master m({}, axes_for({1}));
+  FrameOutbox out(16);
+  EXPECT_TRUE(m.cycle_due(10ms));
+  m.cycle(10ms, out);
+  EXPECT_FALSE(m.cycle_due(10ms + 999us));
+  EXPECT_TRUE(m.cycle_due(11ms));
+  m.cycle(11ms + 300us, out);  // late
+  EXPECT_EQ(m.next_cycle_time(), 12ms);
+  m.cycle(15ms, out);  // more than a period late: new schedule
+  EXPECT_EQ(m.next_cycle_time(), 16ms);
+  EXPECT_EQ(m.stats().cycle_overruns, 1u);
+}
+
+TEST(Cia402MasterCycle, LetsTheHostUseTheSdoClient) {
+  Harness h({1}, [](Cia402DriveOptions& d) { d.initial_position_counts = -9; });
+  ASSERT_TRUE(h.bring_up());
+  ASSERT_TRUE(h.master.sdo(0).read(kPositionActual, 0, h.now, h.master_out));
+  h.run_until([&] { return !h.master.sdo(0).busy(); }, 100);
+  ASSERT_EQ(h.master.sdo(0).status(), SdoStatus::done);
+  EXPECT_EQ(static_cast<std::int32_t>(h.master.sdo(0).result().value), -9);
+}
+
+TEST(Cia402MasterBringUp, CanDisableTpdo2) {
+  auto axes = axes_for({1});
+  PdoMapping m = PdoMapping::default_for(1);
+  m.tpdo2.enabled = false;
+  axes[0].mapping = m;
+  Harness h({}, axes);
+  ASSERT_TRUE(h.bring_up()) << h.master.bring_up_error(0);
+  h.run(5);
+  EXPECT_FALSE(h.drive(0).mapping().tpdo2.enabled);
+  EXPECT_EQ(h.master.axis(0).tpdo2_received, 0u);
+}
+
+TEST(Cia402MasterBringUp, ExplainsAFailureEvent) {
+  Harness h({1, 5});
+  h.dead.insert(5);
+  ASSERT_FALSE(h.bring_up());
+  bool found = false;
+  for (const auto& e : h.events()) {
+    if (e.kind == Cia402EventKind::bring_up_failed) {
+      found = true;
+      EXPECT_TRUE(contains(h.master.explain(e), "node 5 (axis 1): bring-up failed"))
+          << h.master.explain(e);
+      EXPECT_TRUE(contains(h.master.explain(e), "no boot-up message")) << h.master.explain(e);
+    }
+  }
+  EXPECT_TRUE(found);
+}
+
+TEST(Cia402MasterBringUp, AnEmcyAtBootDoesNotAbortTheBringUp) {
+  Harness h({1});
+  h.power_on();
+  h.master.bring_up_all(h.now);
+  h.step();  // reset communication, boot-up
+  h.drive(0).raise_fault(0x3210, h.now, h.drive_out);
+  h.deliver();
+  ASSERT_TRUE(h.run_until([&] { return !h.master.any_bringing_up(); }));
+  EXPECT_TRUE(h.master.all_enabled()) << h.master.bring_up_error(0);
+  EXPECT_TRUE(Harness::has(h.events(), Cia402EventKind::emcy));
 }
 
 TEST(Cia402MasterCycle, RefusesTargetsWhenNotEnabled) {

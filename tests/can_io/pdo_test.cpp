@@ -69,8 +69,8 @@ TEST(Tpdo1, RejectsEveryWrongLengthWithAMessage) {
     Tpdo1 out;
     const DecodeStatus s = decode_tpdo1(with_len(encode_tpdo1(1, {}), len), 1, out);
     EXPECT_EQ(s.error, CanopenErrc::wrong_length);
-    EXPECT_EQ(s.message(), "TPDO1 (COB-ID 0x181): payload of " + std::to_string(len) +
-                               " bytes, expected 6");
+    EXPECT_EQ(s.message(),
+              "TPDO1 (COB-ID 0x181): payload of " + std::to_string(len) + " bytes, expected 6");
   }
 }
 
@@ -138,10 +138,10 @@ TEST(Statusword, DecodesEveryStateIgnoringOtherBits) {
 }
 
 TEST(Statusword, PatternsDecodeToTheirState) {
-  for (auto s : {Cia402State::not_ready_to_switch_on, Cia402State::switch_on_disabled,
-                 Cia402State::ready_to_switch_on, Cia402State::switched_on,
-                 Cia402State::operation_enabled, Cia402State::quick_stop_active,
-                 Cia402State::fault_reaction_active, Cia402State::fault}) {
+  for (auto s :
+       {Cia402State::not_ready_to_switch_on, Cia402State::switch_on_disabled,
+        Cia402State::ready_to_switch_on, Cia402State::switched_on, Cia402State::operation_enabled,
+        Cia402State::quick_stop_active, Cia402State::fault_reaction_active, Cia402State::fault}) {
     EXPECT_EQ(decode_statusword(statusword_pattern(s)), s) << to_string(s);
   }
 }

@@ -20,18 +20,18 @@ namespace autoshaper::can_io {
 // Errors
 
 enum class CanopenErrc {
-  wrong_length = 1,       // payload length does not fit the message
-  wrong_cob_id,           // the frame is not the message the decoder was asked for
-  unsupported_frame,      // extended, remote, FD or error frame where a CANopen message was due
-  invalid_command,        // an NMT command, heartbeat state or SDO command byte that is not valid
-  sdo_abort,              // the server (or client) aborted the transfer; see the abort code
-  sdo_timeout,            // no reply within the timeout after all retries
-  sdo_wrong_object,       // the reply names another index/subindex than the request
-  sdo_unexpected_reply,   // a reply that does not belong to an expedited transfer (toggle...)
-  sdo_not_expedited,      // the server answered with a segmented transfer (not supported)
-  sdo_busy,               // a transfer to this node is already outstanding
-  transmit_failed,        // the outbox or channel refused the frame
-  bring_up_failed,        // a CiA 402 bring-up step did not complete
+  wrong_length = 1,      // payload length does not fit the message
+  wrong_cob_id,          // the frame is not the message the decoder was asked for
+  unsupported_frame,     // extended, remote, FD or error frame where a CANopen message was due
+  invalid_command,       // an NMT command, heartbeat state or SDO command byte that is not valid
+  sdo_abort,             // the server (or client) aborted the transfer; see the abort code
+  sdo_timeout,           // no reply within the timeout after all retries
+  sdo_wrong_object,      // the reply names another index/subindex than the request
+  sdo_unexpected_reply,  // a reply that does not belong to an expedited transfer (toggle...)
+  sdo_not_expedited,     // the server answered with a segmented transfer (not supported)
+  sdo_busy,              // a transfer to this node is already outstanding
+  transmit_failed,       // the outbox or channel refused the frame
+  bring_up_failed,       // a CiA 402 bring-up step did not complete
 };
 
 const std::error_category& canopen_category() noexcept;
@@ -47,12 +47,12 @@ namespace autoshaper::can_io {
 // The outcome of a decode: success, or what was wrong with which frame. Cheap to copy; the
 // message is only built when asked for (not on the real-time path).
 struct DecodeStatus {
-  CanopenErrc error{};          // value-initialised (0) means success
-  std::uint32_t cob_id = 0;     // the frame's identifier
-  std::uint8_t length = 0;      // the frame's payload length
+  CanopenErrc error{};       // value-initialised (0) means success
+  std::uint32_t cob_id = 0;  // the frame's identifier
+  std::uint8_t length = 0;   // the frame's payload length
   std::uint8_t expected_min = 0;
   std::uint8_t expected_max = 0;
-  std::string_view what;        // the message being decoded, e.g. "TPDO1"
+  std::string_view what;  // the message being decoded, e.g. "TPDO1"
 
   bool ok() const { return error == CanopenErrc{}; }
   explicit operator bool() const { return ok(); }
@@ -157,7 +157,7 @@ DecodeStatus decode_sync(const CanFrame& frame, SyncMessage& out,
 
 struct EmcyMessage {
   std::uint8_t node = 0;
-  std::uint16_t error_code = 0;       // 0x0000: error reset / no error
+  std::uint16_t error_code = 0;  // 0x0000: error reset / no error
   std::uint8_t error_register = 0;
   std::array<std::uint8_t, 5> vendor{};
 };
@@ -213,35 +213,37 @@ inline constexpr std::uint32_t kDeviceState = 0x08000022;
 std::string_view sdo_abort_name(std::uint32_t code) noexcept;
 
 enum class SdoKind : std::uint8_t {
-  upload_request,     // read request, client -> server (0x40)
-  upload_reply,       // expedited read reply, server -> client (0x43/0x47/0x4B/0x4F, or 0x42)
-  download_request,   // expedited write, client -> server (0x23/0x27/0x2B/0x2F, or 0x22)
-  download_reply,     // write confirmation, server -> client (0x60)
-  abort,              // either direction (0x80)
-  upload_segmented,   // server starts a segmented upload (0x41): not supported here
-  segment,            // a segment request or reply (toggle protocol): not supported here
-  other,              // block transfer and other command specifiers
+  upload_request,    // read request, client -> server (0x40)
+  upload_reply,      // expedited read reply, server -> client (0x43/0x47/0x4B/0x4F, or 0x42)
+  download_request,  // expedited write, client -> server (0x23/0x27/0x2B/0x2F, or 0x22)
+  download_reply,    // write confirmation, server -> client (0x60)
+  abort,             // either direction (0x80)
+  upload_segmented,  // server starts a segmented upload (0x41): not supported here
+  segment,           // a segment request or reply (toggle protocol): not supported here
+  other,             // block transfer and other command specifiers
 };
 
 struct SdoMessage {
   SdoKind kind = SdoKind::upload_request;
-  std::uint8_t command = 0;      // the raw command byte as received
+  std::uint8_t command = 0;  // the raw command byte as received
   std::uint16_t index = 0;
   std::uint8_t subindex = 0;
-  std::uint8_t size = 0;         // data bytes 1..4 for expedited transfers, 0 if not indicated
-  std::uint32_t value = 0;       // data, little-endian; the abort code for aborts
+  std::uint8_t size = 0;    // data bytes 1..4 for expedited transfers, 0 if not indicated
+  std::uint32_t value = 0;  // data, little-endian; the abort code for aborts
 };
 
 // Builders for the messages of an expedited transfer. `size` is 1..4 (asserted).
-CanFrame encode_sdo_upload_request(std::uint8_t node, std::uint16_t index, std::uint8_t sub) noexcept;
+CanFrame encode_sdo_upload_request(std::uint8_t node, std::uint16_t index,
+                                   std::uint8_t sub) noexcept;
 CanFrame encode_sdo_upload_reply(std::uint8_t node, std::uint16_t index, std::uint8_t sub,
                                  std::uint32_t value, std::uint8_t size) noexcept;
 CanFrame encode_sdo_download_request(std::uint8_t node, std::uint16_t index, std::uint8_t sub,
                                      std::uint32_t value, std::uint8_t size) noexcept;
-CanFrame encode_sdo_download_reply(std::uint8_t node, std::uint16_t index, std::uint8_t sub) noexcept;
+CanFrame encode_sdo_download_reply(std::uint8_t node, std::uint16_t index,
+                                   std::uint8_t sub) noexcept;
 // `to_server`: a client's abort goes on 0x600+n, a server's on 0x580+n.
-CanFrame encode_sdo_abort(std::uint8_t node, bool to_server, std::uint16_t index,
-                          std::uint8_t sub, std::uint32_t code) noexcept;
+CanFrame encode_sdo_abort(std::uint8_t node, bool to_server, std::uint16_t index, std::uint8_t sub,
+                          std::uint32_t code) noexcept;
 
 // Decodes an SDO frame; `to_server` says whether it is a request (0x600+n) or a reply
 // (0x580+n). The COB-ID must match `node`. SDO frames are always 8 bytes.

@@ -51,8 +51,7 @@ bool is_transmit_busy(std::error_code ec) noexcept;
 
 class Cia402ChannelRunner {
  public:
-  Cia402ChannelRunner(Cia402Master& master, CanChannel& channel,
-                      std::size_t backlog_capacity = 64,
+  Cia402ChannelRunner(Cia402Master& master, CanChannel& channel, std::size_t backlog_capacity = 64,
                       std::size_t max_frames_per_receive = 4096);
 
   // Hands every pending received frame (up to the limit) to the master.
@@ -61,6 +60,9 @@ class Cia402ChannelRunner {
   CycleStatus cycle(std::chrono::nanoseconds now) noexcept;
   // receive(), then the master's poll (bring-up steps, SDO) onto the channel.
   void poll(std::chrono::nanoseconds now) noexcept;
+  // The host loop's call, as often as it likes: cycle() when the SYNC is due, else poll().
+  // Returns true when it ran a cycle.
+  bool service(std::chrono::nanoseconds now) noexcept;
 
   Cia402Master& master() { return master_; }
   ChannelSink& sink() { return sink_; }

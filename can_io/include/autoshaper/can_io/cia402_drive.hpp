@@ -125,14 +125,14 @@ class Cia402Drive {
   std::int32_t position_ = 0;
   std::int32_t previous_position_ = 0;
   std::int32_t setpoint_ = 0;
-  std::int32_t target_ = 0;          // 0x607A as last written
-  std::int32_t velocity_ = 0;        // counts/s
-  bool rpdo_pending_ = false;        // an RPDO arrived since the last SYNC
+  std::int32_t target_ = 0;    // 0x607A as last written
+  std::int32_t velocity_ = 0;  // counts/s
+  bool rpdo_pending_ = false;  // an RPDO arrived since the last SYNC
   std::uint16_t pending_controlword_ = 0;
   std::uint16_t error_code_ = 0;     // 0x603F
   std::uint8_t error_register_ = 0;  // 0x1001
   bool fault_persistent_ = false;
-  bool fault_reset_emcy_ = false;    // send EMCY 0x0000 after a fault reset
+  bool fault_reset_emcy_ = false;  // send EMCY 0x0000 after a fault reset
   Cia402DriveStats stats_;
 };
 

@@ -34,7 +34,7 @@
 namespace autoshaper::can_io {
 
 struct Cia402AxisConfig {
-  std::uint8_t node = 0;                  // 1..127
+  std::uint8_t node = 0;  // 1..127
   // A mapping written to the drive during bring-up; without one the drive's default mapping
   // (PdoMapping::default_for(node)) is assumed and not written.
   std::optional<PdoMapping> mapping;
@@ -103,7 +103,7 @@ struct Cia402AxisState {
   // TPDO bookkeeping.
   std::uint64_t tpdo1_received = 0;
   std::uint64_t tpdo2_received = 0;
-  std::uint32_t missing_cycles = 0;      // consecutive cycles without TPDO1
+  std::uint32_t missing_cycles = 0;  // consecutive cycles without TPDO1
   std::uint64_t missing_total = 0;
   std::uint64_t wrong_length_pdos = 0;
   // Heartbeat consumer.
@@ -142,18 +142,18 @@ std::string_view to_string(Cia402EventKind kind) noexcept;
 struct Cia402Event {
   Cia402EventKind kind = Cia402EventKind::axis_enabled;
   std::chrono::nanoseconds time{0};
-  int axis = -1;                     // -1: the whole bus
+  int axis = -1;  // -1: the whole bus
   std::uint8_t node = 0;
-  bool stopped = false;              // the event quick-stopped the axis (or all axes)
-  std::uint16_t code = 0;            // EMCY error code, or the statusword
-  std::uint8_t error_register = 0;   // EMCY
+  bool stopped = false;             // the event quick-stopped the axis (or all axes)
+  std::uint16_t code = 0;           // EMCY error code, or the statusword
+  std::uint8_t error_register = 0;  // EMCY
   std::array<std::uint8_t, 5> vendor{};
-  std::uint32_t cob_id = 0;          // wrong length / unknown COB-ID
+  std::uint32_t cob_id = 0;  // wrong length / unknown COB-ID
   std::uint8_t length = 0;
   std::uint8_t expected_length = 0;
-  std::uint64_t count = 0;           // running count for counted conditions
+  std::uint64_t count = 0;  // running count for counted conditions
   NmtState nmt_state = NmtState::boot_up;
-  std::error_code error;             // channel_error, bring_up_failed
+  std::error_code error;  // channel_error, bring_up_failed
 };
 
 // One line a person can read: "node 3 (axis 2): EMCY 0x2310 (current), register 0x03, vendor
@@ -162,13 +162,14 @@ std::string describe(const Cia402Event& event);
 
 struct Cia402MasterStats {
   std::uint64_t cycles = 0;
+  std::uint64_t cycle_overruns = 0;  // cycle() called more than a period late
   std::uint64_t frames_received = 0;
   std::uint64_t unknown_cob_ids = 0;
   std::uint64_t wrong_length_pdos = 0;
-  std::uint64_t malformed_frames = 0;   // EMCY / heartbeat / SDO that do not decode
+  std::uint64_t malformed_frames = 0;  // EMCY / heartbeat / SDO that do not decode
   std::uint64_t error_frames = 0;
-  std::uint64_t transmit_refused = 0;   // frames the sink did not accept
-  std::uint64_t events_dropped = 0;     // event queue full
+  std::uint64_t transmit_refused = 0;  // frames the sink did not accept
+  std::uint64_t events_dropped = 0;    // event queue full
 };
 
 enum class CycleStatus : std::uint8_t {
@@ -224,14 +225,22 @@ class Cia402Master {
 
   // Bring-up steps, SDO timeouts, monitoring. Safe to call any time (e.g. between cycles).
   void poll(std::chrono::nanoseconds now, FrameSink& out) noexcept;
-  // One cycle: poll(), then SYNC, then RPDO1 for each axis past NMT start.
+  // One cycle: poll(), then SYNC, then RPDO1 for each axis past NMT start. The host calls it
+  // once per cycle period (or through cycle_due()).
   CycleStatus cycle(std::chrono::nanoseconds now, FrameSink& out) noexcept;
+  // True when the next SYNC is due: one cycle_period after the previous cycle's slot.
+  bool cycle_due(std::chrono::nanoseconds now) const noexcept;
+  std::chrono::nanoseconds next_cycle_time() const { return next_cycle_; }
 
   // The SDO client of an axis, for the host's own transfers while the axis is not bringing up
   // (poll() drives its timeouts).
   SdoClient& sdo(std::size_t axis);
 
+  // Events in the order they happened. The master is not thread-safe: call everything from
+  // the cycle's thread and hand events to other threads through the host's own queue.
   bool pop_event(Cia402Event& out) noexcept;
+  // describe(event), plus bring_up_error() for bring_up_failed (allocates: not for the cycle).
+  std::string explain(const Cia402Event& event) const;
   std::size_t pending_events() const { return event_count_; }
   const Cia402MasterStats& stats() const { return stats_; }
 
@@ -271,11 +280,11 @@ class Cia402Master {
     unsigned phase_cycles = 0;
     bool boot_seen = false;
     bool tpdo1_this_cycle = false;
-    bool rpdo_active = false;      // RPDO1 goes out every cycle
+    bool rpdo_active = false;  // RPDO1 goes out every cycle
     bool host_target_set = false;
-    bool nmt_sent = false;         // the phase's NMT command went out
-    bool nmt_started = false;      // NMT start was sent: heartbeat and PDOs are monitored
-    bool sdo_started = false;      // the SDO client's transfer is a bring-up step
+    bool nmt_sent = false;     // the phase's NMT command went out
+    bool nmt_started = false;  // NMT start was sent: heartbeat and PDOs are monitored
+    bool sdo_started = false;  // the SDO client's transfer is a bring-up step
     std::chrono::nanoseconds last_length_report{-1};
     Failure failure;
   };
@@ -299,12 +308,13 @@ class Cia402Master {
   InterpolationPeriod interpolation_{};
   std::vector<Axis> axes_;
   std::array<std::uint16_t, 2048> routes_{};  // COB-ID -> Route << 8 | axis
-  std::vector<Cia402Event> events_;             // ring buffer, capacity fixed at construction
+  std::vector<Cia402Event> events_;           // ring buffer, capacity fixed at construction
   std::size_t event_head_ = 0;
   std::size_t event_count_ = 0;
-  std::chrono::nanoseconds now_{0};             // the latest time given to poll()/cycle()
+  std::chrono::nanoseconds now_{0};  // the latest time given to poll()/cycle()
+  std::chrono::nanoseconds next_cycle_{0};
   std::uint8_t sync_counter_ = 0;
-  EmcyMessage last_emcy_{};                     // for the event stop_axis() queues
+  EmcyMessage last_emcy_{};  // for the event stop_axis() queues
   std::chrono::nanoseconds last_unknown_report_{-1};
   std::error_code last_channel_error_;
   std::chrono::nanoseconds last_channel_error_time_{-1};

@@ -35,10 +35,10 @@ struct PdoEntry {
 
 struct PdoConfig {
   bool enabled = true;
-  std::uint32_t cob_id = 0;             // 11-bit COB-ID
-  std::uint8_t transmission_type = 1;   // 1: synchronous, every SYNC
+  std::uint32_t cob_id = 0;            // 11-bit COB-ID
+  std::uint8_t transmission_type = 1;  // 1: synchronous, every SYNC
   std::array<PdoEntry, kMaxPdoEntries> entries{};
-  std::uint8_t count = 0;               // number of valid entries
+  std::uint8_t count = 0;  // number of valid entries
 
   std::span<const PdoEntry> mapped() const { return {entries.data(), count}; }
   std::uint8_t length_bytes() const;

@@ -23,15 +23,15 @@ struct SdoClientOptions {
 enum class SdoStatus : std::uint8_t { idle, pending, done, failed };
 
 struct SdoResult {
-  std::error_code error;            // CanopenErrc on failure, clear on success
+  std::error_code error;  // CanopenErrc on failure, clear on success
   bool write = false;
   std::uint16_t index = 0;
   std::uint8_t subindex = 0;
-  std::uint32_t value = 0;          // the value read (or written)
-  std::uint8_t size = 0;            // bytes read (0: server did not indicate, value has 4 bytes)
-  std::uint32_t abort_code = 0;     // for sdo_abort (from the server or sent by the client)
-  unsigned attempts = 0;            // requests sent
-  SdoMessage reply{};               // the offending reply, for wrong_object / unexpected_reply
+  std::uint32_t value = 0;       // the value read (or written)
+  std::uint8_t size = 0;         // bytes read (0: server did not indicate, value has 4 bytes)
+  std::uint32_t abort_code = 0;  // for sdo_abort (from the server or sent by the client)
+  unsigned attempts = 0;         // requests sent
+  SdoMessage reply{};            // the offending reply, for wrong_object / unexpected_reply
 };
 
 // "node 3: SDO write 0x6060:00 = 0x8 aborted by the server: 0x06090030 (invalid value for
@@ -78,7 +78,7 @@ class SdoClient {
   SdoStatus status_ = SdoStatus::idle;
   SdoResult result_;
   std::chrono::nanoseconds deadline_{0};
-  bool owe_abort_ = false;           // an abort to send to the server on the next poll
+  bool owe_abort_ = false;  // an abort to send to the server on the next poll
   std::uint32_t owed_abort_code_ = 0;
   std::uint64_t stray_replies_ = 0;
 };
