@@ -115,7 +115,7 @@ void BM_MasterCycle8Axes(benchmark::State& state) {
     for (auto& rx : tpdos) {
       rx.timestamp = bus.now;
       if (rx.frame.id < kRpdo1Base)
-        put_u32(rx.frame.data.data() + 2, static_cast<std::uint32_t>(k));
+        put_le32(rx.frame.data.data() + 2, static_cast<std::uint32_t>(k));
       bus.master.on_frame(rx);
     }
     for (std::size_t i = 0; i < Bus::kAxes; ++i) bus.master.set_target(i, k);

@@ -81,7 +81,7 @@ bool FrameOutbox::push(const CanFrame& frame) noexcept {
   return true;
 }
 
-CanFrame make_frame(std::uint32_t cob_id, std::span<const std::uint8_t> payload) noexcept {
+CanFrame make_canopen_frame(std::uint32_t cob_id, std::span<const std::uint8_t> payload) noexcept {
   assert(cob_id <= kStandardIdMask);
   assert(payload.size() <= kClassicMaxLen);
   CanFrame f;
@@ -129,7 +129,7 @@ DecodeStatus check_classic(const CanFrame& frame, std::string_view what) noexcep
 
 CanFrame encode_nmt(NmtMessage m) noexcept {
   const std::uint8_t p[2] = {static_cast<std::uint8_t>(m.command), m.node};
-  return make_frame(kNmtCobId, p);
+  return make_canopen_frame(kNmtCobId, p);
 }
 
 DecodeStatus decode_nmt(const CanFrame& f, NmtMessage& out) noexcept {
@@ -186,7 +186,7 @@ std::string_view to_string(NmtState s) noexcept {
 // ---- SYNC ----
 
 CanFrame encode_sync(SyncMessage m, std::uint32_t cob_id) noexcept {
-  CanFrame f = make_frame(cob_id, {});
+  CanFrame f = make_canopen_frame(cob_id, {});
   if (m.has_counter) {
     f.len = 1;
     f.data[0] = m.counter;
@@ -209,10 +209,10 @@ DecodeStatus decode_sync(const CanFrame& f, SyncMessage& out, std::uint32_t cob_
 CanFrame encode_emcy(const EmcyMessage& m) noexcept {
   assert(valid_node_id(m.node));
   std::uint8_t p[8] = {};
-  put_u16(p, m.error_code);
+  put_le16(p, m.error_code);
   p[2] = m.error_register;
   std::copy(m.vendor.begin(), m.vendor.end(), p + 3);
-  return make_frame(kEmcyBase + m.node, p);
+  return make_canopen_frame(kEmcyBase + m.node, p);
 }
 
 DecodeStatus decode_emcy(const CanFrame& f, EmcyMessage& out) noexcept {
@@ -222,7 +222,7 @@ DecodeStatus decode_emcy(const CanFrame& f, EmcyMessage& out) noexcept {
     return status(CanopenErrc::wrong_cob_id, f, what);
   if (auto s = check_length(f, what, 8, 8); !s) return s;
   out.node = static_cast<std::uint8_t>(f.id - kEmcyBase);
-  out.error_code = get_u16(f.data.data());
+  out.error_code = get_le16(f.data.data());
   out.error_register = f.data[2];
   std::copy(f.data.begin() + 3, f.data.begin() + 8, out.vendor.begin());
   return ok_status(f, what);
@@ -266,7 +266,7 @@ std::string_view emcy_class_name(std::uint16_t code) noexcept {
 CanFrame encode_heartbeat(HeartbeatMessage m) noexcept {
   assert(valid_node_id(m.node));
   const std::uint8_t p[1] = {static_cast<std::uint8_t>(m.state)};
-  return make_frame(kHeartbeatBase + m.node, p);
+  return make_canopen_frame(kHeartbeatBase + m.node, p);
 }
 
 DecodeStatus decode_heartbeat(const CanFrame& f, HeartbeatMessage& out) noexcept {
@@ -368,10 +368,10 @@ CanFrame sdo_frame(std::uint32_t cob_id, std::uint8_t command, std::uint16_t ind
                    std::uint8_t sub, std::uint32_t value) {
   std::uint8_t p[8] = {};
   p[0] = command;
-  put_u16(p + 1, index);
+  put_le16(p + 1, index);
   p[3] = sub;
-  put_u32(p + 4, value);
-  return make_frame(cob_id, p);
+  put_le32(p + 4, value);
+  return make_canopen_frame(cob_id, p);
 }
 
 std::uint32_t masked(std::uint32_t value, std::uint8_t size) {
@@ -422,9 +422,9 @@ DecodeStatus decode_sdo(const CanFrame& f, std::uint8_t node, bool to_server,
   if (auto s = check_length(f, what, 8, 8); !s) return s;
   const std::uint8_t cmd = f.data[0];
   out.command = cmd;
-  out.index = get_u16(f.data.data() + 1);
+  out.index = get_le16(f.data.data() + 1);
   out.subindex = f.data[3];
-  out.value = get_u32(f.data.data() + 4);
+  out.value = get_le32(f.data.data() + 4);
   out.size = 0;
   const bool expedited = (cmd & 0x02) != 0;
   const bool size_indicated = (cmd & 0x01) != 0;

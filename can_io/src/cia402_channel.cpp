@@ -4,7 +4,7 @@
 
 namespace autoshaper::can_io {
 
-bool is_transmit_busy(std::error_code ec) noexcept {
+bool ChannelSink::is_busy(std::error_code ec) noexcept {
   return ec == std::errc::no_buffer_space || ec == std::errc::operation_would_block ||
          ec == std::errc::resource_unavailable_try_again;
 }
@@ -17,7 +17,7 @@ ChannelSink::ChannelSink(CanChannel& channel, std::size_t backlog_capacity)
 bool ChannelSink::send_now(const CanFrame& frame) noexcept {
   std::error_code ec;
   if (channel_.send(frame, ec)) return true;
-  if (is_transmit_busy(ec)) {
+  if (is_busy(ec)) {
     ++busy_;
   } else {
     error_ = ec ? ec : std::make_error_code(std::errc::io_error);
@@ -29,7 +29,7 @@ void ChannelSink::flush() noexcept {
   while (count_ > 0) {
     std::error_code ec;
     if (!channel_.send(ring_[head_], ec)) {
-      if (is_transmit_busy(ec)) {
+      if (is_busy(ec)) {
         ++busy_;
         return;
       }
@@ -47,7 +47,7 @@ bool ChannelSink::push(const CanFrame& frame) noexcept {
   if (count_ == 0) {
     std::error_code ec;
     if (channel_.send(frame, ec)) return true;
-    if (!is_transmit_busy(ec)) {
+    if (!is_busy(ec)) {
       error_ = ec ? ec : std::make_error_code(std::errc::io_error);
       ++dropped_;
       return false;

@@ -253,6 +253,10 @@ void Cia402Drive::on_nmt(const CanFrame& f, nanoseconds now, FrameSink& out) noe
 void Cia402Drive::poll(nanoseconds now, FrameSink& out) noexcept {
   now_ = now;
   if (state_ == Cia402State::fault_reaction_active) state_ = Cia402State::fault;
+  if (fault_reset_emcy_ && powered_ && nmt_ != NmtState::stopped) {
+    fault_reset_emcy_ = false;
+    send_emcy(0x0000, 0, out);  // a reset by SDO in pre-operational: no SYNC to wait for
+  }
   if (!powered_ || heartbeat_ms_ == 0) return;
   if (now >= next_heartbeat_) {
     if (out.push(encode_heartbeat({options_.node, nmt_}))) ++stats_.heartbeats_sent;
@@ -457,7 +461,7 @@ void Cia402Drive::on_sdo(const CanFrame& f, FrameSink& out) noexcept {
   const std::uint8_t n = options_.node;
   if (!decode_sdo(f, n, true, m)) {
     // Not 8 bytes: answer with an abort naming whatever object the bytes name.
-    const std::uint16_t index = f.len >= 3 ? get_u16(f.data.data() + 1) : 0;
+    const std::uint16_t index = f.len >= 3 ? get_le16(f.data.data() + 1) : 0;
     const std::uint8_t sub = f.len >= 4 ? f.data[3] : 0;
     out.push(encode_sdo_abort(n, false, index, sub, sdo_abort::kInvalidCommand));
     ++stats_.sdo_aborts_sent;

@@ -213,7 +213,7 @@ TEST_F(DriveTest, FaultResetSendsEmcyErrorReset) {
   sync();
   const CanFrame* e = find(0x082);
   ASSERT_NE(e, nullptr);
-  EXPECT_EQ(get_u16(e->data.data()), 0x0000);
+  EXPECT_EQ(get_le16(e->data.data()), 0x0000);
 }
 
 TEST_F(DriveTest, PersistentFaultSurvivesAReset) {
@@ -248,7 +248,7 @@ TEST_F(DriveTest, AnswersAWrongLengthRpdoWithEmcy8210) {
   send(f);
   const CanFrame* e = find(0x082);
   ASSERT_NE(e, nullptr);
-  EXPECT_EQ(get_u16(e->data.data()), 0x8210);
+  EXPECT_EQ(get_le16(e->data.data()), 0x8210);
   EXPECT_EQ(drive.stats().rpdo_length_errors, 1u);
 }
 

@@ -117,8 +117,8 @@ TEST(Cia402MasterBringUp, StepsTheControlwordAndChecksEachState) {
   ASSERT_TRUE(h.bring_up());
   std::vector<std::uint16_t> cws;
   for (const auto& f : h.bus_log) {
-    if (f.id == 0x201 && (cws.empty() || cws.back() != get_u16(f.data.data()))) {
-      cws.push_back(get_u16(f.data.data()));
+    if (f.id == 0x201 && (cws.empty() || cws.back() != get_le16(f.data.data()))) {
+      cws.push_back(get_le16(f.data.data()));
     }
   }
   EXPECT_EQ(cws, (std::vector<std::uint16_t>{0x06, 0x07, 0x0F}));
@@ -159,8 +159,8 @@ TEST(Cia402MasterBringUp, ResetsAFaultWithARisingEdge) {
   ASSERT_TRUE(h.master.all_enabled()) << h.master.bring_up_error(0);
   std::vector<std::uint16_t> cws;
   for (const auto& f : h.bus_log) {
-    if (f.id == 0x201 && (cws.empty() || cws.back() != get_u16(f.data.data()))) {
-      cws.push_back(get_u16(f.data.data()));
+    if (f.id == 0x201 && (cws.empty() || cws.back() != get_le16(f.data.data()))) {
+      cws.push_back(get_le16(f.data.data()));
     }
   }
   EXPECT_EQ(cws, (std::vector<std::uint16_t>{0x00, 0x80, 0x06, 0x07, 0x0F}));
@@ -205,9 +205,9 @@ TEST(Cia402MasterBringUp, NamesTheSdoStepWhenTheDriveStaysSilent) {
 TEST(Cia402MasterBringUp, ReportsAnSdoAbortWithItsMeaning) {
   Harness h({1});
   h.to_master_filter = [](CanFrame& f) {
-    if (f.id == 0x581 && get_u16(f.data.data() + 1) == kProducerHeartbeat) {
+    if (f.id == 0x581 && get_le16(f.data.data() + 1) == kProducerHeartbeat) {
       f.data[0] = 0x80;
-      put_u32(f.data.data() + 4, sdo_abort::kInvalidValue);
+      put_le32(f.data.data() + 4, sdo_abort::kInvalidValue);
     }
     return true;
   };
@@ -576,7 +576,7 @@ TEST(Cia402MasterMonitoring, StopsAfterTooManyMissingTpdos) {
 TEST(Cia402MasterMonitoring, CountsAndReportsUnknownCobIds) {
   Harness h({1});
   ReceivedFrame rx;
-  rx.frame = make_frame(0x3F0, std::array<std::uint8_t, 2>{1, 2});
+  rx.frame = make_canopen_frame(0x3F0, std::array<std::uint8_t, 2>{1, 2});
   h.master.on_frame(rx);
   h.master.on_frame(rx);
   EXPECT_EQ(h.master.stats().unknown_cob_ids, 2u);
@@ -600,7 +600,7 @@ TEST(Cia402MasterMonitoring, MalformedEmcyStops) {
   ASSERT_TRUE(h.bring_up());
   h.events();
   ReceivedFrame rx;
-  rx.frame = make_frame(0x081, std::array<std::uint8_t, 3>{0x10, 0x23, 0x01});
+  rx.frame = make_canopen_frame(0x081, std::array<std::uint8_t, 3>{0x10, 0x23, 0x01});
   h.master.on_frame(rx);
   EXPECT_EQ(h.master.axis(0).phase, AxisPhase::stopped);
   EXPECT_TRUE(Harness::has(h.events(), Cia402EventKind::malformed_frame));

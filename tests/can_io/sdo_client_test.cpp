@@ -163,7 +163,7 @@ TEST_F(SdoClientTest, FailsAfterTheLastRetryAndAbortsTheServer) {
   EXPECT_EQ(client.result().attempts, 3u);
   ASSERT_EQ(sent.size(), 4u);  // three requests and the abort
   EXPECT_EQ(sent.back().data[0], 0x80);
-  EXPECT_EQ(get_u32(sent.back().data.data() + 4), sdo_abort::kTimeout);
+  EXPECT_EQ(get_le32(sent.back().data.data() + 4), sdo_abort::kTimeout);
   EXPECT_EQ(describe(client.result(), 3),
             "node 3: SDO read 0x6041:00 timed out: no reply after 3 attempt(s)");
 }
@@ -198,7 +198,7 @@ TEST_F(SdoClientTest, RejectsASegmentedUploadAndReleasesTheServer) {
   EXPECT_EQ(client.result().error, std::error_code(CanopenErrc::sdo_not_expedited));
   ASSERT_FALSE(sent.empty());
   EXPECT_EQ(sent.back().data[0], 0x80);
-  EXPECT_EQ(get_u32(sent.back().data.data() + 4), sdo_abort::kInvalidCommand);
+  EXPECT_EQ(get_le32(sent.back().data.data() + 4), sdo_abort::kInvalidCommand);
 }
 
 TEST_F(SdoClientTest, RejectsAShortReply) {
@@ -211,7 +211,7 @@ TEST_F(SdoClientTest, RejectsAShortReply) {
 TEST_F(SdoClientTest, ReportsAToggleAbortByName) {
   rewrite = [](CanFrame& f) {
     f.data[0] = 0x80;
-    put_u32(f.data.data() + 4, sdo_abort::kToggleBit);
+    put_le32(f.data.data() + 4, sdo_abort::kToggleBit);
   };
   ASSERT_TRUE(client.read(0x6041, 0, now, to_server));
   finish();
@@ -246,7 +246,7 @@ TEST(SdoServer, AbortsASegmentedDownload) {
   drive.on_frame(f, 0ns, out);
   ASSERT_EQ(out.size(), 1u);
   EXPECT_EQ(out.frames()[0].data[0], 0x80);
-  EXPECT_EQ(get_u32(out.frames()[0].data.data() + 4), sdo_abort::kInvalidCommand);
+  EXPECT_EQ(get_le32(out.frames()[0].data.data() + 4), sdo_abort::kInvalidCommand);
 }
 
 TEST(SdoServer, AcceptsAWriteWithoutSizeIndicated) {

@@ -106,7 +106,7 @@ class FrameOutbox final : public FrameSink {
 };
 
 // A standard (11-bit) data frame with the given payload (at most 8 bytes, asserted).
-CanFrame make_frame(std::uint32_t cob_id, std::span<const std::uint8_t> payload) noexcept;
+CanFrame make_canopen_frame(std::uint32_t cob_id, std::span<const std::uint8_t> payload) noexcept;
 
 // Checks that a frame is a classic standard data frame; the CANopen decoders call it first.
 DecodeStatus check_classic(const CanFrame& frame, std::string_view what) noexcept;
@@ -253,17 +253,17 @@ DecodeStatus decode_sdo(const CanFrame& frame, std::uint8_t node, bool to_server
 // ---------------------------------------------------------------------------------------------
 // Little-endian helpers
 
-inline void put_u16(std::uint8_t* p, std::uint16_t v) {
+inline void put_le16(std::uint8_t* p, std::uint16_t v) {
   p[0] = static_cast<std::uint8_t>(v);
   p[1] = static_cast<std::uint8_t>(v >> 8);
 }
-inline void put_u32(std::uint8_t* p, std::uint32_t v) {
+inline void put_le32(std::uint8_t* p, std::uint32_t v) {
   for (int i = 0; i < 4; ++i) p[i] = static_cast<std::uint8_t>(v >> (8 * i));
 }
-inline std::uint16_t get_u16(const std::uint8_t* p) {
+inline std::uint16_t get_le16(const std::uint8_t* p) {
   return static_cast<std::uint16_t>(p[0] | (p[1] << 8));
 }
-inline std::uint32_t get_u32(const std::uint8_t* p) {
+inline std::uint32_t get_le32(const std::uint8_t* p) {
   return static_cast<std::uint32_t>(p[0]) | (static_cast<std::uint32_t>(p[1]) << 8) |
          (static_cast<std::uint32_t>(p[2]) << 16) | (static_cast<std::uint32_t>(p[3]) << 24);
 }

@@ -35,6 +35,9 @@ class ChannelSink final : public FrameSink {
   std::error_code last_error() const { return error_; }
   std::error_code take_error() noexcept;
 
+  // ENOBUFS / EAGAIN / EWOULDBLOCK: the transmit queue is full, try again next cycle.
+  static bool is_busy(std::error_code ec) noexcept;
+
  private:
   bool send_now(const CanFrame& frame) noexcept;  // false: busy or failed
 
@@ -46,8 +49,6 @@ class ChannelSink final : public FrameSink {
   std::uint64_t dropped_ = 0;
   std::error_code error_;
 };
-
-bool is_transmit_busy(std::error_code ec) noexcept;
 
 class Cia402ChannelRunner {
  public:
