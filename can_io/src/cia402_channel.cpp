@@ -118,4 +118,33 @@ bool Cia402ChannelRunner::service(std::chrono::nanoseconds now) noexcept {
   return false;
 }
 
+Cia402DriveRunner::Cia402DriveRunner(Cia402Drive& drive, CanChannel& channel,
+                                     std::size_t backlog_capacity,
+                                     std::size_t max_frames_per_receive)
+    : drive_(drive),
+      channel_(channel),
+      sink_(channel, backlog_capacity),
+      max_frames_per_receive_(max_frames_per_receive) {}
+
+void Cia402DriveRunner::power_on(std::chrono::nanoseconds now) noexcept {
+  drive_.power_on(now, sink_);
+}
+
+std::error_code Cia402DriveRunner::service(std::chrono::nanoseconds now) noexcept {
+  std::error_code receive_error;
+  ReceivedFrame rx;
+  sink_.flush();
+  for (std::size_t n = 0; n < max_frames_per_receive_; ++n) {
+    std::error_code ec;
+    if (!channel_.receive(rx, ec)) {
+      receive_error = ec;
+      break;
+    }
+    if (!rx.own) drive_.on_frame(rx.frame, now, sink_);
+  }
+  drive_.poll(now, sink_);
+  const std::error_code send_error = sink_.take_error();
+  return send_error ? send_error : receive_error;
+}
+
 }  // namespace autoshaper::can_io

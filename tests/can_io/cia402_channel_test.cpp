@@ -153,5 +153,47 @@ TEST_F(ChannelRunnerTest, InterfaceDownIsAnEventAndStopsTheAxes) {
   EXPECT_EQ(e.error, std::errc::network_down);
 }
 
+// Master and drive each over their own channel, frames crossing between the two fakes.
+TEST(Cia402DriveRunner, ServesAMasterOverChannels) {
+  FakeChannel host_side;
+  FakeChannel drive_side;
+  Cia402Master master({}, testing::axes_for({4}));
+  Cia402ChannelRunner host(master, host_side);
+  Cia402Drive drive({.node = 4, .initial_position_counts = 77}, follow_target_plant());
+  Cia402DriveRunner node(drive, drive_side);
+  std::chrono::nanoseconds now{1s};
+  auto cross = [&] {
+    while (!host_side.sent.empty()) {
+      drive_side.inbox.push_back({host_side.sent.front(), now, false});
+      host_side.sent.pop_front();
+    }
+    while (!drive_side.sent.empty()) {
+      host_side.inbox.push_back({drive_side.sent.front(), now, false});
+      drive_side.sent.pop_front();
+    }
+  };
+  node.power_on(now);
+  cross();
+  master.bring_up_all(now);
+  for (int i = 0; i < 2000 && master.any_bringing_up(); ++i) {
+    now += 1ms;
+    host.cycle(now);
+    cross();
+    EXPECT_FALSE(node.service(now));
+    cross();
+  }
+  ASSERT_TRUE(master.all_enabled()) << master.bring_up_error(0);
+  EXPECT_EQ(master.axis(0).position_counts, 77);
+  EXPECT_EQ(drive.state(), Cia402State::operation_enabled);
+}
+
+TEST(Cia402DriveRunner, ReportsAChannelError) {
+  FakeChannel ch;
+  Cia402Drive drive({.node = 4}, follow_target_plant());
+  Cia402DriveRunner node(drive, ch);
+  ch.down = true;
+  EXPECT_EQ(node.service(1s), std::errc::network_down);
+}
+
 }  // namespace
 }  // namespace autoshaper::can_io

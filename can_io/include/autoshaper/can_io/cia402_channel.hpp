@@ -13,6 +13,7 @@
 
 #include "autoshaper/can_io/canopen.hpp"
 #include "autoshaper/can_io/channel.hpp"
+#include "autoshaper/can_io/cia402_drive.hpp"
 #include "autoshaper/can_io/cia402_master.hpp"
 
 namespace autoshaper::can_io {
@@ -72,6 +73,29 @@ class Cia402ChannelRunner {
   void report_send_error(std::chrono::nanoseconds now) noexcept;
 
   Cia402Master& master_;
+  CanChannel& channel_;
+  ChannelSink sink_;
+  std::size_t max_frames_per_receive_;
+};
+
+// The drive side over a channel, for the virtual axis on vcan or the in-process bus: received
+// frames go to the drive (with `now` as their time), its replies, TPDOs and heartbeats go out.
+class Cia402DriveRunner {
+ public:
+  Cia402DriveRunner(Cia402Drive& drive, CanChannel& channel, std::size_t backlog_capacity = 64,
+                    std::size_t max_frames_per_receive = 4096);
+
+  // Power on (boot-up message) onto the channel.
+  void power_on(std::chrono::nanoseconds now) noexcept;
+  // Handles pending frames, then the heartbeat producer. Returns the latest channel error that
+  // was not "busy" (clear if none): the drive has nobody to report it to.
+  std::error_code service(std::chrono::nanoseconds now) noexcept;
+
+  Cia402Drive& drive() { return drive_; }
+  ChannelSink& sink() { return sink_; }
+
+ private:
+  Cia402Drive& drive_;
   CanChannel& channel_;
   ChannelSink sink_;
   std::size_t max_frames_per_receive_;

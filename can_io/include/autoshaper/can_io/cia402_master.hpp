@@ -16,6 +16,18 @@
 // Monitoring: heartbeat consumer, EMCY, bus-off, the statusword's fault bit, missing TPDOs:
 // each quick-stops the affected axes (controlword 0x02, target held) and is queued as an
 // event. cycle(), poll() and on_frame() never allocate, block or throw.
+//
+//   Cia402Master master(options, {{.node = 1}, {.node = 2}});   // throws on a bad config
+//   Cia402ChannelRunner runner(master, channel);                // cia402_channel.hpp
+//   master.bring_up_all(now());
+//   for (;;) {                                                  // the host's RT loop
+//     if (runner.service(now())) {                              // SYNC + RPDOs when due
+//       for (std::size_t i = 0; i < master.axis_count(); ++i)
+//         if (master.axis(i).enabled()) master.set_target(i, next_target(i));
+//     }
+//     Cia402Event e;
+//     while (master.pop_event(e)) hand_to_non_rt_thread(e);   // never dropped silently
+//   }
 #pragma once
 
 #include <array>
