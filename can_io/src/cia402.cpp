@@ -87,9 +87,9 @@ Cia402Command decode_controlword(std::uint16_t cw) noexcept {
 }
 
 std::chrono::nanoseconds InterpolationPeriod::period() const noexcept {
+  if (index < -9 || index > 0) return std::chrono::nanoseconds{0};  // not served here
   std::int64_t unit_ns = 1;
   for (int e = -9; e < index; ++e) unit_ns *= 10;
-  if (index < -9) return std::chrono::nanoseconds{0};
   return std::chrono::nanoseconds{unit_ns * value};
 }
 

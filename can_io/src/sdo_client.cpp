@@ -59,6 +59,7 @@ bool SdoClient::write(std::uint16_t index, std::uint8_t subindex, std::uint32_t 
 bool SdoClient::start(bool write, std::uint16_t index, std::uint8_t subindex, std::uint32_t value,
                       std::uint8_t size, std::chrono::nanoseconds now, FrameSink& out) noexcept {
   if (status_ == SdoStatus::pending) return false;
+  send_owed_abort(out);  // before the new request: the abort names the old transfer
   result_ = SdoResult{};
   result_.write = write;
   result_.index = index;
@@ -117,15 +118,13 @@ bool SdoClient::on_frame(const CanFrame& frame) noexcept {
     } else {
       fail(CanopenErrc::sdo_wrong_object);
     }
-    owe_abort_ = true;
-    owed_abort_code_ = sdo_abort::kInvalidCommand;
+    owe_abort(sdo_abort::kInvalidCommand);
     return true;
   }
   if (result_.write) {
     if (m.kind != SdoKind::download_reply) {
       fail(CanopenErrc::sdo_unexpected_reply);
-      owe_abort_ = true;
-      owed_abort_code_ = sdo_abort::kInvalidCommand;
+      owe_abort(sdo_abort::kInvalidCommand);
       return true;
     }
     status_ = SdoStatus::done;
@@ -139,24 +138,27 @@ bool SdoClient::on_frame(const CanFrame& frame) noexcept {
       return true;
     case SdoKind::upload_segmented:
       fail(CanopenErrc::sdo_not_expedited);
-      owe_abort_ = true;  // the server is waiting for segment requests: release it
-      owed_abort_code_ = sdo_abort::kInvalidCommand;
+      owe_abort(
+          sdo_abort::kInvalidCommand);  // the server is waiting for segment requests: release it
       return true;
     default:
       fail(CanopenErrc::sdo_unexpected_reply);
-      owe_abort_ = true;
-      owed_abort_code_ = sdo_abort::kInvalidCommand;
+      owe_abort(sdo_abort::kInvalidCommand);
       return true;
   }
 }
 
+void SdoClient::owe_abort(std::uint32_t code) noexcept {
+  owed_abort_ = encode_sdo_abort(node_, true, result_.index, result_.subindex, code);
+  owe_abort_ = true;
+}
+
+void SdoClient::send_owed_abort(FrameSink& out) noexcept {
+  if (owe_abort_ && out.push(owed_abort_)) owe_abort_ = false;
+}
+
 void SdoClient::poll(std::chrono::nanoseconds now, FrameSink& out) noexcept {
-  if (owe_abort_) {
-    if (out.push(
-            encode_sdo_abort(node_, true, result_.index, result_.subindex, owed_abort_code_))) {
-      owe_abort_ = false;
-    }
-  }
+  send_owed_abort(out);
   if (status_ != SdoStatus::pending || now < deadline_) return;
   if (result_.attempts <= options_.retries) {
     send_request(now, out);
@@ -164,9 +166,8 @@ void SdoClient::poll(std::chrono::nanoseconds now, FrameSink& out) noexcept {
   }
   result_.abort_code = sdo_abort::kTimeout;
   fail(CanopenErrc::sdo_timeout);
-  owe_abort_ = !out.push(
-      encode_sdo_abort(node_, true, result_.index, result_.subindex, sdo_abort::kTimeout));
-  owed_abort_code_ = sdo_abort::kTimeout;
+  owe_abort(sdo_abort::kTimeout);
+  send_owed_abort(out);
 }
 
 void SdoClient::acknowledge() noexcept {

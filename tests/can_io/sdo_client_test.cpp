@@ -201,6 +201,21 @@ TEST_F(SdoClientTest, RejectsASegmentedUploadAndReleasesTheServer) {
   EXPECT_EQ(get_le32(sent.back().data.data() + 4), sdo_abort::kInvalidCommand);
 }
 
+TEST_F(SdoClientTest, SendsAnOwedAbortBeforeTheNextRequest) {
+  rewrite = [](CanFrame& f) { f.data[3] = 1; };
+  ASSERT_TRUE(client.read(0x6041, 0, now, to_server));
+  exchange();  // wrong reply: an abort for 0x6041:00 is owed
+  ASSERT_EQ(client.status(), SdoStatus::failed);
+  rewrite = {};
+  ASSERT_TRUE(client.read(0x6064, 0, now, to_server));
+  ASSERT_EQ(to_server.size(), 2u);
+  EXPECT_EQ(to_server.frames()[0].data[0], 0x80);
+  EXPECT_EQ(get_le16(to_server.frames()[0].data.data() + 1), 0x6041);
+  EXPECT_EQ(get_le16(to_server.frames()[1].data.data() + 1), 0x6064);
+  finish();
+  EXPECT_EQ(client.status(), SdoStatus::done);
+}
+
 TEST_F(SdoClientTest, RejectsAShortReply) {
   rewrite = [](CanFrame& f) { f.len = 5; };
   ASSERT_TRUE(client.read(0x6041, 0, now, to_server));

@@ -81,6 +81,7 @@ Cia402Command decode_controlword(std::uint16_t controlword) noexcept;
 struct InterpolationPeriod {
   std::uint8_t value = 1;
   std::int8_t index = -3;
+  // 0 for an index outside -9..0 (below a nanosecond, or 10 s units and more).
   std::chrono::nanoseconds period() const noexcept;
 };
 // Exact representation of `period` with index in -9..0 and the largest unit; false if there

@@ -78,8 +78,11 @@ class SdoClient {
   SdoStatus status_ = SdoStatus::idle;
   SdoResult result_;
   std::chrono::nanoseconds deadline_{0};
+  void owe_abort(std::uint32_t code) noexcept;
+  void send_owed_abort(FrameSink& out) noexcept;
+
   bool owe_abort_ = false;  // an abort to send to the server on the next poll
-  std::uint32_t owed_abort_code_ = 0;
+  CanFrame owed_abort_{};   // built when owed: it names the transfer it belongs to
   std::uint64_t stray_replies_ = 0;
 };
 
