@@ -362,7 +362,6 @@ void Cia402Drive::apply_controlword(std::uint16_t cw) noexcept {
 }
 
 void Cia402Drive::on_sync(nanoseconds now, FrameSink& out) noexcept {
-  (void)now;
   ++stats_.syncs;
   if (rpdo_pending_) {
     apply_controlword(pending_controlword_);
@@ -378,6 +377,13 @@ void Cia402Drive::on_sync(nanoseconds now, FrameSink& out) noexcept {
     case Cia402State::operation_enabled:
       setpoint_ = target_;  // the target received after the previous SYNC
       position_ = plant_(setpoint_);
+      if (options_.following_error_window_counts > 0) {
+        const std::int64_t error = static_cast<std::int64_t>(setpoint_) - position_;
+        if ((error < 0 ? -error : error) > options_.following_error_window_counts) {
+          raise_fault(0x8611, now, out);  // following error
+          state_ = Cia402State::fault;    // the reaction is immediate in this model
+        }
+      }
       break;
     case Cia402State::quick_stop_active:
       position_ = plant_(setpoint_);  // hold the set-point where the quick stop found it

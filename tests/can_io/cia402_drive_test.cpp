@@ -241,6 +241,23 @@ TEST_F(DriveTest, QuickStopHoldsTheSetpoint) {
   EXPECT_EQ(drive.statusword() & 0x6F, 0x07);
 }
 
+TEST_F(DriveTest, FaultsOnAFollowingErrorBeyondTheWindow) {
+  drive = Cia402Drive({.node = 2, .following_error_window_counts = 100},
+                      [](std::int32_t target) { return target > 1000 ? 1000 : target; });
+  boot_operational();
+  enable_by_sdo();
+  send(encode_rpdo1(2, {kCwEnableOperation, 1050}));
+  sync();
+  EXPECT_EQ(drive.state(), Cia402State::operation_enabled);
+  send(encode_rpdo1(2, {kCwEnableOperation, 1200}));
+  sync();
+  EXPECT_EQ(drive.state(), Cia402State::fault);
+  EXPECT_EQ(drive.error_code(), 0x8611);
+  const CanFrame* e = find(0x082);
+  ASSERT_NE(e, nullptr);
+  EXPECT_EQ(get_le16(e->data.data()), 0x8611);
+}
+
 TEST_F(DriveTest, AnswersAWrongLengthRpdoWithEmcy8210) {
   boot_operational();
   CanFrame f = encode_rpdo1(2, {kCwShutdown, 0});

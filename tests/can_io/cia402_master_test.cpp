@@ -456,6 +456,21 @@ TEST(Cia402MasterMonitoring, DriveFaultStopsTheAxis) {
   EXPECT_EQ(h.master.axis(0).last_emcy_code, 0x2310);
 }
 
+TEST(Cia402MasterMonitoring, ATargetJumpThatFaultsTheDriveStopsTheAxis) {
+  Harness h({1});
+  h.drive(0) = Cia402Drive({.node = 1, .following_error_window_counts = 10},
+                           [](std::int32_t target) { return target / 2; });  // lags behind
+  ASSERT_TRUE(h.bring_up());
+  h.events();
+  ASSERT_TRUE(h.master.set_target(0, 1000));
+  h.run(3);
+  const auto ev = h.events();
+  ASSERT_TRUE(Harness::has(ev, Cia402EventKind::emcy));
+  EXPECT_EQ(ev[0].code, 0x8611);
+  EXPECT_TRUE(contains(describe(ev[0]), "(following error)")) << describe(ev[0]);
+  EXPECT_EQ(h.master.axis(0).phase, AxisPhase::stopped);
+}
+
 TEST(Cia402MasterMonitoring, FaultBitAloneStopsTheAxis) {
   Harness h({1});
   ASSERT_TRUE(h.bring_up());

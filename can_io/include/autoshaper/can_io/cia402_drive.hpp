@@ -35,6 +35,9 @@ struct Cia402DriveOptions {
   std::uint32_t device_type = 0x00020192;
   // false: 0x6061 does not follow 0x6060, as a drive that refuses the mode (for tests).
   bool confirm_mode = true;
+  // Following error window (0x6065): |set-point - actual| above it while enabled faults the
+  // drive with EMCY 0x8611 (0: no monitoring).
+  std::uint32_t following_error_window_counts = 0;
 };
 
 struct Cia402DriveStats {
