@@ -100,7 +100,10 @@ std::string_view to_string(AxisPhase phase) noexcept;
 struct Cia402AxisState {
   std::uint8_t node = 0;
   AxisPhase phase = AxisPhase::idle;
-  // From TPDO1 / TPDO2 (whichever maps the object), with the frames' receive timestamps.
+  // From TPDO1 / TPDO2 (whichever maps the object), with the frames' receive timestamps as
+  // the channel gives them (SocketCAN: CLOCK_REALTIME); when a frame has none (0), the time
+  // of the latest poll()/cycle(). position_age() is only meaningful when the host's `now` is
+  // on the same clock; missing_cycles does not depend on clocks.
   std::uint16_t statusword = 0;
   Cia402State drive_state = Cia402State::unknown;
   bool have_position = false;
