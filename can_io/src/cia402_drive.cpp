@@ -218,6 +218,11 @@ void Cia402Drive::on_frame(const CanFrame& f, nanoseconds now, FrameSink& out) n
   }
   if (nmt_ != NmtState::operational) return;
   if (f.id == kSyncCobId) {
+    SyncMessage sync;
+    if (!decode_sync(f, sync)) {
+      send_emcy(0x8240, static_cast<std::uint8_t>(error_register_ | 0x10), out);  // SYNC length
+      return;
+    }
     on_sync(now, out);
     return;
   }

@@ -258,6 +258,34 @@ TEST_F(DriveTest, FaultsOnAFollowingErrorBeyondTheWindow) {
   EXPECT_EQ(get_le16(e->data.data()), 0x8611);
 }
 
+TEST_F(DriveTest, AnswersAWrongLengthSyncWithEmcy8240) {
+  boot_operational();
+  CanFrame f = encode_sync({});
+  f.len = 3;
+  send(f);
+  ASSERT_EQ(out.size(), 1u);
+  EXPECT_EQ(out.frames()[0].id, 0x082u);
+  EXPECT_EQ(get_le16(out.frames()[0].data.data()), 0x8240);
+  EXPECT_EQ(drive.stats().syncs, 0u);
+}
+
+TEST_F(DriveTest, AcceptsASyncWithCounter) {
+  boot_operational();
+  send(encode_sync({true, 5}));
+  EXPECT_EQ(drive.stats().syncs, 1u);
+}
+
+TEST_F(DriveTest, SendsATpdoEveryNthSyncForTransmissionTypeN) {
+  drive.power_on(now, out);
+  ASSERT_EQ(drive.write_object(kTpdo2Communication, 2, 3, 1), 0u);
+  send(encode_nmt({NmtCommand::start, 2}));
+  out.clear();
+  for (int i = 0; i < 6; ++i) sync();
+  int tpdo2 = 0;
+  for (const auto& f : out.frames()) tpdo2 += f.id == 0x282;
+  EXPECT_EQ(tpdo2, 2);
+}
+
 TEST_F(DriveTest, AnswersAWrongLengthRpdoWithEmcy8210) {
   boot_operational();
   CanFrame f = encode_rpdo1(2, {kCwShutdown, 0});

@@ -191,6 +191,19 @@ TEST(Cia402MasterBringUp, FailsWithATimeoutOnADriveThatNeverAnswers) {
   EXPECT_TRUE(contains(e, "no boot-up message within 2000 ms")) << e;
 }
 
+TEST(Cia402MasterBringUp, CanStartWithEnterPreOperationalInsteadOfAReset) {
+  Cia402MasterOptions o;
+  o.reset_communication = false;
+  Harness h(o, axes_for({1, 2}));
+  h.record = true;
+  ASSERT_TRUE(h.bring_up()) << h.master.bring_up_error(0);
+  std::vector<std::uint8_t> nmt;
+  for (const auto& f : h.bus_log) {
+    if (f.id == 0x000) nmt.push_back(f.data[0]);
+  }
+  EXPECT_EQ(nmt, (std::vector<std::uint8_t>{0x80, 0x80, 0x01, 0x01}));
+}
+
 TEST(Cia402MasterBringUp, NamesTheSdoStepWhenTheDriveStaysSilent) {
   Cia402MasterOptions o;
   o.reset_communication = false;
