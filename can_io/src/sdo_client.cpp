@@ -7,40 +7,41 @@
 namespace autoshaper::can_io {
 
 std::string describe(const SdoResult& r, std::uint8_t node) {
-  const std::string op = r.write ? fmt::format("SDO write 0x{:04X}:{:02X} = 0x{:X}", r.index,
-                                               r.subindex, r.value)
-                                 : fmt::format("SDO read 0x{:04X}:{:02X}", r.index, r.subindex);
+  const std::string op =
+      r.write ? fmt::format("SDO write 0x{:04X}:{:02X} = 0x{:X}", r.index, r.subindex, r.value)
+              : fmt::format("SDO read 0x{:04X}:{:02X}", r.index, r.subindex);
   if (!r.error) {
     if (r.write) return fmt::format("node {}: {} done", node, op);
     return fmt::format("node {}: {} = 0x{:X} ({} bytes)", node, op, r.value, r.size);
   }
   switch (static_cast<CanopenErrc>(r.error.value())) {
     case CanopenErrc::sdo_abort:
-      return fmt::format("node {}: {} aborted by the server: 0x{:08X} ({})", node, op,
-                         r.abort_code, sdo_abort_name(r.abort_code));
+      return fmt::format("node {}: {} aborted by the server: 0x{:08X} ({})", node, op, r.abort_code,
+                         sdo_abort_name(r.abort_code));
     case CanopenErrc::sdo_timeout:
       return fmt::format("node {}: {} timed out: no reply after {} attempt(s)", node, op,
                          r.attempts);
     case CanopenErrc::sdo_wrong_object:
-      return fmt::format("node {}: {} answered for another object 0x{:04X}:{:02X} (command "
-                         "0x{:02X})",
-                         node, op, r.reply.index, r.reply.subindex, r.reply.command);
+      return fmt::format(
+          "node {}: {} answered for another object 0x{:04X}:{:02X} (command "
+          "0x{:02X})",
+          node, op, r.reply.index, r.reply.subindex, r.reply.command);
     case CanopenErrc::sdo_unexpected_reply:
       return fmt::format("node {}: {} got an unexpected reply (command 0x{:02X}: {})", node, op,
                          r.reply.command,
                          r.reply.kind == SdoKind::segment ? "segment / toggle protocol"
                                                           : "wrong command specifier");
     case CanopenErrc::sdo_not_expedited:
-      return fmt::format("node {}: {} answered with a segmented upload (command 0x{:02X}), only "
-                         "expedited transfers are supported",
-                         node, op, r.reply.command);
+      return fmt::format(
+          "node {}: {} answered with a segmented upload (command 0x{:02X}), only "
+          "expedited transfers are supported",
+          node, op, r.reply.command);
     default:
       return fmt::format("node {}: {} failed: {}", node, op, r.error.message());
   }
 }
 
-SdoClient::SdoClient(std::uint8_t node, SdoClientOptions options)
-    : node_(node), options_(options) {
+SdoClient::SdoClient(std::uint8_t node, SdoClientOptions options) : node_(node), options_(options) {
   assert(valid_node_id(node));
 }
 
@@ -58,6 +59,7 @@ bool SdoClient::write(std::uint16_t index, std::uint8_t subindex, std::uint32_t 
 bool SdoClient::start(bool write, std::uint16_t index, std::uint8_t subindex, std::uint32_t value,
                       std::uint8_t size, std::chrono::nanoseconds now, FrameSink& out) noexcept {
   if (status_ == SdoStatus::pending) return false;
+  send_owed_abort(out);  // before the new request: the abort names the old transfer
   result_ = SdoResult{};
   result_.write = write;
   result_.index = index;
@@ -70,11 +72,10 @@ bool SdoClient::start(bool write, std::uint16_t index, std::uint8_t subindex, st
 }
 
 bool SdoClient::send_request(std::chrono::nanoseconds now, FrameSink& out) noexcept {
-  const CanFrame f = result_.write ? encode_sdo_download_request(node_, result_.index,
-                                                                 result_.subindex, result_.value,
-                                                                 result_.size)
-                                   : encode_sdo_upload_request(node_, result_.index,
-                                                               result_.subindex);
+  const CanFrame f = result_.write
+                         ? encode_sdo_download_request(node_, result_.index, result_.subindex,
+                                                       result_.value, result_.size)
+                         : encode_sdo_upload_request(node_, result_.index, result_.subindex);
   ++result_.attempts;
   deadline_ = now + options_.timeout;
   // A refused frame is treated like a lost one: the timeout resends it.
@@ -117,15 +118,13 @@ bool SdoClient::on_frame(const CanFrame& frame) noexcept {
     } else {
       fail(CanopenErrc::sdo_wrong_object);
     }
-    owe_abort_ = true;
-    owed_abort_code_ = sdo_abort::kInvalidCommand;
+    owe_abort(sdo_abort::kInvalidCommand);
     return true;
   }
   if (result_.write) {
     if (m.kind != SdoKind::download_reply) {
       fail(CanopenErrc::sdo_unexpected_reply);
-      owe_abort_ = true;
-      owed_abort_code_ = sdo_abort::kInvalidCommand;
+      owe_abort(sdo_abort::kInvalidCommand);
       return true;
     }
     status_ = SdoStatus::done;
@@ -139,24 +138,27 @@ bool SdoClient::on_frame(const CanFrame& frame) noexcept {
       return true;
     case SdoKind::upload_segmented:
       fail(CanopenErrc::sdo_not_expedited);
-      owe_abort_ = true;  // the server is waiting for segment requests: release it
-      owed_abort_code_ = sdo_abort::kInvalidCommand;
+      owe_abort(
+          sdo_abort::kInvalidCommand);  // the server is waiting for segment requests: release it
       return true;
     default:
       fail(CanopenErrc::sdo_unexpected_reply);
-      owe_abort_ = true;
-      owed_abort_code_ = sdo_abort::kInvalidCommand;
+      owe_abort(sdo_abort::kInvalidCommand);
       return true;
   }
 }
 
+void SdoClient::owe_abort(std::uint32_t code) noexcept {
+  owed_abort_ = encode_sdo_abort(node_, true, result_.index, result_.subindex, code);
+  owe_abort_ = true;
+}
+
+void SdoClient::send_owed_abort(FrameSink& out) noexcept {
+  if (owe_abort_ && out.push(owed_abort_)) owe_abort_ = false;
+}
+
 void SdoClient::poll(std::chrono::nanoseconds now, FrameSink& out) noexcept {
-  if (owe_abort_) {
-    if (out.push(encode_sdo_abort(node_, true, result_.index, result_.subindex,
-                                  owed_abort_code_))) {
-      owe_abort_ = false;
-    }
-  }
+  send_owed_abort(out);
   if (status_ != SdoStatus::pending || now < deadline_) return;
   if (result_.attempts <= options_.retries) {
     send_request(now, out);
@@ -164,9 +166,8 @@ void SdoClient::poll(std::chrono::nanoseconds now, FrameSink& out) noexcept {
   }
   result_.abort_code = sdo_abort::kTimeout;
   fail(CanopenErrc::sdo_timeout);
-  owe_abort_ = !out.push(
-      encode_sdo_abort(node_, true, result_.index, result_.subindex, sdo_abort::kTimeout));
-  owed_abort_code_ = sdo_abort::kTimeout;
+  owe_abort(sdo_abort::kTimeout);
+  send_owed_abort(out);
 }
 
 void SdoClient::acknowledge() noexcept {

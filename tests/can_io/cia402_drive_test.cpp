@@ -12,12 +12,11 @@ using std::chrono::nanoseconds;
 class DriveTest : public ::testing::Test {
  protected:
   DriveTest()
-      : drive({.node = 2, .initial_position_counts = 500},
-              [this](std::int32_t target) {
-                ++plant_calls;
-                last_plant_target = target;
-                return target;
-              }) {}
+      : drive({.node = 2, .initial_position_counts = 500}, [this](std::int32_t target) {
+          ++plant_calls;
+          last_plant_target = target;
+          return target;
+        }) {}
 
   void boot_operational() {
     drive.power_on(now, out);
@@ -214,7 +213,7 @@ TEST_F(DriveTest, FaultResetSendsEmcyErrorReset) {
   sync();
   const CanFrame* e = find(0x082);
   ASSERT_NE(e, nullptr);
-  EXPECT_EQ(get_u16(e->data.data()), 0x0000);
+  EXPECT_EQ(get_le16(e->data.data()), 0x0000);
 }
 
 TEST_F(DriveTest, PersistentFaultSurvivesAReset) {
@@ -242,6 +241,51 @@ TEST_F(DriveTest, QuickStopHoldsTheSetpoint) {
   EXPECT_EQ(drive.statusword() & 0x6F, 0x07);
 }
 
+TEST_F(DriveTest, FaultsOnAFollowingErrorBeyondTheWindow) {
+  drive = Cia402Drive({.node = 2, .following_error_window_counts = 100},
+                      [](std::int32_t target) { return target > 1000 ? 1000 : target; });
+  boot_operational();
+  enable_by_sdo();
+  send(encode_rpdo1(2, {kCwEnableOperation, 1050}));
+  sync();
+  EXPECT_EQ(drive.state(), Cia402State::operation_enabled);
+  send(encode_rpdo1(2, {kCwEnableOperation, 1200}));
+  sync();
+  EXPECT_EQ(drive.state(), Cia402State::fault);
+  EXPECT_EQ(drive.error_code(), 0x8611);
+  const CanFrame* e = find(0x082);
+  ASSERT_NE(e, nullptr);
+  EXPECT_EQ(get_le16(e->data.data()), 0x8611);
+}
+
+TEST_F(DriveTest, AnswersAWrongLengthSyncWithEmcy8240) {
+  boot_operational();
+  CanFrame f = encode_sync({});
+  f.len = 3;
+  send(f);
+  ASSERT_EQ(out.size(), 1u);
+  EXPECT_EQ(out.frames()[0].id, 0x082u);
+  EXPECT_EQ(get_le16(out.frames()[0].data.data()), 0x8240);
+  EXPECT_EQ(drive.stats().syncs, 0u);
+}
+
+TEST_F(DriveTest, AcceptsASyncWithCounter) {
+  boot_operational();
+  send(encode_sync({true, 5}));
+  EXPECT_EQ(drive.stats().syncs, 1u);
+}
+
+TEST_F(DriveTest, SendsATpdoEveryNthSyncForTransmissionTypeN) {
+  drive.power_on(now, out);
+  ASSERT_EQ(drive.write_object(kTpdo2Communication, 2, 3, 1), 0u);
+  send(encode_nmt({NmtCommand::start, 2}));
+  out.clear();
+  for (int i = 0; i < 6; ++i) sync();
+  int tpdo2 = 0;
+  for (const auto& f : out.frames()) tpdo2 += f.id == 0x282;
+  EXPECT_EQ(tpdo2, 2);
+}
+
 TEST_F(DriveTest, AnswersAWrongLengthRpdoWithEmcy8210) {
   boot_operational();
   CanFrame f = encode_rpdo1(2, {kCwShutdown, 0});
@@ -249,7 +293,7 @@ TEST_F(DriveTest, AnswersAWrongLengthRpdoWithEmcy8210) {
   send(f);
   const CanFrame* e = find(0x082);
   ASSERT_NE(e, nullptr);
-  EXPECT_EQ(get_u16(e->data.data()), 0x8210);
+  EXPECT_EQ(get_le16(e->data.data()), 0x8210);
   EXPECT_EQ(drive.stats().rpdo_length_errors, 1u);
 }
 

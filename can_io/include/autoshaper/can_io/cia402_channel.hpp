@@ -13,6 +13,7 @@
 
 #include "autoshaper/can_io/canopen.hpp"
 #include "autoshaper/can_io/channel.hpp"
+#include "autoshaper/can_io/cia402_drive.hpp"
 #include "autoshaper/can_io/cia402_master.hpp"
 
 namespace autoshaper::can_io {
@@ -35,6 +36,9 @@ class ChannelSink final : public FrameSink {
   std::error_code last_error() const { return error_; }
   std::error_code take_error() noexcept;
 
+  // ENOBUFS / EAGAIN / EWOULDBLOCK: the transmit queue is full, try again next cycle.
+  static bool is_busy(std::error_code ec) noexcept;
+
  private:
   bool send_now(const CanFrame& frame) noexcept;  // false: busy or failed
 
@@ -47,12 +51,9 @@ class ChannelSink final : public FrameSink {
   std::error_code error_;
 };
 
-bool is_transmit_busy(std::error_code ec) noexcept;
-
 class Cia402ChannelRunner {
  public:
-  Cia402ChannelRunner(Cia402Master& master, CanChannel& channel,
-                      std::size_t backlog_capacity = 64,
+  Cia402ChannelRunner(Cia402Master& master, CanChannel& channel, std::size_t backlog_capacity = 64,
                       std::size_t max_frames_per_receive = 4096);
 
   // Hands every pending received frame (up to the limit) to the master.
@@ -61,6 +62,9 @@ class Cia402ChannelRunner {
   CycleStatus cycle(std::chrono::nanoseconds now) noexcept;
   // receive(), then the master's poll (bring-up steps, SDO) onto the channel.
   void poll(std::chrono::nanoseconds now) noexcept;
+  // The host loop's call, as often as it likes: cycle() when the SYNC is due, else poll().
+  // Returns true when it ran a cycle.
+  bool service(std::chrono::nanoseconds now) noexcept;
 
   Cia402Master& master() { return master_; }
   ChannelSink& sink() { return sink_; }
@@ -69,6 +73,29 @@ class Cia402ChannelRunner {
   void report_send_error(std::chrono::nanoseconds now) noexcept;
 
   Cia402Master& master_;
+  CanChannel& channel_;
+  ChannelSink sink_;
+  std::size_t max_frames_per_receive_;
+};
+
+// The drive side over a channel, for the virtual axis on vcan or the in-process bus: received
+// frames go to the drive (with `now` as their time), its replies, TPDOs and heartbeats go out.
+class Cia402DriveRunner {
+ public:
+  Cia402DriveRunner(Cia402Drive& drive, CanChannel& channel, std::size_t backlog_capacity = 64,
+                    std::size_t max_frames_per_receive = 4096);
+
+  // Power on (boot-up message) onto the channel.
+  void power_on(std::chrono::nanoseconds now) noexcept;
+  // Handles pending frames, then the heartbeat producer. Returns the latest channel error that
+  // was not "busy" (clear if none): the drive has nobody to report it to.
+  std::error_code service(std::chrono::nanoseconds now) noexcept;
+
+  Cia402Drive& drive() { return drive_; }
+  ChannelSink& sink() { return sink_; }
+
+ private:
+  Cia402Drive& drive_;
   CanChannel& channel_;
   ChannelSink sink_;
   std::size_t max_frames_per_receive_;

@@ -35,6 +35,9 @@ struct Cia402DriveOptions {
   std::uint32_t device_type = 0x00020192;
   // false: 0x6061 does not follow 0x6060, as a drive that refuses the mode (for tests).
   bool confirm_mode = true;
+  // Following error window (0x6065): |set-point - actual| above it while enabled faults the
+  // drive with EMCY 0x8611 (0: no monitoring).
+  std::uint32_t following_error_window_counts = 0;
 };
 
 struct Cia402DriveStats {
@@ -125,14 +128,14 @@ class Cia402Drive {
   std::int32_t position_ = 0;
   std::int32_t previous_position_ = 0;
   std::int32_t setpoint_ = 0;
-  std::int32_t target_ = 0;          // 0x607A as last written
-  std::int32_t velocity_ = 0;        // counts/s
-  bool rpdo_pending_ = false;        // an RPDO arrived since the last SYNC
+  std::int32_t target_ = 0;    // 0x607A as last written
+  std::int32_t velocity_ = 0;  // counts/s
+  bool rpdo_pending_ = false;  // an RPDO arrived since the last SYNC
   std::uint16_t pending_controlword_ = 0;
   std::uint16_t error_code_ = 0;     // 0x603F
   std::uint8_t error_register_ = 0;  // 0x1001
   bool fault_persistent_ = false;
-  bool fault_reset_emcy_ = false;    // send EMCY 0x0000 after a fault reset
+  bool fault_reset_emcy_ = false;  // send EMCY 0x0000 after a fault reset
   Cia402DriveStats stats_;
 };
 
