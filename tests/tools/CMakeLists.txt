@@ -21,6 +21,14 @@ autoshaper_cli_test(design_text_frequency 2 "Could not convert: --frequency-hz =
   design --frequency-hz abc --damping 0.1)
 autoshaper_cli_test(design_damping_one 2 "--damping must be in \\[0, 1\\), got 1"
   design --frequency-hz 5 --damping 1)
+autoshaper_cli_test(design_numeric_paper 0 "0\\.5103[0-9]* +0\\.4519"
+  design --numeric --constraints zero-vibration-derivatives:1,0.2,1)
+autoshaper_cli_test(design_numeric_two_modes 0 "\"converged\": true"
+  design --numeric --constraints zero-derivatives:4,0.02,1 --constraints zero-derivatives:11,0.05,1 --json)
+autoshaper_cli_test(design_numeric_bad_block 2 "--constraints 'zero-derivatives:4,x,1': 'x' is not a finite number"
+  design --numeric --constraints zero-derivatives:4,x,1)
+autoshaper_cli_test(design_numeric_unknown_block 2 "expected zero-derivatives"
+  design --numeric --constraints wiggle:4,0.1)
 autoshaper_cli_test(design_missing_damping 2 "--damping is required"
   design --frequency-hz 5)
 autoshaper_cli_test(design_unknown_shaper 2 "unknown shaper 'zvx'"

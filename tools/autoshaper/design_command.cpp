@@ -6,6 +6,7 @@
 
 #include "autoshaper/shaping/designs.hpp"
 #include "autoshaper/shaping/discretization.hpp"
+#include "autoshaper/shaping/numerical_design.hpp"
 #include "autoshaper/shaping/sensitivity.hpp"
 #include "autoshaper/tools/report.hpp"
 #include "commands.hpp"
@@ -20,9 +21,117 @@ struct DesignOptions {
   double tolerance = 0.05;
   double sample_period_s = 0.0;
   bool json = false;
+  bool numeric = false;
+  std::vector<std::string> constraints;
+  int impulses = 0;
+  bool negative_amplitudes = false;
 };
 
+std::vector<double> numbers_of(const std::string& spec, const std::string& list) {
+  std::vector<double> out;
+  std::size_t start = 0;
+  while (start <= list.size()) {
+    const std::size_t comma = std::min(list.find(',', start), list.size());
+    const std::string field = list.substr(start, comma - start);
+    std::size_t used = 0;
+    double v = 0.0;
+    try {
+      v = std::stod(field, &used);
+    } catch (const std::logic_error&) {
+      used = 0;
+    }
+    if (used == 0 || used != field.size() || !std::isfinite(v)) {
+      throw UsageError(fmt::format("--constraints '{}': '{}' is not a finite number", spec, field));
+    }
+    out.push_back(v);
+    start = comma + 1;
+  }
+  return out;
+}
+
+// zero-derivatives:F,Z,P | zero-vibration-derivatives:F,Z,P |
+// insensitivity:F,Z,LO,HI,VTOL[,ZLO,ZHI]
+shaping::ModeConstraint parse_constraint(const std::string& spec) {
+  const std::size_t colon = spec.find(':');
+  const std::string kind = spec.substr(0, colon);
+  const std::vector<double> v =
+      colon == std::string::npos ? std::vector<double>{} : numbers_of(spec, spec.substr(colon + 1));
+  auto mode = [&] {
+    return shaping::Mode::from_hz(require_positive(fmt::format("--constraints '{}': frequency", spec), v[0]),
+                                  require_damping(fmt::format("--constraints '{}': damping", spec), v[1]));
+  };
+  auto order = [&] {
+    if (v[2] < 0 || v[2] > 8 || v[2] != std::floor(v[2])) {
+      throw UsageError(fmt::format("--constraints '{}': derivative order must be a whole number 0..8", spec));
+    }
+    return static_cast<int>(v[2]);
+  };
+  if (kind == "zero-derivatives" && v.size() == 3) {
+    return shaping::ModeConstraint::zero_derivatives(mode(), order());
+  }
+  if (kind == "zero-vibration-derivatives" && v.size() == 3) {
+    return shaping::ModeConstraint::zero_vibration_derivatives(mode(), order());
+  }
+  if (kind == "insensitivity" && (v.size() == 5 || v.size() == 7)) {
+    shaping::ModeConstraint c = shaping::ModeConstraint::specified_insensitivity(mode(), v[2], v[3], v[4]);
+    if (v.size() == 7) {
+      c.damping_lo = require_damping(fmt::format("--constraints '{}': lowest damping", spec), v[5]);
+      c.damping_hi = require_damping(fmt::format("--constraints '{}': highest damping", spec), v[6]);
+    }
+    return c;
+  }
+  throw UsageError(fmt::format(
+      "--constraints '{}': expected zero-derivatives:F_HZ,ZETA,P, zero-vibration-derivatives:F_HZ,ZETA,P "
+      "or insensitivity:F_HZ,ZETA,LO_RATIO,HI_RATIO,V_TOL[,ZETA_LO,ZETA_HI]", spec));
+}
+
+int run_numeric(const DesignOptions& o, const CLI::App& cmd) {
+  if (o.constraints.empty()) throw UsageError("--numeric needs at least one --constraints block");
+  shaping::NumericalDesignOptions n;
+  for (const std::string& spec : o.constraints) n.constraints.push_back(parse_constraint(spec));
+  if (cmd.count("--impulses") > 0) {
+    if (o.impulses < 2 || o.impulses > 12) throw UsageError(fmt::format("--impulses must be in 2..12, got {}", o.impulses));
+    n.impulse_count = o.impulses;
+  }
+  if (o.negative_amplitudes) n.amplitude_lower_bound = -1.0;
+  std::string error;
+  if (!n.is_valid(&error)) throw UsageError(error);
+  const shaping::NumericalDesignSummary summary = shaping::design_numerical(n);
+  const shaping::Mode design = n.constraints.front().mode;
+  shaping::Shaper shaper = summary.shaper;
+  std::optional<double> period, rounded;
+  if (cmd.count("--sample-period-s") > 0) {
+    period = require_positive("--sample-period-s", o.sample_period_s);
+    rounded = shaping::residual_vibration(shaping::round_to_samples(shaper, *period), design);
+    std::vector<shaping::Mode> modes;
+    for (const auto& c : n.constraints) modes.push_back(c.mode);
+    shaper = shaping::discretize(shaper, *period, {.design_modes = modes});
+  }
+  const tools::ShaperReport report =
+      tools::make_report("numeric", design, std::move(shaper), o.tolerance, period, rounded);
+  if (o.json) {
+    nlohmann::json j = tools::to_json(report);
+    j["converged"] = summary.converged();
+    j["constraint_violation"] = summary.constraint_violation;
+    j["iterations"] = summary.iterations;
+    j["message"] = summary.message;
+    std::puts(j.dump(2).c_str());
+  } else {
+    std::fputs(tools::to_text(report).c_str(), stdout);
+    std::printf("solver: %s\n", summary.brief_report().c_str());
+  }
+  if (!summary.converged()) {
+    std::fprintf(stderr, "autoshaper design: the constraints could not be met: %s\n", summary.message.c_str());
+    return tools::kExitBadInput;
+  }
+  return tools::kExitOk;
+}
+
 int run_design(const DesignOptions& o, const CLI::App& cmd) {
+  if (o.numeric) return run_numeric(o, cmd);
+  if (!o.constraints.empty()) throw UsageError("--constraints goes with --numeric");
+  if (cmd.count("--frequency-hz") == 0) throw UsageError("--frequency-hz is required");
+  if (cmd.count("--damping") == 0) throw UsageError("--damping is required");
   const shaping::ShaperType type = shaping::shaper_type_from_string(o.shaper);
   const shaping::Mode mode = shaping::Mode::from_hz(require_positive("--frequency-hz", o.frequency_hz),
                                                     require_damping("--damping", o.damping));
@@ -50,17 +159,25 @@ int run_design(const DesignOptions& o, const CLI::App& cmd) {
 
 void add_design_command(CLI::App& app, Runner& run) {
   auto o = std::make_shared<DesignOptions>();
-  CLI::App* cmd = app.add_subcommand("design", "Design a shaper for one mode (closed form)");
+  CLI::App* cmd = app.add_subcommand("design", "Design a shaper: closed form for one mode, or --numeric");
   cmd->add_option("--shaper", o->shaper, "zv, zvd, zvdd, zvddd, mzv, ei, 2hei, 3hei")
       ->capture_default_str();
-  cmd->add_option("--frequency-hz", o->frequency_hz, "Natural frequency of the mode [Hz]")->required();
-  cmd->add_option("--damping", o->damping, "Damping ratio of the mode, 0 <= ζ < 1")->required();
+  cmd->add_option("--frequency-hz", o->frequency_hz, "Natural frequency of the mode [Hz] (required)");
+  cmd->add_option("--damping", o->damping, "Damping ratio of the mode, 0 <= ζ < 1 (required)");
   cmd->add_option("--vibration-tolerance", o->tolerance,
                   "Tolerance for the EI family and for the reported band (fraction)")
       ->capture_default_str();
   cmd->add_option("--sample-period-s", o->sample_period_s,
                   "Servo cycle period: put the impulses on this grid [s]");
   cmd->add_flag("--json", o->json, "Print JSON instead of a table");
+  cmd->add_flag("--numeric", o->numeric, "Numerical design (Ceres) from --constraints blocks");
+  cmd->add_option("--constraints", o->constraints,
+                  "With --numeric, one block per mode: zero-derivatives:F_HZ,ZETA,P | "
+                  "zero-vibration-derivatives:F_HZ,ZETA,P | "
+                  "insensitivity:F_HZ,ZETA,LO_RATIO,HI_RATIO,V_TOL[,ZETA_LO,ZETA_HI]");
+  cmd->add_option("--impulses", o->impulses, "With --numeric: number of impulses (default: automatic)");
+  cmd->add_flag("--negative-amplitudes", o->negative_amplitudes,
+                "With --numeric: allow amplitudes down to -1 (shorter, harder on the drive)");
   cmd->callback([&run, o, cmd] { run = [o, cmd] { return run_design(*o, *cmd); }; });
 }
 
