@@ -14,19 +14,12 @@
 # Guard calls with if(COMMAND autoshaper_vcan_test) in modules that may be built without it.
 # The ctest test itself is added when the whole tests/ directory has been processed.
 #
-# Flavours: AUTOSHAPER_VCAN_TESTS is ON by default except in sanitizer builds (the asan flavour
-# of scripts/test): under QEMU's software emulation ASan binaries are several times slower, the
-# CI budget is shared by two full builds, and the vcan tests exercise kernel I/O rather than
-# memory handling, which the in-process-bus tests already cover under ASan natively. The
-# binaries are still built in every flavour. Turn it on with -DAUTOSHAPER_VCAN_TESTS=ON.
-
-if(AUTOSHAPER_SANITIZE)
-  set(_autoshaper_vcan_default OFF)
-else()
-  set(_autoshaper_vcan_default ON)
-endif()
-option(AUTOSHAPER_VCAN_TESTS "Register the vcan ctest test (runs in a VM without vcan)"
-       ${_autoshaper_vcan_default})
+# Flavours: AUTOSHAPER_VCAN_TESTS is ON in both flavours of scripts/test, release and asan.
+# The SocketCAN code paths (recvmsg with control messages, 16/72-byte frames, error frames) run
+# nowhere else, so they are where ASan pays most; measured here, ASan costs one more VM boot
+# (~10 s on an idle 2-core machine, ~40 s on a loaded one) and about +0.5 s per binary in the
+# VM. Turn it off for a flavour with -DAUTOSHAPER_VCAN_TESTS=OFF (the binaries are still built).
+option(AUTOSHAPER_VCAN_TESTS "Register the vcan ctest test (runs in a VM without vcan)" ON)
 set(AUTOSHAPER_VCAN_TIMEOUT 600 CACHE STRING
     "Seconds the vcan VM may run before it is stopped (the ctest TIMEOUT is 120 s more)")
 set(AUTOSHAPER_VCAN_DIR ${CMAKE_CURRENT_LIST_DIR})
