@@ -7,6 +7,7 @@
 #include <Eigen/Dense>
 #include <cmath>
 #include <fmt/format.h>
+#include <cstdlib>
 #include <memory>
 
 namespace autoshaper::identification {
@@ -32,8 +33,8 @@ namespace {
 // then the window's linear block [a_0, b_0, a_1, b_1, ..., c, (d)].
 class WindowCost final : public ceres::CostFunction {
  public:
-  WindowCost(const DecayView& window, std::size_t modes, bool fit_drift)
-      : window_(window), modes_(modes), drift_(fit_drift) {
+  WindowCost(const DecayView& window, std::size_t modes, bool fit_drift, double max_zeta)
+      : window_(window), modes_(modes), drift_(fit_drift), max_zeta_(max_zeta) {
     set_num_residuals(static_cast<int>(window.time_s.size()));
     for (std::size_t m = 0; m < modes; ++m) mutable_parameter_block_sizes()->push_back(2);
     mutable_parameter_block_sizes()->push_back(static_cast<int>(linear_size()));
@@ -46,6 +47,13 @@ class WindowCost final : public ceres::CostFunction {
     const std::size_t n = window_.time_s.size();
     const double* lin = parameters[modes_];
     const std::size_t nl = linear_size();
+    // Outside the physical domain the step is refused (Ceres shrinks the trust region); this is
+    // cheaper than bounds, which make Ceres add a projected line search.
+    for (std::size_t m = 0; m < modes_; ++m) {
+      if (!(parameters[m][0] > 0.0) || !(parameters[m][1] > 0.0) ||
+          !(parameters[m][1] < max_zeta_))
+        return false;
+    }
     for (std::size_t i = 0; i < n; ++i) {
       const double tau = window_.time_s[i] - window_.start_s;
       double s = lin[2 * modes_] + (drift_ ? lin[2 * modes_ + 1] * tau : 0.0);
@@ -87,6 +95,7 @@ class WindowCost final : public ceres::CostFunction {
   DecayView window_;
   std::size_t modes_;
   bool drift_;
+  double max_zeta_;
 };
 
 }  // namespace
@@ -102,11 +111,12 @@ RefinerResult refine_decays(std::span<const DecayView> windows,
   std::vector<std::array<double, 2>> mode_params(nm);
   for (std::size_t m = 0; m < nm; ++m) {
     mode_params[m] = {initial[m].natural_frequency_rad_s,
-                      std::clamp(initial[m].damping_ratio, 1e-4, options.max_damping_ratio)};
+                      std::clamp(initial[m].damping_ratio, 1e-4, 0.99 * options.max_damping_ratio)};
   }
   const std::size_t nl = 2 * nm + 1 + (options.fit_drift ? 1 : 0);
   std::vector<std::vector<double>> linear(windows.size(), std::vector<double>(nl, 0.0));
   std::size_t samples = 0;
+  std::vector<const WindowCost*> costs;
 
   ceres::Problem::Options problem_options;
   problem_options.cost_function_ownership = ceres::TAKE_OWNERSHIP;
@@ -123,14 +133,9 @@ RefinerResult refine_decays(std::span<const DecayView> windows,
     std::vector<double*> blocks;
     for (std::size_t m = 0; m < nm; ++m) blocks.push_back(mode_params[m].data());
     blocks.push_back(linear[w].data());
-    problem.AddResidualBlock(new WindowCost(windows[w], nm, options.fit_drift), nullptr, blocks);
-  }
-  for (std::size_t m = 0; m < nm; ++m) {
-    const double w0 = mode_params[m][0];
-    problem.SetParameterLowerBound(mode_params[m].data(), 0, 0.5 * w0);
-    problem.SetParameterUpperBound(mode_params[m].data(), 0, 2.0 * w0);
-    problem.SetParameterLowerBound(mode_params[m].data(), 1, 1e-6);
-    problem.SetParameterUpperBound(mode_params[m].data(), 1, options.max_damping_ratio);
+    auto* cost = new WindowCost(windows[w], nm, options.fit_drift, options.max_damping_ratio);
+    costs.push_back(cost);
+    problem.AddResidualBlock(cost, nullptr, blocks);
   }
   result.num_samples = samples;
   result.num_parameters = 2 * nm + nl * windows.size();
@@ -140,7 +145,7 @@ RefinerResult refine_decays(std::span<const DecayView> windows,
   }
 
   ceres::Solver::Options solver_options;
-  solver_options.linear_solver_type = ceres::DENSE_QR;
+  solver_options.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
   solver_options.max_num_iterations = options.max_iterations;
   solver_options.function_tolerance = options.function_tolerance;
   solver_options.parameter_tolerance = options.parameter_tolerance;
@@ -150,6 +155,7 @@ RefinerResult refine_decays(std::span<const DecayView> windows,
   solver_options.num_threads = 1;
   ceres::Solver::Summary summary;
   ceres::Solve(solver_options, &problem, &summary);
+  if (std::getenv("AUTOSHAPER_CERES_REPORT")) fmt::print("{}\n", summary.FullReport());
   result.converged = summary.IsSolutionUsable();
   result.message = summary.message;
   result.iterations = static_cast<int>(summary.iterations.size());
@@ -172,21 +178,69 @@ RefinerResult refine_decays(std::span<const DecayView> windows,
   result.covariance.assign(nm, Eigen::Matrix2d::Zero());
   if (!result.converged || !options.compute_covariance) return result;
 
-  // ceres::Covariance gives (JᵀJ)⁻¹, i.e. unit-variance residuals: scale by σ̂².
-  ceres::Covariance::Options cov_options;
-  cov_options.algorithm_type = ceres::DENSE_SVD;
-  cov_options.num_threads = 1;
-  ceres::Covariance covariance(cov_options);
-  std::vector<std::pair<const double*, const double*>> pairs;
-  for (std::size_t m = 0; m < nm; ++m) pairs.emplace_back(mode_params[m].data(), mode_params[m].data());
-  if (!covariance.Compute(pairs, &problem)) return result;
+  if (options.covariance_algorithm == CovarianceAlgorithm::ceres) {
+    // ceres::Covariance gives (JᵀJ)⁻¹, i.e. unit-variance residuals: scale by σ̂².
+    ceres::Covariance::Options cov_options;
+    cov_options.algorithm_type = ceres::SPARSE_QR;
+    cov_options.num_threads = 1;
+    ceres::Covariance covariance(cov_options);
+    std::vector<std::pair<const double*, const double*>> pairs;
+    for (std::size_t m = 0; m < nm; ++m)
+      pairs.emplace_back(mode_params[m].data(), mode_params[m].data());
+    if (!covariance.Compute(pairs, &problem)) return result;
+    result.covariance_ok = true;
+    for (std::size_t m = 0; m < nm; ++m) {
+      double block[4];
+      covariance.GetCovarianceBlock(mode_params[m].data(), mode_params[m].data(), block);
+      Eigen::Matrix2d c;
+      c << block[0], block[1], block[2], block[3];
+      result.covariance[m] = c * result.noise_variance;
+    }
+    return result;
+  }
+
+  // Normal equations: JᵀJ accumulated window by window (modes first, then each window's
+  // linear block), Jacobi-scaled, inverted by an eigendecomposition with a condition check.
+  const auto p = static_cast<Eigen::Index>(result.num_parameters);
+  const auto pm = static_cast<Eigen::Index>(2 * nm);
+  const auto pl = static_cast<Eigen::Index>(nl);
+  Eigen::MatrixXd jtj = Eigen::MatrixXd::Zero(p, p);
+  for (std::size_t w = 0; w < windows.size(); ++w) {
+    const auto n = static_cast<Eigen::Index>(windows[w].time_s.size());
+    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> jm(n, pm), jl(n, pl);
+    std::vector<Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>> jmodes(nm, Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>(n, 2));
+    std::vector<const double*> params;
+    std::vector<double*> jac;
+    for (std::size_t m = 0; m < nm; ++m) {
+      params.push_back(mode_params[m].data());
+      jac.push_back(jmodes[m].data());
+    }
+    params.push_back(linear[w].data());
+    jac.push_back(jl.data());
+    Eigen::VectorXd r(n);
+    if (!costs[w]->Evaluate(params.data(), r.data(), jac.data())) return result;
+    for (std::size_t m = 0; m < nm; ++m) jm.middleCols(static_cast<Eigen::Index>(2 * m), 2) = jmodes[m];
+    const Eigen::Index off = pm + static_cast<Eigen::Index>(w) * pl;
+    jtj.topLeftCorner(pm, pm) += jm.transpose() * jm;
+    const Eigen::MatrixXd cross = jm.transpose() * jl;
+    jtj.block(0, off, pm, pl) += cross;
+    jtj.block(off, 0, pl, pm) += cross.transpose();
+    jtj.block(off, off, pl, pl) += jl.transpose() * jl;
+  }
+  const Eigen::VectorXd d = jtj.diagonal().cwiseMax(1e-300).cwiseSqrt().cwiseInverse();
+  const Eigen::MatrixXd scaled = d.asDiagonal() * jtj * d.asDiagonal();
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(scaled);
+  if (es.info() != Eigen::Success) return result;
+  const double lmax = es.eigenvalues().maxCoeff();
+  const double lmin = es.eigenvalues().minCoeff();
+  if (!(lmin > 1e-14 * lmax)) return result;  // rank-deficient: no covariance
+  const Eigen::MatrixXd inv_scaled =
+      es.eigenvectors() * es.eigenvalues().cwiseInverse().asDiagonal() * es.eigenvectors().transpose();
+  const Eigen::MatrixXd cov = d.asDiagonal() * inv_scaled * d.asDiagonal();
   result.covariance_ok = true;
   for (std::size_t m = 0; m < nm; ++m) {
-    double block[4];
-    covariance.GetCovarianceBlock(mode_params[m].data(), mode_params[m].data(), block);
-    Eigen::Matrix2d c;
-    c << block[0], block[1], block[2], block[3];
-    result.covariance[m] = c * result.noise_variance;
+    const auto i = static_cast<Eigen::Index>(2 * m);
+    result.covariance[m] = cov.block<2, 2>(i, i) * result.noise_variance;
   }
   return result;
 }

@@ -67,3 +67,41 @@ TEST(MatrixPencil, DefaultOptionsAreValid) {
 
 }  // namespace
 }  // namespace autoshaper::identification
+
+#include "autoshaper/identification/refiner.hpp"
+
+namespace autoshaper::identification {
+namespace {
+
+TEST(Refiner, NormalEquationCovarianceAgreesWithCeresCovariance) {
+  std::vector<FreeDecay> decays;
+  for (int k = 0; k < 2; ++k) {
+    testing::SynthOptions o;
+    o.noise_std = 0.05;
+    o.jitter_s = 0.3e-3;
+    o.drop_fraction = 0.1;
+    o.seed = 40 + static_cast<std::uint64_t>(k);
+    decays.push_back(testing::synth_decay({{20.0, 0.03, 1.0, 0.2}, {47.0, 0.02, 0.4, 1.0}}, o));
+  }
+  std::vector<DecayView> views;
+  for (const auto& d : decays) views.push_back(DecayView{d.start_s, d.time_s, d.value});
+  const std::vector<DampedMode> init = {{kTwoPi * 20.1, 0.028}, {kTwoPi * 46.8, 0.022}};
+  RefinerOptions a;
+  RefinerOptions b;
+  b.covariance_algorithm = CovarianceAlgorithm::ceres;
+  const RefinerResult ra = refine_decays(views, init, a);
+  const RefinerResult rb = refine_decays(views, init, b);
+  ASSERT_TRUE(ra.covariance_ok && rb.covariance_ok);
+  for (std::size_t m = 0; m < 2; ++m) {
+    EXPECT_NEAR(ra.modes[m].natural_frequency_rad_s, rb.modes[m].natural_frequency_rad_s, 1e-9);
+    for (int i = 0; i < 2; ++i)
+      for (int j = 0; j < 2; ++j)
+        EXPECT_NEAR(ra.covariance[m](i, j) / std::sqrt(ra.covariance[m](i, i) * ra.covariance[m](j, j)),
+                    rb.covariance[m](i, j) / std::sqrt(rb.covariance[m](i, i) * rb.covariance[m](j, j)), 1e-6);
+    EXPECT_NEAR(ra.covariance[m](0, 0) / rb.covariance[m](0, 0), 1.0, 1e-6);
+    EXPECT_NEAR(ra.covariance[m](1, 1) / rb.covariance[m](1, 1), 1.0, 1e-6);
+  }
+}
+
+}  // namespace
+}  // namespace autoshaper::identification

@@ -50,13 +50,23 @@ double decay_model(std::span<const DampedMode> modes, const WindowCoefficients& 
 WindowCoefficients fit_coefficients(const DecayView& window, std::span<const DampedMode> modes,
                                     bool fit_drift, double* rss = nullptr);
 
+// How the covariance (JᵀJ)⁻¹ at the solution is computed (then scaled by σ̂²).
+enum class CovarianceAlgorithm {
+  // JᵀJ from the analytic Jacobian, Jacobi-scaled and inverted by an eigendecomposition
+  // (refused when its condition number exceeds 1e14). ~0.1 ms for 2000 samples.
+  normal_equations,
+  // ceres::Covariance (SPARSE_QR). Same result (tested), about ten times slower here.
+  ceres,
+};
+
 struct RefinerOptions {
   bool fit_drift = true;          // fit a linear drift per window (slow creep, thermal)
   int max_iterations = 60;        // Levenberg-Marquardt iterations
   double function_tolerance = 1e-12;
   double parameter_tolerance = 1e-12;
-  double max_damping_ratio = 0.95;  // upper bound of ζ during the fit
+  double max_damping_ratio = 0.95;  // ζ is kept inside (0, max_damping_ratio) during the fit
   bool compute_covariance = true;
+  CovarianceAlgorithm covariance_algorithm = CovarianceAlgorithm::normal_equations;
 
   bool is_valid(std::string* error) const;
 };
