@@ -6,6 +6,7 @@ autoshaper_module(identification
     src/refiner.cpp
     src/identify.cpp
     src/tracker.cpp
+    src/online.cpp
     src/baselines.cpp
     src/crlb.cpp
     src/csv_reader.cpp

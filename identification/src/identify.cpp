@@ -396,8 +396,14 @@ DecayEstimate estimate_decay(const FreeDecay& decay, const IdentificationOptions
   po.max_modes = options.max_modes;
   po.min_frequency_hz = band.lo_hz;
   po.max_frequency_hz = band.hi_hz;
-  const PencilResult pencil =
-      matrix_pencil(uniform_run_values(decay.time_s, decay.value, run), run.sample_period_s, po);
+  const std::vector<double> uniform = uniform_run_values(decay.time_s, decay.value, run);
+  PencilResult pencil = matrix_pencil(uniform, run.sample_period_s, po);
+  // A strongly damped mode fills only the start of a long window: the noise of the rest hides
+  // it from the singular values. Look again at the first half, quarter, eighth (the run starts
+  // at the move end when there is no long gap there).
+  for (std::size_t len = uniform.size() / 2; pencil.modes.empty() && len >= 96; len /= 2) {
+    pencil = matrix_pencil(std::span<const double>(uniform).first(len), run.sample_period_s, po);
+  }
   est.noise_std = pencil.noise_std;
   if (pencil.modes.empty()) {
     est.rejection = RejectedWindow{

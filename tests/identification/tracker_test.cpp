@@ -84,3 +84,55 @@ TEST(ModeTracker, TracksTwoModesAndDropsOneNotSeenAgain) {
 
 }  // namespace
 }  // namespace autoshaper::identification
+
+#include "autoshaper/identification/online.hpp"
+#include "synth.hpp"
+
+namespace autoshaper::identification {
+namespace {
+
+// The online path end to end: a payload change lowers the mode by 30 % between two moves; the
+// tracked frequency follows on the first move after the change.
+TEST(OnlineIdentifier, FollowsAPayloadStepOnTheFirstMoveAfterIt) {
+  testing::SynthOptions o;
+  o.noise_std = 0.01;
+  const Recording before = testing::synth_recording({{20.0, 0.03, 0.5, 0.0}}, o, 4, 1.0);
+  o.seed = 2;
+  const Recording after = testing::synth_recording({{14.0, 0.03, 0.5, 0.0}}, o, 2, 1.0);
+  OnlineIdentifier online;
+  std::vector<double> tracked;
+  auto feed = [&](const Recording& r, double t0) {
+    for (std::size_t i = 0; i < r.target.size(); ++i) online.push_target(t0 + r.target.time_s[i], r.target.value[i]);
+    // (the synthetic recordings hold target and measured at the same instants)
+    for (std::size_t i = 0; i < r.measured.size(); ++i) {
+      online.push_measured(t0 + r.measured.time_s[i], r.measured.value[i]);
+    }
+  };
+  // Interleave properly: push sample by sample.
+  auto feed_interleaved = [&](const Recording& r, double t0) {
+    std::size_t j = 0;
+    for (std::size_t i = 0; i < r.target.size(); ++i) {
+      online.push_target(t0 + r.target.time_s[i], r.target.value[i]);
+      while (j < r.measured.size() && r.measured.time_s[j] <= r.target.time_s[i]) {
+        online.push_measured(t0 + r.measured.time_s[j], r.measured.value[j]);
+        ++j;
+      }
+      for (const DecayEstimate& e : online.poll()) {
+        if (e.confident()) tracked.push_back(online.tracker().modes().front().estimate.frequency_hz);
+      }
+    }
+  };
+  (void)feed;
+  feed_interleaved(before, 0.0);
+  const double t_end = before.target.time_s.back() + 1e-3;
+  feed_interleaved(after, t_end);
+  // The last window of `before` closes when `after` starts moving, the last of `after` never
+  // closes (no further move): 4 + 1 estimates.
+  ASSERT_EQ(tracked.size(), 5u);
+  EXPECT_NEAR(tracked[3], 20.0, 0.05);
+  EXPECT_NEAR(tracked[4], 14.0, 0.05);
+  EXPECT_TRUE(online.tracker().changed());
+}
+
+}  // namespace
+}  // namespace autoshaper::identification
