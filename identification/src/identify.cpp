@@ -82,7 +82,9 @@ FitStats fit_stats(std::span<const DecayView> views, const RefinerResult& fit, b
       }
       r[i] = v.value[i] - model;
     }
-    s.max_duration_s = std::max(s.max_duration_s, v.time_s.back() - v.start_s);
+    // n samples cover n sample periods (a window of exactly two periods holds two cycles).
+    const double period = n > 1 ? (v.time_s.back() - v.time_s.front()) / static_cast<double>(n - 1) : 0.0;
+    s.max_duration_s = std::max(s.max_duration_s, v.time_s.back() - v.start_s + period);
     double r0 = 0.0;
     for (const double x : r) r0 += x * x;
     if (r0 > 0.0 && n > 2 * lags) {
