@@ -1,11 +1,13 @@
 // Identification benchmarks.
 //   bench_identification                      speed (Google Benchmark)
+//   bench_identification --calibrate [--trials=N]    F statistic on pure noise per N
 //   bench_identification --accuracy [--trials=N] [--no-drift]
 //       Monte Carlo accuracy against the Cramér-Rao bound computed here (one damped sinusoid,
 //       1 kHz, f = 20.37 Hz, SNR = A²/(2σ²)), with the baselines on the same data.
 #include <benchmark/benchmark.h>
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <numbers>
@@ -114,6 +116,43 @@ int run_accuracy(int trials, bool drift) {
   return 0;
 }
 
+// Distribution of the F statistic on pure noise, per N: the best of fits started from 12
+// frequencies spread over the band (what the pipeline could find in noise at most), against the
+// gate's threshold f_per_log_samples·ln(N/2).
+int run_calibration(int trials) {
+  const ai::IdentificationOptions options;
+  fmt::print("# F statistic on pure noise (best of 12 starts, 2-400 Hz), {} trials per N\n", trials);
+  fmt::print("{:>6} {:>8} {:>8} {:>8} {:>8} {:>10}\n", "N", "p95", "p99", "p99.9", "max", "threshold");
+  for (const std::size_t n : {250u, 500u, 1000u, 2000u, 4000u}) {
+    std::vector<double> fs;
+    for (int t = 0; t < trials; ++t) {
+      SynthOptions o;
+      o.duration_s = static_cast<double>(n) / 1000.0;
+      o.noise_std = 1.0;
+      o.seed = 777 + static_cast<std::uint64_t>(t) + 100000 * n;
+      const ai::FreeDecay d = synth_decay({}, o);
+      const ai::DecayView v{d.start_s, d.time_s, d.value};
+      double rss0 = 0.0;
+      ai::fit_coefficients(v, {}, true, &rss0);
+      double best = 0.0;
+      for (int k = 0; k < 12; ++k) {
+        const ai::DampedMode init{kTwoPi * 2.0 * std::pow(200.0, k / 11.0), 0.05};
+        ai::RefinerOptions ro;
+        ro.compute_covariance = false;
+        const ai::RefinerResult r = ai::refine_decays(std::span(&v, 1), std::span(&init, 1), ro);
+        if (!r.converged) continue;
+        best = std::max(best, (rss0 - r.rss) / 4.0 / r.noise_variance);
+      }
+      fs.push_back(best);
+    }
+    std::sort(fs.begin(), fs.end());
+    auto q = [&](double p) { return fs[std::min(fs.size() - 1, static_cast<std::size_t>(p * static_cast<double>(fs.size())))]; };
+    fmt::print("{:>6} {:>8.2f} {:>8.2f} {:>8.2f} {:>8.2f} {:>10.2f}\n", n, q(0.95), q(0.99), q(0.999), fs.back(),
+               options.confidence.f_per_log_samples * std::log(static_cast<double>(n) / 2.0));
+  }
+  return 0;
+}
+
 ai::FreeDecay decay_for_speed(const std::vector<SynthMode>& modes, double duration,
                               std::uint64_t seed, double start = 0.0) {
   SynthOptions o;
@@ -168,16 +207,18 @@ BENCHMARK(BM_Refine2s)->Unit(benchmark::kMicrosecond);
 }  // namespace
 
 int main(int argc, char** argv) {
-  bool accuracy = false, drift = true;
+  bool accuracy = false, drift = true, calibrate = false;
   int trials = 200;
   std::vector<char*> rest;
   for (int i = 0; i < argc; ++i) {
     if (std::strcmp(argv[i], "--accuracy") == 0) accuracy = true;
     else if (std::strncmp(argv[i], "--trials=", 9) == 0) trials = std::atoi(argv[i] + 9);
     else if (std::strcmp(argv[i], "--no-drift") == 0) drift = false;
+    else if (std::strcmp(argv[i], "--calibrate") == 0) calibrate = true;
     else rest.push_back(argv[i]);
   }
   if (accuracy) return run_accuracy(trials, drift);
+  if (calibrate) return run_calibration(trials);
   int rest_argc = static_cast<int>(rest.size());
   benchmark::Initialize(&rest_argc, rest.data());
   benchmark::RunSpecifiedBenchmarks();

@@ -270,3 +270,42 @@ TEST(IdentificationOptions, DefaultsAreValidAndErrorsNameTheField) {
 
 }  // namespace
 }  // namespace autoshaper::identification
+
+namespace autoshaper::identification {
+namespace {
+
+TEST(StreamingIdentifier, KeepsAtMostMaxWindowsOfSamples) {
+  testing::SynthOptions o;
+  o.noise_std = 0.02;
+  const Recording rec = testing::synth_recording({{20.0, 0.03, 0.5, 0.0}}, o, 12, 0.8);
+  IdentificationOptions opt;
+  opt.max_windows_in_fit = 3;
+  StreamingIdentifier id(opt);
+  for (std::size_t i = 0; i < rec.target.size(); ++i) {
+    id.push_target(rec.target.time_s[i], rec.target.value[i]);
+    id.push_measured(rec.measured.time_s[i], rec.measured.value[i]);
+  }
+  const IdentificationResult r = id.finish();
+  ASSERT_TRUE(r.confident()) << r.no_confidence_reason;
+  EXPECT_EQ(r.windows_seen, 12u);
+  EXPECT_EQ(r.windows_used, 3u);
+  EXPECT_EQ(r.fits.size(), 3u);
+  EXPECT_NEAR(r.modes[0].frequency_hz, 20.0, 4.0 * r.modes[0].frequency_std_hz);
+}
+
+TEST(Identify, UsesTheSecondarySignalWhenAsked) {
+  testing::SynthOptions o;
+  o.noise_std = 0.01;
+  Recording rec = testing::synth_recording({}, o, 3, 1.0);  // no vibration in `measured`
+  const Recording vib = testing::synth_recording({{30.0, 0.02, 0.5, 0.0}}, o, 3, 1.0);
+  rec.secondary = vib.measured;
+  EXPECT_FALSE(identify(rec).confident());
+  IdentificationOptions opt;
+  opt.signal = Signal::secondary;
+  const IdentificationResult r = identify(rec, opt);
+  ASSERT_TRUE(r.confident()) << r.no_confidence_reason;
+  EXPECT_NEAR(r.modes[0].frequency_hz, 30.0, 0.05);
+}
+
+}  // namespace
+}  // namespace autoshaper::identification
