@@ -145,10 +145,12 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
     const double sigma = std::sqrt(sigma2);
     double max_amp = 0.0;
     for (const double a : out.stats.mode_amplitude) max_amp = std::max(max_amp, a);
-    // Quantization dominates when the analog noise is below about q/2 (residual RMS below
-    // √(q²/4 + q²/12)) and the signal spans few counts: the error is then deterministic and
-    // correlated, and σ̂²(JᵀJ)⁻¹ is too optimistic (2.4× in ζ at 8 counts).
-    out.quantization_limited = q > 0.0 && sigma < 0.58 * q && max_amp < 100.0 * q;
+    // Quantization dominates when the analog noise σ_a is below about 0.3 q (residual RMS
+    // below √(0.09 + 1/12)·q) and the signal spans few counts: the rounding error is then
+    // deterministic and biases ζ (by about 3 of the reported standard deviations at 8 counts),
+    // which σ̂²(JᵀJ)⁻¹ does not know about. With σ_a ≥ q/2 the error is noise of variance
+    // q²/12 and the covariance is honest.
+    out.quantization_limited = q > 0.0 && sigma < 0.416 * q && max_amp < 100.0 * q;
 
     std::vector<std::size_t> keep;
     std::string first_failure;
@@ -164,7 +166,10 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
       const double f_mode = sigma2 > 0.0 ? out.stats.mode_energy[m] / dof / sigma2 : 0.0;
       double widening = 1.0;
       if (out.quantization_limited && out.stats.mode_amplitude[m] > 0.0) {
-        widening = std::clamp(std::sqrt(1.0 + 40.0 * q / out.stats.mode_amplitude[m]), 1.0, 3.0);
+        // Empirical (20 Hz, ζ = 0.03, σ_a = 0.02 q, 300 trials each): without widening the ζ
+        // intervals covered 2 % of trials at 8 counts, 99.7 % at 20 and 96 % at 50 counts.
+        const double counts = out.stats.mode_amplitude[m] / q;
+        widening = std::clamp(1.0 + 2.0 * std::pow(8.0 / counts, 2), 1.0, 5.0);
       }
       const Eigen::Matrix2d cov = out.fit.covariance[m] * widening * widening;
       const double zeta_std = std::sqrt(std::max(cov(1, 1), 0.0));
@@ -244,7 +249,8 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
                                 out.stats.whiteness, limit));
     }
   }
-  if (out.stats.imbalance > conf.max_residual_imbalance) {
+  // Rounding error vanishes where the signal rests on one count: no balance expected then.
+  if (!out.quantization_limited && out.stats.imbalance > conf.max_residual_imbalance) {
     return refuse(RejectionReason::low_confidence,
                   fmt::format("residuals follow the vibration (RMS first/last quarter {:.3g} > "
                               "{:.3g}): wrong model",
@@ -292,12 +298,22 @@ std::vector<DampedMode> residual_modes(const DecayView& view, const Outcome& out
   po.min_frequency_hz = ctx.band.lo_hz;
   po.max_frequency_hz = ctx.band.hi_hz;
   const PencilResult p = matrix_pencil(r, run.sample_period_s, po);
+  const DecayView rv{view.start_s, view.time_s, residual};
+  double rss_without = 0.0;
+  fit_coefficients(rv, {}, ctx.options->refiner.fit_drift, &rss_without);
   for (const PencilMode& pm : p.modes) {
     const bool known = std::any_of(out.fit.modes.begin(), out.fit.modes.end(), [&](const DampedMode& m) {
       return std::abs(m.natural_frequency_rad_s - pm.natural_frequency_rad_s) <
              0.05 * pm.natural_frequency_rad_s;
     });
-    if (!known) found.push_back(DampedMode{pm.natural_frequency_rad_s, pm.damping_ratio});
+    if (known) continue;
+    // Worth a refit only if the candidate, at its pencil (ω, ζ), already explains enough of the
+    // residual to pass the significance gate.
+    const DampedMode candidate{pm.natural_frequency_rad_s, pm.damping_ratio};
+    double rss_with = 0.0;
+    fit_coefficients(rv, std::span(&candidate, 1), ctx.options->refiner.fit_drift, &rss_with);
+    const double f = (rss_without - rss_with) / 4.0 / out.fit.noise_variance;
+    if (f >= out.f_thr) found.push_back(candidate);
   }
   return found;
 }

@@ -80,6 +80,28 @@ TEST(EstimateDecay, WidensTheUncertaintyWhenQuantizationDominates) {
   EXPECT_LT(z_score(e.modes[0].damping_ratio, 0.03, e.modes[0].damping_ratio_std), 4.0);
 }
 
+// Rounding at 8 counts biases ζ by ~3 reported standard deviations: unwidened intervals would
+// almost never cover the truth; the widened ones must.
+TEST(EstimateDecay, WidenedIntervalsCoverTheTruthUnderQuantization) {
+  int covered = 0;
+  int covered_raw = 0;
+  const int trials = 100;
+  for (int k = 0; k < trials; ++k) {
+    SynthOptions o;
+    o.noise_std = 0.02;
+    o.quantization = 1.0;
+    o.seed = 300 + static_cast<std::uint64_t>(k);
+    const DecayEstimate e =
+        estimate_decay(synth_decay({{20.37, 0.03, 8.0, 0.37 * k}}, o), IdentificationOptions{});
+    ASSERT_TRUE(e.confident());
+    const double z = z_score(e.modes[0].damping_ratio, 0.03, e.modes[0].damping_ratio_std);
+    covered += z <= 1.96;
+    covered_raw += z * e.uncertainty_widening <= 1.96;
+  }
+  EXPECT_GE(covered, 90);
+  EXPECT_LE(covered_raw, 50);
+}
+
 TEST(EstimateDecay, DoesNotWidenWhenAnalogNoiseDithersTheCounts) {
   SynthOptions o;
   o.noise_std = 0.6;

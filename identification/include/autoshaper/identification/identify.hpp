@@ -47,7 +47,8 @@ struct ConfidenceOptions {
   bool check_whiteness = true;
   std::size_t whiteness_lags = 10;
   // Residual RMS in the first quarter of a window over that in the last quarter at most this:
-  // residuals that follow the vibration mean an unmodelled mode or a wrong model.
+  // residuals that follow the vibration mean an unmodelled mode or a wrong model. Skipped
+  // when quantization dominates (rounding error vanishes where the signal sits on one count).
   double max_residual_imbalance = 2.0;
   // Noise RMS measured on a quiet stretch, if known: the residual RMS may exceed it by at most
   // max_noise_floor_ratio.

@@ -62,8 +62,8 @@ enum class CovarianceAlgorithm {
 struct RefinerOptions {
   bool fit_drift = true;          // fit a linear drift per window (slow creep, thermal)
   int max_iterations = 60;        // Levenberg-Marquardt iterations
-  double function_tolerance = 1e-12;
-  double parameter_tolerance = 1e-12;
+  double function_tolerance = 1e-10;  // relative; far below any statistical error
+  double parameter_tolerance = 1e-10;
   double max_damping_ratio = 0.95;  // ζ is kept inside (0, max_damping_ratio) during the fit
   bool compute_covariance = true;
   CovarianceAlgorithm covariance_algorithm = CovarianceAlgorithm::normal_equations;
