@@ -60,7 +60,8 @@ int run_accuracy(int trials, bool drift) {
       for (const double cycles : cycles_list) {
         const double wn = kTwoPi * f;
         const double fd = f * std::sqrt(1.0 - zeta * zeta);
-        const double duration = cycles / fd;
+        // Whole samples covering at least `cycles` damped periods.
+        const double duration = std::ceil(cycles / fd * fs) / fs;
         const double amplitude = 1.0;
         const double sigma = amplitude / std::sqrt(2.0 * std::pow(10.0, snr / 10.0));
         std::vector<double> tau;
