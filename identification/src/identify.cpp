@@ -286,12 +286,14 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
 std::vector<DampedMode> residual_modes(const DecayView& view, const Outcome& out,
                                        const Context& ctx) {
   std::vector<DampedMode> found;
-  const UniformRun run = longest_uniform_run(view.time_s, ctx.options->segmentation.max_filled_gap);
-  if (run.grid_length < 48) return found;
   std::vector<double> residual(view.time_s.size());
   for (std::size_t i = 0; i < residual.size(); ++i) {
     residual[i] = view.value[i] - decay_model(out.fit.modes, out.fit.windows[0], view.time_s[i] - view.start_s);
   }
+  const UniformRun run =
+      strongest_uniform_run(view.time_s, residual, ctx.options->segmentation.max_filled_gap,
+                            ctx.options->segmentation.min_samples);
+  if (run.grid_length < 48) return found;
   const std::vector<double> r = uniform_run_values(view.time_s, residual, run);
   PencilOptions po = ctx.options->pencil;
   po.max_modes = ctx.options->max_modes;
@@ -408,7 +410,9 @@ DecayEstimate estimate_decay(const FreeDecay& decay, const IdentificationOptions
     est.rejection = std::move(rejected);
     return est;
   }
-  const UniformRun run = longest_uniform_run(decay.time_s, options.segmentation.max_filled_gap);
+  const UniformRun run = strongest_uniform_run(decay.time_s, decay.value,
+                                               options.segmentation.max_filled_gap,
+                                               options.segmentation.min_samples);
   const Band band = band_for(options, run.sample_period_s);
   PencilOptions po = options.pencil;
   po.max_modes = options.max_modes;

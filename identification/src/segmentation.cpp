@@ -249,37 +249,74 @@ std::vector<long long> grid_indices(std::span<const double> t, double* period) {
 
 }  // namespace
 
-UniformRun longest_uniform_run(std::span<const double> time_s, std::size_t max_filled_gap) {
-  UniformRun best;
-  if (time_s.empty()) return best;
+namespace {
+
+// Calls fn(run) for every maximal run (gaps of at most max_filled_gap frames bridged).
+template <typename Fn>
+void for_each_run(std::span<const double> time_s, std::size_t max_filled_gap, Fn&& fn) {
   double period = 0.0;
   const std::vector<long long> k = grid_indices(time_s, &period);
-  best.sample_period_s = period;
   if (!(period > 0.0)) {
-    best.count = 1;
-    best.grid_length = 1;
-    return best;
+    UniformRun r;
+    r.count = 1;
+    r.grid_length = 1;
+    fn(r);
+    return;
   }
   const auto max_step = static_cast<long long>(max_filled_gap) + 1;
   std::size_t first = 0;
-  auto consider = [&](std::size_t end) {
-    const std::size_t length = static_cast<std::size_t>(k[end - 1] - k[first]) + 1;
-    if (length > best.grid_length) {
-      best.first = first;
-      best.count = end - first;
-      best.grid_length = length;
-      best.filled = length - (end - first);
-    }
+  auto emit = [&](std::size_t end) {
+    UniformRun r;
+    r.first = first;
+    r.count = end - first;
+    r.grid_length = static_cast<std::size_t>(k[end - 1] - k[first]) + 1;
+    r.filled = r.grid_length - r.count;
+    r.sample_period_s = period;
+    fn(r);
   };
   for (std::size_t i = 1; i < time_s.size(); ++i) {
     const long long step = k[i] - k[i - 1];
     if (step < 1 || step > max_step) {
-      consider(i);
+      emit(i);
       first = i;
     }
   }
-  consider(time_s.size());
+  emit(time_s.size());
+}
+
+}  // namespace
+
+UniformRun longest_uniform_run(std::span<const double> time_s, std::size_t max_filled_gap) {
+  UniformRun best;
+  if (time_s.empty()) return best;
+  for_each_run(time_s, max_filled_gap, [&](const UniformRun& r) {
+    if (r.grid_length > best.grid_length) best = r;
+  });
   return best;
+}
+
+UniformRun strongest_uniform_run(std::span<const double> time_s, std::span<const double> values,
+                                 std::size_t max_filled_gap, std::size_t min_length) {
+  if (time_s.empty()) return UniformRun{};
+  const std::size_t n = values.size();
+  const std::size_t tail = std::max<std::size_t>(n / 4, 1);
+  double rest = 0.0;
+  for (std::size_t i = n - tail; i < n; ++i) rest += values[i];
+  rest /= static_cast<double>(tail);
+  UniformRun best;
+  UniformRun longest;
+  double best_energy = -1.0;
+  for_each_run(time_s, max_filled_gap, [&](const UniformRun& r) {
+    if (r.grid_length > longest.grid_length) longest = r;
+    if (r.grid_length < min_length) return;
+    double e = 0.0;
+    for (std::size_t i = r.first; i < r.first + r.count; ++i) e += (values[i] - rest) * (values[i] - rest);
+    if (e > best_energy) {
+      best_energy = e;
+      best = r;
+    }
+  });
+  return best_energy >= 0.0 ? best : longest;
 }
 
 std::vector<double> uniform_run_values(std::span<const double> time_s,

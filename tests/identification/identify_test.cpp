@@ -331,3 +331,32 @@ TEST(Identify, UsesTheSecondarySignalWhenAsked) {
 
 }  // namespace
 }  // namespace autoshaper::identification
+
+namespace autoshaper::identification {
+namespace {
+
+TEST(Identify, RecoversTwoModesJointlyFromThreeWindowsWithJitterAndGaps) {
+  std::vector<FreeDecay> decays;
+  for (int k = 0; k < 3; ++k) {
+    testing::SynthOptions o;
+    o.duration_s = 2.0;
+    o.noise_std = 0.02;
+    o.jitter_s = 0.3e-3;
+    o.drop_fraction = 0.1;
+    o.start_s = 3.0 * k;
+    o.seed = 60 + static_cast<std::uint64_t>(k);
+    decays.push_back(testing::synth_decay({{20.0, 0.03, 1.0, 0.3 * k}, {47.0, 0.02, 0.4, 1.0 + k}}, o));
+  }
+  const IdentificationResult r = identify_decays(decays, IdentificationOptions{});
+  ASSERT_TRUE(r.confident()) << r.no_confidence_reason;
+  ASSERT_EQ(r.modes.size(), 2u);
+  EXPECT_EQ(r.windows_used, 3u);
+  EXPECT_NEAR(r.modes[0].frequency_hz, 20.0, 4.0 * r.modes[0].frequency_std_hz);
+  EXPECT_NEAR(r.modes[1].frequency_hz, 47.0, 4.0 * r.modes[1].frequency_std_hz);
+  EXPECT_NEAR(r.modes[0].damping_ratio, 0.03, 4.0 * r.modes[0].damping_ratio_std);
+  EXPECT_NEAR(r.modes[1].damping_ratio, 0.02, 4.0 * r.modes[1].damping_ratio_std);
+  EXPECT_NEAR(r.modes[1].amplitude, 0.4, 0.02);
+}
+
+}  // namespace
+}  // namespace autoshaper::identification

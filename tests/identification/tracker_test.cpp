@@ -21,6 +21,15 @@ ModeEstimate estimate(double f, double z, double f_std, double z_std) {
   return e;
 }
 
+TEST(ModeTracker, DefaultOptionsAreValid) {
+  std::string error;
+  EXPECT_TRUE(TrackerOptions{}.is_valid(&error)) << error;
+  TrackerOptions bad;
+  bad.change_threshold = 0.0;
+  EXPECT_FALSE(bad.is_valid(&error));
+  EXPECT_NE(error.find("change_threshold"), std::string::npos);
+}
+
 TEST(ModeTracker, CombinesEstimatesByTheirCovariance) {
   TrackerOptions o;
   o.frequency_drift_per_update = 0.0;

@@ -128,6 +128,13 @@ struct UniformRun {
 };
 UniformRun longest_uniform_run(std::span<const double> time_s, std::size_t max_filled_gap = 0);
 
+// Among the runs at least min_length long, the one holding the most signal energy about the
+// window's rest level (the last quarter's mean): a decay's information is at its start, so a
+// long run late in the window may show nothing of a faster-decaying mode. Falls back to the
+// longest run when none is long enough.
+UniformRun strongest_uniform_run(std::span<const double> time_s, std::span<const double> values,
+                                 std::size_t max_filled_gap, std::size_t min_length);
+
 // The run's values on its uniform grid (grid_length values; missing frames interpolated).
 std::vector<double> uniform_run_values(std::span<const double> time_s,
                                        std::span<const double> values, const UniformRun& run);
