@@ -195,10 +195,11 @@ std::vector<long long> grid_pass(std::span<const double> t, double period) {
   std::vector<long long> k(t.size());
   if (t.empty()) return k;
   constexpr double kGain = 0.1;
+  const double inv_period = 1.0 / period;
   double grid = t[0];
   k[0] = 0;
   for (std::size_t i = 1; i < t.size(); ++i) {
-    const double steps = std::max(0.0, std::round((t[i] - grid) / period));
+    const double steps = std::max(0.0, std::floor((t[i] - grid) * inv_period + 0.5));
     const double expected = grid + steps * period;
     grid = expected + kGain * (t[i] - expected);
     k[i] = k[i - 1] + static_cast<long long>(steps);
@@ -224,7 +225,7 @@ std::vector<long long> grid_indices(std::span<const double> t, double* period) {
   }
   std::vector<long long> k = grid_pass(t, *period);
   // Refine the period by least squares of time against index, then assign again.
-  for (int iteration = 0; iteration < 2; ++iteration) {
+  {
   const double n = static_cast<double>(t.size());
   double sk = 0.0, st = 0.0, skk = 0.0, skt = 0.0;
   for (std::size_t i = 0; i < t.size(); ++i) {
