@@ -7,7 +7,6 @@
 #include <Eigen/Dense>
 #include <cmath>
 #include <fmt/format.h>
-#include <cstdlib>
 #include <memory>
 
 namespace autoshaper::identification {
@@ -155,7 +154,6 @@ RefinerResult refine_decays(std::span<const DecayView> windows,
   solver_options.num_threads = 1;
   ceres::Solver::Summary summary;
   ceres::Solve(solver_options, &problem, &summary);
-  if (std::getenv("AUTOSHAPER_CERES_REPORT")) fmt::print("{}\n", summary.FullReport());
   result.converged = summary.IsSolutionUsable();
   result.message = summary.message;
   result.iterations = static_cast<int>(summary.iterations.size());

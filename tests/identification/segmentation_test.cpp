@@ -149,6 +149,30 @@ TEST(FreeDecayCheck, RejectsAWindowWithoutALongGapFreeRun) {
   EXPECT_EQ(r->reason, RejectionReason::too_many_gaps);
 }
 
+TEST(FreeDecayCheck, DoesNotTakeQuantizedLightlyDampedPeaksForClipping) {
+  for (const double amplitude : {15.0, 60.0, 300.0}) {
+    SynthOptions o;
+    o.quantization = 1.0;
+    o.noise_std = 0.02;
+    o.duration_s = 2.0;
+    const FreeDecay d = synth_decay({{20.0, 0.002, amplitude, 0.0}}, o);
+    const auto r = check_free_decay(d, SegmentationOptions{}, 1.0);
+    EXPECT_FALSE(r) << amplitude << " counts: " << r->detail;
+  }
+}
+
+TEST(FreeDecayCheck, RejectsAQuantizedDecayOnASaturationPlateau) {
+  SynthOptions o;
+  o.quantization = 1.0;
+  o.noise_std = 0.3;
+  const FreeDecay d = synth_decay({{10.0, 0.02, 500.0, 0.0}}, o);
+  FreeDecay clipped = d;
+  for (double& v : clipped.value) v = std::min(v, 300.0);
+  const auto r = check_free_decay(clipped, SegmentationOptions{}, 1.0);
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->reason, RejectionReason::clipped);
+}
+
 TEST(FreeDecayCheck, AcceptsACleanDecay) {
   SynthOptions o;
   o.quantization = 0.01;

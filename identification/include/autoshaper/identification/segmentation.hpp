@@ -44,10 +44,12 @@ struct SegmentationOptions {
   double settle_delay_s = 0.0;
 
   // Clipping: the window's extreme value held for at least clip_min_run consecutive samples in
-  // at least two separate runs (a free decay never revisits its first extreme), and the
-  // peak-to-peak range at least clip_min_range_steps quantization steps (when known).
-  std::size_t clip_min_run = 3;
-  double clip_min_range_steps = 20.0;
+  // at least two separate runs (a free decay never revisits its first extreme). With encoder
+  // counts a lightly damped peak of A counts stays on one count for ~√(1/A)/ω: the check runs
+  // only when the peak-to-peak range spans at least clip_min_range_steps quantization steps
+  // (when known), where a natural peak holds one count for fewer than clip_min_run samples.
+  std::size_t clip_min_run = 4;
+  double clip_min_range_steps = 100.0;
   // Known limits of the measured signal (sensor or drive saturation), in the measured units.
   std::optional<double> saturation_min;
   std::optional<double> saturation_max;
