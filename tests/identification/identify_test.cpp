@@ -1,3 +1,4 @@
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -356,6 +357,56 @@ TEST(Identify, RecoversTwoModesJointlyFromThreeWindowsWithJitterAndGaps) {
   EXPECT_NEAR(r.modes[0].damping_ratio, 0.03, 4.0 * r.modes[0].damping_ratio_std);
   EXPECT_NEAR(r.modes[1].damping_ratio, 0.02, 4.0 * r.modes[1].damping_ratio_std);
   EXPECT_NEAR(r.modes[1].amplitude, 0.4, 0.02);
+}
+
+}  // namespace
+}  // namespace autoshaper::identification
+
+#include <sstream>
+
+#include "autoshaper/identification/csv_reader.hpp"
+
+namespace autoshaper::identification {
+namespace {
+
+TEST(EstimateDecay, NoConfidentEstimateOnPureNoiseForShortAndLongWindows) {
+  for (const double duration : {0.25, 4.0}) {
+    for (std::uint64_t seed = 1; seed <= 15; ++seed) {
+      testing::SynthOptions o;
+      o.noise_std = 1.0;
+      o.duration_s = duration;
+      o.seed = 500 + seed;
+      const DecayEstimate e = estimate_decay(testing::synth_decay({}, o), IdentificationOptions{});
+      EXPECT_FALSE(e.confident()) << duration << " s, seed " << seed;
+    }
+  }
+}
+
+TEST(Identify, CsvRecordingStreamsThroughTheIdentifier) {
+  testing::SynthOptions o;
+  o.noise_std = 0.01;
+  const Recording rec = testing::synth_recording({{25.0, 0.04, 0.5, 0.0}}, o, 3, 1.0);
+  std::ostringstream csv;
+  csv << "time_s,target,measured\n";
+  for (std::size_t i = 0; i < rec.target.size(); ++i) {
+    csv << fmt::format("{:.6f},{:.9g},{:.9g}\n", rec.target.time_s[i], rec.target.value[i],
+                       rec.measured.value[i]);
+    if (i == 500) csv << "0.5,oops\n";  // a malformed line in the middle
+  }
+  std::istringstream in(csv.str());
+  CsvReader reader(in);
+  StreamingIdentifier id;
+  CsvRow row;
+  while (reader.next(row)) {
+    id.push_target(row.time_s, row.target);
+    id.push_measured(row.time_s, row.measured);
+  }
+  const IdentificationResult r = id.finish();
+  EXPECT_EQ(reader.skipped_lines(), 1u);
+  ASSERT_TRUE(r.confident()) << r.no_confidence_reason;
+  EXPECT_EQ(r.windows_used, 3u);
+  EXPECT_NEAR(r.modes[0].frequency_hz, 25.0, 4.0 * r.modes[0].frequency_std_hz);
+  EXPECT_NEAR(r.modes[0].damping_ratio, 0.04, 4.0 * r.modes[0].damping_ratio_std);
 }
 
 }  // namespace
