@@ -1,3 +1,4 @@
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -78,6 +79,28 @@ TEST(EstimateDecay, WidensTheUncertaintyWhenQuantizationDominates) {
   EXPECT_GT(e.uncertainty_widening, 2.0);
   EXPECT_LT(z_score(e.modes[0].frequency_hz, 20.37, e.modes[0].frequency_std_hz), 4.0);
   EXPECT_LT(z_score(e.modes[0].damping_ratio, 0.03, e.modes[0].damping_ratio_std), 4.0);
+}
+
+// Rounding at 8 counts biases ζ by ~3 reported standard deviations: unwidened intervals would
+// almost never cover the truth; the widened ones must.
+TEST(EstimateDecay, WidenedIntervalsCoverTheTruthUnderQuantization) {
+  int covered = 0;
+  int covered_raw = 0;
+  const int trials = 100;
+  for (int k = 0; k < trials; ++k) {
+    SynthOptions o;
+    o.noise_std = 0.02;
+    o.quantization = 1.0;
+    o.seed = 300 + static_cast<std::uint64_t>(k);
+    const DecayEstimate e =
+        estimate_decay(synth_decay({{20.37, 0.03, 8.0, 0.37 * k}}, o), IdentificationOptions{});
+    ASSERT_TRUE(e.confident());
+    const double z = z_score(e.modes[0].damping_ratio, 0.03, e.modes[0].damping_ratio_std);
+    covered += z <= 1.96;
+    covered_raw += z * e.uncertainty_widening <= 1.96;
+  }
+  EXPECT_GE(covered, 90);
+  EXPECT_LE(covered_raw, 50);
 }
 
 TEST(EstimateDecay, DoesNotWidenWhenAnalogNoiseDithersTheCounts) {
@@ -266,6 +289,124 @@ TEST(IdentificationOptions, DefaultsAreValidAndErrorsNameTheField) {
   EXPECT_FALSE(bad.is_valid(&error));
   EXPECT_NE(error.find("max_damping_ratio"), std::string::npos);
   EXPECT_THROW(StreamingIdentifier{bad}, shaping::InvalidArgument);
+}
+
+}  // namespace
+}  // namespace autoshaper::identification
+
+namespace autoshaper::identification {
+namespace {
+
+TEST(StreamingIdentifier, KeepsAtMostMaxWindowsOfSamples) {
+  testing::SynthOptions o;
+  o.noise_std = 0.02;
+  const Recording rec = testing::synth_recording({{20.0, 0.03, 0.5, 0.0}}, o, 12, 0.8);
+  IdentificationOptions opt;
+  opt.max_windows_in_fit = 3;
+  StreamingIdentifier id(opt);
+  for (std::size_t i = 0; i < rec.target.size(); ++i) {
+    id.push_target(rec.target.time_s[i], rec.target.value[i]);
+    id.push_measured(rec.measured.time_s[i], rec.measured.value[i]);
+  }
+  const IdentificationResult r = id.finish();
+  ASSERT_TRUE(r.confident()) << r.no_confidence_reason;
+  EXPECT_EQ(r.windows_seen, 12u);
+  EXPECT_EQ(r.windows_used, 3u);
+  EXPECT_EQ(r.fits.size(), 3u);
+  EXPECT_NEAR(r.modes[0].frequency_hz, 20.0, 4.0 * r.modes[0].frequency_std_hz);
+}
+
+TEST(Identify, UsesTheSecondarySignalWhenAsked) {
+  testing::SynthOptions o;
+  o.noise_std = 0.01;
+  Recording rec = testing::synth_recording({}, o, 3, 1.0);  // no vibration in `measured`
+  const Recording vib = testing::synth_recording({{30.0, 0.02, 0.5, 0.0}}, o, 3, 1.0);
+  rec.secondary = vib.measured;
+  EXPECT_FALSE(identify(rec).confident());
+  IdentificationOptions opt;
+  opt.signal = Signal::secondary;
+  const IdentificationResult r = identify(rec, opt);
+  ASSERT_TRUE(r.confident()) << r.no_confidence_reason;
+  EXPECT_NEAR(r.modes[0].frequency_hz, 30.0, 0.05);
+}
+
+}  // namespace
+}  // namespace autoshaper::identification
+
+namespace autoshaper::identification {
+namespace {
+
+TEST(Identify, RecoversTwoModesJointlyFromThreeWindowsWithJitterAndGaps) {
+  std::vector<FreeDecay> decays;
+  for (int k = 0; k < 3; ++k) {
+    testing::SynthOptions o;
+    o.duration_s = 2.0;
+    o.noise_std = 0.02;
+    o.jitter_s = 0.3e-3;
+    o.drop_fraction = 0.1;
+    o.start_s = 3.0 * k;
+    o.seed = 60 + static_cast<std::uint64_t>(k);
+    decays.push_back(testing::synth_decay({{20.0, 0.03, 1.0, 0.3 * k}, {47.0, 0.02, 0.4, 1.0 + k}}, o));
+  }
+  const IdentificationResult r = identify_decays(decays, IdentificationOptions{});
+  ASSERT_TRUE(r.confident()) << r.no_confidence_reason;
+  ASSERT_EQ(r.modes.size(), 2u);
+  EXPECT_EQ(r.windows_used, 3u);
+  EXPECT_NEAR(r.modes[0].frequency_hz, 20.0, 4.0 * r.modes[0].frequency_std_hz);
+  EXPECT_NEAR(r.modes[1].frequency_hz, 47.0, 4.0 * r.modes[1].frequency_std_hz);
+  EXPECT_NEAR(r.modes[0].damping_ratio, 0.03, 4.0 * r.modes[0].damping_ratio_std);
+  EXPECT_NEAR(r.modes[1].damping_ratio, 0.02, 4.0 * r.modes[1].damping_ratio_std);
+  EXPECT_NEAR(r.modes[1].amplitude, 0.4, 0.02);
+}
+
+}  // namespace
+}  // namespace autoshaper::identification
+
+#include <sstream>
+
+#include "autoshaper/identification/csv_reader.hpp"
+
+namespace autoshaper::identification {
+namespace {
+
+TEST(EstimateDecay, NoConfidentEstimateOnPureNoiseForShortAndLongWindows) {
+  for (const double duration : {0.25, 4.0}) {
+    for (std::uint64_t seed = 1; seed <= 15; ++seed) {
+      testing::SynthOptions o;
+      o.noise_std = 1.0;
+      o.duration_s = duration;
+      o.seed = 500 + seed;
+      const DecayEstimate e = estimate_decay(testing::synth_decay({}, o), IdentificationOptions{});
+      EXPECT_FALSE(e.confident()) << duration << " s, seed " << seed;
+    }
+  }
+}
+
+TEST(Identify, CsvRecordingStreamsThroughTheIdentifier) {
+  testing::SynthOptions o;
+  o.noise_std = 0.01;
+  const Recording rec = testing::synth_recording({{25.0, 0.04, 0.5, 0.0}}, o, 3, 1.0);
+  std::ostringstream csv;
+  csv << "time_s,target,measured\n";
+  for (std::size_t i = 0; i < rec.target.size(); ++i) {
+    csv << fmt::format("{:.6f},{:.9g},{:.9g}\n", rec.target.time_s[i], rec.target.value[i],
+                       rec.measured.value[i]);
+    if (i == 500) csv << "0.5,oops\n";  // a malformed line in the middle
+  }
+  std::istringstream in(csv.str());
+  CsvReader reader(in);
+  StreamingIdentifier id;
+  CsvRow row;
+  while (reader.next(row)) {
+    id.push_target(row.time_s, row.target);
+    id.push_measured(row.time_s, row.measured);
+  }
+  const IdentificationResult r = id.finish();
+  EXPECT_EQ(reader.skipped_lines(), 1u);
+  ASSERT_TRUE(r.confident()) << r.no_confidence_reason;
+  EXPECT_EQ(r.windows_used, 3u);
+  EXPECT_NEAR(r.modes[0].frequency_hz, 25.0, 4.0 * r.modes[0].frequency_std_hz);
+  EXPECT_NEAR(r.modes[0].damping_ratio, 0.04, 4.0 * r.modes[0].damping_ratio_std);
 }
 
 }  // namespace
