@@ -44,8 +44,7 @@ BusErrorEvent decode_error_frame(const CanFrame& frame) noexcept {
              (e.controller_flags & (controller_flag::kRxWarning | controller_flag::kTxWarning))) {
     e.state = BusState::error_warning;
   } else if (e.has(error_class::kRestarted) ||
-             (e.has(error_class::kController) &&
-              (e.controller_flags & controller_flag::kActive))) {
+             (e.has(error_class::kController) && (e.controller_flags & controller_flag::kActive))) {
     e.state = BusState::error_active;
   }
   return e;
@@ -62,13 +61,18 @@ CanFrame make_error_frame(std::uint32_t classes, std::uint8_t controller_flags) 
 
 std::string describe(const BusErrorEvent& event) {
   static constexpr const char* kClasses[] = {
-      "tx-timeout", "lost-arbitration", "controller-problem", "protocol-violation",
-      "transceiver-status", "no-acknowledgement-on-tx", "bus-off", "bus-error",
+      "tx-timeout",
+      "lost-arbitration",
+      "controller-problem",
+      "protocol-violation",
+      "transceiver-status",
+      "no-acknowledgement-on-tx",
+      "bus-off",
+      "bus-error",
       "restarted-after-bus-off"};  // kCounters shows as error-counter-tx-rx below
-  static constexpr const char* kController[] = {"rx-overflow",      "tx-overflow",
-                                                "rx-error-warning", "tx-error-warning",
-                                                "rx-error-passive", "tx-error-passive",
-                                                "back-to-error-active"};
+  static constexpr const char* kController[] = {
+      "rx-overflow",      "tx-overflow",      "rx-error-warning",    "tx-error-warning",
+      "rx-error-passive", "tx-error-passive", "back-to-error-active"};
   std::string out;
   for (std::size_t i = 0; i < std::size(kClasses); ++i) {
     if (!(event.classes & (1u << i))) continue;

@@ -58,14 +58,14 @@ bool parse_data(std::string_view data, CanFrame& f, std::string_view text, std::
       const std::string_view dlc = data.substr(i + 1);
       const int v = dlc.size() == 1 ? hex_value(dlc[0]) : -1;
       if (v < 9) {
-        return fail(error, "raw DLC '_{}' must be a single hex digit 9..F (frame '{}')", dlc,
-                    text);
+        return fail(error, "raw DLC '_{}' must be a single hex digit 9..F (frame '{}')", dlc, text);
       }
       f.raw_dlc = static_cast<std::uint8_t>(v);
       break;
     }
     const int hi = hex_value(c);
-    if (hi < 0) return fail(error, "invalid character '{}' in data (frame '{}')", printable(c), text);
+    if (hi < 0)
+      return fail(error, "invalid character '{}' in data (frame '{}')", printable(c), text);
     if (i + 1 >= data.size() || data[i + 1] == '.' || data[i + 1] == '_') {
       return fail(error, "odd number of hex digits in data (frame '{}')", text);
     }
@@ -160,7 +160,8 @@ bool parse_frame_text(std::string_view text, CanFrame& out, std::string* error) 
 
   std::string_view rest = text.substr(hash + 1);
   if (!rest.empty() && (rest[0] == 'R' || rest[0] == 'r')) {
-    if (out.error) return fail(error, "an error frame cannot be a remote request (frame '{}')", text);
+    if (out.error)
+      return fail(error, "an error frame cannot be a remote request (frame '{}')", text);
     out.remote = true;
     rest.remove_prefix(1);
     if (rest.empty()) return true;
@@ -187,11 +188,12 @@ bool parse_frame_text(std::string_view text, CanFrame& out, std::string* error) 
   }
   if (!rest.empty() && rest[0] == '#') {
     if (out.error) return fail(error, "an error frame cannot be a CAN FD frame (frame '{}')", text);
-    if (rest.size() < 2) return fail(error, "missing FD flags nibble after '##' (frame '{}')", text);
+    if (rest.size() < 2)
+      return fail(error, "missing FD flags nibble after '##' (frame '{}')", text);
     const int flags = hex_value(rest[1]);
     if (flags < 0) {
-      return fail(error, "invalid FD flags nibble '{}' after '##' (frame '{}')",
-                  printable(rest[1]), text);
+      return fail(error, "invalid FD flags nibble '{}' after '##' (frame '{}')", printable(rest[1]),
+                  text);
     }
     out.fd = true;
     out.fd_flags = static_cast<std::uint8_t>(flags);
@@ -306,8 +308,10 @@ bool parse_candump_line(std::string_view line, CandumpRecord& out, std::string* 
     const std::size_t digits = i - frac_start;
     if (i < n && line[i] >= '0' && line[i] <= '9') ++i;  // report the count below
     if (digits != 6 && digits != 9) {
-      return fail(error, "timestamp has {} fraction digits; expected 6 (microseconds) or 9 "
-                  "(nanoseconds)", digits);
+      return fail(error,
+                  "timestamp has {} fraction digits; expected 6 (microseconds) or 9 "
+                  "(nanoseconds)",
+                  digits);
     }
     if (i == n || line[i] != ')') {
       return fail(error, "timestamp: expected ')' after the fraction, found {}",
@@ -317,7 +321,8 @@ bool parse_candump_line(std::string_view line, CandumpRecord& out, std::string* 
     constexpr std::uint64_t kMaxSeconds =
         static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max()) / 1'000'000'000 - 1;
     if (seconds > kMaxSeconds) return fail(error, "timestamp seconds {} out of range", seconds);
-    out.precision = digits == 6 ? TimestampPrecision::microseconds : TimestampPrecision::nanoseconds;
+    out.precision =
+        digits == 6 ? TimestampPrecision::microseconds : TimestampPrecision::nanoseconds;
     const std::uint64_t ns = seconds * 1'000'000'000 + (digits == 6 ? fraction * 1000 : fraction);
     out.timestamp = std::chrono::nanoseconds{static_cast<std::int64_t>(ns)};
     if (!skip_space()) {
@@ -407,9 +412,8 @@ ReadStatus CandumpReader::read(CandumpRecord& out, CandumpParseError* error) {
         const std::size_t at = line.find(kDropped);
         if (at != std::string_view::npos) {
           std::uint64_t count = 0;
-          for (std::size_t i = at + kDropped.size(); i < line.size() && line[i] >= '0' &&
-                                                     line[i] <= '9';
-               ++i) {
+          for (std::size_t i = at + kDropped.size();
+               i < line.size() && line[i] >= '0' && line[i] <= '9'; ++i) {
             count = count * 10 + static_cast<std::uint64_t>(line[i] - '0');
           }
           stats_.dropped_frames += count;

@@ -44,8 +44,7 @@ bool filter_matches(const CanFilter& filter, std::uint32_t id) noexcept {
   return filter.invert ? !match : match;
 }
 
-bool filters_accept(std::span<const CanFilter> filters, const CanFrame& frame,
-                    bool join) noexcept {
+bool filters_accept(std::span<const CanFilter> filters, const CanFrame& frame, bool join) noexcept {
   if (filters.empty()) return false;
   const std::uint32_t id = socketcan_id(frame);
   for (const CanFilter& f : filters) {

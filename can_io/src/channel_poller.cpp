@@ -72,8 +72,8 @@ bool ChannelPoller::remove(CanChannel& channel, std::error_code& ec) noexcept {
 void ChannelPoller::remove(CanChannel& channel) {
   std::error_code ec;
   if (!remove(channel, ec)) {
-    throw std::system_error(ec, "cannot stop polling channel '" + std::string(channel.name()) +
-                                    "'");
+    throw std::system_error(ec,
+                            "cannot stop polling channel '" + std::string(channel.name()) + "'");
   }
 }
 

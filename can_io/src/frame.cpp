@@ -22,8 +22,8 @@ bool operator==(const CanFrame& a, const CanFrame& b) {
 
 std::uint32_t socketcan_id(const CanFrame& frame) noexcept {
   if (frame.error) return kErrorFlag | (frame.id & kErrorClassMask);
-  std::uint32_t id = frame.extended ? (frame.id & kExtendedIdMask) | kExtendedFlag
-                                    : (frame.id & kStandardIdMask);
+  std::uint32_t id =
+      frame.extended ? (frame.id & kExtendedIdMask) | kExtendedFlag : (frame.id & kStandardIdMask);
   if (frame.remote) id |= kRemoteFlag;
   return id;
 }

@@ -42,8 +42,8 @@ bool install_filters(int fd, std::span<const CanFilter> filters, std::error_code
     raw[i].can_mask = filters[i].mask;
   }
   const auto bytes = static_cast<socklen_t>(filters.size() * sizeof(can_filter));
-  if (setsockopt(fd, SOL_CAN_RAW, CAN_RAW_FILTER, filters.empty() ? nullptr : raw.data(),
-                 bytes) != 0) {
+  if (setsockopt(fd, SOL_CAN_RAW, CAN_RAW_FILTER, filters.empty() ? nullptr : raw.data(), bytes) !=
+      0) {
     ec = errno_code(errno);
     return false;
   }
@@ -207,8 +207,9 @@ bool SocketCanChannel::receive(ReceivedFrame& out, std::error_code& ec) noexcept
   }
   canfd_frame buf{};
   iovec iov{&buf, sizeof buf};
-  alignas(cmsghdr) std::array<char, CMSG_SPACE(sizeof(timespec)) + CMSG_SPACE(sizeof(std::uint32_t))>
-      control{};
+  alignas(cmsghdr)
+      std::array<char, CMSG_SPACE(sizeof(timespec)) + CMSG_SPACE(sizeof(std::uint32_t))>
+          control{};
   msghdr msg{};
   msg.msg_iov = &iov;
   msg.msg_iovlen = 1;

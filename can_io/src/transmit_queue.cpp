@@ -54,8 +54,7 @@ std::size_t TransmitQueue::flush(CanChannel& channel, std::error_code& ec) noexc
   return sent;
 }
 
-bool TransmitQueue::send(CanChannel& channel, const CanFrame& frame,
-                         std::error_code& ec) noexcept {
+bool TransmitQueue::send(CanChannel& channel, const CanFrame& frame, std::error_code& ec) noexcept {
   const bool accepted = push(frame);
   flush(channel, ec);
   return accepted;

@@ -315,8 +315,10 @@ constexpr const char* kCanonicalLog =
     "(1436509052.250004) vcan0 123##0\n"
     "(1436509052.250005) vcan0 123##1112233445566778899AABBCC\n"
     "(1436509052.250006) vcan0 123##4\n"
-    "(1436509052.250007) vcan0 00000123##5" "00112233445566778899AABBCCDDEEFF"
-    "00112233445566778899AABBCCDDEEFF" "00112233445566778899AABBCCDDEEFF"
+    "(1436509052.250007) vcan0 00000123##5"
+    "00112233445566778899AABBCCDDEEFF"
+    "00112233445566778899AABBCCDDEEFF"
+    "00112233445566778899AABBCCDDEEFF"
     "00112233445566778899AABBCCDDEEFF\n"
     "(1436509052.250008) vcan0 20000040#0000000000000000\n"
     "(1436509052.250009) vcan0 20000004#0020000000000000\n"
@@ -504,8 +506,8 @@ TEST(CandumpReader, MillionLineStreamReadsInBoundedMemory) {
   EXPECT_EQ(n, kLines);
   EXPECT_EQ(reader.stats().records, kLines);
   EXPECT_EQ(r.line, kLines);
-  EXPECT_EQ(r.timestamp, std::chrono::seconds{1'700'000'000} +
-                             std::chrono::microseconds{(kLines - 1) * 100});
+  EXPECT_EQ(r.timestamp,
+            std::chrono::seconds{1'700'000'000} + std::chrono::microseconds{(kLines - 1) * 100});
   std::uint64_t expected = 0;
   for (std::uint64_t i = 1; i < kLines; ++i) expected += static_cast<std::uint8_t>(i);
   EXPECT_EQ(checksum, expected);

@@ -123,21 +123,21 @@ TEST(CanFilter, MaskInvertAndJoinFollowSocketCan) {
 
 TEST(BusError, DecodesBusOffPassiveActiveAndRestarted) {
   EXPECT_EQ(decode_error_frame(make_error_frame(error_class::kBusOff)).state, BusState::bus_off);
-  const auto passive = decode_error_frame(
-      make_error_frame(error_class::kController, controller_flag::kTxPassive));
+  const auto passive =
+      decode_error_frame(make_error_frame(error_class::kController, controller_flag::kTxPassive));
   EXPECT_EQ(passive.state, BusState::error_passive);
   EXPECT_TRUE(passive.has(error_class::kController));
-  const auto warning = decode_error_frame(
-      make_error_frame(error_class::kController, controller_flag::kRxWarning));
+  const auto warning =
+      decode_error_frame(make_error_frame(error_class::kController, controller_flag::kRxWarning));
   EXPECT_EQ(warning.state, BusState::error_warning);
-  const auto active = decode_error_frame(
-      make_error_frame(error_class::kController, controller_flag::kActive));
+  const auto active =
+      decode_error_frame(make_error_frame(error_class::kController, controller_flag::kActive));
   EXPECT_EQ(active.state, BusState::error_active);
   const auto restarted = decode_error_frame(make_error_frame(error_class::kRestarted));
   EXPECT_TRUE(restarted.restarted());
   EXPECT_EQ(restarted.state, BusState::error_active);
-  const auto overflow = decode_error_frame(
-      make_error_frame(error_class::kController, controller_flag::kRxOverflow));
+  const auto overflow =
+      decode_error_frame(make_error_frame(error_class::kController, controller_flag::kRxOverflow));
   EXPECT_TRUE(overflow.overflow());
   EXPECT_FALSE(overflow.state.has_value());
 }
@@ -162,9 +162,9 @@ TEST(BusError, DecodesDetailBytesAndCounters) {
 }
 
 TEST(BusError, DescribesLikeCanUtils) {
-  const auto e = decode_error_frame(make_error_frame(
-      error_class::kBusOff | error_class::kController,
-      controller_flag::kRxPassive | controller_flag::kTxPassive));
+  const auto e = decode_error_frame(
+      make_error_frame(error_class::kBusOff | error_class::kController,
+                       controller_flag::kRxPassive | controller_flag::kTxPassive));
   EXPECT_EQ(describe(e), "controller-problem{rx-error-passive,tx-error-passive},bus-off");
   EXPECT_EQ(e.state, BusState::bus_off);
   EXPECT_STREQ(to_string(BusState::error_passive), "error-passive");

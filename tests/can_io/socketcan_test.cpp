@@ -16,6 +16,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <optional>
 #include <sstream>
@@ -77,7 +78,8 @@ class Peer {
         buffer_.erase(0, nl + 1);
         return line;
       }
-      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now());
+      const auto left =
+          std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now());
       if (left.count() <= 0) return std::nullopt;
       pollfd p{out_fd_, POLLIN, 0};
       if (poll(&p, 1, static_cast<int>(left.count())) <= 0) continue;
@@ -148,14 +150,16 @@ CanFrame classic(std::uint32_t id, std::initializer_list<std::uint8_t> bytes, bo
 }
 
 // Waits until the channel has a frame (epoll) and takes it.
-std::optional<ReceivedFrame> receive_within(SocketCanChannel& ch, std::chrono::milliseconds timeout) {
+std::optional<ReceivedFrame> receive_within(SocketCanChannel& ch,
+                                            std::chrono::milliseconds timeout) {
   const auto deadline = Clock::now() + timeout;
   ChannelPoller poller;
   poller.add(ch);
   ReceivedFrame rx;
   for (;;) {
     if (ch.receive(rx)) return rx;
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now());
+    const auto left =
+        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now());
     if (left.count() <= 0) return std::nullopt;
     std::array<CanChannel*, 1> ready{};
     poller.wait(ready, left);
@@ -371,7 +375,7 @@ TEST_F(Vcan, FiltersPassOnlyMatchingFramesAndEmptyFiltersNothing) {
   }
   CanFrame rtr = classic(0x181, {});
   rtr.remote = true;
-  tx.send(rtr);  // the exact-id mask includes CAN_RTR_FLAG: not passed
+  tx.send(rtr);                     // the exact-id mask includes CAN_RTR_FLAG: not passed
   tx.send(classic(0x77F, {0xEE}));  // last one, passes the 0x700/0x780 mask
   std::vector<std::uint8_t> got;
   while (auto r = receive_within(rx_ch, 2s)) {
@@ -456,6 +460,48 @@ TEST_F(Vcan, CangenFloodIsCountedAsReceivedOrDropped) {
   std::printf("[vcan] cangen flood of %d frames: %llu received, %llu dropped (SO_RXQ_OVFL)\n",
               kFrames, static_cast<unsigned long long>(received),
               static_cast<unsigned long long>(stats.receive_dropped));
+}
+
+// Not a timed test: it checks that nothing is lost when the reader keeps up, and prints the
+// rate (relative figures only: the VM emulates the CPU).
+TEST_F(Vcan, SendReceiveThroughputWithoutLoss) {
+  SocketCanChannel tx("vcan0", SocketCanOptions{.filters = {}});
+  SocketCanChannel rx_ch("vcan0", SocketCanOptions{.filters = {exact_standard_id(0x182)}});
+  constexpr std::uint32_t kFrames = 20000;
+  std::uint32_t received = 0;
+  std::uint32_t in_order = 0;
+  ReceivedFrame rx;
+  std::error_code ec;
+  const auto start = Clock::now();
+  for (std::uint32_t i = 0; i < kFrames; ++i) {
+    CanFrame f = classic(0x182, {0, 0, 0, 0});
+    std::memcpy(f.data.data(), &i, 4);
+    while (!tx.send(f, ec)) {
+      ASSERT_TRUE(is_busy(ec)) << ec.message();
+      while (rx_ch.receive(rx, ec)) ++received;
+    }
+    while (rx_ch.receive(rx, ec)) {
+      std::uint32_t v = 0;
+      std::memcpy(&v, rx.frame.data.data(), 4);
+      in_order += v == received ? 1 : 0;
+      ++received;
+    }
+  }
+  while (received < kFrames) {
+    auto r = receive_within(rx_ch, 2s);
+    if (!r) break;
+    std::uint32_t v = 0;
+    std::memcpy(&v, r->frame.data.data(), 4);
+    in_order += v == received ? 1 : 0;
+    ++received;
+  }
+  const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  EXPECT_EQ(received, kFrames);
+  EXPECT_EQ(in_order, kFrames);
+  EXPECT_EQ(rx_ch.stats().receive_dropped, 0u);
+  std::printf("[vcan] %u frames sent and received in %.3f s: %.0f frames/s (%llu busy sends)\n",
+              kFrames, seconds, kFrames / seconds,
+              static_cast<unsigned long long>(tx.stats().transmit_busy));
 }
 
 TEST_F(Vcan, PollerReportsTheInterfaceThatHasFrames) {

@@ -21,8 +21,8 @@ inline constexpr std::uint32_t kNoAck = 0x020;
 inline constexpr std::uint32_t kBusOff = 0x040;
 inline constexpr std::uint32_t kBusError = 0x080;
 inline constexpr std::uint32_t kRestarted = 0x100;
-inline constexpr std::uint32_t kCounters = 0x200;         // data[6]: tx, data[7]: rx errors
-inline constexpr std::uint32_t kAll = 0x1FFFFFFF;         // CAN_ERR_MASK
+inline constexpr std::uint32_t kCounters = 0x200;  // data[6]: tx, data[7]: rx errors
+inline constexpr std::uint32_t kAll = 0x1FFFFFFF;  // CAN_ERR_MASK
 }  // namespace error_class
 
 // Controller problems (data[1] with error_class::kController).

@@ -60,11 +60,11 @@ enum class Direction : std::uint8_t { unspecified, transmitted, received };
 struct CandumpRecord {
   std::chrono::nanoseconds timestamp{0};  // since the Unix epoch (candump's CLOCK_REALTIME)
   TimestampPrecision precision = TimestampPrecision::microseconds;
-  bool has_timestamp = true;              // false for a line "iface frame" without one
+  bool has_timestamp = true;  // false for a line "iface frame" without one
   std::string interface;
   CanFrame frame;
   Direction direction = Direction::unspecified;
-  std::size_t line = 0;                   // 1-based line in the input (reader only)
+  std::size_t line = 0;  // 1-based line in the input (reader only)
 
   // As a channel would have delivered it (`own` for direction T).
   ReceivedFrame to_received() const;
@@ -74,7 +74,7 @@ struct CandumpRecord {
 
 struct CandumpParseError {
   std::size_t line = 0;
-  std::string message;  // what is wrong, without the line number
+  std::string message;            // what is wrong, without the line number
   std::string to_string() const;  // "line 17: odd number of hex digits in data ..."
 };
 
@@ -98,8 +98,8 @@ struct CandumpReaderOptions {
 };
 
 struct CandumpReaderStats {
-  std::uint64_t lines = 0;            // lines read, blank and skipped ones included
-  std::uint64_t records = 0;          // frames returned
+  std::uint64_t lines = 0;    // lines read, blank and skipped ones included
+  std::uint64_t records = 0;  // frames returned
   std::uint64_t blank_lines = 0;
   std::uint64_t malformed_lines = 0;  // skipped in lenient mode
   std::uint64_t dropcount_lines = 0;  // candump's "DROPCOUNT: dropped N CAN frames ..." notes
@@ -143,7 +143,8 @@ bool parse_candump_line(std::string_view line, CandumpRecord& out, std::string* 
 // ---------------------------------------------------------------------------- writer
 
 // The longest line format_candump_line() writes.
-inline constexpr std::size_t kMaxCandumpLineLength = 2 + 20 + 1 + 9 + 2 + 16 + kMaxFrameTextLength + 3;
+inline constexpr std::size_t kMaxCandumpLineLength =
+    2 + 20 + 1 + 9 + 2 + 16 + kMaxFrameTextLength + 3;
 
 // Writes a record as one canonical line with its newline into `out` (kMaxCandumpLineLength
 // characters); returns the length, or 0 for a negative timestamp or an interface name that is

@@ -8,15 +8,15 @@
 namespace autoshaper::can_io {
 
 enum class CanErrc {
-  invalid_frame = 1,           // the frame cannot exist on a bus (see frame_problem())
-  fd_not_enabled,              // an FD frame on a channel opened without FD frames
-  fd_not_supported,            // an FD frame on an interface whose MTU is classic CAN only
-  bus_off,                     // the controller is bus-off; nothing is sent until it restarts
-  interface_name_too_long,     // longer than IFNAMSIZ - 1 characters
-  truncated_frame,             // the kernel returned a read of neither CAN_MTU nor CANFD_MTU
-  not_open,                    // the channel is closed
-  too_many_channels,           // the poller's fixed table is full
-  unknown_channel,             // the poller does not hold that channel
+  invalid_frame = 1,        // the frame cannot exist on a bus (see frame_problem())
+  fd_not_enabled,           // an FD frame on a channel opened without FD frames
+  fd_not_supported,         // an FD frame on an interface whose MTU is classic CAN only
+  bus_off,                  // the controller is bus-off; nothing is sent until it restarts
+  interface_name_too_long,  // longer than IFNAMSIZ - 1 characters
+  truncated_frame,          // the kernel returned a read of neither CAN_MTU nor CANFD_MTU
+  not_open,                 // the channel is closed
+  too_many_channels,        // the poller's fixed table is full
+  unknown_channel,          // the poller does not hold that channel
 };
 
 const std::error_category& can_category() noexcept;

@@ -69,7 +69,7 @@ class ManualClock final : public BusClock {
 // Faults applied to the frames one endpoint sends. Counted faults ("next N") apply first and
 // count down; probabilities use the bus's seeded generator, so a run is reproducible.
 struct FaultPlan {
-  double drop_probability = 0.0;   // the frame never reaches the bus (no receiver, no echo)
+  double drop_probability = 0.0;  // the frame never reaches the bus (no receiver, no echo)
   std::uint32_t drop_next = 0;
   double duplicate_probability = 0.0;  // receivers get the frame twice (the echo once)
   std::uint32_t duplicate_next = 0;
@@ -77,7 +77,7 @@ struct FaultPlan {
   std::chrono::nanoseconds jitter{0};  // plus a uniform 0..jitter (frames may then overtake)
   double reorder_probability = 0.0;    // the frame is held and goes after the sender's next one
   std::uint32_t reorder_next = 0;
-  bool transmit_busy = false;          // every send fails with no_buffer_space (full tx queue)
+  bool transmit_busy = false;            // every send fails with no_buffer_space (full tx queue)
   std::uint32_t transmit_busy_next = 0;  // the next N sends fail with no_buffer_space
 };
 
@@ -101,7 +101,7 @@ struct BusOptions {
 };
 
 struct BusStats {
-  std::uint64_t frames_on_bus = 0;       // frames that reached the bus (each duplicate counts)
+  std::uint64_t frames_on_bus = 0;  // frames that reached the bus (each duplicate counts)
   std::uint64_t dropped_by_fault = 0;
   std::uint64_t duplicated = 0;
   std::uint64_t delayed = 0;

@@ -26,17 +26,17 @@
 namespace autoshaper::can_io {
 
 struct SocketCanOptions {
-  bool fd_frames = true;           // request CAN_RAW_FD_FRAMES (tolerates ENOPROTOOPT)
-  bool receive_own = false;        // CAN_RAW_RECV_OWN_MSGS: own frames back, flagged `own`
-  bool loopback = true;            // CAN_RAW_LOOPBACK: other local sockets see our frames
-  bool join_filters = false;       // CAN_RAW_JOIN_FILTERS (kernel >= 4.1)
+  bool fd_frames = true;      // request CAN_RAW_FD_FRAMES (tolerates ENOPROTOOPT)
+  bool receive_own = false;   // CAN_RAW_RECV_OWN_MSGS: own frames back, flagged `own`
+  bool loopback = true;       // CAN_RAW_LOOPBACK: other local sockets see our frames
+  bool join_filters = false;  // CAN_RAW_JOIN_FILTERS (kernel >= 4.1)
   // Error classes to receive as error frames (CAN_RAW_ERR_FILTER); 0 receives none. The
   // default takes the ones a CANopen host acts on.
   std::uint32_t error_mask = error_class::kBusOff | error_class::kRestarted |
                              error_class::kController | error_class::kTxTimeout |
                              error_class::kNoAck | error_class::kTransceiver;
   std::vector<CanFilter> filters{kAcceptAll};  // empty: a send-only socket
-  int receive_buffer_bytes = 0;    // SO_RCVBUF; 0 keeps the kernel default
+  int receive_buffer_bytes = 0;                // SO_RCVBUF; 0 keeps the kernel default
 };
 
 class SocketCanChannel final : public CanChannel {

@@ -19,11 +19,11 @@ enum class OverflowPolicy {
 };
 
 struct TransmitQueueStats {
-  std::uint64_t queued = 0;     // frames accepted into the queue
-  std::uint64_t sent = 0;       // frames the channel accepted
-  std::uint64_t busy = 0;       // flushes that stopped because the channel was busy
-  std::uint64_t overflow = 0;   // frames lost because the queue was full
-  std::uint64_t rejected = 0;   // frames the channel refused for good (invalid, FD not possible)
+  std::uint64_t queued = 0;    // frames accepted into the queue
+  std::uint64_t sent = 0;      // frames the channel accepted
+  std::uint64_t busy = 0;      // flushes that stopped because the channel was busy
+  std::uint64_t overflow = 0;  // frames lost because the queue was full
+  std::uint64_t rejected = 0;  // frames the channel refused for good (invalid, FD not possible)
 };
 
 class TransmitQueue {
