@@ -366,11 +366,30 @@ bool parse_candump_line(std::string_view line, CandumpRecord& out, std::string* 
 
 // ---------------------------------------------------------------------------- reader
 
+bool CandumpReaderOptions::is_valid(std::string* error) const {
+  if (max_line_length < 64) {
+    if (error != nullptr) {
+      *error = fmt::format("candump reader options: max_line_length must be >= 64, got {}",
+                           max_line_length);
+    }
+    return false;
+  }
+  return true;
+}
+
+namespace {
+const CandumpReaderOptions& validated(const CandumpReaderOptions& options) {
+  std::string error;
+  if (!options.is_valid(&error)) throw std::invalid_argument(error);
+  return options;
+}
+}  // namespace
+
 CandumpReader::CandumpReader(std::istream& in, CandumpReaderOptions options)
     : in_(in),
-      options_(options),
-      line_(new char[std::max<std::size_t>(options.max_line_length, 64) + 2]),
-      line_capacity_(std::max<std::size_t>(options.max_line_length, 64) + 2) {}
+      options_(validated(options)),
+      line_(new char[options.max_line_length + 2]),
+      line_capacity_(options.max_line_length + 2) {}
 
 ReadStatus CandumpReader::read(CandumpRecord& out, CandumpParseError* error) {
   for (;;) {

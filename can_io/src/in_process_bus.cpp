@@ -3,9 +3,12 @@
 #include <sys/eventfd.h>
 #include <unistd.h>
 
+#include <fmt/format.h>
 #include <algorithm>
 #include <cerrno>
 #include <ctime>
+#include <stdexcept>
+#include <utility>
 
 #include "autoshaper/can_io/errors.hpp"
 
@@ -17,6 +20,54 @@ std::chrono::nanoseconds SystemBusClock::now() const noexcept {
   return std::chrono::seconds{ts.tv_sec} + std::chrono::nanoseconds{ts.tv_nsec};
 }
 
+// ---------------------------------------------------------------------------- options
+
+namespace {
+bool invalid(std::string* error, std::string message) {
+  if (error != nullptr) *error = std::move(message);
+  return false;
+}
+}  // namespace
+
+bool FaultPlan::is_valid(std::string* error) const {
+  for (const auto& [name, p] : {std::pair{"drop_probability", drop_probability},
+                                std::pair{"duplicate_probability", duplicate_probability},
+                                std::pair{"reorder_probability", reorder_probability}}) {
+    if (!(p >= 0.0 && p <= 1.0)) {
+      return invalid(error, fmt::format("fault plan: {} must be in [0, 1], got {}", name, p));
+    }
+  }
+  if (delay.count() < 0) {
+    return invalid(error,
+                   fmt::format("fault plan: delay must not be negative, got {} ns", delay.count()));
+  }
+  if (jitter.count() < 0) {
+    return invalid(
+        error, fmt::format("fault plan: jitter must not be negative, got {} ns", jitter.count()));
+  }
+  return true;
+}
+
+bool EndpointOptions::is_valid(std::string* error) const {
+  if (receive_capacity == 0)
+    return invalid(error, "endpoint options: receive_capacity must be > 0");
+  return true;
+}
+
+bool BusOptions::is_valid(std::string* error) const {
+  if (in_flight_capacity == 0) return invalid(error, "bus options: in_flight_capacity must be > 0");
+  return true;
+}
+
+namespace {
+template <typename Options>
+const Options& validated(const Options& options) {
+  std::string error;
+  if (!options.is_valid(&error)) throw std::invalid_argument(error);
+  return options;
+}
+}  // namespace
+
 // ---------------------------------------------------------------------------- endpoint
 
 InProcessEndpoint::InProcessEndpoint(InProcessBus& bus, std::size_t index, std::string name,
@@ -24,8 +75,8 @@ InProcessEndpoint::InProcessEndpoint(InProcessBus& bus, std::size_t index, std::
     : bus_(bus),
       index_(index),
       name_(std::move(name)),
-      options_(options),
-      queue_(std::max<std::size_t>(options.receive_capacity, 1)) {
+      options_(validated(options)),
+      queue_(options.receive_capacity) {
   if (options_.pollable) {
     event_fd_ = eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
     if (event_fd_ < 0) {
@@ -97,7 +148,7 @@ std::size_t InProcessEndpoint::pending() const noexcept {
 
 InProcessBus::InProcessBus(BusOptions options)
     : clock_(options.clock ? std::move(options.clock) : std::make_shared<SystemBusClock>()),
-      in_flight_capacity_(std::max<std::size_t>(options.in_flight_capacity, 1)),
+      in_flight_capacity_(validated(options).in_flight_capacity),
       rng_state_(options.seed) {
   in_flight_.reserve(in_flight_capacity_);
 }
@@ -112,11 +163,13 @@ InProcessEndpoint& InProcessBus::add_endpoint(std::string name, const EndpointOp
 }
 
 void InProcessBus::set_faults(const FaultPlan& faults) {
+  validated(faults);
   std::lock_guard lock(mutex_);
   for (auto& e : endpoints_) e->faults_ = faults;
 }
 
 void InProcessBus::set_faults(InProcessEndpoint& sender, const FaultPlan& faults) {
+  validated(faults);
   std::lock_guard lock(mutex_);
   sender.faults_ = faults;
 }

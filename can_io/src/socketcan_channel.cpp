@@ -14,6 +14,7 @@
 #include <cerrno>
 #include <cstring>
 #include <ctime>
+#include <stdexcept>
 #include <utility>
 
 #include "autoshaper/can_io/errors.hpp"
@@ -52,6 +53,24 @@ bool install_filters(int fd, std::span<const CanFilter> filters, std::error_code
 
 }  // namespace
 
+bool SocketCanOptions::is_valid(std::string* error) const {
+  if (filters.size() > CAN_RAW_FILTER_MAX) {
+    if (error != nullptr) {
+      *error = fmt::format("SocketCAN options: {} filters, at most {} (CAN_RAW_FILTER_MAX)",
+                           filters.size(), CAN_RAW_FILTER_MAX);
+    }
+    return false;
+  }
+  if (receive_buffer_bytes < 0) {
+    if (error != nullptr) {
+      *error = fmt::format("SocketCAN options: receive_buffer_bytes must not be negative, got {}",
+                           receive_buffer_bytes);
+    }
+    return false;
+  }
+  return true;
+}
+
 SocketCanChannel::SocketCanChannel(std::string_view interface, const SocketCanOptions& options) {
   open(interface, options);
 }
@@ -86,6 +105,10 @@ bool SocketCanChannel::open(std::string_view interface, const SocketCanOptions& 
   stats_ = {};
   last_drop_count_ = 0;
   fd_enabled_ = false;
+  if (!options.is_valid()) {
+    ec = std::make_error_code(std::errc::invalid_argument);
+    return false;
+  }
   if (interface.empty() || interface.size() >= IFNAMSIZ) {
     ec = interface.empty() ? errno_code(ENODEV) : make_error_code(CanErrc::interface_name_too_long);
     return false;
@@ -147,9 +170,21 @@ bool SocketCanChannel::open(std::string_view interface, const SocketCanOptions& 
 }
 
 void SocketCanChannel::open(std::string_view interface, const SocketCanOptions& options) {
+  std::string problem;
+  if (!options.is_valid(&problem)) {
+    throw std::invalid_argument(fmt::format("CAN interface '{}': {}", interface, problem));
+  }
   std::error_code ec;
   if (!open(interface, options, ec)) {
-    throw std::system_error(ec, fmt::format("cannot open CAN interface '{}'", interface));
+    std::string hint;
+    if (ec == std::errc::address_family_not_supported) {
+      hint = " (this kernel has no SocketCAN: load can and can-raw, or use the in-process bus)";
+    } else if (ec == std::errc::no_such_device) {
+      hint =
+          " (no such interface; `ip link show` lists them, `ip link add dev vcan0 type vcan` "
+          "makes a virtual one)";
+    }
+    throw std::system_error(ec, fmt::format("cannot open CAN interface '{}'{}", interface, hint));
   }
 }
 

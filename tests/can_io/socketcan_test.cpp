@@ -24,6 +24,7 @@
 #include <thread>
 #include <vector>
 
+#include "alloc_counter.hpp"
 #include "autoshaper/can_io/bus_error.hpp"
 #include "autoshaper/can_io/candump.hpp"
 #include "autoshaper/can_io/channel_poller.hpp"
@@ -502,6 +503,27 @@ TEST_F(Vcan, SendReceiveThroughputWithoutLoss) {
   std::printf("[vcan] %u frames sent and received in %.3f s: %.0f frames/s (%llu busy sends)\n",
               kFrames, seconds, kFrames / seconds,
               static_cast<unsigned long long>(tx.stats().transmit_busy));
+}
+
+TEST_F(Vcan, SendAndReceiveAllocateNothing) {
+  SocketCanOptions own;
+  own.receive_own = true;
+  own.error_mask = error_class::kAll;
+  SocketCanChannel ch("vcan0", own);
+  std::error_code ec;
+  ReceivedFrame rx;
+  CanFrame fd = classic(0x123, {});
+  fd.fd = true;
+  fd.len = 64;
+  const auto before = testing::allocation_count();
+  std::uint64_t received = 0;
+  for (int i = 0; i < 2000; ++i) {
+    ch.send(i % 2 ? fd : classic(0x181, {1, 2, 3, 4}), ec);
+    while (ch.receive(rx, ec)) ++received;
+  }
+  const auto allocations = testing::allocation_count() - before;
+  EXPECT_EQ(allocations, 0u);
+  EXPECT_GT(received, 0u);
 }
 
 TEST_F(Vcan, PollerReportsTheInterfaceThatHasFrames) {

@@ -95,6 +95,8 @@ struct CandumpReaderOptions {
   std::size_t kept_errors = 8;
   // Lines longer than this are malformed (bounds the reader's memory).
   std::size_t max_line_length = 4096;
+
+  bool is_valid(std::string* error = nullptr) const;  // max_line_length >= 64
 };
 
 struct CandumpReaderStats {
@@ -110,6 +112,7 @@ enum class ReadStatus { record, end_of_input, malformed, stream_error };
 
 class CandumpReader {
  public:
+  // Throws std::invalid_argument for invalid options.
   explicit CandumpReader(std::istream& in, CandumpReaderOptions options = {});
 
   // The next record. `end_of_input` at the end; `malformed` (strict mode only) with `error`

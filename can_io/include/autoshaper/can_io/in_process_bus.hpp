@@ -69,16 +69,19 @@ class ManualClock final : public BusClock {
 // Faults applied to the frames one endpoint sends. Counted faults ("next N") apply first and
 // count down; probabilities use the bus's seeded generator, so a run is reproducible.
 struct FaultPlan {
-  double drop_probability = 0.0;  // the frame never reaches the bus (no receiver, no echo)
-  std::uint32_t drop_next = 0;
-  double duplicate_probability = 0.0;  // receivers get the frame twice (the echo once)
-  std::uint32_t duplicate_next = 0;
-  std::chrono::nanoseconds delay{0};   // added latency for every frame
-  std::chrono::nanoseconds jitter{0};  // plus a uniform 0..jitter (frames may then overtake)
-  double reorder_probability = 0.0;    // the frame is held and goes after the sender's next one
-  std::uint32_t reorder_next = 0;
+  double drop_probability = 0.0;         // the frame never reaches the bus (no receiver, no echo)
+  std::uint32_t drop_next = 0;           // drop the next N frames
+  double duplicate_probability = 0.0;    // receivers get the frame twice (the echo once)
+  std::uint32_t duplicate_next = 0;      // duplicate the next N frames
+  std::chrono::nanoseconds delay{0};     // added latency for every frame
+  std::chrono::nanoseconds jitter{0};    // plus a uniform 0..jitter (frames may then overtake)
+  double reorder_probability = 0.0;      // the frame is held and goes after the sender's next one
+  std::uint32_t reorder_next = 0;        // hold back the next N frames (one at a time)
   bool transmit_busy = false;            // every send fails with no_buffer_space (full tx queue)
   std::uint32_t transmit_busy_next = 0;  // the next N sends fail with no_buffer_space
+
+  // Probabilities in [0, 1], delay and jitter not negative. Says why not in *error.
+  bool is_valid(std::string* error = nullptr) const;
 };
 
 struct EndpointOptions {
@@ -92,12 +95,16 @@ struct EndpointOptions {
   // Give the endpoint an eventfd as native_handle(), readable while frames are pending, so it
   // can sit in a ChannelPoller. Costs a write(2) per delivered frame; off by default.
   bool pollable = false;
+
+  bool is_valid(std::string* error = nullptr) const;  // receive_capacity > 0
 };
 
 struct BusOptions {
-  std::shared_ptr<const BusClock> clock;  // null: SystemBusClock
+  std::shared_ptr<const BusClock> clock = nullptr;  // null: SystemBusClock
   std::size_t in_flight_capacity = 4096;  // delayed frames held at once; more are dropped
   std::uint64_t seed = 0x5eed;            // for the fault probabilities
+
+  bool is_valid(std::string* error = nullptr) const;  // in_flight_capacity > 0
 };
 
 struct BusStats {
@@ -154,16 +161,18 @@ class InProcessEndpoint final : public CanChannel {
 
 class InProcessBus {
  public:
+  // Throws std::invalid_argument for invalid options.
   explicit InProcessBus(BusOptions options = {});
   ~InProcessBus();
   InProcessBus(const InProcessBus&) = delete;
   InProcessBus& operator=(const InProcessBus&) = delete;
 
-  // The endpoint lives as long as the bus. Throws std::system_error if a pollable endpoint's
-  // eventfd cannot be created.
+  // The endpoint lives as long as the bus. Throws std::invalid_argument for invalid options,
+  // std::system_error if a pollable endpoint's eventfd cannot be created.
   InProcessEndpoint& add_endpoint(std::string name, const EndpointOptions& options = {});
 
-  // Faults for the frames every endpoint sends, or one endpoint sends.
+  // Faults for the frames every endpoint sends, or one endpoint sends. Throws
+  // std::invalid_argument for an invalid plan.
   void set_faults(const FaultPlan& faults);
   void set_faults(InProcessEndpoint& sender, const FaultPlan& faults);
   void clear_faults() { set_faults(FaultPlan{}); }

@@ -37,6 +37,9 @@ struct SocketCanOptions {
                              error_class::kNoAck | error_class::kTransceiver;
   std::vector<CanFilter> filters{kAcceptAll};  // empty: a send-only socket
   int receive_buffer_bytes = 0;                // SO_RCVBUF; 0 keeps the kernel default
+
+  // At most 512 filters (CAN_RAW_FILTER_MAX), receive_buffer_bytes not negative.
+  bool is_valid(std::string* error = nullptr) const;
 };
 
 class SocketCanChannel final : public CanChannel {
@@ -52,7 +55,8 @@ class SocketCanChannel final : public CanChannel {
 
   // Opens (or reopens) the channel. Fails with std::errc::no_such_device for a missing
   // interface, CanErrc::interface_name_too_long, address_family_not_supported when the kernel
-  // has no CAN, or the failing call's errno.
+  // has no CAN, invalid_argument for invalid options, or the failing call's errno. The throwing
+  // form names the interface and, for the first two, says what to check.
   bool open(std::string_view interface, const SocketCanOptions& options, std::error_code& ec);
   void open(std::string_view interface, const SocketCanOptions& options = {});
   void close() noexcept;
