@@ -393,7 +393,9 @@ CandumpReader::CandumpReader(std::istream& in, CandumpReaderOptions options)
 
 ReadStatus CandumpReader::read(CandumpRecord& out, CandumpParseError* error) {
   for (;;) {
-    if (!in_.good()) return in_.bad() ? ReadStatus::stream_error : ReadStatus::end_of_input;
+    // failbit without eofbit comes only from outside (e.g. a file that did not open).
+    if (in_.bad() || (in_.fail() && !in_.eof())) return ReadStatus::stream_error;
+    if (in_.eof()) return ReadStatus::end_of_input;
     in_.getline(line_.get(), static_cast<std::streamsize>(line_capacity_));
     const auto got = static_cast<std::size_t>(in_.gcount());
     bool too_long = false;
@@ -467,7 +469,8 @@ bool CandumpReader::next(CandumpRecord& out) {
     case ReadStatus::stream_error:
       break;
   }
-  throw std::runtime_error(fmt::format("candump log: read error after line {}", stats_.lines));
+  throw std::runtime_error(
+      fmt::format("candump log: the input stream failed after line {}", stats_.lines));
 }
 
 // ---------------------------------------------------------------------------- writer

@@ -105,6 +105,8 @@ bool SocketCanChannel::open(std::string_view interface, const SocketCanOptions& 
   stats_ = {};
   last_drop_count_ = 0;
   fd_enabled_ = false;
+  ifindex_ = 0;
+  mtu_ = 0;
   if (!options.is_valid()) {
     ec = std::make_error_code(std::errc::invalid_argument);
     return false;

@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <fstream>
 #include <random>
 #include <sstream>
 #include <streambuf>
@@ -302,6 +303,22 @@ TEST(CandumpReader, OverlongLineIsMalformedAndSkippedWhole) {
   ASSERT_EQ(reader.read(r, &error), ReadStatus::record);
   EXPECT_EQ(r.frame.id, 0x125u);
   EXPECT_EQ(r.line, 3u);
+}
+
+TEST(CandumpReader, AFailedStreamIsAnErrorNotAnEmptyLog) {
+  std::ifstream missing("/nonexistent/autoshaper/candump.log");
+  CandumpReader reader(missing);
+  CandumpRecord r;
+  EXPECT_EQ(reader.read(r), ReadStatus::stream_error);
+  try {
+    reader.next(r);
+    FAIL() << "no exception";
+  } catch (const std::runtime_error& e) {
+    EXPECT_STREQ(e.what(), "candump log: the input stream failed after line 0");
+  }
+  std::istringstream empty("");
+  CandumpReader empty_reader(empty);
+  EXPECT_EQ(empty_reader.read(r), ReadStatus::end_of_input);
 }
 
 // Every frame form candump writes, canonical: reading then writing gives the same bytes.
