@@ -68,6 +68,34 @@ TEST_F(Bus, ReceiveOwnReturnsTheFrameFlaggedOwn) {
   EXPECT_EQ(got[1].frame.id, 0x181u);
 }
 
+TEST_F(Bus, OwnFramesPassThroughTheSameFiltersAsOthers) {
+  auto& master = bus.add_endpoint("master", EndpointOptions{.receive_own = true});
+  auto& drive = bus.add_endpoint("drive");
+  const CanFilter only_tpdo1[] = {standard_id_mask(0x180, 0x780)};
+  master.set_filters(only_tpdo1);
+  master.send(frame(0x201));  // own RPDO: filtered out, like any 0x201
+  master.send(frame(0x181));  // own frame that passes
+  drive.send(frame(0x182));
+  const auto got = drain(master);
+  ASSERT_EQ(got.size(), 2u);
+  EXPECT_EQ(got[0].frame.id, 0x181u);
+  EXPECT_TRUE(got[0].own);
+  EXPECT_EQ(got[1].frame.id, 0x182u);
+  EXPECT_FALSE(got[1].own);
+}
+
+TEST_F(Bus, SentErrorFramesArriveAsErrorFrames) {
+  auto& a = bus.add_endpoint("a");
+  auto& b = bus.add_endpoint("b", EndpointOptions{.error_mask = error_class::kController});
+  a.send(make_error_frame(error_class::kController, controller_flag::kRxPassive));
+  a.send(make_error_frame(error_class::kBusOff));  // not in b's error mask
+  const auto got = drain(b);
+  ASSERT_EQ(got.size(), 1u);
+  EXPECT_TRUE(got[0].frame.error);
+  EXPECT_EQ(decode_error_frame(got[0].frame).state, BusState::error_passive);
+  EXPECT_EQ(bus.stats().error_frames, 2u);
+}
+
 TEST_F(Bus, TimestampsComeFromTheInjectedClock) {
   auto& a = bus.add_endpoint("a");
   auto& b = bus.add_endpoint("b");
