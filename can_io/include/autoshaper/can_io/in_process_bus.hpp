@@ -12,6 +12,10 @@
 //  - the receive timestamp is the clock's time when the frame reached the bus (send time plus
 //    any injected delay), not when receive() was called.
 //
+// Delayed frames are delivered lazily: by the first send(), receive() or deliver_due() on the
+// bus at or after their time (with a ManualClock: advance, then receive). A pollable endpoint
+// therefore wakes for a delayed frame only once something calls into the bus.
+//
 // Threads: every call takes one bus-wide mutex, so endpoints may be used from different
 // threads (one thread per endpoint is the intended use; several threads on one endpoint work
 // but see each other's frames in arbitrary order). send() and receive() allocate nothing: the
