@@ -53,8 +53,9 @@ const char* frame_problem(const CanFrame& frame) noexcept {
   }
   if (frame.fd) {
     if (frame.remote) return "CAN FD has no remote frames";
+    // Lengths between the DLC steps (e.g. 13) are accepted as the kernel accepts them; a
+    // controller pads them to the next DLC length (fd_len_to_dlc), vcan passes them as they are.
     if (frame.len > kFdMaxLen) return "CAN FD payload exceeds 64 bytes";
-    if (!is_fd_length(frame.len)) return "CAN FD payload length is not a valid FD length";
     if (frame.raw_dlc != 0) return "a raw DLC applies to classic frames only";
     return nullptr;
   }

@@ -152,6 +152,35 @@ TEST(FrameText, MalformedTextSaysWhatIsWrong) {
   EXPECT_THROW(parse_frame_text("123#1"), std::invalid_argument);
 }
 
+// Random text from the characters frames are made of: never crashes, and whatever parses
+// formats back to text that parses to the same frame.
+TEST(FrameText, RandomTextParsesConsistentlyOrFailsWithAMessage) {
+  std::mt19937 rng(11);
+  constexpr std::string_view kAlphabet = "0123456789ABCDEFabcdef#R._ x2";
+  int accepted = 0;
+  for (int i = 0; i < 200000; ++i) {
+    std::string text;
+    const std::size_t len = rng() % 24;
+    for (std::size_t k = 0; k < len; ++k) text += kAlphabet[rng() % kAlphabet.size()];
+    if (i % 3 == 0) text.insert(0, (i % 2) ? "123#" : "1F334455#");
+    CanFrame f;
+    std::string error;
+    if (!parse_frame_text(text, f, &error)) {
+      ASSERT_FALSE(error.empty()) << text;
+      continue;
+    }
+    ++accepted;
+    ASSERT_EQ(frame_problem(f), nullptr) << text;
+    const std::string canonical = format_frame_text(f);
+    CanFrame again;
+    ASSERT_TRUE(parse_frame_text(canonical, again, &error)) << text << " -> " << canonical;
+    ASSERT_EQ(again, f) << text << " -> " << canonical;
+    ASSERT_EQ(again.fd_flags, f.fd_flags);
+    ASSERT_EQ(format_frame_text(again), canonical);
+  }
+  EXPECT_GT(accepted, 1000);
+}
+
 TEST(CandumpLine, TimestampInterfaceFrameAndDirection) {
   CandumpRecord r = parse_line("(1436509052.249713) vcan0 044#2A366C2BBA");
   EXPECT_TRUE(r.has_timestamp);

@@ -69,7 +69,9 @@ TEST(CanFrame, FrameProblemNamesWhatIsWrong) {
   f.len = 9;
   EXPECT_STREQ(frame_problem(f), "classic CAN payload exceeds 8 bytes");
   f.fd = true;
-  EXPECT_STREQ(frame_problem(f), "CAN FD payload length is not a valid FD length");
+  EXPECT_EQ(frame_problem(f), nullptr);  // 9 bytes: the kernel takes it, a controller pads it
+  f.len = 65;
+  EXPECT_STREQ(frame_problem(f), "CAN FD payload exceeds 64 bytes");
   f.len = 12;
   EXPECT_EQ(frame_problem(f), nullptr);
   f.remote = true;
