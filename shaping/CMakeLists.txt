@@ -1,4 +1,10 @@
 autoshaper_module(shaping
   SOURCES
     src/shaper.cpp
-  DEPS Eigen3::Eigen fmt::fmt)
+    src/sensitivity.cpp
+    src/designs.cpp
+    src/discretization.cpp
+    src/streaming.cpp
+    src/numerical_design.cpp
+  DEPS Eigen3::Eigen fmt::fmt
+  PRIVATE_DEPS Ceres::ceres)

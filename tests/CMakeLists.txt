@@ -1,4 +1,6 @@
 include(GoogleTest)
+# autoshaper_vcan_test() for the modules' SocketCAN tests; defined before the modules are added.
+include(${CMAKE_CURRENT_SOURCE_DIR}/vcan/VcanTest.cmake)
 
 # autoshaper_test(name SOURCES ... LIBS ... [LABELS ...]): one GoogleTest binary whose
 # tests are registered with ctest one by one.
@@ -9,6 +11,8 @@ function(autoshaper_test name)
   autoshaper_defaults(${name})
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${ARG_LABELS}")
 endfunction()
+
+add_subdirectory(support)
 
 foreach(module shaping identification can_io plugin tools vcan)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
