@@ -331,12 +331,25 @@ class Designer {
     return a.violation < b.violation;
   }
 
-  // The best of the starts for n impulses, with the (c) exchange refinement.
+  // (a), (b) and (d) only: the best of the starts for n impulses. With the fewest impulses
+  // the constraints need, the equations are as many as the unknowns and their solutions are
+  // isolated points: each start is solved for feasibility alone (fast, and well suited to
+  // the (b) residuals, which are norms) and the shortest solution wins. With more impulses
+  // the solutions form a family and the duration is minimised over it by the ALM.
   Candidate solve_count(int n) {
     Candidate best;
+    const bool square = n == std::max(2, required_impulses(o_));
+    if (square) {
+      const double unbounded = std::numeric_limits<double>::max();
+      for (int s = 0; s < o_.num_starts; ++s) {
+        Candidate c = solve_feasibility(base_spec_, n, unbounded, starting_guess(n, s));
+        ++starts_;
+        if (better(c, best)) best = std::move(c);
+      }
+      if (best.feasible) return best;
+    }
     for (int s = 0; s < o_.num_starts; ++s) {
-      Candidate start = starting_guess(n, s);
-      Candidate c = run_alm(base_spec_, n, std::move(start));
+      Candidate c = run_alm(base_spec_, n, starting_guess(n, s));
       ++starts_;
       if (better(c, best)) best = std::move(c);
     }

@@ -15,7 +15,7 @@ struct EqualityBlock {
   double omega = 0.0;          // ω_m, rad/s
   double zeta = 0.0;           // ζ_m
   int order = 0;               // p
-  bool vibration_form = false;  // false: (a) pairs (9)-(10); true: (b) scalar limits of d^kV/dω^k
+  bool vibration_form = false;  // false: (a) pairs (9)-(10); true: (b) limits of d^kV/dω^k
 };
 
 // One (c) sample: V(ω, ζ) <= tolerance.
@@ -29,21 +29,14 @@ struct ConstraintSpec {
   std::vector<EqualityBlock> blocks;
   std::vector<InsensitivitySample> samples;
 
-  // 1 (the sum of amplitudes) + 2(p + 1) per (a) block + (2 + p) per (b) block.
+  // 1 (the sum of amplitudes) + 2(p + 1) per block.
   std::size_t equality_count() const {
     std::size_t n = 1;
-    for (const EqualityBlock& b : blocks) {
-      n += b.vibration_form ? static_cast<std::size_t>(2 + b.order)
-                            : static_cast<std::size_t>(2 * (b.order + 1));
-    }
+    for (const EqualityBlock& b : blocks) n += static_cast<std::size_t>(2 * (b.order + 1));
     return n;
   }
   std::size_t inequality_count() const { return samples.size(); }
 };
-
-// Below this the (b) residual |z| is smoothed to sqrt(|z|² + ε²) - ε, whose derivative is
-// defined at z = 0 (autodiff of sqrt at 0 is not).
-inline constexpr double kNormSmoothing = 1e-14;
 
 // (V² - tol²) / (2 tol²) for one (c) sample, V = V(ω, ζ) (12): about the relative excess of V
 // over its tolerance, and smooth where V = 0.
@@ -71,9 +64,13 @@ T sample_excess(const InsensitivitySample& p, const T* t, const T* a, int n) {
 // amplitudes a[0..n):
 //  eq[0]   = sum a - 1;
 //  (a) block, k = 0..p: Re and Im of  sum_i a_i w_k(t_i) e^{ζωt_i} e^{iω_d t_i}   (3)-(4), (9)-(10)
-//  (b) block: k = 0 as (a), then for k = 1..p the scalar
-//          e^{-ζωt_N} |sum_i a_i w_k(t_i) e^{ζωt_i} e^{iω_d t_i}|,  the limit of d^kV/dω^k
-//          (see vibration_derivative_limit) in the same scaled units;
+//  (b) block: k = 0 as (a), then for k = 1..p the 2-vector
+//          e^{-ζωt_N} (Re, Im) sum_i a_i w_k(t_i) e^{ζωt_i} e^{iω_d t_i}
+//          whose Euclidean norm is the limit of d^kV/dω^k (see vibration_derivative_limit) in
+//          the same scaled units. Least squares sees the sum of squares, which is the same
+//          (d^kV/dω^k)² whether the norm is given as one scalar or as its two components;
+//          the components give Gauss-Newton a Jacobian of full rank, where the scalar norm is
+//          a cone at the solution (rank 1) and the solver crawls;
 //  with w_k(t) = (ω_d t / π)^k / k!: t^k made dimensionless so that every order weighs
 //  about the same;
 //  ineq[j] = sample_excess(sample j), unless with_samples is false (ineq unused).
@@ -83,7 +80,6 @@ void evaluate_constraints(const ConstraintSpec& spec, const T* t, const T* a, in
   using std::cos;
   using std::exp;
   using std::sin;
-  using std::sqrt;
   const std::size_t count = static_cast<std::size_t>(n);
   const T& t_last = t[count - 1];
 
@@ -120,8 +116,8 @@ void evaluate_constraints(const ConstraintSpec& spec, const T* t, const T* a, in
     } else {
       const T decay = exp(-b.zeta * b.omega * t_last);
       for (std::size_t k = 1; k < orders; ++k) {
-        eq[e++] = decay * (sqrt(re[k] * re[k] + im[k] * im[k] + kNormSmoothing * kNormSmoothing) -
-                           kNormSmoothing);
+        eq[e++] = decay * re[k];
+        eq[e++] = decay * im[k];
       }
     }
   }

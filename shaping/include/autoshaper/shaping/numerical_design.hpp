@@ -10,14 +10,21 @@
 //  (b) kZeroVibrationDerivatives: V = 0 and d^kV/dω^k = 0 for k = 1..p at the mode, as in (27).
 //      At the design point C = S = 0, so d^kV/dω^k is taken as its limit (see
 //      `vibration_derivative_limit`); k = 1 is (25). By that limit (b) and (a) have the same
-//      solutions, which is the paper's (26) and its higher-order analogue.
+//      solutions, which is the paper's (26) and its higher-order analogue. (The solver is
+//      handed each limit as the 2-vector whose Euclidean norm it is: the same sum of squares,
+//      with a Jacobian of full rank where the bare norm, a cone at its zero, has rank 1.)
 //  (c) kSpecifiedInsensitivity: V(ω, ζ) <= V_tol for every ω in [ω_lo, ω_hi] and ζ in
 //      [ζ_lo, ζ_hi], enforced on a grid that is refined where V peaks between grid points.
 //
-// The solver minimises the duration t_N subject to the constraints with an augmented
-// Lagrangian method whose inner problems are bounded nonlinear least squares solved by Ceres,
-// from several starting guesses (scaled ZV-D^n-like sequences); the shortest feasible result
-// wins.
+// How the shortest shaper is found (all inner problems are bounded nonlinear least squares
+// solved by Ceres, from several starting guesses, scaled ZV-D^n-like sequences; the shortest
+// feasible result wins):
+//  - (a), (b), (d) with the fewest impulses the equations need: as many equations as
+//    unknowns, isolated solutions; each start is solved for feasibility.
+//  - (a), (b), (d) with more impulses: the duration is minimised subject to the constraints
+//    by an augmented Lagrangian method.
+//  - with (c) blocks: bisection on a duration bound t_N <= D, each D a feasibility problem,
+//    then an augmented-Lagrangian polish of the shortest feasible solution.
 #pragma once
 
 #include <limits>
