@@ -1,17 +1,25 @@
-// The numerical designer: minimum duration subject to the constraint blocks, by an augmented
-// Lagrangian method (ALM) over bounded Ceres least-squares problems.
+// The numerical designer: the shortest impulse sequence meeting the constraint blocks, from
+// bounded Ceres least-squares problems.
 //
 // Unknowns: the gaps δ_i = (t_{i+1} - t_i) / T_ref >= 0 (so t_1 = 0 and the times stay
 // ordered) and the amplitudes A_i within their bounds, both as Ceres parameter blocks with
-// box bounds. T_ref is the longest damped period among the blocks. The objective is
-// ½ (t_N / T_ref)², minimised with t_N; the equalities g = 0 and inequalities h <= 0 enter as
-//   ½ μ |g + λ/μ|²  and  ½ μ |max(0, h + ν/μ)|²,
-// which are least-squares terms, with the usual updates λ += μ g, ν = max(0, ν + μ h), and μ
-// raised tenfold when the violation does not fall by 4. Every start ends at a local minimum
-// of the duration; the shortest feasible one over the starts is kept. For (c), V is then
-// scanned on a fine grid, its peaks between samples located and added as samples, and the
-// problem re-solved until no peak exceeds the tolerance (an exchange method for the
-// semi-infinite constraint).
+// box bounds. T_ref is the longest damped period among the blocks. Residuals are the
+// templated functions of numerical_residuals.hpp, differentiated by Ceres (autodiff).
+//
+// Three ways to the shortest shaper, by problem:
+//  - Square systems ((a), (b), (d) with the fewest impulses the equations need): the
+//    solutions are isolated points; every start is solved for feasibility and the shortest
+//    feasible solution is kept.
+//  - More impulses than that, no (c): minimum duration subject to the equalities by an
+//    augmented Lagrangian method (ALM). The objective ½ (t_N / T_ref)² and the terms
+//    ½ μ |g + λ/μ|² (equalities) and ½ μ |max(0, h + ν/μ)|² (inequalities) are least-squares
+//    residuals; λ += μ g, ν = max(0, ν + μ h), μ raised tenfold when the violation does not
+//    fall by 4; a start is abandoned when the violation stalls at a large μ.
+//  - With (c): bisection on a duration bound t_N <= D, each D a feasibility problem warm
+//    started from the shortest feasible solution so far, then an ALM polish. V is scanned on
+//    a fine grid after each solve, its peaks between the samples located by golden-section
+//    search and added as samples until none exceeds the tolerance (an exchange method for
+//    the semi-infinite constraint V <= V_tol over the band).
 #include "autoshaper/shaping/numerical_design.hpp"
 
 #include <ceres/ceres.h>
@@ -43,7 +51,11 @@ constexpr int kMaxExchanges = 8;
 // Starting guesses: these multiples of the expected duration.
 constexpr std::array<double, 4> kStartScales = {1.0, 0.85, 1.2, 0.7};
 // (c): the bisection on the duration stops at this relative width.
-constexpr double kDurationResolution = 1e-5;
+constexpr double kDurationResolution = 1e-4;
+constexpr double kFeasibilityFunctionTolerance = 1e-8;
+// (c): augmented-Lagrangian polish rounds after the bisection (each re-checked on the fine
+// grid).
+constexpr int kMaxPolishRounds = 3;
 // Initial ALM penalty μ: large enough that the multipliers converge in a few outer steps
 // (the rate is about 1/μ), small enough for a well-conditioned first inner problem.
 constexpr double kInitialPenalty = 1e3;
@@ -333,9 +345,9 @@ class Designer {
 
   // (a), (b) and (d) only: the best of the starts for n impulses. With the fewest impulses
   // the constraints need, the equations are as many as the unknowns and their solutions are
-  // isolated points: each start is solved for feasibility alone (fast, and well suited to
-  // the (b) residuals, which are norms) and the shortest solution wins. With more impulses
-  // the solutions form a family and the duration is minimised over it by the ALM.
+  // isolated points: each start is solved for feasibility alone and the shortest solution
+  // wins (the ALM is the fallback). With more impulses the solutions form a family and the
+  // duration is minimised over it by the ALM.
   Candidate solve_count(int n) {
     Candidate best;
     const bool square = n == std::max(2, required_impulses(o_));
@@ -378,11 +390,11 @@ class Designer {
     }
     if (!best.feasible) return best;
     double hi = best.duration;
-    double lo = 0.5 * hi;
+    double lo = 0.7 * hi;
     for (int it = 0; it < 40 && hi - lo > kDurationResolution * hi; ++it) {
       const double mid = 0.5 * (lo + hi);
       Candidate c = feasible_at(&spec, n, mid, best);
-      for (int s = 0; s < o_.num_starts && !c.feasible; ++s) {
+      for (int s = 0; s < std::min(o_.num_starts, 1) && !c.feasible; ++s) {
         c = feasible_at(&spec, n, mid, starting_guess(n, s));
         ++starts_;
       }
@@ -395,7 +407,7 @@ class Designer {
     }
     // Polish: a local minimisation of the duration from the bisection's answer, which can
     // slip along the narrow feasible set where the fixed-duration solves could not.
-    for (int round = 0; round < kMaxExchanges; ++round) {
+    for (int round = 0; round < kMaxPolishRounds; ++round) {
       Candidate polished = run_alm(spec, n, best);
       if (!polished.feasible || polished.duration >= best.duration) break;
       const double shorter = polished.duration;
@@ -451,7 +463,11 @@ class Designer {
     problem.AddResidualBlock(cost, nullptr, x.delta.data(), x.amps.data());
     set_bounds(&problem, n, &x);
     ceres::Solver::Summary summary;
-    ceres::Solve(solver_options(), &problem, &summary);
+    ceres::Solver::Options so = solver_options();
+    // A feasible problem drives the cost to zero, fast; an infeasible one stalls at a positive
+    // cost. A loose relative function tolerance stops the latter early and not the former.
+    so.function_tolerance = kFeasibilityFunctionTolerance;
+    ceres::Solve(so, &problem, &summary);
     iterations_ += summary.num_successful_steps + summary.num_unsuccessful_steps;
     ++outer_iterations_;
     const std::vector<double> t = times_from(x.delta, t_ref_s_);

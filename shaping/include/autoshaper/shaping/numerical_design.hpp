@@ -77,9 +77,10 @@ struct ModeConstraint {
 struct NumericalDesignOptions {
   // The constraint blocks, at least one; several blocks design for several modes at once (d).
   std::vector<ModeConstraint> constraints;
-  // The number of impulses N. Unset: automatic, the fewest the equality constraints need
-  // (1 + sum over (a)/(b) blocks of (p + 1), + 1 per (c) block), increased while a (c) block
-  // is present and one more impulse shortens the shaper by more than 1 %.
+  // The number of impulses N. Unset: automatic. It starts at the fewest the constraints need,
+  // 1 + sum over (a)/(b) blocks of (p + 1) + 1 per (c) block (at least 2), and grows, up to
+  // max_impulses, while no feasible shaper has been found or one more impulse shortened the
+  // shaper by more than 1 %.
   std::optional<int> impulse_count;
   // The largest N the automatic choice may reach.
   int max_impulses = 7;
