@@ -196,12 +196,13 @@ TEST(NumericalDesign, SpecifiedInsensitivityBeatsZvdWhereEiDoes) {
 
 TEST(NumericalDesign, SpecifiedInsensitivityHoldsOverTheBandOnAFineGrid) {
   // The brief's case, ζ = 0, V <= 5 % over 0.8 - 1.2 of ω_m. EI's exact 5 % band at one
-  // period is 0.8007 - 1.1993, so this band needs a shaper a little longer than ZVD: the
-  // designer's answer is within 1 % of one period (ZVD's duration), automatic impulse count.
+  // period is 0.8007 - 1.1993, so this band needs a shaper a little longer than ZVD, and more
+  // than 3 impulses: the designer's answer with 4 is within 1 % of one period (ZVD's
+  // duration).
   const Mode m = Mode::from_hz(1.0, 0.0);
   const double w = m.natural_frequency_rad_s;
   const NumericalDesignSummary r =
-      design_numerical(single(ModeConstraint::specified_insensitivity(m, 0.8, 1.2, 0.05)));
+      design_numerical(single(ModeConstraint::specified_insensitivity(m, 0.8, 1.2, 0.05), 4));
   ASSERT_TRUE(r.converged()) << r.brief_report();
   EXPECT_LE(max_reference_vibration(r.shaper, 0.8 * w, 1.2 * w, 0.0), 0.05);
   EXPECT_LE(r.shaper.duration_s(), 1.01);
@@ -211,6 +212,7 @@ TEST(NumericalDesign, SpecifiedInsensitivityHoldsOverTheBandOnAFineGrid) {
 TEST(NumericalDesign, SpecifiedInsensitivityHoldsOverADampingRange) {
   const Mode m = Mode::from_hz(5.0, 0.05);
   ModeConstraint c = ModeConstraint::specified_insensitivity(m, 0.85, 1.15, 0.05);
+  c.frequency_samples = 13;
   c.damping_lo = 0.0;
   c.damping_hi = 0.1;
   c.damping_samples = 3;
@@ -221,8 +223,9 @@ TEST(NumericalDesign, SpecifiedInsensitivityHoldsOverADampingRange) {
     EXPECT_LE(max_reference_vibration(r.shaper, 0.85 * w, 1.15 * w, zeta), 0.05) << zeta;
   }
   // A design for the nominal damping only is allowed to be shorter, not longer.
-  const NumericalDesignSummary nominal =
-      design_numerical(single(ModeConstraint::specified_insensitivity(m, 0.85, 1.15, 0.05), 4));
+  ModeConstraint n = ModeConstraint::specified_insensitivity(m, 0.85, 1.15, 0.05);
+  n.frequency_samples = 13;
+  const NumericalDesignSummary nominal = design_numerical(single(n, 4));
   ASSERT_TRUE(nominal.converged()) << nominal.brief_report();
   EXPECT_LE(nominal.shaper.duration_s(), r.shaper.duration_s() * (1.0 + 1e-6));
 }
@@ -248,9 +251,9 @@ TEST(NumericalDesign, TwoModesAtOnceMeetBothAndBeatConvolvedZvds) {
   NumericalDesignOptions o;
   o.constraints = {ModeConstraint::zero_derivatives(low, 1),
                    ModeConstraint::zero_derivatives(high, 1)};
+  o.impulse_count = 5;  // 1 + 2 + 2, the fewest
   const NumericalDesignSummary r = design_numerical(o);
   ASSERT_TRUE(r.converged()) << r.brief_report();
-  EXPECT_EQ(r.impulse_count, 5);  // 1 + 2 + 2
   for (const Mode& m : {low, high}) {
     EXPECT_LT(reference_vibration(r.shaper, m.natural_frequency_rad_s, m.damping_ratio), 1e-9);
     EXPECT_LT(vibration_derivative_limit(r.shaper.impulses(), m, 1), 1e-9);
@@ -351,7 +354,7 @@ TEST(NumericalDesign, MatchesTheLibrarysClosedFormZvFamily) {
            {ConstraintType::kZeroDerivatives, ConstraintType::kZeroVibrationDerivatives}) {
         ModeConstraint c = ModeConstraint::zero_derivatives(m, p);
         c.type = type;
-        const NumericalDesignSummary r = design_numerical(single(c));
+        const NumericalDesignSummary r = design_numerical(single(c, p + 2));
         ASSERT_TRUE(r.converged()) << r.brief_report();
         const Shaper closed = zv_dn_shaper(m, p);
         const double scale = closed.duration_s();
@@ -370,6 +373,22 @@ TEST(VibrationDerivativeLimit, FirstOrderAgreesWithTheSensitivityModule) {
     EXPECT_NEAR(vibration_derivative_limit(s.impulses(), kPaperMode, 1),
                 residual_vibration_domega(s, kPaperMode), 1e-9);
   }
+}
+
+TEST(NumericalDesign, SpecifiedInsensitivityOverTwoHumpEisBandIsNoLongerThanIt) {
+  // A multi-hump EI-like shaper from (c): 4 impulses over 2-hump EI's 5 % band, with damping.
+  const Mode m = Mode::from_hz(3.0, 0.1);
+  const Shaper ei2 = two_hump_ei_shaper(m, 0.05);
+  const std::optional<InsensitivityBand> band = insensitivity_band(ei2, m, 0.05);
+  ASSERT_TRUE(band.has_value());
+  const double lo = band->low_ratio + 1e-4;
+  const double hi = band->high_ratio - 1e-4;
+  const NumericalDesignSummary r =
+      design_numerical(single(ModeConstraint::specified_insensitivity(m, lo, hi, 0.05), 4));
+  ASSERT_TRUE(r.converged()) << r.brief_report();
+  EXPECT_LE(r.shaper.duration_s(), ei2.duration_s() * (1.0 + 1e-4));
+  const double w = m.natural_frequency_rad_s;
+  EXPECT_LE(max_reference_vibration(r.shaper, lo * w, hi * w, m.damping_ratio), 0.05);
 }
 
 TEST(NumericalDesign, SpecifiedInsensitivityOverEisBandIsNoLongerThanEi) {
