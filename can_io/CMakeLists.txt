@@ -1,0 +1,19 @@
+autoshaper_module(can_io
+  SOURCES
+    src/bus_error.cpp
+    src/candump.cpp
+    src/canopen.cpp
+    src/channel.cpp
+    src/channel_poller.cpp
+    src/cia402.cpp
+    src/cia402_channel.cpp
+    src/cia402_drive.cpp
+    src/cia402_master.cpp
+    src/errors.cpp
+    src/frame.cpp
+    src/in_process_bus.cpp
+    src/pdo.cpp
+    src/sdo_client.cpp
+    src/socketcan_channel.cpp
+    src/transmit_queue.cpp
+  DEPS fmt::fmt Threads::Threads)
