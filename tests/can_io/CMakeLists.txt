@@ -1,19 +1,19 @@
 autoshaper_test(can_io_tests
   SOURCES
-    alloc_counter.cpp
     candump_test.cpp
     channel_poller_test.cpp
     frame_test.cpp
     in_process_bus_test.cpp
     options_test.cpp
     transmit_queue_test.cpp
-  LIBS autoshaper::can_io
+  LIBS autoshaper::can_io autoshaper::test_allocation_counter
   LABELS can_io)
 
 # Real SocketCAN tests: they need vcan0/vcan1 and can-utils, so they run in a VM through
 # autoshaper_vcan_test() (tests/vcan) and are not registered with ctest here.
-add_executable(can_io_socketcan_tests alloc_counter.cpp socketcan_test.cpp)
-target_link_libraries(can_io_socketcan_tests PRIVATE autoshaper::can_io GTest::gtest)
+add_executable(can_io_socketcan_tests socketcan_test.cpp)
+target_link_libraries(can_io_socketcan_tests PRIVATE autoshaper::can_io autoshaper::test_allocation_counter
+  GTest::gtest)
 autoshaper_defaults(can_io_socketcan_tests)
 if(COMMAND autoshaper_vcan_test)
   autoshaper_vcan_test(can_io_socketcan_tests)
@@ -32,5 +32,5 @@ autoshaper_test(can_io_cia402_tests
 autoshaper_test(can_io_cia402_alloc_tests
   SOURCES
     cia402_alloc_test.cpp
-  LIBS autoshaper::can_io
+  LIBS autoshaper::can_io autoshaper::test_allocation_counter
   LABELS can_io)

@@ -1,9 +1,10 @@
-// Counts heap allocations in the test binary (global operator new is replaced), so tests can
-// assert that a real-time call allocates nothing.
+// Heap allocations counted by the shared test counter (tests/support), all threads.
 #pragma once
 
 #include <cstdint>
 
+#include "allocation_counter.hpp"
+
 namespace autoshaper::can_io::testing {
-std::uint64_t allocation_count() noexcept;
-}
+inline std::uint64_t allocation_count() noexcept { return autoshaper::testing::allocations_total(); }
+}  // namespace autoshaper::can_io::testing

@@ -2,29 +2,8 @@
 // of TPDOs, with 8 enabled axes, counted by a replaced global operator new.
 #include <gtest/gtest.h>
 
-#include <atomic>
-#include <cstdlib>
-#include <new>
-
+#include "allocation_counter.hpp"
 #include "cia402_harness.hpp"
-
-// GCC flags free() in replaced operator delete as mismatched with operator new: it is ours.
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-
-namespace {
-std::atomic<long> g_allocations{0};
-}
-
-void* operator new(std::size_t size) {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::malloc(size == 0 ? 1 : size)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t size) { return operator new(size); }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
 
 namespace autoshaper::can_io {
 namespace {
@@ -40,7 +19,7 @@ TEST(Cia402RealTime, CycleAndTpdoConsumptionAllocateNothing) {
   FrameOutbox drive_out(64);
   std::vector<ReceivedFrame> replies;
   replies.reserve(64);
-  const long before = g_allocations.load();
+  const long before = static_cast<long>(autoshaper::testing::allocations_total());
   for (int k = 0; k < 1000; ++k) {
     h.now += 1ms;
     master_out.clear();
@@ -53,7 +32,7 @@ TEST(Cia402RealTime, CycleAndTpdoConsumptionAllocateNothing) {
     for (auto& d : h.drives) d->poll(h.now, drive_out);
     for (const auto& f : drive_out.frames()) h.master.on_frame({f, h.now + 50us, false});
   }
-  const long after = g_allocations.load();
+  const long after = static_cast<long>(autoshaper::testing::allocations_total());
   EXPECT_EQ(after - before, 0);
   EXPECT_TRUE(h.master.all_enabled());
   EXPECT_EQ(h.master.axis(7).position_counts, 998);
@@ -61,10 +40,10 @@ TEST(Cia402RealTime, CycleAndTpdoConsumptionAllocateNothing) {
 }
 
 TEST(Cia402RealTime, TheCounterSeesAllocations) {
-  const long before = g_allocations.load();
+  const long before = static_cast<long>(autoshaper::testing::allocations_total());
   void* p = ::operator new(16);  // a new-expression could be elided
   ::operator delete(p);
-  EXPECT_EQ(g_allocations.load() - before, 1);
+  EXPECT_EQ(static_cast<long>(autoshaper::testing::allocations_total()) - before, 1);
 }
 
 }  // namespace

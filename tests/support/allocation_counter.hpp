@@ -1,5 +1,5 @@
-// Counts heap allocations made by this thread inside a scope, by replacing the global
-// operator new of the test binary that includes allocation_counter.cpp.
+// Counts heap allocations (per thread, and in total), by replacing the global operator new of
+// the test binary that links autoshaper::test_allocation_counter.
 #pragma once
 
 #include <cstddef>
@@ -8,6 +8,8 @@ namespace autoshaper::testing {
 
 // Allocations made by the calling thread since the program started.
 std::size_t allocations_on_this_thread() noexcept;
+// Allocations made by all threads since the program started.
+std::size_t allocations_total() noexcept;
 
 class AllocationScope {
  public:
