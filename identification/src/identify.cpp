@@ -676,9 +676,11 @@ void bound_memory(std::vector<DecayEstimate>& estimates, std::size_t keep) {
     }
   }
   if (with > keep) {
+    // Release the storage: `v = {}` would pick assign(initializer_list) and keep the capacity
+    // (40 KB per 2 s window, which made memory grow with the length of the log).
     FreeDecay& d = estimates[weakest].fit.decay;
-    d.time_s = {};
-    d.value = {};
+    std::vector<double>().swap(d.time_s);
+    std::vector<double>().swap(d.value);
   }
 }
 
