@@ -1,0 +1,76 @@
+// The plugin's configuration: one JSON document, validated field by field. Every field has a
+// default here; docs/plugin.md is the reference. Errors name the field path, e.g.
+// `axes[1].bounds.frequency_max_hz: must be > frequency_min_hz (2)`.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "autoshaper/shaping/shaper.hpp"
+
+namespace autoshaper::plugin {
+
+enum class TuningMode { automatic, recommend, fixed };  // "auto", "recommend", "fixed"
+enum class SignalKind { position, following_error };
+
+std::string_view to_string(TuningMode mode);
+std::optional<TuningMode> tuning_mode_from_string(std::string_view name);
+
+struct Bounds {
+  double frequency_min_hz = 0.5;   // estimates outside [min, max] are not shaped
+  double frequency_max_hz = 200.0;
+  double duration_max_s = 1.0;     // the longest shaper the axis may use (sizes the history)
+  double max_change_ratio = 0.5;   // largest |f_new / f_old - 1| of one redesign
+};
+
+struct SwapOptions {
+  double rest_tolerance = 0.0;  // targets within this of the newest count as at rest (units)
+  double max_wait_s = 0.5;      // wait this long for rest before crossfading
+  double crossfade_s = 0.1;     // crossfade length (at most; slower if the step bound bites)
+};
+
+struct VerificationOptions {
+  int moves = 2;         // moves with a new shaper before it counts as good
+  double margin = 0.25;  // roll back when residual vibration after > before × (1 + margin)
+};
+
+struct IdentificationSettings {
+  double window_s = 2.0;         // free decay analysed after each move end (at most)
+  double min_window_s = 0.3;     // shorter rests are not analysed
+  int max_modes = 3;             // modes identified per window
+  double min_contribution = 0.05;  // modes with a smaller share of the vibration are not shaped
+};
+
+struct AxisConfig {
+  std::string name;              // for reports; default "axis<i>"
+  int node_id = 1;               // CANopen node 1..127
+  double counts_per_unit = 1.0;  // drive units per user unit (reports)
+  SignalKind signal = SignalKind::position;
+  // The shaper at start and after reset: none (identity) when unset.
+  std::optional<shaping::Shaper> initial_shaper;
+  double tolerance = 0.05;       // largest residual vibration V over the uncertainty band
+  Bounds bounds;
+  TuningMode mode = TuningMode::automatic;
+  double drift_margin = 0.05;    // relative widening of the (ω, ζ) band beyond ±3σ
+  SwapOptions swap;
+  VerificationOptions verification;
+  IdentificationSettings identification;
+};
+
+struct PluginConfig {
+  std::vector<AxisConfig> axes;  // at least one, at most 256
+  std::uint32_t ring_capacity = 16384;  // samples per axis between RT and worker (power of 2)
+  double worker_period_s = 0.005;       // worker wake-up period
+  std::uint32_t event_capacity = 4096;  // events kept until take_events()
+
+  bool is_valid(std::string* error) const;
+};
+
+// Parses and validates. Never throws: on failure returns nothing and sets *error (when not
+// null) to a message that names the field.
+std::optional<PluginConfig> parse_config(std::string_view json, std::string* error);
+
+}  // namespace autoshaper::plugin

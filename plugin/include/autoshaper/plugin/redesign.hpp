@@ -1,0 +1,55 @@
+// Redesign: the shortest shaper whose residual vibration V stays under the tolerance over the
+// uncertainty band of every shaped mode, placed on the cycle, within the configured bounds.
+#pragma once
+
+#include <optional>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "autoshaper/identification/types.hpp"
+#include "autoshaper/plugin/config.hpp"
+#include "autoshaper/shaping/streaming.hpp"
+
+namespace autoshaper::plugin {
+
+// The plants a shaper must handle for one estimate: ω̂ (1 ± drift) ± 3σ_ω and likewise ζ.
+struct UncertaintyBand {
+  double omega_lo_rad_s = 0.0;
+  double omega_hi_rad_s = 0.0;
+  double zeta_lo = 0.0;
+  double zeta_hi = 0.0;
+};
+UncertaintyBand uncertainty_band(const identification::ModeEstimate& estimate,
+                                 double drift_margin);
+
+// Worst V of `shaper` over the band of each estimate (the largest of them).
+double worst_vibration(const shaping::Shaper& shaper,
+                       std::span<const identification::ModeEstimate> modes, double drift_margin);
+
+struct Design {
+  shaping::Shaper shaper;                 // continuous design (convolution over the modes)
+  shaping::DiscreteShaper discrete;       // on the cycle
+  std::vector<shaping::Mode> design_modes;
+  std::string description;                // e.g. "zvd@4.012Hz*zv@11.03Hz"
+  double worst_vibration = 0.0;           // over the bands, of the discrete shaper
+};
+
+struct DesignOutcome {
+  std::optional<Design> design;
+  std::string reason;  // when rejected: frequency_out_of_bounds, no_shaper_within_tolerance,
+                       // too_long, change_too_large, discretization_failed
+  std::string detail;  // what was measured against which limit
+};
+
+// `modes`: the estimates to shape (already filtered by contribution). `previous`: the design
+// modes of the shaper in use (empty for none), for the largest-change bound.
+DesignOutcome design_shaper(std::span<const identification::ModeEstimate> modes,
+                            const AxisConfig& config, double cycle_period_s,
+                            std::span<const shaping::Mode> previous);
+
+// A shaper from the configuration (or the identity) on the cycle. Throws InvalidArgument.
+shaping::DiscreteShaper discretize_configured(const shaping::Shaper& shaper,
+                                              double cycle_period_s);
+
+}  // namespace autoshaper::plugin

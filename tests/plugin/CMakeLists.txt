@@ -1,0 +1,20 @@
+autoshaper_test(plugin_closed_loop_test
+  SOURCES closed_loop_test.cpp
+  LIBS autoshaper::plugin_core
+  LABELS plugin)
+autoshaper_test(plugin_axis_rt_test
+  SOURCES axis_rt_test.cpp
+  LIBS autoshaper::plugin_core autoshaper::test_allocation_counter
+  LABELS plugin)
+autoshaper_test(plugin_abi_test
+  SOURCES abi_test.cpp
+  LIBS ${CMAKE_DL_LIBS}
+  LABELS plugin)
+target_include_directories(plugin_abi_test PRIVATE ${PROJECT_SOURCE_DIR}/plugin/include)
+target_compile_definitions(plugin_abi_test PRIVATE
+  AUTOSHAPER_PLUGIN_PATH="$<TARGET_FILE:autoshaper_plugin>")
+add_dependencies(plugin_abi_test autoshaper_plugin)
+autoshaper_test(plugin_config_test
+  SOURCES config_test.cpp
+  LIBS autoshaper::plugin_core
+  LABELS plugin)

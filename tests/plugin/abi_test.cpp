@@ -1,0 +1,151 @@
+// The shared library as a host sees it: its exported symbols, the ABI check, and one instance
+// driven through the function table after dlopen.
+#include <dlfcn.h>
+#include <gtest/gtest.h>
+
+#include <array>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <memory>
+#include <set>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "autoshaper/plugin.h"
+
+#ifndef AUTOSHAPER_PLUGIN_PATH
+#error "AUTOSHAPER_PLUGIN_PATH must name libautoshaper_plugin.so"
+#endif
+
+namespace {
+
+struct Library {
+  Library() : handle(dlopen(AUTOSHAPER_PLUGIN_PATH, RTLD_NOW | RTLD_LOCAL)) {}
+  ~Library() {
+    if (handle) dlclose(handle);
+  }
+  autoshaper_plugin_entry_fn entry() const {
+    return reinterpret_cast<autoshaper_plugin_entry_fn>(
+        dlsym(handle, AUTOSHAPER_PLUGIN_ENTRY_SYMBOL));
+  }
+  void* handle;
+};
+
+std::string run(const std::string& command) {
+  std::string out;
+  FILE* p = popen(command.c_str(), "r");
+  if (!p) return out;
+  std::array<char, 4096> buf{};
+  std::size_t n = 0;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
+  pclose(p);
+  return out;
+}
+
+TEST(PluginAbi, ExportsExactlyTheEntrySymbol) {
+  const std::string out = run(std::string("nm -D --defined-only '") + AUTOSHAPER_PLUGIN_PATH + "'");
+  std::istringstream lines(out);
+  std::set<std::string> names;
+  std::string line;
+  while (std::getline(lines, line)) {
+    std::istringstream fields(line);
+    std::string a, b, c;
+    fields >> a >> b >> c;
+    names.insert(c.empty() ? b : c);
+  }
+  EXPECT_EQ(names, std::set<std::string>{"autoshaper_plugin_entry"}) << out;
+}
+
+TEST(PluginAbi, EntryReturnsNullOnAnAbiMajorMismatch) {
+  Library lib;
+  ASSERT_NE(lib.handle, nullptr) << dlerror();
+  ASSERT_NE(lib.entry(), nullptr);
+  EXPECT_EQ(lib.entry()(AUTOSHAPER_ABI_MAJOR + 1), nullptr);
+  EXPECT_EQ(lib.entry()(0), nullptr);
+  const autoshaper_plugin_api* api = lib.entry()(AUTOSHAPER_ABI_MAJOR);
+  ASSERT_NE(api, nullptr);
+  EXPECT_EQ(api->abi_major, AUTOSHAPER_ABI_MAJOR);
+  EXPECT_EQ(api->abi_minor, AUTOSHAPER_ABI_MINOR);
+  EXPECT_EQ(api->struct_size, sizeof(autoshaper_plugin_api));
+  EXPECT_STREQ(api->name, "autoshaper");
+}
+
+TEST(PluginAbi, CreateRefusesABadConfigurationWithAMessageNamingTheField) {
+  Library lib;
+  const autoshaper_plugin_api* api = lib.entry()(AUTOSHAPER_ABI_MAJOR);
+  ASSERT_NE(api, nullptr);
+  char error[256] = "";
+  EXPECT_EQ(api->create(R"({"axes": [{"node_id": 1, "tolerance": -1}]})", error, sizeof error),
+            nullptr);
+  EXPECT_NE(std::string(error).find("axes[0].tolerance"), std::string::npos) << error;
+  EXPECT_EQ(api->create(nullptr, error, sizeof error), nullptr);
+  EXPECT_EQ(api->create("{", error, 4), nullptr);  // a short error buffer is still terminated
+  EXPECT_EQ(std::string(error).size(), 3u);
+}
+
+TEST(PluginAbi, RunsAnInstanceThroughTheTable) {
+  Library lib;
+  const autoshaper_plugin_api* api = lib.entry()(AUTOSHAPER_ABI_MAJOR);
+  ASSERT_NE(api, nullptr);
+  char error[512] = "";
+  autoshaper_instance* inst = api->create(
+      R"({"axes": [{"node_id": 1, "initial_shaper": {"type": "zvd", "frequency_hz": 5}},
+                   {"node_id": 2}]})",
+      error, sizeof error);
+  ASSERT_NE(inst, nullptr) << error;
+  EXPECT_EQ(api->axis_count(inst), 2u);
+  double y = 0.0;
+  EXPECT_EQ(api->process(inst, 0, 0, 1.0, nullptr, &y), AUTOSHAPER_WRONG_STATE);
+  EXPECT_EQ(api->activate(inst, 1e-3, error, sizeof error), AUTOSHAPER_OK) << error;
+  EXPECT_EQ(api->activate(inst, 1e-3, error, sizeof error), AUTOSHAPER_WRONG_STATE);
+  autoshaper_measurement m{0.0, 0, AUTOSHAPER_MEASUREMENT_FRESH, 0};
+  for (int k = 0; k < 2000; ++k) {
+    const double target = k < 500 ? 0.0 : (k < 1000 ? 10.0 * (k - 500) : 5000.0);
+    m.timestamp_ns = k * 1'000'000;
+    ASSERT_EQ(api->process(inst, 0, m.timestamp_ns, target, &m, &y), AUTOSHAPER_OK);
+    ASSERT_EQ(api->process(inst, 1, m.timestamp_ns, target, nullptr, &y), AUTOSHAPER_OK);
+    m.position = y;
+  }
+  EXPECT_EQ(api->process(inst, 2, 0, 1.0, nullptr, &y), AUTOSHAPER_NO_SUCH_AXIS);
+  EXPECT_EQ(api->process(inst, 0, 0, 1.0, nullptr, nullptr), AUTOSHAPER_INVALID_ARGUMENT);
+  EXPECT_EQ(api->process(inst, 0, 0, std::numeric_limits<double>::quiet_NaN(), nullptr, &y),
+            AUTOSHAPER_OK);
+  EXPECT_TRUE(std::isfinite(y));
+
+  size_t needed = 0;
+  char tiny[8];
+  EXPECT_EQ(api->status_json(inst, tiny, sizeof tiny, &needed), AUTOSHAPER_BUFFER_TOO_SMALL);
+  ASSERT_GT(needed, sizeof tiny);
+  std::vector<char> status(needed);
+  ASSERT_EQ(api->status_json(inst, status.data(), status.size(), &needed), AUTOSHAPER_OK);
+  const std::string s(status.data());
+  EXPECT_NE(s.find("\"nan_targets_ignored\":1"), std::string::npos) << s;
+  EXPECT_NE(s.find("\"node_id\":2"), std::string::npos) << s;
+
+  EXPECT_EQ(api->command(inst, 0, AUTOSHAPER_COMMAND_SET_MODE, "recommend", error, sizeof error),
+            AUTOSHAPER_OK);
+  EXPECT_EQ(api->command(inst, 0, AUTOSHAPER_COMMAND_SET_MODE, "sometimes", error, sizeof error),
+            AUTOSHAPER_INVALID_ARGUMENT);
+  EXPECT_NE(std::string(error).find("sometimes"), std::string::npos);
+  EXPECT_EQ(api->command(inst, 0, 99, nullptr, error, sizeof error), AUTOSHAPER_INVALID_ARGUMENT);
+  EXPECT_EQ(api->command(inst, 5, AUTOSHAPER_COMMAND_FREEZE, "on", error, sizeof error),
+            AUTOSHAPER_NO_SUCH_AXIS);
+  EXPECT_EQ(api->command(inst, 1, AUTOSHAPER_COMMAND_FREEZE, "on", error, sizeof error),
+            AUTOSHAPER_OK);
+
+  std::vector<char> events(1 << 16);
+  size_t written = 0;
+  EXPECT_EQ(api->take_events(inst, events.data(), events.size(), &written), AUTOSHAPER_OK);
+  EXPECT_GT(written, 0u);
+  EXPECT_EQ(events[written - 1], '\n');
+  EXPECT_NE(std::string(events.data()).find("\"event\":\"activated\""), std::string::npos);
+
+  EXPECT_EQ(api->deactivate(inst), AUTOSHAPER_OK);
+  EXPECT_EQ(api->process(inst, 0, 0, 1.0, nullptr, &y), AUTOSHAPER_WRONG_STATE);
+  api->destroy(inst);
+  api->destroy(nullptr);
+}
+
+}  // namespace
