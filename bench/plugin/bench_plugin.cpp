@@ -4,8 +4,10 @@
 //     p50 / p99 / p99.9 (clock overhead subtracted).
 //  2. 64 axes at 4 kHz: CPU time of the cycle thread per simulated second, as a share of one
 //     core.
-// Usage: bench_plugin [seconds_simulated_for_part_1 (default 60)]
+// Usage: bench_plugin [seconds_simulated_for_part_1 (default 60)] [--fifo]
 #include <fmt/format.h>
+#include <pthread.h>
+#include <sched.h>
 #include <time.h>
 
 #include <algorithm>
@@ -65,7 +67,28 @@ struct Mode {
   }
 };
 
-void one_axis(double seconds) {
+// Asks for SCHED_FIFO on the calling (cycle) thread, as a host would; says what it got.
+void try_fifo(bool want) {
+  static bool said = false;
+  if (!want) {
+    if (!said) fmt::print("scheduling: SCHED_OTHER (pass --fifo for SCHED_FIFO on the cycle thread)\n");
+    said = true;
+    return;
+  }
+  sched_param p{};
+  p.sched_priority = 10;
+  const int rc = pthread_setschedparam(pthread_self(), SCHED_FIFO, &p);
+  if (!said) fmt::print("scheduling: {}\n", rc == 0 ? "SCHED_FIFO 10 on the cycle thread"
+                                           : fmt::format("SCHED_FIFO refused ({})", rc));
+  said = true;
+}
+
+void back_to_other() {
+  sched_param p{};
+  pthread_setschedparam(pthread_self(), SCHED_OTHER, &p);
+}
+
+void one_axis(double seconds, bool fifo) {
   const double period = 1e-3;
   std::string error;
   auto config = parse_config(R"({"axes": [{"node_id": 1}], "worker_period_s": 0.002})", &error);
@@ -100,10 +123,12 @@ void one_axis(double seconds) {
   const double clock_ns = percentile(overhead, 0.5);
 
   const auto cycles = static_cast<std::int64_t>(seconds / period);
-  std::vector<double> ns;
+  std::vector<double> ns, after_sleep;
   ns.reserve(static_cast<std::size_t>(cycles));
+  after_sleep.reserve(static_cast<std::size_t>(cycles / 50 + 1));
   Mode plant;
   double measured = 0.0;
+  try_fifo(fifo);  // after the worker and the designer threads exist: they stay SCHED_OTHER
   const auto wall0 = std::chrono::steady_clock::now();
   for (std::int64_t k = 0; k < cycles; ++k) {
     const double target = program(k, 1500, 400, 20000.0);
@@ -113,6 +138,7 @@ void one_axis(double seconds) {
     instance.process(0, k * 1'000'000, target, &m, &shaped);
     const std::int64_t b = now_ns();
     ns.push_back(static_cast<double>(b - a) - clock_ns);
+    if (k % 50 == 0) after_sleep.push_back(ns.back());
     measured = std::round(plant.step(shaped, period));
     // Pace loosely (every 50 cycles) so that the worker sees the moves at about real time / 5.
     if (k % 50 == 49) {
@@ -120,27 +146,33 @@ void one_axis(double seconds) {
       std::this_thread::sleep_until(due);
     }
   }
+  back_to_other();
   stop = true;
   designer.join();
   instance.run_worker_once();
   const std::string status = instance.status_json();
   instance.deactivate();
-  const double mean = [&] {
-    double s = 0;
-    for (double x : ns) s += x;
-    return s / static_cast<double>(ns.size());
-  }();
+  double mean = 0.0;
+  for (double x : ns) mean += x;
+  mean /= static_cast<double>(ns.size());
+  std::sort(ns.begin(), ns.end());
+  auto at = [&](double p) { return ns[static_cast<std::size_t>(p * static_cast<double>(ns.size() - 1))]; };
   const auto j = nlohmann::json::parse(status)["axes"][0];
   fmt::print("one axis, 1 kHz, {} calls, worker live + {} redesigns beside it; swaps {}, "
              "identified moves {}\n",
              ns.size(), redesigns.load(), j["swaps"].get<int>(), j["identified_moves"].get<int>());
   fmt::print("  process ns/call: mean {:.0f}  p50 {:.0f}  p99 {:.0f}  p99.9 {:.0f}  max {:.0f}  "
              "(clock overhead {:.0f} ns subtracted)\n",
-             mean, percentile(ns, 0.5), percentile(ns, 0.99), percentile(ns, 0.999),
-             *std::max_element(ns.begin(), ns.end()), clock_ns);
+             mean, at(0.5), at(0.99), at(0.999), ns.back(), clock_ns);
+  std::sort(after_sleep.begin(), after_sleep.end());
+  fmt::print("  of which the first call after each sleep (cold caches, the worker has just read the "
+             "ring): p50 {:.0f}  p99 {:.0f}  ({} calls)\n",
+             after_sleep[after_sleep.size() / 2],
+             after_sleep[static_cast<std::size_t>(0.99 * static_cast<double>(after_sleep.size() - 1))],
+             after_sleep.size());
 }
 
-void many_axes(int axes, double rate_hz, double seconds) {
+void many_axes(int axes, double rate_hz, double seconds, bool fifo) {
   const double period = 1.0 / rate_hz;
   std::string json = R"({"axes": [)";
   for (int i = 0; i < axes; ++i)
@@ -159,19 +191,36 @@ void many_axes(int axes, double rate_hz, double seconds) {
   const std::int64_t period_ns = std::llround(period * 1e9);
   std::vector<double> shaped(static_cast<std::size_t>(axes), 0.0);
   double cpu = 0.0;
+  std::vector<double> per_call;
+  per_call.reserve(static_cast<std::size_t>(cycles / 10 * axes + axes));
+  std::int64_t clock_ns = 0;
+  {
+    std::vector<std::int64_t> o(10000);
+    for (auto& x : o) {
+      const std::int64_t a = now_ns();
+      x = now_ns() - a;
+    }
+    std::sort(o.begin(), o.end());
+    clock_ns = o[o.size() / 2];
+  }
+  try_fifo(fifo);
   const auto wall0 = std::chrono::steady_clock::now();
   for (std::int64_t k = 0; k < cycles; ++k) {
+    const bool timed = k % 10 == 5;  // every 10th cycle: each call timed on its own
     const double c0 = thread_cpu_s();
     for (int i = 0; i < axes; ++i) {
       const double target = program(k + 37 * i, 6000, 1600, 20000.0);
       RtMeasurement m{shaped[static_cast<std::size_t>(i)], k * period_ns, true};
+      const std::int64_t a = timed ? now_ns() : 0;
       instance.process(static_cast<std::uint32_t>(i), k * period_ns, target, &m,
                        &shaped[static_cast<std::size_t>(i)]);
+      if (timed) per_call.push_back(static_cast<double>(now_ns() - a - clock_ns));
     }
     cpu += thread_cpu_s() - c0;
     if (k % 400 == 399)  // real time, so that the worker keeps up as it would in production
       std::this_thread::sleep_until(wall0 + std::chrono::duration<double>(static_cast<double>(k) * period));
   }
+  back_to_other();
   const std::string status = instance.status_json();
   instance.deactivate();
   std::uint64_t overflows = 0;
@@ -180,13 +229,24 @@ void many_axes(int axes, double rate_hz, double seconds) {
              "of one core ({:.0f} ns per axis call incl. the CPU-clock reads); ring overflows {}\n",
              axes, rate_hz, seconds, cpu / seconds, 100.0 * cpu / seconds,
              1e9 * cpu / static_cast<double>(cycles * axes), overflows);
+  std::sort(per_call.begin(), per_call.end());
+  auto at = [&](double p) {
+    return per_call[static_cast<std::size_t>(p * static_cast<double>(per_call.size() - 1))];
+  };
+  fmt::print("  per axis call (every 10th cycle timed): p50 {:.0f}  p99 {:.0f}  p99.9 {:.0f} ns\n",
+             at(0.5), at(0.99), at(0.999));
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
-  const double seconds = argc > 1 ? std::atof(argv[1]) : 60.0;
-  one_axis(seconds);
-  many_axes(64, 4000.0, std::max(1.0, seconds / 10.0));
+  double seconds = 60.0;
+  bool fifo = false;
+  for (int i = 1; i < argc; ++i) {
+    if (std::string(argv[i]) == "--fifo") fifo = true;
+    else seconds = std::atof(argv[i]);
+  }
+  one_axis(seconds, fifo);
+  many_axes(64, 4000.0, std::max(1.0, seconds / 10.0), fifo);
   return 0;
 }

@@ -93,7 +93,9 @@ double AxisRt::process(std::int64_t cycle_time_ns, double target,
 
   double y = streaming_.step(target);
 
-  if (!next_ && retired_.free_slots() > 0) {
+  // A plain load first: the exchange (a locked instruction) only when there is something.
+  if (!next_ && pending_.load(std::memory_order_relaxed) != nullptr &&
+      retired_.free_slots() > 0) {
     next_ = pending_.exchange(nullptr, std::memory_order_acq_rel);
     if (next_) {
       adopting_.store(true, std::memory_order_release);
