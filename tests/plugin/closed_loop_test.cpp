@@ -2,7 +2,9 @@
 #include <gtest/gtest.h>
 
 #include <cstdio>
+#include <chrono>
 #include <cstdlib>
+#include <thread>
 #include <string>
 #include <vector>
 
@@ -192,6 +194,97 @@ TEST(ClosedLoop, TheShapedTargetNeverStepsMoreThanTheMoveItself) {
     EXPECT_LE(r.max_shaped_step, r.max_target_step + 1e-6) << "move " << k + 1;
   }
   EXPECT_GE(loop.tuner().status()["swaps"], 1u);
+}
+
+// Two modes of similar weight, excited by a short acceleration: both must be shaped, by one
+// convolved shaper.
+TEST(ClosedLoop, TwoComparableModesAreShapedByOneConvolvedShaper) {
+  Loop loop(kOneAxis, {{4.0, 0.02, 0.5}, {9.0, 0.03, 0.5}});
+  int first = 0;
+  double distance = 20000.0;
+  for (int k = 1; k <= 6; ++k) {
+    const MoveResult r = loop.move(distance, 3.0, 0.03, 0.2);
+    distance = -distance;
+    print("comparable modes", k, r, loop.tuner());
+    if (first == 0 && r.ratio() <= 0.05) first = k;
+  }
+  EXPECT_GE(first, 1);
+  EXPECT_LE(first, 3);
+  const std::string description = loop.tuner().status()["shaper"]["description"];
+  EXPECT_NE(description.find('*'), std::string::npos) << description;
+}
+
+TEST(ClosedLoop, FreezeKeepsTheShaperAndReportsARecommendation) {
+  Loop loop(kOneAxis, {{4.0, 0.02, 1.0}});
+  std::string error;
+  ASSERT_EQ(loop.instance().command(0, TunerCommand::freeze, "on", &error), Result::ok) << error;
+  const std::uint32_t initial = loop.instance().rt(0).active_id();
+  loop.move(20000.0);
+  loop.move(-20000.0);
+  EXPECT_EQ(loop.instance().rt(0).active_id(), initial);
+  EXPECT_FALSE(loop.tuner().status()["recommendation"].is_null());
+  ASSERT_EQ(loop.instance().command(0, TunerCommand::freeze, "off", &error), Result::ok);
+  loop.move(20000.0);
+  EXPECT_NE(loop.instance().rt(0).active_id(), initial);
+}
+
+TEST(ClosedLoop, ResetReturnsToTheInitialShaperAndRollBackToTheLastGood) {
+  Loop loop(kOneAxis, {{4.0, 0.02, 1.0}});
+  double distance = 20000.0;
+  ASSERT_GT(moves_until_under(loop, "tune", 0.05, 3, 2, distance), 0);
+  const double tuned = loop.tuner().active_shaper().duration_s();
+  ASSERT_GT(tuned, 0.0);
+  std::string error;
+  EXPECT_EQ(loop.instance().command(0, TunerCommand::roll_back, "", &error),
+            Result::invalid_argument);  // already on the last good one
+  EXPECT_NE(error.find("last good"), std::string::npos) << error;
+  ASSERT_EQ(loop.instance().command(0, TunerCommand::set_mode, "recommend", &error), Result::ok);
+  ASSERT_EQ(loop.instance().command(0, TunerCommand::reset, "", &error), Result::ok) << error;
+  loop.move(distance);
+  distance = -distance;
+  EXPECT_EQ(loop.tuner().active_shaper().duration_s(), 0.0);  // none, as configured
+  EXPECT_TRUE(loop.tuner().status()["estimate"].size() <= 1u);
+  ASSERT_EQ(loop.instance().command(0, TunerCommand::set_mode, "auto", &error), Result::ok);
+  ASSERT_EQ(loop.instance().command(0, TunerCommand::reidentify, "", &error), Result::ok);
+  const MoveResult r1 = loop.move(distance);
+  distance = -distance;
+  EXPECT_GT(r1.ratio(), 0.5);  // unshaped move: identified, redesigned
+  const MoveResult r2 = loop.move(distance);
+  EXPECT_LE(r2.ratio(), 0.05);
+}
+
+TEST(ClosedLoop, RunsWithTheWorkerThread) {
+  // The same loop, the worker on its own thread (timing is the OS's: only the outcome is checked).
+  auto config = parse_config(R"({"axes": [{"node_id": 1}], "worker_period_s": 0.001})", nullptr);
+  ASSERT_TRUE(config);
+  Instance instance(std::move(*config));
+  std::string error;
+  ASSERT_EQ(instance.activate(1e-3, &error), Result::ok) << error;
+  Plant plant({{4.0, 0.02, 1.0}}, 1e-3);
+  double measured = 0.0, position = 0.0;
+  std::int64_t t = 1'000'000'000;
+  for (int move = 0; move < 4; ++move) {
+    const double distance = move % 2 ? -20000.0 : 20000.0;
+    plant.reset(position);
+    measured = position;
+    for (int k = 0; k < 3400; ++k) {
+      const double target = std::round(position + trapezoid(k * 1e-3, distance, 0.1, 0.2));
+      RtMeasurement m{std::round(measured), t, true};
+      double shaped = 0.0;
+      ASSERT_EQ(instance.process(0, t, target, &m, &shaped), Result::ok);
+      measured = plant.step(shaped);
+      t += 1'000'000;
+      if (k % 100 == 99) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
+    position += distance;
+    // Let the worker finish this move's window before the next move starts.
+    for (int w = 0; w < 200 && instance.rt(0).swap_pending(); ++w)
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  ASSERT_EQ(instance.deactivate(), Result::ok);
+  const auto status = nlohmann::json::parse(instance.status_json())["axes"][0];
+  EXPECT_GE(status["swaps"], 1u) << status.dump();
+  EXPECT_EQ(status["ring_overflows"], 0u);
 }
 
 }  // namespace
