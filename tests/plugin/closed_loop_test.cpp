@@ -253,6 +253,34 @@ TEST(ClosedLoop, ResetReturnsToTheInitialShaperAndRollBackToTheLastGood) {
   EXPECT_LE(r2.ratio(), 0.05);
 }
 
+TEST(ClosedLoop, NoisyEncoderStillConvergesWithinThreeMoves) {
+  Loop loop(kOneAxis, {{4.0, 0.02, 1.0}}, 1e-3, /*noise_counts=*/3.0, /*seed=*/7);
+  double distance = 20000.0;
+  const int first = moves_until_under(loop, "noisy", 0.05, 3, 2, distance);
+  EXPECT_GE(first, 1);
+  EXPECT_LE(first, 3);
+}
+
+TEST(ClosedLoop, StatusReportsShaperEstimateResidualAndCounts) {
+  Loop loop(kOneAxis, {{4.0, 0.02, 1.0}});
+  loop.move(20000.0);
+  loop.move(-20000.0);
+  const auto axis = nlohmann::json::parse(loop.instance().status_json())["axes"][0];
+  EXPECT_EQ(axis["mode"], "auto");
+  EXPECT_GE(axis["shaper"]["impulses"].size(), 2u);
+  ASSERT_EQ(axis["estimate"].size(), 1u) << axis.dump();
+  EXPECT_NEAR(axis["estimate"][0]["frequency_hz"].get<double>(), 4.0, 0.04);
+  EXPECT_GT(axis["estimate"][0]["frequency_std_hz"].get<double>(), 0.0);
+  EXPECT_EQ(axis["moves"], 2u);
+  EXPECT_TRUE(axis["last_move"].contains("residual_vibration"));
+  EXPECT_EQ(axis["swaps"], 1u);
+  EXPECT_EQ(axis["rollbacks"], 0u);
+  EXPECT_EQ(axis["rejections"], 0u);
+  EXPECT_EQ(axis["nan_targets_ignored"], 0u);
+  EXPECT_EQ(axis["ring_overflows"], 0u);
+  EXPECT_EQ(axis["cycles"], 2u * 3400u);
+}
+
 TEST(ClosedLoop, RunsWithTheWorkerThread) {
   // The same loop, the worker on its own thread (timing is the OS's: only the outcome is checked).
   auto config = parse_config(R"({"axes": [{"node_id": 1}], "worker_period_s": 0.001})", nullptr);
