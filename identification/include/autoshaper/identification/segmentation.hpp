@@ -44,10 +44,12 @@ struct SegmentationOptions {
   double settle_delay_s = 0.0;
 
   // Clipping: the window's extreme value held for at least clip_min_run consecutive samples in
-  // at least two separate runs (a free decay never revisits its first extreme), and the
-  // peak-to-peak range at least clip_min_range_steps quantization steps (when known).
-  std::size_t clip_min_run = 3;
-  double clip_min_range_steps = 20.0;
+  // at least two separate runs (a free decay never revisits its first extreme). With encoder
+  // counts a lightly damped peak of A counts stays on one count for ~√(1/A)/ω: the check runs
+  // only when the peak-to-peak range spans at least clip_min_range_steps quantization steps
+  // (when known), where a natural peak holds one count for fewer than clip_min_run samples.
+  std::size_t clip_min_run = 4;
+  double clip_min_range_steps = 100.0;
   // Known limits of the measured signal (sensor or drive saturation), in the measured units.
   std::optional<double> saturation_min;
   std::optional<double> saturation_max;
@@ -127,6 +129,13 @@ struct UniformRun {
   double sample_period_s = 0.0;
 };
 UniformRun longest_uniform_run(std::span<const double> time_s, std::size_t max_filled_gap = 0);
+
+// Among the runs at least min_length long, the one holding the most signal energy about the
+// window's rest level (the last quarter's mean): a decay's information is at its start, so a
+// long run late in the window may show nothing of a faster-decaying mode. Falls back to the
+// longest run when none is long enough.
+UniformRun strongest_uniform_run(std::span<const double> time_s, std::span<const double> values,
+                                 std::size_t max_filled_gap, std::size_t min_length);
 
 // The run's values on its uniform grid (grid_length values; missing frames interpolated).
 std::vector<double> uniform_run_values(std::span<const double> time_s,
