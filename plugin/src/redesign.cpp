@@ -8,6 +8,7 @@
 #include <numbers>
 
 #include "autoshaper/shaping/designs.hpp"
+#include "autoshaper/shaping/robust_design.hpp"
 #include "autoshaper/shaping/sensitivity.hpp"
 
 namespace autoshaper::plugin {
@@ -30,8 +31,8 @@ UncertaintyBand uncertainty_band(const identification::ModeEstimate& e, double d
   UncertaintyBand b;
   b.omega_lo_rad_s = std::max(1e-3 * w, w * (1.0 - drift_margin) - 3.0 * sw);
   b.omega_hi_rad_s = w * (1.0 + drift_margin) + 3.0 * sw;
-  b.zeta_lo = std::max(0.0, e.damping_ratio * (1.0 - drift_margin) - 3.0 * e.damping_ratio_std);
-  b.zeta_hi = std::min(0.95, e.damping_ratio * (1.0 + drift_margin) + 3.0 * e.damping_ratio_std);
+  b.zeta_lo = std::max(0.0, e.damping_ratio - 3.0 * e.damping_ratio_std);
+  b.zeta_hi = std::min(0.99, e.damping_ratio + 3.0 * e.damping_ratio_std);
   return b;
 }
 
@@ -105,41 +106,40 @@ DesignOutcome design_shaper(std::span<const identification::ModeEstimate> modes,
                                  m.frequency_hz, fs);
         return out;
       }
-      const shaping::Mode mode = shaping::Mode::from_hz(m.frequency_hz, m.damping_ratio);
-      const std::span<const identification::ModeEstimate> one(&m, 1);
-      std::optional<shaping::Shaper> chosen;
-      int chosen_n = 0;
-      double best_v = 1.0;
-      for (int n = 0; n <= 3; ++n) {
-        shaping::Shaper s = shaping::zv_dn_shaper(mode, n);
-        if (s.duration_s() > bounds.duration_max_s) break;
-        const std::span<const shaping::Mode> dm(&mode, 1);
-        const double v = worst_vibration(discretize_for(s, cycle_period_s, dm).as_shaper(), one,
-                                         config.drift_margin);
-        best_v = std::min(best_v, v);
-        if (v <= config.tolerance) {
-          chosen = std::move(s);
-          chosen_n = n;
-          break;
-        }
-      }
-      if (!chosen) {
-        const UncertaintyBand b = uncertainty_band(m, config.drift_margin);
-        out.reason = "no_shaper_within_tolerance";
-        out.detail = fmt::format(
-            "{:.4g} Hz ± {:.2g} Hz (band {:.4g}..{:.4g} Hz, ζ {:.3g}..{:.3g}): best worst-case V "
-            "{:.1f} % > tolerance {:.1f} % within duration_max_s {} s",
-            m.frequency_hz, m.frequency_std_hz, b.omega_lo_rad_s / kTwoPi,
-            b.omega_hi_rad_s / kTwoPi, b.zeta_lo, b.zeta_hi, 100.0 * best_v,
-            100.0 * config.tolerance, bounds.duration_max_s);
-        return out;
-      }
-      static constexpr const char* kNames[] = {"zv", "zvd", "zvdd", "zvddd"};
-      description += fmt::format("{}{}@{:.4g}Hz", description.empty() ? "" : "*",
-                                 kNames[chosen_n], m.frequency_hz);
-      parts.push_back(std::move(*chosen));
-      design_modes.push_back(mode);
     }
+    // The choice per mode is the shaping module's robust design (shortest ZV-D^n whose worst
+    // V over the band stays under the tolerance, convolved over the modes).
+    std::vector<shaping::UncertainMode> uncertain;
+    for (const auto& m : shaped) {
+      uncertain.push_back({shaping::Mode::from_hz(m.frequency_hz, m.damping_ratio),
+                           kTwoPi * m.frequency_std_hz, m.damping_ratio_std});
+      design_modes.push_back(uncertain.back().estimate);
+    }
+    shaping::RobustDesignOptions ro;
+    ro.vibration_tolerance = config.tolerance;
+    ro.sigma_multiplier = 3.0;
+    ro.frequency_drift_margin = config.drift_margin;
+    ro.max_derivatives = 3;
+    ro.max_duration_s = bounds.duration_max_s;
+    shaping::RobustDesign robust;
+    try {
+      robust = shaping::design_robust_shaper(uncertain, ro);
+    } catch (const shaping::InvalidArgument& e) {
+      out.reason = "too_long";
+      out.detail = e.what();
+      return out;
+    }
+    if (!robust.meets_tolerance) {
+      out.reason = "no_shaper_within_tolerance";
+      out.detail = robust.reason;
+      return out;
+    }
+    static constexpr const char* kNames[] = {"zv", "zvd", "zvdd", "zvddd"};
+    for (std::size_t i = 0; i < shaped.size(); ++i)
+      description += fmt::format("{}{}@{:.4g}Hz", description.empty() ? "" : "*",
+                                 kNames[std::clamp(robust.derivatives[i], 0, 3)],
+                                 shaped[i].frequency_hz);
+    parts.push_back(robust.shaper);
     shaping::Shaper combined = shaping::convolve_all(parts);
     if (combined.duration_s() > bounds.duration_max_s) {
       out.reason = "too_long";

@@ -13,7 +13,8 @@
 
 namespace autoshaper::plugin {
 
-// The plants a shaper must handle for one estimate: ω̂ (1 ± drift) ± 3σ_ω and likewise ζ.
+// The plants a shaper must handle for one estimate: ω̂ (1 ± drift) ± 3σ_ω, ζ̂ ± 3σ_ζ (as
+// shaping::design_robust_shaper).
 struct UncertaintyBand {
   double omega_lo_rad_s = 0.0;
   double omega_hi_rad_s = 0.0;
