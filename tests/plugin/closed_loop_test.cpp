@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <chrono>
 #include <cstdlib>
+#include <set>
 #include <thread>
 #include <string>
 #include <vector>
@@ -279,6 +280,27 @@ TEST(ClosedLoop, StatusReportsShaperEstimateResidualAndCounts) {
   EXPECT_EQ(axis["nan_targets_ignored"], 0u);
   EXPECT_EQ(axis["ring_overflows"], 0u);
   EXPECT_EQ(axis["cycles"], 2u * 3400u);
+}
+
+TEST(ClosedLoop, EventsAreJsonLinesWithAxisEventAndTime) {
+  Loop loop(kOneAxis, {{4.0, 0.02, 1.0}});
+  loop.move(20000.0);
+  loop.move(-20000.0);
+  const std::string events = events_of(loop.instance());
+  std::size_t lines = 0, start = 0;
+  std::set<std::string> kinds;
+  for (std::size_t end = events.find('\n'); end != std::string::npos;
+       start = end + 1, end = events.find('\n', start)) {
+    const auto e = nlohmann::json::parse(events.substr(start, end - start));
+    EXPECT_EQ(e["axis"], 0);
+    EXPECT_TRUE(e["time_s"].is_number());
+    kinds.insert(e["event"].get<std::string>());
+    ++lines;
+  }
+  EXPECT_EQ(start, events.size());  // whole lines only
+  EXPECT_GE(lines, 5u);
+  for (const char* k : {"activated", "move", "identification", "publish", "adopted"})
+    EXPECT_TRUE(kinds.count(k)) << k << " missing in\n" << events;
 }
 
 TEST(ClosedLoop, RunsWithTheWorkerThread) {
