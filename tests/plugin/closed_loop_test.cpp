@@ -282,6 +282,31 @@ TEST(ClosedLoop, StatusReportsShaperEstimateResidualAndCounts) {
   EXPECT_EQ(axis["cycles"], 2u * 3400u);
 }
 
+// The plant is never reset: each move carries what is left of the previous one (8 s of rest:
+// e^-4 of it at 4 Hz, ζ = 0.02). Verification must not mistake that for a bad shaper.
+TEST(ClosedLoop, ConvergesAndFollowsTheDropWithLeftoverVibrationBetweenMoves) {
+  Loop loop(kOneAxis, {{4.0, 0.02, 1.0}});
+  double distance = 20000.0;
+  auto run = [&](const char* label, int moves) {
+    int first = 0;
+    for (int k = 1; k <= moves; ++k) {
+      const MoveResult r = loop.move(distance, 8.0, 0.1, 0.2, /*settle=*/false);
+      distance = -distance;
+      print(label, k, r, loop.tuner());
+      if (first == 0 && r.ratio() <= 0.05) first = k;
+    }
+    return first;
+  };
+  const int first = run("leftover", 5);
+  EXPECT_GE(first, 1);
+  EXPECT_LE(first, 3);
+  loop.set_frequency(0, 2.8);
+  const int after = run("leftover after -30 %", 5);
+  EXPECT_GE(after, 1);
+  EXPECT_LE(after, 3);
+  EXPECT_EQ(loop.tuner().status()["rollbacks"], 0u);
+}
+
 TEST(ClosedLoop, EventsAreJsonLinesWithAxisEventAndTime) {
   Loop loop(kOneAxis, {{4.0, 0.02, 1.0}});
   loop.move(20000.0);

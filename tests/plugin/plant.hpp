@@ -109,14 +109,16 @@ class Loop {
   }
 
   // A move of `distance` from the current position, then `rest_s` at rest.
+  // settle: each move starts from rest, as after a long dwell; vibration left over from the
+  // previous move (ζ = 0.02 at 4 Hz decays with τ = 2 s) would otherwise count against this one.
   MoveResult move(double distance, double rest_s = 3.0, double accel_s = 0.1,
-                  double cruise_s = 0.2) {
+                  double cruise_s = 0.2, bool settle = true) {
     const double start = position_;
-    // Each move starts from rest, as after a long dwell: vibration left over from the previous
-    // move (ζ = 0.02 at 4 Hz decays with τ = 2 s) would otherwise count against this one.
-    shaped_plant_.reset(start);
-    raw_plant_.reset(start);
-    measured_ = start;
+    if (settle) {
+      shaped_plant_.reset(start);
+      raw_plant_.reset(start);
+      measured_ = start;
+    }
     const double move_s = 2.0 * accel_s + cruise_s;
     const auto cycles = static_cast<std::int64_t>((move_s + rest_s) / period_s_);
     std::vector<double> shaped_load, raw_load, shaped_cmd, raw_cmd;
