@@ -29,20 +29,20 @@ Result Instance::activate(double cycle_period_s, std::string* error, bool start_
   if (!(cycle_period_s >= 1e-5 && cycle_period_s <= 0.1))
     return fail(Result::invalid_argument,
                 fmt::format("cycle_period_s: must be in [1e-5, 0.1] s, got {}", cycle_period_s));
+  for (std::size_t i = 0; i < config_.axes.size(); ++i)
+    if (config_.axes[i].bounds.frequency_min_hz >= 0.45 / cycle_period_s)
+      return fail(Result::invalid_argument,
+                  fmt::format("axes[{}].bounds.frequency_min_hz: {} Hz is above 0.45 × the "
+                              "cycle rate ({} Hz)", i, config_.axes[i].bounds.frequency_min_hz,
+                              1.0 / cycle_period_s));
   {
     std::lock_guard lock(tuner_mutex_);
     std::vector<std::unique_ptr<AxisRt>> fresh(tuners_.size());
     try {
-      for (std::size_t i = 0; i < tuners_.size(); ++i) {
-        if (config_.axes[i].bounds.frequency_min_hz >= 0.45 / cycle_period_s)
-          return fail(Result::invalid_argument,
-                      fmt::format("axes[{}].bounds.frequency_min_hz: {} Hz is above 0.45 × the "
-                                  "cycle rate ({} Hz)", i, config_.axes[i].bounds.frequency_min_hz,
-                                  1.0 / cycle_period_s));
+      for (std::size_t i = 0; i < tuners_.size(); ++i)
         fresh[i] = tuners_[i]->make_rt(cycle_period_s, config_.ring_capacity);
-      }
     } catch (const std::exception& e) {
-      for (auto& t : tuners_) t->detach();
+      for (auto& t : tuners_) t->detach();  // before `fresh` goes
       return fail(Result::invalid_argument, e.what());
     }
     {

@@ -98,6 +98,8 @@ TEST(PluginAbi, RunsAnInstanceThroughTheTable) {
   EXPECT_EQ(api->axis_count(inst), 2u);
   double y = 0.0;
   EXPECT_EQ(api->process(inst, 0, 0, 1.0, nullptr, &y), AUTOSHAPER_WRONG_STATE);
+  EXPECT_EQ(api->activate(inst, 0.0, error, sizeof error), AUTOSHAPER_INVALID_ARGUMENT);
+  EXPECT_NE(std::string(error).find("cycle_period_s"), std::string::npos) << error;
   EXPECT_EQ(api->activate(inst, 1e-3, error, sizeof error), AUTOSHAPER_OK) << error;
   EXPECT_EQ(api->activate(inst, 1e-3, error, sizeof error), AUTOSHAPER_WRONG_STATE);
   autoshaper_measurement m{0.0, 0, AUTOSHAPER_MEASUREMENT_FRESH, 0};

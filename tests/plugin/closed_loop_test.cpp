@@ -328,6 +328,18 @@ TEST(ClosedLoop, EventsAreJsonLinesWithAxisEventAndTime) {
     EXPECT_TRUE(kinds.count(k)) << k << " missing in\n" << events;
 }
 
+TEST(ClosedLoop, ActivateRefusesABandAboveTheCycleRateNamingTheField) {
+  auto config = parse_config(R"({"axes": [{"node_id": 1},
+      {"node_id": 2, "bounds": {"frequency_min_hz": 100, "frequency_max_hz": 200}}]})", nullptr);
+  ASSERT_TRUE(config);
+  Instance instance(std::move(*config));
+  std::string error;
+  EXPECT_EQ(instance.activate(0.01, &error, false), Result::invalid_argument);
+  EXPECT_EQ(error.rfind("axes[1].bounds.frequency_min_hz", 0), 0u) << error;
+  EXPECT_FALSE(instance.active());
+  EXPECT_EQ(instance.activate(1e-3, &error, false), Result::ok) << error;
+}
+
 TEST(ClosedLoop, RunsWithTheWorkerThread) {
   // The same loop, the worker on its own thread (timing is the OS's: only the outcome is checked).
   auto config = parse_config(R"({"axes": [{"node_id": 1}], "worker_period_s": 0.001})", nullptr);
