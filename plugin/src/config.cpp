@@ -233,6 +233,10 @@ PluginConfig parse_document(const json& root) {
     if ((v & (v - 1)) != 0) fail("ring_capacity", fmt::format("must be a power of two, got {}", v));
     c.ring_capacity = static_cast<std::uint32_t>(v);
   }
+  // Rings are allocated up front (64 bytes a sample at most): refuse what cannot be meant.
+  if (static_cast<double>(c.ring_capacity) * 64.0 * static_cast<double>(c.axes.size()) > 1073741824.0)
+    fail("ring_capacity", fmt::format("{} samples × {} axes would take more than 1 GiB",
+                                      c.ring_capacity, c.axes.size()));
   read_number(root, "", "worker_period_s", c.worker_period_s, 0.0, false, 1.0);
   if (root.contains("event_capacity")) {
     int v = 0;

@@ -98,6 +98,9 @@ TEST(PluginConfig, ErrorsNameTheField) {
                 .find("longer than bounds.duration_max_s"), std::string::npos);
   EXPECT_EQ(error_of(R"({"axes": [{"node_id": 1}], "ring_capacity": 1000})"),
             "ring_capacity: must be a power of two, got 1000");
+  EXPECT_EQ(error_of(R"({"axes": [{"node_id": 1}, {"node_id": 2}, {"node_id": 3}, {"node_id": 4},
+      {"node_id": 5}], "ring_capacity": 4194304})"),
+            "ring_capacity: 4194304 samples × 5 axes would take more than 1 GiB");
   EXPECT_EQ(error_of(R"({"axes": []})"), "axes: must be an array of 1 to 256 axes");
   EXPECT_EQ(error_of(R"([1, 2])"), "(root): must be an object, got array");
   EXPECT_EQ(error_of(R"({"axes": [{"node_id": 1, "swap": {"crossfade_s": -1}}]})"),
