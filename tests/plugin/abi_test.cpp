@@ -6,6 +6,7 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <limits>
 #include <memory>
 #include <set>
@@ -22,7 +23,9 @@
 namespace {
 
 struct Library {
-  Library() : handle(dlopen(AUTOSHAPER_PLUGIN_PATH, RTLD_NOW | RTLD_LOCAL)) {}
+  // RTLD_NODELETE: unloading would leave LeakSanitizer the never-freed singletons of the
+  // statically linked dependencies (reachable while loaded) as "leaks".
+  Library() : handle(dlopen(AUTOSHAPER_PLUGIN_PATH, RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE)) {}
   ~Library() {
     if (handle) dlclose(handle);
   }
