@@ -1,0 +1,7 @@
+autoshaper_test(sim_tests
+  SOURCES
+    plant_test.cpp
+    profile_test.cpp
+    drift_test.cpp
+  LIBS autoshaper::sim
+  LABELS sim)
