@@ -5,10 +5,36 @@ target_include_directories(autoshaper_tools_support PUBLIC ${CMAKE_CURRENT_SOURC
 target_link_libraries(autoshaper_tools_support PUBLIC autoshaper::shaping nlohmann_json::nlohmann_json fmt::fmt)
 autoshaper_defaults(autoshaper_tools_support)
 
+# The reference host, the virtual axis and the demo scenario (tests link it directly).
+add_library(autoshaper_host STATIC
+  host/src/config.cpp
+  host/src/demo.cpp
+  host/src/host_cycle.cpp
+  host/src/lockstep_channel.cpp
+  host/src/plugin_library.cpp
+  host/src/realtime.cpp
+  host/src/virtual_axis.cpp)
+add_library(autoshaper::host ALIAS autoshaper_host)
+target_include_directories(autoshaper_host PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/host/include
+  ${PROJECT_SOURCE_DIR}/plugin/include)
+target_link_libraries(autoshaper_host PUBLIC autoshaper::sim autoshaper::can_io autoshaper::shaping
+  nlohmann_json::nlohmann_json fmt::fmt Threads::Threads ${CMAKE_DL_LIBS})
+autoshaper_defaults(autoshaper_host)
+
 # The `autoshaper` command: one source file per subcommand.
 add_executable(autoshaper
   autoshaper/main.cpp
   autoshaper/design_command.cpp
-  autoshaper/sensitivity_command.cpp)
-target_link_libraries(autoshaper PRIVATE autoshaper::tools_support CLI11::CLI11)
+  autoshaper/sensitivity_command.cpp
+  autoshaper/demo_command.cpp
+  autoshaper/host_command.cpp
+  autoshaper/virtual_axis_command.cpp)
+target_link_libraries(autoshaper PRIVATE autoshaper::tools_support autoshaper::host CLI11::CLI11)
+# Where the demo finds the plugin by default: next to the executable in an install, or the
+# build tree's library.
+if(TARGET autoshaper_plugin)
+  target_compile_definitions(autoshaper PRIVATE
+    AUTOSHAPER_DEFAULT_PLUGIN="$<TARGET_FILE:autoshaper_plugin>")
+  add_dependencies(autoshaper autoshaper_plugin)
+endif()
 autoshaper_defaults(autoshaper)

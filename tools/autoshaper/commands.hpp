@@ -26,5 +26,8 @@ double require_damping(const std::string& flag, double value);
 
 void add_design_command(CLI::App& app, Runner& run);
 void add_sensitivity_command(CLI::App& app, Runner& run);
+void add_demo_command(CLI::App& app, Runner& run);
+void add_host_command(CLI::App& app, Runner& run);
+void add_virtual_axis_command(CLI::App& app, Runner& run);
 
 }  // namespace autoshaper::cli

@@ -4,6 +4,7 @@
 
 #include <fmt/format.h>
 
+#include "autoshaper/host/plugin_library.hpp"
 #include "autoshaper/shaping/shaper.hpp"
 #include "autoshaper/tools/report.hpp"
 #include "commands.hpp"
@@ -42,6 +43,9 @@ int main(int argc, char** argv) {
   cli::Runner run;
   cli::add_design_command(app, run);
   cli::add_sensitivity_command(app, run);
+  cli::add_host_command(app, run);
+  cli::add_virtual_axis_command(app, run);
+  cli::add_demo_command(app, run);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -59,6 +63,10 @@ int main(int argc, char** argv) {
   try {
     return run();
   } catch (const cli::UsageError& e) {
+    std::fprintf(stderr, "autoshaper %s: %s\n", command.c_str(), e.what());
+    return tools::kExitBadInput;
+  } catch (const host::HostError& e) {
+    // A refused plugin, configuration or program: the user's to fix.
     std::fprintf(stderr, "autoshaper %s: %s\n", command.c_str(), e.what());
     return tools::kExitBadInput;
   } catch (const shaping::InvalidArgument& e) {

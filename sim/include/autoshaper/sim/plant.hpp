@@ -26,7 +26,7 @@ struct ModeSpec {
 };
 
 struct PlantOptions {
-  std::vector<ModeSpec> modes{ModeSpec{}};
+  std::vector<ModeSpec> modes;  // at least one
   double cycle_period_s = 1e-3;  // one step() advances this much
   double initial_position = 0.0;  // the load and target at rest here
   // Names the bad field: "mode 2: damping_ratio must be in [0, 1), got 1.5".

@@ -1,0 +1,56 @@
+# Host tests: plugin loading against test doubles, configuration and program parsing, the
+# host cycle and the virtual axes over the in-process bus.
+set(_fake_variants passthrough=1 wrong_abi=2 lying_table=3 no_entry=4)
+set(_fake_defs "")
+foreach(v ${_fake_variants})
+  string(REPLACE "=" ";" kv ${v})
+  list(GET kv 0 name)
+  list(GET kv 1 number)
+  add_library(fake_plugin_${name} MODULE fake_plugin.cpp)
+  target_compile_definitions(fake_plugin_${name} PRIVATE FAKE_VARIANT=${number})
+  target_include_directories(fake_plugin_${name} PRIVATE ${PROJECT_SOURCE_DIR}/plugin/include)
+  target_link_libraries(fake_plugin_${name} PRIVATE nlohmann_json::nlohmann_json)
+  autoshaper_defaults(fake_plugin_${name})
+  string(TOUPPER ${name} upper)
+  list(APPEND _fake_defs "FAKE_PLUGIN_${upper}=\"$<TARGET_FILE:fake_plugin_${name}>\"")
+endforeach()
+
+autoshaper_test(host_tests
+  SOURCES
+    plugin_library_test.cpp
+    config_test.cpp
+    host_cycle_test.cpp
+  LIBS autoshaper::host autoshaper::test_allocation_counter
+  LABELS host)
+target_compile_definitions(host_tests PRIVATE ${_fake_defs})
+foreach(v ${_fake_variants})
+  string(REPLACE "=" ";" kv ${v})
+  list(GET kv 0 name)
+  add_dependencies(host_tests fake_plugin_${name})
+endforeach()
+
+# The acceptance scenario with the real plugin (skipped where it is not built).
+autoshaper_test(demo_acceptance_tests
+  SOURCES demo_acceptance_test.cpp
+  LIBS autoshaper::host
+  LABELS "host;acceptance")
+target_compile_definitions(demo_acceptance_tests PRIVATE ${_fake_defs})
+if(TARGET autoshaper_plugin)
+  target_compile_definitions(demo_acceptance_tests PRIVATE
+    AUTOSHAPER_REAL_PLUGIN="$<TARGET_FILE:autoshaper_plugin>")
+  add_dependencies(demo_acceptance_tests autoshaper_plugin)
+endif()
+
+# The same scenario over real vcan (SocketCAN), short: run in the VM.
+add_executable(demo_vcan_tests demo_vcan_test.cpp)
+target_link_libraries(demo_vcan_tests PRIVATE autoshaper::host GTest::gtest GTest::gtest_main)
+target_compile_definitions(demo_vcan_tests PRIVATE ${_fake_defs})
+if(TARGET autoshaper_plugin)
+  target_compile_definitions(demo_vcan_tests PRIVATE AUTOSHAPER_REAL_PLUGIN="$<TARGET_FILE:autoshaper_plugin>")
+  add_dependencies(demo_vcan_tests autoshaper_plugin)
+endif()
+autoshaper_defaults(demo_vcan_tests)
+if(COMMAND autoshaper_vcan_test)
+  autoshaper_vcan_test(demo_vcan_tests)
+endif()
+add_dependencies(demo_vcan_tests fake_plugin_passthrough)

@@ -1,0 +1,132 @@
+#include <chrono>
+#include <cmath>
+#include <memory>
+
+#include <gtest/gtest.h>
+
+#include "allocation_counter.hpp"
+#include "autoshaper/can_io/in_process_bus.hpp"
+#include "autoshaper/host/config.hpp"
+#include "autoshaper/host/demo.hpp"
+#include "autoshaper/host/host_cycle.hpp"
+#include "autoshaper/host/lockstep_channel.hpp"
+#include "autoshaper/host/plugin_library.hpp"
+#include "autoshaper/host/virtual_axis.hpp"
+
+namespace autoshaper::host {
+namespace {
+
+using namespace std::chrono_literals;
+
+// Host, pass-through plugin and two virtual axes on the in-process bus, in simulated time.
+struct Bench {
+  std::shared_ptr<can_io::ManualClock> clock = std::make_shared<can_io::ManualClock>();
+  can_io::InProcessBus bus{can_io::BusOptions{clock, 4096, 1}};
+  can_io::InProcessEndpoint& host_end = bus.add_endpoint("host");
+  can_io::InProcessEndpoint& drive_end = bus.add_endpoint("drives");
+  LockstepChannel host_ch{host_end, *clock, kLockstepMarkerHost, kLockstepMarkerDrives};
+  LockstepChannel drive_ch{drive_end, *clock, kLockstepMarkerDrives, kLockstepMarkerHost};
+  HostConfig config = parse_host_config(
+      R"({"axes":[{"node_id":1,"counts_per_unit":1000},{"node_id":2,"counts_per_unit":1000}]})");
+  PluginLibrary lib{FAKE_PLUGIN_PASSTHROUGH};
+  PluginInstance plugin{lib, config.plugin_config_json};
+  VirtualAxis a1{make_axis(1, 4.0)}, a2{make_axis(2, 11.0)};
+  VirtualAxisRunner drives{drive_ch, {&a1, &a2}};
+  HostCycle host{config, host_ch, &plugin};
+  std::chrono::nanoseconds now{0};
+
+  static VirtualAxisOptions make_axis(std::uint8_t node, double hz) {
+    VirtualAxisOptions o;
+    o.node = node;
+    o.plant.modes = {sim::ModeSpec{hz, 0.02, 1.0}};
+    o.encoder.counts_per_unit = 1000;
+    return o;
+  }
+  void turn(bool count_host_allocations = false, std::size_t* allocations = nullptr) {
+    clock->set(now);
+    std::error_code ec;
+    if (count_host_allocations) {
+      testing::AllocationScope scope;
+      host.cycle(now);
+      *allocations += scope.count();
+    } else {
+      host.cycle(now);
+    }
+    host_ch.send_marker(ec);
+    ASSERT_TRUE(drive_ch.wait_for_peer(1000ms, ec));
+    drives.poll(now);
+    drive_ch.send_marker(ec);
+    ASSERT_TRUE(host_ch.wait_for_peer(1000ms, ec));
+    now += 1ms;
+  }
+};
+
+TEST(HostCycle, BringsUpDrivesRunsAProgramAndAllocatesNothingPerCycle) {
+  Bench b;
+  b.plugin.activate(0.001);
+  b.drives.power_on(b.now);
+  b.host.bring_up(b.now);
+  for (int k = 0; k < 5000 && !b.host.master().all_enabled(); ++k) b.turn();
+  ASSERT_TRUE(b.host.master().all_enabled()) << b.host.master().bring_up_error(0);
+  const MoveProgram program = parse_program(R"({"start_delay_s":0.1,"axes":[
+      {"node_id":1,"moves":[{"to":10,"velocity":100,"acceleration":1000,"dwell_s":0.5}]},
+      {"node_id":2,"moves":[{"to":-5,"profile":"s-curve","velocity":100,"acceleration":1000,"jerk":20000,"dwell_s":0.5}]}]})");
+  b.host.start_program(program, b.now);
+  std::size_t allocations = 0;
+  while (!b.host.program_finished(b.now)) b.turn(true, &allocations);
+  EXPECT_EQ(allocations, 0u);
+  // The drives followed: their set-points are where the program ends.
+  EXPECT_DOUBLE_EQ(b.a1.plant().target(), 10.0);
+  EXPECT_DOUBLE_EQ(b.a2.plant().target(), -5.0);
+  EXPECT_EQ(b.host.axis(0).sent_counts, 10000);
+  EXPECT_EQ(b.host.axis(1).sent_counts, -5000);
+  EXPECT_EQ(b.host.axis(0).plugin_errors, 0u);
+  // Pass-through: the shaped target steps exactly as the target does.
+  EXPECT_DOUBLE_EQ(b.host.axis(0).max_shaped_step_counts, b.host.axis(0).max_target_step_counts);
+  EXPECT_GT(b.host.axis(0).max_target_step_counts, 50.0);
+  EXPECT_LE(b.host.axis(0).max_target_step_counts, 100.0 * 1000 * 0.001 + 1e-6);  // v·T in counts
+}
+
+TEST(HostCycle, RefusesAPluginWithAnotherAxisCount) {
+  Bench b;
+  const HostConfig three = parse_host_config(R"({"axes":[{"node_id":1},{"node_id":2},{"node_id":3}]})");
+  EXPECT_THROW(HostCycle(three, b.host_ch, &b.plugin), HostError);
+}
+
+TEST(HostCycle, ProgramForAnUnconfiguredNodeIsRefused) {
+  Bench b;
+  const MoveProgram program = parse_program(R"({"axes":[{"node_id":9,"moves":[{"to":1}]}]})");
+  try {
+    b.host.start_program(program, b.now);
+    FAIL();
+  } catch (const HostError& e) {
+    EXPECT_NE(std::string(e.what()).find("node 9 is not in the configuration"), std::string::npos);
+  }
+}
+
+TEST(Demo, WithAPassThroughPluginTheAutoshaperColumnIsTheUnshapedOne) {
+  DemoOptions o;
+  o.moves = 3;
+  o.payload_change_move = 2;
+  o.plugin_path = FAKE_PLUGIN_PASSTHROUGH;
+  const DemoResult r = run_demo(o);
+  ASSERT_EQ(r.moves.size(), 6u);
+  for (const DemoMove& m : r.moves) {
+    EXPECT_NEAR(m.residual_vibration_percent, 100.0, 3.0) << "axis " << m.axis << " move " << m.move;
+    EXPECT_GT(m.unshaped_residual_rms_units, 0.005);
+    EXPECT_EQ(m.shaper, "none");
+  }
+  // The fixed ZVD is tuned for the plant as it starts...
+  EXPECT_LT(r.moves[0].fixed_zvd_residual_vibration_percent, 3.0);
+  // ... and after the payload change (axis 1, 4 Hz -> 2.8 Hz) it is about 20 % off.
+  EXPECT_NEAR(r.moves[1].true_frequency_hz, 2.8, 1e-9);
+  EXPECT_GT(r.moves[1].fixed_zvd_residual_vibration_percent, 12.0);
+  EXPECT_LT(r.moves[1].fixed_zvd_residual_vibration_percent, 30.0);
+  EXPECT_LT(r.moves[4].fixed_zvd_residual_vibration_percent, 3.0);  // axis 2 unchanged
+  const std::string j = demo_json(r);
+  EXPECT_NE(j.find("\"payload_change_move\": 2"), std::string::npos);
+  EXPECT_NE(j.find("\"fixed_zvd_residual_vibration_percent\""), std::string::npos);
+}
+
+}  // namespace
+}  // namespace autoshaper::host

@@ -1,0 +1,124 @@
+// autoshaper demo: host + plugin + virtual axes, three variants side by side.
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <sstream>
+
+#include <fmt/format.h>
+
+#include "autoshaper/host/demo.hpp"
+#include "autoshaper/tools/plot.hpp"
+#include "autoshaper/tools/report.hpp"
+#include "commands.hpp"
+
+namespace autoshaper::cli {
+namespace {
+
+void write_plot(const host::DemoResult& r, const host::DemoOptions& o, const std::string& path) {
+  tools::Figure fig;
+  fig.title = fmt::format(
+      "autoshaper demo: residual vibration after each move (RMS, % of the same move unshaped); "
+      "payload change at move {}",
+      r.payload_change_move);
+  int axes = 0;
+  for (const auto& m : r.moves) axes = std::max(axes, m.axis);
+  for (int a = 1; a <= axes; ++a) {
+    tools::Panel p;
+    std::string modes;
+    for (const auto& m : o.axes[static_cast<std::size_t>(a - 1)].modes)
+      modes += fmt::format("{}{:g} Hz, ζ {:g}", modes.empty() ? "" : " + ", m.frequency_hz, m.damping_ratio);
+    const bool changed = r.payload_change_move > 0 && static_cast<std::size_t>(a - 1) == o.payload_axis;
+    p.title = fmt::format("axis {} (node {}): mode {}{}", a, o.axes[static_cast<std::size_t>(a - 1)].node, modes,
+                          changed ? fmt::format(", first mode {:+.0f} % at move {} (dotted line)",
+                                                100 * o.payload_change, r.payload_change_move)
+                                  : "");
+    p.x_label = "move";
+    p.y_label = "residual vibration, % of unshaped (log)";
+    p.log_y = true;
+    p.y_min = 0.3;
+    p.y_max = 200;
+    tools::Series none{"no shaper", {}, {}, "linespoints", "#888888", 2.0, true};
+    tools::Series fixed{"ZVD tuned once at the initial frequency", {}, {}, "linespoints", "#d62728", 2.0, false};
+    tools::Series adaptive{"autoshaper (adaptive)", {}, {}, "linespoints", "#1f77b4", 2.5, false};
+    for (const auto& m : r.moves) {
+      if (m.axis != a) continue;
+      const double x = m.move;
+      none.x.push_back(x);
+      none.y.push_back(m.unshaped_residual_vibration_percent);
+      fixed.x.push_back(x);
+      fixed.y.push_back(std::max(0.3, m.fixed_zvd_residual_vibration_percent));
+      adaptive.x.push_back(x);
+      adaptive.y.push_back(std::max(0.3, m.residual_vibration_percent));
+    }
+    p.series = {none, fixed, adaptive};
+    p.horizontal_lines = {5.0};  // the 5 % tolerance
+    if (changed) p.vertical_lines = {r.payload_change_move - 0.5};
+    p.x_min = 0.5;
+    p.x_max = o.moves + 0.5;
+    fig.panels.push_back(p);
+  }
+  tools::render(fig, path);
+}
+
+}  // namespace
+
+void add_demo_command(CLI::App& app, Runner& run) {
+  auto* cmd = app.add_subcommand(
+      "demo",
+      "Host + plugin + virtual axes in one process (in-process bus, simulated time) or over --iface:\n"
+      "2 axes at 1 kHz (axis 1: 4 Hz, zeta 0.02; axis 2: 11 Hz, zeta 0.05), no shaper at first,\n"
+      "the first mode -30 % at move 10; compares no shaper, a fixed ZVD and autoshaper.");
+  struct Opts {
+    std::string iface, plot, plugin;
+    bool json = false;
+    int moves = 20;
+    int payload_move = 10;
+    double payload_change = -30.0;
+    double noise = 0.5;
+  };
+  auto o = std::make_shared<Opts>();
+  cmd->add_option("--iface", o->iface, "run over this SocketCAN interface (e.g. vcan0) in lockstep");
+  cmd->add_flag("--json", o->json, "print the per-move results as JSON");
+  cmd->add_option("--plot", o->plot, "write the report plot (.png or .svg)");
+  cmd->add_option("--moves", o->moves, "number of moves per axis (default 20)");
+  cmd->add_option("--payload-move", o->payload_move, "move at which the payload changes (0: never; default 10)");
+  cmd->add_option("--payload-change", o->payload_change, "change of axis 1's first mode, % (default -30)");
+  cmd->add_option("--noise-counts", o->noise, "encoder noise sigma in counts (default 0.5)");
+  cmd->add_option("--plugin", o->plugin, "the plugin library (default: the one built with this command)");
+  cmd->callback([o, &run] {
+    run = [o] {
+      host::DemoOptions d;
+      if (o->moves < 1 || o->moves > 1000) throw UsageError(fmt::format("--moves must be in [1, 1000], got {}", o->moves));
+      d.moves = o->moves;
+      if (o->payload_move < 0) throw UsageError("--payload-move must be >= 0");
+      d.payload_change_move = o->payload_move;
+      d.payload_change = require_finite("--payload-change", o->payload_change) / 100.0;
+      if (d.payload_change <= -0.9) throw UsageError("--payload-change must be > -90 %");
+      if (!std::isfinite(o->noise) || o->noise < 0) throw UsageError("--noise-counts must be >= 0");
+      d.noise_counts = o->noise;
+      if (!o->iface.empty()) d.iface = o->iface;
+      if (!o->plot.empty() && !tools::is_plot_path(o->plot))
+        throw UsageError(fmt::format("--plot '{}': the file must end in .png or .svg", o->plot));
+      d.plugin_path = o->plugin;
+#ifdef AUTOSHAPER_DEFAULT_PLUGIN
+      if (d.plugin_path.empty()) d.plugin_path = AUTOSHAPER_DEFAULT_PLUGIN;
+#endif
+      if (d.plugin_path.empty()) throw UsageError("no plugin was built with this command: give --plugin PATH");
+      std::ostringstream progress;
+      const host::DemoResult r = host::run_demo(d, o->json ? nullptr : &std::cerr);
+      if (o->json) {
+        std::cout << host::demo_json(r) << "\n";
+      } else {
+        host::print_demo_table(r, std::cout);
+      }
+      if (!o->plot.empty()) {
+        write_plot(r, d, o->plot);
+        if (!o->json) std::cout << "plot: " << o->plot << "\n";
+      }
+      return tools::kExitOk;
+    };
+  });
+}
+
+}  // namespace autoshaper::cli

@@ -1,0 +1,82 @@
+// The reference host's cycle: a Cia402Master over a CanChannel, the plugin between the move
+// program and the RPDOs. Each cycle: take the TPDOs that arrived (measured position with its
+// receive time), compute each axis's target from the program, let the plugin shape it, send
+// SYNC and the RPDOs. The cycle allocates nothing, takes no lock of its own and never
+// throws; everything that allocates happens in the constructor and start_program().
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <vector>
+
+#include "autoshaper/can_io/channel.hpp"
+#include "autoshaper/can_io/cia402_channel.hpp"
+#include "autoshaper/can_io/cia402_master.hpp"
+#include "autoshaper/host/config.hpp"
+#include "autoshaper/host/plugin_library.hpp"
+#include "autoshaper/host/program.hpp"
+
+namespace autoshaper::host {
+
+struct AxisCycleData {
+  double target_counts = 0.0;   // the program's target
+  double shaped_counts = 0.0;   // what the plugin made of it
+  std::int32_t sent_counts = 0;  // the RPDO's target
+  double measured_counts = 0.0;
+  bool measurement_fresh = false;
+  int move = 0;                 // the program's move in progress (1-based; 0 before)
+  int plugin_result = 0;        // of the last process() call
+  std::uint64_t plugin_errors = 0;
+  double max_target_step_counts = 0.0;  // largest |Δ target| per cycle so far
+  double max_shaped_step_counts = 0.0;  // largest |Δ shaped target| per cycle so far
+};
+
+class HostCycle {
+ public:
+  // plugin may be null (targets pass unshaped). Throws HostError when the master refuses the
+  // configuration or the plugin's axis count differs from the configuration's.
+  HostCycle(const HostConfig& config, can_io::CanChannel& channel, PluginInstance* plugin);
+
+  can_io::Cia402Master& master() { return master_; }
+  const HostConfig& config() const { return config_; }
+  std::size_t axis_count() const { return config_.axes.size(); }
+  const AxisCycleData& axis(std::size_t i) const { return data_[i]; }
+
+  void bring_up(std::chrono::nanoseconds now) { master_.bring_up_all(now); }
+  // Between cycles during bring-up and shutdown.
+  void poll(std::chrono::nanoseconds now) noexcept { runner_.poll(now); }
+
+  // Plans the program from the axes' actual positions (allocates). Program axes are matched
+  // to configured axes by node id; configured axes without a program hold their position.
+  // Throws HostError for a program axis whose node is not configured.
+  void start_program(const MoveProgram& program, std::chrono::nanoseconds now);
+  bool program_finished(std::chrono::nanoseconds now) const noexcept;
+  const ProgramPlayer* player() const { return player_.get(); }
+  // The program axis of configured axis i, or -1.
+  int program_axis(std::size_t i) const { return program_axis_[i]; }
+  // Seconds since start_program.
+  double program_time_s(std::chrono::nanoseconds now) const noexcept;
+
+  // One cycle at `now` (see above). Before start_program the axes hold.
+  void cycle(std::chrono::nanoseconds now) noexcept;
+
+  // Quick stop for all axes (the targets are held).
+  void quick_stop_all() noexcept;
+
+ private:
+  HostConfig config_;
+  can_io::Cia402Master master_;
+  can_io::Cia402ChannelRunner runner_;
+  PluginInstance* plugin_;
+  std::vector<AxisCycleData> data_;
+  std::vector<std::uint64_t> tpdo_seen_;
+  std::vector<double> hold_counts_;
+  std::vector<bool> started_;  // the plugin saw this axis's first cycle
+  std::unique_ptr<ProgramPlayer> player_;
+  std::vector<int> program_axis_;
+  std::chrono::nanoseconds program_start_{0};
+};
+
+}  // namespace autoshaper::host

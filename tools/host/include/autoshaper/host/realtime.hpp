@@ -1,0 +1,22 @@
+// Real-time set-up for the cycle thread: locked memory and SCHED_FIFO, asked for and reported
+// as granted or not (without CAP_SYS_NICE / a memlock limit both are usually refused; the
+// host then runs anyway and says so).
+#pragma once
+
+#include <string>
+
+namespace autoshaper::host {
+
+struct RealtimeReport {
+  bool memory_locked = false;
+  std::string memory;     // "mlockall(MCL_CURRENT|MCL_FUTURE): locked" or the refusal
+  bool fifo = false;
+  int priority = 0;
+  std::string scheduler;  // "SCHED_FIFO priority 80: granted" or the refusal
+  std::string summary() const;
+};
+
+// For the calling thread.
+RealtimeReport request_realtime(int priority);
+
+}  // namespace autoshaper::host

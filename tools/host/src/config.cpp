@@ -1,0 +1,221 @@
+#include "autoshaper/host/config.hpp"
+
+#include <cmath>
+#include <fstream>
+#include <sstream>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "autoshaper/host/plugin_library.hpp"
+#include "autoshaper/host/program.hpp"
+#include "autoshaper/shaping/shaper.hpp"
+
+namespace autoshaper::host {
+namespace {
+
+using nlohmann::json;
+
+[[noreturn]] void fail(const std::string& where, const std::string& path, const std::string& what) {
+  throw HostError(fmt::format("{}: {}: {}", where, path, what));
+}
+
+json parse_json(std::string_view text, const std::string& where) {
+  try {
+    return json::parse(text.begin(), text.end());
+  } catch (const json::parse_error& e) {
+    throw HostError(fmt::format("{}: not valid JSON: {}", where, e.what()));
+  }
+}
+
+double number(const json& j, const std::string& where, const std::string& path) {
+  if (!j.is_number()) fail(where, path, fmt::format("must be a number, got {}", j.type_name()));
+  const double v = j.get<double>();
+  if (!std::isfinite(v)) fail(where, path, "must be finite");
+  return v;
+}
+
+double positive(const json& j, const std::string& where, const std::string& path) {
+  const double v = number(j, where, path);
+  if (!(v > 0.0)) fail(where, path, fmt::format("must be > 0, got {}", v));
+  return v;
+}
+
+long integer(const json& j, const std::string& where, const std::string& path, long lo, long hi) {
+  if (!j.is_number_integer())
+    fail(where, path, fmt::format("must be an integer, got {}", j.dump()));
+  const long v = j.get<long>();
+  if (v < lo || v > hi) fail(where, path, fmt::format("must be in [{}, {}], got {}", lo, hi, v));
+  return v;
+}
+
+std::string read_file(const std::string& path, const std::string& what) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw HostError(fmt::format("{} '{}': cannot read the file", what, path));
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+}  // namespace
+
+HostConfig parse_host_config(std::string_view text) {
+  const std::string where = "config";
+  json doc = parse_json(text, where);
+  if (!doc.is_object()) fail(where, "(top level)", "must be an object");
+  HostConfig c;
+  if (doc.contains("host")) {
+    const json& h = doc["host"];
+    if (!h.is_object()) fail(where, "host", "must be an object");
+    for (auto it = h.begin(); it != h.end(); ++it) {
+      const std::string p = "host." + it.key();
+      if (it.key() == "cycle_period_s") {
+        c.cycle_period_s = positive(*it, where, p);
+        if (c.cycle_period_s > 0.1 || c.cycle_period_s < 1e-4)
+          fail(where, p, fmt::format("must be in [0.0001, 0.1] s, got {}", c.cycle_period_s));
+      } else if (it.key() == "heartbeat_ms") {
+        c.heartbeat_ms = static_cast<std::uint16_t>(integer(*it, where, p, 0, 65535));
+      } else if (it.key() == "realtime_priority") {
+        c.realtime_priority = static_cast<int>(integer(*it, where, p, 1, 99));
+      } else {
+        fail(where, p, "unknown field (expected cycle_period_s, heartbeat_ms, realtime_priority)");
+      }
+    }
+    doc.erase("host");
+  }
+  if (!doc.contains("axes") || !doc["axes"].is_array() || doc["axes"].empty())
+    fail(where, "axes", "must be a non-empty array of axes");
+  const json& axes = doc["axes"];
+  for (std::size_t i = 0; i < axes.size(); ++i) {
+    const std::string p = fmt::format("axes[{}]", i);
+    if (!axes[i].is_object()) fail(where, p, "must be an object");
+    if (!axes[i].contains("node_id")) fail(where, p + ".node_id", "required");
+    HostAxis a;
+    a.node_id = static_cast<std::uint8_t>(integer(axes[i]["node_id"], where, p + ".node_id", 1, 127));
+    if (axes[i].contains("counts_per_unit"))
+      a.counts_per_unit = positive(axes[i]["counts_per_unit"], where, p + ".counts_per_unit");
+    for (const HostAxis& other : c.axes)
+      if (other.node_id == a.node_id)
+        fail(where, p + ".node_id", fmt::format("node {} is configured twice", a.node_id));
+    c.axes.push_back(a);
+  }
+  c.plugin_config_json = doc.dump();
+  return c;
+}
+
+HostConfig load_host_config(const std::string& path) {
+  const std::string text = read_file(path, "config");
+  try {
+    return parse_host_config(text);
+  } catch (const HostError& e) {
+    throw HostError(fmt::format("'{}': {}", path, e.what()));
+  }
+}
+
+MoveProgram parse_program(std::string_view text) {
+  const std::string where = "program";
+  const json doc = parse_json(text, where);
+  if (!doc.is_object()) fail(where, "(top level)", "must be an object");
+  MoveProgram prog;
+  for (auto it = doc.begin(); it != doc.end(); ++it) {
+    if (it.key() == "repeat") {
+      prog.repeat = static_cast<int>(integer(*it, where, "repeat", 1, 1000000));
+    } else if (it.key() == "start_delay_s") {
+      prog.start_delay_s = number(*it, where, "start_delay_s");
+      if (prog.start_delay_s < 0) fail(where, "start_delay_s", "must be >= 0");
+    } else if (it.key() != "axes") {
+      fail(where, it.key(), "unknown field (expected axes, repeat, start_delay_s)");
+    }
+  }
+  if (!doc.contains("axes") || !doc["axes"].is_array() || doc["axes"].empty())
+    fail(where, "axes", "must be a non-empty array");
+  const json& axes = doc["axes"];
+  for (std::size_t i = 0; i < axes.size(); ++i) {
+    const std::string p = fmt::format("axes[{}]", i);
+    const json& a = axes[i];
+    if (!a.is_object()) fail(where, p, "must be an object");
+    AxisProgram ap;
+    if (!a.contains("node_id")) fail(where, p + ".node_id", "required");
+    ap.node_id = static_cast<std::uint8_t>(integer(a["node_id"], where, p + ".node_id", 1, 127));
+    if (!a.contains("moves") || !a["moves"].is_array() || a["moves"].empty())
+      fail(where, p + ".moves", "must be a non-empty array");
+    for (std::size_t k = 0; k < a["moves"].size(); ++k) {
+      const std::string mp = fmt::format("{}.moves[{}]", p, k);
+      const json& m = a["moves"][k];
+      if (!m.is_object()) fail(where, mp, "must be an object");
+      ProgramMove move;
+      for (auto it = m.begin(); it != m.end(); ++it) {
+        const std::string fp = mp + "." + it.key();
+        const std::string& key = it.key();
+        if (key == "to") move.to = number(*it, where, fp);
+        else if (key == "velocity") move.limits.velocity = positive(*it, where, fp);
+        else if (key == "acceleration") move.limits.acceleration = positive(*it, where, fp);
+        else if (key == "jerk") move.limits.jerk = positive(*it, where, fp);
+        else if (key == "dwell_s") {
+          move.dwell_s = number(*it, where, fp);
+          if (move.dwell_s < 0) fail(where, fp, "must be >= 0");
+        } else if (key == "profile") {
+          if (!it->is_string()) fail(where, fp, "must be \"trapezoid\" or \"s-curve\"");
+          try {
+            move.profile = sim::profile_kind_from_string(it->get<std::string>());
+          } catch (const shaping::InvalidArgument& e) {
+            fail(where, fp, e.what());
+          }
+        } else {
+          fail(where, fp, "unknown field (expected to, profile, velocity, acceleration, jerk, dwell_s)");
+        }
+      }
+      if (!m.contains("to")) fail(where, mp + ".to", "required");
+      ap.moves.push_back(move);
+    }
+    prog.axes.push_back(std::move(ap));
+  }
+  return prog;
+}
+
+MoveProgram load_program(const std::string& path) {
+  const std::string text = read_file(path, "program");
+  try {
+    return parse_program(text);
+  } catch (const HostError& e) {
+    throw HostError(fmt::format("'{}': {}", path, e.what()));
+  }
+}
+
+ProgramPlayer::ProgramPlayer(const MoveProgram& program, const std::vector<double>& start_positions) {
+  if (start_positions.size() != program.axes.size())
+    throw HostError("program: one start position per axis is needed");
+  for (std::size_t i = 0; i < program.axes.size(); ++i) {
+    Axis axis;
+    axis.start_position = start_positions[i];
+    double position = start_positions[i];
+    double t = program.start_delay_s;
+    int number = 0;
+    for (int r = 0; r < program.repeat; ++r) {
+      for (const ProgramMove& m : program.axes[i].moves) {
+        sim::PointToPointMove profile(position, m.to, m.profile, m.limits);
+        const double end = t + profile.duration_s();
+        axis.moves.push_back(PlannedMove{++number, t, end, end + m.dwell_s, profile});
+        t = end + m.dwell_s;
+        position = m.to;
+      }
+    }
+    end_s_ = std::max(end_s_, t);
+    axes_.push_back(std::move(axis));
+  }
+}
+
+double ProgramPlayer::target(std::size_t i, double t) noexcept {
+  Axis& a = axes_[i];
+  while (a.cursor < a.moves.size() && t >= a.moves[a.cursor].start_s) ++a.cursor;
+  if (a.cursor == 0) return a.start_position;
+  const PlannedMove& m = a.moves[a.cursor - 1];
+  return m.profile.position(t - m.start_s);
+}
+
+const PlannedMove* ProgramPlayer::current(std::size_t i) const noexcept {
+  const Axis& a = axes_[i];
+  return a.cursor == 0 ? nullptr : &a.moves[a.cursor - 1];
+}
+
+}  // namespace autoshaper::host

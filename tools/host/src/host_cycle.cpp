@@ -1,0 +1,140 @@
+#include "autoshaper/host/host_cycle.hpp"
+
+#include <cmath>
+#include <limits>
+
+#include <fmt/format.h>
+
+namespace autoshaper::host {
+namespace {
+
+std::vector<can_io::Cia402AxisConfig> master_axes(const HostConfig& c) {
+  std::vector<can_io::Cia402AxisConfig> axes;
+  for (const HostAxis& a : c.axes) {
+    can_io::Cia402AxisConfig ac;
+    ac.node = a.node_id;
+    ac.heartbeat_producer_ms = c.heartbeat_ms;
+    axes.push_back(ac);
+  }
+  return axes;
+}
+
+can_io::Cia402MasterOptions master_options(const HostConfig& c) {
+  can_io::Cia402MasterOptions o;
+  o.cycle_period = std::chrono::nanoseconds(static_cast<std::int64_t>(std::llround(c.cycle_period_s * 1e9)));
+  return o;
+}
+
+can_io::Cia402Master make_master(const HostConfig& c) {
+  try {
+    return can_io::Cia402Master(master_options(c), master_axes(c));
+  } catch (const std::invalid_argument& e) {
+    throw HostError(fmt::format("config: the CiA 402 master refuses it: {}", e.what()));
+  }
+}
+
+std::int32_t to_counts(double v) noexcept {
+  constexpr double lo = std::numeric_limits<std::int32_t>::min();
+  constexpr double hi = std::numeric_limits<std::int32_t>::max();
+  const double r = std::round(v);
+  if (!(r >= lo)) return std::numeric_limits<std::int32_t>::min();
+  if (r > hi) return std::numeric_limits<std::int32_t>::max();
+  return static_cast<std::int32_t>(r);
+}
+
+}  // namespace
+
+HostCycle::HostCycle(const HostConfig& config, can_io::CanChannel& channel, PluginInstance* plugin)
+    : config_(config),
+      master_(make_master(config)),
+      runner_(master_, channel),
+      plugin_(plugin),
+      data_(config.axes.size()),
+      tpdo_seen_(config.axes.size(), 0),
+      hold_counts_(config.axes.size(), 0.0),
+      started_(config.axes.size(), false),
+      program_axis_(config.axes.size(), -1) {
+  if (plugin_ && plugin_->axis_count() != config_.axes.size())
+    throw HostError(fmt::format("the plugin has {} axes, the configuration {}", plugin_->axis_count(),
+                                config_.axes.size()));
+}
+
+void HostCycle::start_program(const MoveProgram& program, std::chrono::nanoseconds now) {
+  std::vector<double> starts;
+  std::fill(program_axis_.begin(), program_axis_.end(), -1);
+  for (std::size_t p = 0; p < program.axes.size(); ++p) {
+    const int i = master_.find_axis(program.axes[p].node_id);
+    if (i < 0)
+      throw HostError(fmt::format("program: axes[{}].node_id: node {} is not in the configuration", p,
+                                  program.axes[p].node_id));
+    const auto ui = static_cast<std::size_t>(i);
+    program_axis_[ui] = static_cast<int>(p);
+    starts.push_back(static_cast<double>(master_.axis(ui).position_counts) / config_.axes[ui].counts_per_unit);
+  }
+  player_ = std::make_unique<ProgramPlayer>(program, starts);
+  program_start_ = now;
+}
+
+double HostCycle::program_time_s(std::chrono::nanoseconds now) const noexcept {
+  return static_cast<double>((now - program_start_).count()) * 1e-9;
+}
+
+bool HostCycle::program_finished(std::chrono::nanoseconds now) const noexcept {
+  return player_ && player_->finished(program_time_s(now));
+}
+
+void HostCycle::cycle(std::chrono::nanoseconds now) noexcept {
+  runner_.receive(now);
+  const double t = program_time_s(now);
+  for (std::size_t i = 0; i < data_.size(); ++i) {
+    AxisCycleData& d = data_[i];
+    const can_io::Cia402AxisState& s = master_.axis(i);
+    if (!s.enabled()) {
+      // Not (or no longer) enabled: the master holds; the plugin starts afresh when it is.
+      hold_counts_[i] = s.position_counts;
+      started_[i] = false;
+      continue;
+    }
+    const bool fresh = s.tpdo1_received != tpdo_seen_[i];
+    tpdo_seen_[i] = s.tpdo1_received;
+    double target = hold_counts_[i];
+    d.move = 0;
+    if (player_ && program_axis_[i] >= 0) {
+      const auto p = static_cast<std::size_t>(program_axis_[i]);
+      target = player_->target(p, t) * config_.axes[i].counts_per_unit;
+      const PlannedMove* m = player_->current(p);
+      d.move = m ? m->number : 0;
+    }
+    double shaped = target;
+    if (plugin_) {
+      autoshaper_measurement m{};
+      m.position = static_cast<double>(s.position_counts);
+      m.timestamp_ns = s.position_time.count();
+      m.flags = fresh ? AUTOSHAPER_MEASUREMENT_FRESH : 0u;
+      d.plugin_result = plugin_->process(static_cast<std::uint32_t>(i), now.count(), target,
+                                         s.have_position ? &m : nullptr, &shaped);
+      if (d.plugin_result != AUTOSHAPER_OK || !std::isfinite(shaped)) {
+        ++d.plugin_errors;
+        shaped = started_[i] ? d.shaped_counts : target;
+      }
+    }
+    if (started_[i]) {
+      d.max_target_step_counts = std::max(d.max_target_step_counts, std::abs(target - d.target_counts));
+      d.max_shaped_step_counts = std::max(d.max_shaped_step_counts, std::abs(shaped - d.shaped_counts));
+    }
+    started_[i] = true;
+    d.target_counts = target;
+    d.shaped_counts = shaped;
+    d.measured_counts = static_cast<double>(s.position_counts);
+    d.measurement_fresh = fresh;
+    d.sent_counts = to_counts(shaped);
+    master_.set_target(i, d.sent_counts);
+  }
+  runner_.cycle(now);
+}
+
+void HostCycle::quick_stop_all() noexcept {
+  for (std::size_t i = 0; i < data_.size(); ++i) master_.quick_stop(i);
+}
+
+}  // namespace autoshaper::host
