@@ -26,12 +26,13 @@ add_executable(autoshaper
   autoshaper/main.cpp
   autoshaper/design_command.cpp
   autoshaper/sensitivity_command.cpp
+  autoshaper/identify_command.cpp
   autoshaper/demo_command.cpp
   autoshaper/host_command.cpp
   autoshaper/virtual_axis_command.cpp)
-target_link_libraries(autoshaper PRIVATE autoshaper::tools_support autoshaper::host CLI11::CLI11)
-# Where the demo finds the plugin by default: next to the executable in an install, or the
-# build tree's library.
+target_link_libraries(autoshaper PRIVATE autoshaper::tools_support autoshaper::identification
+  autoshaper::can_io autoshaper::host CLI11::CLI11)
+# Where the demo finds the plugin by default: the build tree's library.
 if(TARGET autoshaper_plugin)
   target_compile_definitions(autoshaper PRIVATE
     AUTOSHAPER_DEFAULT_PLUGIN="$<TARGET_FILE:autoshaper_plugin>")

@@ -4,7 +4,7 @@
 
 namespace autoshaper::can_io {
 
-bool is_transmit_busy(std::error_code ec) noexcept {
+bool ChannelSink::is_busy(std::error_code ec) noexcept {
   return ec == std::errc::no_buffer_space || ec == std::errc::operation_would_block ||
          ec == std::errc::resource_unavailable_try_again;
 }
@@ -17,7 +17,7 @@ ChannelSink::ChannelSink(CanChannel& channel, std::size_t backlog_capacity)
 bool ChannelSink::send_now(const CanFrame& frame) noexcept {
   std::error_code ec;
   if (channel_.send(frame, ec)) return true;
-  if (is_transmit_busy(ec)) {
+  if (is_busy(ec)) {
     ++busy_;
   } else {
     error_ = ec ? ec : std::make_error_code(std::errc::io_error);
@@ -29,7 +29,7 @@ void ChannelSink::flush() noexcept {
   while (count_ > 0) {
     std::error_code ec;
     if (!channel_.send(ring_[head_], ec)) {
-      if (is_transmit_busy(ec)) {
+      if (is_busy(ec)) {
         ++busy_;
         return;
       }
@@ -47,7 +47,7 @@ bool ChannelSink::push(const CanFrame& frame) noexcept {
   if (count_ == 0) {
     std::error_code ec;
     if (channel_.send(frame, ec)) return true;
-    if (!is_transmit_busy(ec)) {
+    if (!is_busy(ec)) {
       error_ = ec ? ec : std::make_error_code(std::errc::io_error);
       ++dropped_;
       return false;
@@ -107,6 +107,44 @@ void Cia402ChannelRunner::poll(std::chrono::nanoseconds now) noexcept {
   sink_.flush();
   master_.poll(now, sink_);
   report_send_error(now);
+}
+
+bool Cia402ChannelRunner::service(std::chrono::nanoseconds now) noexcept {
+  if (master_.cycle_due(now)) {
+    cycle(now);
+    return true;
+  }
+  poll(now);
+  return false;
+}
+
+Cia402DriveRunner::Cia402DriveRunner(Cia402Drive& drive, CanChannel& channel,
+                                     std::size_t backlog_capacity,
+                                     std::size_t max_frames_per_receive)
+    : drive_(drive),
+      channel_(channel),
+      sink_(channel, backlog_capacity),
+      max_frames_per_receive_(max_frames_per_receive) {}
+
+void Cia402DriveRunner::power_on(std::chrono::nanoseconds now) noexcept {
+  drive_.power_on(now, sink_);
+}
+
+std::error_code Cia402DriveRunner::service(std::chrono::nanoseconds now) noexcept {
+  std::error_code receive_error;
+  ReceivedFrame rx;
+  sink_.flush();
+  for (std::size_t n = 0; n < max_frames_per_receive_; ++n) {
+    std::error_code ec;
+    if (!channel_.receive(rx, ec)) {
+      receive_error = ec;
+      break;
+    }
+    if (!rx.own) drive_.on_frame(rx.frame, now, sink_);
+  }
+  drive_.poll(now, sink_);
+  const std::error_code send_error = sink_.take_error();
+  return send_error ? send_error : receive_error;
 }
 
 }  // namespace autoshaper::can_io

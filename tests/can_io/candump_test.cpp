@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <fstream>
 #include <random>
 #include <sstream>
 #include <streambuf>
@@ -149,6 +150,35 @@ TEST(FrameText, MalformedTextSaysWhatIsWrong) {
   EXPECT_NE(parse_error("(1.000000) can0 " + too_long).find("more than 64 data bytes"),
             std::string::npos);
   EXPECT_THROW(parse_frame_text("123#1"), std::invalid_argument);
+}
+
+// Random text from the characters frames are made of: never crashes, and whatever parses
+// formats back to text that parses to the same frame.
+TEST(FrameText, RandomTextParsesConsistentlyOrFailsWithAMessage) {
+  std::mt19937 rng(11);
+  constexpr std::string_view kAlphabet = "0123456789ABCDEFabcdef#R._ x2";
+  int accepted = 0;
+  for (int i = 0; i < 200000; ++i) {
+    std::string text;
+    const std::size_t len = rng() % 24;
+    for (std::size_t k = 0; k < len; ++k) text += kAlphabet[rng() % kAlphabet.size()];
+    if (i % 3 == 0) text.insert(0, (i % 2) ? "123#" : "1F334455#");
+    CanFrame f;
+    std::string error;
+    if (!parse_frame_text(text, f, &error)) {
+      ASSERT_FALSE(error.empty()) << text;
+      continue;
+    }
+    ++accepted;
+    ASSERT_EQ(frame_problem(f), nullptr) << text;
+    const std::string canonical = format_frame_text(f);
+    CanFrame again;
+    ASSERT_TRUE(parse_frame_text(canonical, again, &error)) << text << " -> " << canonical;
+    ASSERT_EQ(again, f) << text << " -> " << canonical;
+    ASSERT_EQ(again.fd_flags, f.fd_flags);
+    ASSERT_EQ(format_frame_text(again), canonical);
+  }
+  EXPECT_GT(accepted, 1000);
 }
 
 TEST(CandumpLine, TimestampInterfaceFrameAndDirection) {
@@ -304,6 +334,22 @@ TEST(CandumpReader, OverlongLineIsMalformedAndSkippedWhole) {
   EXPECT_EQ(r.line, 3u);
 }
 
+TEST(CandumpReader, AFailedStreamIsAnErrorNotAnEmptyLog) {
+  std::ifstream missing("/nonexistent/autoshaper/candump.log");
+  CandumpReader reader(missing);
+  CandumpRecord r;
+  EXPECT_EQ(reader.read(r), ReadStatus::stream_error);
+  try {
+    reader.next(r);
+    FAIL() << "no exception";
+  } catch (const std::runtime_error& e) {
+    EXPECT_STREQ(e.what(), "candump log: the input stream failed after line 0");
+  }
+  std::istringstream empty("");
+  CandumpReader empty_reader(empty);
+  EXPECT_EQ(empty_reader.read(r), ReadStatus::end_of_input);
+}
+
 // Every frame form candump writes, canonical: reading then writing gives the same bytes.
 constexpr const char* kCanonicalLog =
     "(1436509052.249713) vcan0 044#2A366C2BBA\n"
@@ -315,8 +361,10 @@ constexpr const char* kCanonicalLog =
     "(1436509052.250004) vcan0 123##0\n"
     "(1436509052.250005) vcan0 123##1112233445566778899AABBCC\n"
     "(1436509052.250006) vcan0 123##4\n"
-    "(1436509052.250007) vcan0 00000123##5" "00112233445566778899AABBCCDDEEFF"
-    "00112233445566778899AABBCCDDEEFF" "00112233445566778899AABBCCDDEEFF"
+    "(1436509052.250007) vcan0 00000123##5"
+    "00112233445566778899AABBCCDDEEFF"
+    "00112233445566778899AABBCCDDEEFF"
+    "00112233445566778899AABBCCDDEEFF"
     "00112233445566778899AABBCCDDEEFF\n"
     "(1436509052.250008) vcan0 20000040#0000000000000000\n"
     "(1436509052.250009) vcan0 20000004#0020000000000000\n"
@@ -504,8 +552,8 @@ TEST(CandumpReader, MillionLineStreamReadsInBoundedMemory) {
   EXPECT_EQ(n, kLines);
   EXPECT_EQ(reader.stats().records, kLines);
   EXPECT_EQ(r.line, kLines);
-  EXPECT_EQ(r.timestamp, std::chrono::seconds{1'700'000'000} +
-                             std::chrono::microseconds{(kLines - 1) * 100});
+  EXPECT_EQ(r.timestamp,
+            std::chrono::seconds{1'700'000'000} + std::chrono::microseconds{(kLines - 1) * 100});
   std::uint64_t expected = 0;
   for (std::uint64_t i = 1; i < kLines; ++i) expected += static_cast<std::uint8_t>(i);
   EXPECT_EQ(checksum, expected);

@@ -97,11 +97,10 @@ TEST(Cia402MasterBringUp, EnablesThreeDrives) {
     EXPECT_TRUE(h.master.axis(i).enabled()) << i;
   }
   const auto ev = h.events();
-  EXPECT_EQ(std::count_if(ev.begin(), ev.end(),
-                          [](const Cia402Event& e) {
-                            return e.kind == Cia402EventKind::axis_enabled;
-                          }),
-            3);
+  EXPECT_EQ(
+      std::count_if(ev.begin(), ev.end(),
+                    [](const Cia402Event& e) { return e.kind == Cia402EventKind::axis_enabled; }),
+      3);
 }
 
 TEST(Cia402MasterBringUp, SetsTheTargetToTheActualPositionBeforeEnabling) {
@@ -118,8 +117,8 @@ TEST(Cia402MasterBringUp, StepsTheControlwordAndChecksEachState) {
   ASSERT_TRUE(h.bring_up());
   std::vector<std::uint16_t> cws;
   for (const auto& f : h.bus_log) {
-    if (f.id == 0x201 && (cws.empty() || cws.back() != get_u16(f.data.data()))) {
-      cws.push_back(get_u16(f.data.data()));
+    if (f.id == 0x201 && (cws.empty() || cws.back() != get_le16(f.data.data()))) {
+      cws.push_back(get_le16(f.data.data()));
     }
   }
   EXPECT_EQ(cws, (std::vector<std::uint16_t>{0x06, 0x07, 0x0F}));
@@ -160,8 +159,8 @@ TEST(Cia402MasterBringUp, ResetsAFaultWithARisingEdge) {
   ASSERT_TRUE(h.master.all_enabled()) << h.master.bring_up_error(0);
   std::vector<std::uint16_t> cws;
   for (const auto& f : h.bus_log) {
-    if (f.id == 0x201 && (cws.empty() || cws.back() != get_u16(f.data.data()))) {
-      cws.push_back(get_u16(f.data.data()));
+    if (f.id == 0x201 && (cws.empty() || cws.back() != get_le16(f.data.data()))) {
+      cws.push_back(get_le16(f.data.data()));
     }
   }
   EXPECT_EQ(cws, (std::vector<std::uint16_t>{0x00, 0x80, 0x06, 0x07, 0x0F}));
@@ -192,6 +191,19 @@ TEST(Cia402MasterBringUp, FailsWithATimeoutOnADriveThatNeverAnswers) {
   EXPECT_TRUE(contains(e, "no boot-up message within 2000 ms")) << e;
 }
 
+TEST(Cia402MasterBringUp, CanStartWithEnterPreOperationalInsteadOfAReset) {
+  Cia402MasterOptions o;
+  o.reset_communication = false;
+  Harness h(o, axes_for({1, 2}));
+  h.record = true;
+  ASSERT_TRUE(h.bring_up()) << h.master.bring_up_error(0);
+  std::vector<std::uint8_t> nmt;
+  for (const auto& f : h.bus_log) {
+    if (f.id == 0x000) nmt.push_back(f.data[0]);
+  }
+  EXPECT_EQ(nmt, (std::vector<std::uint8_t>{0x80, 0x80, 0x01, 0x01}));
+}
+
 TEST(Cia402MasterBringUp, NamesTheSdoStepWhenTheDriveStaysSilent) {
   Cia402MasterOptions o;
   o.reset_communication = false;
@@ -206,9 +218,9 @@ TEST(Cia402MasterBringUp, NamesTheSdoStepWhenTheDriveStaysSilent) {
 TEST(Cia402MasterBringUp, ReportsAnSdoAbortWithItsMeaning) {
   Harness h({1});
   h.to_master_filter = [](CanFrame& f) {
-    if (f.id == 0x581 && get_u16(f.data.data() + 1) == kProducerHeartbeat) {
+    if (f.id == 0x581 && get_le16(f.data.data() + 1) == kProducerHeartbeat) {
       f.data[0] = 0x80;
-      put_u32(f.data.data() + 4, sdo_abort::kInvalidValue);
+      put_le32(f.data.data() + 4, sdo_abort::kInvalidValue);
     }
     return true;
   };
@@ -295,6 +307,69 @@ TEST(Cia402MasterCycle, RecordsReceiveTimestamps) {
   EXPECT_EQ(h.master.axis(0).position_time, h.now + 100us);
   EXPECT_EQ(h.master.axis(0).following_error_time, h.now + 100us);
   EXPECT_EQ(h.master.axis(0).position_age(h.now + 1ms), 900us);
+}
+
+TEST(Cia402MasterCycle, SchedulesSyncAtTheCyclePeriodWithoutDrift) {
+  Cia402Master m({}, axes_for({1}));
+  FrameOutbox out(16);
+  EXPECT_TRUE(m.cycle_due(10ms));
+  m.cycle(10ms, out);
+  EXPECT_FALSE(m.cycle_due(10ms + 999us));
+  EXPECT_TRUE(m.cycle_due(11ms));
+  m.cycle(11ms + 300us, out);  // late
+  EXPECT_EQ(m.next_cycle_time(), 12ms);
+  m.cycle(15ms, out);  // more than a period late: new schedule
+  EXPECT_EQ(m.next_cycle_time(), 16ms);
+  EXPECT_EQ(m.stats().cycle_overruns, 1u);
+}
+
+TEST(Cia402MasterCycle, LetsTheHostUseTheSdoClient) {
+  Harness h({1}, [](Cia402DriveOptions& d) { d.initial_position_counts = -9; });
+  ASSERT_TRUE(h.bring_up());
+  ASSERT_TRUE(h.master.sdo(0).read(kPositionActual, 0, h.now, h.master_out));
+  h.run_until([&] { return !h.master.sdo(0).busy(); }, 100);
+  ASSERT_EQ(h.master.sdo(0).status(), SdoStatus::done);
+  EXPECT_EQ(static_cast<std::int32_t>(h.master.sdo(0).result().value), -9);
+}
+
+TEST(Cia402MasterBringUp, CanDisableTpdo2) {
+  auto axes = axes_for({1});
+  PdoMapping m = PdoMapping::default_for(1);
+  m.tpdo2.enabled = false;
+  axes[0].mapping = m;
+  Harness h({}, axes);
+  ASSERT_TRUE(h.bring_up()) << h.master.bring_up_error(0);
+  h.run(5);
+  EXPECT_FALSE(h.drive(0).mapping().tpdo2.enabled);
+  EXPECT_EQ(h.master.axis(0).tpdo2_received, 0u);
+}
+
+TEST(Cia402MasterBringUp, ExplainsAFailureEvent) {
+  Harness h({1, 5});
+  h.dead.insert(5);
+  ASSERT_FALSE(h.bring_up());
+  bool found = false;
+  for (const auto& e : h.events()) {
+    if (e.kind == Cia402EventKind::bring_up_failed) {
+      found = true;
+      EXPECT_TRUE(contains(h.master.explain(e), "node 5 (axis 1): bring-up failed"))
+          << h.master.explain(e);
+      EXPECT_TRUE(contains(h.master.explain(e), "no boot-up message")) << h.master.explain(e);
+    }
+  }
+  EXPECT_TRUE(found);
+}
+
+TEST(Cia402MasterBringUp, AnEmcyAtBootDoesNotAbortTheBringUp) {
+  Harness h({1});
+  h.power_on();
+  h.master.bring_up_all(h.now);
+  h.step();  // reset communication, boot-up
+  h.drive(0).raise_fault(0x3210, h.now, h.drive_out);
+  h.deliver();
+  ASSERT_TRUE(h.run_until([&] { return !h.master.any_bringing_up(); }));
+  EXPECT_TRUE(h.master.all_enabled()) << h.master.bring_up_error(0);
+  EXPECT_TRUE(Harness::has(h.events(), Cia402EventKind::emcy));
 }
 
 TEST(Cia402MasterCycle, RefusesTargetsWhenNotEnabled) {
@@ -392,6 +467,21 @@ TEST(Cia402MasterMonitoring, DriveFaultStopsTheAxis) {
   EXPECT_TRUE(Harness::has(ev, Cia402EventKind::emcy));
   EXPECT_EQ(h.master.axis(0).phase, AxisPhase::stopped);
   EXPECT_EQ(h.master.axis(0).last_emcy_code, 0x2310);
+}
+
+TEST(Cia402MasterMonitoring, ATargetJumpThatFaultsTheDriveStopsTheAxis) {
+  Harness h({1});
+  h.drive(0) = Cia402Drive({.node = 1, .following_error_window_counts = 10},
+                           [](std::int32_t target) { return target / 2; });  // lags behind
+  ASSERT_TRUE(h.bring_up());
+  h.events();
+  ASSERT_TRUE(h.master.set_target(0, 1000));
+  h.run(3);
+  const auto ev = h.events();
+  ASSERT_TRUE(Harness::has(ev, Cia402EventKind::emcy));
+  EXPECT_EQ(ev[0].code, 0x8611);
+  EXPECT_TRUE(contains(describe(ev[0]), "(following error)")) << describe(ev[0]);
+  EXPECT_EQ(h.master.axis(0).phase, AxisPhase::stopped);
 }
 
 TEST(Cia402MasterMonitoring, FaultBitAloneStopsTheAxis) {
@@ -514,7 +604,7 @@ TEST(Cia402MasterMonitoring, StopsAfterTooManyMissingTpdos) {
 TEST(Cia402MasterMonitoring, CountsAndReportsUnknownCobIds) {
   Harness h({1});
   ReceivedFrame rx;
-  rx.frame = make_frame(0x3F0, std::array<std::uint8_t, 2>{1, 2});
+  rx.frame = make_canopen_frame(0x3F0, std::array<std::uint8_t, 2>{1, 2});
   h.master.on_frame(rx);
   h.master.on_frame(rx);
   EXPECT_EQ(h.master.stats().unknown_cob_ids, 2u);
@@ -538,7 +628,7 @@ TEST(Cia402MasterMonitoring, MalformedEmcyStops) {
   ASSERT_TRUE(h.bring_up());
   h.events();
   ReceivedFrame rx;
-  rx.frame = make_frame(0x081, std::array<std::uint8_t, 3>{0x10, 0x23, 0x01});
+  rx.frame = make_canopen_frame(0x081, std::array<std::uint8_t, 3>{0x10, 0x23, 0x01});
   h.master.on_frame(rx);
   EXPECT_EQ(h.master.axis(0).phase, AxisPhase::stopped);
   EXPECT_TRUE(Harness::has(h.events(), Cia402EventKind::malformed_frame));

@@ -21,6 +21,14 @@ autoshaper_cli_test(design_text_frequency 2 "Could not convert: --frequency-hz =
   design --frequency-hz abc --damping 0.1)
 autoshaper_cli_test(design_damping_one 2 "--damping must be in \\[0, 1\\), got 1"
   design --frequency-hz 5 --damping 1)
+autoshaper_cli_test(design_numeric_paper 0 "0\\.5103[0-9]* +0\\.4519"
+  design --numeric --constraints zero-vibration-derivatives:1,0.2,1)
+autoshaper_cli_test(design_numeric_two_modes 0 "\"converged\": true"
+  design --numeric --constraints zero-derivatives:4,0.02,1 --constraints zero-derivatives:11,0.05,1 --json)
+autoshaper_cli_test(design_numeric_bad_block 2 "--constraints 'zero-derivatives:4,x,1': 'x' is not a finite number"
+  design --numeric --constraints zero-derivatives:4,x,1)
+autoshaper_cli_test(design_numeric_unknown_block 2 "expected zero-derivatives"
+  design --numeric --constraints wiggle:4,0.1)
 autoshaper_cli_test(design_missing_damping 2 "--damping is required"
   design --frequency-hz 5)
 autoshaper_cli_test(design_unknown_shaper 2 "unknown shaper 'zvx'"
@@ -41,3 +49,9 @@ autoshaper_cli_test(sensitivity_plot 0 "plot written"
   sensitivity --shaper zv,zvd,ei --frequency-hz 1 --damping 0.2 --plot ${CMAKE_CURRENT_BINARY_DIR}/fig1.png)
 autoshaper_cli_test(sensitivity_csv_unwritable 2 "--csv: cannot write"
   sensitivity --frequency-hz 1 --damping 0.2 --csv /nonexistent/dir/x.csv)
+
+add_executable(identify_cli_tests identify_cli_test.cpp)
+target_link_libraries(identify_cli_tests PRIVATE GTest::gtest GTest::gtest_main fmt::fmt nlohmann_json::nlohmann_json)
+target_compile_definitions(identify_cli_tests PRIVATE AUTOSHAPER_BINARY="$<TARGET_FILE:autoshaper>")
+add_dependencies(identify_cli_tests autoshaper)
+gtest_discover_tests(identify_cli_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS tools)

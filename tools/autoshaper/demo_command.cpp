@@ -18,9 +18,7 @@ namespace {
 void write_plot(const host::DemoResult& r, const host::DemoOptions& o, const std::string& path) {
   tools::Figure fig;
   fig.title = fmt::format(
-      "autoshaper demo: residual vibration after each move (RMS, % of the same move unshaped); "
-      "payload change at move {}",
-      r.payload_change_move);
+      "Residual vibration caused by each move, % of the same move unshaped (< 0.1 % drawn at 0.1 %)");
   int axes = 0;
   for (const auto& m : r.moves) axes = std::max(axes, m.axis);
   for (int a = 1; a <= axes; ++a) {
@@ -30,26 +28,26 @@ void write_plot(const host::DemoResult& r, const host::DemoOptions& o, const std
       modes += fmt::format("{}{:g} Hz, ζ {:g}", modes.empty() ? "" : " + ", m.frequency_hz, m.damping_ratio);
     const bool changed = r.payload_change_move > 0 && static_cast<std::size_t>(a - 1) == o.payload_axis;
     p.title = fmt::format("axis {} (node {}): mode {}{}", a, o.axes[static_cast<std::size_t>(a - 1)].node, modes,
-                          changed ? fmt::format(", first mode {:+.0f} % at move {} (dotted line)",
+                          changed ? fmt::format(", mode {:+.0f} % at move {} (vertical line)",
                                                 100 * o.payload_change, r.payload_change_move)
                                   : "");
     p.x_label = "move";
-    p.y_label = "residual vibration, % of unshaped (log)";
+    p.y_label = "% of unshaped (dashed: 5 %)";
     p.log_y = true;
-    p.y_min = 0.3;
+    p.y_min = 0.1;
     p.y_max = 200;
     tools::Series none{"no shaper", {}, {}, "linespoints", "#888888", 2.0, true};
-    tools::Series fixed{"ZVD tuned once at the initial frequency", {}, {}, "linespoints", "#d62728", 2.0, false};
-    tools::Series adaptive{"autoshaper (adaptive)", {}, {}, "linespoints", "#1f77b4", 2.5, false};
+    tools::Series fixed{"ZVD fixed at 1st f", {}, {}, "linespoints", "#d62728", 2.0, false};
+    tools::Series adaptive{"autoshaper", {}, {}, "linespoints", "#1f77b4", 2.5, false};
     for (const auto& m : r.moves) {
       if (m.axis != a) continue;
       const double x = m.move;
       none.x.push_back(x);
       none.y.push_back(m.unshaped_residual_vibration_percent);
       fixed.x.push_back(x);
-      fixed.y.push_back(std::max(0.3, m.fixed_zvd_residual_vibration_percent));
+      fixed.y.push_back(std::max(0.1, m.fixed_zvd_residual_vibration_percent));
       adaptive.x.push_back(x);
-      adaptive.y.push_back(std::max(0.3, m.residual_vibration_percent));
+      adaptive.y.push_back(std::max(0.1, m.residual_vibration_percent));
     }
     p.series = {none, fixed, adaptive};
     p.horizontal_lines = {5.0};  // the 5 % tolerance

@@ -43,6 +43,7 @@ int main(int argc, char** argv) {
   cli::Runner run;
   cli::add_design_command(app, run);
   cli::add_sensitivity_command(app, run);
+  cli::add_identify_command(app, run);
   cli::add_host_command(app, run);
   cli::add_virtual_axis_command(app, run);
   cli::add_demo_command(app, run);

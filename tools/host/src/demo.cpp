@@ -63,6 +63,10 @@ struct AxisRun {
   std::unique_ptr<shaping::DiscreteShaper> zvd;
   std::unique_ptr<shaping::StreamingShaper> zvd_stream;
   sim::ResidualMeter m_auto, m_unshaped, m_fixed;
+  // Each machine as it would go on without this move (target held at the move's start): the
+  // ringing left by earlier moves, subtracted so that a move is judged by what it causes.
+  std::unique_ptr<sim::FlexiblePlant> free_auto, free_unshaped, free_fixed;
+  double move_start = 0.0;
   int move = 0;  // in progress on the sims' timeline
   int waited_for = 0;
   DemoMove row;
@@ -235,6 +239,7 @@ DemoResult run_demo(const DemoOptions& o, std::ostream* progress) {
     r.row_open = false;
   };
 
+  const bool tuner = axis_status(plugin.status_json(), 0).contains("identified_moves");
   const double end_s = player.end_s();
   for (;;) {
     const double t = static_cast<double>((now - program_start).count()) * 1e-9;
@@ -260,7 +265,14 @@ DemoResult run_demo(const DemoOptions& o, std::ostream* progress) {
           r.unshaped->set_frequency_hz(0, f);
           r.fixed->set_frequency_hz(0, f);
         }
+        r.move_start = m->profile.start();
+        r.free_auto = std::make_unique<sim::FlexiblePlant>(r.bus_axis->plant());
+        r.free_unshaped = std::make_unique<sim::FlexiblePlant>(*r.unshaped);
+        r.free_fixed = std::make_unique<sim::FlexiblePlant>(*r.fixed);
         result.events += plugin.take_events();
+        // The plugin's status is a snapshot its worker refreshes: give it a moment to show the
+        // shaper the real-time path adopted during the dwell.
+        if (tuner) std::this_thread::sleep_for(std::chrono::milliseconds(15));
         const json a = axis_status(plugin.status_json(), i);
         DemoMove row;
         row.axis = static_cast<int>(i) + 1;
@@ -292,13 +304,21 @@ DemoResult run_demo(const DemoOptions& o, std::ostream* progress) {
       }
       const double yu = r.unshaped->step(target);
       const double yf = r.fixed->step(r.zvd_stream->step(target));
-      if (m && o.window.contains(t - m->end_s)) {
-        r.m_unshaped.add(yu);
-        r.m_fixed.add(yf);
+      if (m) {
+        // Superposition: this move's own response is the machine's minus its free response.
+        const double fu = r.free_unshaped->step(r.move_start) - r.move_start;
+        const double ff = r.free_fixed->step(r.move_start) - r.move_start;
+        if (o.window.contains(t - m->end_s)) {
+          r.m_unshaped.add(yu - fu);
+          r.m_fixed.add(yf - ff);
+        }
+        // The axis on the bus runs two cycles behind: the target computed now goes out after
+        // this SYNC and becomes its set-point at the next one (CSP). Its free copy was taken
+        // at the same cycle and steps with it.
+        const double fa = r.free_auto->position() - r.move_start;
+        if (o.window.contains(t - m->end_s - 2.0 * T)) r.m_auto.add(r.bus_axis->plant().position() - fa);
+        r.free_auto->step(r.move_start);
       }
-      // The axis on the bus runs two cycles behind: the target computed now goes out after
-      // this SYNC and becomes its set-point at the next one (CSP).
-      if (m && o.window.contains(t - m->end_s - 2.0 * T)) r.m_auto.add(r.bus_axis->plant().position());
     }
     turn();
   }

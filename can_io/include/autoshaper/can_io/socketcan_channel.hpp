@@ -26,17 +26,20 @@
 namespace autoshaper::can_io {
 
 struct SocketCanOptions {
-  bool fd_frames = true;           // request CAN_RAW_FD_FRAMES (tolerates ENOPROTOOPT)
-  bool receive_own = false;        // CAN_RAW_RECV_OWN_MSGS: own frames back, flagged `own`
-  bool loopback = true;            // CAN_RAW_LOOPBACK: other local sockets see our frames
-  bool join_filters = false;       // CAN_RAW_JOIN_FILTERS (kernel >= 4.1)
+  bool fd_frames = true;      // request CAN_RAW_FD_FRAMES (tolerates ENOPROTOOPT)
+  bool receive_own = false;   // CAN_RAW_RECV_OWN_MSGS: own frames back, flagged `own`
+  bool loopback = true;       // CAN_RAW_LOOPBACK: other local sockets see our frames
+  bool join_filters = false;  // CAN_RAW_JOIN_FILTERS (kernel >= 4.1)
   // Error classes to receive as error frames (CAN_RAW_ERR_FILTER); 0 receives none. The
   // default takes the ones a CANopen host acts on.
   std::uint32_t error_mask = error_class::kBusOff | error_class::kRestarted |
                              error_class::kController | error_class::kTxTimeout |
                              error_class::kNoAck | error_class::kTransceiver;
   std::vector<CanFilter> filters{kAcceptAll};  // empty: a send-only socket
-  int receive_buffer_bytes = 0;    // SO_RCVBUF; 0 keeps the kernel default
+  int receive_buffer_bytes = 0;                // SO_RCVBUF; 0 keeps the kernel default
+
+  // At most 512 filters (CAN_RAW_FILTER_MAX), receive_buffer_bytes not negative.
+  bool is_valid(std::string* error = nullptr) const;
 };
 
 class SocketCanChannel final : public CanChannel {
@@ -52,7 +55,8 @@ class SocketCanChannel final : public CanChannel {
 
   // Opens (or reopens) the channel. Fails with std::errc::no_such_device for a missing
   // interface, CanErrc::interface_name_too_long, address_family_not_supported when the kernel
-  // has no CAN, or the failing call's errno.
+  // has no CAN, invalid_argument for invalid options, or the failing call's errno. The throwing
+  // form names the interface and, for the first two, says what to check.
   bool open(std::string_view interface, const SocketCanOptions& options, std::error_code& ec);
   void open(std::string_view interface, const SocketCanOptions& options = {});
   void close() noexcept;

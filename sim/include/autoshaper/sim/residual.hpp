@@ -6,6 +6,9 @@
 // command has finished too. The vibration is the RMS of e over the window, and a variant's
 // residual is reported in % of the unshaped variant's RMS over the same window on the same
 // move: for a lightly damped mode that is the seed's V (12) of the shaper at the true plant.
+// Where earlier moves still ring, the demo feeds the meter the move's own response (the
+// machine's position minus a copy of it left to ring freely with the target held), so that
+// a move is judged by what it causes and not by what it inherited.
 #pragma once
 
 #include <cstddef>

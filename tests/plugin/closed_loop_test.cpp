@@ -1,0 +1,319 @@
+// The tuning loop of one axis in closed loop with an exact plant (worker driven by hand).
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <chrono>
+#include <cstdlib>
+#include <thread>
+#include <string>
+#include <vector>
+
+#include "plant.hpp"
+
+namespace autoshaper::plugin::testing {
+namespace {
+
+const char* kOneAxis = R"({"axes": [{"node_id": 1}]})";
+
+std::string events_of(Instance& instance) {
+  std::string all;
+  std::vector<char> buffer(1 << 16);
+  std::size_t n = 0;
+  while (instance.events().take(buffer.data(), buffer.size(), &n) && n > 0)
+    all.append(buffer.data(), n);
+  return all;
+}
+
+std::size_t count(const std::string& text, const std::string& what) {
+  std::size_t n = 0;
+  for (std::size_t p = text.find(what); p != std::string::npos; p = text.find(what, p + 1)) ++n;
+  return n;
+}
+
+void print(const char* label, int move, const MoveResult& r, const AxisTuner& tuner) {
+  std::printf("%s move %d: shaper %u (%s, %.3f s) residual %.2f %% of unshaped (%.1f / %.1f)\n",
+              label, move, r.shaper_id,
+              tuner.status()["shaper"]["description"].get<std::string>().c_str(),
+              tuner.active_shaper().duration_s(), 100.0 * r.ratio(), r.shaped_residual,
+              r.unshaped_residual);
+}
+
+// Runs moves until the ratio is under `limit`; returns the 1-based move where it first was,
+// and checks that it stays there for `hold` more moves.
+int moves_until_under(Loop& loop, const char* label, double limit, int max_moves, int hold,
+                      double& distance) {
+  int first = 0;
+  for (int k = 1; k <= max_moves + hold; ++k) {
+    const MoveResult r = loop.move(distance);
+    distance = -distance;
+    print(label, k, r, loop.tuner());
+    if (std::getenv("AUTOSHAPER_TEST_EVENTS")) std::printf("%s", events_of(loop.instance()).c_str());
+    if (first == 0 && r.ratio() <= limit) {
+      first = k;
+    } else if (first != 0) {
+      EXPECT_LE(r.ratio(), limit) << label << " move " << k;
+    }
+    if (first == 0 && k >= max_moves) return 0;
+    if (first != 0 && k >= first + hold) break;
+  }
+  return first;
+}
+
+TEST(ClosedLoop, OneModeFromNoShaperUnderFivePercentWithinThreeMoves) {
+  Loop loop(kOneAxis, {{4.0, 0.02, 1.0}});
+  double distance = 20000.0;
+  const int first = moves_until_under(loop, "one mode", 0.05, 3, 2, distance);
+  EXPECT_GE(first, 1);
+  EXPECT_LE(first, 3);
+}
+
+TEST(ClosedLoop, FollowsAThirtyPercentFrequencyDropWithinThreeMoves) {
+  Loop loop(kOneAxis, {{4.0, 0.02, 1.0}});
+  double distance = 20000.0;
+  ASSERT_GT(moves_until_under(loop, "before", 0.05, 3, 2, distance), 0);
+  loop.set_frequency(0, 4.0 * 0.7);
+  const int first = moves_until_under(loop, "after -30 %", 0.05, 3, 1, distance);
+  EXPECT_GE(first, 1);
+  EXPECT_LE(first, 3);
+}
+
+TEST(ClosedLoop, TwoModesShapedTogetherUnderFivePercentWithinThreeMoves) {
+  Loop loop(kOneAxis, {{4.0, 0.02, 0.7}, {11.0, 0.05, 0.3}});
+  double distance = 20000.0;
+  const int first = moves_until_under(loop, "two modes", 0.05, 3, 2, distance);
+  EXPECT_GE(first, 1);
+  EXPECT_LE(first, 3);
+  EXPECT_GE(loop.tuner().status()["estimate"].size(), 2u);
+}
+
+TEST(ClosedLoop, TwoModesFollowAThirtyPercentDropOfTheFirst) {
+  Loop loop(kOneAxis, {{4.0, 0.02, 0.7}, {11.0, 0.05, 0.3}});
+  double distance = 20000.0;
+  ASSERT_GT(moves_until_under(loop, "two modes before", 0.05, 3, 1, distance), 0);
+  loop.set_frequency(0, 4.0 * 0.7);
+  const int first = moves_until_under(loop, "two modes after", 0.05, 3, 1, distance);
+  EXPECT_GE(first, 1);
+  EXPECT_LE(first, 3);
+}
+
+TEST(ClosedLoop, RollsBackWhenASwapMakesThingsWorse) {
+  Loop loop(kOneAxis, {{4.0, 0.02, 1.0}});
+  double distance = 20000.0;
+  ASSERT_GT(moves_until_under(loop, "tune", 0.05, 3, 2, distance), 0);
+  for (int k = 0; k < 5 && !loop.tuner().status()["verifying_shaper_id"].is_null(); ++k) {
+    loop.move(distance);
+    distance = -distance;
+  }
+  ASSERT_TRUE(loop.tuner().status()["verifying_shaper_id"].is_null());
+  const std::uint32_t good = loop.tuner().active_shaper_id();
+  const double good_duration = loop.tuner().active_shaper().duration_s();
+  (void)events_of(loop.instance());
+  // A confident but wrong estimate (+40 %): the swap to it must be undone.
+  identification::ModeEstimate wrong;
+  wrong.frequency_hz = 5.6;
+  wrong.damping_ratio = 0.02;
+  wrong.frequency_std_hz = 0.005;
+  wrong.damping_ratio_std = 0.002;
+  wrong.contribution = 1.0;
+  loop.tuner().inject_estimates({wrong});
+  for (int k = 0; k < 6; ++k) {
+    const MoveResult r = loop.move(distance);
+    distance = -distance;
+    print("rollback", k + 1, r, loop.tuner());
+  }
+  const std::string events = events_of(loop.instance());
+  EXPECT_EQ(count(events, "\"event\":\"rollback\""), 1u) << events;
+  EXPECT_EQ(loop.tuner().status()["rollbacks"], 1u);
+  EXPECT_NE(loop.tuner().active_shaper_id(), good);  // a new object, the same shaper
+  EXPECT_NEAR(loop.tuner().active_shaper().duration_s(), good_duration, 0.05 * good_duration);
+  const MoveResult last = loop.move(distance);
+  EXPECT_LE(last.ratio(), 0.05);
+}
+
+TEST(ClosedLoop, RecommendModeReportsButNeverSwaps) {
+  Loop loop(R"({"axes": [{"node_id": 1, "mode": "recommend"}]})", {{4.0, 0.02, 1.0}});
+  double distance = 20000.0;
+  const std::uint32_t initial = loop.instance().rt(0).active_id();
+  for (int k = 0; k < 4; ++k) {
+    loop.move(distance);
+    distance = -distance;
+  }
+  EXPECT_EQ(loop.instance().rt(0).active_id(), initial);
+  const auto status = loop.tuner().status();
+  EXPECT_EQ(status["swaps"], 0u);
+  EXPECT_EQ(status["swaps_published"], 0u);
+  ASSERT_FALSE(status["recommendation"].is_null());
+  EXPECT_TRUE(status["recommendation"].contains("shaper")) << status.dump();
+  EXPECT_GE(status["identified_moves"], 1u);
+}
+
+TEST(ClosedLoop, FixedModeNeverIdentifies) {
+  Loop loop(R"({"axes": [{"node_id": 1, "mode": "fixed",
+                "initial_shaper": {"type": "zvd", "frequency_hz": 4.0, "damping_ratio": 0.02}}]})",
+            {{4.0, 0.02, 1.0}});
+  double distance = 20000.0;
+  const std::uint32_t initial = loop.instance().rt(0).active_id();
+  for (int k = 0; k < 3; ++k) {
+    const MoveResult r = loop.move(distance);
+    distance = -distance;
+    EXPECT_LE(r.ratio(), 0.05);  // the configured shaper is applied
+  }
+  const auto status = loop.tuner().status();
+  EXPECT_EQ(loop.instance().rt(0).active_id(), initial);
+  EXPECT_EQ(status["identified_moves"], 0u);
+  EXPECT_EQ(status["unidentified_moves"], 0u);
+  EXPECT_TRUE(status["estimate"].empty());
+  EXPECT_EQ(status["moves"], 3u);
+}
+
+TEST(ClosedLoop, ARedesignOutsideTheBoundsIsRejectedWithItsReasonAndTheOldShaperStays) {
+  // 4 Hz is below the configured band: nothing may be shaped.
+  Loop loop(R"({"axes": [{"node_id": 1, "bounds": {"frequency_min_hz": 6.0}}]})",
+            {{4.0, 0.02, 1.0}});
+  double distance = 20000.0;
+  const std::uint32_t initial = loop.instance().rt(0).active_id();
+  for (int k = 0; k < 2; ++k) {
+    loop.move(distance);
+    distance = -distance;
+  }
+  const auto status = loop.tuner().status();
+  EXPECT_EQ(loop.instance().rt(0).active_id(), initial);
+  EXPECT_GE(status["rejections"], 1u) << status.dump();
+  EXPECT_GE(status["rejection_reasons"].value("frequency_out_of_bounds", 0u), 1u)
+      << status.dump();
+  const std::string events = events_of(loop.instance());
+  EXPECT_NE(events.find("\"reason\":\"frequency_out_of_bounds\""), std::string::npos);
+}
+
+TEST(ClosedLoop, TheShapedTargetNeverStepsMoreThanTheMoveItself) {
+  Loop loop(kOneAxis, {{4.0, 0.02, 1.0}});
+  double distance = 20000.0;
+  for (int k = 0; k < 4; ++k) {
+    const MoveResult r = loop.move(distance);
+    distance = -distance;
+    EXPECT_LE(r.max_shaped_step, r.max_target_step + 1e-6) << "move " << k + 1;
+  }
+  EXPECT_GE(loop.tuner().status()["swaps"], 1u);
+}
+
+// Two modes of similar weight, excited by a short acceleration: both must be shaped, by one
+// convolved shaper.
+TEST(ClosedLoop, TwoComparableModesAreShapedByOneConvolvedShaper) {
+  Loop loop(kOneAxis, {{4.0, 0.02, 0.5}, {9.0, 0.03, 0.5}});
+  int first = 0;
+  double distance = 20000.0;
+  for (int k = 1; k <= 6; ++k) {
+    const MoveResult r = loop.move(distance, 3.0, 0.03, 0.2);
+    distance = -distance;
+    print("comparable modes", k, r, loop.tuner());
+    if (first == 0 && r.ratio() <= 0.05) first = k;
+  }
+  EXPECT_GE(first, 1);
+  EXPECT_LE(first, 3);
+  const std::string description = loop.tuner().status()["shaper"]["description"];
+  EXPECT_NE(description.find('*'), std::string::npos) << description;
+}
+
+TEST(ClosedLoop, FreezeKeepsTheShaperAndReportsARecommendation) {
+  Loop loop(kOneAxis, {{4.0, 0.02, 1.0}});
+  std::string error;
+  ASSERT_EQ(loop.instance().command(0, TunerCommand::freeze, "on", &error), Result::ok) << error;
+  const std::uint32_t initial = loop.instance().rt(0).active_id();
+  loop.move(20000.0);
+  loop.move(-20000.0);
+  EXPECT_EQ(loop.instance().rt(0).active_id(), initial);
+  EXPECT_FALSE(loop.tuner().status()["recommendation"].is_null());
+  ASSERT_EQ(loop.instance().command(0, TunerCommand::freeze, "off", &error), Result::ok);
+  loop.move(20000.0);
+  EXPECT_NE(loop.instance().rt(0).active_id(), initial);
+}
+
+TEST(ClosedLoop, ResetReturnsToTheInitialShaperAndRollBackToTheLastGood) {
+  Loop loop(kOneAxis, {{4.0, 0.02, 1.0}});
+  double distance = 20000.0;
+  ASSERT_GT(moves_until_under(loop, "tune", 0.05, 3, 2, distance), 0);
+  const double tuned = loop.tuner().active_shaper().duration_s();
+  ASSERT_GT(tuned, 0.0);
+  std::string error;
+  EXPECT_EQ(loop.instance().command(0, TunerCommand::roll_back, "", &error),
+            Result::invalid_argument);  // already on the last good one
+  EXPECT_NE(error.find("last good"), std::string::npos) << error;
+  ASSERT_EQ(loop.instance().command(0, TunerCommand::set_mode, "recommend", &error), Result::ok);
+  ASSERT_EQ(loop.instance().command(0, TunerCommand::reset, "", &error), Result::ok) << error;
+  loop.move(distance);
+  distance = -distance;
+  EXPECT_EQ(loop.tuner().active_shaper().duration_s(), 0.0);  // none, as configured
+  EXPECT_TRUE(loop.tuner().status()["estimate"].size() <= 1u);
+  ASSERT_EQ(loop.instance().command(0, TunerCommand::set_mode, "auto", &error), Result::ok);
+  ASSERT_EQ(loop.instance().command(0, TunerCommand::reidentify, "", &error), Result::ok);
+  const MoveResult r1 = loop.move(distance);
+  distance = -distance;
+  EXPECT_GT(r1.ratio(), 0.5);  // unshaped move: identified, redesigned
+  const MoveResult r2 = loop.move(distance);
+  EXPECT_LE(r2.ratio(), 0.05);
+}
+
+TEST(ClosedLoop, NoisyEncoderStillConvergesWithinThreeMoves) {
+  Loop loop(kOneAxis, {{4.0, 0.02, 1.0}}, 1e-3, /*noise_counts=*/3.0, /*seed=*/7);
+  double distance = 20000.0;
+  const int first = moves_until_under(loop, "noisy", 0.05, 3, 2, distance);
+  EXPECT_GE(first, 1);
+  EXPECT_LE(first, 3);
+}
+
+TEST(ClosedLoop, StatusReportsShaperEstimateResidualAndCounts) {
+  Loop loop(kOneAxis, {{4.0, 0.02, 1.0}});
+  loop.move(20000.0);
+  loop.move(-20000.0);
+  const auto axis = nlohmann::json::parse(loop.instance().status_json())["axes"][0];
+  EXPECT_EQ(axis["mode"], "auto");
+  EXPECT_GE(axis["shaper"]["impulses"].size(), 2u);
+  ASSERT_EQ(axis["estimate"].size(), 1u) << axis.dump();
+  EXPECT_NEAR(axis["estimate"][0]["frequency_hz"].get<double>(), 4.0, 0.04);
+  EXPECT_GT(axis["estimate"][0]["frequency_std_hz"].get<double>(), 0.0);
+  EXPECT_EQ(axis["moves"], 2u);
+  EXPECT_TRUE(axis["last_move"].contains("residual_vibration"));
+  EXPECT_EQ(axis["swaps"], 1u);
+  EXPECT_EQ(axis["rollbacks"], 0u);
+  EXPECT_EQ(axis["rejections"], 0u);
+  EXPECT_EQ(axis["nan_targets_ignored"], 0u);
+  EXPECT_EQ(axis["ring_overflows"], 0u);
+  EXPECT_EQ(axis["cycles"], 2u * 3400u);
+}
+
+TEST(ClosedLoop, RunsWithTheWorkerThread) {
+  // The same loop, the worker on its own thread (timing is the OS's: only the outcome is checked).
+  auto config = parse_config(R"({"axes": [{"node_id": 1}], "worker_period_s": 0.001})", nullptr);
+  ASSERT_TRUE(config);
+  Instance instance(std::move(*config));
+  std::string error;
+  ASSERT_EQ(instance.activate(1e-3, &error), Result::ok) << error;
+  Plant plant({{4.0, 0.02, 1.0}}, 1e-3);
+  double measured = 0.0, position = 0.0;
+  std::int64_t t = 1'000'000'000;
+  for (int move = 0; move < 4; ++move) {
+    const double distance = move % 2 ? -20000.0 : 20000.0;
+    plant.reset(position);
+    measured = position;
+    for (int k = 0; k < 3400; ++k) {
+      const double target = std::round(position + trapezoid(k * 1e-3, distance, 0.1, 0.2));
+      RtMeasurement m{std::round(measured), t, true};
+      double shaped = 0.0;
+      ASSERT_EQ(instance.process(0, t, target, &m, &shaped), Result::ok);
+      measured = plant.step(shaped);
+      t += 1'000'000;
+      if (k % 100 == 99) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
+    position += distance;
+    // Let the worker finish this move's window before the next move starts.
+    for (int w = 0; w < 200 && instance.rt(0).swap_pending(); ++w)
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  ASSERT_EQ(instance.deactivate(), Result::ok);
+  const auto status = nlohmann::json::parse(instance.status_json())["axes"][0];
+  EXPECT_GE(status["swaps"], 1u) << status.dump();
+  EXPECT_EQ(status["ring_overflows"], 0u);
+}
+
+}  // namespace
+}  // namespace autoshaper::plugin::testing
