@@ -54,3 +54,7 @@ if(COMMAND autoshaper_vcan_test)
   autoshaper_vcan_test(demo_vcan_tests)
 endif()
 add_dependencies(demo_vcan_tests fake_plugin_passthrough)
+if(COMMAND autoshaper_vcan_command AND TARGET autoshaper_plugin)
+  autoshaper_vcan_command(${CMAKE_CURRENT_SOURCE_DIR}/host_vcan_smoke "'$<TARGET_FILE:autoshaper>'"
+                          "'$<TARGET_FILE:autoshaper_plugin>'")
+endif()

@@ -75,10 +75,12 @@ HostConfig parse_host_config(std::string_view text) {
           fail(where, p, fmt::format("must be in [0.0001, 0.1] s, got {}", c.cycle_period_s));
       } else if (it.key() == "heartbeat_ms") {
         c.heartbeat_ms = static_cast<std::uint16_t>(integer(*it, where, p, 0, 65535));
+      } else if (it.key() == "max_missing_cycles") {
+        c.max_missing_cycles = static_cast<unsigned>(integer(*it, where, p, 1, 1000));
       } else if (it.key() == "realtime_priority") {
         c.realtime_priority = static_cast<int>(integer(*it, where, p, 1, 99));
       } else {
-        fail(where, p, "unknown field (expected cycle_period_s, heartbeat_ms, realtime_priority)");
+        fail(where, p, "unknown field (expected cycle_period_s, heartbeat_ms, max_missing_cycles, realtime_priority)");
       }
     }
     doc.erase("host");

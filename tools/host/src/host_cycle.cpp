@@ -22,6 +22,7 @@ std::vector<can_io::Cia402AxisConfig> master_axes(const HostConfig& c) {
 can_io::Cia402MasterOptions master_options(const HostConfig& c) {
   can_io::Cia402MasterOptions o;
   o.cycle_period = std::chrono::nanoseconds(static_cast<std::int64_t>(std::llround(c.cycle_period_s * 1e9)));
+  o.max_missing_cycles = c.max_missing_cycles;
   return o;
 }
 
