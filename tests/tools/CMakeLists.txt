@@ -55,3 +55,22 @@ target_link_libraries(identify_cli_tests PRIVATE GTest::gtest GTest::gtest_main 
 target_compile_definitions(identify_cli_tests PRIVATE AUTOSHAPER_BINARY="$<TARGET_FILE:autoshaper>")
 add_dependencies(identify_cli_tests autoshaper)
 gtest_discover_tests(identify_cli_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS tools)
+
+# host, virtual-axis, demo: refusals that need no CAN interface, and the demo's JSON.
+set(HOST_DATA ${PROJECT_SOURCE_DIR}/tests/host/data)
+autoshaper_cli_test(host_corrupt_config 2 "autoshaper host: '.*corrupt_config.json': config: not valid JSON"
+  host --iface vcan0 --config ${HOST_DATA}/corrupt_config.json --plugin /nonexistent.so)
+autoshaper_cli_test(host_missing_plugin 2 "autoshaper host: cannot load plugin '/nonexistent/plugin.so'"
+  host --iface vcan0 --config ${HOST_DATA}/one_axis.json --plugin /nonexistent/plugin.so)
+autoshaper_cli_test(host_abi_mismatch 2 "ABI mismatch: it refused ABI major 1"
+  host --iface vcan0 --config ${HOST_DATA}/one_axis.json --plugin $<TARGET_FILE:fake_plugin_wrong_abi>)
+autoshaper_cli_test(virtual_axis_bad_mode 2 "--mode '4,x': 'x' is not a number"
+  virtual-axis --iface vcan0 --mode 4,x)
+autoshaper_cli_test(virtual_axis_bad_drift 2 "drift '-30%@later': time 'later' is not a number"
+  virtual-axis --iface vcan0 --mode 4,0.02 --drift=-30%@later)
+autoshaper_cli_test(demo_abi_mismatch 2 "ABI mismatch"
+  demo --moves 1 --plugin $<TARGET_FILE:fake_plugin_wrong_abi>)
+if(TARGET autoshaper_plugin)
+  autoshaper_cli_test(demo_json 0 "\"payload_change_move\": 2"
+    demo --moves 3 --payload-move 2 --json)
+endif()
