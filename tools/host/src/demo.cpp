@@ -343,8 +343,9 @@ DemoResult run_demo(const DemoOptions& o, std::ostream* progress) {
 void print_demo_table(const DemoResult& r, std::ostream& out) {
   out << fmt::format("plugin {}, bus {}, {:.1f} s simulated in {:.1f} s\n", r.plugin, r.bus, r.simulated_s,
                      r.wall_s);
-  out << "residual vibration: RMS of the load position error after each move, in % of the same\n"
-         "move without a shaper; fixed ZVD: tuned once at the initial frequency\n";
+  out << "residual vibration: RMS of the load position error each move causes, 0.6 to 1.6 s after\n"
+         "its profile ends, in % of the same move without a shaper; fixed ZVD: designed once for the\n"
+         "initial frequency\n";
   out << fmt::format("{:>4} {:>4} {:>8} {:>17} {:<28} {:>7} {:>10} {:>9} {:>9}\n", "axis", "move",
                      "true Hz", "estimate Hz", "shaper", "dur s", "autoshaper", "fixed ZVD", "unshaped");
   for (const DemoMove& m : r.moves) {
