@@ -29,7 +29,7 @@ foreach(v ${_fake_variants})
   add_dependencies(host_tests fake_plugin_${name})
 endforeach()
 
-# The acceptance scenario with the real plugin (skipped where it is not built).
+# The acceptance scenario with the real plugin (fails where it is not built).
 autoshaper_test(demo_acceptance_tests
   SOURCES demo_acceptance_test.cpp
   LIBS autoshaper::host

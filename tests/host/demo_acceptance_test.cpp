@@ -1,5 +1,5 @@
 // The acceptance scenario of issue 4 over the in-process bus: the default demo with the real
-// plugin. Skipped when the plugin is not part of the build.
+// plugin. Fails (never skips) when the plugin is not part of the build.
 #include <algorithm>
 #include <cmath>
 
@@ -32,7 +32,7 @@ std::vector<DemoMove> axis_moves(const DemoResult& r, int axis) {
 
 TEST(DemoAcceptance, FromNoShaperUnderFivePercentWithinThreeMoves) {
 #ifndef AUTOSHAPER_REAL_PLUGIN
-  GTEST_SKIP() << "the plugin (plugin/CMakeLists.txt) is not part of this build";
+  FAIL() << "the plugin (plugin/CMakeLists.txt) is not part of this build";
 #else
   const DemoResult& r = default_run();
   for (int axis : {1, 2}) {
@@ -49,7 +49,7 @@ TEST(DemoAcceptance, FromNoShaperUnderFivePercentWithinThreeMoves) {
 
 TEST(DemoAcceptance, AfterThePayloadChangeBackUnderFivePercentWithinThreeMoves) {
 #ifndef AUTOSHAPER_REAL_PLUGIN
-  GTEST_SKIP() << "the plugin is not part of this build";
+  FAIL() << "the plugin is not part of this build";
 #else
   const DemoResult& r = default_run();
   const auto moves = axis_moves(r, 1);
@@ -63,7 +63,7 @@ TEST(DemoAcceptance, AfterThePayloadChangeBackUnderFivePercentWithinThreeMoves) 
 
 TEST(DemoAcceptance, AFixedZvdAtTheOldFrequencyStaysNearTwentyPercent) {
 #ifndef AUTOSHAPER_REAL_PLUGIN
-  GTEST_SKIP() << "the plugin is not part of this build";
+  FAIL() << "the plugin is not part of this build";
 #else
   const auto moves = axis_moves(default_run(), 1);
   for (std::size_t k = 9; k < moves.size(); ++k) {
@@ -75,7 +75,7 @@ TEST(DemoAcceptance, AFixedZvdAtTheOldFrequencyStaysNearTwentyPercent) {
 
 TEST(DemoAcceptance, TheShapedTargetNeverJumps) {
 #ifndef AUTOSHAPER_REAL_PLUGIN
-  GTEST_SKIP() << "the plugin is not part of this build";
+  FAIL() << "the plugin is not part of this build";
 #else
   const DemoResult& r = default_run();
   for (std::size_t i = 0; i < r.max_shaped_step_counts.size(); ++i) {
