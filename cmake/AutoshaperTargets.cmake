@@ -3,7 +3,13 @@
 set(AUTOSHAPER_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion
     -Wnon-virtual-dtor -Wold-style-cast -Woverloaded-virtual)
 
-if(AUTOSHAPER_SANITIZE)
+if(AUTOSHAPER_FUZZ)
+  # Everything instrumented for coverage and checked by ASan+UBSan; the fuzz targets add
+  # -fsanitize=fuzzer themselves (it brings libFuzzer's main).
+  add_compile_options(-fsanitize=address,undefined,fuzzer-no-link -fno-omit-frame-pointer
+                      -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+elseif(AUTOSHAPER_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer
                       -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
