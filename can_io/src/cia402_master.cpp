@@ -887,10 +887,18 @@ void Cia402Master::report_malformed(std::size_t i, const CanFrame& f,
   e.cob_id = f.id;
   e.length = f.len;
   e.expected_length = s.expected_min;
-  // A malformed EMCY is still an emergency: stop.
-  if (f.id == kEmcyBase + axes_[i].config.node) {
-    stop_axis(i, Cia402EventKind::malformed_frame, now_);
-    return;
+  // A malformed EMCY is still an emergency: stop (as stop_axis() does for an EMCY, keeping
+  // this event's COB-ID and lengths).
+  Axis& a = axes_[i];
+  if (f.id == kEmcyBase + a.config.node) {
+    e.code = a.state.statusword;
+    e.nmt_state = a.state.nmt_state;
+    if (a.state.phase == AxisPhase::enabled) {
+      a.state.phase = AxisPhase::stopped;  // cycle() sends 0x02 with the target held
+      e.stopped = true;
+    } else if (a.state.phase == AxisPhase::stopped || a.state.phase == AxisPhase::failed) {
+      e.stopped = a.rpdo_active;
+    }
   }
   push_event(e);
 }

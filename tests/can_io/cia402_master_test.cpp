@@ -631,7 +631,13 @@ TEST(Cia402MasterMonitoring, MalformedEmcyStops) {
   rx.frame = make_canopen_frame(0x081, std::array<std::uint8_t, 3>{0x10, 0x23, 0x01});
   h.master.on_frame(rx);
   EXPECT_EQ(h.master.axis(0).phase, AxisPhase::stopped);
-  EXPECT_TRUE(Harness::has(h.events(), Cia402EventKind::malformed_frame));
+  const auto ev = h.events();
+  ASSERT_EQ(ev.size(), 1u);
+  EXPECT_EQ(ev[0].kind, Cia402EventKind::malformed_frame);
+  EXPECT_TRUE(ev[0].stopped);
+  EXPECT_EQ(ev[0].cob_id, 0x081u);  // the event names the frame (it said 0x000 with 0 bytes)
+  EXPECT_EQ(ev[0].length, 3u);
+  EXPECT_EQ(ev[0].expected_length, 8u);
 }
 
 TEST(Cia402MasterMonitoring, DriveRebootIsReported) {

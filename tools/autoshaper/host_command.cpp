@@ -1,6 +1,10 @@
 // autoshaper host: the reference CAN motion host. Loads the plugin, brings the drives up
 // through the CiA 402 master, runs a move program at the SYNC period, logs the bus (candump)
-// and the plugin's events (JSON lines); Ctrl-C stops the axes cleanly.
+// and the plugin's events (JSON lines); Ctrl-C stops the axes cleanly. The master's events
+// (heartbeat lost, EMCY, missing TPDOs, wrong-length or unknown frames...) go from the cycle
+// through a lock-free ring to the logger thread, which prints them and adds them to the event
+// log. An axis the master stops ends the run: every axis is quick-stopped, none is re-enabled
+// by the host (even when its drive comes back), and the exit code is 4.
 #include <pthread.h>
 #include <time.h>
 
@@ -10,9 +14,12 @@
 #include <fstream>
 #include <iostream>
 #include <memory>
+#include <string>
 #include <thread>
+#include <vector>
 
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 
 #include "autoshaper/can_io/candump.hpp"
 #include "autoshaper/can_io/socketcan_channel.hpp"
@@ -21,6 +28,7 @@
 #include "autoshaper/host/plugin_library.hpp"
 #include "autoshaper/host/program.hpp"
 #include "autoshaper/host/realtime.hpp"
+#include "autoshaper/plugin/spsc_ring.hpp"
 #include "autoshaper/tools/report.hpp"
 #include "commands.hpp"
 
@@ -42,6 +50,74 @@ void add_ns(timespec& ts, long ns) {
     ts.tv_nsec -= 1000000000L;
     ++ts.tv_sec;
   }
+}
+
+std::string_view event_name(can_io::Cia402EventKind k) {
+  using K = can_io::Cia402EventKind;
+  switch (k) {
+    case K::axis_enabled: return "axis_enabled";
+    case K::bring_up_failed: return "bring_up_failed";
+    case K::heartbeat_lost: return "heartbeat_lost";
+    case K::nmt_state_changed: return "nmt_state_changed";
+    case K::emcy: return "emcy";
+    case K::emcy_reset: return "emcy_reset";
+    case K::drive_fault: return "drive_fault";
+    case K::drive_state_changed: return "drive_state_changed";
+    case K::tpdo_missing: return "tpdo_missing";
+    case K::wrong_length_pdo: return "wrong_length_pdo";
+    case K::unknown_cob_id: return "unknown_cob_id";
+    case K::bus_off: return "bus_off";
+    case K::channel_error: return "channel_error";
+    case K::malformed_frame: return "malformed_frame";
+  }
+  return "unknown";
+}
+
+// One JSON line of the event log for a master event ("source": "master"; the plugin's own
+// lines have no "source").
+std::string event_json(const can_io::Cia402Event& e, std::chrono::nanoseconds t0) {
+  using K = can_io::Cia402EventKind;
+  nlohmann::json j;
+  j["source"] = "master";
+  j["event"] = event_name(e.kind);
+  j["time_s"] = static_cast<double>((e.time - t0).count()) * 1e-9;
+  j["axis"] = e.axis;
+  if (e.axis >= 0) j["node"] = e.node;
+  j["stopped"] = e.stopped;
+  switch (e.kind) {
+    case K::emcy:
+      j["code"] = fmt::format("0x{:04X}", e.code);
+      j["error_register"] = fmt::format("0x{:02X}", e.error_register);
+      j["vendor"] = fmt::format("{:02X}", fmt::join(e.vendor, " "));
+      break;
+    case K::drive_fault:
+    case K::drive_state_changed:
+    case K::axis_enabled:
+      j["statusword"] = fmt::format("0x{:04X}", e.code);
+      break;
+    case K::nmt_state_changed:
+      j["nmt_state"] = std::string(can_io::to_string(e.nmt_state));
+      break;
+    case K::wrong_length_pdo:
+    case K::unknown_cob_id:
+    case K::malformed_frame:
+      j["cob_id"] = fmt::format("0x{:03X}", e.cob_id);
+      j["length"] = e.length;
+      if (e.kind != K::unknown_cob_id) j["expected_length"] = e.expected_length;
+      j["count"] = e.count;
+      break;
+    case K::tpdo_missing:
+      j["count"] = e.count;
+      break;
+    case K::channel_error:
+    case K::bring_up_failed:
+      j["error"] = e.error.message();
+      break;
+    default:
+      break;
+  }
+  j["detail"] = can_io::describe(e);
+  return j.dump() + "\n";
 }
 
 }  // namespace
@@ -86,25 +162,47 @@ void add_host_command(CLI::App& app, Runner& run) {
         if (!event_file) throw host::HostError(fmt::format("events '{}': cannot write", events_path));
       }
       host::HostCycle cycle(config, channel, &plugin);
+      can_io::Cia402Master& master = cycle.master();
 
       std::signal(SIGINT, on_host_signal);
       std::signal(SIGTERM, on_host_signal);
-      const host::RealtimeReport rt = host::request_realtime(config.realtime_priority);
-      std::cout << rt.summary() << "\n";
+      // Before SCHED_FIFO (below): the plugin's worker thread starts here and must not inherit
+      // the cycle's priority (at the same FIFO priority it would delay the cycle, and starve
+      // every normal process on its CPU, while it identifies).
       plugin.activate(config.cycle_period_s);
 
+      // The master's events: popped by the cycle (no allocation, no lock) into this ring,
+      // formatted and written by the logger. A full ring is counted, never waited for.
+      plugin::SpscRing<can_io::Cia402Event> master_events(1024);
+      std::uint64_t master_events_lost = 0;
+      auto drain_master_events = [&]() noexcept {
+        can_io::Cia402Event e;
+        while (master.pop_event(e)) {
+          if (!master_events.try_push(e)) ++master_events_lost;
+        }
+      };
+      const std::chrono::nanoseconds t0 = realtime_now();
+
       // The logger: a non-real-time thread with its own socket (which sees every frame of the
-      // bus, the host's own included) and the plugin's event log.
+      // bus, the host's own included), the master's events and the plugin's event log.
       std::atomic<bool> logger_stop{false};
       std::thread logger([&] {
         can_io::CandumpWriter writer(log_file);
         auto last_events = std::chrono::steady_clock::now();
+        auto take_master_events = [&] {
+          can_io::Cia402Event e;
+          while (master_events.try_pop(e)) {
+            std::cout << "event: " + can_io::describe(e) + "\n" << std::flush;
+            if (event_file.is_open()) event_file << event_json(e, t0);
+          }
+        };
         while (!logger_stop.load()) {
           if (log_channel) {
             can_io::ReceivedFrame rx;
             std::error_code ec;
             while (log_channel->receive(rx, ec)) writer.write(o->iface, rx);
           }
+          take_master_events();
           if (event_file.is_open() && std::chrono::steady_clock::now() - last_events > std::chrono::milliseconds(100)) {
             event_file << plugin.take_events();
             event_file.flush();
@@ -112,13 +210,19 @@ void add_host_command(CLI::App& app, Runner& run) {
           }
           std::this_thread::sleep_for(std::chrono::milliseconds(2));
         }
+        take_master_events();
         if (event_file.is_open()) event_file << plugin.take_events();
       });
+
+      // Only the cycle's thread gets SCHED_FIFO (the logger and the worker were started
+      // before, so they keep the normal policy).
+      const host::RealtimeReport rt = host::request_realtime(config.realtime_priority);
+      std::cout << rt.summary() << "\n";
 
       const long period_ns = std::lround(config.cycle_period_s * 1e9);
       timespec next{};
       clock_gettime(CLOCK_MONOTONIC, &next);
-      std::uint64_t cycles = 0, late = 0;
+      std::uint64_t cycles = 0, late = 0, skipped = 0;
       long worst_late_ns = 0;
       auto wait_next = [&] {
         add_ns(next, period_ns);
@@ -128,16 +232,24 @@ void add_host_command(CLI::App& app, Runner& run) {
         const long lateness = (woke.tv_sec - next.tv_sec) * 1000000000L + (woke.tv_nsec - next.tv_nsec);
         if (lateness > period_ns / 2) ++late;
         worst_late_ns = std::max(worst_late_ns, lateness);
+        // More than a period late: start the schedule afresh from now. Catching up instead
+        // would put the missed SYNCs on the bus back to back, faster than any drive answers
+        // (each then counts as a cycle without TPDO1).
+        if (lateness > period_ns) {
+          skipped += static_cast<std::uint64_t>(lateness / period_ns);
+          next = woke;
+        }
       };
       int exit_code = tools::kExitOk;
       cycle.bring_up(realtime_now());
       const auto bring_up_deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
       bool failed = false;
-      while (!g_stop.load() && !cycle.master().all_enabled()) {
+      while (!g_stop.load() && !master.all_enabled()) {
         wait_next();
         cycle.cycle(realtime_now());
+        drain_master_events();
         for (std::size_t i = 0; i < cycle.axis_count(); ++i) {
-          const std::string why = cycle.master().bring_up_error(i);
+          const std::string why = master.bring_up_error(i);
           if (!why.empty()) {
             std::cerr << "bring-up failed: " << why << "\n";
             failed = true;
@@ -149,22 +261,49 @@ void add_host_command(CLI::App& app, Runner& run) {
         }
         if (failed) break;
       }
+      // Axes the master stopped while running (heartbeat lost, EMCY, missing TPDOs, bus-off...).
+      std::vector<bool> fault_stopped(cycle.axis_count(), false);
+      std::vector<bool> heartbeat_lost_at_stop(cycle.axis_count(), false);
       if (!failed && !g_stop.load()) {
-        std::cout << fmt::format("{} axes enabled\n", cycle.axis_count());
+        std::cout << fmt::format("{} axes enabled\n", cycle.axis_count()) << std::flush;
         const auto now0 = realtime_now();
         if (program) cycle.start_program(*program, now0);
         const auto start = std::chrono::steady_clock::now();
+        bool fault = false;
         while (!g_stop.load()) {
           wait_next();
           const auto now = realtime_now();
           cycle.cycle(now);
+          drain_master_events();
           ++cycles;
+          // A fault on one axis breaks a coordinated program: stop them all and end the run.
+          // No axis is re-enabled by the host, even when its drive comes back (a restart
+          // after a fault must be a deliberate act: run the host again).
+          if (!master.all_enabled()) {
+            fault = true;
+            break;
+          }
           if (program && o->duration_s <= 0 && cycle.program_finished(now)) break;
           if (o->duration_s > 0 &&
               std::chrono::steady_clock::now() - start > std::chrono::duration<double>(o->duration_s))
             break;
         }
-        std::cout << (g_stop.load() ? "interrupted: " : "done: ") << "stopping the axes\n";
+        if (fault) {
+          exit_code = tools::kExitAxesStopped;
+          std::string which;
+          for (std::size_t i = 0; i < cycle.axis_count(); ++i) {
+            if (master.axis(i).enabled()) continue;
+            fault_stopped[i] = true;
+            heartbeat_lost_at_stop[i] = master.axis(i).heartbeat_lost;
+            which += fmt::format("{}axis {} (node {})", which.empty() ? "" : ", ", i + 1, config.axes[i].node_id);
+          }
+          std::cout << fmt::format("fault: the master stopped {} ({:.3f} s into the run, see the events above); "
+                                   "stopping all axes, none is re-enabled\n",
+                                   which, static_cast<double>((realtime_now() - now0).count()) * 1e-9)
+                    << std::flush;
+        } else {
+          std::cout << (g_stop.load() ? "interrupted: " : "done: ") << "stopping the axes\n" << std::flush;
+        }
       } else {
         exit_code = failed ? tools::kExitInternal : tools::kExitOk;
       }
@@ -173,6 +312,7 @@ void add_host_command(CLI::App& app, Runner& run) {
       for (int k = 0; k < 50; ++k) {
         wait_next();
         cycle.cycle(realtime_now());
+        drain_master_events();
       }
       for (const host::HostAxis& a : config.axes) {
         can_io::CanFrame nmt;
@@ -189,13 +329,53 @@ void add_host_command(CLI::App& app, Runner& run) {
       logger.join();
       for (std::size_t i = 0; i < cycle.axis_count(); ++i) {
         const auto& d = cycle.axis(i);
+        const can_io::Cia402AxisState& s = master.axis(i);
         std::cout << fmt::format("axis {} (node {}): last target {:.0f} counts, shaped {:.0f}, plugin errors {}, "
                                  "largest step target {:.0f} / shaped {:.0f} counts\n",
                                  i + 1, config.axes[i].node_id, d.target_counts, d.shaped_counts, d.plugin_errors,
                                  d.max_target_step_counts, d.max_shaped_step_counts);
+        std::cout << fmt::format("axis {} (node {}): {}; TPDO1 received {}, missed {} cycles, wrong-length PDOs {}, "
+                                 "EMCY {} (last 0x{:04X}), heartbeat {}\n",
+                                 i + 1, config.axes[i].node_id, to_string(s.phase), s.tpdo1_received, s.missing_total,
+                                 s.wrong_length_pdos, s.emcy_count, s.last_emcy_code,
+                                 s.heartbeat_lost ? "lost" : (s.heartbeat_seen ? "ok" : "not seen"));
+        if (heartbeat_lost_at_stop[i] && !s.heartbeat_lost)
+          std::cout << fmt::format("axis {} (node {}): its heartbeat came back after the stop; the axis stays "
+                                   "stopped (run the host again to move it)\n",
+                                   i + 1, config.axes[i].node_id);
       }
-      std::cout << fmt::format("{} cycles, {} late by more than half a period, worst {:.1f} us\n", cycles, late,
-                               static_cast<double>(worst_late_ns) * 1e-3);
+      const can_io::Cia402MasterStats& ms = master.stats();
+      const can_io::ChannelStats cs = channel.stats();
+      std::cout << fmt::format("bus: {} frames received, {} unknown COB-IDs, {} wrong-length PDOs, {} malformed, "
+                               "{} error frames, {} dropped by the socket, {} events dropped\n",
+                               ms.frames_received, ms.unknown_cob_ids, ms.wrong_length_pdos, ms.malformed_frames,
+                               ms.error_frames, cs.receive_dropped, ms.events_dropped + master_events_lost);
+      std::cout << fmt::format("{} cycles, {} late by more than half a period, worst {:.1f} us, {} SYNC slots "
+                               "skipped\n",
+                               cycles, late, static_cast<double>(worst_late_ns) * 1e-3, skipped);
+      if (event_file.is_open()) {
+        nlohmann::json j;
+        j["source"] = "host";
+        j["event"] = "end";
+        j["exit_code"] = exit_code;
+        j["time_s"] = static_cast<double>((realtime_now() - t0).count()) * 1e-9;
+        j["unknown_cob_ids"] = ms.unknown_cob_ids;
+        j["wrong_length_pdos"] = ms.wrong_length_pdos;
+        j["malformed_frames"] = ms.malformed_frames;
+        j["receive_dropped"] = cs.receive_dropped;
+        j["events_dropped"] = ms.events_dropped + master_events_lost;
+        for (std::size_t i = 0; i < cycle.axis_count(); ++i) {
+          const can_io::Cia402AxisState& s = master.axis(i);
+          j["axes"].push_back({{"node", config.axes[i].node_id},
+                               {"phase", std::string(to_string(s.phase))},
+                               {"fault_stopped", static_cast<bool>(fault_stopped[i])},
+                               {"tpdo1_received", s.tpdo1_received},
+                               {"tpdo1_missed_cycles", s.missing_total},
+                               {"wrong_length_pdos", s.wrong_length_pdos},
+                               {"emcy_count", s.emcy_count}});
+        }
+        event_file << j.dump() << "\n";
+      }
       return exit_code;
     };
   });

@@ -37,7 +37,7 @@ int main(int argc, char** argv) {
   CLI::App app{
       "autoshaper: input shapers for CAN servo axes.\n"
       "Exit codes: 0 ok, 1 internal or environment error, 2 bad flag, value or input,\n"
-      "3 no confident estimate (identify)."};
+      "3 no confident estimate (identify), 4 a fault stopped the axes (host)."};
   app.require_subcommand(1);
   app.set_version_flag("--version", "autoshaper 0.1.0");
   cli::Runner run;

@@ -122,8 +122,12 @@ void add_virtual_axis_command(CLI::App& app, Runner& run) {
             std::chrono::steady_clock::now() - start > std::chrono::duration<double>(o->duration_s))
           break;
       }
-      std::cout << fmt::format("stopped: {} SYNCs, {} RPDOs, {} SDO requests\n", axis.drive().stats().syncs,
-                               axis.drive().stats().rpdos, axis.drive().stats().sdo_requests);
+      const can_io::Cia402Drive& drive = axis.drive();
+      std::cout << fmt::format("stopped: {} SYNCs, {} RPDOs, {} SDO requests, {} heartbeats; NMT {}, drive {} "
+                               "(statusword 0x{:04X})\n",
+                               drive.stats().syncs, drive.stats().rpdos, drive.stats().sdo_requests,
+                               drive.stats().heartbeats_sent, can_io::to_string(drive.nmt_state()),
+                               can_io::to_string(drive.state()), drive.statusword());
       return tools::kExitOk;
     };
   });

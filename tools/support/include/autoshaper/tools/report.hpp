@@ -17,6 +17,7 @@ enum ExitCode : int {
   kExitInternal = 1,       // a bug or an environment failure (e.g. gnuplot missing)
   kExitBadInput = 2,       // a bad flag, value, file or line
   kExitNoConfidence = 3,   // identify: the data support no confident estimate
+  kExitAxesStopped = 4,    // host: the CiA 402 master stopped an axis (heartbeat, EMCY, ...)
 };
 
 struct ShaperReport {

@@ -1,0 +1,122 @@
+# Shared by the host fault scripts (sourced): a virtual axis and the host on a vcan interface,
+# in real time at a 10 ms SYNC, with an independent candump of the bus. Every wait polls for a
+# condition with a time limit; none is a pass condition by itself.
+#   source lib.sh AUTOSHAPER PLUGIN IFACE NAME
+set -euo pipefail
+autoshaper=$1 plugin=$2 iface=$3 name=$4
+dir=$(mktemp -d)
+va="" host="" dump=""
+cleanup() {
+  for p in $host $va $dump; do kill -CONT "$p" 2>/dev/null || true; kill "$p" 2>/dev/null || true; done
+  [ -z "${keep_qdisc:-}" ] && tc qdisc del dev "$iface" root 2>/dev/null || true
+  rm -rf "$dir"
+}
+trap cleanup EXIT
+fail() {
+  echo "$name: FAIL: $*"
+  [ -f "$dir/candump.log" ] && { echo "--- independent candump, frames of other senders:"; grep -vE ' (080|[12]85|205|705|605|585|000)#' "$dir/candump.log" | tail -n 10 || true; }
+  for f in "$dir"/*.txt; do
+    [ -f "$f" ] && { echo "--- $f"; tail -n 40 "$f"; }
+  done
+  exit 1
+}
+ok() { echo "$name: ok: $*"; }
+
+# wait_for FILE REGEX [SECONDS=30] [AFTER_LINE=0]: polls until FILE has a line matching REGEX
+# (after its first AFTER_LINE lines).
+wait_for() {
+  local deadline=$((SECONDS + ${3:-30}))
+  until tail -n +$((${4:-0} + 1)) "$1" 2>/dev/null | grep -Eq -- "$2"; do
+    [ $SECONDS -lt "$deadline" ] || fail "no line matching '$2' in ${1##*/} within ${3:-30} s"
+    sleep 0.05
+  done
+}
+
+# write_config HEARTBEAT_MS MAX_MISSING_CYCLES: one axis, node 5, 10 ms SYNC.
+write_config() {
+  cat >"$dir/config.json" <<JSON
+{ "host": { "cycle_period_s": 0.01, "heartbeat_ms": $1, "max_missing_cycles": $2 },
+  "axes": [ { "node_id": 5, "counts_per_unit": 1000 } ] }
+JSON
+}
+
+# write_program REPEAT: moves 0 -> 10 -> 0 mm, 0.3 s dwell; REPEAT x about 0.9 s. The runs
+# that end on a fault use long programs: the fault ends them.
+write_program() {
+  cat >"$dir/program.json" <<JSON
+{ "repeat": $1, "start_delay_s": 0.05, "axes": [ { "node_id": 5, "moves": [
+  { "to": 10, "profile": "trapezoid", "velocity": 100, "acceleration": 2000, "dwell_s": 0.3 },
+  { "to": 0, "profile": "trapezoid", "velocity": 100, "acceleration": 2000, "dwell_s": 0.3 } ] } ] }
+JSON
+}
+
+start_candump() { # the independent peer's view of the bus, until the script ends
+  candump -L "$iface" >"$dir/candump.log" &
+  dump=$!
+}
+
+lines() { wc -l <"$1"; }
+
+start_virtual_axis() {
+  "$autoshaper" virtual-axis --iface "$iface" --node 5 --mode 4,0.02 --cycle-period 0.01 \
+    --duration 120 >"$dir/va.txt" 2>&1 &
+  va=$!
+  wait_for "$dir/va.txt" '^virtual axis on'
+}
+
+# start_host RUN: the host in the background (output in RUN.txt, candump log RUN.log, events
+# RUN.log.events.jsonl); waits until the axis is enabled.
+start_host() {
+  "$autoshaper" host --iface "$iface" --config "$dir/config.json" --plugin "$plugin" \
+    --program "$dir/program.json" --log "$dir/$1.log" >"$dir/$1.txt" 2>&1 &
+  host=$!
+  wait_for "$dir/$1.txt" '^1 axes enabled'
+}
+
+# wait_host: the host's exit code in host_rc (it must exit within 60 s).
+wait_host() {
+  local deadline=$((SECONDS + 60))
+  while kill -0 "$host" 2>/dev/null; do
+    [ $SECONDS -lt "$deadline" ] || fail "the host did not exit within 60 s"
+    sleep 0.05
+  done
+  host_rc=0
+  wait "$host" || host_rc=$?
+  host=""
+}
+
+# expect_rc RUN CODE
+expect_rc() {
+  [ "$host_rc" = "$2" ] || fail "$1: the host exited with $host_rc, expected $2"
+}
+# has FILE REGEX WHAT
+has() { grep -Eq -- "$2" "$1" || fail "$3 (no line matching '$2' in ${1##*/})"; }
+
+# A value from the host's final lines: host_value RUN REGEX (one capture group, sed -E).
+host_value() { sed -nE "s#$2#\\1#p" "$dir/$1.txt" | tail -n 1; }
+
+# keep_moving RUN [MOVES=1]: the axis keeps moving: waits for MOVES more moves of the virtual
+# axis (from now), then ends the host's run with Ctrl-C (SIGINT: exit 0, "interrupted"). The
+# injected faults take an unknown time to start in the emulated VM, so these runs have long
+# programs and end this way once the fault is over, not at the program's end.
+keep_moving() {
+  local n
+  n=$(lines "$dir/va.txt")
+  for ((k = 1; k <= ${2:-1}; k++)); do
+    wait_for "$dir/va.txt" 'move [0-9]+,' 20 $((n + k - 1))
+  done
+  kill -0 "$host" 2>/dev/null || fail "$1: the host ended before it was interrupted"
+  kill -INT "$host"
+  wait_host
+  expect_rc "$1" 0
+  has "$dir/$1.txt" '^interrupted: stopping the axes' "$1: the host was not running the program any more"
+}
+# has_all FILE WHAT PATTERN...: one line of FILE matches every (fixed-string) PATTERN (JSON keys
+# come in any order).
+has_all() {
+  local file=$1 what=$2 lines
+  shift 2
+  lines=$(cat "$file")
+  for p in "$@"; do lines=$(grep -F -- "$p" <<<"$lines" || true); done
+  [ -n "$lines" ] || fail "$what (no line of ${file##*/} with all of: $*)"
+}
