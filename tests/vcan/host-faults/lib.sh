@@ -120,3 +120,27 @@ has_all() {
   for p in "$@"; do lines=$(grep -F -- "$p" <<<"$lines" || true); done
   [ -n "$lines" ] || fail "$what (no line of ${file##*/} with all of: $*)"
 }
+
+# go_on_or_stop RUN: after a fault that may or may not stop the axis: either the master stops
+# it (the host ends by itself with exit 4, an event saying why and the fault line), or the
+# axis moves on (one more move, then Ctrl-C: exit 0). Sets verdict.
+go_on_or_stop() {
+  local n deadline
+  n=$(lines "$dir/va.txt")
+  deadline=$((SECONDS + 20))
+  while kill -0 "$host" 2>/dev/null && ! tail -n +$((n + 1)) "$dir/va.txt" | grep -Eq 'move [0-9]+,'; do
+    [ $SECONDS -lt $deadline ] || fail "$1: the axis neither moved on nor stopped within 20 s"
+    sleep 0.05
+  done
+  kill -INT "$host" 2>/dev/null || true
+  wait_host
+  if [ "$host_rc" = 4 ]; then
+    has "$dir/$1.txt" '^event: node 5 \(axis 0\): .*axis quick-stopped' "$1: exit 4 without an event saying why"
+    has "$dir/$1.txt" '^fault: the master stopped axis 1' "$1: exit 4 without the fault line"
+    verdict="the axis stopped: $(grep -m1 -E '^event: node 5 .*quick-stopped' "$dir/$1.txt")"
+  else
+    expect_rc "$1" 0
+    has "$dir/$1.txt" '^interrupted: stopping the axes' "$1: exit 0 but the host was not running the program"
+    verdict="the axis went on moving"
+  fi
+}
