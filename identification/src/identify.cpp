@@ -353,6 +353,50 @@ double quantization_for(const IdentificationOptions& o, std::span<const double> 
 
 DecayView view_of(const FreeDecay& d) { return DecayView{d.start_s, d.time_s, d.value}; }
 
+// Spikes: samples that stand off the fitted decay alone. The residual's second difference
+// d_i = r_i - (r_{i-1} + r_{i+1}) / 2 cancels what the model leaves smooth (an unmodelled
+// mode, a slowly changing frequency) and keeps a single-sample spike whole; its scale is
+// robust (1.4826 × MAD), so a few spikes do not hide themselves. A spike is a local maximum of
+// |d| above kOutlierSigmas of that scale (and above one quantization step).
+std::optional<RejectedWindow> check_outliers(const FreeDecay& decay, const Outcome& out,
+                                             double quantization_step) {
+  constexpr double kOutlierSigmas = 6.0;
+  if (out.fit.modes.empty() || out.fit.windows.empty()) return std::nullopt;
+  const std::size_t n = decay.size();
+  if (n < 16) return std::nullopt;
+  std::vector<double> r(n);
+  for (std::size_t i = 0; i < n; ++i)
+    r[i] = decay.value[i] - decay_model(out.fit.modes, out.fit.windows[0],
+                                        decay.time_s[i] - decay.start_s);
+  std::vector<double> d(n, 0.0);
+  for (std::size_t i = 1; i + 1 < n; ++i) d[i] = r[i] - 0.5 * (r[i - 1] + r[i + 1]);
+  std::vector<double> a(d.begin() + 1, d.end() - 1);
+  for (double& x : a) x = std::abs(x);
+  auto mid = a.begin() + static_cast<std::ptrdiff_t>(a.size() / 2);
+  std::nth_element(a.begin(), mid, a.end());
+  const double scale = std::max(1.4826 * *mid, quantization_step / std::sqrt(12.0));
+  const double limit = std::max(kOutlierSigmas * scale, quantization_step);
+  if (!(limit > 0.0)) return std::nullopt;
+  std::size_t count = 0;
+  double worst = 0.0, worst_t = 0.0;
+  for (std::size_t i = 1; i + 1 < n; ++i) {
+    const double x = std::abs(d[i]);
+    if (x > limit && x >= std::abs(d[i - 1]) && x >= std::abs(d[i + 1])) {
+      ++count;
+      if (x > worst) {
+        worst = x;
+        worst_t = decay.time_s[i];
+      }
+    }
+  }
+  if (count == 0) return std::nullopt;
+  return RejectedWindow{
+      decay.start_s, RejectionReason::outlier,
+      fmt::format("{} sample(s) stand off the fitted decay by more than {:.0f} × the robust noise "
+                  "scale {:.3g} (worst {:.4g} at t = {:.4f} s): spikes in the measurement",
+                  count, kOutlierSigmas, scale, worst, worst_t)};
+}
+
 }  // namespace
 
 bool ConfidenceOptions::is_valid(std::string* error) const {
@@ -447,6 +491,11 @@ DecayEstimate estimate_decay(const FreeDecay& decay, const IdentificationOptions
   est.uncertainty_widening = out.widening;
   est.fit.modes = out.fit.modes;
   if (!out.fit.windows.empty()) est.fit.coefficients = out.fit.windows[0];
+  // Bad data first: a spike also spoils whiteness or the F test, and the reason should say so.
+  if (auto spikes = check_outliers(decay, out, est.quantization_step)) {
+    est.rejection = std::move(spikes);
+    return est;
+  }
   if (out.reason) {
     est.rejection = RejectedWindow{decay.start_s, *out.reason, out.detail};
     return est;

@@ -1,6 +1,7 @@
 #include "autoshaper/identification/segmentation.hpp"
 
 #include <algorithm>
+#include <map>
 #include <cmath>
 #include <fmt/format.h>
 #include <limits>
@@ -16,6 +17,8 @@ std::string_view to_string(RejectionReason reason) {
     case RejectionReason::disturbed: return "disturbed";
     case RejectionReason::low_confidence: return "low_confidence";
     case RejectionReason::inconsistent: return "inconsistent";
+    case RejectionReason::frozen: return "frozen";
+    case RejectionReason::outlier: return "outlier";
   }
   return "unknown";
 }
@@ -410,6 +413,14 @@ std::optional<RejectedWindow> check_free_decay(const FreeDecay& decay,
   const auto [lo_it, hi_it] = std::minmax_element(v.begin(), v.end());
   const double lo = *lo_it;
   const double hi = *hi_it;
+  // A real sensor after a move shows at least noise or a count of quantization: a value that
+  // never changes over the whole window is a frozen sensor or a stale register.
+  if (hi == lo) {
+    return RejectedWindow{
+        decay.start_s, RejectionReason::frozen,
+        fmt::format("the measurement holds {} in all {} samples over {:.3f} s (frozen sensor?)",
+                    hi + decay.rest_position, v.size(), decay.duration_s())};
+  }
   const bool big_enough =
       quantization_step <= 0.0 || (hi - lo) >= options.clip_min_range_steps * quantization_step;
   if (big_enough && hi > lo) {
@@ -421,6 +432,29 @@ std::optional<RejectedWindow> check_free_decay(const FreeDecay& decay,
           fmt::format("the signal holds its {} value {} in {} separate flat runs",
                       top >= 2 ? "maximum" : "minimum", top >= 2 ? hi : lo,
                       top >= 2 ? top : bottom)};
+    }
+    // Saturated for part of the window only: the window's extremes lie outside that part, but
+    // the peaks inside it are cut flat at one value. Count flat runs at local peaks (both
+    // neighbours on the same side) by value; a decaying vibration peaks at a different value
+    // every cycle.
+    std::map<double, std::size_t> flat_peaks;
+    for (std::size_t i = 0; i < v.size();) {
+      std::size_t j = i;
+      while (j + 1 < v.size() && v[j + 1] == v[i]) ++j;
+      const std::size_t len = j - i + 1;
+      if (len >= options.clip_min_run && i > 0 && j + 1 < v.size() &&
+          (v[i - 1] - v[i]) * (v[j + 1] - v[i]) > 0.0)
+        ++flat_peaks[v[i]];
+      i = j + 1;
+    }
+    for (const auto& [value, count] : flat_peaks) {
+      if (count >= 3) {
+        return RejectedWindow{
+            decay.start_s, RejectionReason::clipped,
+            fmt::format("the signal peaks flat at {} in {} separate runs of at least {} samples: "
+                        "a limit (saturated sensor or drive) for part of the window",
+                        value + decay.rest_position, count, options.clip_min_run)};
+      }
     }
   }
   // Disturbance: the vibration must not grow from one quarter of the window to the next.

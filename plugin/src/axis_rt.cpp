@@ -74,6 +74,7 @@ double AxisRt::process(std::int64_t cycle_time_ns, double target,
       s.flags |= Sample::kMeasured | (measurement->fresh ? Sample::kFresh : 0u);
     } else {
       bump(counters_.bad_measurements);
+      s.flags |= Sample::kNonFinite;
     }
   }
   if (!std::isfinite(target)) {

@@ -165,15 +165,22 @@ void AxisTuner::on_sample(const Sample& s) {
     window_.end_s = window_.start_s;
     window_.rest_position = rest_position_;
     window_peak_ = 0.0;
+    window_cycles_ = window_non_finite_ = window_time_dropped_ = 0;
     window_open_ = true;
   }
   if (!window_open_) return;
+  ++window_cycles_;
+  // A NaN or inf measurement was ignored by the RT half: the window has a gap there.
+  if (s.flags & Sample::kNonFinite) ++window_non_finite_;
   if ((s.flags & Sample::kMeasured) && (s.flags & Sample::kFresh) &&
       window_.time_s.size() < window_.time_s.capacity()) {
     const double t = time_s(s.measured_time_ns);
     const double v = config_.signal == SignalKind::position ? s.measured - rest_position_
                                                             : -s.measured;
-    if (t >= window_.start_s && (window_.time_s.empty() || t >= window_.time_s.back())) {
+    if (!window_.time_s.empty() && t <= window_.time_s.back()) {
+      // Backwards or a repeated timestamp: the sample cannot be placed; drop it (a gap).
+      ++window_time_dropped_;
+    } else if (t >= window_.start_s) {
       window_.time_s.push_back(t);
       window_.value.push_back(v);
       window_peak_ = std::max(window_peak_, std::abs(v));
@@ -208,10 +215,18 @@ void AxisTuner::close_window() {
                {"distance", m.distance},
                {"residual_vibration", m.residual},
                {"residual_vibration_ratio", m.residual_ratio},
+               {"non_finite_measurements", window_non_finite_},
+               {"out_of_order_measurements", window_time_dropped_},
                {"analysed", usable}});
   if (!usable) return;
+  if (const auto fault = window_fault()) {
+    reject_window(moves_.back(), fault->first, fault->second);
+    return;
+  }
   // Identify first: verification needs to know whether the plant itself moved.
-  const bool identified = analyse(m);
+  const bool identified = analyse(moves_.back());
+  // A window refused for bad data says nothing about the shaper either.
+  if (window_bad_) return;
   verify(m);
   if (!identified || mode_ == TuningMode::fixed) return;
   if (holdoff_moves_ > 0) {
@@ -289,7 +304,40 @@ std::vector<identification::ModeEstimate> AxisTuner::shaped_modes() const {
   return out;
 }
 
-bool AxisTuner::analyse(const MoveRecord& m) {
+std::optional<std::pair<std::string, std::string>> AxisTuner::window_fault() const {
+  // Up to 1 % of the cycles may be bridged as gaps (a sample lost now and then is normal);
+  // more means the sensor or its link is failing and the window is not trusted.
+  const double allowed = 0.01 * static_cast<double>(std::max<std::size_t>(window_cycles_, 1));
+  if (static_cast<double>(window_non_finite_) > allowed)
+    return std::make_pair(
+        std::string("non_finite"),
+        fmt::format("{} of {} measurements in the window were NaN or infinite (at most 1 % are "
+                    "bridged as gaps)", window_non_finite_, window_cycles_));
+  if (static_cast<double>(window_time_dropped_) > allowed)
+    return std::make_pair(
+        std::string("time_order"),
+        fmt::format("{} of {} measurements had a timestamp not after the previous one "
+                    "(backwards or repeated; at most 1 % are dropped as gaps)",
+                    window_time_dropped_, window_cycles_));
+  return std::nullopt;
+}
+
+void AxisTuner::reject_window(MoveRecord& move, const std::string& reason,
+                              const std::string& detail) {
+  move.rejected = true;
+  if (last_move_ && last_move_->index == move.index) last_move_->rejected = true;
+  window_bad_ = true;
+  ++windows_rejected_;
+  ++window_rejection_reasons_[reason];
+  last_identification_note_ = fmt::format("window rejected: {}: {}", reason, detail);
+  log("window_rejected", {{"move", move.index},
+                          {"reason", reason},
+                          {"detail", detail},
+                          {"kept_shaper_id", seen_active_id_}});
+}
+
+bool AxisTuner::analyse(MoveRecord& m) {
+  window_bad_ = false;
   if (mode_ == TuningMode::fixed) return false;
   std::vector<identification::ModeEstimate> modes;
   std::string note;
@@ -301,9 +349,19 @@ bool AxisTuner::analyse(const MoveRecord& m) {
     try {
       const identification::DecayEstimate e = identification::estimate_decay(window_, id_options_);
       modes = e.modes;
-      if (!e.confident() && e.rejection)
+      if (!e.confident() && e.rejection) {
+        using identification::RejectionReason;
+        const RejectionReason r = e.rejection->reason;
+        if (r == RejectionReason::outlier || r == RejectionReason::frozen ||
+            r == RejectionReason::clipped) {
+          // Bad data, not a plant without a mode: leave the tracked estimate alone.
+          reject_window(m, r == RejectionReason::clipped ? "saturated" : std::string(to_string(r)),
+                        e.rejection->detail);
+          return false;
+        }
         note = fmt::format("{}: {}", identification::to_string(e.rejection->reason),
                            e.rejection->detail);
+      }
     } catch (const std::exception& ex) {
       note = fmt::format("identification failed: {}", ex.what());
     }
@@ -408,7 +466,8 @@ bool AxisTuner::publish(Record record, double worst_v) {
   double sum = 0.0;
   std::size_t n = 0;
   for (auto it = moves_.rbegin(); it != moves_.rend() && n < kBeforeMoves; ++it) {
-    if (it->shaper_id != seen_active_id_ || it->mixed || it->distance <= 0.0) continue;
+    if (it->shaper_id != seen_active_id_ || it->mixed || it->rejected || it->distance <= 0.0)
+      continue;
     sum += it->residual_ratio;
     ++n;
   }
@@ -555,6 +614,8 @@ nlohmann::json AxisTuner::status() const {
   j["rejections"] = rejections_;
   j["rejection_reasons"] = rejection_reasons_;
   j["last_rejection"] = last_rejection_;
+  j["windows_rejected"] = windows_rejected_;
+  j["window_rejection_reasons"] = window_rejection_reasons_;
   j["recommendation"] = recommendation_ ? *recommendation_ : nlohmann::json(nullptr);
   return j;
 }

@@ -59,6 +59,8 @@ enum class RejectionReason {
   disturbed,       // the vibration grows inside the window: not a free decay
   low_confidence,  // a mode was fitted but the confidence gate refused it
   inconsistent,    // disagrees with the other windows of the recording
+  frozen,          // the measurement never changes: a frozen sensor or a stale value
+  outlier,         // isolated samples far off the fitted decay (spikes): bad data
 };
 
 // snake_case name of a reason, as printed in --json output.

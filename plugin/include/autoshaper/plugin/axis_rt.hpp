@@ -21,6 +21,7 @@ struct Sample {
     kMeasured = 0x1,   // `measured` holds a finite measurement
     kFresh = 0x2,      // ... received since the previous cycle
     kCrossfade = 0x4,  // the output was a crossfade between two shapers
+    kNonFinite = 0x8,  // a measurement was given but was NaN or infinite (ignored)
   };
   std::int64_t time_ns = 0;
   double target = 0.0;

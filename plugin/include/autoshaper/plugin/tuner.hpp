@@ -14,6 +14,7 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include "autoshaper/identification/identify.hpp"
@@ -34,7 +35,11 @@ struct MoveRecord {
   double residual = 0.0;           // peak |measured - rest| over the window (drive units)
   double residual_ratio = 0.0;     // residual / distance
   double noise_std = 0.0;          // of the window (first differences)
+  // The window's data were refused (spikes, NaN, a frozen or saturated sensor, timestamps out
+  // of order): neither identified nor used to judge a shaper.
+  bool rejected = false;
 };
+
 
 enum class TunerCommand { reidentify, freeze, roll_back, reset, set_mode };
 
@@ -75,7 +80,11 @@ class AxisTuner {
 
   void on_sample(const Sample& s);
   void close_window();
-  bool analyse(const MoveRecord& move);  // identifies and tracks; true when confident
+  bool analyse(MoveRecord& move);  // identifies and tracks; true when confident
+  // Data checks the identification cannot make (it only sees the samples kept): NaN/inf
+  // measurements and timestamps out of order. A reason when the window must be refused.
+  std::optional<std::pair<std::string, std::string>> window_fault() const;
+  void reject_window(MoveRecord& move, const std::string& reason, const std::string& detail);
   void verify(const MoveRecord& move);
   void redesign(bool force);
   bool publish(Record record, double worst_v);
@@ -125,6 +134,10 @@ class AxisTuner {
   double rest_position_ = 0.0;
   double previous_rest_ = 0.0;
   double window_peak_ = 0.0;
+  std::size_t window_cycles_ = 0;       // samples seen while the window was open
+  std::size_t window_non_finite_ = 0;   // of them, measurements that were NaN or infinite
+  std::size_t window_time_dropped_ = 0; // measurements not after the previous one (dropped)
+  bool window_bad_ = false;             // set by analyse(): refused for bad data
   identification::FreeDecay window_;
   std::uint64_t move_count_ = 0;
   std::vector<MoveRecord> moves_;  // the last few (bounded)
@@ -137,6 +150,8 @@ class AxisTuner {
   std::uint64_t swaps_published_ = 0, swaps_adopted_ = 0, rollbacks_ = 0, rejections_ = 0;
   std::uint64_t identified_moves_ = 0, unidentified_moves_ = 0;
   std::map<std::string, std::uint64_t> rejection_reasons_;
+  std::uint64_t windows_rejected_ = 0;
+  std::map<std::string, std::uint64_t> window_rejection_reasons_;
   std::string last_rejection_;
 };
 
