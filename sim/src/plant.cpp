@@ -178,6 +178,10 @@ std::int32_t Encoder::counts(double position) noexcept {
   double c = position * options_.counts_per_unit;
   if (options_.noise_counts > 0.0) c += options_.noise_counts * noise_(rng_);
   c = std::round(c);
+  if (options_.wrap && std::isfinite(c) && std::abs(c) < 9e18) {
+    const auto wide = static_cast<std::int64_t>(c);
+    return static_cast<std::int32_t>(static_cast<std::uint32_t>(static_cast<std::uint64_t>(wide)));
+  }
   constexpr double lo = std::numeric_limits<std::int32_t>::min();
   constexpr double hi = std::numeric_limits<std::int32_t>::max();
   if (!(c >= lo)) return std::numeric_limits<std::int32_t>::min();

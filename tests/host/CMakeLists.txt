@@ -58,3 +58,14 @@ if(COMMAND autoshaper_vcan_command AND TARGET autoshaper_plugin)
   autoshaper_vcan_command(${CMAKE_CURRENT_SOURCE_DIR}/host_vcan_smoke "'$<TARGET_FILE:autoshaper>'"
                           "'$<TARGET_FILE:autoshaper_plugin>'")
 endif()
+
+# Fault campaign (issue 5): an encoder that wraps, with the real plugin.
+if(TARGET autoshaper_plugin)
+  autoshaper_test(host_encoder_wrap_tests
+    SOURCES encoder_wrap_test.cpp
+    LIBS autoshaper::host
+    LABELS "host;faults")
+  target_compile_definitions(host_encoder_wrap_tests PRIVATE
+    AUTOSHAPER_REAL_PLUGIN="$<TARGET_FILE:autoshaper_plugin>")
+  add_dependencies(host_encoder_wrap_tests autoshaper_plugin)
+endif()

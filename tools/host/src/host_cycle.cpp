@@ -54,6 +54,9 @@ HostCycle::HostCycle(const HostConfig& config, can_io::CanChannel& channel, Plug
       tpdo_seen_(config.axes.size(), 0),
       hold_counts_(config.axes.size(), 0.0),
       started_(config.axes.size(), false),
+      unwrapped_counts_(config.axes.size(), 0),
+      last_raw_counts_(config.axes.size(), 0),
+      have_raw_(config.axes.size(), false),
       program_axis_(config.axes.size(), -1) {
   if (plugin_ && plugin_->axis_count() != config_.axes.size())
     throw HostError(fmt::format("the plugin has {} axes, the configuration {}", plugin_->axis_count(),
@@ -70,9 +73,30 @@ void HostCycle::start_program(const MoveProgram& program, std::chrono::nanosecon
                                   program.axes[p].node_id));
     const auto ui = static_cast<std::size_t>(i);
     program_axis_[ui] = static_cast<int>(p);
-    starts.push_back(static_cast<double>(master_.axis(ui).position_counts) / config_.axes[ui].counts_per_unit);
+    const double actual = have_raw_[ui] ? static_cast<double>(unwrapped_counts_[ui])
+                                        : static_cast<double>(master_.axis(ui).position_counts);
+    starts.push_back(actual / config_.axes[ui].counts_per_unit);
   }
-  player_ = std::make_unique<ProgramPlayer>(program, starts);
+  auto player = std::make_unique<ProgramPlayer>(program, starts);
+  // Profiles never overshoot their end points: checking the ends checks every set-point.
+  constexpr double lo = std::numeric_limits<std::int32_t>::min();
+  constexpr double hi = std::numeric_limits<std::int32_t>::max();
+  for (std::size_t p = 0; p < program.axes.size(); ++p) {
+    const auto ui = static_cast<std::size_t>(master_.find_axis(program.axes[p].node_id));
+    const double cpu = config_.axes[ui].counts_per_unit;
+    const auto& moves = player->moves(p);
+    for (std::size_t k = 0; k < moves.size(); ++k) {
+      for (const double end : {moves[k].profile.start(), moves[k].profile.end()}) {
+        const double counts = std::round(end * cpu);
+        if (counts >= lo && counts <= hi) continue;
+        throw HostError(fmt::format(
+            "program: axes[{}] (node {}) move {}: position {} is {} counts at {} counts per "
+            "unit, outside the drive's INTEGER32 position range [{}, {}] (0x607A)",
+            p, program.axes[p].node_id, moves[k].number, end, counts, cpu, lo, hi));
+      }
+    }
+  }
+  player_ = std::move(player);
   program_start_ = now;
 }
 
@@ -90,14 +114,28 @@ void HostCycle::cycle(std::chrono::nanoseconds now) noexcept {
   for (std::size_t i = 0; i < data_.size(); ++i) {
     AxisCycleData& d = data_[i];
     const can_io::Cia402AxisState& s = master_.axis(i);
+    const bool fresh = s.tpdo1_received != tpdo_seen_[i];
+    tpdo_seen_[i] = s.tpdo1_received;
+    if (s.have_position && (fresh || !have_raw_[i])) {
+      // Modular difference: correct as long as the axis moves less than 2^31 counts between
+      // two TPDOs.
+      if (have_raw_[i]) {
+        const auto delta = static_cast<std::int32_t>(static_cast<std::uint32_t>(s.position_counts) -
+                                                     static_cast<std::uint32_t>(last_raw_counts_[i]));
+        unwrapped_counts_[i] += delta;
+      } else {
+        unwrapped_counts_[i] = s.position_counts;
+        have_raw_[i] = true;
+      }
+      last_raw_counts_[i] = s.position_counts;
+    }
+    const double measured = static_cast<double>(unwrapped_counts_[i]);
     if (!s.enabled()) {
       // Not (or no longer) enabled: the master holds; the plugin starts afresh when it is.
-      hold_counts_[i] = s.position_counts;
+      hold_counts_[i] = have_raw_[i] ? measured : static_cast<double>(s.position_counts);
       started_[i] = false;
       continue;
     }
-    const bool fresh = s.tpdo1_received != tpdo_seen_[i];
-    tpdo_seen_[i] = s.tpdo1_received;
     double target = hold_counts_[i];
     d.move = 0;
     if (player_ && program_axis_[i] >= 0) {
@@ -109,7 +147,7 @@ void HostCycle::cycle(std::chrono::nanoseconds now) noexcept {
     double shaped = target;
     if (plugin_) {
       autoshaper_measurement m{};
-      m.position = static_cast<double>(s.position_counts);
+      m.position = measured;
       m.timestamp_ns = s.position_time.count();
       m.flags = fresh ? AUTOSHAPER_MEASUREMENT_FRESH : 0u;
       d.plugin_result = plugin_->process(static_cast<std::uint32_t>(i), now.count(), target,
@@ -126,7 +164,7 @@ void HostCycle::cycle(std::chrono::nanoseconds now) noexcept {
     started_[i] = true;
     d.target_counts = target;
     d.shaped_counts = shaped;
-    d.measured_counts = static_cast<double>(s.position_counts);
+    d.measured_counts = measured;
     d.measurement_fresh = fresh;
     d.sent_counts = to_counts(shaped);
     master_.set_target(i, d.sent_counts);

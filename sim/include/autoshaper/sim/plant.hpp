@@ -91,13 +91,16 @@ struct EncoderOptions {
   double counts_per_unit = 10000.0;
   double noise_counts = 0.0;  // σ of Gaussian noise before quantization, in counts
   std::uint64_t seed = 1;
+  // false: counts saturate at the int32 limits; true: they wrap modulo 2^32 (INT32_MAX + 1 is
+  // INT32_MIN), as a drive's position counter does with its position range limit (0x607B).
+  bool wrap = false;
   bool is_valid(std::string* error) const;
 };
 
 class Encoder {
  public:
   explicit Encoder(EncoderOptions options);
-  // Saturates to the int32 range (0x6064 is an INTEGER32).
+  // Saturates to the int32 range (0x6064 is an INTEGER32), or wraps (options.wrap).
   std::int32_t counts(double position) noexcept;
   double counts_per_unit() const noexcept { return options_.counts_per_unit; }
 

@@ -24,7 +24,7 @@ struct AxisCycleData {
   double target_counts = 0.0;   // the program's target
   double shaped_counts = 0.0;   // what the plugin made of it
   std::int32_t sent_counts = 0;  // the RPDO's target
-  double measured_counts = 0.0;
+  double measured_counts = 0.0;  // unwrapped: continuous across the int32 wrap of 0x6064
   bool measurement_fresh = false;
   int move = 0;                 // the program's move in progress (1-based; 0 before)
   int plugin_result = 0;        // of the last process() call
@@ -50,7 +50,10 @@ class HostCycle {
 
   // Plans the program from the axes' actual positions (allocates). Program axes are matched
   // to configured axes by node id; configured axes without a program hold their position.
-  // Throws HostError for a program axis whose node is not configured.
+  // Throws HostError for a program axis whose node is not configured, and for a move whose
+  // end lies outside the drive's INTEGER32 position range (0x607A): the host does not know
+  // whether the drive wraps set-points (position range limit 0x607B) or stops at its limits,
+  // so it refuses rather than send a set-point the drive may read 2^32 counts away.
   void start_program(const MoveProgram& program, std::chrono::nanoseconds now);
   bool program_finished(std::chrono::nanoseconds now) const noexcept;
   const ProgramPlayer* player() const { return player_.get(); }
@@ -74,6 +77,12 @@ class HostCycle {
   std::vector<std::uint64_t> tpdo_seen_;
   std::vector<double> hold_counts_;
   std::vector<bool> started_;  // the plugin saw this axis's first cycle
+  // The drive's position (0x6064, INTEGER32) wraps from INT32_MAX to INT32_MIN on a modular
+  // counter: the measurement the plugin sees is unwrapped by the modular difference of
+  // consecutive TPDO values, so it stays continuous.
+  std::vector<std::int64_t> unwrapped_counts_;
+  std::vector<std::int32_t> last_raw_counts_;
+  std::vector<bool> have_raw_;
   std::unique_ptr<ProgramPlayer> player_;
   std::vector<int> program_axis_;
   std::chrono::nanoseconds program_start_{0};
