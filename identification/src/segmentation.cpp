@@ -436,14 +436,17 @@ std::optional<RejectedWindow> check_free_decay(const FreeDecay& decay,
     // Saturated for part of the window only: the window's extremes lie outside that part, but
     // the peaks inside it are cut flat at one value. Count flat runs at local peaks (both
     // neighbours on the same side) by value; a decaying vibration peaks at a different value
-    // every cycle.
+    // every cycle. Only peaks well above the noise and the quantization step count (the tail
+    // of a decay sits on a few counts and peaks flat there naturally), and only runs twice
+    // as long as a natural peak of that size holds one count.
+    const double floor = std::max(20.0 * quantization_step, 10.0 * difference_noise_std(v));
     std::map<double, std::size_t> flat_peaks;
     for (std::size_t i = 0; i < v.size();) {
       std::size_t j = i;
       while (j + 1 < v.size() && v[j + 1] == v[i]) ++j;
       const std::size_t len = j - i + 1;
-      if (len >= options.clip_min_run && i > 0 && j + 1 < v.size() &&
-          (v[i - 1] - v[i]) * (v[j + 1] - v[i]) > 0.0)
+      if (len >= 2 * options.clip_min_run && i > 0 && j + 1 < v.size() &&
+          std::abs(v[i]) >= floor && (v[i - 1] - v[i]) * (v[j + 1] - v[i]) > 0.0)
         ++flat_peaks[v[i]];
       i = j + 1;
     }
