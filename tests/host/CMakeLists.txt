@@ -64,7 +64,7 @@ if(TARGET autoshaper_plugin)
   autoshaper_test(host_encoder_wrap_tests
     SOURCES encoder_wrap_test.cpp
     LIBS autoshaper::host
-    LABELS "host;faults")
+    LABELS faults)
   target_compile_definitions(host_encoder_wrap_tests PRIVATE
     AUTOSHAPER_REAL_PLUGIN="$<TARGET_FILE:autoshaper_plugin>")
   add_dependencies(host_encoder_wrap_tests autoshaper_plugin)

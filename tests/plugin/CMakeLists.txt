@@ -24,11 +24,11 @@ autoshaper_test(plugin_config_test
 autoshaper_test(plugin_measurement_faults_test
   SOURCES measurement_faults_test.cpp
   LIBS autoshaper::plugin_core autoshaper::sim
-  LABELS "plugin;faults")
+  LABELS faults)
 autoshaper_test(plugin_config_change_test
   SOURCES config_change_test.cpp
   LIBS autoshaper::sim ${CMAKE_DL_LIBS} nlohmann_json::nlohmann_json Threads::Threads
-  LABELS "plugin;faults")
+  LABELS faults)
 target_include_directories(plugin_config_change_test PRIVATE ${PROJECT_SOURCE_DIR}/plugin/include)
 target_compile_definitions(plugin_config_change_test PRIVATE
   AUTOSHAPER_PLUGIN_PATH="$<TARGET_FILE:autoshaper_plugin>")
