@@ -230,6 +230,8 @@ DecodeStatus decode_emcy(const CanFrame& f, EmcyMessage& out) noexcept {
 
 std::string_view emcy_class_name(std::uint16_t code) noexcept {
   if (code == 0x0000) return "error reset or no error";
+  // 0xFFxx: device specific (CiA 301 table 21); the 0xF class below is the rest of 0xFxxx.
+  if ((code & 0xFF00) == 0xFF00) return "device specific";
   switch (code >> 12) {
     case 0x1:
       return "generic error";
@@ -254,8 +256,6 @@ std::string_view emcy_class_name(std::uint16_t code) noexcept {
       return "external error";
     case 0xF:
       return "additional functions";
-    case 0xFF:
-      return "device specific";
     default:
       return "unknown error class";
   }
@@ -443,6 +443,8 @@ DecodeStatus decode_sdo(const CanFrame& f, std::uint8_t node, bool to_server,
         }
         out.kind = SdoKind::download_request;
         out.size = size_indicated ? static_cast<std::uint8_t>(4 - n) : 0;
+        // Bytes past the indicated size are undefined on the wire: not part of the value.
+        if (out.size != 0) out.value = masked(out.value, out.size);
         return ok_status(f, what);
       case 2:  // initiate upload
         out.kind = SdoKind::upload_request;

@@ -16,6 +16,7 @@ std::string_view to_string(RejectionReason reason) {
     case RejectionReason::disturbed: return "disturbed";
     case RejectionReason::low_confidence: return "low_confidence";
     case RejectionReason::inconsistent: return "inconsistent";
+    case RejectionReason::invalid_samples: return "invalid_samples";
   }
   return "unknown";
 }
@@ -201,7 +202,10 @@ std::vector<long long> grid_pass(std::span<const double> t, double period) {
   double grid = t[0];
   k[0] = 0;
   for (std::size_t i = 1; i < t.size(); ++i) {
-    const double steps = std::max(0.0, std::floor((t[i] - grid) * inv_period + 0.5));
+    double steps = std::max(0.0, std::floor((t[i] - grid) * inv_period + 0.5));
+    // A gap of more than 2^50 periods (or an infinite time) is a gap all the same; the bound
+    // keeps the index sum far from overflowing long long.
+    if (!(steps <= 0x1p50)) steps = 0x1p50;
     const double expected = grid + steps * period;
     grid = expected + kGain * (t[i] - expected);
     k[i] = k[i - 1] + static_cast<long long>(steps);
@@ -394,6 +398,25 @@ std::optional<RejectedWindow> check_free_decay(const FreeDecay& decay,
   if (decay.size() < options.min_samples) {
     return RejectedWindow{decay.start_s, RejectionReason::too_short,
                           fmt::format("{} samples (need {})", decay.size(), options.min_samples)};
+  }
+  // Nothing below holds for samples that are not numbers or times that go back (a corrupt
+  // log, a failed sensor); the fit would turn them into NaN estimates.
+  if (!std::isfinite(decay.start_s) || !std::isfinite(decay.rest_position)) {
+    return RejectedWindow{decay.start_s, RejectionReason::invalid_samples,
+                          fmt::format("the window starts at t = {} with rest position {}",
+                                      decay.start_s, decay.rest_position)};
+  }
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    if (!std::isfinite(decay.time_s[i]) || !std::isfinite(v[i])) {
+      return RejectedWindow{decay.start_s, RejectionReason::invalid_samples,
+                            fmt::format("sample {} (t = {}) has value {}: not finite", i,
+                                        decay.time_s[i], v[i])};
+    }
+    if (i > 0 && decay.time_s[i] < decay.time_s[i - 1]) {
+      return RejectedWindow{decay.start_s, RejectionReason::invalid_samples,
+                            fmt::format("sample {} goes back in time: t = {} after {}", i,
+                                        decay.time_s[i], decay.time_s[i - 1])};
+    }
   }
   // Known saturation limits.
   if (options.saturation_min || options.saturation_max) {

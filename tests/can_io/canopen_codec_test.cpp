@@ -140,6 +140,10 @@ TEST(Emcy, NamesErrorClasses) {
   EXPECT_EQ(emcy_class_name(0x2310), "current");
   EXPECT_EQ(emcy_class_name(0x0000), "error reset or no error");
   EXPECT_EQ(emcy_class_name(0x8611), "following error");
+  // Found by fuzz_canopen: 0xFFxx fell into the 0xFxxx class.
+  EXPECT_EQ(emcy_class_name(0xFF00), "device specific");
+  EXPECT_EQ(emcy_class_name(0xFF42), "device specific");
+  EXPECT_EQ(emcy_class_name(0xF001), "additional functions");
 }
 
 TEST(Heartbeat, RoundTripsEveryState) {
@@ -221,6 +225,17 @@ TEST(Sdo, DownloadRequestRoundTripsEverySize) {
     EXPECT_EQ(m.size, size);
     EXPECT_EQ(m.index, 0x1017);
   }
+}
+
+// Found by fuzz_canopen: the bytes past the indicated size were taken into the value.
+TEST(Sdo, DownloadRequestIgnoresBytesPastTheIndicatedSize) {
+  CanFrame f = encode_sdo_download_request(2, 0x6060, 0, 0x08, 1);
+  f.data[5] = 0x5A;  // undefined bytes a client left in the frame
+  f.data[7] = 0xFF;
+  SdoMessage m;
+  ASSERT_TRUE(decode_sdo(f, 2, true, m));
+  EXPECT_EQ(m.size, 1);
+  EXPECT_EQ(m.value, 0x08u);
 }
 
 TEST(Sdo, DownloadReplyRoundTrips) {

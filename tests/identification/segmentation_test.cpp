@@ -1,5 +1,8 @@
 #include <gtest/gtest.h>
 
+#include <limits>
+
+#include "autoshaper/identification/identify.hpp"
 #include "autoshaper/identification/segmentation.hpp"
 #include "synth.hpp"
 
@@ -105,6 +108,28 @@ TEST(FreeDecayCheck, RejectsAClippedDecay) {
   const auto r = check_free_decay(d, SegmentationOptions{});
   ASSERT_TRUE(r);
   EXPECT_EQ(r->reason, RejectionReason::clipped);
+}
+
+// Found by fuzz_identify: an infinite time reached the grid index (UB converting inf to an
+// integer); NaN samples went into the fit.
+TEST(FreeDecayCheck, RejectsNonFiniteSamplesAndTimesGoingBack) {
+  const FreeDecay clean = synth_decay({{10.0, 0.02, 1.0, 0.0}}, SynthOptions{});
+  ASSERT_FALSE(check_free_decay(clean, SegmentationOptions{}));
+  constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  for (int bad = 0; bad < 4; ++bad) {
+    FreeDecay d = clean;
+    if (bad == 0) d.value[200] = kNan;
+    if (bad == 1) d.time_s[200] = kInf;
+    if (bad == 2) std::swap(d.time_s[200], d.time_s[201]);
+    if (bad == 3) d.start_s = kNan;
+    const auto r = check_free_decay(d, SegmentationOptions{});
+    ASSERT_TRUE(r) << bad;
+    EXPECT_EQ(r->reason, RejectionReason::invalid_samples) << bad;
+    EXPECT_FALSE(r->detail.empty());
+    const DecayEstimate e = estimate_decay(d, IdentificationOptions{});
+    EXPECT_FALSE(e.confident()) << bad;
+  }
 }
 
 TEST(FreeDecayCheck, RejectsADecayBeyondAKnownSaturationLimit) {

@@ -59,6 +59,7 @@ enum class RejectionReason {
   disturbed,       // the vibration grows inside the window: not a free decay
   low_confidence,  // a mode was fitted but the confidence gate refused it
   inconsistent,    // disagrees with the other windows of the recording
+  invalid_samples, // a time or value is not finite, or the times go back
 };
 
 // snake_case name of a reason, as printed in --json output.
