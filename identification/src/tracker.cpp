@@ -12,6 +12,8 @@ namespace autoshaper::identification {
 namespace {
 
 constexpr double kTwoPi = 2.0 * std::numbers::pi;
+// Largest damping ratio a tracked mode may have (an underdamped mode: ζ < 1).
+const double kMaxDampingRatio = std::nextafter(1.0, 0.0);
 
 // Covariance of (ω_n, ζ) of an estimate: the full matrix when present, else from the stds.
 Eigen::Matrix2d covariance_of(const ModeEstimate& e) {
@@ -104,11 +106,21 @@ const std::vector<TrackedMode>& ModeTracker::update(std::span<const ModeEstimate
       track.changed = true;
     } else {
       const Eigen::Matrix2d k = s_ldlt.solve(p_pred.transpose()).transpose();  // P⁻ S⁻¹
-      const Eigen::Vector2d xn = x + k * nu;
+      Eigen::Vector2d xn = x + k * nu;
       Eigen::Matrix2d pn = (Eigen::Matrix2d::Identity() - k) * p_pred;
       pn = 0.5 * (pn + pn.transpose());
-      set_state(track.estimate, xn, pn);
-      ++track.updates;
+      if (xn.allFinite() && xn(0) > 0.0 && pn.allFinite()) {
+        // With ω and ζ strongly correlated the linear update can carry ζ out of [0, 1) (found
+        // by fuzz_identify): project it back onto the physical range.
+        xn(1) = std::clamp(xn(1), 0.0, kMaxDampingRatio);
+        set_state(track.estimate, xn, pn);
+        ++track.updates;
+      } else {
+        track.estimate = z;  // no usable combination: follow the measurement
+        track.estimate.covariance = r;
+        track.updates = 1;
+        track.changed = true;
+      }
     }
     track.estimate.amplitude = amplitude;
     track.estimate.contribution = contribution;

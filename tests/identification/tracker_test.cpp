@@ -1,5 +1,7 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <numbers>
 #include <random>
 
@@ -44,6 +46,27 @@ TEST(ModeTracker, CombinesEstimatesByTheirCovariance) {
   EXPECT_NEAR(tracks[0].estimate.frequency_std_hz, 0.02 / std::sqrt(2.0), 1e-9);
   EXPECT_EQ(tracks[0].updates, 2u);
   EXPECT_FALSE(t.changed());
+}
+
+// Found by fuzz_identify: with ω and ζ strongly correlated, the update carried ζ below 0.
+TEST(ModeTracker, KeepsTheDampingRatioInRangeWithCorrelatedEstimates) {
+  double lowest = 1.0;
+  for (double rho : {-0.999, -0.9, 0.9, 0.999}) {
+    for (double df : {-0.03, -0.01, 0.01, 0.03}) {
+      ModeTracker t;
+      ModeEstimate a = estimate(10.0, 0.002, 0.1, 0.01);
+      a.covariance(0, 1) = a.covariance(1, 0) = rho * kTwoPi * 0.1 * 0.01;
+      const ModeEstimate b = estimate(10.0 * (1.0 + df), 0.002, 0.1, 0.01);
+      t.update(std::span(&a, 1));
+      const auto& tracks = t.update(std::span(&b, 1));
+      ASSERT_EQ(tracks.size(), 1u);
+      const double z = tracks[0].estimate.damping_ratio;
+      EXPECT_TRUE(z >= 0.0 && z < 1.0) << "rho " << rho << " df " << df << ": zeta " << z;
+      EXPECT_GT(tracks[0].estimate.frequency_hz, 0.0);
+      if (!tracks[0].changed) lowest = std::min(lowest, z);
+    }
+  }
+  EXPECT_EQ(lowest, 0.0);  // some updates did overshoot and were projected onto ζ = 0
 }
 
 TEST(ModeTracker, FollowsAThirtyPercentStepOnTheNextMove) {
