@@ -3,8 +3,7 @@
 // injected into the master and into the drives, frames lost on the way, bring-up, recovery,
 // quick stop, host targets, host SDO transfers, bus-off, channel errors, drive faults. Then a
 // lone SdoClient against arbitrary replies. Invariants beyond "no crash, no UB":
-//  - the event queue never holds more than its capacity, and no event is lost unseen (popped
-//    + pending + dropped = pushed);
+//  - the event queue never holds more than its capacity, and every event describes itself;
 //  - the counters are consistent: frames_received counts every frame given, the classified
 //    bad frames never exceed it, and malformed_frames grows for an EMCY/heartbeat/SDO frame
 //    of the wrong length;
