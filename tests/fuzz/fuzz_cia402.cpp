@@ -398,7 +398,7 @@ void fuzz_master(FuzzInput& in) {
   Cia402MasterOptions o;
   const std::uint8_t flags = in.u8();
   o.reset_communication = (flags & 0x01) != 0;
-  o.sync_counter_overflow = (flags & 0x02) != 0 ? static_cast<std::uint8_t>(2 + in.u8() % 239) : 0;
+  o.sync_counter_overflow = static_cast<std::uint8_t>((flags & 0x02) != 0 ? 2 + in.u8() % 239 : 0);
   o.max_missing_cycles = in.u8() % 6;
   o.event_capacity = 1 + in.u8() % 16;
   o.sdo.retries = in.u8() % 3;
