@@ -74,3 +74,15 @@ if(TARGET autoshaper_plugin)
   autoshaper_cli_test(demo_json 0 "\"payload_change_move\": 2"
     demo --moves 3 --payload-move 2 --json)
 endif()
+
+# identify on a log cut mid-line (the gtest IdentifyCommand.ATruncatedLastLine... covers every
+# cut with a result): strict names the line, lenient warns for it and goes on.
+set(TOOLS_DATA ${CMAKE_CURRENT_SOURCE_DIR}/data)
+autoshaper_cli_test(identify_truncated_timestamp_strict 2 "truncated_in_timestamp.log: line 4: .*timestamp"
+  identify ${TOOLS_DATA}/truncated_in_timestamp.log --strict)
+autoshaper_cli_test(identify_truncated_timestamp_lenient 3 "^  line 4: .*timestamp"
+  identify ${TOOLS_DATA}/truncated_in_timestamp.log)
+autoshaper_cli_test(identify_truncated_data_strict 2 "truncated_in_data.log: line 5: frame 201 has 3 data bytes, the mapping needs 6"
+  identify ${TOOLS_DATA}/truncated_in_data.log --strict)
+autoshaper_cli_test(identify_truncated_data_lenient 3 "1 frames of the wrong length \\(first at line 5\\)"
+  identify ${TOOLS_DATA}/truncated_in_data.log)
