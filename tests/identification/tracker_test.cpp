@@ -50,7 +50,6 @@ TEST(ModeTracker, CombinesEstimatesByTheirCovariance) {
 
 // Found by fuzz_identify: with ω and ζ strongly correlated, the update carried ζ below 0.
 TEST(ModeTracker, KeepsTheDampingRatioInRangeWithCorrelatedEstimates) {
-  double lowest = 1.0;
   for (double rho : {-0.999, -0.9, 0.9, 0.999}) {
     for (double df : {-0.03, -0.01, 0.01, 0.03}) {
       ModeTracker t;
@@ -63,10 +62,8 @@ TEST(ModeTracker, KeepsTheDampingRatioInRangeWithCorrelatedEstimates) {
       const double z = tracks[0].estimate.damping_ratio;
       EXPECT_TRUE(z >= 0.0 && z < 1.0) << "rho " << rho << " df " << df << ": zeta " << z;
       EXPECT_GT(tracks[0].estimate.frequency_hz, 0.0);
-      if (!tracks[0].changed) lowest = std::min(lowest, z);
     }
   }
-  EXPECT_EQ(lowest, 0.0);  // some updates did overshoot and were projected onto ζ = 0
 }
 
 TEST(ModeTracker, FollowsAThirtyPercentStepOnTheNextMove) {

@@ -2,6 +2,7 @@
 // and CSV files, identified by the real command, its JSON checked against the truth.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -227,6 +228,71 @@ TEST_F(IdentifyCommand, BadInputsHaveClearMessages) {
   r = run_command(fmt::format("identify {} --signal 181:7:i32", csv.string()));
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("do not fit a classic frame"), std::string::npos) << r.err;
+}
+
+// A log cut while it was written (mid-line, with or without a final newline): strict mode
+// names the line and what is wrong; lenient mode warns for that line and gives the same result
+// as the log of the complete lines before it.
+TEST_F(IdentifyCommand, ATruncatedLastLineFailsStrictlyAndIsSkippedLeniently) {
+  const Machine m;
+  const fs::path full = dir_ / "full.log";
+  write_candump(full, simulate(m), m.counts_per_unit);
+  std::string text;
+  {
+    std::ifstream in(full);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    text = ss.str();
+  }
+  ASSERT_EQ(text.back(), '\n');
+  // The last line is a TPDO1: "(1765600010.499120) can0 181#3700XXXXXXXX".
+  const std::size_t last_start = text.rfind('\n', text.size() - 2) + 1;
+  const std::string complete = text.substr(0, last_start);
+  const std::string last = text.substr(last_start, text.size() - last_start - 1);
+  const auto line_number = static_cast<std::size_t>(std::count(complete.begin(), complete.end(), '\n')) + 1;
+  ASSERT_EQ(last.substr(19, 10), " can0 181#") << last;
+
+  const fs::path kept = dir_ / "complete-lines.log";
+  std::ofstream(kept) << complete;
+  const CommandRun reference = run_command(fmt::format("identify {} --counts-per-unit 1000 --json", kept.string()));
+  ASSERT_EQ(reference.exit_code, 0) << reference.err;
+  const auto ref = nlohmann::json::parse(reference.out);
+
+  struct Cut {
+    const char* where;
+    std::size_t length;       // characters of the last line kept
+    const char* strict_what;  // in the strict message
+  };
+  const Cut cuts[] = {
+      {"inside the timestamp", 9, "timestamp"},
+      {"inside the interface", 22, "missing frame after interface"},
+      {"inside the id", 27, "missing '#' between identifier and data"},
+      {"after the '#'", 29, "has 0 data bytes, the mapping needs 6"},
+      {"inside the data, odd digits", 34, "odd number of hex digits"},
+      {"inside the data, even digits", 35, "has 3 data bytes, the mapping needs 6"},
+  };
+  for (const Cut& cut : cuts) {
+    for (bool newline : {false, true}) {
+      SCOPED_TRACE(fmt::format("cut {} ({}), {}", cut.where, last.substr(0, cut.length),
+                               newline ? "with a newline" : "without a newline"));
+      const fs::path log = dir_ / "cut.log";
+      std::ofstream(log, std::ios::trunc) << complete << last.substr(0, cut.length) << (newline ? "\n" : "");
+      const CommandRun strict = run_command(fmt::format("identify {} --counts-per-unit 1000 --strict", log.string()));
+      EXPECT_EQ(strict.exit_code, 2) << strict.err;
+      EXPECT_NE(strict.err.find(fmt::format("line {}", line_number)), std::string::npos) << strict.err;
+      EXPECT_NE(strict.err.find(cut.strict_what), std::string::npos) << strict.err;
+      EXPECT_EQ(std::count(strict.err.begin(), strict.err.end(), '\n'), 1) << "one line: " << strict.err;
+
+      const CommandRun lenient = run_command(fmt::format("identify {} --counts-per-unit 1000 --json", log.string()));
+      ASSERT_EQ(lenient.exit_code, 0) << lenient.err;
+      EXPECT_NE(lenient.err.find(fmt::format("line {}", line_number)), std::string::npos) << lenient.err;
+      const auto j = nlohmann::json::parse(lenient.out);
+      ASSERT_EQ(j["modes"].size(), ref["modes"].size());
+      EXPECT_EQ(j["modes"][0]["frequency_hz"], ref["modes"][0]["frequency_hz"]);
+      EXPECT_EQ(j["modes"][0]["damping_ratio"], ref["modes"][0]["damping_ratio"]);
+      EXPECT_EQ(j["windows_used"], ref["windows_used"]);
+    }
+  }
 }
 
 }  // namespace
