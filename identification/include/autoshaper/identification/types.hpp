@@ -61,6 +61,7 @@ enum class RejectionReason {
   inconsistent,    // disagrees with the other windows of the recording
   frozen,          // the measurement never changes: a frozen sensor or a stale value
   outlier,         // isolated samples far off the fitted decay (spikes): bad data
+  invalid_samples, // a time or value is not finite, or the times go back
 };
 
 // snake_case name of a reason, as printed in --json output.
