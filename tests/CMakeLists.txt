@@ -2,14 +2,24 @@ include(GoogleTest)
 # autoshaper_vcan_test() for the modules' SocketCAN tests; defined before the modules are added.
 include(${CMAKE_CURRENT_SOURCE_DIR}/vcan/VcanTest.cmake)
 
-# autoshaper_test(name SOURCES ... LIBS ... [LABELS ...]): one GoogleTest binary whose
-# tests are registered with ctest one by one.
+# autoshaper_test(name SOURCES ... LIBS ... [LABELS ...] [CONCURRENCY filter]): one GoogleTest
+# binary whose tests are registered with ctest one by one. CONCURRENCY is a GoogleTest filter
+# (e.g. "Suite.*:Other.Test") of the tests that run threads against each other: they get the
+# extra label `concurrency` and run under ThreadSanitizer (scripts/build tsan, scripts/test).
 function(autoshaper_test name)
-  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS;LABELS" ${ARGN})
+  cmake_parse_arguments(ARG "" "CONCURRENCY" "SOURCES;LIBS;LABELS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main)
   autoshaper_defaults(${name})
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${ARG_LABELS}")
+  if(ARG_CONCURRENCY)
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_FILTER "-${ARG_CONCURRENCY}"
+                         TEST_LIST ${name}_other PROPERTIES LABELS "${ARG_LABELS}")
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_FILTER "${ARG_CONCURRENCY}"
+                         TEST_LIST ${name}_concurrency
+                         PROPERTIES LABELS "${ARG_LABELS};concurrency")
+  else()
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${ARG_LABELS}")
+  endif()
 endfunction()
 
 add_subdirectory(support)

@@ -96,9 +96,14 @@ double AxisRt::process(std::int64_t cycle_time_ns, double target,
   // A plain load first: the exchange (a locked instruction) only when there is something.
   if (!next_ && pending_.load(std::memory_order_relaxed) != nullptr &&
       retired_.free_slots() > 0) {
+    // adopting_ first: a reader of swap_pending() that sees pending_ empty (after the
+    // exchange) then sees adopting_ set; the other way round there was a moment where a shaper
+    // was in flight and swap_pending() said false.
+    adopting_.store(true, std::memory_order_relaxed);
     next_ = pending_.exchange(nullptr, std::memory_order_acq_rel);
-    if (next_) {
-      adopting_.store(true, std::memory_order_release);
+    if (!next_) {
+      adopting_.store(false, std::memory_order_release);  // cannot happen: only we empty it
+    } else {
       wait_cycles_ = 0;
       fading_ = false;
       fade_ = 0.0;

@@ -10,8 +10,8 @@ namespace autoshaper::plugin {
 
 Instance::Instance(PluginConfig config)
     : config_(std::move(config)),
-      axis_count_(static_cast<std::uint32_t>(config_.axes.size())),
-      events_(config_.event_capacity) {
+      events_(config_.event_capacity),
+      axis_count_(static_cast<std::uint32_t>(config_.axes.size())) {
   for (std::size_t i = 0; i < config_.axes.size(); ++i)
     tuners_.push_back(std::make_unique<AxisTuner>(config_.axes[i], i, events_));
   rt_.resize(config_.axes.size());
@@ -48,8 +48,8 @@ Result Instance::activate(double cycle_period_s, std::string* error, bool start_
     {
       std::lock_guard status_lock(status_mutex_);
       rt_ = std::move(fresh);
+      cycle_period_s_ = cycle_period_s;  // status_json() reads it from any thread
     }
-    cycle_period_s_ = cycle_period_s;
     refresh_snapshot();
   }
   active_.store(true, std::memory_order_release);

@@ -7,7 +7,8 @@ autoshaper_test(can_io_tests
     options_test.cpp
     transmit_queue_test.cpp
   LIBS autoshaper::can_io autoshaper::test_allocation_counter
-  LABELS can_io)
+  LABELS can_io
+  CONCURRENCY "InProcessBusThreads.*:ChannelPoller.WakesUpWhenAnotherThreadSends")
 
 # Real SocketCAN tests: they need vcan0/vcan1 and can-utils, so they run in a VM through
 # autoshaper_vcan_test() (tests/vcan) and are not registered with ctest here.

@@ -1,11 +1,13 @@
 autoshaper_test(plugin_closed_loop_test
   SOURCES closed_loop_test.cpp
   LIBS autoshaper::plugin_core
-  LABELS plugin)
+  LABELS plugin
+  CONCURRENCY "ClosedLoop.RunsWithTheWorkerThread")
 autoshaper_test(plugin_axis_rt_test
   SOURCES axis_rt_test.cpp
   LIBS autoshaper::plugin_core autoshaper::test_allocation_counter
-  LABELS plugin)
+  LABELS plugin
+  CONCURRENCY "AxisRt.ProcessAllocatesNothingOverManyCyclesWithSwaps")
 autoshaper_test(plugin_abi_test
   SOURCES abi_test.cpp
   LIBS ${CMAKE_DL_LIBS}
@@ -18,3 +20,12 @@ autoshaper_test(plugin_config_test
   SOURCES config_test.cpp
   LIBS autoshaper::plugin_core
   LABELS plugin)
+# Threads against each other (ring, swaps, reclamation, the plugin through its C ABI): all of
+# it is labelled `concurrency` and also runs under ThreadSanitizer (scripts/build tsan).
+autoshaper_test(plugin_concurrency_test
+  SOURCES concurrency_test.cpp
+  LIBS autoshaper::plugin_core ${CMAKE_DL_LIBS}
+  LABELS "plugin;concurrency")
+target_compile_definitions(plugin_concurrency_test PRIVATE
+  AUTOSHAPER_PLUGIN_PATH="$<TARGET_FILE:autoshaper_plugin>")
+add_dependencies(plugin_concurrency_test autoshaper_plugin)

@@ -108,10 +108,13 @@ class AxisRt {
   double last_shaped_ = 0.0;
   double max_step_ = 0.0;  // largest |Δ target| seen: the bound of the shaped step at a swap
 
+  // Written by the worker (publish), read by the cycle.
   alignas(64) std::atomic<PublishedShaper*> pending_{nullptr};
   std::atomic<bool> adopting_{false};
   std::atomic<std::uint32_t> active_id_{0};
-  RtCounters counters_;
+  // Written by the cycle on every call: a line of their own, so that a worker polling
+  // swap_pending() or publishing does not take the counters' line away from the cycle.
+  alignas(64) RtCounters counters_;
 };
 
 }  // namespace autoshaper::plugin

@@ -62,13 +62,16 @@ class Instance {
   void refresh_snapshot();  // under tuner_mutex_
 
   PluginConfig config_;
-  std::uint32_t axis_count_;
   EventLog events_;
   std::vector<std::unique_ptr<AxisTuner>> tuners_;
-  std::vector<std::unique_ptr<AxisRt>> rt_;
-  std::atomic<bool> active_{false};
-  double cycle_period_s_ = 0.0;
 
+  // What process() reads on every call, on a cache line of its own: beside the event log and
+  // the mutexes (written by the worker on every pass) each pass cost the cycle a coherence miss.
+  alignas(64) std::atomic<bool> active_{false};
+  std::uint32_t axis_count_;
+  std::vector<std::unique_ptr<AxisRt>> rt_;  // replaced by activate() only (under both locks)
+
+  alignas(64) double cycle_period_s_ = 0.0;  // written under status_mutex_ (status_json reads)
   mutable std::mutex tuner_mutex_;  // tuners_ and rt_ ownership (never taken by the RT path)
   mutable std::mutex status_mutex_;
   std::vector<nlohmann::json> snapshot_;
