@@ -15,8 +15,15 @@ function(autoshaper_test name)
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_FILTER "-${ARG_CONCURRENCY}"
                          TEST_LIST ${name}_other PROPERTIES LABELS "${ARG_LABELS}")
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_FILTER "${ARG_CONCURRENCY}"
-                         TEST_LIST ${name}_concurrency
-                         PROPERTIES LABELS "${ARG_LABELS};concurrency")
+                         TEST_LIST ${name}_concurrency PROPERTIES LABELS "${ARG_LABELS}")
+    # gtest_discover_tests flattens a list given in PROPERTIES, so the second label is set by
+    # ctest itself, after the discovered tests are included (their names in ${name}_concurrency).
+    set(labels_file ${CMAKE_CURRENT_BINARY_DIR}/${name}_concurrency_labels.cmake)
+    file(WRITE ${labels_file}
+         "if(${name}_concurrency)\n"
+         "  set_tests_properties(\${${name}_concurrency} PROPERTIES LABELS \"${ARG_LABELS};concurrency\")\n"
+         "endif()\n")
+    set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${labels_file})
   else()
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${ARG_LABELS}")
   endif()

@@ -296,7 +296,7 @@ int main(int argc, char** argv) {
 
     // The program: 40 mm back and forth, 1.5 s dwell, enough moves for the run.
     const double run_s = static_cast<double>(o.cycles) * period_s;
-    const int moves = static_cast<int>(run_s / 1.9) + 4;
+    const int moves = static_cast<int>(run_s / 1.6) + 4;
     host::MoveProgram program;
     program.start_delay_s = 0.2;
     for (std::size_t i = 0; i < o.axes; ++i) {

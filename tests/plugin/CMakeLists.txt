@@ -25,7 +25,7 @@ autoshaper_test(plugin_config_test
 autoshaper_test(plugin_concurrency_test
   SOURCES concurrency_test.cpp
   LIBS autoshaper::plugin_core ${CMAKE_DL_LIBS}
-  LABELS "plugin;concurrency")
+  LABELS plugin CONCURRENCY "*")
 target_compile_definitions(plugin_concurrency_test PRIVATE
   AUTOSHAPER_PLUGIN_PATH="$<TARGET_FILE:autoshaper_plugin>")
 add_dependencies(plugin_concurrency_test autoshaper_plugin)

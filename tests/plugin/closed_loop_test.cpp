@@ -363,10 +363,25 @@ TEST(ClosedLoop, RunsWithTheWorkerThread) {
       t += 1'000'000;
       if (k % 100 == 99) std::this_thread::sleep_for(std::chrono::milliseconds(1));
     }
+    // Hold at rest, cycling as a host does, until the worker has analysed this move and the
+    // RT side has adopted what it published (under ThreadSanitizer the worker is much slower
+    // than the cycle: without cycling a published shaper could only be adopted in the next
+    // move, and the last one never). Bounded: the outcome is checked below.
+    const double rest = std::round(position + distance);
+    for (int w = 0; w < 20000; ++w) {
+      if (w % 10 == 0) {
+        const auto a = nlohmann::json::parse(instance.status_json())["axes"][0];
+        const bool analysed = a["identified_moves"].get<int>() + a["unidentified_moves"].get<int>() > move;
+        if (analysed && a["pending_shaper_id"].is_null() && !instance.rt(0).swap_pending()) break;
+      }
+      RtMeasurement m{std::round(measured), t, true};
+      double shaped = 0.0;
+      ASSERT_EQ(instance.process(0, t, rest, &m, &shaped), Result::ok);
+      measured = plant.step(shaped);
+      t += 1'000'000;
+      std::this_thread::sleep_for(std::chrono::microseconds(200));
+    }
     position += distance;
-    // Let the worker finish this move's window before the next move starts.
-    for (int w = 0; w < 200 && instance.rt(0).swap_pending(); ++w)
-      std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
   ASSERT_EQ(instance.deactivate(), Result::ok);
   const auto status = nlohmann::json::parse(instance.status_json())["axes"][0];

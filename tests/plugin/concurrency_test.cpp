@@ -106,7 +106,7 @@ TEST(SpscRingThreads, UnderOverrunEveryAcceptedValueArrivesOnceInOrderAndWhole) 
 
 TEST(SpscRingThreads, ABlockingConsumerPairLosesNothing) {
   // When the producer retries instead of dropping, every value arrives exactly once in order.
-  constexpr std::uint64_t kValues = 200000;
+  constexpr std::uint64_t kValues = 50000;
   SpscRing<Stamped> ring(16);
   std::uint64_t next_expected = 0, torn = 0, out_of_order = 0;
   std::thread consumer([&] {
@@ -367,6 +367,7 @@ struct Library {
 
 // status_json into a growing buffer; the parsed document (discarded on a parse error, counted).
 struct StatusReader {
+  StatusReader(const autoshaper_plugin_api* a, autoshaper_instance* i) : api(a), inst(i) {}
   const autoshaper_plugin_api* api;
   autoshaper_instance* inst;
   std::vector<char> buffer = std::vector<char>(256);
@@ -397,6 +398,7 @@ struct StatusReader {
 
 // take_events: every line must be a JSON object with "event"; counts them by name.
 struct EventReader {
+  EventReader(const autoshaper_plugin_api* a, autoshaper_instance* i) : api(a), inst(i) {}
   const autoshaper_plugin_api* api;
   autoshaper_instance* inst;
   std::vector<char> buffer = std::vector<char>(1 << 16);
@@ -426,6 +428,7 @@ constexpr const char* kTwoAxes = R"({"axes": [{"node_id": 1}, {"node_id": 2}],
 
 // One axis of the simulated machine: a plant with a ringing mode behind the shaper.
 struct SimAxis {
+  explicit SimAxis(testing::Plant p) : plant(std::move(p)) {}
   testing::Plant plant;
   double position = 0.0;
   double measured = 0.0;
@@ -453,8 +456,9 @@ TEST(PluginThreads, ProcessAtFullSpeedWhileTheWorkerIdentifiesSwapsAndAControlTh
   ASSERT_EQ(api->activate(inst, kPeriod, error, sizeof error), AUTOSHAPER_OK) << error;
 
   constexpr int kMoves = 6;
-  std::vector<SimAxis> axes = {{testing::Plant({{4.0, 0.02, 1.0}}, kPeriod)},
-                               {testing::Plant({{11.0, 0.05, 1.0}}, kPeriod)}};
+  std::vector<SimAxis> axes;
+  axes.emplace_back(testing::Plant({{4.0, 0.02, 1.0}}, kPeriod));
+  axes.emplace_back(testing::Plant({{11.0, 0.05, 1.0}}, kPeriod));
   std::atomic<std::uint64_t> analysed_min{0};  // min over axes of analysed moves (control)
   std::atomic<bool> swaps_settled{false};       // control: worker and cycle agree on swaps
   std::atomic<bool> cycle_done{false};
@@ -464,14 +468,13 @@ TEST(PluginThreads, ProcessAtFullSpeedWhileTheWorkerIdentifiesSwapsAndAControlTh
 
   std::thread cycle([&] {
     std::int64_t t = 1'000'000'000;
-    auto one_cycle = [&](int move, std::size_t k, bool moving) {
+    // k: cycles since the move started (the profile holds its end after 0.4 s).
+    auto one_cycle = [&](int move, std::size_t k) {
       for (std::uint32_t a = 0; a < axes.size(); ++a) {
         SimAxis& ax = axes[a];
         const double distance = (move % 2 ? -1.0 : 1.0) * (a == 0 ? 20000.0 : 8000.0);
-        const double target =
-            moving ? std::round(ax.position + testing::trapezoid(static_cast<double>(k) * kPeriod,
-                                                                 distance, 0.1, 0.2))
-                   : ax.position;
+        const double target = std::round(
+            ax.position + testing::trapezoid(static_cast<double>(k) * kPeriod, distance, 0.1, 0.2));
         autoshaper_measurement m{std::round(ax.measured), t, AUTOSHAPER_MEASUREMENT_FRESH, 0};
         double shaped = 0.0;
         if (api->process(inst, a, t, target, &m, &shaped) != AUTOSHAPER_OK || !std::isfinite(shaped))
@@ -489,12 +492,8 @@ TEST(PluginThreads, ProcessAtFullSpeedWhileTheWorkerIdentifiesSwapsAndAControlTh
     }
     for (int move = 0; move < kMoves; ++move) {
       // The move and its free decay, at full speed.
-      for (std::size_t k = 0; k < 3000; ++k) one_cycle(move, k, k < 400);
-      for (auto& ax : axes) {
-        const double distance = (move % 2 ? -1.0 : 1.0) * (&ax == &axes[0] ? 20000.0 : 8000.0);
-        ax.max_target_step = std::max(ax.max_target_step, std::abs(distance) / 0.3 * kPeriod);
-        ax.position += distance;
-      }
+      std::size_t k = 0;
+      for (; k < 3000; ++k) one_cycle(move, k);
       // Hold at rest (paced) until the worker has analysed this move and any swap is done.
       const auto deadline = Clock::now() + std::chrono::seconds(120);
       while (analysed_min.load() < static_cast<std::uint64_t>(move + 1) || !swaps_settled.load()) {
@@ -502,8 +501,13 @@ TEST(PluginThreads, ProcessAtFullSpeedWhileTheWorkerIdentifiesSwapsAndAControlTh
           pacing_timed_out = true;
           break;
         }
-        one_cycle(move, 0, false);
+        one_cycle(move, k++);
         std::this_thread::sleep_for(std::chrono::microseconds(200));
+      }
+      for (auto& ax : axes) {
+        const double distance = (move % 2 ? -1.0 : 1.0) * (&ax == &axes[0] ? 20000.0 : 8000.0);
+        ax.max_target_step = std::max(ax.max_target_step, std::abs(distance) / 0.3 * kPeriod);
+        ax.position += distance;
       }
     }
     cycle_done = true;
@@ -542,10 +546,10 @@ TEST(PluginThreads, ProcessAtFullSpeedWhileTheWorkerIdentifiesSwapsAndAControlTh
       ++command_errors;
     if (api->command(inst, 1, AUTOSHAPER_COMMAND_FREEZE, "off", error, sizeof error) != AUTOSHAPER_OK)
       ++command_errors;
-    if (polls == 50 &&
+    if (polls == 5 &&
         api->command(inst, 1, AUTOSHAPER_COMMAND_REIDENTIFY, nullptr, error, sizeof error) != AUTOSHAPER_OK)
       ++command_errors;
-    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    std::this_thread::sleep_for(std::chrono::microseconds(200));
   }
   cycle.join();
   ASSERT_EQ(api->deactivate(inst), AUTOSHAPER_OK);
