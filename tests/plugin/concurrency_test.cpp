@@ -91,6 +91,7 @@ TEST(SpscRingThreads, UnderOverrunEveryAcceptedValueArrivesOnceInOrderAndWhole) 
       accepted.push_back(s);
     else
       ++refused;
+    if (s % 256 == 0) std::this_thread::yield();  // let the consumer in now and then
   }
   done.store(true, std::memory_order_release);
   consumer.join();
@@ -107,7 +108,7 @@ TEST(SpscRingThreads, UnderOverrunEveryAcceptedValueArrivesOnceInOrderAndWhole) 
 TEST(SpscRingThreads, ABlockingConsumerPairLosesNothing) {
   // When the producer retries instead of dropping, every value arrives exactly once in order.
   constexpr std::uint64_t kValues = 50000;
-  SpscRing<Stamped> ring(16);
+  SpscRing<Stamped> ring(1024);
   std::uint64_t next_expected = 0, torn = 0, out_of_order = 0;
   std::thread consumer([&] {
     Stamped v;
@@ -189,6 +190,7 @@ TEST(AxisRtThreads, SamplesArriveInOrderAndOverflowsAccountForEveryMissingOne) {
     const double x = profile(k);
     const RtMeasurement m{x, static_cast<std::int64_t>(k) + 7, true};
     rt.process(static_cast<std::int64_t>(k), x, &m);
+    if (k % 512 == 0) std::this_thread::yield();  // let the worker in now and then
   }
   done.store(true, std::memory_order_release);
   worker.join();
@@ -201,21 +203,27 @@ TEST(AxisRtThreads, SamplesArriveInOrderAndOverflowsAccountForEveryMissingOne) {
               static_cast<unsigned long long>(rt.counters().ring_overflows.load()));
 }
 
-// The cycle thread: runs `cycles` cycles of profile() and records the shaper id of each.
+// The cycle thread: runs cycles of profile() until `stop` (at most `max_cycles`, so that a
+// broken worker cannot hang the test) and records the shaper id of each.
 struct CycleThread {
   AxisRt& rt;
-  std::vector<std::uint32_t> ids;
+  std::vector<std::uint32_t> ids;  // each shaper id in use, in order of first use
   double max_step = 0.0;
   bool finite = true;
-  void run(std::uint64_t from, std::uint64_t cycles) {
+  std::uint64_t cycles = 0;
+  void run(const std::atomic<bool>& stop, std::uint64_t max_cycles) {
     double last = 0.0;
-    for (std::uint64_t k = from; k < from + cycles; ++k) {
+    const std::uint64_t from = 0;
+    for (std::uint64_t k = from; k < max_cycles && !stop.load(std::memory_order_relaxed); ++k) {
+      cycles = k + 1;
       const double x = profile(k);
       const double y = rt.process(static_cast<std::int64_t>(k), x, nullptr);
       if (!std::isfinite(y)) finite = false;
       if (k > from) max_step = std::max(max_step, std::abs(y - last));
       last = y;
-      ids.push_back(rt.active_id());
+      const std::uint32_t id = rt.active_id();
+      if (ids.empty() || ids.back() != id) ids.push_back(id);
+      if (k % 1024 == 0) std::this_thread::yield();  // a loaded machine: let the worker in
     }
   }
 };
@@ -225,12 +233,12 @@ TEST(AxisRtThreads, EveryShaperPublishedOneAtATimeIsAdoptedAndReclaimed) {
   // published shaper is adopted (swaps = published), in the order published, the output never
   // steps more than the target does, and the retired shapers are freed by the worker while
   // the cycle goes on (a shaper freed too early would be a use after free: the sanitizers).
+  constexpr std::uint64_t kMaxCycles = 4'000'000'000;  // a hang guard only
   AxisRt rt(1024, 1 << 12, kPeriod, fast_swaps(), identity(1));
   CycleThread cycle{rt, {}, 0.0, true};
-  cycle.ids.reserve(200000);
-  std::atomic<bool> done{false};
+  std::atomic<bool> stop{false}, done{false};
   std::thread rt_thread([&] {
-    cycle.run(0, 200000);
+    cycle.run(stop, kMaxCycles);
     done.store(true, std::memory_order_release);
   });
   std::uint32_t id = 1;
@@ -240,25 +248,28 @@ TEST(AxisRtThreads, EveryShaperPublishedOneAtATimeIsAdoptedAndReclaimed) {
     while (rt.pop_sample(s)) {
     }
     rt.reclaim();
-    if (!rt.swap_pending() && published.size() < 150) {
+    if (!rt.swap_pending()) {
+      if (published.size() == 100) break;  // the last one adopted
       ++id;
       ASSERT_TRUE(rt.publish(id % 2 ? make_shaper(id, 3.0 + id % 5) : identity(id)));
       published.push_back(id);
     }
     std::this_thread::yield();
   }
+  stop = true;
   rt_thread.join();
   // The cycle has stopped: finish any swap in flight at rest, on this thread now.
-  std::uint64_t k = 200000;
-  for (; rt.swap_pending() && k < 210000; ++k) rt.process(static_cast<std::int64_t>(k), profile(199999), nullptr);
+  std::uint64_t k = cycle.cycles;
+  for (const std::uint64_t end = k + 10000; rt.swap_pending() && k < end; ++k)
+    rt.process(static_cast<std::int64_t>(k), profile(cycle.cycles - 1), nullptr);
   rt.reclaim();
   const std::uint64_t swaps =
       rt.counters().swaps_at_rest.load() + rt.counters().swaps_crossfade.load();
-  ASSERT_GT(published.size(), 10u);
+  ASSERT_EQ(published.size(), 100u) << "the cycle stopped after " << cycle.cycles;
   EXPECT_EQ(swaps, published.size());
   EXPECT_EQ(rt.active_id(), published.back());
   EXPECT_TRUE(cycle.finite);
-  EXPECT_LE(cycle.max_step, 7.0 + 1e-9);
+  EXPECT_LE(cycle.max_step, 7.0 * (1 + 1e-6));  // to rounding at large positions
   // The ids the cycle used: non-decreasing, each one published (or the initial 1).
   EXPECT_TRUE(std::is_sorted(cycle.ids.begin(), cycle.ids.end()));
   std::set<std::uint32_t> allowed(published.begin(), published.end());
@@ -275,18 +286,18 @@ TEST(AxisRtThreads, ShapersPublishedFasterThanAdoptedReplaceEachOtherAndReclaimi
   // reclaims only every 40 publications, so the retired ring (16) fills up: the cycle must then
   // keep its shaper (no swap without room to retire the old one), go on producing finite
   // output, and resume swapping once reclaimed. Ids used only increase; swaps ≤ published.
+  constexpr std::uint64_t kMaxCycles = 4'000'000'000;  // a hang guard only
   AxisRt rt(1024, 1 << 12, kPeriod, fast_swaps(), identity(1));
   CycleThread cycle{rt, {}, 0.0, true};
-  cycle.ids.reserve(150000);
-  std::atomic<bool> done{false};
+  std::atomic<bool> stop{false}, done{false};
   std::thread rt_thread([&] {
-    cycle.run(0, 150000);
+    cycle.run(stop, kMaxCycles);
     done.store(true, std::memory_order_release);
   });
   std::uint32_t id = 1;
   Sample s;
   std::uint64_t publications = 0;
-  while (!done.load(std::memory_order_acquire)) {
+  while (!done.load(std::memory_order_acquire) && publications < 400) {
     while (rt.pop_sample(s)) {
     }
     ++id;
@@ -294,19 +305,22 @@ TEST(AxisRtThreads, ShapersPublishedFasterThanAdoptedReplaceEachOtherAndReclaimi
     if (++publications % 40 == 0) rt.reclaim();
     std::this_thread::yield();
   }
+  stop = true;
   rt_thread.join();
   rt.reclaim();
-  std::uint64_t k = 150000;
-  for (; rt.swap_pending() && k < 160000; ++k) rt.process(static_cast<std::int64_t>(k), profile(149999), nullptr);
+  std::uint64_t k = cycle.cycles;
+  for (const std::uint64_t end = k + 10000; rt.swap_pending() && k < end; ++k)
+    rt.process(static_cast<std::int64_t>(k), profile(cycle.cycles - 1), nullptr);
   rt.reclaim();
   const std::uint64_t swaps =
       rt.counters().swaps_at_rest.load() + rt.counters().swaps_crossfade.load();
   EXPECT_FALSE(rt.swap_pending());
   EXPECT_EQ(rt.active_id(), id);  // the last published always wins
+  EXPECT_EQ(publications, 400u) << "the cycle stopped after " << cycle.cycles;
   EXPECT_GT(swaps, 0u);
   EXPECT_LE(swaps, publications);
   EXPECT_TRUE(cycle.finite);
-  EXPECT_LE(cycle.max_step, 7.0 + 1e-9);
+  EXPECT_LE(cycle.max_step, 7.0 * (1 + 1e-6));  // to rounding at large positions
   EXPECT_TRUE(std::is_sorted(cycle.ids.begin(), cycle.ids.end()));
   std::printf("%llu published, %llu adopted\n", static_cast<unsigned long long>(publications),
               static_cast<unsigned long long>(swaps));
@@ -317,16 +331,18 @@ TEST(AxisRtThreads, SwapPendingNeverReadsFalseWhileAShaperIsInFlight) {
   // false (the worker relies on it to publish one shaper at a time): check it from a third
   // thread that knows a shaper is in flight until active_id() shows it.
   AxisRt rt(1024, 1 << 12, kPeriod, fast_swaps(), identity(1));
-  std::atomic<bool> done{false};
+  std::atomic<bool> stop{false}, done{false};
   std::thread rt_thread([&] {
-    for (std::uint64_t k = 0; k < 150000; ++k)
+    for (std::uint64_t k = 0; k < 4'000'000'000 && !stop.load(std::memory_order_relaxed); ++k) {
       rt.process(static_cast<std::int64_t>(k), profile(k), nullptr);
+      if (k % 1024 == 0) std::this_thread::yield();  // a loaded machine: let the worker in
+    }
     done.store(true, std::memory_order_release);
   });
   std::uint64_t false_reads = 0, checks = 0;
   std::uint32_t id = 1;
   Sample s;
-  while (!done.load(std::memory_order_acquire)) {
+  while (!done.load(std::memory_order_acquire) && id < 200) {
     ++id;
     rt.publish(identity(id));
     // In flight until adopted: swap_pending() must hold until active_id() == id.
@@ -342,10 +358,11 @@ TEST(AxisRtThreads, SwapPendingNeverReadsFalseWhileAShaperIsInFlight) {
       std::this_thread::yield();
     }
   }
+  stop = true;
   rt_thread.join();
   rt.reclaim();
   EXPECT_EQ(false_reads, 0u) << "of " << checks << " checks";
-  EXPECT_GT(id, 5u);
+  EXPECT_EQ(id, 200u);
 }
 
 // ---------------------------------------------------------------------------------------------
