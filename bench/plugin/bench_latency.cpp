@@ -121,6 +121,14 @@ std::int64_t mono_ns() noexcept {
   return static_cast<std::int64_t>(t.tv_sec) * 1'000'000'000 + t.tv_nsec;
 }
 
+// The host's time base: CLOCK_REALTIME, like SocketCAN's receive timestamps and the in-process
+// bus's SystemBusClock (the host command does the same); the sleeps are on CLOCK_MONOTONIC.
+nanoseconds realtime_now() noexcept {
+  timespec t{};
+  clock_gettime(CLOCK_REALTIME, &t);
+  return std::chrono::seconds(t.tv_sec) + nanoseconds(t.tv_nsec);
+}
+
 timespec to_timespec(std::int64_t ns) {
   timespec t{};
   t.tv_sec = static_cast<time_t>(ns / 1'000'000'000);
@@ -280,8 +288,8 @@ int main(int argc, char** argv) {
       while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
       }
     };
-    drives.power_on(nanoseconds(next));
-    host.bring_up(nanoseconds(next));
+    drives.power_on(realtime_now());
+    host.bring_up(realtime_now());
     const std::int64_t bring_up_deadline = next + 10'000'000'000;
     while (!host.master().all_enabled()) {
       for (std::size_t i = 0; i < host.axis_count(); ++i)
@@ -289,8 +297,8 @@ int main(int argc, char** argv) {
           throw host::HostError("bring-up failed: " + host.master().bring_up_error(i));
       if (next > bring_up_deadline) throw host::HostError("bring-up did not finish within 10 s");
       sleep_until(next);
-      host.cycle(nanoseconds(next));
-      drives.poll(nanoseconds(next));
+      host.cycle(realtime_now());
+      drives.poll(realtime_now());
       next += period_ns;
     }
 
@@ -307,7 +315,7 @@ int main(int argc, char** argv) {
                                              sim::MoveLimits{200.0, 3000.0, 60000.0}, 1.5});
       program.axes.push_back(ap);
     }
-    host.start_program(program, nanoseconds(next));
+    host.start_program(program, realtime_now());
 
     std::uint64_t late = 0, overruns = 0;
     int last_moves = 0;
@@ -319,14 +327,15 @@ int main(int argc, char** argv) {
       wake.v[k] = static_cast<std::uint32_t>(std::clamp<std::int64_t>(lat, 0, UINT32_MAX));
       if (lat > period_ns) ++late;
       shim_state->count = 0;
+      const nanoseconds now = realtime_now();
       const std::int64_t c0 = mono_ns();
-      host.cycle(nanoseconds(next));
+      host.cycle(now);
       const std::int64_t c1 = mono_ns();
       cycle.v[k] = static_cast<std::uint32_t>(c1 - c0);
       if (shim_state->count != o.axes) ++calls_mismatch;
       for (std::uint32_t j = 0; j < std::min<std::uint32_t>(shim_state->count, 64); ++j)
         if (process_n < process.v.size()) process.v[process_n++] = shim_state->ns[j];
-      drives.poll(nanoseconds(next));
+      drives.poll(realtime_now());
       drive.v[k] = static_cast<std::uint32_t>(mono_ns() - c1);
       // A payload change every 6 moves (first mode ±25 %): the worker must redesign.
       const int m = axes[0]->moves();
@@ -364,11 +373,13 @@ int main(int argc, char** argv) {
     const auto j = nlohmann::json::parse(status, nullptr, false);
     if (!j.is_discarded() && j.contains("axes"))
       for (const auto& a : j["axes"])
-        std::printf("axis %s: moves %s, identified %s, swaps %s, rollbacks %s, ring overflows %s, shaper %s\n",
+        std::printf("axis %s: moves %s, identified %s, not identified %s (last note: %s), swaps %s, "
+                    "rollbacks %s, rejections %s, ring overflows %s, shaper %s\n",
                     a.value("name", std::string("?")).c_str(), a["moves"].dump().c_str(),
-                    a["identified_moves"].dump().c_str(), a["swaps"].dump().c_str(),
-                    a["rollbacks"].dump().c_str(), a["ring_overflows"].dump().c_str(),
-                    a["shaper"]["description"].dump().c_str());
+                    a["identified_moves"].dump().c_str(), a["unidentified_moves"].dump().c_str(),
+                    a["last_identification_note"].dump().c_str(), a["swaps"].dump().c_str(),
+                    a["rollbacks"].dump().c_str(), a["rejections"].dump().c_str(),
+                    a["ring_overflows"].dump().c_str(), a["shaper"]["description"].dump().c_str());
     std::printf("control thread: %llu status reads, %zu bytes of events\n",
                 static_cast<unsigned long long>(status_reads), events.size());
 
