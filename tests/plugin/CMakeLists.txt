@@ -1,11 +1,13 @@
 autoshaper_test(plugin_closed_loop_test
   SOURCES closed_loop_test.cpp
   LIBS autoshaper::plugin_core
-  LABELS plugin)
+  LABELS plugin
+  CONCURRENCY "ClosedLoop.RunsWithTheWorkerThread")
 autoshaper_test(plugin_axis_rt_test
   SOURCES axis_rt_test.cpp
   LIBS autoshaper::plugin_core autoshaper::test_allocation_counter
-  LABELS plugin)
+  LABELS plugin
+  CONCURRENCY "AxisRt.ProcessAllocatesNothingOverManyCyclesWithSwaps")
 autoshaper_test(plugin_abi_test
   SOURCES abi_test.cpp
   LIBS ${CMAKE_DL_LIBS}
@@ -33,3 +35,12 @@ target_include_directories(plugin_config_change_test PRIVATE ${PROJECT_SOURCE_DI
 target_compile_definitions(plugin_config_change_test PRIVATE
   AUTOSHAPER_PLUGIN_PATH="$<TARGET_FILE:autoshaper_plugin>")
 add_dependencies(plugin_config_change_test autoshaper_plugin)
+# Threads against each other (ring, swaps, reclamation, the plugin through its C ABI): all of
+# it is labelled `concurrency` and also runs under ThreadSanitizer (scripts/build tsan).
+autoshaper_test(plugin_concurrency_test
+  SOURCES concurrency_test.cpp
+  LIBS autoshaper::plugin_core ${CMAKE_DL_LIBS}
+  LABELS plugin CONCURRENCY "*")
+target_compile_definitions(plugin_concurrency_test PRIVATE
+  AUTOSHAPER_PLUGIN_PATH="$<TARGET_FILE:autoshaper_plugin>")
+add_dependencies(plugin_concurrency_test autoshaper_plugin)
