@@ -96,6 +96,11 @@ void Cia402ChannelRunner::report_send_error(std::chrono::nanoseconds now) noexce
 
 CycleStatus Cia402ChannelRunner::cycle(std::chrono::nanoseconds now) noexcept {
   receive(now);
+  if (sink_.backlog() > 0) {
+    sink_.discard_if([this](const CanFrame& f) {
+      return !f.extended && !f.error && master_.is_cyclic_output(f.id);
+    });
+  }
   sink_.flush();
   const CycleStatus s = master_.cycle(now, sink_);
   report_send_error(now);

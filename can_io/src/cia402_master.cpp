@@ -440,6 +440,7 @@ void Cia402Master::bring_up(std::size_t i, nanoseconds now) {
   a.boot_seen = false;
   a.sdo_started = false;
   a.host_target_set = false;
+  a.keep_target = false;
   a.state.have_position = false;
   a.state.heartbeat_lost = false;
   a.state.missing_cycles = 0;
@@ -476,6 +477,13 @@ void Cia402Master::quick_stop(std::size_t i) noexcept {
   if (a.state.phase == AxisPhase::enabled) a.state.phase = AxisPhase::stopped;
 }
 
+bool Cia402Master::is_cyclic_output(std::uint32_t cob_id) const noexcept {
+  if (cob_id == options_.sync_cob_id) return true;
+  for (const Axis& a : axes_)
+    if (a.mapping.rpdo1.cob_id == cob_id) return true;
+  return false;
+}
+
 bool Cia402Master::set_target(std::size_t i, std::int32_t target) noexcept {
   assert(i < axes_.size());
   Axis& a = axes_[i];
@@ -486,7 +494,15 @@ bool Cia402Master::set_target(std::size_t i, std::int32_t target) noexcept {
 }
 
 void Cia402Master::start_enable_sequence(Axis& a, nanoseconds now) noexcept {
-  a.state.target_counts = a.state.position_counts;
+  // A drive in quick stop (or still enabled) holds the set-point it last had from us: resume
+  // from that target. Taking the actual position instead would step the set-point by the
+  // following error, or by the load's ringing where the position is measured on the load.
+  // Any other state (fault, disabled) has let the set-point go: resume from where it is.
+  const bool holds_our_setpoint = a.host_target_set &&
+                                  (a.state.drive_state == Cia402State::quick_stop_active ||
+                                   a.state.drive_state == Cia402State::operation_enabled);
+  a.keep_target = holds_our_setpoint;
+  if (!holds_our_setpoint) a.state.target_counts = a.state.position_counts;
   a.rpdo_active = true;
   switch (a.state.drive_state) {
     case Cia402State::fault:
@@ -653,7 +669,8 @@ void Cia402Master::advance(std::size_t i, nanoseconds now, FrameSink& out) noexc
             break;
           default: {
             enter(a, AxisPhase::enabled, now);
-            a.state.target_counts = a.state.position_counts;
+            if (!a.keep_target) a.state.target_counts = a.state.position_counts;
+            a.keep_target = false;
             a.host_target_set = false;
             Cia402Event e = axis_event(Cia402EventKind::axis_enabled, i);
             e.time = now;

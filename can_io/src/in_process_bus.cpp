@@ -257,6 +257,14 @@ bool InProcessBus::send_locked(InProcessEndpoint& sender, const CanFrame& frame,
     return false;
   }
   FaultPlan& f = sender.faults_;
+  if (!filters_accept(std::span<const CanFilter>(&f.applies_to, 1), frame)) {
+    // Not subject to the plan: straight onto the bus (any held frame stays held).
+    ++sender.stats_.frames_sent;
+    const auto now = clock_->now();
+    deliver_due_locked(now);
+    deliver_locked(frame, sender.index_, true, now);
+    return true;
+  }
   if (f.transmit_busy || f.transmit_busy_next > 0) {
     if (f.transmit_busy_next > 0) --f.transmit_busy_next;
     ++sender.stats_.transmit_busy;

@@ -105,21 +105,47 @@ TEST_F(ChannelRunnerTest, BringsUpDrivesOverAChannel) {
 }
 
 TEST_F(ChannelRunnerTest, ParksFramesWhileTheChannelIsBusyAndResendsThem) {
-  channel.busy = 1;
-  runner.cycle(now);  // SYNC + nothing else: parked
-  EXPECT_EQ(runner.sink().backlog(), 1u);
+  channel.busy = 3;  // the NMT command's send and two retries fail
+  CanFrame nmt;
+  nmt.id = 0x000;
+  nmt.len = 2;
+  EXPECT_TRUE(runner.sink().push(nmt));  // parked
+  runner.cycle(now);                     // SYNC parked behind it
+  EXPECT_EQ(runner.sink().backlog(), 2u);
   EXPECT_TRUE(channel.sent.empty());
   channel.busy = 0;
   runner.cycle(now + 1ms);
   EXPECT_EQ(runner.sink().backlog(), 0u);
-  ASSERT_EQ(channel.sent.size(), 2u);  // the old SYNC, then the new one
-  EXPECT_EQ(channel.sent[0].id, 0x080u);
-  EXPECT_EQ(runner.sink().busy_count(), 1u);
+  // The NMT command goes out late; the old SYNC does not (the new cycle's replaces it).
+  ASSERT_EQ(channel.sent.size(), 2u);
+  EXPECT_EQ(channel.sent[0].id, 0x000u);
+  EXPECT_EQ(channel.sent[1].id, 0x080u);
+  EXPECT_EQ(runner.sink().discarded(), 1u);
+  EXPECT_EQ(runner.sink().busy_count(), 3u);
+}
+
+// A transmit queue that stays full must not make the drives replay an old trajectory when it
+// clears: only the newest cycle's SYNC and RPDOs are kept.
+TEST_F(ChannelRunnerTest, AFullTransmitQueueKeepsOnlyTheNewestCycle) {
+  channel.busy = 1000;
+  for (int i = 0; i < 20; ++i) runner.cycle(now + std::chrono::milliseconds(i));
+  EXPECT_EQ(runner.sink().backlog(), 1u);
+  EXPECT_EQ(runner.sink().discarded(), 19u);
+  channel.busy = 0;
+  runner.cycle(now + 20ms);
+  int syncs = 0;
+  for (const auto& f : channel.sent) syncs += f.id == 0x080;
+  EXPECT_EQ(syncs, 1);
 }
 
 TEST_F(ChannelRunnerTest, DropsAndCountsBeyondTheBacklog) {
   channel.busy = 1000;
-  for (int i = 0; i < 20; ++i) runner.cycle(now + std::chrono::milliseconds(i));
+  CanFrame nmt;
+  nmt.id = 0x000;
+  nmt.len = 2;
+  for (int i = 0; i < 8; ++i) EXPECT_TRUE(runner.sink().push(nmt));
+  EXPECT_FALSE(runner.sink().push(nmt));
+  runner.cycle(now);
   EXPECT_EQ(runner.sink().backlog(), 8u);
   EXPECT_GT(runner.sink().dropped(), 0u);
   EXPECT_GT(master.stats().transmit_refused, 0u);

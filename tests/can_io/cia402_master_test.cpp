@@ -519,6 +519,42 @@ TEST(Cia402MasterMonitoring, RecoversFromAQuickStop) {
   EXPECT_EQ(h.drive(0).state(), Cia402State::operation_enabled);
 }
 
+// A quick-stopped drive holds the set-point it had; resuming at the measured position
+// instead would step it by the following error (here a plant lagging 100 counts behind).
+TEST(Cia402MasterMonitoring, RecoveryFromAQuickStopResumesFromTheHeldTarget) {
+  Harness h({1});
+  h.drive(0) = Cia402Drive({.node = 1}, [](std::int32_t target) { return target - 100; });
+  ASSERT_TRUE(h.bring_up());
+  ASSERT_TRUE(h.master.set_target(0, 5000));
+  h.run(3);
+  h.master.on_bus_off(h.now);
+  h.run(3);
+  ASSERT_EQ(h.drive(0).state(), Cia402State::quick_stop_active);
+  EXPECT_EQ(h.drive(0).setpoint_counts(), 5000);
+  EXPECT_EQ(h.master.axis(0).position_counts, 4900);
+  ASSERT_TRUE(h.master.recover(0, h.now));
+  ASSERT_TRUE(h.run_until([&] { return h.master.axis(0).enabled(); }, 200));
+  EXPECT_EQ(h.master.axis(0).target_counts, 5000);
+  h.run(1);
+  EXPECT_EQ(h.drive(0).setpoint_counts(), 5000);
+}
+
+// After a fault the drive has let its set-point go: resume where the axis is.
+TEST(Cia402MasterMonitoring, RecoveryFromAFaultResumesAtTheMeasuredPosition) {
+  Harness h({1});
+  h.drive(0) = Cia402Drive({.node = 1}, [](std::int32_t target) { return target - 100; });
+  ASSERT_TRUE(h.bring_up());
+  ASSERT_TRUE(h.master.set_target(0, 5000));
+  h.run(3);
+  h.drive(0).raise_fault(0x2310, h.now, h.drive_out);
+  h.deliver();
+  h.run(2);
+  ASSERT_EQ(h.master.axis(0).phase, AxisPhase::stopped);
+  ASSERT_TRUE(h.master.recover(0, h.now));
+  ASSERT_TRUE(h.run_until([&] { return h.master.axis(0).enabled(); }, 200));
+  EXPECT_EQ(h.master.axis(0).target_counts, 4900);
+}
+
 TEST(Cia402MasterMonitoring, RecoversARebootedDriveWithAFullBringUp) {
   Harness h({1});
   ASSERT_TRUE(h.bring_up());

@@ -266,6 +266,102 @@ TEST_F(Bus, ReorderSwapsAFrameWithTheNext) {
   ASSERT_EQ(drain(b).size(), 1u);
 }
 
+// A plan with applies_to touches only the frames its filter passes: the others neither
+// suffer the faults nor use up the "next N" counts nor draw from the generator.
+TEST_F(Bus, FaultsApplyOnlyToFramesTheFilterPasses) {
+  auto& a = bus.add_endpoint("a", EndpointOptions{.receive_own = true});
+  auto& b = bus.add_endpoint("b");
+  FaultPlan plan;
+  plan.applies_to = exact_standard_id(0x181);
+  plan.drop_next = 2;
+  bus.set_faults(a, plan);
+  a.send(frame(0x7F0, 1));  // not subject: delivered, does not count down drop_next
+  a.send(frame(0x181, 2));  // dropped
+  a.send(frame(0x182, 3));  // not subject
+  a.send(frame(0x181, 4));  // dropped
+  a.send(frame(0x181, 5));  // count used up: delivered
+  std::vector<int> got;
+  for (const auto& rx : drain(b)) got.push_back(rx.frame.data[0]);
+  EXPECT_EQ(got, (std::vector<int>{1, 3, 5}));
+  EXPECT_EQ(bus.stats().dropped_by_fault, 2u);
+  EXPECT_EQ(drain(a).size(), 3u);  // confirmations for what reached the bus
+}
+
+TEST_F(Bus, InvertedFilterExemptsTheLockstepMarkersFromEveryFault) {
+  auto& a = bus.add_endpoint("a");
+  auto& b = bus.add_endpoint("b");
+  FaultPlan plan;
+  plan.applies_to = standard_id_mask(0x7F0, 0x7FE);
+  plan.applies_to.invert = true;
+  plan.drop_probability = 1.0;
+  plan.delay = 5ms;
+  bus.set_faults(a, plan);
+  a.send(frame(0x181, 1));
+  a.send(frame(0x7F0, 2));
+  a.send(frame(0x7F1, 3));
+  a.send(frame(0x701, 4));
+  std::vector<int> got;
+  for (const auto& rx : drain(b)) got.push_back(rx.frame.data[0]);
+  EXPECT_EQ(got, (std::vector<int>{2, 3}));  // at once: no delay for the markers
+  EXPECT_EQ(bus.stats().dropped_by_fault, 2u);
+  EXPECT_EQ(bus.in_flight(), 0u);
+
+  // A full transmit queue refuses only the frames the plan applies to.
+  plan = {};
+  plan.applies_to = standard_id_mask(0x7F0, 0x7FE);
+  plan.applies_to.invert = true;
+  plan.transmit_busy = true;
+  bus.set_faults(a, plan);
+  std::error_code ec;
+  EXPECT_FALSE(a.send(frame(0x080, 5), ec));
+  EXPECT_EQ(ec, std::errc::no_buffer_space);
+  EXPECT_TRUE(a.send(frame(0x7F0, 6), ec));
+  EXPECT_FALSE(ec);
+  ASSERT_EQ(drain(b).size(), 1u);
+}
+
+TEST_F(Bus, AHeldFrameWaitsForTheNextFrameThePlanAppliesTo) {
+  auto& a = bus.add_endpoint("a");
+  auto& b = bus.add_endpoint("b");
+  FaultPlan plan;
+  plan.applies_to = exact_standard_id(0x181);
+  plan.reorder_next = 1;
+  bus.set_faults(a, plan);
+  a.send(frame(0x181, 1));  // held
+  a.send(frame(0x7F1, 2));  // not subject: goes, the held frame stays
+  a.send(frame(0x181, 3));  // goes, then the held one
+  std::vector<int> got;
+  for (const auto& rx : drain(b)) got.push_back(rx.frame.data[0]);
+  EXPECT_EQ(got, (std::vector<int>{2, 3, 1}));
+  EXPECT_EQ(bus.stats().reordered, 1u);
+}
+
+TEST_F(Bus, UnfilteredFramesDrawNothingSoTheFaultedStreamIsReproducible) {
+  // The same seed gives the same drops of 0x181 whether or not other frames are interleaved.
+  auto run = [](bool interleave) {
+    auto clk = std::make_shared<ManualClock>();
+    InProcessBus b2{BusOptions{clk, 64, 7}};
+    auto& s = b2.add_endpoint("s");
+    auto& r = b2.add_endpoint("r", EndpointOptions{.receive_capacity = 4096});
+    FaultPlan p;
+    p.applies_to = exact_standard_id(0x181);
+    p.drop_probability = 0.5;
+    b2.set_faults(s, p);
+    std::vector<int> kept;
+    for (int i = 0; i < 200; ++i) {
+      if (interleave) s.send(frame(0x200, 0));
+      s.send(frame(0x181, static_cast<std::uint8_t>(i)));
+    }
+    for (const auto& rx : drain(r))
+      if (rx.frame.id == 0x181) kept.push_back(rx.frame.data[0]);
+    return kept;
+  };
+  const auto plain = run(false);
+  EXPECT_GT(plain.size(), 60u);
+  EXPECT_LT(plain.size(), 140u);
+  EXPECT_EQ(plain, run(true));
+}
+
 TEST_F(Bus, DuplicateDeliversTwiceAndConfirmsOnce) {
   auto& a = bus.add_endpoint("a", EndpointOptions{.receive_own = true});
   auto& b = bus.add_endpoint("b");

@@ -29,7 +29,25 @@ class ChannelSink final : public FrameSink {
   // Sends what the backlog holds, oldest first, until the channel is busy again.
   void flush() noexcept;
 
+  // Removes the parked frames `stale(frame)` says are out of date (keeping the others in
+  // order) and counts them in discarded(). Allocation-free.
+  template <typename Stale>
+  std::size_t discard_if(Stale&& stale) noexcept {
+    std::size_t kept = 0;
+    for (std::size_t k = 0; k < count_; ++k) {
+      const CanFrame& f = ring_[(head_ + k) % ring_.size()];
+      if (stale(f)) continue;
+      ring_[(head_ + kept) % ring_.size()] = f;
+      ++kept;
+    }
+    const std::size_t removed = count_ - kept;
+    count_ = kept;
+    discarded_ += removed;
+    return removed;
+  }
+
   std::size_t backlog() const { return count_; }
+  std::uint64_t discarded() const { return discarded_; }
   std::uint64_t busy_count() const { return busy_; }
   std::uint64_t dropped() const { return dropped_; }
   // The latest error that was not "busy"; take_error() clears it.
@@ -48,6 +66,7 @@ class ChannelSink final : public FrameSink {
   std::size_t count_ = 0;
   std::uint64_t busy_ = 0;
   std::uint64_t dropped_ = 0;
+  std::uint64_t discarded_ = 0;
   std::error_code error_;
 };
 
@@ -58,7 +77,10 @@ class Cia402ChannelRunner {
 
   // Hands every pending received frame (up to the limit) to the master.
   void receive(std::chrono::nanoseconds now) noexcept;
-  // receive(), backlog, then the master's cycle (SYNC + RPDOs) onto the channel.
+  // receive(), backlog, then the master's cycle (SYNC + RPDOs) onto the channel. SYNCs and
+  // RPDOs still parked from earlier cycles (the transmit queue was full) are dropped first:
+  // sent late in a burst they would replay an old stretch of the trajectory at bus speed.
+  // The new cycle's SYNC and RPDOs carry what is current.
   CycleStatus cycle(std::chrono::nanoseconds now) noexcept;
   // receive(), then the master's poll (bring-up steps, SDO) onto the channel.
   void poll(std::chrono::nanoseconds now) noexcept;

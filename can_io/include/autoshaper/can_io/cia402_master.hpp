@@ -215,7 +215,8 @@ class Cia402Master {
   void bring_up(std::size_t axis, std::chrono::nanoseconds now);
   void bring_up_all(std::chrono::nanoseconds now);
   // A stopped or failed axis past NMT start: fault reset if needed, then 0x06 -> 0x07 -> 0x0F
-  // with the target set to the actual position; if its heartbeat was lost or shows another
+  // with the target the drive holds (a quick-stopped drive: the last target sent) or else the
+  // actual position (after a fault); if its heartbeat was lost or shows another
   // NMT state than operational, the full bring-up instead. False if the axis is not stopped
   // or failed, or never got past NMT start (use bring_up()).
   bool recover(std::size_t axis, std::chrono::nanoseconds now);
@@ -246,6 +247,9 @@ class Cia402Master {
   // True when the next SYNC is due: one cycle_period after the previous cycle's slot.
   bool cycle_due(std::chrono::nanoseconds now) const noexcept;
   std::chrono::nanoseconds next_cycle_time() const { return next_cycle_; }
+
+  // True for the COB-IDs cycle() sends every cycle: SYNC and the axes' RPDO1 (standard ids).
+  bool is_cyclic_output(std::uint32_t cob_id) const noexcept;
 
   // The SDO client of an axis, for the host's own transfers while the axis is not bringing up
   // (poll() drives its timeouts).
@@ -297,6 +301,7 @@ class Cia402Master {
     bool tpdo1_this_cycle = false;
     bool rpdo_active = false;  // RPDO1 goes out every cycle
     bool host_target_set = false;
+    bool keep_target = false;  // recovery resumes from the held target (start_enable_sequence)
     bool nmt_sent = false;     // the phase's NMT command went out
     bool nmt_started = false;  // NMT start was sent: heartbeat and PDOs are monitored
     bool sdo_started = false;  // the SDO client's transfer is a bring-up step

@@ -72,7 +72,15 @@ class ManualClock final : public BusClock {
 
 // Faults applied to the frames one endpoint sends. Counted faults ("next N") apply first and
 // count down; probabilities use the bus's seeded generator, so a run is reproducible.
+//
+// `applies_to` narrows the plan to the frames it passes (SocketCAN filter rule, see
+// CanFilter); the others go out as if there were no plan: no drop, duplicate, delay, reorder
+// or busy, no count-down of the "next N" faults, no random draw, and they do not release a
+// frame the reorder fault holds (that one goes after the sender's next frame the plan applies
+// to). E.g. only node 3's TPDO1: exact_standard_id(0x183); everything but the lockstep markers
+// 0x7F0/0x7F1: {standard_id_mask(0x7F0, 0x7FE) with invert = true}.
 struct FaultPlan {
+  CanFilter applies_to = kAcceptAll;
   double drop_probability = 0.0;         // the frame never reaches the bus (no receiver, no echo)
   std::uint32_t drop_next = 0;           // drop the next N frames
   double duplicate_probability = 0.0;    // receivers get the frame twice (the echo once)
