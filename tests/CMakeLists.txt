@@ -14,7 +14,7 @@ endfunction()
 
 add_subdirectory(support)
 
-foreach(module shaping identification can_io sim plugin host tools vcan)
+foreach(module shaping identification can_io sim plugin host tools reliability vcan)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
     add_subdirectory(${module})
   endif()

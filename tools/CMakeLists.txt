@@ -9,6 +9,7 @@ autoshaper_defaults(autoshaper_tools_support)
 add_library(autoshaper_host STATIC
   host/src/config.cpp
   host/src/demo.cpp
+  host/src/fault_scenario.cpp
   host/src/host_cycle.cpp
   host/src/lockstep_channel.cpp
   host/src/plugin_library.cpp
@@ -29,7 +30,8 @@ add_executable(autoshaper
   autoshaper/identify_command.cpp
   autoshaper/demo_command.cpp
   autoshaper/host_command.cpp
-  autoshaper/virtual_axis_command.cpp)
+  autoshaper/virtual_axis_command.cpp
+  autoshaper/soak_command.cpp)
 target_link_libraries(autoshaper PRIVATE autoshaper::tools_support autoshaper::identification
   autoshaper::can_io autoshaper::host CLI11::CLI11)
 # Where the demo finds the plugin by default: the build tree's library.

@@ -1,5 +1,6 @@
 #include "autoshaper/host/host_cycle.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -54,6 +55,9 @@ HostCycle::HostCycle(const HostConfig& config, can_io::CanChannel& channel, Plug
       tpdo_seen_(config.axes.size(), 0),
       hold_counts_(config.axes.size(), 0.0),
       started_(config.axes.size(), false),
+      suspended_(config.axes.size(), false),
+      settling_(config.axes.size(), false),
+      settled_cycles_(config.axes.size(), 0),
       program_axis_(config.axes.size(), -1) {
   if (plugin_ && plugin_->axis_count() != config_.axes.size())
     throw HostError(fmt::format("the plugin has {} axes, the configuration {}", plugin_->axis_count(),
@@ -70,8 +74,13 @@ void HostCycle::start_program(const MoveProgram& program, std::chrono::nanosecon
                                   program.axes[p].node_id));
     const auto ui = static_cast<std::size_t>(i);
     program_axis_[ui] = static_cast<int>(p);
-    starts.push_back(static_cast<double>(master_.axis(ui).position_counts) / config_.axes[ui].counts_per_unit);
+    const can_io::Cia402AxisState& s = master_.axis(ui);
+    const double from = started_[ui]      ? data_[ui].target_counts
+                        : s.have_position ? static_cast<double>(s.target_counts)
+                                          : static_cast<double>(s.position_counts);
+    starts.push_back(from / config_.axes[ui].counts_per_unit);
   }
+  std::fill(suspended_.begin(), suspended_.end(), false);
   player_ = std::make_unique<ProgramPlayer>(program, starts);
   program_start_ = now;
 }
@@ -91,8 +100,14 @@ void HostCycle::cycle(std::chrono::nanoseconds now) noexcept {
     AxisCycleData& d = data_[i];
     const can_io::Cia402AxisState& s = master_.axis(i);
     if (!s.enabled()) {
-      // Not (or no longer) enabled: the master holds; the plugin starts afresh when it is.
-      hold_counts_[i] = s.position_counts;
+      // Not (or no longer) enabled: the master holds its target (what a quick-stopped drive
+      // holds; the actual position after a fault or a new bring-up).
+      hold_counts_[i] = s.target_counts;
+      if (started_[i]) {
+        if (player_ && program_axis_[i] >= 0 && !player_->finished(t)) suspended_[i] = true;
+        settling_[i] = plugin_ != nullptr;
+        settled_cycles_[i] = 0;
+      }
       started_[i] = false;
       continue;
     }
@@ -100,7 +115,7 @@ void HostCycle::cycle(std::chrono::nanoseconds now) noexcept {
     tpdo_seen_[i] = s.tpdo1_received;
     double target = hold_counts_[i];
     d.move = 0;
-    if (player_ && program_axis_[i] >= 0) {
+    if (player_ && program_axis_[i] >= 0 && !suspended_[i]) {
       const auto p = static_cast<std::size_t>(program_axis_[i]);
       target = player_->target(p, t) * config_.axes[i].counts_per_unit;
       const PlannedMove* m = player_->current(p);
@@ -118,12 +133,21 @@ void HostCycle::cycle(std::chrono::nanoseconds now) noexcept {
         ++d.plugin_errors;
         shaped = started_[i] ? d.shaped_counts : target;
       }
+      if (settling_[i]) {
+        // Two cycles in a row on the hold target: the history is at rest there (see header).
+        settled_cycles_[i] = std::abs(shaped - target) <= 1e-6 * std::max(1.0, std::abs(target))
+                                 ? settled_cycles_[i] + 1
+                                 : 0;
+        if (settled_cycles_[i] >= 2) settling_[i] = false;
+        shaped = target;
+      }
     }
     if (started_[i]) {
       d.max_target_step_counts = std::max(d.max_target_step_counts, std::abs(target - d.target_counts));
       d.max_shaped_step_counts = std::max(d.max_shaped_step_counts, std::abs(shaped - d.shaped_counts));
     }
     started_[i] = true;
+    ++d.cycles;
     d.target_counts = target;
     d.shaped_counts = shaped;
     d.measured_counts = static_cast<double>(s.position_counts);

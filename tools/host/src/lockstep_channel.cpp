@@ -26,6 +26,18 @@ bool LockstepChannel::send_marker(std::error_code& ec) noexcept {
   return inner_.send(f, ec);
 }
 
+void LockstepChannel::drain(std::error_code& ec) noexcept {
+  can_io::ReceivedFrame rx;
+  while (inner_.receive(rx, ec)) {
+    if (rx.own) continue;
+    if (!rx.frame.error && !rx.frame.extended &&
+        (rx.frame.id == peer_marker_ || rx.frame.id == own_marker_))
+      continue;
+    rx.timestamp = clock_.now();
+    if (!queue_.push(rx)) ++dropped_;
+  }
+}
+
 bool LockstepChannel::wait_for_peer(std::chrono::milliseconds timeout, std::error_code& ec) noexcept {
   const auto deadline = std::chrono::steady_clock::now() + timeout;
   can_io::ReceivedFrame rx;

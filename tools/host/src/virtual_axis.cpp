@@ -17,6 +17,8 @@ VirtualAxis::VirtualAxis(VirtualAxisOptions options)
              [this](std::int32_t target) { return step(target); }) {}
 
 std::int32_t VirtualAxis::step(std::int32_t target_counts) {
+  last_setpoint_ = target_counts;
+  ++plant_steps_;
   const double target = static_cast<double>(target_counts) / options_.encoder.counts_per_unit;
   counter_.update(target);
   if (!options_.drifts.empty() && drifts_.update(plant_, plant_.time_s(), counter_.moves()))

@@ -31,6 +31,7 @@ struct AxisCycleData {
   std::uint64_t plugin_errors = 0;
   double max_target_step_counts = 0.0;  // largest |Δ target| per cycle so far
   double max_shaped_step_counts = 0.0;  // largest |Δ shaped target| per cycle so far
+  std::uint64_t cycles = 0;  // cycles in which this axis was enabled and these fields updated
 };
 
 class HostCycle {
@@ -48,10 +49,20 @@ class HostCycle {
   // Between cycles during bring-up and shutdown.
   void poll(std::chrono::nanoseconds now) noexcept { runner_.poll(now); }
 
-  // Plans the program from the axes' actual positions (allocates). Program axes are matched
-  // to configured axes by node id; configured axes without a program hold their position.
-  // Throws HostError for a program axis whose node is not configured.
+  // Plans the program (allocates) from where each axis is commanded to be: the last target of
+  // an axis that is cycling, the master's held target of one that is not (both equal the
+  // actual position right after bring-up), so that a new program starts without a jump.
+  // Program axes are matched to configured axes by node id; configured axes without a program
+  // hold their position. Throws HostError for a program axis whose node is not configured.
   void start_program(const MoveProgram& program, std::chrono::nanoseconds now);
+  // An axis that stopped (left operation enabled) while the program ran is taken out of it:
+  // after recovery it holds the master's target until the next start_program(), instead of
+  // jumping to where the program has got to meanwhile.
+  bool suspended(std::size_t i) const { return suspended_[i]; }
+  // After a stop the plugin's history still holds the targets from before it. Until the
+  // plugin's output has settled on the hold target (its history at rest there), the hold
+  // target goes out unshaped, so the first RPDOs after recovery do not jump.
+  bool settling(std::size_t i) const { return settling_[i]; }
   bool program_finished(std::chrono::nanoseconds now) const noexcept;
   const ProgramPlayer* player() const { return player_.get(); }
   // The program axis of configured axis i, or -1.
@@ -74,6 +85,9 @@ class HostCycle {
   std::vector<std::uint64_t> tpdo_seen_;
   std::vector<double> hold_counts_;
   std::vector<bool> started_;  // the plugin saw this axis's first cycle
+  std::vector<bool> suspended_;
+  std::vector<bool> settling_;
+  std::vector<unsigned> settled_cycles_;
   std::unique_ptr<ProgramPlayer> player_;
   std::vector<int> program_axis_;
   std::chrono::nanoseconds program_start_{0};

@@ -41,6 +41,9 @@ class LockstepChannel final : public can_io::CanChannel {
   // Takes frames until the peer's marker (blocking in poll(2) on a real socket, at most
   // `timeout` of wall time). False on timeout or a receive error.
   bool wait_for_peer(std::chrono::milliseconds timeout, std::error_code& ec) noexcept;
+  // When the peer could not send its marker (the bus is off): takes what is pending without
+  // waiting for one. Only for a transport that delivers at once (the in-process bus).
+  void drain(std::error_code& ec) noexcept;
   std::uint64_t dropped() const noexcept { return dropped_; }
 
  private:

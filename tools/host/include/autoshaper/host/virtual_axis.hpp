@@ -39,6 +39,10 @@ class VirtualAxis {
   double counts_per_unit() const { return options_.encoder.counts_per_unit; }
   // True once after a drift changed a frequency (for logging the truth).
   bool take_truth_changed() { return std::exchange(truth_changed_, false); }
+  // The set-point the plant got at its latest step (counts), and how many steps it made:
+  // what a check for jumps at the machine looks at.
+  std::int32_t last_setpoint_counts() const { return last_setpoint_; }
+  std::uint64_t plant_steps() const { return plant_steps_; }
 
  private:
   std::int32_t step(std::int32_t target_counts);
@@ -49,6 +53,8 @@ class VirtualAxis {
   sim::DriftSchedule drifts_;
   sim::MoveCounter counter_;
   bool truth_changed_ = false;
+  std::int32_t last_setpoint_ = 0;
+  std::uint64_t plant_steps_ = 0;
   can_io::Cia402Drive drive_;
 };
 
