@@ -753,7 +753,7 @@ CycleStatus Cia402Master::cycle(nanoseconds now, FrameSink& out) noexcept {
     a.tpdo1_this_cycle = false;
     if (!a.rpdo_active) continue;
     const AxisPhase p = a.state.phase;
-    if (waiting_for_state(p)) a.state.target_counts = a.state.position_counts;
+    if (waiting_for_state(p) && !a.keep_target) a.state.target_counts = a.state.position_counts;
     a.state.controlword = phase_controlword(p);
     const PdoConfig& pdo = a.mapping.rpdo1;
     std::uint32_t values[kMaxPdoEntries] = {};
