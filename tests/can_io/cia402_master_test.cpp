@@ -552,7 +552,9 @@ TEST(Cia402MasterMonitoring, RecoveryFromAFaultResumesAtTheMeasuredPosition) {
   ASSERT_EQ(h.master.axis(0).phase, AxisPhase::stopped);
   ASSERT_TRUE(h.master.recover(0, h.now));
   ASSERT_TRUE(h.run_until([&] { return h.master.axis(0).enabled(); }, 200));
-  EXPECT_EQ(h.master.axis(0).target_counts, 4900);
+  // The measured position (this plant lags 100 counts, so it is 4800 once enabled), not 5000.
+  EXPECT_EQ(h.master.axis(0).target_counts, h.master.axis(0).position_counts);
+  EXPECT_NE(h.master.axis(0).target_counts, 5000);
 }
 
 TEST(Cia402MasterMonitoring, RecoversARebootedDriveWithAFullBringUp) {
