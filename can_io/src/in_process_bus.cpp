@@ -207,7 +207,7 @@ void InProcessBus::release_held() {
   for (auto& e : endpoints_) {
     if (!e->has_held_) continue;
     e->has_held_ = false;
-    transmit_locked(*e, e->held_, 1, now);
+    transmit_locked(*e, e->held_, e->held_copies_, now);
   }
 }
 
@@ -290,13 +290,14 @@ bool InProcessBus::send_locked(InProcessEndpoint& sender, const CanFrame& frame,
       fault_fires(f.reorder_next, f.reorder_probability, draw(f.reorder_probability))) {
     sender.has_held_ = true;
     sender.held_ = frame;
+    sender.held_copies_ = copies;  // a duplicated frame held back still arrives twice
     ++stats_.reordered;
     return true;
   }
   transmit_locked(sender, frame, copies, now);
   if (sender.has_held_) {
     sender.has_held_ = false;
-    transmit_locked(sender, sender.held_, 1, now);
+    transmit_locked(sender, sender.held_, sender.held_copies_, now);
   }
   return true;
 }

@@ -362,6 +362,24 @@ TEST_F(Bus, UnfilteredFramesDrawNothingSoTheFaultedStreamIsReproducible) {
   EXPECT_EQ(plain, run(true));
 }
 
+// Found by the soak's frame accounting: a frame both duplicated and held back by a reorder
+// fault lost its duplicate (counted in `duplicated`, delivered once).
+TEST_F(Bus, AFrameDuplicatedAndReorderedStillArrivesTwice) {
+  auto& a = bus.add_endpoint("a");
+  auto& b = bus.add_endpoint("b");
+  FaultPlan plan;
+  plan.duplicate_next = 1;
+  plan.reorder_next = 1;
+  bus.set_faults(a, plan);
+  a.send(frame(0x100, 1));
+  a.send(frame(0x100, 2));
+  std::vector<int> got;
+  for (const auto& rx : drain(b)) got.push_back(rx.frame.data[0]);
+  EXPECT_EQ(got, (std::vector<int>{2, 1, 1}));
+  EXPECT_EQ(bus.stats().frames_on_bus, 3u);
+  EXPECT_EQ(bus.stats().duplicated, 1u);
+}
+
 TEST_F(Bus, DuplicateDeliversTwiceAndConfirmsOnce) {
   auto& a = bus.add_endpoint("a", EndpointOptions{.receive_own = true});
   auto& b = bus.add_endpoint("b");

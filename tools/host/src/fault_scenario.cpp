@@ -155,6 +155,7 @@ struct FaultScenario::Impl {
       }
       const std::string ev = j["event"].get<std::string>();
       ++result.plugin_event_counts[ev];
+      if (ev == "move" && !j.value("analysed", true)) ++result.plugin_event_counts["move_not_analysed"];
       const int axis = j.contains("axis") && j["axis"].is_number_integer() ? j["axis"].get<int>() : -1;
       if (axis < 0 || static_cast<std::size_t>(axis) >= track.size()) continue;
       AxisTrack& tr = track[static_cast<std::size_t>(axis)];

@@ -168,6 +168,7 @@ class InProcessEndpoint final : public CanChannel {
   FaultPlan faults_;
   bool has_held_ = false;  // a reorder fault holds one frame
   CanFrame held_;
+  std::size_t held_copies_ = 1;  // 2 when the held frame was also duplicated
   int event_fd_ = -1;
 };
 
