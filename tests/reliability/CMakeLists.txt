@@ -3,7 +3,7 @@
 autoshaper_test(reliability_bus_fault_tests
   SOURCES bus_fault_test.cpp
   LIBS autoshaper::host
-  LABELS "reliability;faults")
+  LABELS faults)
 
 # The soak: one hour of simulated time in the release flavour; under the sanitizers a short
 # run of the same code (5 simulated minutes) so that LeakSanitizer sees it.
@@ -12,10 +12,10 @@ target_link_libraries(reliability_soak_tests PRIVATE autoshaper::host GTest::gte
 autoshaper_defaults(reliability_soak_tests)
 if(AUTOSHAPER_SANITIZE)
   target_compile_definitions(reliability_soak_tests PRIVATE AUTOSHAPER_SOAK_MINUTES=5)
-  set(_soak_labels "reliability;faults")
+  set(_soak_labels faults)
 else()
   target_compile_definitions(reliability_soak_tests PRIVATE AUTOSHAPER_SOAK_MINUTES=60)
-  set(_soak_labels "reliability;soak")
+  set(_soak_labels soak)
 endif()
 gtest_discover_tests(reliability_soak_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${_soak_labels}" TIMEOUT 900)
 
