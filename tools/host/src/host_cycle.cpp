@@ -1,5 +1,6 @@
 #include "autoshaper/host/host_cycle.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -57,6 +58,9 @@ HostCycle::HostCycle(const HostConfig& config, can_io::CanChannel& channel, Plug
       unwrapped_counts_(config.axes.size(), 0),
       last_raw_counts_(config.axes.size(), 0),
       have_raw_(config.axes.size(), false),
+      suspended_(config.axes.size(), false),
+      settling_(config.axes.size(), false),
+      settled_cycles_(config.axes.size(), 0),
       program_axis_(config.axes.size(), -1) {
   if (plugin_ && plugin_->axis_count() != config_.axes.size())
     throw HostError(fmt::format("the plugin has {} axes, the configuration {}", plugin_->axis_count(),
@@ -73,9 +77,11 @@ void HostCycle::start_program(const MoveProgram& program, std::chrono::nanosecon
                                   program.axes[p].node_id));
     const auto ui = static_cast<std::size_t>(i);
     program_axis_[ui] = static_cast<int>(p);
-    const double actual = have_raw_[ui] ? static_cast<double>(unwrapped_counts_[ui])
-                                        : static_cast<double>(master_.axis(ui).position_counts);
-    starts.push_back(actual / config_.axes[ui].counts_per_unit);
+    const can_io::Cia402AxisState& s = master_.axis(ui);
+    const double from = started_[ui]      ? data_[ui].target_counts
+                        : s.have_position ? static_cast<double>(s.target_counts)
+                                          : static_cast<double>(s.position_counts);
+    starts.push_back(from / config_.axes[ui].counts_per_unit);
   }
   auto player = std::make_unique<ProgramPlayer>(program, starts);
   // Profiles never overshoot their end points: checking the ends checks every set-point.
@@ -96,6 +102,7 @@ void HostCycle::start_program(const MoveProgram& program, std::chrono::nanosecon
       }
     }
   }
+  std::fill(suspended_.begin(), suspended_.end(), false);
   player_ = std::move(player);
   program_start_ = now;
 }
@@ -131,14 +138,20 @@ void HostCycle::cycle(std::chrono::nanoseconds now) noexcept {
     }
     const double measured = static_cast<double>(unwrapped_counts_[i]);
     if (!s.enabled()) {
-      // Not (or no longer) enabled: the master holds; the plugin starts afresh when it is.
-      hold_counts_[i] = have_raw_[i] ? measured : static_cast<double>(s.position_counts);
+      // Not (or no longer) enabled: the master holds its target (what a quick-stopped drive
+      // holds; the actual position after a fault or a new bring-up).
+      hold_counts_[i] = s.target_counts;
+      if (started_[i]) {
+        if (player_ && program_axis_[i] >= 0 && !player_->finished(t)) suspended_[i] = true;
+        settling_[i] = plugin_ != nullptr;
+        settled_cycles_[i] = 0;
+      }
       started_[i] = false;
       continue;
     }
     double target = hold_counts_[i];
     d.move = 0;
-    if (player_ && program_axis_[i] >= 0) {
+    if (player_ && program_axis_[i] >= 0 && !suspended_[i]) {
       const auto p = static_cast<std::size_t>(program_axis_[i]);
       target = player_->target(p, t) * config_.axes[i].counts_per_unit;
       const PlannedMove* m = player_->current(p);
@@ -156,12 +169,21 @@ void HostCycle::cycle(std::chrono::nanoseconds now) noexcept {
         ++d.plugin_errors;
         shaped = started_[i] ? d.shaped_counts : target;
       }
+      if (settling_[i]) {
+        // Two cycles in a row on the hold target: the history is at rest there (see header).
+        settled_cycles_[i] = std::abs(shaped - target) <= 1e-6 * std::max(1.0, std::abs(target))
+                                 ? settled_cycles_[i] + 1
+                                 : 0;
+        if (settled_cycles_[i] >= 2) settling_[i] = false;
+        shaped = target;
+      }
     }
     if (started_[i]) {
       d.max_target_step_counts = std::max(d.max_target_step_counts, std::abs(target - d.target_counts));
       d.max_shaped_step_counts = std::max(d.max_shaped_step_counts, std::abs(shaped - d.shaped_counts));
     }
     started_[i] = true;
+    ++d.cycles;
     d.target_counts = target;
     d.shaped_counts = shaped;
     d.measured_counts = measured;
