@@ -327,6 +327,9 @@ void AxisTuner::reject_window(MoveRecord& move, const std::string& reason,
   move.rejected = true;
   if (last_move_ && last_move_->index == move.index) last_move_->rejected = true;
   window_bad_ = true;
+  // A rejected window is a move judged and not identified: identified + unidentified stays
+  // the count of moves analysed (hosts wait on it); windows_rejected says how many of them.
+  ++unidentified_moves_;
   ++windows_rejected_;
   ++window_rejection_reasons_[reason];
   last_identification_note_ = fmt::format("window rejected: {}: {}", reason, detail);

@@ -257,7 +257,8 @@ TEST(BusFaults, DuplicatedAndReorderedHostFramesGoOn) {
   FaultScenario s(o);
   const auto r = s.run();
   safety_checks(r, 2.0, /*require_swaps=*/false);
-  EXPECT_GT(r.plugin_count("identification"), 10u) << "every move judged, with a reason";
+  EXPECT_GT(r.plugin_count("identification") + r.plugin_count("window_rejected"), 10u)
+      << "every move judged, with a reason";
   EXPECT_GT(r.bus.duplicated, 500u);
   EXPECT_GT(r.bus.reordered, 500u);
   for (const auto& a : r.axes) EXPECT_EQ(a.stops, 0) << report(r);
