@@ -60,6 +60,9 @@ bool SdoClient::start(bool write, std::uint16_t index, std::uint8_t subindex, st
                       std::uint8_t size, std::chrono::nanoseconds now, FrameSink& out) noexcept {
   if (status_ == SdoStatus::pending) return false;
   send_owed_abort(out);  // before the new request: the abort names the old transfer
+  late_ = LateAnswers{};
+  if (status_ == SdoStatus::done && result_.attempts > 1)
+    late_ = LateAnswers{result_.write, result_.index, result_.subindex, result_.attempts - 1};
   result_ = SdoResult{};
   result_.write = write;
   result_.index = index;
@@ -103,6 +106,14 @@ bool SdoClient::on_frame(const CanFrame& frame) noexcept {
     m.kind = SdoKind::other;
     result_.reply = m;
     fail(CanopenErrc::sdo_unexpected_reply);
+    return true;
+  }
+  const SdoKind late_kind = late_.write ? SdoKind::download_reply : SdoKind::upload_reply;
+  if (late_.due > 0 && m.kind == late_kind && m.index == late_.index &&
+      m.subindex == late_.subindex &&
+      (m.index != result_.index || m.subindex != result_.subindex || late_.write != result_.write)) {
+    --late_.due;
+    ++stray_replies_;
     return true;
   }
   result_.reply = m;

@@ -168,6 +168,67 @@ TEST_F(SdoClientTest, FailsAfterTheLastRetryAndAbortsTheServer) {
             "node 3: SDO read 0x6041:00 timed out: no reply after 3 attempt(s)");
 }
 
+// A request resent after a timeout, and the server answers both copies (the first was only
+// slow): the second answer comes while the next transfer is pending. It is a late answer to
+// the finished transfer, counted as stray; the new transfer goes on. Seen on a flooded vcan.
+TEST_F(SdoClientTest, IgnoresALateAnswerToAResentRequestOfThePreviousTransfer) {
+  ASSERT_TRUE(client.write(0x6060, 0, 8, 1, now, to_server));
+  now += 60ms;
+  client.poll(now, to_server);  // timeout: the request goes out again
+  ASSERT_EQ(to_server.frames().size(), 2u);
+  for (const auto& f : to_server.frames()) drive.on_frame(f, now, to_client);
+  to_server.clear();
+  ASSERT_EQ(to_client.frames().size(), 2u);  // the server answered both copies
+  const CanFrame first = to_client.frames()[0], late = to_client.frames()[1];
+  to_client.clear();
+  client.on_frame(first);
+  ASSERT_EQ(client.status(), SdoStatus::done);
+  EXPECT_EQ(client.result().attempts, 2u);
+
+  ASSERT_TRUE(client.write(0x60C2, 1, 1, 1, now, to_server));
+  EXPECT_TRUE(client.on_frame(late));
+  EXPECT_EQ(client.status(), SdoStatus::pending) << describe(client.result(), 3);
+  EXPECT_EQ(client.stray_replies(), 1u);
+  // A second answer for 0x6060 was not owed (two requests, two answers): it fails the transfer.
+  EXPECT_TRUE(client.on_frame(late));
+  EXPECT_EQ(client.status(), SdoStatus::failed);
+  EXPECT_EQ(client.result().error, std::error_code(CanopenErrc::sdo_wrong_object));
+}
+
+TEST_F(SdoClientTest, TakesTheNewTransfersOwnAnswerAfterALateOne) {
+  ASSERT_TRUE(client.write(0x6060, 0, 8, 1, now, to_server));
+  now += 60ms;
+  client.poll(now, to_server);
+  for (const auto& f : to_server.frames()) drive.on_frame(f, now, to_client);
+  to_server.clear();
+  const CanFrame first = to_client.frames()[0], late = to_client.frames()[1];
+  to_client.clear();
+  client.on_frame(first);
+  ASSERT_TRUE(client.read(0x6041, 0, now, to_server));
+  client.on_frame(late);
+  finish();
+  ASSERT_EQ(client.status(), SdoStatus::done) << describe(client.result(), 3);
+  EXPECT_FALSE(client.result().write);
+  EXPECT_EQ(client.result().index, 0x6041);
+  EXPECT_EQ(client.stray_replies(), 1u);
+}
+
+// Without a resend there is no late answer to expect: a reply for the previous object while a
+// new transfer is pending is still the wrong object.
+TEST_F(SdoClientTest, AnAnswerForThePreviousObjectWithoutAResendIsTheWrongObject) {
+  ASSERT_TRUE(client.write(0x6060, 0, 8, 1, now, to_server));
+  for (const auto& f : to_server.frames()) drive.on_frame(f, now, to_client);
+  to_server.clear();
+  const CanFrame reply = to_client.frames()[0];
+  to_client.clear();
+  client.on_frame(reply);
+  ASSERT_EQ(client.status(), SdoStatus::done);
+  ASSERT_TRUE(client.write(0x60C2, 1, 1, 1, now, to_server));
+  client.on_frame(reply);
+  EXPECT_EQ(client.status(), SdoStatus::failed);
+  EXPECT_EQ(client.result().error, std::error_code(CanopenErrc::sdo_wrong_object));
+}
+
 TEST_F(SdoClientTest, RejectsAReplyForAnotherObject) {
   rewrite = [](CanFrame& f) { f.data[3] = 1; };  // subindex 1 instead of 0
   ASSERT_TRUE(client.read(0x6041, 0, now, to_server));

@@ -53,7 +53,10 @@ class SdoClient {
              std::chrono::nanoseconds now, FrameSink& out) noexcept;
 
   // Consumes the frame if it is an SDO reply from this node (COB-ID 0x580 + node) and returns
-  // true; other frames are left alone (false).
+  // true; other frames are left alone (false). When a transfer was resent after a timeout, the
+  // server may answer every copy: the answers after the first arrive late, possibly while the
+  // next transfer is pending. Such a late answer (the previous transfer's object and reply
+  // kind, at most one per resend) is counted as a stray reply instead of failing the new one.
   bool on_frame(const CanFrame& frame) noexcept;
   // Timeouts, retries, and aborts owed to the server.
   void poll(std::chrono::nanoseconds now, FrameSink& out) noexcept;
@@ -64,7 +67,8 @@ class SdoClient {
   // Back to idle after reading a result.
   void acknowledge() noexcept;
 
-  // Replies that arrived while no transfer was pending.
+  // Replies that arrived while no transfer was pending, and late answers to a request of the
+  // previous transfer that was resent (see on_frame).
   std::uint64_t stray_replies() const { return stray_replies_; }
 
  private:
@@ -84,6 +88,14 @@ class SdoClient {
   bool owe_abort_ = false;  // an abort to send to the server on the next poll
   CanFrame owed_abort_{};   // built when owed: it names the transfer it belongs to
   std::uint64_t stray_replies_ = 0;
+  // The last transfer that succeeded after resends: its late answers are still due.
+  struct LateAnswers {
+    bool write = false;
+    std::uint16_t index = 0;
+    std::uint8_t subindex = 0;
+    unsigned due = 0;  // answers still possible (attempts - 1)
+  };
+  LateAnswers late_{};
 };
 
 }  // namespace autoshaper::can_io
