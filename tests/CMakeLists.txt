@@ -11,22 +11,30 @@ function(autoshaper_test name)
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main)
   autoshaper_defaults(${name})
+  # gtest_discover_tests flattens a list given in PROPERTIES (LABELS "a;b" would set only "a"),
+  # so the labels are set by ctest itself, after the discovered tests are included (their names
+  # are in the TEST_LIST variables).
+  set(labels_file ${CMAKE_CURRENT_BINARY_DIR}/${name}_labels.cmake)
   if(ARG_CONCURRENCY)
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_FILTER "-${ARG_CONCURRENCY}"
-                         TEST_LIST ${name}_other PROPERTIES LABELS "${ARG_LABELS}")
+                         TEST_LIST ${name}_other)
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_FILTER "${ARG_CONCURRENCY}"
-                         TEST_LIST ${name}_concurrency PROPERTIES LABELS "${ARG_LABELS}")
-    # gtest_discover_tests flattens a list given in PROPERTIES, so the second label is set by
-    # ctest itself, after the discovered tests are included (their names in ${name}_concurrency).
-    set(labels_file ${CMAKE_CURRENT_BINARY_DIR}/${name}_concurrency_labels.cmake)
+                         TEST_LIST ${name}_concurrency)
     file(WRITE ${labels_file}
+         "if(${name}_other)\n"
+         "  set_tests_properties(\${${name}_other} PROPERTIES LABELS \"${ARG_LABELS}\")\n"
+         "endif()\n"
          "if(${name}_concurrency)\n"
          "  set_tests_properties(\${${name}_concurrency} PROPERTIES LABELS \"${ARG_LABELS};concurrency\")\n"
          "endif()\n")
-    set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${labels_file})
   else()
-    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${ARG_LABELS}")
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_LIST ${name}_tests)
+    file(WRITE ${labels_file}
+         "if(${name}_tests)\n"
+         "  set_tests_properties(\${${name}_tests} PROPERTIES LABELS \"${ARG_LABELS}\")\n"
+         "endif()\n")
   endif()
+  set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${labels_file})
 endfunction()
 
 add_subdirectory(support)
