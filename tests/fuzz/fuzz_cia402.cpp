@@ -440,7 +440,10 @@ void fuzz_sdo_client(FuzzInput& in) {
         const bool mine = f.id == kSdoReplyBase + node && !f.extended && !f.remote && !f.error;
         FUZZ_CHECK(client.on_frame(f) == mine);
         if (mine && !was_pending) FUZZ_CHECK(client.stray_replies() == strays + 1);
-        if (mine && was_pending) FUZZ_CHECK(!client.busy());  // any reply ends the transfer
+        // Any reply ends the transfer, except a late answer to a resent request of the previous
+        // transfer, which is counted as stray.
+        if (mine && was_pending)
+          FUZZ_CHECK(!client.busy() || client.stray_replies() == strays + 1);
         break;
       }
       case 3:
