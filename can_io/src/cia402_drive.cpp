@@ -383,7 +383,7 @@ void Cia402Drive::on_sync(nanoseconds now, FrameSink& out) noexcept {
       setpoint_ = target_;  // the target received after the previous SYNC
       position_ = plant_(setpoint_);
       if (options_.following_error_window_counts > 0) {
-        const std::int64_t error = static_cast<std::int64_t>(setpoint_) - position_;
+        const std::int64_t error = following_error_counts();  // modular, as the counter
         if ((error < 0 ? -error : error) > options_.following_error_window_counts) {
           raise_fault(0x8611, now, out);  // following error
           state_ = Cia402State::fault;    // the reaction is immediate in this model

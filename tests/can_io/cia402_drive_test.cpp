@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <limits>
+
 namespace autoshaper::can_io {
 namespace {
 
@@ -256,6 +258,23 @@ TEST_F(DriveTest, FaultsOnAFollowingErrorBeyondTheWindow) {
   const CanFrame* e = find(0x082);
   ASSERT_NE(e, nullptr);
   EXPECT_EQ(get_le16(e->data.data()), 0x8611);
+}
+
+// The position counter is modular INTEGER32: a load 50 counts ahead of a set-point just below
+// INT32_MAX has wrapped to the bottom of the range. The following error is still -50 (not
+// 2^32 - 50, and no signed overflow): no fault.
+TEST_F(DriveTest, TheFollowingErrorIsModularAcrossAPositionWrap) {
+  drive = Cia402Drive({.node = 2, .following_error_window_counts = 100}, [](std::int32_t target) {
+    return static_cast<std::int32_t>(static_cast<std::uint32_t>(target) + 50u);
+  });
+  boot_operational();
+  enable_by_sdo();
+  constexpr std::int32_t kNearTop = std::numeric_limits<std::int32_t>::max() - 10;
+  send(encode_rpdo1(2, {kCwEnableOperation, kNearTop}));
+  sync();
+  EXPECT_EQ(drive.state(), Cia402State::operation_enabled);
+  EXPECT_EQ(drive.position_counts(), std::numeric_limits<std::int32_t>::min() + 39);
+  EXPECT_EQ(drive.following_error_counts(), -50);
 }
 
 TEST_F(DriveTest, AnswersAWrongLengthSyncWithEmcy8240) {

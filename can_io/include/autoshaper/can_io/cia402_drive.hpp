@@ -77,7 +77,12 @@ class Cia402Drive {
   std::int8_t mode_display() const { return mode_display_; }
   std::int32_t position_counts() const { return position_; }
   std::int32_t setpoint_counts() const { return setpoint_; }
-  std::int32_t following_error_counts() const { return setpoint_ - position_; }
+  // 0x60F4: set-point minus position on the modular INTEGER32 counter (a position that wrapped
+  // from INT32_MAX to INT32_MIN is 1 count past it, not 2^32 behind).
+  std::int32_t following_error_counts() const {
+    return static_cast<std::int32_t>(static_cast<std::uint32_t>(setpoint_) -
+                                     static_cast<std::uint32_t>(position_));
+  }
   std::uint16_t heartbeat_ms() const { return heartbeat_ms_; }
   InterpolationPeriod interpolation_period() const { return interpolation_; }
   const PdoMapping& mapping() const { return mapping_; }
