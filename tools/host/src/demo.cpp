@@ -20,6 +20,7 @@
 #include "autoshaper/host/virtual_axis.hpp"
 #include "autoshaper/shaping/designs.hpp"
 #include "autoshaper/shaping/streaming.hpp"
+#include "status_json.hpp"
 
 namespace autoshaper::host {
 namespace {
@@ -53,9 +54,7 @@ json axis_status(const std::string& status, std::size_t axis) {
   return j["axes"][axis];
 }
 
-double number_or(const json& j, const char* key, double fallback) {
-  return j.is_object() && j.contains(key) && j[key].is_number() ? j[key].get<double>() : fallback;
-}
+using detail::number_or;
 
 struct AxisRun {
   std::unique_ptr<VirtualAxis> bus_axis;
@@ -279,15 +278,11 @@ DemoResult run_demo(const DemoOptions& o, std::ostream* progress) {
         row.move = r.move;
         row.true_frequency_hz = r.bus_axis->plant().truth(0).frequency_hz;
         row.estimated_frequency_hz = kNaN;
-        if (a.contains("estimate") && a["estimate"].is_array()) {
-          double best = -1.0;
-          for (const json& e : a["estimate"]) {
-            const double c = number_or(e, "contribution", 0.0);
-            if (c > best) {
-              best = c;
-              row.estimated_frequency_hz = number_or(e, "frequency_hz", kNaN);
-              row.frequency_std_hz = number_or(e, "frequency_std_hz", kNaN);
-            }
+        if (a.contains("estimate")) {
+          const detail::DominantMode d = detail::dominant_mode(a["estimate"]);
+          if (d.found) {
+            row.estimated_frequency_hz = d.frequency_hz;
+            row.frequency_std_hz = d.frequency_std_hz;
           }
         }
         if (a.contains("shaper") && a["shaper"].is_object()) {

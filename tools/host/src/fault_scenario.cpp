@@ -16,6 +16,7 @@
 #include "autoshaper/host/config.hpp"
 #include "autoshaper/host/lockstep_channel.hpp"
 #include "autoshaper/shaping/shaper.hpp"
+#include "status_json.hpp"
 
 namespace autoshaper::host {
 namespace {
@@ -45,9 +46,7 @@ std::size_t heap_in_use() {
   return mi.uordblks + mi.hblkhd;
 }
 
-double number_or(const json& j, const char* key, double fallback) {
-  return j.is_object() && j.contains(key) && j[key].is_number() ? j[key].get<double>() : fallback;
-}
+using detail::number_or;
 
 }  // namespace
 
@@ -161,14 +160,10 @@ struct FaultScenario::Impl {
       AxisTrack& tr = track[static_cast<std::size_t>(axis)];
       if (ev == "identification" && j.value("confident", false) && j.contains("tracked") &&
           j["tracked"].is_array()) {
-        double best = -1.0;
-        for (const json& e : j["tracked"]) {
-          const double c = number_or(e, "contribution", 0.0);
-          if (c > best) {
-            best = c;
-            tr.estimate_hz = number_or(e, "frequency_hz", kNaN);
-            tr.estimate_std_hz = number_or(e, "frequency_std_hz", kNaN);
-          }
+        const detail::DominantMode d = detail::dominant_mode(j["tracked"]);
+        if (d.found) {
+          tr.estimate_hz = d.frequency_hz;
+          tr.estimate_std_hz = d.frequency_std_hz;
         }
       }
       if (ev == "publish" || ev == "rollback") {
