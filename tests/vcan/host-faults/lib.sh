@@ -22,11 +22,19 @@ fail() {
 }
 ok() { echo "$name: ok: $*"; }
 
+# matches_after FILE REGEX [AFTER_LINE=0]: FILE has a line matching REGEX (grep -E) after its
+# first AFTER_LINE lines. No pipe into grep -q: under pipefail, grep -q leaving at the first
+# match makes the writer die of SIGPIPE and the pipeline fail, so a long file (a candump log)
+# whose match came early never matched.
+matches_after() {
+  [ -r "$1" ] && grep -Eq -- "$2" <(tail -n +$((${3:-0} + 1)) "$1")
+}
+
 # wait_for FILE REGEX [SECONDS=30] [AFTER_LINE=0]: polls until FILE has a line matching REGEX
 # (after its first AFTER_LINE lines).
 wait_for() {
   local deadline=$((SECONDS + ${3:-30}))
-  until tail -n +$((${4:-0} + 1)) "$1" 2>/dev/null | grep -Eq -- "$2"; do
+  until matches_after "$1" "$2" "${4:-0}"; do
     [ $SECONDS -lt "$deadline" ] || fail "no line matching '$2' in ${1##*/} within ${3:-30} s"
     sleep 0.05
   done
@@ -128,7 +136,7 @@ go_on_or_stop() {
   local n deadline
   n=$(lines "$dir/va.txt")
   deadline=$((SECONDS + 20))
-  while kill -0 "$host" 2>/dev/null && ! tail -n +$((n + 1)) "$dir/va.txt" | grep -Eq 'move [0-9]+,'; do
+  while kill -0 "$host" 2>/dev/null && ! matches_after "$dir/va.txt" 'move [0-9]+,' "$n"; do
     [ $SECONDS -lt $deadline ] || fail "$1: the axis neither moved on nor stopped within 20 s"
     sleep 0.05
   done
