@@ -315,7 +315,7 @@ int main(int argc, char** argv) {
                                              sim::MoveLimits{200.0, 3000.0, 60000.0}, 1.5});
       program.axes.push_back(ap);
     }
-    host.start_program(program, realtime_now());
+    host.start_program(program);
 
     std::uint64_t late = 0, overruns = 0;
     int last_moves = 0;

@@ -107,9 +107,9 @@ Trace run(double start_counts) {
   Trace t;
   b.bring_up();
   const double start = std::round(b.a1.plant().position() * kCountsPerUnit);
-  b.host.start_program(b.program(5), b.now);
+  b.host.start_program(b.program(5));
   double last_measured = std::numeric_limits<double>::quiet_NaN();
-  while (!b.host.program_finished(b.now)) {
+  while (!b.host.program_finished()) {
     b.turn();
     const AxisCycleData& d = b.host.axis(0);
     if (std::isnan(last_measured)) last_measured = d.measured_counts;
@@ -186,7 +186,7 @@ TEST(EncoderWrap, AProgramBeyondTheInt32RangeIsRefusedAtStart) {
       {"to":10,"velocity":100,"acceleration":1000},
       {"to":2200000,"velocity":100,"acceleration":1000}]}]})");
   try {
-    b.host.start_program(program, b.now);
+    b.host.start_program(program);
     FAIL() << "accepted";
   } catch (const HostError& e) {
     const std::string what = e.what();
@@ -197,8 +197,7 @@ TEST(EncoderWrap, AProgramBeyondTheInt32RangeIsRefusedAtStart) {
   EXPECT_EQ(b.host.player(), nullptr);
   // A program inside the range is accepted afterwards.
   EXPECT_NO_THROW(b.host.start_program(parse_program(
-      R"({"axes":[{"node_id":1,"moves":[{"to":2000000,"velocity":100,"acceleration":1000}]}]})"),
-      b.now));
+      R"({"axes":[{"node_id":1,"moves":[{"to":2000000,"velocity":100,"acceleration":1000}]}]})")));
   b.plugin.deactivate();
 }
 

@@ -71,9 +71,9 @@ TEST(HostCycle, BringsUpDrivesRunsAProgramAndAllocatesNothingPerCycle) {
   const MoveProgram program = parse_program(R"({"start_delay_s":0.1,"axes":[
       {"node_id":1,"moves":[{"to":10,"velocity":100,"acceleration":1000,"dwell_s":0.5}]},
       {"node_id":2,"moves":[{"to":-5,"profile":"s-curve","velocity":100,"acceleration":1000,"jerk":20000,"dwell_s":0.5}]}]})");
-  b.host.start_program(program, b.now);
+  b.host.start_program(program);
   std::size_t allocations = 0;
-  while (!b.host.program_finished(b.now)) b.turn(true, &allocations);
+  while (!b.host.program_finished()) b.turn(true, &allocations);
   EXPECT_EQ(allocations, 0u);
   // The drives followed: their set-points are where the program ends.
   EXPECT_DOUBLE_EQ(b.a1.plant().target(), 10.0);
@@ -87,6 +87,38 @@ TEST(HostCycle, BringsUpDrivesRunsAProgramAndAllocatesNothingPerCycle) {
   EXPECT_LE(b.host.axis(0).max_target_step_counts, 100.0 * 1000 * 0.001 + 1e-6);  // v·T in counts
 }
 
+// A host that stalls (its cycle thread wakes 25 periods late, as the host command does after
+// a stall: it skips the missed SYNC slots) must not make the set-point jump by the motion of
+// the missed periods: program time advances one period per cycle, so the program is delayed.
+TEST(HostCycle, AStalledCycleDelaysTheProgramInsteadOfJumpingTheSetPoint) {
+  Bench b;
+  b.plugin.activate(0.001);
+  b.drives.power_on(b.now);
+  b.host.bring_up(b.now);
+  for (int k = 0; k < 5000 && !b.host.master().all_enabled(); ++k) b.turn();
+  ASSERT_TRUE(b.host.master().all_enabled()) << b.host.master().bring_up_error(0);
+  const MoveProgram program = parse_program(R"({"start_delay_s":0,"axes":[
+      {"node_id":1,"moves":[{"to":50,"velocity":100,"acceleration":1000,"dwell_s":0.05}]}]})");
+  b.host.start_program(program);
+  for (int k = 0; k < 200; ++k) b.turn();  // mid-move: 100 counts per cycle at full speed
+  const double before = b.host.axis(0).target_counts;
+  ASSERT_GT(before, 1000.0);
+  ASSERT_LT(before, 45000.0);
+  b.now += 25ms;  // the stall: 25 SYNC slots without a cycle
+  b.turn();
+  EXPECT_NEAR(b.host.axis(0).target_counts - before, 100.0, 1e-6);
+  EXPECT_NEAR(b.host.program_time_s(), 201 * 0.001, 1e-12);
+  int cycles = 201;
+  while (!b.host.program_finished() && cycles < 5000) {
+    b.turn();
+    ++cycles;
+  }
+  EXPECT_LE(b.host.axis(0).max_target_step_counts, 100.0 * 1000 * 0.001 + 1e-6);  // v·T in counts
+  EXPECT_EQ(b.host.axis(0).sent_counts, 50000);
+  // The whole program took its planned number of cycles (the stall added none to them).
+  EXPECT_NEAR(cycles * 0.001, b.host.player()->end_s(), 0.0015);
+}
+
 TEST(HostCycle, RefusesAPluginWithAnotherAxisCount) {
   Bench b;
   const HostConfig three = parse_host_config(R"({"axes":[{"node_id":1},{"node_id":2},{"node_id":3}]})");
@@ -97,7 +129,7 @@ TEST(HostCycle, ProgramForAnUnconfiguredNodeIsRefused) {
   Bench b;
   const MoveProgram program = parse_program(R"({"axes":[{"node_id":9,"moves":[{"to":1}]}]})");
   try {
-    b.host.start_program(program, b.now);
+    b.host.start_program(program);
     FAIL();
   } catch (const HostError& e) {
     EXPECT_NE(std::string(e.what()).find("node 9 is not in the configuration"), std::string::npos);

@@ -267,7 +267,7 @@ void add_host_command(CLI::App& app, Runner& run) {
       if (!failed && !g_stop.load()) {
         std::cout << fmt::format("{} axes enabled\n", cycle.axis_count()) << std::flush;
         const auto now0 = realtime_now();
-        if (program) cycle.start_program(*program, now0);
+        if (program) cycle.start_program(*program);
         const auto start = std::chrono::steady_clock::now();
         bool fault = false;
         while (!g_stop.load()) {
@@ -283,7 +283,7 @@ void add_host_command(CLI::App& app, Runner& run) {
             fault = true;
             break;
           }
-          if (program && o->duration_s <= 0 && cycle.program_finished(now)) break;
+          if (program && o->duration_s <= 0 && cycle.program_finished()) break;
           if (o->duration_s > 0 &&
               std::chrono::steady_clock::now() - start > std::chrono::duration<double>(o->duration_s))
             break;

@@ -119,6 +119,21 @@ keep_moving() {
   expect_rc "$1" 0
   has "$dir/$1.txt" '^interrupted: stopping the axes' "$1: the host was not running the program any more"
 }
+# check_steps RUN: neither the program's set-point nor the shaped one moved further in one
+# cycle than the program's speed allows (write_program: 100 mm/s at 1000 counts/mm and a 10 ms
+# SYNC: 1000 counts), however late the host's cycles came in the loaded VM: the program's time
+# advances one period per cycle, so a stall delays the program instead of making it jump.
+# Sets steps (a summary).
+check_steps() {
+  local step shaped
+  step=$(host_value "$1" '^axis 1 .*largest step target ([0-9]+) / shaped.*')
+  shaped=$(host_value "$1" '^axis 1 .*largest step target [0-9]+ / shaped ([0-9]+) counts.*')
+  [ -n "$step" ] && [ -n "$shaped" ] || fail "$1: the host printed no largest steps"
+  [ "$step" -le 1001 ] || fail "$1: the program's set-point moved $step counts in one cycle (its speed allows 1000)"
+  [ "$shaped" -le "$step" ] || fail "$1: the shaped target jumped by $shaped counts in a cycle (program: $step)"
+  steps="largest step: shaped $shaped, program $step counts (v·T = 1000)"
+}
+
 # has_all FILE WHAT PATTERN...: one line of FILE matches every (fixed-string) PATTERN (JSON keys
 # come in any order).
 has_all() {

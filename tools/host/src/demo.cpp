@@ -208,7 +208,7 @@ DemoResult run_demo(const DemoOptions& o, std::ostream* progress) {
       ap.moves.push_back(ProgramMove{k % 2 == 0 ? o.distance : 0.0, o.profile, o.limits, o.dwell_s});
     program.axes.push_back(ap);
   }
-  host.start_program(program, now);
+  host.start_program(program);
   const nanoseconds program_start = now;
   ProgramPlayer player(program, std::vector<double>(o.axes.size(), 0.0));
 

@@ -372,7 +372,7 @@ FaultScenarioResult FaultScenario::run(std::ostream* progress) {
   }
   m.pop_master_events();
   m.scenario_start = now_;
-  m.host->start_program(m.make_program(o.duration_s), now_);
+  m.host->start_program(m.make_program(o.duration_s));
   m.generation = 1;
   for (std::size_t i = 0; i < m.track.size(); ++i) {
     m.track[i].phase = can_io::AxisPhase::enabled;
@@ -401,7 +401,7 @@ FaultScenarioResult FaultScenario::run(std::ostream* progress) {
 
     // The worker: let it judge the finished moves before the next one starts.
     const ProgramPlayer* player = m.host->player();
-    const double tp = m.host->program_time_s(now_);
+    const double tp = m.host->program_time_s();
     for (std::size_t i = 0; i < m.track.size(); ++i) {
       Impl::AxisTrack& tr = m.track[i];
       const int p = m.host->program_axis(i);
@@ -528,7 +528,7 @@ FaultScenarioResult FaultScenario::run(std::ostream* progress) {
     }
     if (any_suspended && ready) {
       const ProgramPlayer* pl = m.host->player();
-      const double tq = m.host->program_time_s(now_);
+      const double tq = m.host->program_time_s();
       for (std::size_t i = 0; i < m.track.size() && ready; ++i) {
         const int p = m.host->program_axis(i);
         if (!pl || p < 0 || m.host->suspended(i)) continue;
@@ -539,7 +539,7 @@ FaultScenarioResult FaultScenario::run(std::ostream* progress) {
       }
       if (ready) {
         const double remaining = o.duration_s - seconds(now_ - m.scenario_start);
-        m.host->start_program(m.make_program(std::max(remaining, 0.0)), now_);
+        m.host->start_program(m.make_program(std::max(remaining, 0.0)));
         ++m.generation;
         ++m.result.program_restarts;
         for (auto& tr : m.track) {

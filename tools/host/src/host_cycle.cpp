@@ -67,7 +67,7 @@ HostCycle::HostCycle(const HostConfig& config, can_io::CanChannel& channel, Plug
                                 config_.axes.size()));
 }
 
-void HostCycle::start_program(const MoveProgram& program, std::chrono::nanoseconds now) {
+void HostCycle::start_program(const MoveProgram& program) {
   std::vector<double> starts;
   std::fill(program_axis_.begin(), program_axis_.end(), -1);
   for (std::size_t p = 0; p < program.axes.size(); ++p) {
@@ -104,20 +104,19 @@ void HostCycle::start_program(const MoveProgram& program, std::chrono::nanosecon
   }
   std::fill(suspended_.begin(), suspended_.end(), false);
   player_ = std::move(player);
-  program_start_ = now;
+  program_cycles_ = 0;
 }
 
-double HostCycle::program_time_s(std::chrono::nanoseconds now) const noexcept {
-  return static_cast<double>((now - program_start_).count()) * 1e-9;
+double HostCycle::program_time_s() const noexcept {
+  return static_cast<double>(program_cycles_) * config_.cycle_period_s;
 }
 
-bool HostCycle::program_finished(std::chrono::nanoseconds now) const noexcept {
-  return player_ && player_->finished(program_time_s(now));
-}
+bool HostCycle::program_finished() const noexcept { return player_ && player_->finished(program_time_s()); }
 
 void HostCycle::cycle(std::chrono::nanoseconds now) noexcept {
   runner_.receive(now);
-  const double t = program_time_s(now);
+  if (player_) ++program_cycles_;
+  const double t = program_time_s();
   for (std::size_t i = 0; i < data_.size(); ++i) {
     AxisCycleData& d = data_[i];
     const can_io::Cia402AxisState& s = master_.axis(i);

@@ -57,7 +57,12 @@ class HostCycle {
   // for a move whose end lies outside the drive's INTEGER32 position range (0x607A): the host
   // does not know whether the drive wraps set-points (position range limit 0x607B) or stops at
   // its limits, so it refuses rather than send a set-point the drive may read 2^32 counts away.
-  void start_program(const MoveProgram& program, std::chrono::nanoseconds now);
+  //
+  // Program time advances one cycle period per cycle(), not with the clock: a cycle that comes
+  // late (the host stalled and skipped SYNC slots) delays the program instead of making its
+  // set-point jump by the motion of the missed periods. The drive, which interpolates between
+  // set-points one SYNC period apart, never sees more than the program's per-period step.
+  void start_program(const MoveProgram& program);
   // An axis that stopped (left operation enabled) while the program ran is taken out of it:
   // after recovery it holds the master's target until the next start_program(), instead of
   // jumping to where the program has got to meanwhile.
@@ -66,12 +71,12 @@ class HostCycle {
   // plugin's output has settled on the hold target (its history at rest there), the hold
   // target goes out unshaped, so the first RPDOs after recovery do not jump.
   bool settling(std::size_t i) const { return settling_[i]; }
-  bool program_finished(std::chrono::nanoseconds now) const noexcept;
+  bool program_finished() const noexcept;
   const ProgramPlayer* player() const { return player_.get(); }
   // The program axis of configured axis i, or -1.
   int program_axis(std::size_t i) const { return program_axis_[i]; }
-  // Seconds since start_program.
-  double program_time_s(std::chrono::nanoseconds now) const noexcept;
+  // Program time: cycles since start_program times the cycle period (seconds).
+  double program_time_s() const noexcept;
 
   // One cycle at `now` (see above). Before start_program the axes hold.
   void cycle(std::chrono::nanoseconds now) noexcept;
@@ -99,7 +104,7 @@ class HostCycle {
   std::vector<unsigned> settled_cycles_;
   std::unique_ptr<ProgramPlayer> player_;
   std::vector<int> program_axis_;
-  std::chrono::nanoseconds program_start_{0};
+  std::uint64_t program_cycles_ = 0;  // cycles since start_program
 };
 
 }  // namespace autoshaper::host
