@@ -42,6 +42,13 @@ struct Bench {
     o.encoder.counts_per_unit = 1000;
     return o;
   }
+  // Activates the plugin at 1 ms, powers the drives on and brings them up (check all_enabled).
+  void activate_and_bring_up() {
+    plugin.activate(0.001);
+    drives.power_on(now);
+    host.bring_up(now);
+    for (int k = 0; k < 5000 && !host.master().all_enabled(); ++k) turn();
+  }
   void turn(bool count_host_allocations = false, std::size_t* allocations = nullptr) {
     clock->set(now);
     std::error_code ec;
@@ -63,10 +70,7 @@ struct Bench {
 
 TEST(HostCycle, BringsUpDrivesRunsAProgramAndAllocatesNothingPerCycle) {
   Bench b;
-  b.plugin.activate(0.001);
-  b.drives.power_on(b.now);
-  b.host.bring_up(b.now);
-  for (int k = 0; k < 5000 && !b.host.master().all_enabled(); ++k) b.turn();
+  b.activate_and_bring_up();
   ASSERT_TRUE(b.host.master().all_enabled()) << b.host.master().bring_up_error(0);
   const MoveProgram program = parse_program(R"({"start_delay_s":0.1,"axes":[
       {"node_id":1,"moves":[{"to":10,"velocity":100,"acceleration":1000,"dwell_s":0.5}]},
@@ -92,10 +96,7 @@ TEST(HostCycle, BringsUpDrivesRunsAProgramAndAllocatesNothingPerCycle) {
 // the missed periods: program time advances one period per cycle, so the program is delayed.
 TEST(HostCycle, AStalledCycleDelaysTheProgramInsteadOfJumpingTheSetPoint) {
   Bench b;
-  b.plugin.activate(0.001);
-  b.drives.power_on(b.now);
-  b.host.bring_up(b.now);
-  for (int k = 0; k < 5000 && !b.host.master().all_enabled(); ++k) b.turn();
+  b.activate_and_bring_up();
   ASSERT_TRUE(b.host.master().all_enabled()) << b.host.master().bring_up_error(0);
   const MoveProgram program = parse_program(R"({"start_delay_s":0,"axes":[
       {"node_id":1,"moves":[{"to":50,"velocity":100,"acceleration":1000,"dwell_s":0.05}]}]})");
