@@ -27,10 +27,13 @@ autoshaper_test(plugin_measurement_faults_test
   SOURCES measurement_faults_test.cpp
   LIBS autoshaper::plugin_core autoshaper::sim
   LABELS faults)
+# Both run the plugin's worker against process() through the C ABI (one with commands from a
+# third thread): also under ThreadSanitizer.
 autoshaper_test(plugin_config_change_test
   SOURCES config_change_test.cpp
   LIBS autoshaper::sim ${CMAKE_DL_LIBS} nlohmann_json::nlohmann_json Threads::Threads
-  LABELS faults)
+  LABELS faults
+  CONCURRENCY "ConfigChange.*")
 target_include_directories(plugin_config_change_test PRIVATE ${PROJECT_SOURCE_DIR}/plugin/include)
 target_compile_definitions(plugin_config_change_test PRIVATE
   AUTOSHAPER_PLUGIN_PATH="$<TARGET_FILE:autoshaper_plugin>")
