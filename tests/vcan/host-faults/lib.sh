@@ -103,15 +103,19 @@ has() { grep -Eq -- "$2" "$1" || fail "$3 (no line matching '$2' in ${1##*/})"; 
 # A value from the host's final lines: host_value RUN REGEX (one capture group, sed -E).
 host_value() { sed -nE "s#$2#\\1#p" "$dir/$1.txt" | tail -n 1; }
 
-# keep_moving RUN [MOVES=1]: the axis keeps moving: waits for MOVES more moves of the virtual
-# axis (from now), then ends the host's run with Ctrl-C (SIGINT: exit 0, "interrupted"). The
-# injected faults take an unknown time to start in the emulated VM, so these runs have long
-# programs and end this way once the fault is over, not at the program's end.
-keep_moving() {
-  local n
+# moves_on RUN [MOVES=1]: waits for MOVES more moves of the virtual axis (from now), then ends
+# the host's run with Ctrl-C (SIGINT: exit 0, "interrupted"). Returns 1 (host_rc set) when the
+# host ended by itself first: the master stopped the axis. The injected faults take an unknown
+# time to start in the emulated VM, so these runs have long programs and end this way once the
+# fault is over, not at the program's end.
+moves_on() {
+  local n deadline
   n=$(lines "$dir/va.txt")
-  for ((k = 1; k <= ${2:-1}; k++)); do
-    wait_for "$dir/va.txt" 'move [0-9]+,' 20 $((n + k - 1))
+  deadline=$((SECONDS + 20 * ${2:-1}))
+  until [ "$(tail -n +$((n + 1)) "$dir/va.txt" | grep -cE 'move [0-9]+,')" -ge "${2:-1}" ]; do
+    kill -0 "$host" 2>/dev/null || { wait_host; return 1; }
+    [ $SECONDS -lt "$deadline" ] || fail "$1: the axis made fewer than ${2:-1} moves in $((20 * ${2:-1})) s"
+    sleep 0.05
   done
   kill -0 "$host" 2>/dev/null || fail "$1: the host ended before it was interrupted"
   kill -INT "$host"
@@ -119,6 +123,20 @@ keep_moving() {
   expect_rc "$1" 0
   has "$dir/$1.txt" '^interrupted: stopping the axes' "$1: the host was not running the program any more"
 }
+
+# keep_moving RUN [MOVES=1]: moves_on, and the host must not have ended by itself.
+keep_moving() {
+  moves_on "$@" || fail "$1: the master stopped the axis (exit $host_rc): $(grep -m1 -E '^event: .*quick-stopped' "$dir/$1.txt" || echo 'no event')"
+}
+
+# restart_virtual_axis: a fresh drive (after the master stopped the old one: it stays in quick
+# stop active until a new bring-up, and a new process is the plainest way to get one).
+restart_virtual_axis() {
+  kill -INT "$va" 2>/dev/null || true
+  wait "$va" || true
+  start_virtual_axis
+}
+
 # check_steps RUN: neither the program's set-point nor the shaped one moved further in one
 # cycle than the program's speed allows (write_program: 100 mm/s at 1000 counts/mm and a 10 ms
 # SYNC: 1000 counts), however late the host's cycles came in the loaded VM: the program's time
