@@ -20,6 +20,7 @@
 #include "autoshaper/host/virtual_axis.hpp"
 #include "autoshaper/shaping/designs.hpp"
 #include "autoshaper/shaping/streaming.hpp"
+#include "scenario_config.hpp"
 #include "status_json.hpp"
 
 namespace autoshaper::host {
@@ -81,23 +82,9 @@ DemoResult run_demo(const DemoOptions& o, std::ostream* progress) {
   const nanoseconds period(static_cast<std::int64_t>(std::llround(T * 1e9)));
 
   // Configuration: the host's part and the plugin's.
-  json cfg;
-  cfg["host"] = {{"cycle_period_s", T}, {"heartbeat_ms", 100}};
-  cfg["axes"] = json::array();
-  json overrides = json::object();
-  if (!o.plugin_axis_overrides.empty()) {
-    overrides = json::parse(o.plugin_axis_overrides, nullptr, false);
-    if (overrides.is_discarded() || !overrides.is_object())
-      throw shaping::InvalidArgument("demo: plugin axis overrides must be a JSON object");
-  }
-  for (const DemoAxis& a : o.axes) {
-    json ax = {{"node_id", a.node},
-               {"counts_per_unit", o.counts_per_unit},
-               {"bounds", {{"duration_max_s", o.shaper_duration_max_s}}}};
-    ax.merge_patch(overrides);
-    cfg["axes"].push_back(ax);
-  }
-  const HostConfig host_config = parse_host_config(cfg.dump());
+  const HostConfig host_config =
+      detail::scenario_config({{"cycle_period_s", T}, {"heartbeat_ms", 100}}, o.axes, o.counts_per_unit,
+                              o.shaper_duration_max_s, detail::axis_overrides(o.plugin_axis_overrides, "demo"));
 
   DemoResult result;
   result.payload_change_move = o.payload_change_move;

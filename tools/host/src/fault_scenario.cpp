@@ -16,6 +16,7 @@
 #include "autoshaper/host/config.hpp"
 #include "autoshaper/host/lockstep_channel.hpp"
 #include "autoshaper/shaping/shaper.hpp"
+#include "scenario_config.hpp"
 #include "status_json.hpp"
 
 namespace autoshaper::host {
@@ -228,26 +229,12 @@ FaultScenario::FaultScenario(FaultScenarioOptions options) : impl_(std::make_uni
   const FaultScenarioOptions& o = m.o;
   m.period = nanoseconds(static_cast<std::int64_t>(std::llround(o.cycle_period_s * 1e9)));
 
-  json cfg;
-  cfg["host"] = {{"cycle_period_s", o.cycle_period_s},
-                 {"heartbeat_ms", o.heartbeat_ms},
-                 {"max_missing_cycles", o.max_missing_cycles}};
-  cfg["axes"] = json::array();
-  json overrides = json::object();
-  if (!o.plugin_axis_overrides.empty()) {
-    overrides = json::parse(o.plugin_axis_overrides, nullptr, false);
-    if (overrides.is_discarded() || !overrides.is_object())
-      throw shaping::InvalidArgument("fault scenario: plugin axis overrides must be a JSON object");
-    m.drift_margin = number_or(overrides, "drift_margin", m.drift_margin);
-  }
-  for (const DemoAxis& a : o.axes) {
-    json ax = {{"node_id", a.node},
-               {"counts_per_unit", o.counts_per_unit},
-               {"bounds", {{"duration_max_s", o.shaper_duration_max_s}}}};
-    ax.merge_patch(overrides);
-    cfg["axes"].push_back(ax);
-  }
-  m.host_config = parse_host_config(cfg.dump());
+  const json overrides = detail::axis_overrides(o.plugin_axis_overrides, "fault scenario");
+  m.drift_margin = number_or(overrides, "drift_margin", m.drift_margin);
+  m.host_config = detail::scenario_config({{"cycle_period_s", o.cycle_period_s},
+                                           {"heartbeat_ms", o.heartbeat_ms},
+                                           {"max_missing_cycles", o.max_missing_cycles}},
+                                          o.axes, o.counts_per_unit, o.shaper_duration_max_s, overrides);
   m.library = std::make_unique<PluginLibrary>(o.plugin_path);
   m.plugin = std::make_unique<PluginInstance>(*m.library, m.host_config.plugin_config_json);
   m.plugin->activate(o.cycle_period_s);
