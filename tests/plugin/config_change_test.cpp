@@ -83,6 +83,13 @@ struct Axis {
   std::uint64_t non_finite = 0, errors = 0;
   std::atomic<std::uint64_t> cycles{0};
   std::atomic<bool> moving{false};  // the target or the shaped target is not at rest
+  // Rendezvous with the control thread, so that its commands land at the cycles it drew
+  // however the OS schedules the two threads: after cycle `command_at` the cycle waits
+  // (bounded) until the control thread is about to issue its command (`command_started`);
+  // the command then runs while the cycles go on.
+  static constexpr std::uint64_t kNoCommand = ~std::uint64_t{0};
+  std::atomic<std::uint64_t> command_at{kNoCommand};
+  std::atomic<std::uint64_t> command_started{kNoCommand};
 
   bool step_moved(double target, double shaped) const {
     return std::abs(target - previous_target_) > 0.0 || std::abs(shaped - target) > 1e-6;
@@ -104,7 +111,13 @@ struct Axis {
     moving.store(step_moved(target, shaped), std::memory_order_release);
     plant.step(shaped);
     now_ns += 1'000'000;
-    cycles.fetch_add(1, std::memory_order_release);
+    const std::uint64_t done_cycles = cycles.fetch_add(1, std::memory_order_acq_rel) + 1;
+    if (done_cycles == command_at.load(std::memory_order_acquire)) {
+      const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+      while (command_started.load(std::memory_order_acquire) != done_cycles &&
+             std::chrono::steady_clock::now() < deadline)
+        std::this_thread::yield();
+    }
   }
   // One move and its rest; pauses now and then so that the worker keeps up (its pace is the
   // OS's; only outcomes are checked).
@@ -150,19 +163,19 @@ TEST(ConfigChange, CommandsFromAnotherThreadAtRandomCyclesNeverMakeTheTargetJump
   std::vector<Issued> issued;
   std::vector<nlohmann::json> events;
   std::vector<std::string> mismatches;
+  std::mt19937 rng(12345);
+  std::uniform_int_distribution<std::uint64_t> gap(200, 2500);  // cycles between commands
+  axis.command_at.store(gap(rng), std::memory_order_release);
   std::thread control([&] {
-    std::mt19937 rng(12345);
     std::uniform_int_distribution<int> pick(0, 7);
-    std::uniform_int_distribution<std::uint64_t> gap(200, 2500);  // cycles between commands
     std::string mode = "auto";
     bool frozen = false;
-    std::uint64_t next = gap(rng);
     while (!done.load(std::memory_order_acquire)) {
-      if (axis.cycles.load(std::memory_order_acquire) < next) {
+      const std::uint64_t at = axis.command_at.load(std::memory_order_acquire);
+      if (axis.cycles.load(std::memory_order_acquire) < at) {
         std::this_thread::sleep_for(std::chrono::microseconds(200));
         continue;
       }
-      next += gap(rng);
       int command = 0;
       std::string argument;
       switch (pick(rng)) {
@@ -177,6 +190,8 @@ TEST(ConfigChange, CommandsFromAnotherThreadAtRandomCyclesNeverMakeTheTargetJump
       }
       char why[256] = "";
       const bool mid_move = axis.moving.load(std::memory_order_acquire);
+      axis.command_at.store(at + gap(rng), std::memory_order_release);
+      axis.command_started.store(at, std::memory_order_release);
       const int r = api->command(inst, 0, command, argument.c_str(), why, sizeof why);
       issued.push_back({command, argument, r, mid_move});
       if (r == AUTOSHAPER_OK && command == AUTOSHAPER_COMMAND_SET_MODE) mode = argument;
