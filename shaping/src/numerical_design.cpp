@@ -34,6 +34,7 @@
 #include <numeric>
 
 #include "numerical_residuals.hpp"
+#include "small_qp.hpp"
 
 namespace autoshaper::shaping {
 namespace {
@@ -59,6 +60,10 @@ constexpr int kMaxPolishRounds = 3;
 // Initial ALM penalty μ: large enough that the multipliers converge in a few outer steps
 // (the rate is about 1/μ), small enough for a well-conditioned first inner problem.
 constexpr double kInitialPenalty = 1e3;
+// (c) by SQP: iteration limit and the initial curvature of the gap and amplitude model.
+constexpr int kMaxSqpIterations = 200;
+constexpr double kSqpInitialCurvature = 10.0;
+constexpr double kSqpStepTolerance = 1e-8;
 
 struct AlmState {
   std::vector<double> lambda_eq;
@@ -140,6 +145,74 @@ class FeasibilityResidual {
 
  private:
   const ConstraintSpec* spec_;
+  int n_;
+  double t_ref_s_;
+  double duration_;
+};
+
+// The residuals of FeasibilityResidual (duration != nullopt) or AlmResidual (state != nullptr)
+// for a design of (c) blocks only, whose one equality is the sum of the amplitudes, with the
+// Jacobian written out (sample_excess_gradient) instead of differentiated by autodiff.
+class BandResidualAnalytic : public ceres::CostFunction {
+ public:
+  BandResidualAnalytic(const ConstraintSpec* spec, const AlmState* state, int n, double t_ref_s,
+                       double duration)
+      : spec_(spec), state_(state), n_(n), t_ref_s_(t_ref_s), duration_(duration) {
+    set_num_residuals(static_cast<int>(2 + spec->samples.size()));
+    mutable_parameter_block_sizes()->push_back(n - 1);
+    mutable_parameter_block_sizes()->push_back(n);
+  }
+
+  bool Evaluate(double const* const* params, double* residuals,
+                double** jacobians) const override {
+    const double* delta = params[0];
+    const double* amps = params[1];
+    const auto n = static_cast<std::size_t>(n_);
+    std::array<double, kMaxImpulses> t;
+    t[0] = 0.0;
+    for (std::size_t k = 1; k < n; ++k) t[k] = t[k - 1] + delta[k - 1] * t_ref_s_;
+    double* jd = jacobians != nullptr ? jacobians[0] : nullptr;
+    double* ja = jacobians != nullptr ? jacobians[1] : nullptr;
+    const std::size_t rows = 2 + spec_->samples.size();
+    if (jd != nullptr) std::fill(jd, jd + rows * (n - 1), 0.0);
+    if (ja != nullptr) std::fill(ja, ja + rows * n, 0.0);
+
+    // Row 0: the duration (ALM objective) or its excess over the bound (feasibility).
+    const double span = t[n - 1] / t_ref_s_;
+    const bool alm = state_ != nullptr;
+    const double over = span - duration_;
+    residuals[0] = alm ? span : std::max(over, 0.0);
+    if (jd != nullptr && (alm || over > 0.0)) std::fill(jd, jd + (n - 1), 1.0);
+    // Row 1: the sum of the amplitudes.
+    double sum = 0.0;
+    for (std::size_t i = 0; i < n; ++i) sum += amps[i];
+    const double mu = alm ? state_->mu : 1.0;
+    const double root_mu = std::sqrt(mu);
+    residuals[1] = alm ? root_mu * (sum - 1.0 + state_->lambda_eq[0] / mu) : sum - 1.0;
+    if (ja != nullptr) std::fill(ja + n, ja + 2 * n, alm ? root_mu : 1.0);
+    // Rows 2..: the hinged excess of every sample.
+    std::array<double, kMaxImpulses> gd;
+    std::array<double, kMaxImpulses> ga;
+    for (std::size_t j = 0; j < spec_->samples.size(); ++j) {
+      const double e = internal::sample_excess_gradient(spec_->samples[j], t.data(), amps, n_,
+                                                        t_ref_s_, gd.data(), ga.data());
+      const double shifted = alm ? e + state_->lambda_in[j] / mu : e;
+      const double scale = alm ? root_mu : 1.0;
+      residuals[2 + j] = shifted > 0.0 ? scale * shifted : 0.0;
+      if (shifted <= 0.0) continue;
+      if (jd != nullptr) {
+        for (std::size_t k = 0; k + 1 < n; ++k) jd[(2 + j) * (n - 1) + k] = scale * gd[k];
+      }
+      if (ja != nullptr) {
+        for (std::size_t i = 0; i < n; ++i) ja[(2 + j) * n + i] = scale * ga[i];
+      }
+    }
+    return true;
+  }
+
+ private:
+  const ConstraintSpec* spec_;
+  const AlmState* state_;
   int n_;
   double t_ref_s_;
   double duration_;
@@ -374,6 +447,204 @@ class Designer {
   // from the shortest feasible solution so far. The samples grow with the peaks found
   // between them (exchange method) and are kept across trials.
   Candidate solve_band(int n) {
+    if (base_spec_.blocks.empty()) {
+      Candidate best;
+      for (int s = 0; s < o_.num_starts; ++s) {
+        Candidate c = solve_band_sqp(n, starting_guess(n, s));
+        ++starts_;
+        if (better(c, best)) best = std::move(c);
+      }
+      if (best.feasible) return best;
+    }
+    return solve_band_bisection(n);
+  }
+
+  // The peaks of V over every (c) band for impulses at t with amplitudes a, as samples at the
+  // design tolerance; returns the largest excess (or -inf without peaks).
+  double band_peaks(const std::vector<double>& t, const std::vector<double>& a,
+                    std::vector<InsensitivitySample>* out) const {
+    out->clear();
+    double worst = -std::numeric_limits<double>::infinity();
+    for (const ModeConstraint& c : o_.constraints) {
+      if (c.type != ConstraintType::kSpecifiedInsensitivity) continue;
+      const double tol = c.vibration_tolerance * (1.0 - kDesignMargin);
+      for (const Peak& p : find_peaks(t, a, c)) {
+        out->push_back({p.omega, p.zeta, tol});
+        worst = std::max(worst, excess(p.value, tol));
+      }
+    }
+    return worst;
+  }
+
+  // (c) blocks only: a local minimum of t_N subject to V <= V_tol at every peak of V over
+  // the bands and sum A = 1, by SQP. Each step solves the QP of the linearised peaks (moved
+  // with the iterate: an exchange method, one peak per local maximum of V), bounds and sum,
+  // with an elastic slack for infeasible starts, on a damped-BFGS model of the Lagrangian's
+  // Hessian; an L1 merit function over the band's peaks decides the step length.
+  Candidate solve_band_sqp(int n, Candidate x) {
+    const auto nn = static_cast<std::size_t>(n);
+    const Eigen::Index m = 2 * n - 1;  // gaps, amplitudes
+    const Eigen::Index mv = m + 1;      // and the elastic slack
+    const double max_gap = 4.0 * std::max(1.0, expected_span_s(n) / t_ref_s_) + 1.0;
+    constexpr double kElasticPenalty = 1e3;
+    Eigen::MatrixXd hess = Eigen::MatrixXd::Identity(mv, mv);
+    hess.topLeftCorner(m, m) *= kSqpInitialCurvature;
+    double rho = 1.0;
+    std::vector<InsensitivitySample> peaks;
+    std::vector<InsensitivitySample> trial_peaks;
+    std::array<double, kMaxImpulses> gd;
+    std::array<double, kMaxImpulses> ga;
+
+    auto sum_error = [&](const Candidate& y) {
+      return std::accumulate(y.amps.begin(), y.amps.end(), 0.0) - 1.0;
+    };
+    auto merit = [&](const Candidate& y, std::vector<InsensitivitySample>* pk, double* viol) {
+      const std::vector<double> t = times_from(y.delta, t_ref_s_);
+      *viol = std::max({0.0, band_peaks(t, y.amps, pk), std::abs(sum_error(y))});
+      return t.back() / t_ref_s_ + rho * *viol;
+    };
+    // The gradient of every sample's excess at y, as rows (gaps, amplitudes).
+    auto gradients = [&](const Candidate& y, const std::vector<InsensitivitySample>& pk,
+                         Eigen::MatrixXd* rows, Eigen::VectorXd* values) {
+      const std::vector<double> t = times_from(y.delta, t_ref_s_);
+      rows->resize(static_cast<Eigen::Index>(pk.size()), m);
+      values->resize(static_cast<Eigen::Index>(pk.size()));
+      for (std::size_t j = 0; j < pk.size(); ++j) {
+        const auto r = static_cast<Eigen::Index>(j);
+        (*values)[r] = internal::sample_excess_gradient(pk[j], t.data(), y.amps.data(), n,
+                                                        t_ref_s_, gd.data(), ga.data());
+        for (std::size_t k = 0; k + 1 < nn; ++k) (*rows)(r, static_cast<Eigen::Index>(k)) = gd[k];
+        for (std::size_t i = 0; i < nn; ++i) {
+          (*rows)(r, static_cast<Eigen::Index>(nn - 1 + i)) = ga[i];
+        }
+      }
+    };
+
+    double viol = 0.0;
+    double phi = merit(x, &peaks, &viol);
+    Eigen::MatrixXd grad;
+    Eigen::VectorXd value;
+    for (int it = 0; it < kMaxSqpIterations; ++it) {
+      ++iterations_;
+      gradients(x, peaks, &grad, &value);
+      const Eigen::Index np = grad.rows();
+      const bool upper = std::isfinite(o_.amplitude_upper_bound);
+      const Eigen::Index rows = np + 2 + 2 * (n - 1) + (upper ? 2 : 1) * n + 1;
+      Eigen::MatrixXd cm = Eigen::MatrixXd::Zero(rows, mv);
+      Eigen::VectorXd d = Eigen::VectorXd::Zero(rows);
+      Eigen::Index r = 0;
+      for (Eigen::Index j = 0; j < np; ++j, ++r) {  // g + ∇g p <= σ
+        cm.row(r).head(m) = grad.row(j);
+        cm(r, m) = -1.0;
+        d[r] = -value[j];
+      }
+      const double se = sum_error(x);
+      for (double sign : {1.0, -1.0}) {  // |sum - 1 + Σ p_A| <= σ
+        for (Eigen::Index i = 0; i < n; ++i) cm(r, n - 1 + i) = sign;
+        cm(r, m) = -1.0;
+        d[r++] = -sign * se;
+      }
+      for (std::size_t k = 0; k + 1 < nn; ++k) {  // 0 <= δ + p <= max_gap
+        const auto col = static_cast<Eigen::Index>(k);
+        cm(r, col) = -1.0;
+        d[r++] = x.delta[k];
+        cm(r, col) = 1.0;
+        d[r++] = max_gap - x.delta[k];
+      }
+      for (std::size_t i = 0; i < nn; ++i) {  // lb <= A + p <= ub
+        const auto col = static_cast<Eigen::Index>(nn - 1 + i);
+        cm(r, col) = -1.0;
+        d[r++] = x.amps[i] - o_.amplitude_lower_bound;
+        if (upper) {
+          cm(r, col) = 1.0;
+          d[r++] = o_.amplitude_upper_bound - x.amps[i];
+        }
+      }
+      cm(r, m) = -1.0;  // σ >= 0
+      d[r++] = 0.0;
+      Eigen::VectorXd c = Eigen::VectorXd::Zero(mv);
+      c.head(n - 1).setOnes();
+      c[m] = kElasticPenalty;
+      const internal::QpResult qp = internal::solve_small_qp(hess, c, cm, d);
+      if (!qp.ok) break;
+      const Eigen::VectorXd step = qp.p.head(m);
+      if (step.lpNorm<Eigen::Infinity>() <= 1e-13) break;
+      double multipliers = 0.0;
+      for (Eigen::Index j = 0; j < np + 2; ++j) multipliers += qp.lambda[j];
+      rho = std::max(rho, 1.5 * multipliers + 1e-3);
+      phi = t_ref_span(x) + rho * viol;
+      const double slope = c.head(m).dot(step) - rho * viol;
+      Candidate y;
+      double alpha = 1.0;
+      double y_viol = 0.0;
+      bool accepted = false;
+      for (int ls = 0; ls < 30; ++ls, alpha *= 0.5) {
+        y = x;
+        for (std::size_t k = 0; k + 1 < nn; ++k) {
+          y.delta[k] = std::clamp(x.delta[k] + alpha * step[static_cast<Eigen::Index>(k)], 0.0,
+                                  max_gap);
+        }
+        for (std::size_t i = 0; i < nn; ++i) {
+          y.amps[i] = std::clamp(x.amps[i] + alpha * step[static_cast<Eigen::Index>(nn - 1 + i)],
+                                 o_.amplitude_lower_bound, o_.amplitude_upper_bound);
+        }
+        const double phi_y = merit(y, &trial_peaks, &y_viol);
+        if (phi_y <= phi + 1e-4 * alpha * std::min(slope, 0.0)) {
+          accepted = true;
+          break;
+        }
+      }
+      if (!accepted) break;
+      // Converged: feasible well inside the tolerance and the step at rounding level (the
+      // line search then only chases rounding noise in the peaks).
+      const bool settled = y_viol <= 0.1 * o_.constraint_tolerance;
+      if (settled && (step.lpNorm<Eigen::Infinity>() <= kSqpStepTolerance ||
+                      std::abs(t_ref_span(y) - t_ref_span(x)) <= 1e-13 * t_ref_span(x))) {
+        x = std::move(y);
+        viol = y_viol;
+        break;
+      }
+      // Damped BFGS on the Lagrangian's gradient change at the peaks the QP used.
+      Eigen::MatrixXd grad_y;
+      Eigen::VectorXd value_y;
+      gradients(y, peaks, &grad_y, &value_y);
+      Eigen::VectorXd sv(m);
+      for (std::size_t k = 0; k + 1 < nn; ++k) {
+        sv[static_cast<Eigen::Index>(k)] = y.delta[k] - x.delta[k];
+      }
+      for (std::size_t i = 0; i < nn; ++i) {
+        sv[static_cast<Eigen::Index>(nn - 1 + i)] = y.amps[i] - x.amps[i];
+      }
+      Eigen::VectorXd yv = (grad_y - grad).transpose() * qp.lambda.head(np);
+      Eigen::MatrixXd bk = hess.topLeftCorner(m, m);
+      const Eigen::VectorXd bs = bk * sv;
+      const double sbs = sv.dot(bs);
+      if (sbs > 1e-300) {
+        double sy = sv.dot(yv);
+        if (sy < 0.2 * sbs) {
+          const double theta = 0.8 * sbs / (sbs - sy);
+          yv = theta * yv + (1.0 - theta) * bs;
+          sy = sv.dot(yv);
+        }
+        bk += yv * yv.transpose() / sy - bs * bs.transpose() / sbs;
+        hess.topLeftCorner(m, m) = bk;
+      }
+      x = std::move(y);
+      peaks.swap(trial_peaks);
+      viol = y_viol;
+    }
+    ++outer_iterations_;
+    x.duration = t_ref_span(x);
+    x.violation = viol;
+    x.feasible = viol <= o_.constraint_tolerance;
+    return x;
+  }
+
+  double t_ref_span(const Candidate& x) const {
+    return std::accumulate(x.delta.begin(), x.delta.end(), 0.0);
+  }
+
+  Candidate solve_band_bisection(int n) {
     ConstraintSpec spec = base_spec_;
     Candidate best;  // feasible, or the least violating
     double d = expected_span_s(n) / t_ref_s_;
@@ -455,12 +726,17 @@ class Designer {
     const std::size_t neq = spec.equality_count();
     const std::size_t nin = spec.inequality_count();
     ceres::Problem problem;
-    auto* cost = new ceres::DynamicAutoDiffCostFunction<FeasibilityResidual, kJetStride>(
-        new FeasibilityResidual(&spec, n, t_ref_s_, d));
-    cost->AddParameterBlock(n - 1);
-    cost->AddParameterBlock(n);
-    cost->SetNumResiduals(static_cast<int>(1 + neq + nin));
-    problem.AddResidualBlock(cost, nullptr, x.delta.data(), x.amps.data());
+    if (spec.blocks.empty()) {
+      problem.AddResidualBlock(new BandResidualAnalytic(&spec, nullptr, n, t_ref_s_, d), nullptr,
+                               x.delta.data(), x.amps.data());
+    } else {
+      auto* cost = new ceres::DynamicAutoDiffCostFunction<FeasibilityResidual, kJetStride>(
+          new FeasibilityResidual(&spec, n, t_ref_s_, d));
+      cost->AddParameterBlock(n - 1);
+      cost->AddParameterBlock(n);
+      cost->SetNumResiduals(static_cast<int>(1 + neq + nin));
+      problem.AddResidualBlock(cost, nullptr, x.delta.data(), x.amps.data());
+    }
     set_bounds(&problem, n, &x);
     ceres::Solver::Summary summary;
     ceres::Solver::Options so = solver_options();
@@ -574,12 +850,17 @@ class Designer {
     state.mu = kInitialPenalty;
 
     ceres::Problem problem;
-    auto* cost = new ceres::DynamicAutoDiffCostFunction<AlmResidual, kJetStride>(
-        new AlmResidual(&spec, &state, n, t_ref_s_));
-    cost->AddParameterBlock(n - 1);
-    cost->AddParameterBlock(n);
-    cost->SetNumResiduals(static_cast<int>(1 + neq + nin));
-    problem.AddResidualBlock(cost, nullptr, x.delta.data(), x.amps.data());
+    if (spec.blocks.empty()) {
+      problem.AddResidualBlock(new BandResidualAnalytic(&spec, &state, n, t_ref_s_, 0.0),
+                               nullptr, x.delta.data(), x.amps.data());
+    } else {
+      auto* cost = new ceres::DynamicAutoDiffCostFunction<AlmResidual, kJetStride>(
+          new AlmResidual(&spec, &state, n, t_ref_s_));
+      cost->AddParameterBlock(n - 1);
+      cost->AddParameterBlock(n);
+      cost->SetNumResiduals(static_cast<int>(1 + neq + nin));
+      problem.AddResidualBlock(cost, nullptr, x.delta.data(), x.amps.data());
+    }
     set_bounds(&problem, n, &x);
     ceres::Solver::Options so = solver_options();
 

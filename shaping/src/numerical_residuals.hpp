@@ -60,6 +60,51 @@ T sample_excess(const InsensitivitySample& p, const T* t, const T* a, int n) {
   return (re * re + im * im - tol2) / (2.0 * tol2);
 }
 
+// sample_excess for doubles with its gradient: d_delta[k] with respect to the gap
+// δ_k = (t_{k+1} - t_k) / t_ref_s (k = 0..n-2), d_amp[i] with respect to a_i. With
+// g_i = a_i e^{σ(t_i - t_N)}, σ = ζω, c_i = cos ω_d t_i, s_i = sin ω_d t_i, re = Σ g_i c_i,
+// im = Σ g_i s_i: d re/d a_i = e^{σ(t_i - t_N)} c_i, d re/d t_i = g_i (σ c_i - ω_d s_i) and
+// t_N also scales every term, d re/d t_N += -σ re (likewise im with s_i, c_i swapped);
+// d excess = (re d re + im d im) / tol²; d/dδ_k = t_ref Σ_{i > k} d/dt_i.
+// Hand-written because the (c) designs evaluate it millions of times: autodiff Jets were most
+// of their run time.
+inline double sample_excess_gradient(const InsensitivitySample& p, const double* t,
+                                     const double* a, int n, double t_ref_s, double* d_delta,
+                                     double* d_amp) {
+  const std::size_t count = static_cast<std::size_t>(n);
+  const double t_last = t[count - 1];
+  const double sigma = p.zeta * p.omega;
+  const double wd = p.omega * std::sqrt(1.0 - p.zeta * p.zeta);
+  constexpr std::size_t kMax = 64;
+  double ec[kMax];
+  double es[kMax];
+  double re = 0.0;
+  double im = 0.0;
+  for (std::size_t i = 0; i < count; ++i) {
+    const double e = std::exp(sigma * (t[i] - t_last));
+    ec[i] = e * std::cos(wd * t[i]);
+    es[i] = e * std::sin(wd * t[i]);
+    re += a[i] * ec[i];
+    im += a[i] * es[i];
+  }
+  const double tol2 = p.tolerance * p.tolerance;
+  // d excess / d t_i, accumulated from the last impulse down into the gap derivatives.
+  double suffix = 0.0;
+  for (std::size_t i = count; i-- > 0;) {
+    d_amp[i] = (re * ec[i] + im * es[i]) / tol2;
+    double dre = a[i] * (sigma * ec[i] - wd * es[i]);
+    double dim = a[i] * (sigma * es[i] + wd * ec[i]);
+    if (i + 1 == count) {
+      dre -= sigma * re;
+      dim -= sigma * im;
+    }
+    if (i == 0) break;
+    suffix += (re * dre + im * dim) / tol2;
+    d_delta[i - 1] = t_ref_s * suffix;
+  }
+  return (re * re + im * im - tol2) / (2.0 * tol2);
+}
+
 // Evaluates, for impulses at times t[0..n) (seconds, t[0] = 0, non-decreasing) with
 // amplitudes a[0..n):
 //  eq[0]   = sum a - 1;
