@@ -150,74 +150,6 @@ class FeasibilityResidual {
   double duration_;
 };
 
-// The residuals of FeasibilityResidual (duration != nullopt) or AlmResidual (state != nullptr)
-// for a design of (c) blocks only, whose one equality is the sum of the amplitudes, with the
-// Jacobian written out (sample_excess_gradient) instead of differentiated by autodiff.
-class BandResidualAnalytic : public ceres::CostFunction {
- public:
-  BandResidualAnalytic(const ConstraintSpec* spec, const AlmState* state, int n, double t_ref_s,
-                       double duration)
-      : spec_(spec), state_(state), n_(n), t_ref_s_(t_ref_s), duration_(duration) {
-    set_num_residuals(static_cast<int>(2 + spec->samples.size()));
-    mutable_parameter_block_sizes()->push_back(n - 1);
-    mutable_parameter_block_sizes()->push_back(n);
-  }
-
-  bool Evaluate(double const* const* params, double* residuals,
-                double** jacobians) const override {
-    const double* delta = params[0];
-    const double* amps = params[1];
-    const auto n = static_cast<std::size_t>(n_);
-    std::array<double, kMaxImpulses> t;
-    t[0] = 0.0;
-    for (std::size_t k = 1; k < n; ++k) t[k] = t[k - 1] + delta[k - 1] * t_ref_s_;
-    double* jd = jacobians != nullptr ? jacobians[0] : nullptr;
-    double* ja = jacobians != nullptr ? jacobians[1] : nullptr;
-    const std::size_t rows = 2 + spec_->samples.size();
-    if (jd != nullptr) std::fill(jd, jd + rows * (n - 1), 0.0);
-    if (ja != nullptr) std::fill(ja, ja + rows * n, 0.0);
-
-    // Row 0: the duration (ALM objective) or its excess over the bound (feasibility).
-    const double span = t[n - 1] / t_ref_s_;
-    const bool alm = state_ != nullptr;
-    const double over = span - duration_;
-    residuals[0] = alm ? span : std::max(over, 0.0);
-    if (jd != nullptr && (alm || over > 0.0)) std::fill(jd, jd + (n - 1), 1.0);
-    // Row 1: the sum of the amplitudes.
-    double sum = 0.0;
-    for (std::size_t i = 0; i < n; ++i) sum += amps[i];
-    const double mu = alm ? state_->mu : 1.0;
-    const double root_mu = std::sqrt(mu);
-    residuals[1] = alm ? root_mu * (sum - 1.0 + state_->lambda_eq[0] / mu) : sum - 1.0;
-    if (ja != nullptr) std::fill(ja + n, ja + 2 * n, alm ? root_mu : 1.0);
-    // Rows 2..: the hinged excess of every sample.
-    std::array<double, kMaxImpulses> gd;
-    std::array<double, kMaxImpulses> ga;
-    for (std::size_t j = 0; j < spec_->samples.size(); ++j) {
-      const double e = internal::sample_excess_gradient(spec_->samples[j], t.data(), amps, n_,
-                                                        t_ref_s_, gd.data(), ga.data());
-      const double shifted = alm ? e + state_->lambda_in[j] / mu : e;
-      const double scale = alm ? root_mu : 1.0;
-      residuals[2 + j] = shifted > 0.0 ? scale * shifted : 0.0;
-      if (shifted <= 0.0) continue;
-      if (jd != nullptr) {
-        for (std::size_t k = 0; k + 1 < n; ++k) jd[(2 + j) * (n - 1) + k] = scale * gd[k];
-      }
-      if (ja != nullptr) {
-        for (std::size_t i = 0; i < n; ++i) ja[(2 + j) * n + i] = scale * ga[i];
-      }
-    }
-    return true;
-  }
-
- private:
-  const ConstraintSpec* spec_;
-  const AlmState* state_;
-  int n_;
-  double t_ref_s_;
-  double duration_;
-};
-
 struct Candidate {
   std::vector<double> delta;  // gaps in units of T_ref
   std::vector<double> amps;
@@ -282,8 +214,111 @@ std::vector<double> damping_grid(const ModeConstraint& c) {
 }
 
 // The local maxima of V over a (c) block's band, on a grid kFineFactor times finer than the
-// block's samples and refined by golden-section search; the band ends count as candidates.
+// block's samples and refined by a safeguarded Newton search; the band ends count as
+// candidates. With κ_i = ζ (t_i - t_N) + i sqrt(1 - ζ²) t_i, e^{-ζωt_N} R(ω) = Σ a_i e^{ω κ_i}
+// (12): V² = |Σ a_i e^{ωκ_i}|² has the ω-derivatives 2 Re(R̄ R') and 2 (|R'|² + Re(R̄ R''))
+// with R^(k) = Σ a_i κ_i^k e^{ωκ_i}, and on the uniform grid each e^{ωκ_i} is the last one
+// times e^{hκ_i}: no transcendental function per grid point.
 std::vector<Peak> find_peaks(const std::vector<double>& t, const std::vector<double>& a,
+                             const ModeConstraint& c) {
+  using Complex = std::complex<double>;
+  std::vector<Peak> peaks;
+  const double lo = c.frequency_lo_rad_s;
+  const double hi = c.frequency_hi_rad_s;
+  const int m = kFineFactor * (c.frequency_samples - 1) + 1;
+  const double h = (hi - lo) / (m - 1);
+  const std::size_t n = t.size();
+  std::vector<double> v(static_cast<std::size_t>(m));
+  std::array<Complex, kMaxImpulses> kappa;
+  std::array<Complex, kMaxImpulses> rot;
+  std::array<Complex, kMaxImpulses> cur;
+  for (double zeta : damping_grid(c)) {
+    const double s = std::sqrt(1.0 - zeta * zeta);
+    for (std::size_t i = 0; i < n; ++i) {
+      kappa[i] = Complex(zeta * (t[i] - t.back()), s * t[i]);
+      rot[i] = std::exp(h * kappa[i]);
+      cur[i] = std::exp(lo * kappa[i]);
+    }
+    // Real arithmetic: std::complex's operator* guards against infinities at a cost here.
+    std::array<double, kMaxImpulses> cr;
+    std::array<double, kMaxImpulses> ci;
+    for (std::size_t i = 0; i < n; ++i) {
+      cr[i] = cur[i].real();
+      ci[i] = cur[i].imag();
+    }
+    for (int j = 0; j < m; ++j) {
+      double re = 0.0;
+      double im = 0.0;
+      for (std::size_t i = 0; i < n; ++i) {
+        re += a[i] * cr[i];
+        im += a[i] * ci[i];
+        const double nr = cr[i] * rot[i].real() - ci[i] * rot[i].imag();
+        ci[i] = cr[i] * rot[i].imag() + ci[i] * rot[i].real();
+        cr[i] = nr;
+      }
+      v[static_cast<std::size_t>(j)] = std::sqrt(re * re + im * im);
+    }
+    for (int j = 0; j < m; ++j) {
+      const auto k = static_cast<std::size_t>(j);
+      const bool left_ok = j == 0 || v[k] >= v[k - 1];
+      const bool right_ok = j == m - 1 || v[k] >= v[k + 1];
+      if (!left_ok || !right_ok) continue;
+      if (j == 0 || j == m - 1) {
+        // The end value exactly, not the recurrence's.
+        peaks.push_back({lo + h * j, zeta, vibration(t, a, j == 0 ? lo : hi, zeta)});
+        continue;
+      }
+      // Newton on d(V²)/dω = 0 inside [ω_{j-1}, ω_{j+1}], bisecting when a step leaves the
+      // bracket or the curvature is not negative.
+      double left = lo + h * (j - 1);
+      double right = lo + h * (j + 1);
+      double x = lo + h * j;
+      double best = 0.0;
+      for (int it = 0; it < 40; ++it) {
+        double r0r = 0.0;
+        double r0i = 0.0;
+        double r1r = 0.0;
+        double r1i = 0.0;
+        double r2r = 0.0;
+        double r2i = 0.0;
+        for (std::size_t i = 0; i < n; ++i) {
+          const double kr = kappa[i].real();
+          const double ki = kappa[i].imag();
+          const double mag = a[i] * std::exp(x * kr);
+          const double er = mag * std::cos(x * ki);
+          const double ei = mag * std::sin(x * ki);
+          const double fr = kr * er - ki * ei;  // κ e
+          const double fi = kr * ei + ki * er;
+          r0r += er;
+          r0i += ei;
+          r1r += fr;
+          r1i += fi;
+          r2r += kr * fr - ki * fi;  // κ² e
+          r2i += kr * fi + ki * fr;
+        }
+        best = std::sqrt(r0r * r0r + r0i * r0i);
+        const double slope = r0r * r1r + r0i * r1i;
+        const double curvature = r1r * r1r + r1i * r1i + r0r * r2r + r0i * r2i;
+        if (slope > 0.0) {
+          left = x;
+        } else {
+          right = x;
+        }
+        double next = curvature < 0.0 ? x - slope / curvature : 0.5 * (left + right);
+        if (!(next > left && next < right)) next = 0.5 * (left + right);
+        if (std::abs(next - x) <= 1e-14 * hi) break;
+        x = next;
+      }
+      peaks.push_back({x, zeta, std::max(best, v[k])});
+    }
+  }
+  return peaks;
+}
+
+// find_peaks as the Ceres strategies were tuned with: V by direct evaluation, peaks refined
+// by golden-section search. Kept for them so that their results stay as they were (they
+// depend on rounding: a trajectory of hundreds of Ceres steps amplifies it).
+std::vector<Peak> find_peaks_golden(const std::vector<double>& t, const std::vector<double>& a,
                              const ModeConstraint& c) {
   std::vector<Peak> peaks;
   const double lo = c.frequency_lo_rad_s;
@@ -396,13 +431,21 @@ class Designer {
 
     Candidate best;
     int best_n = counts.front();
-    for (int n : counts) {
-      Candidate c = has_insensitivity() ? solve_band(n) : solve_count(n);
-      if (c.feasible && best.feasible && c.duration > 0.99 * best.duration) break;
-      if (better(c, best)) {
-        best = std::move(c);
-        best_n = n;
+    auto sweep = [&](auto&& solve) {
+      for (int n : counts) {
+        Candidate c = solve(n);
+        if (c.feasible && best.feasible && c.duration > 0.99 * best.duration) break;
+        if (better(c, best)) {
+          best = std::move(c);
+          best_n = n;
+        }
       }
+    };
+    // (c) blocks alone, positive amplitudes: SQP, fast and converged to the local optimum.
+    // Without a feasible result (or for other problems) the Ceres strategies below.
+    if (sqp_applies()) sweep([&](int n) { return solve_band_sqp_starts(n); });
+    if (!best.feasible) {
+      sweep([&](int n) { return has_insensitivity() ? solve_band(n) : solve_count(n); });
     }
     out.impulse_count = best_n;
     finish(best, &out);
@@ -446,17 +489,22 @@ class Designer {
   // the expected duration with every start; then D is bisected down, each trial warm-started
   // from the shortest feasible solution so far. The samples grow with the peaks found
   // between them (exchange method) and are kept across trials.
-  Candidate solve_band(int n) {
-    if (base_spec_.blocks.empty()) {
-      Candidate best;
-      for (int s = 0; s < o_.num_starts; ++s) {
-        Candidate c = solve_band_sqp(n, starting_guess(n, s));
-        ++starts_;
-        if (better(c, best)) best = std::move(c);
-      }
-      if (best.feasible) return best;
+  // SQP (solve_band_sqp) covers designs of (c) blocks alone with positive amplitudes; from
+  // the sign-alternating starts of negative-amplitude designs it tends to the positive
+  // solution, longer than the bisection's.
+  bool sqp_applies() const {
+    return has_insensitivity() && base_spec_.blocks.empty() && o_.amplitude_lower_bound == 0.0;
+  }
+
+  // The shortest of solve_band_sqp from each start.
+  Candidate solve_band_sqp_starts(int n) {
+    Candidate best;
+    for (int s = 0; s < o_.num_starts; ++s) {
+      Candidate c = solve_band_sqp(n, starting_guess(n, s));
+      ++starts_;
+      if (better(c, best)) best = std::move(c);
     }
-    return solve_band_bisection(n);
+    return best;
   }
 
   // The peaks of V over every (c) band for impulses at t with amplitudes a, as samples at the
@@ -524,8 +572,9 @@ class Designer {
     double phi = merit(x, &peaks, &viol);
     Eigen::MatrixXd grad;
     Eigen::VectorXd value;
+    int dbg_it = 0;
     for (int it = 0; it < kMaxSqpIterations; ++it) {
-      ++iterations_;
+      ++iterations_; dbg_it = it;
       gradients(x, peaks, &grad, &value);
       const Eigen::Index np = grad.rows();
       const bool upper = std::isfinite(o_.amplitude_upper_bound);
@@ -533,15 +582,20 @@ class Designer {
       Eigen::MatrixXd cm = Eigen::MatrixXd::Zero(rows, mv);
       Eigen::VectorXd d = Eigen::VectorXd::Zero(rows);
       Eigen::Index r = 0;
-      for (Eigen::Index j = 0; j < np; ++j, ++r) {  // g + ∇g p <= σ
-        cm.row(r).head(m) = grad.row(j);
+      // g + ∇g p <= σ, each row scaled to a unit gradient (the excess's gradient is of order
+      // 1 / V_tol²: unscaled, the least-distance problem loses digits).
+      Eigen::VectorXd row_scale(np);
+      for (Eigen::Index j = 0; j < np; ++j, ++r) {
+        row_scale[j] = 1.0 / std::max(grad.row(j).norm(), 1e-300);
+        cm.row(r).head(m) = row_scale[j] * grad.row(j);
         cm(r, m) = -1.0;
-        d[r] = -value[j];
+        d[r] = -row_scale[j] * value[j];
       }
+      // sum - 1 + Σ p_A = 0 as two inequalities (no slack: the starts meet it and the steps
+      // keep it).
       const double se = sum_error(x);
-      for (double sign : {1.0, -1.0}) {  // |sum - 1 + Σ p_A| <= σ
+      for (double sign : {1.0, -1.0}) {
         for (Eigen::Index i = 0; i < n; ++i) cm(r, n - 1 + i) = sign;
-        cm(r, m) = -1.0;
         d[r++] = -sign * se;
       }
       for (std::size_t k = 0; k + 1 < nn; ++k) {  // 0 <= δ + p <= max_gap
@@ -569,9 +623,13 @@ class Designer {
       if (!qp.ok) break;
       const Eigen::VectorXd step = qp.p.head(m);
       if (step.lpNorm<Eigen::Infinity>() <= 1e-13) break;
-      double multipliers = 0.0;
-      for (Eigen::Index j = 0; j < np + 2; ++j) multipliers += qp.lambda[j];
-      rho = std::max(rho, 1.5 * multipliers + 1e-3);
+      // The multipliers of the unscaled constraints.
+      Eigen::VectorXd lambda_peaks = qp.lambda.head(np).cwiseProduct(row_scale);
+      double multipliers = lambda_peaks.sum() + std::abs(qp.lambda[np] - qp.lambda[np + 1]);
+      // Powell's penalty update: above the multipliers, lowered when they fall (a penalty
+      // stuck high after an infeasible start would make the line search crawl along the
+      // constraints).
+      rho = std::max(1.1 * multipliers + 1e-3, 0.5 * (rho + 1.1 * multipliers));
       phi = t_ref_span(x) + rho * viol;
       const double slope = c.head(m).dot(step) - rho * viol;
       Candidate y;
@@ -594,6 +652,7 @@ class Designer {
           break;
         }
       }
+      if (getenv("SQPDBG2")) fprintf(stderr, "it %d alpha %g step %.3e viol %.3e dur %.12g np %d sig %g\n", it, alpha, step.lpNorm<Eigen::Infinity>(), y_viol, t_ref_span(y), int(np), qp.p[m]);
       if (!accepted) break;
       // Converged: feasible well inside the tolerance and the step at rounding level (the
       // line search then only chases rounding noise in the peaks).
@@ -615,7 +674,7 @@ class Designer {
       for (std::size_t i = 0; i < nn; ++i) {
         sv[static_cast<Eigen::Index>(nn - 1 + i)] = y.amps[i] - x.amps[i];
       }
-      Eigen::VectorXd yv = (grad_y - grad).transpose() * qp.lambda.head(np);
+      Eigen::VectorXd yv = (grad_y - grad).transpose() * lambda_peaks;
       Eigen::MatrixXd bk = hess.topLeftCorner(m, m);
       const Eigen::VectorXd bs = bk * sv;
       const double sbs = sv.dot(bs);
@@ -634,6 +693,7 @@ class Designer {
       viol = y_viol;
     }
     ++outer_iterations_;
+    if (getenv("SQPDBG")) fprintf(stderr, "sqp n %d end it %d viol %.3e dur %.9g np %zu rho %g\n", n, dbg_it, viol, t_ref_span(x), peaks.size(), rho);
     x.duration = t_ref_span(x);
     x.violation = viol;
     x.feasible = viol <= o_.constraint_tolerance;
@@ -644,7 +704,7 @@ class Designer {
     return std::accumulate(x.delta.begin(), x.delta.end(), 0.0);
   }
 
-  Candidate solve_band_bisection(int n) {
+  Candidate solve_band(int n) {
     ConstraintSpec spec = base_spec_;
     Candidate best;  // feasible, or the least violating
     double d = expected_span_s(n) / t_ref_s_;
@@ -704,7 +764,7 @@ class Designer {
       for (const ModeConstraint& c : o_.constraints) {
         if (c.type != ConstraintType::kSpecifiedInsensitivity) continue;
         const double tol = c.vibration_tolerance * (1.0 - kDesignMargin);
-        for (const Peak& p : find_peaks(t, x.amps, c)) {
+        for (const Peak& p : find_peaks_golden(t, x.amps, c)) {
           const double g = excess(p.value, tol);
           if (g < -1e-2) continue;  // far from active: no need to watch it
           const bool known = std::any_of(
@@ -726,17 +786,12 @@ class Designer {
     const std::size_t neq = spec.equality_count();
     const std::size_t nin = spec.inequality_count();
     ceres::Problem problem;
-    if (spec.blocks.empty()) {
-      problem.AddResidualBlock(new BandResidualAnalytic(&spec, nullptr, n, t_ref_s_, d), nullptr,
-                               x.delta.data(), x.amps.data());
-    } else {
-      auto* cost = new ceres::DynamicAutoDiffCostFunction<FeasibilityResidual, kJetStride>(
-          new FeasibilityResidual(&spec, n, t_ref_s_, d));
-      cost->AddParameterBlock(n - 1);
-      cost->AddParameterBlock(n);
-      cost->SetNumResiduals(static_cast<int>(1 + neq + nin));
-      problem.AddResidualBlock(cost, nullptr, x.delta.data(), x.amps.data());
-    }
+    auto* cost = new ceres::DynamicAutoDiffCostFunction<FeasibilityResidual, kJetStride>(
+        new FeasibilityResidual(&spec, n, t_ref_s_, d));
+    cost->AddParameterBlock(n - 1);
+    cost->AddParameterBlock(n);
+    cost->SetNumResiduals(static_cast<int>(1 + neq + nin));
+    problem.AddResidualBlock(cost, nullptr, x.delta.data(), x.amps.data());
     set_bounds(&problem, n, &x);
     ceres::Solver::Summary summary;
     ceres::Solver::Options so = solver_options();
@@ -850,17 +905,12 @@ class Designer {
     state.mu = kInitialPenalty;
 
     ceres::Problem problem;
-    if (spec.blocks.empty()) {
-      problem.AddResidualBlock(new BandResidualAnalytic(&spec, &state, n, t_ref_s_, 0.0),
-                               nullptr, x.delta.data(), x.amps.data());
-    } else {
-      auto* cost = new ceres::DynamicAutoDiffCostFunction<AlmResidual, kJetStride>(
-          new AlmResidual(&spec, &state, n, t_ref_s_));
-      cost->AddParameterBlock(n - 1);
-      cost->AddParameterBlock(n);
-      cost->SetNumResiduals(static_cast<int>(1 + neq + nin));
-      problem.AddResidualBlock(cost, nullptr, x.delta.data(), x.amps.data());
-    }
+    auto* cost = new ceres::DynamicAutoDiffCostFunction<AlmResidual, kJetStride>(
+        new AlmResidual(&spec, &state, n, t_ref_s_));
+    cost->AddParameterBlock(n - 1);
+    cost->AddParameterBlock(n);
+    cost->SetNumResiduals(static_cast<int>(1 + neq + nin));
+    problem.AddResidualBlock(cost, nullptr, x.delta.data(), x.amps.data());
     set_bounds(&problem, n, &x);
     ceres::Solver::Options so = solver_options();
 
