@@ -3,6 +3,7 @@
 #include "autoshaper/shaping/designs.hpp"
 #include "autoshaper/shaping/sensitivity.hpp"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -406,6 +407,78 @@ TEST(NumericalDesign, SpecifiedInsensitivityOverEisBandIsNoLongerThanEi) {
     EXPECT_LE(r.shaper.duration_s(), ei.duration_s() * (1.0 + 1e-4));
     const double w = m.natural_frequency_rad_s;
     EXPECT_LE(max_reference_vibration(r.shaper, lo * w, hi * w, m.damping_ratio), 0.05);
+  }
+}
+
+// (c) over a spread of bands, impulse counts, tolerances and damping: the design meets V <= V_tol
+// on a check grid of 20001 frequencies over the whole band (50 times finer than the 385-point
+// scan the designer itself uses to find V's peaks, so that enforcing V at those peaks only
+// cannot hide a violation between them), at each damping sample, and it is no longer than the
+// designer of commit cf2eeb0 (bisection on the duration over Ceres feasibility solves) made it:
+// `reference_s` is that designer's duration, computed by running it on each case (not derived
+// from the current code), and the bound allows 0.1 % over it.
+struct BandCase {
+  double hz;
+  double zeta;
+  double lo;
+  double hi;
+  double tolerance;
+  int impulses;  // 0: automatic
+  double zeta_lo;  // < 0: the mode's damping only
+  double zeta_hi;
+  double amplitude_lower_bound;
+  double reference_s;
+};
+
+TEST(NumericalDesign, SpecifiedInsensitivityHoldsOnAFineGridAndIsNoLongerThanBefore) {
+  const BandCase cases[] = {
+      {10.0, 0.05, 0.85, 1.15, 0.05, 3, -1.0, -1.0, 0.0, 0.0925523178455},  // the benchmark's
+      {10.0, 0.05, 0.85, 1.15, 0.05, 4, -1.0, -1.0, 0.0, 0.0925521849971},
+      {10.0, 0.05, 0.85, 1.15, 0.05, 5, -1.0, -1.0, 0.0, 0.0927198485373},
+      {10.0, 0.05, 0.85, 1.15, 0.05, 0, -1.0, -1.0, 0.0, 0.0925523178455},
+      {1.0, 0.0, 0.8, 1.2, 0.05, 4, -1.0, -1.0, 0.0, 1.00439289721},
+      {1.0, 0.0, 0.8, 1.2, 0.05, 5, -1.0, -1.0, 0.0, 1.00397142159},
+      {1.0, 0.0, 0.81, 1.19, 0.05, 3, -1.0, -1.0, 0.0, 0.988061523437},
+      {1.0, 0.0, 0.81, 1.19, 0.05, 4, -1.0, -1.0, 0.0, 0.987993484803},
+      {3.0, 0.1, 0.7, 1.3, 0.05, 3, -1.0, -1.0, 0.0, 1.23686939136},
+      {3.0, 0.1, 0.7, 1.3, 0.05, 4, -1.0, -1.0, 0.0, 0.41969153986},
+      {3.0, 0.1, 0.7, 1.3, 0.05, 5, -1.0, -1.0, 0.0, 0.419654416706},
+      {5.0, 0.02, 0.9, 1.1, 0.02, 3, -1.0, -1.0, 0.0, 0.193282888515},
+      {5.0, 0.02, 0.9, 1.1, 0.02, 4, -1.0, -1.0, 0.0, 0.19460105894},
+      {5.0, 0.02, 0.9, 1.1, 0.02, 5, -1.0, -1.0, 0.0, 0.198969133782},
+      {2.0, 0.05, 0.6, 1.4, 0.05, 5, -1.0, -1.0, 0.0, 0.786558093755},
+      {7.0, 0.05, 0.8, 1.25, 0.1, 3, -1.0, -1.0, 0.0, 0.12527274656},
+      {7.0, 0.05, 0.8, 1.25, 0.1, 4, -1.0, -1.0, 0.0, 0.125267931383},
+      {7.0, 0.05, 0.8, 1.25, 0.1, 5, -1.0, -1.0, 0.0, 0.127473840952},
+      {5.0, 0.05, 0.85, 1.15, 0.05, 4, 0.0, 0.1, 0.0, 0.190311132612},
+      {4.0, 0.03, 0.75, 1.2, 0.03, 4, -1.0, -1.0, 0.0, 0.337692476902},
+      {4.0, 0.03, 0.75, 1.2, 0.03, 5, -1.0, -1.0, 0.0, 0.340129194723},
+      {10.0, 0.05, 0.85, 1.15, 0.05, 4, -1.0, -1.0, -1.0, 0.081990344855},  // negative amplitudes
+  };
+  for (const BandCase& c : cases) {
+    const Mode m = Mode::from_hz(c.hz, c.zeta);
+    ModeConstraint mc = ModeConstraint::specified_insensitivity(m, c.lo, c.hi, c.tolerance);
+    std::vector<double> zetas = {c.zeta};
+    if (c.zeta_lo >= 0.0) {
+      mc.damping_lo = c.zeta_lo;
+      mc.damping_hi = c.zeta_hi;
+      mc.frequency_samples = 13;
+      zetas = {c.zeta_lo, 0.5 * (c.zeta_lo + c.zeta_hi), c.zeta_hi};  // the 3 damping samples
+    }
+    NumericalDesignOptions o = single(mc);
+    if (c.impulses > 0) o.impulse_count = c.impulses;
+    o.amplitude_lower_bound = c.amplitude_lower_bound;
+    const NumericalDesignSummary r = design_numerical(o);
+    const std::string where = fmt::format("{} Hz, zeta {}, [{}, {}], V_tol {}, N {}, lb {}", c.hz,
+                                          c.zeta, c.lo, c.hi, c.tolerance, c.impulses,
+                                          c.amplitude_lower_bound);
+    ASSERT_TRUE(r.converged()) << where << ": " << r.brief_report();
+    const double w = m.natural_frequency_rad_s;
+    for (double zeta : zetas) {
+      EXPECT_LE(max_reference_vibration(r.shaper, c.lo * w, c.hi * w, zeta), c.tolerance)
+          << where << ", at zeta " << zeta;
+    }
+    EXPECT_LE(r.shaper.duration_s(), c.reference_s * 1.001) << where;
   }
 }
 
