@@ -2,6 +2,8 @@
 //   (a) zero derivatives up to p = N - 2 (ZVD, ZVDD, ZVDDD) at 10 Hz, ζ = 0.05
 //   (b) the same through V = 0 and d^kV/dω^k = 0
 //   (c) V <= 5 % over 0.85 - 1.15 of 10 Hz, ζ = 0.05
+//   (c) wide: V <= 5 % over 0.7 - 1.3 of 3 Hz, ζ = 0.1 (4 and 5 impulses; 3 cannot: that one
+//       ends in the slow fallback strategy and is left out)
 #include <benchmark/benchmark.h>
 
 #include "autoshaper/shaping/numerical_design.hpp"
@@ -38,6 +40,20 @@ void run(benchmark::State& state, ConstraintType type) {
   if (!converged) state.SkipWithError("design did not converge");
 }
 
+void BM_NumericalDesign_C_WideBand(benchmark::State& state) {
+  NumericalDesignOptions o;
+  o.constraints = {
+      ModeConstraint::specified_insensitivity(Mode::from_hz(3.0, 0.1), 0.7, 1.3, 0.05)};
+  o.impulse_count = static_cast<int>(state.range(0));
+  bool converged = true;
+  for (auto _ : state) {
+    auto summary = autoshaper::shaping::design_numerical(o);
+    converged = converged && summary.converged();
+    benchmark::DoNotOptimize(summary);
+  }
+  if (!converged) state.SkipWithError("design did not converge");
+}
+
 void BM_NumericalDesign_A_ZeroDerivatives(benchmark::State& s) {
   run(s, ConstraintType::kZeroDerivatives);
 }
@@ -55,6 +71,7 @@ BENCHMARK(BM_NumericalDesign_B_ZeroVibrationDerivatives)
 BENCHMARK(BM_NumericalDesign_C_SpecifiedInsensitivity)
     ->DenseRange(3, 5)
     ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_NumericalDesign_C_WideBand)->DenseRange(4, 5)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

@@ -15,7 +15,15 @@
 //    ½ μ |g + λ/μ|² (equalities) and ½ μ |max(0, h + ν/μ)|² (inequalities) are least-squares
 //    residuals; λ += μ g, ν = max(0, ν + μ h), μ raised tenfold when the violation does not
 //    fall by 4; a start is abandoned when the violation stalls at a large μ.
-//  - With (c): bisection on a duration bound t_N <= D, each D a feasibility problem warm
+//  - (c) alone, positive amplitudes: SQP (solve_band_sqp) from each start; the QPs are
+//    solved exactly by small_qp.hpp, the gradients of V are written out
+//    (sample_excess_gradient), V's peaks are found on a recurrence grid and refined by
+//    Newton steps (find_peaks). The Ceres strategies below run only when it finds nothing
+//    feasible. Why: the bisection below took 70-120 ms for 3-5 impulses, nearly all of it in
+//    Ceres evaluating autodiff Jets (about 45 solves of 50 iterations each, every iteration
+//    with a line search along the bounds), and its durations were 0.01-2 % off the local
+//    optimum, depending on rounding.
+//  - With (c) otherwise: bisection on a duration bound t_N <= D, each D a feasibility problem warm
 //    started from the shortest feasible solution so far, then an ALM polish. V is scanned on
 //    a fine grid after each solve, its peaks between the samples located by golden-section
 //    search and added as samples until none exceeds the tolerance (an exchange method for
@@ -572,9 +580,8 @@ class Designer {
     double phi = merit(x, &peaks, &viol);
     Eigen::MatrixXd grad;
     Eigen::VectorXd value;
-    int dbg_it = 0;
     for (int it = 0; it < kMaxSqpIterations; ++it) {
-      ++iterations_; dbg_it = it;
+      ++iterations_;
       gradients(x, peaks, &grad, &value);
       const Eigen::Index np = grad.rows();
       const bool upper = std::isfinite(o_.amplitude_upper_bound);
@@ -652,7 +659,6 @@ class Designer {
           break;
         }
       }
-      if (getenv("SQPDBG2")) fprintf(stderr, "it %d alpha %g step %.3e viol %.3e dur %.12g np %d sig %g\n", it, alpha, step.lpNorm<Eigen::Infinity>(), y_viol, t_ref_span(y), int(np), qp.p[m]);
       if (!accepted) break;
       // Converged: feasible well inside the tolerance and the step at rounding level (the
       // line search then only chases rounding noise in the peaks).
@@ -693,7 +699,6 @@ class Designer {
       viol = y_viol;
     }
     ++outer_iterations_;
-    if (getenv("SQPDBG")) fprintf(stderr, "sqp n %d end it %d viol %.3e dur %.9g np %zu rho %g\n", n, dbg_it, viol, t_ref_span(x), peaks.size(), rho);
     x.duration = t_ref_span(x);
     x.violation = viol;
     x.feasible = viol <= o_.constraint_tolerance;

@@ -23,8 +23,14 @@
 //    unknowns, isolated solutions; each start is solved for feasibility.
 //  - (a), (b), (d) with more impulses: the duration is minimised subject to the constraints
 //    by an augmented Lagrangian method.
-//  - with (c) blocks: bisection on a duration bound t_N <= D, each D a feasibility problem,
-//    then an augmented-Lagrangian polish of the shortest feasible solution.
+//  - (c) blocks alone with positive amplitudes: sequential quadratic programming (SQP) from
+//    each start, min t_N subject to V <= V_tol at every local maximum of V over the bands,
+//    the maxima re-found after every step; it converges to a local optimum (to about 1e-12
+//    of the duration) in tens of steps, 1-2 ms at 3-5 impulses. Only when no start and no
+//    impulse count gives a feasible shaper this way, the strategy below.
+//  - other problems with (c) blocks (with (a)/(b) blocks or negative amplitudes): bisection
+//    on a duration bound t_N <= D, each D a feasibility problem, then an augmented-Lagrangian
+//    polish of the shortest feasible solution.
 #pragma once
 
 #include <limits>
@@ -127,9 +133,10 @@ struct NumericalDesignSummary {
   // Largest single constraint violation of `shaper` in the same units; for (c) it includes
   // the fine verification grid.
   double constraint_violation = 0.0;
-  // Ceres iterations over all starts, outer iterations and impulse counts.
+  // Ceres and SQP iterations over all starts, outer iterations and impulse counts.
   int iterations = 0;
-  // Augmented-Lagrangian outer iterations over all starts.
+  // Augmented-Lagrangian outer iterations and feasibility solves over all starts (an SQP run
+  // counts one).
   int outer_iterations = 0;
   // Starts run (over all impulse counts tried).
   int starts = 0;
