@@ -72,6 +72,7 @@ constexpr double kInitialPenalty = 1e3;
 constexpr int kMaxSqpIterations = 200;
 constexpr double kSqpInitialCurvature = 10.0;
 constexpr double kSqpStepTolerance = 1e-8;
+constexpr int kSqpMaxShortSteps = 5;
 
 struct AlmState {
   std::vector<double> lambda_eq;
@@ -580,6 +581,7 @@ class Designer {
     double phi = merit(x, &peaks, &viol);
     Eigen::MatrixXd grad;
     Eigen::VectorXd value;
+    int short_steps = 0;
     for (int it = 0; it < kMaxSqpIterations; ++it) {
       ++iterations_;
       gradients(x, peaks, &grad, &value);
@@ -662,7 +664,7 @@ class Designer {
       if (!accepted) break;
       // Converged: feasible well inside the tolerance and the step at rounding level (the
       // line search then only chases rounding noise in the peaks).
-      const bool settled = y_viol <= 0.1 * o_.constraint_tolerance;
+      const bool settled = y_viol <= 0.5 * o_.constraint_tolerance;
       if (settled && (step.lpNorm<Eigen::Infinity>() <= kSqpStepTolerance ||
                       std::abs(t_ref_span(y) - t_ref_span(x)) <= 1e-13 * t_ref_span(x))) {
         x = std::move(y);
@@ -697,6 +699,9 @@ class Designer {
       x = std::move(y);
       peaks.swap(trial_peaks);
       viol = y_viol;
+      // Stalled: only tiny steps accepted (at a point the QP model no longer describes).
+      short_steps = alpha < 1e-3 ? short_steps + 1 : 0;
+      if (short_steps >= kSqpMaxShortSteps) break;
     }
     ++outer_iterations_;
     x.duration = t_ref_span(x);
