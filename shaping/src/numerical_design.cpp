@@ -70,7 +70,7 @@ constexpr int kMaxPolishRounds = 3;
 constexpr double kInitialPenalty = 1e3;
 // (c) by SQP: iteration limit and the initial curvature of the gap and amplitude model.
 constexpr int kMaxSqpIterations = 200;
-constexpr double kSqpInitialCurvature = 10.0;
+constexpr double kSqpInitialCurvature = 30.0;
 constexpr double kSqpStepTolerance = 1e-8;
 constexpr int kSqpMaxShortSteps = 5;
 
