@@ -15,7 +15,15 @@
 //    ½ μ |g + λ/μ|² (equalities) and ½ μ |max(0, h + ν/μ)|² (inequalities) are least-squares
 //    residuals; λ += μ g, ν = max(0, ν + μ h), μ raised tenfold when the violation does not
 //    fall by 4; a start is abandoned when the violation stalls at a large μ.
-//  - With (c): bisection on a duration bound t_N <= D, each D a feasibility problem warm
+//  - (c) alone, positive amplitudes: SQP (solve_band_sqp) from each start; the QPs are
+//    solved exactly by small_qp.hpp, the gradients of V are written out
+//    (sample_excess_gradient), V's peaks are found on a recurrence grid and refined by
+//    Newton steps (find_peaks). The Ceres strategies below run only when it finds nothing
+//    feasible. Why: the bisection below took 70-120 ms for 3-5 impulses, nearly all of it in
+//    Ceres evaluating autodiff Jets (about 45 solves of 50 iterations each, every iteration
+//    with a line search along the bounds), and its durations were 0.01-2 % off the local
+//    optimum, depending on rounding.
+//  - With (c) otherwise: bisection on a duration bound t_N <= D, each D a feasibility problem warm
 //    started from the shortest feasible solution so far, then an ALM polish. V is scanned on
 //    a fine grid after each solve, its peaks between the samples located by golden-section
 //    search and added as samples until none exceeds the tolerance (an exchange method for
@@ -34,6 +42,7 @@
 #include <numeric>
 
 #include "numerical_residuals.hpp"
+#include "small_qp.hpp"
 
 namespace autoshaper::shaping {
 namespace {
@@ -59,6 +68,11 @@ constexpr int kMaxPolishRounds = 3;
 // Initial ALM penalty μ: large enough that the multipliers converge in a few outer steps
 // (the rate is about 1/μ), small enough for a well-conditioned first inner problem.
 constexpr double kInitialPenalty = 1e3;
+// (c) by SQP: iteration limit and the initial curvature of the gap and amplitude model.
+constexpr int kMaxSqpIterations = 200;
+constexpr double kSqpInitialCurvature = 30.0;
+constexpr double kSqpStepTolerance = 1e-8;
+constexpr int kSqpMaxShortSteps = 5;
 
 struct AlmState {
   std::vector<double> lambda_eq;
@@ -209,8 +223,111 @@ std::vector<double> damping_grid(const ModeConstraint& c) {
 }
 
 // The local maxima of V over a (c) block's band, on a grid kFineFactor times finer than the
-// block's samples and refined by golden-section search; the band ends count as candidates.
+// block's samples and refined by a safeguarded Newton search; the band ends count as
+// candidates. With κ_i = ζ (t_i - t_N) + i sqrt(1 - ζ²) t_i, e^{-ζωt_N} R(ω) = Σ a_i e^{ω κ_i}
+// (12): V² = |Σ a_i e^{ωκ_i}|² has the ω-derivatives 2 Re(R̄ R') and 2 (|R'|² + Re(R̄ R''))
+// with R^(k) = Σ a_i κ_i^k e^{ωκ_i}, and on the uniform grid each e^{ωκ_i} is the last one
+// times e^{hκ_i}: no transcendental function per grid point.
 std::vector<Peak> find_peaks(const std::vector<double>& t, const std::vector<double>& a,
+                             const ModeConstraint& c) {
+  using Complex = std::complex<double>;
+  std::vector<Peak> peaks;
+  const double lo = c.frequency_lo_rad_s;
+  const double hi = c.frequency_hi_rad_s;
+  const int m = kFineFactor * (c.frequency_samples - 1) + 1;
+  const double h = (hi - lo) / (m - 1);
+  const std::size_t n = t.size();
+  std::vector<double> v(static_cast<std::size_t>(m));
+  std::array<Complex, kMaxImpulses> kappa;
+  std::array<Complex, kMaxImpulses> rot;
+  std::array<Complex, kMaxImpulses> cur;
+  for (double zeta : damping_grid(c)) {
+    const double s = std::sqrt(1.0 - zeta * zeta);
+    for (std::size_t i = 0; i < n; ++i) {
+      kappa[i] = Complex(zeta * (t[i] - t.back()), s * t[i]);
+      rot[i] = std::exp(h * kappa[i]);
+      cur[i] = std::exp(lo * kappa[i]);
+    }
+    // Real arithmetic: std::complex's operator* guards against infinities at a cost here.
+    std::array<double, kMaxImpulses> cr;
+    std::array<double, kMaxImpulses> ci;
+    for (std::size_t i = 0; i < n; ++i) {
+      cr[i] = cur[i].real();
+      ci[i] = cur[i].imag();
+    }
+    for (int j = 0; j < m; ++j) {
+      double re = 0.0;
+      double im = 0.0;
+      for (std::size_t i = 0; i < n; ++i) {
+        re += a[i] * cr[i];
+        im += a[i] * ci[i];
+        const double nr = cr[i] * rot[i].real() - ci[i] * rot[i].imag();
+        ci[i] = cr[i] * rot[i].imag() + ci[i] * rot[i].real();
+        cr[i] = nr;
+      }
+      v[static_cast<std::size_t>(j)] = std::sqrt(re * re + im * im);
+    }
+    for (int j = 0; j < m; ++j) {
+      const auto k = static_cast<std::size_t>(j);
+      const bool left_ok = j == 0 || v[k] >= v[k - 1];
+      const bool right_ok = j == m - 1 || v[k] >= v[k + 1];
+      if (!left_ok || !right_ok) continue;
+      if (j == 0 || j == m - 1) {
+        // The end value exactly, not the recurrence's.
+        peaks.push_back({lo + h * j, zeta, vibration(t, a, j == 0 ? lo : hi, zeta)});
+        continue;
+      }
+      // Newton on d(V²)/dω = 0 inside [ω_{j-1}, ω_{j+1}], bisecting when a step leaves the
+      // bracket or the curvature is not negative.
+      double left = lo + h * (j - 1);
+      double right = lo + h * (j + 1);
+      double x = lo + h * j;
+      double best = 0.0;
+      for (int it = 0; it < 40; ++it) {
+        double r0r = 0.0;
+        double r0i = 0.0;
+        double r1r = 0.0;
+        double r1i = 0.0;
+        double r2r = 0.0;
+        double r2i = 0.0;
+        for (std::size_t i = 0; i < n; ++i) {
+          const double kr = kappa[i].real();
+          const double ki = kappa[i].imag();
+          const double mag = a[i] * std::exp(x * kr);
+          const double er = mag * std::cos(x * ki);
+          const double ei = mag * std::sin(x * ki);
+          const double fr = kr * er - ki * ei;  // κ e
+          const double fi = kr * ei + ki * er;
+          r0r += er;
+          r0i += ei;
+          r1r += fr;
+          r1i += fi;
+          r2r += kr * fr - ki * fi;  // κ² e
+          r2i += kr * fi + ki * fr;
+        }
+        best = std::sqrt(r0r * r0r + r0i * r0i);
+        const double slope = r0r * r1r + r0i * r1i;
+        const double curvature = r1r * r1r + r1i * r1i + r0r * r2r + r0i * r2i;
+        if (slope > 0.0) {
+          left = x;
+        } else {
+          right = x;
+        }
+        double next = curvature < 0.0 ? x - slope / curvature : 0.5 * (left + right);
+        if (!(next > left && next < right)) next = 0.5 * (left + right);
+        if (std::abs(next - x) <= 1e-14 * hi) break;
+        x = next;
+      }
+      peaks.push_back({x, zeta, std::max(best, v[k])});
+    }
+  }
+  return peaks;
+}
+
+// find_peaks as the Ceres strategies were tuned with: V by direct evaluation, peaks refined
+// by golden-section search. Kept for them so that their results stay as they were (they
+// depend on rounding: a trajectory of hundreds of Ceres steps amplifies it).
+std::vector<Peak> find_peaks_golden(const std::vector<double>& t, const std::vector<double>& a,
                              const ModeConstraint& c) {
   std::vector<Peak> peaks;
   const double lo = c.frequency_lo_rad_s;
@@ -323,13 +440,21 @@ class Designer {
 
     Candidate best;
     int best_n = counts.front();
-    for (int n : counts) {
-      Candidate c = has_insensitivity() ? solve_band(n) : solve_count(n);
-      if (c.feasible && best.feasible && c.duration > 0.99 * best.duration) break;
-      if (better(c, best)) {
-        best = std::move(c);
-        best_n = n;
+    auto sweep = [&](auto&& solve) {
+      for (int n : counts) {
+        Candidate c = solve(n);
+        if (c.feasible && best.feasible && c.duration > 0.99 * best.duration) break;
+        if (better(c, best)) {
+          best = std::move(c);
+          best_n = n;
+        }
       }
+    };
+    // (c) blocks alone, positive amplitudes: SQP, fast and converged to the local optimum.
+    // Without a feasible result (or for other problems) the Ceres strategies below.
+    if (sqp_applies()) sweep([&](int n) { return solve_band_sqp_starts(n); });
+    if (!best.feasible) {
+      sweep([&](int n) { return has_insensitivity() ? solve_band(n) : solve_count(n); });
     }
     out.impulse_count = best_n;
     finish(best, &out);
@@ -373,6 +498,222 @@ class Designer {
   // the expected duration with every start; then D is bisected down, each trial warm-started
   // from the shortest feasible solution so far. The samples grow with the peaks found
   // between them (exchange method) and are kept across trials.
+  // SQP (solve_band_sqp) covers designs of (c) blocks alone with positive amplitudes; from
+  // the sign-alternating starts of negative-amplitude designs it tends to the positive
+  // solution, longer than the bisection's.
+  bool sqp_applies() const {
+    return has_insensitivity() && base_spec_.blocks.empty() && o_.amplitude_lower_bound == 0.0;
+  }
+
+  // The shortest of solve_band_sqp from each start.
+  Candidate solve_band_sqp_starts(int n) {
+    Candidate best;
+    for (int s = 0; s < o_.num_starts; ++s) {
+      Candidate c = solve_band_sqp(n, starting_guess(n, s));
+      ++starts_;
+      if (better(c, best)) best = std::move(c);
+    }
+    return best;
+  }
+
+  // The peaks of V over every (c) band for impulses at t with amplitudes a, as samples at the
+  // design tolerance; returns the largest excess (or -inf without peaks).
+  double band_peaks(const std::vector<double>& t, const std::vector<double>& a,
+                    std::vector<InsensitivitySample>* out) const {
+    out->clear();
+    double worst = -std::numeric_limits<double>::infinity();
+    for (const ModeConstraint& c : o_.constraints) {
+      if (c.type != ConstraintType::kSpecifiedInsensitivity) continue;
+      const double tol = c.vibration_tolerance * (1.0 - kDesignMargin);
+      for (const Peak& p : find_peaks(t, a, c)) {
+        out->push_back({p.omega, p.zeta, tol});
+        worst = std::max(worst, excess(p.value, tol));
+      }
+    }
+    return worst;
+  }
+
+  // (c) blocks only: a local minimum of t_N subject to V <= V_tol at every peak of V over
+  // the bands and sum A = 1, by SQP. Each step solves the QP of the linearised peaks (moved
+  // with the iterate: an exchange method, one peak per local maximum of V), bounds and sum,
+  // with an elastic slack for infeasible starts, on a damped-BFGS model of the Lagrangian's
+  // Hessian; an L1 merit function over the band's peaks decides the step length.
+  Candidate solve_band_sqp(int n, Candidate x) {
+    const auto nn = static_cast<std::size_t>(n);
+    const Eigen::Index m = 2 * n - 1;  // gaps, amplitudes
+    const Eigen::Index mv = m + 1;      // and the elastic slack
+    const double max_gap = 4.0 * std::max(1.0, expected_span_s(n) / t_ref_s_) + 1.0;
+    constexpr double kElasticPenalty = 1e3;
+    Eigen::MatrixXd hess = Eigen::MatrixXd::Identity(mv, mv);
+    hess.topLeftCorner(m, m) *= kSqpInitialCurvature;
+    double rho = 1.0;
+    std::vector<InsensitivitySample> peaks;
+    std::vector<InsensitivitySample> trial_peaks;
+    std::array<double, kMaxImpulses> gd;
+    std::array<double, kMaxImpulses> ga;
+
+    auto sum_error = [&](const Candidate& y) {
+      return std::accumulate(y.amps.begin(), y.amps.end(), 0.0) - 1.0;
+    };
+    auto merit = [&](const Candidate& y, std::vector<InsensitivitySample>* pk, double* viol) {
+      const std::vector<double> t = times_from(y.delta, t_ref_s_);
+      *viol = std::max({0.0, band_peaks(t, y.amps, pk), std::abs(sum_error(y))});
+      return t.back() / t_ref_s_ + rho * *viol;
+    };
+    // The gradient of every sample's excess at y, as rows (gaps, amplitudes).
+    auto gradients = [&](const Candidate& y, const std::vector<InsensitivitySample>& pk,
+                         Eigen::MatrixXd* rows, Eigen::VectorXd* values) {
+      const std::vector<double> t = times_from(y.delta, t_ref_s_);
+      rows->resize(static_cast<Eigen::Index>(pk.size()), m);
+      values->resize(static_cast<Eigen::Index>(pk.size()));
+      for (std::size_t j = 0; j < pk.size(); ++j) {
+        const auto r = static_cast<Eigen::Index>(j);
+        (*values)[r] = internal::sample_excess_gradient(pk[j], t.data(), y.amps.data(), n,
+                                                        t_ref_s_, gd.data(), ga.data());
+        for (std::size_t k = 0; k + 1 < nn; ++k) (*rows)(r, static_cast<Eigen::Index>(k)) = gd[k];
+        for (std::size_t i = 0; i < nn; ++i) {
+          (*rows)(r, static_cast<Eigen::Index>(nn - 1 + i)) = ga[i];
+        }
+      }
+    };
+
+    double viol = 0.0;
+    double phi = merit(x, &peaks, &viol);
+    Eigen::MatrixXd grad;
+    Eigen::VectorXd value;
+    int short_steps = 0;
+    for (int it = 0; it < kMaxSqpIterations; ++it) {
+      ++iterations_;
+      gradients(x, peaks, &grad, &value);
+      const Eigen::Index np = grad.rows();
+      const bool upper = std::isfinite(o_.amplitude_upper_bound);
+      const Eigen::Index rows = np + 2 + 2 * (n - 1) + (upper ? 2 : 1) * n + 1;
+      Eigen::MatrixXd cm = Eigen::MatrixXd::Zero(rows, mv);
+      Eigen::VectorXd d = Eigen::VectorXd::Zero(rows);
+      Eigen::Index r = 0;
+      // g + ∇g p <= σ, each row scaled to a unit gradient (the excess's gradient is of order
+      // 1 / V_tol²: unscaled, the least-distance problem loses digits).
+      Eigen::VectorXd row_scale(np);
+      for (Eigen::Index j = 0; j < np; ++j, ++r) {
+        row_scale[j] = 1.0 / std::max(grad.row(j).norm(), 1e-300);
+        cm.row(r).head(m) = row_scale[j] * grad.row(j);
+        cm(r, m) = -1.0;
+        d[r] = -row_scale[j] * value[j];
+      }
+      // sum - 1 + Σ p_A = 0 as two inequalities (no slack: the starts meet it and the steps
+      // keep it).
+      const double se = sum_error(x);
+      for (double sign : {1.0, -1.0}) {
+        for (Eigen::Index i = 0; i < n; ++i) cm(r, n - 1 + i) = sign;
+        d[r++] = -sign * se;
+      }
+      for (std::size_t k = 0; k + 1 < nn; ++k) {  // 0 <= δ + p <= max_gap
+        const auto col = static_cast<Eigen::Index>(k);
+        cm(r, col) = -1.0;
+        d[r++] = x.delta[k];
+        cm(r, col) = 1.0;
+        d[r++] = max_gap - x.delta[k];
+      }
+      for (std::size_t i = 0; i < nn; ++i) {  // lb <= A + p <= ub
+        const auto col = static_cast<Eigen::Index>(nn - 1 + i);
+        cm(r, col) = -1.0;
+        d[r++] = x.amps[i] - o_.amplitude_lower_bound;
+        if (upper) {
+          cm(r, col) = 1.0;
+          d[r++] = o_.amplitude_upper_bound - x.amps[i];
+        }
+      }
+      cm(r, m) = -1.0;  // σ >= 0
+      d[r++] = 0.0;
+      Eigen::VectorXd c = Eigen::VectorXd::Zero(mv);
+      c.head(n - 1).setOnes();
+      c[m] = kElasticPenalty;
+      const internal::QpResult qp = internal::solve_small_qp(hess, c, cm, d);
+      if (!qp.ok) break;
+      const Eigen::VectorXd step = qp.p.head(m);
+      if (step.lpNorm<Eigen::Infinity>() <= 1e-13) break;
+      // The multipliers of the unscaled constraints.
+      Eigen::VectorXd lambda_peaks = qp.lambda.head(np).cwiseProduct(row_scale);
+      double multipliers = lambda_peaks.sum() + std::abs(qp.lambda[np] - qp.lambda[np + 1]);
+      // Powell's penalty update: above the multipliers, lowered when they fall (a penalty
+      // stuck high after an infeasible start would make the line search crawl along the
+      // constraints).
+      rho = std::max(1.1 * multipliers + 1e-3, 0.5 * (rho + 1.1 * multipliers));
+      phi = t_ref_span(x) + rho * viol;
+      const double slope = c.head(m).dot(step) - rho * viol;
+      Candidate y;
+      double alpha = 1.0;
+      double y_viol = 0.0;
+      bool accepted = false;
+      for (int ls = 0; ls < 30; ++ls, alpha *= 0.5) {
+        y = x;
+        for (std::size_t k = 0; k + 1 < nn; ++k) {
+          y.delta[k] = std::clamp(x.delta[k] + alpha * step[static_cast<Eigen::Index>(k)], 0.0,
+                                  max_gap);
+        }
+        for (std::size_t i = 0; i < nn; ++i) {
+          y.amps[i] = std::clamp(x.amps[i] + alpha * step[static_cast<Eigen::Index>(nn - 1 + i)],
+                                 o_.amplitude_lower_bound, o_.amplitude_upper_bound);
+        }
+        const double phi_y = merit(y, &trial_peaks, &y_viol);
+        if (phi_y <= phi + 1e-4 * alpha * std::min(slope, 0.0)) {
+          accepted = true;
+          break;
+        }
+      }
+      if (!accepted) break;
+      // Converged: feasible well inside the tolerance and the step at rounding level (the
+      // line search then only chases rounding noise in the peaks).
+      const bool settled = y_viol <= 0.5 * o_.constraint_tolerance;
+      if (settled && (step.lpNorm<Eigen::Infinity>() <= kSqpStepTolerance ||
+                      std::abs(t_ref_span(y) - t_ref_span(x)) <= 1e-13 * t_ref_span(x))) {
+        x = std::move(y);
+        viol = y_viol;
+        break;
+      }
+      // Damped BFGS on the Lagrangian's gradient change at the peaks the QP used.
+      Eigen::MatrixXd grad_y;
+      Eigen::VectorXd value_y;
+      gradients(y, peaks, &grad_y, &value_y);
+      Eigen::VectorXd sv(m);
+      for (std::size_t k = 0; k + 1 < nn; ++k) {
+        sv[static_cast<Eigen::Index>(k)] = y.delta[k] - x.delta[k];
+      }
+      for (std::size_t i = 0; i < nn; ++i) {
+        sv[static_cast<Eigen::Index>(nn - 1 + i)] = y.amps[i] - x.amps[i];
+      }
+      Eigen::VectorXd yv = (grad_y - grad).transpose() * lambda_peaks;
+      Eigen::MatrixXd bk = hess.topLeftCorner(m, m);
+      const Eigen::VectorXd bs = bk * sv;
+      const double sbs = sv.dot(bs);
+      if (sbs > 1e-300) {
+        double sy = sv.dot(yv);
+        if (sy < 0.2 * sbs) {
+          const double theta = 0.8 * sbs / (sbs - sy);
+          yv = theta * yv + (1.0 - theta) * bs;
+          sy = sv.dot(yv);
+        }
+        bk += yv * yv.transpose() / sy - bs * bs.transpose() / sbs;
+        hess.topLeftCorner(m, m) = bk;
+      }
+      x = std::move(y);
+      peaks.swap(trial_peaks);
+      viol = y_viol;
+      // Stalled: only tiny steps accepted (at a point the QP model no longer describes).
+      short_steps = alpha < 1e-3 ? short_steps + 1 : 0;
+      if (short_steps >= kSqpMaxShortSteps) break;
+    }
+    ++outer_iterations_;
+    x.duration = t_ref_span(x);
+    x.violation = viol;
+    x.feasible = viol <= o_.constraint_tolerance;
+    return x;
+  }
+
+  double t_ref_span(const Candidate& x) const {
+    return std::accumulate(x.delta.begin(), x.delta.end(), 0.0);
+  }
+
   Candidate solve_band(int n) {
     ConstraintSpec spec = base_spec_;
     Candidate best;  // feasible, or the least violating
@@ -433,7 +774,7 @@ class Designer {
       for (const ModeConstraint& c : o_.constraints) {
         if (c.type != ConstraintType::kSpecifiedInsensitivity) continue;
         const double tol = c.vibration_tolerance * (1.0 - kDesignMargin);
-        for (const Peak& p : find_peaks(t, x.amps, c)) {
+        for (const Peak& p : find_peaks_golden(t, x.amps, c)) {
           const double g = excess(p.value, tol);
           if (g < -1e-2) continue;  // far from active: no need to watch it
           const bool known = std::any_of(
