@@ -80,6 +80,8 @@ FitStats fit_stats(std::span<const DecayView> views, const RefinerResult& fit, b
         s.mode_energy[m] += u * u;
         model += u;
       }
+      if ((c.harmonic_cos != 0.0 || c.harmonic_sin != 0.0) && c.harmonic_mode < nm)
+        model += harmonic_component(fit.modes[c.harmonic_mode], c.harmonic_cos, c.harmonic_sin, tau);
       r[i] = v.value[i] - model;
     }
     // n samples cover n sample periods (a window of exactly two periods holds two cycles).
@@ -120,18 +122,63 @@ struct Outcome {
   double f_thr = 0.0;
   bool quantization_limited = false;
   double widening = 1.0;
+  // The fit failed only the residual-structure checks (whiteness, balance, noise floor):
+  // everything about the modes themselves passed, the model may be wrong (see fit_chirped).
+  bool model_mismatch = false;
 };
+
+// Frequency band of an amplitude-dependent mode (DampedMode::chirp_rad) over a window of
+// duration_s: the instantaneous damped frequency ω_d + 2σβ e^{-2στ} at τ = 0 and at the end,
+// with their standard deviations (first order, from the covariance of (ω_n, ζ, β)); and the
+// design frequency, their geometric mean, with its (ω_n, ζ) covariance.
+struct ChirpBand {
+  double start_hz, end_hz, start_std_hz, end_std_hz;
+  double centre_hz;             // damped
+  Eigen::Matrix2d covariance;   // of (ω_n equivalent of the centre [rad/s], ζ)
+};
+
+ChirpBand chirp_band(const DampedMode& m, const Eigen::Matrix3d& c, double duration_s) {
+  const double wn = m.natural_frequency_rad_s, z = m.damping_ratio, b = m.chirp_rad;
+  const double bz = std::sqrt(1.0 - z * z);
+  const double sigma = z * wn;
+  const double e = std::exp(-2.0 * sigma * duration_s);
+  const double wd = wn * bz;
+  // d/d(ω_n, ζ, β) of ω_d + 2σβ e^{-2στ} (∂/∂σ = 2β e^{-2στ} (1 - 2στ)).
+  auto gradient = [&](double tau) {
+    const double ee = std::exp(-2.0 * sigma * tau);
+    const double dsig = 2.0 * b * ee * (1.0 - 2.0 * sigma * tau);
+    return Eigen::Vector3d(bz + z * dsig, -wn * z / bz + wn * dsig, 2.0 * sigma * ee);
+  };
+  const Eigen::Vector3d gs = gradient(0.0), ge = gradient(duration_s);
+  const double ws = wd + 2.0 * sigma * b, we = wd + 2.0 * sigma * b * e;
+  ChirpBand out{};
+  out.start_hz = ws / kTwoPi;
+  out.end_hz = we / kTwoPi;
+  out.start_std_hz = std::sqrt(std::max(gs.dot(c * gs), 0.0)) / kTwoPi;
+  out.end_std_hz = std::sqrt(std::max(ge.dot(c * ge), 0.0)) / kTwoPi;
+  const double wc = std::sqrt(ws * we);
+  out.centre_hz = wc / kTwoPi;
+  // ω_c = √(ω_s ω_e): dω_c = ω_c/2 (dω_s/ω_s + dω_e/ω_e); as an undamped frequency ω_c / √(1-ζ²).
+  const Eigen::Vector3d gc = 0.5 * wc * (gs / ws + ge / we) / bz;
+  out.covariance(0, 0) = gc.dot(c * gc);
+  out.covariance(0, 1) = out.covariance(1, 0) = gc.dot(c.col(1));
+  out.covariance(1, 1) = c(1, 1);
+  return out;
+}
 
 // One pass: refine, then drop modes that fail their own checks and refit, until every mode
 // passes or none is left. Overall checks (F, whiteness, residual balance) follow.
+// chirp: also fit the phase chirp β of init[0] (one window); that mode must pass its checks
+// and its frequency band over the window must stay within confidence.max_band_ratio.
 Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> init,
-                     const Context& ctx) {
+                     const Context& ctx, bool chirp = false) {
   const IdentificationOptions& opt = *ctx.options;
   const ConfidenceOptions& conf = opt.confidence;
   Outcome out;
   for (int pass = 0; pass <= opt.max_modes + 1; ++pass) {
     out = Outcome{};
-    out.fit = refine_decays(views, init, opt.refiner);
+    out.fit = refine_decays(views, init, opt.refiner,
+                            chirp ? std::optional<std::size_t>(0) : std::nullopt);
     if (!out.fit.converged) {
       out.reason = RejectionReason::low_confidence;
       out.detail = fmt::format("the refinement failed: {}", out.fit.message);
@@ -176,6 +223,10 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
       const double cycles = damped_hz(md) * out.stats.max_duration_s;
       std::string why;
       RejectionReason reason = RejectionReason::low_confidence;
+      std::optional<ChirpBand> nonlinear;
+      if (chirp && m == 0 && out.fit.covariance_ok)
+        nonlinear = chirp_band(md, out.fit.chirp_covariance * widening * widening,
+                               out.stats.max_duration_s);
       if (!(f_mode >= out.f_thr)) {
         why = fmt::format("mode at {:.3f} Hz does not stand out of the noise (F = {:.3g} < {:.3g})",
                           f, f_mode, out.f_thr);
@@ -194,6 +245,16 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
       } else if (!(zeta_std / zeta <= conf.max_relative_damping_std)) {
         why = fmt::format("mode at {:.3f} Hz: std(ζ)/ζ = {:.3g} above {:.3g}", f, zeta_std / zeta,
                           conf.max_relative_damping_std);
+      } else if (nonlinear &&
+                 !(std::max(nonlinear->start_hz, nonlinear->end_hz) <=
+                       conf.max_band_ratio * std::min(nonlinear->start_hz, nonlinear->end_hz) &&
+                   std::min(nonlinear->start_hz, nonlinear->end_hz) > 0.0)) {
+        why = fmt::format("amplitude-dependent mode: its frequency goes from {:.3g} to {:.3g} Hz "
+                          "over the window (ratio {:.3g} > {:.3g}): no single mode describes it",
+                          nonlinear->start_hz, nonlinear->end_hz,
+                          std::max(nonlinear->start_hz, nonlinear->end_hz) /
+                              std::min(nonlinear->start_hz, nonlinear->end_hz),
+                          conf.max_band_ratio);
       }
       if (why.empty()) {
         keep.push_back(m);
@@ -204,6 +265,24 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
         e.frequency_std_hz = std::sqrt(std::max(cov(0, 0), 0.0)) / kTwoPi;
         e.damping_ratio_std = zeta_std;
         e.amplitude = out.stats.mode_amplitude[m];
+        if (nonlinear) {
+          // Design frequency: the middle of the band in log frequency, where a shaper whose
+          // insensitivity is symmetric in ln ω covers both the large-amplitude start and the
+          // small-amplitude end with the least width (reported as the undamped frequency
+          // whose damped one it is, so that Mode::from_hz(f, ζ) lands on it).
+          e.amplitude_dependent = true;
+          e.chirp_rad = md.chirp_rad;
+          e.chirp_std_rad = std::sqrt(std::max(out.fit.chirp_covariance(2, 2), 0.0)) * widening;
+          e.small_amplitude_frequency_hz = f;
+          const bool rising = nonlinear->start_hz > nonlinear->end_hz;
+          e.band_lo_hz = rising ? nonlinear->end_hz : nonlinear->start_hz;
+          e.band_hi_hz = rising ? nonlinear->start_hz : nonlinear->end_hz;
+          e.band_lo_std_hz = rising ? nonlinear->end_std_hz : nonlinear->start_std_hz;
+          e.band_hi_std_hz = rising ? nonlinear->start_std_hz : nonlinear->end_std_hz;
+          e.frequency_hz = nonlinear->centre_hz / std::sqrt(1.0 - zeta * zeta);
+          e.covariance = nonlinear->covariance;
+          e.frequency_std_hz = std::sqrt(std::max(e.covariance(0, 0), 0.0)) / kTwoPi;
+        }
         out.modes.push_back(e);
         out.widening = std::max(out.widening, widening);
       } else if (!first_reason || m == strongest) {
@@ -212,6 +291,13 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
       }
     }
     if (keep.size() == out.fit.modes.size()) break;
+    if (chirp && (keep.empty() || keep.front() != 0)) {
+      // The chirped mode itself failed: no amplitude-dependent estimate.
+      out.modes.clear();
+      out.reason = first_reason ? first_reason : RejectionReason::low_confidence;
+      out.detail = first_failure;
+      return out;
+    }
     if (keep.empty()) {
       out.modes.clear();
       out.reason = first_reason;
@@ -240,29 +326,34 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
                   fmt::format("no oscillation stands out of the noise (F = {:.3g} < {:.3g})",
                               out.f_statistic, out.f_thr));
   }
+  // Residual structure (first failure reported): a fit refused only here has passed every
+  // check of its modes; the model itself may be wrong (Outcome::model_mismatch).
+  std::string mismatch;
   if (conf.check_whiteness && !out.quantization_limited && out.stats.whiteness_dof > 0.0) {
     const double limit = chi2_quantile_999(out.stats.whiteness_dof);
     if (out.stats.whiteness > limit) {
-      return refuse(RejectionReason::low_confidence,
-                    fmt::format("residuals are not white (portmanteau {:.4g} > {:.4g}): "
-                                "unmodelled dynamics or coloured noise",
-                                out.stats.whiteness, limit));
+      mismatch = fmt::format("residuals are not white (portmanteau {:.4g} > {:.4g}): "
+                             "unmodelled dynamics or coloured noise",
+                             out.stats.whiteness, limit);
     }
   }
   // Rounding error vanishes where the signal rests on one count: no balance expected then.
-  if (!out.quantization_limited && out.stats.imbalance > conf.max_residual_imbalance) {
-    return refuse(RejectionReason::low_confidence,
-                  fmt::format("residuals follow the vibration (RMS first/last quarter {:.3g} > "
-                              "{:.3g}): wrong model",
-                              out.stats.imbalance, conf.max_residual_imbalance));
+  if (mismatch.empty() && !out.quantization_limited &&
+      out.stats.imbalance > conf.max_residual_imbalance) {
+    mismatch = fmt::format("residuals follow the vibration (RMS first/last quarter {:.3g} > "
+                           "{:.3g}): wrong model",
+                           out.stats.imbalance, conf.max_residual_imbalance);
   }
-  if (conf.noise_floor) {
+  if (mismatch.empty() && conf.noise_floor) {
     const double ratio = std::sqrt(sigma2) / *conf.noise_floor;
     if (ratio > conf.max_noise_floor_ratio) {
-      return refuse(RejectionReason::low_confidence,
-                    fmt::format("residual RMS is {:.3g}× the noise floor (limit {:.3g})", ratio,
-                                conf.max_noise_floor_ratio));
+      mismatch = fmt::format("residual RMS is {:.3g}× the noise floor (limit {:.3g})", ratio,
+                             conf.max_noise_floor_ratio);
     }
+  }
+  if (!mismatch.empty()) {
+    out.model_mismatch = true;
+    return refuse(RejectionReason::low_confidence, std::move(mismatch));
   }
   // Order by contribution to the residual vibration.
   double total = 0.0;
@@ -336,6 +427,32 @@ Outcome fit_with_search(std::span<const DecayView> views, std::vector<DampedMode
         out = std::move(bigger);
       }
     }
+  }
+  return out;
+}
+
+// A window whose linear fit failed only the residual-structure checks: refit its strongest mode
+// with the phase chirp β (an amplitude-dependent frequency, DampedMode::chirp_rad) and the third
+// harmonic such a restoring force adds. Confident only if the refit passes every gate and the
+// extra terms are significant: their F statistic, (RSS_linear - RSS_chirp) / 3 / σ̂², above the
+// same threshold as a mode's.
+Outcome fit_chirped(const DecayView& view, const Outcome& linear, const Context& ctx) {
+  std::vector<DampedMode> init = linear.fit.modes;
+  std::size_t strongest = 0;
+  for (std::size_t m = 0; m < init.size(); ++m)
+    if (linear.stats.mode_energy[m] > linear.stats.mode_energy[strongest]) strongest = m;
+  std::swap(init[0], init[strongest]);
+  Outcome out = fit_and_gate(std::span<const DecayView>(&view, 1), init, ctx, true);
+  if (out.reason || !out.fit.converged) return out;
+  // Three extra parameters: β and the third harmonic's two coefficients.
+  const double f_chirp = out.fit.noise_variance > 0.0
+                             ? (linear.fit.rss - out.fit.rss) / 3.0 / out.fit.noise_variance
+                             : 0.0;
+  if (!(f_chirp >= out.f_thr)) {
+    out.modes.clear();
+    out.reason = RejectionReason::low_confidence;
+    out.detail = fmt::format("the amplitude-dependent term is not significant (F = {:.3g} < {:.3g})",
+                             f_chirp, out.f_thr);
   }
   return out;
 }
@@ -418,6 +535,9 @@ bool ConfidenceOptions::is_valid(std::string* error) const {
     return fail_with(error, "confidence.max_noise_floor_ratio must be >= 1");
   if (!(agreement_frequency_tolerance >= 0.0) || !(agreement_damping_tolerance >= 0.0))
     return fail_with(error, "confidence agreement tolerances must be >= 0");
+  if (!(max_band_ratio >= 1.0))
+    return fail_with(error, fmt::format("confidence.max_band_ratio must be >= 1, got {}",
+                                        max_band_ratio));
   return true;
 }
 
@@ -484,6 +604,15 @@ DecayEstimate estimate_decay(const FreeDecay& decay, const IdentificationOptions
   const Context ctx{&options, band, est.quantization_step};
   const DecayView view = view_of(decay);
   Outcome out = fit_with_search(std::span<const DecayView>(&view, 1), init, ctx);
+  // Only windows the linear model fails pay for the second fit.
+  if (out.reason && out.model_mismatch && ctx.options->confidence.fit_amplitude_dependence) {
+    Outcome chirped = fit_chirped(view, out, ctx);
+    if (!chirped.reason) {
+      out = std::move(chirped);
+    } else {
+      out.detail += fmt::format("; amplitude-dependent refit: {}", chirped.detail);
+    }
+  }
   est.noise_std = std::sqrt(out.fit.noise_variance);
   est.f_statistic = out.f_statistic;
   est.f_threshold = out.f_thr;

@@ -5,6 +5,8 @@
 #include <ceres/covariance.h>
 
 #include <Eigen/Dense>
+#include <array>
+#include <cassert>
 #include <cmath>
 #include <fmt/format.h>
 #include <memory>
@@ -32,14 +34,26 @@ namespace {
 // then the window's linear block [a_0, b_0, a_1, b_1, ..., c, (d)].
 class WindowCost final : public ceres::CostFunction {
  public:
-  WindowCost(const DecayView& window, std::size_t modes, bool fit_drift, double max_zeta)
-      : window_(window), modes_(modes), drift_(fit_drift), max_zeta_(max_zeta) {
+  // chirp_mode < modes: that mode's β is a parameter block of its own (after the linear one);
+  // the β of the other modes is taken from `fixed_chirp` (0 for a linear model).
+  WindowCost(const DecayView& window, std::size_t modes, bool fit_drift, double max_zeta,
+             std::size_t chirp_mode, std::vector<double> fixed_chirp)
+      : window_(window),
+        modes_(modes),
+        drift_(fit_drift),
+        max_zeta_(max_zeta),
+        chirp_mode_(chirp_mode),
+        fixed_chirp_(std::move(fixed_chirp)) {
     set_num_residuals(static_cast<int>(window.time_s.size()));
     for (std::size_t m = 0; m < modes; ++m) mutable_parameter_block_sizes()->push_back(2);
     mutable_parameter_block_sizes()->push_back(static_cast<int>(linear_size()));
+    if (chirp_mode_ < modes_) mutable_parameter_block_sizes()->push_back(1);
   }
 
-  std::size_t linear_size() const { return 2 * modes_ + 1 + (drift_ ? 1 : 0); }
+  // [a_0, b_0, ..., c, (d), (h_c, h_s)]: the chirped mode's third harmonic last.
+  std::size_t linear_size() const {
+    return 2 * modes_ + 1 + (drift_ ? 1 : 0) + (chirp_mode_ < modes_ ? 2 : 0);
+  }
 
   bool Evaluate(double const* const* parameters, double* residuals,
                 double** jacobians) const override {
@@ -62,22 +76,52 @@ class WindowCost final : public ceres::CostFunction {
         const double beta = std::sqrt(std::max(1.0 - z * z, 1e-12));
         const double wd = wn * beta;
         const double e = std::exp(-z * wn * tau);
-        const double c = std::cos(wd * tau);
-        const double sn = std::sin(wd * tau);
+        const bool chirped = m == chirp_mode_;
+        const double chirp = chirped ? parameters[modes_ + 1][0] : fixed_chirp_[m];
+        double theta = wd * tau;
+        if (chirp != 0.0 || chirped) theta += chirp * (1.0 - e * e);
+        const double c = std::cos(theta);
+        const double sn = std::sin(theta);
         const double a = lin[2 * m];
         const double b = lin[2 * m + 1];
         const double u = e * (a * c + b * sn);
         s += u;
         if (jacobians) {
-          const double du_dalpha = -tau * u;
+          // α = ζω_n enters the envelope and, with a chirp, the phase: ∂θ/∂α = 2βτ e^{-2ατ}.
+          double du_dalpha = -tau * u;
           const double du_dwd = tau * e * (-a * sn + b * c);
+          if (chirp != 0.0) du_dalpha += du_dwd * 2.0 * chirp * e * e;
           if (jacobians[m]) {
             jacobians[m][2 * i] = z * du_dalpha + beta * du_dwd;
             jacobians[m][2 * i + 1] = wn * du_dalpha - (wn * z / beta) * du_dwd;
           }
+          if (chirped && jacobians[modes_ + 1])
+            jacobians[modes_ + 1][i] = e * (-a * sn + b * c) * (1.0 - e * e);
           if (jacobians[modes_]) {
             jacobians[modes_][nl * i + 2 * m] = e * c;
             jacobians[modes_][nl * i + 2 * m + 1] = e * sn;
+          }
+        }
+        if (chirped) {
+          // Third harmonic of the nonlinear restoring force, ∝ A³: e^{-3ατ} (h_c cos 3θ + h_s sin 3θ).
+          const double e3 = e * e * e;
+          const double c3 = std::cos(3.0 * theta), s3 = std::sin(3.0 * theta);
+          const double hc = lin[nl - 2], hs = lin[nl - 1];
+          const double h = e3 * (hc * c3 + hs * s3);
+          s += h;
+          if (jacobians) {
+            const double dh_dtheta = 3.0 * e3 * (-hc * s3 + hs * c3);
+            const double dh_dalpha = -3.0 * tau * h + dh_dtheta * 2.0 * chirp * tau * e * e;
+            const double dh_dwd = tau * dh_dtheta;
+            if (jacobians[m]) {
+              jacobians[m][2 * i] += z * dh_dalpha + beta * dh_dwd;
+              jacobians[m][2 * i + 1] += wn * dh_dalpha - (wn * z / beta) * dh_dwd;
+            }
+            if (jacobians[modes_ + 1]) jacobians[modes_ + 1][i] += dh_dtheta * (1.0 - e * e);
+            if (jacobians[modes_]) {
+              jacobians[modes_][nl * i + nl - 2] = e3 * c3;
+              jacobians[modes_][nl * i + nl - 1] = e3 * s3;
+            }
           }
         }
       }
@@ -95,24 +139,33 @@ class WindowCost final : public ceres::CostFunction {
   std::size_t modes_;
   bool drift_;
   double max_zeta_;
+  std::size_t chirp_mode_;  // >= modes_: none
+  std::vector<double> fixed_chirp_;
 };
 
 }  // namespace
 
 RefinerResult refine_decays(std::span<const DecayView> windows,
-                            std::span<const DampedMode> initial, const RefinerOptions& options) {
+                            std::span<const DampedMode> initial, const RefinerOptions& options,
+                            std::optional<std::size_t> chirp_mode) {
   RefinerResult result;
   const std::size_t nm = initial.size();
   if (windows.empty() || nm == 0) {
     result.message = "nothing to refine (no window or no initial mode)";
     return result;
   }
+  assert(!chirp_mode || (*chirp_mode < nm && windows.size() == 1));
+  const std::size_t chirp_index = chirp_mode.value_or(nm);
+  const bool chirped = chirp_index < nm;
+  std::vector<double> fixed_chirp(nm);
+  for (std::size_t m = 0; m < nm; ++m) fixed_chirp[m] = initial[m].chirp_rad;
+  double chirp = chirped ? initial[chirp_index].chirp_rad : 0.0;
   std::vector<std::array<double, 2>> mode_params(nm);
   for (std::size_t m = 0; m < nm; ++m) {
     mode_params[m] = {initial[m].natural_frequency_rad_s,
                       std::clamp(initial[m].damping_ratio, 1e-4, 0.99 * options.max_damping_ratio)};
   }
-  const std::size_t nl = 2 * nm + 1 + (options.fit_drift ? 1 : 0);
+  const std::size_t nl = 2 * nm + 1 + (options.fit_drift ? 1 : 0) + (chirped ? 2 : 0);
   std::vector<std::vector<double>> linear(windows.size(), std::vector<double>(nl, 0.0));
   std::size_t samples = 0;
   std::vector<const WindowCost*> costs;
@@ -132,12 +185,14 @@ RefinerResult refine_decays(std::span<const DecayView> windows,
     std::vector<double*> blocks;
     for (std::size_t m = 0; m < nm; ++m) blocks.push_back(mode_params[m].data());
     blocks.push_back(linear[w].data());
-    auto* cost = new WindowCost(windows[w], nm, options.fit_drift, options.max_damping_ratio);
+    if (chirped) blocks.push_back(&chirp);
+    auto* cost = new WindowCost(windows[w], nm, options.fit_drift, options.max_damping_ratio,
+                                chirp_index, fixed_chirp);
     costs.push_back(cost);
     problem.AddResidualBlock(cost, nullptr, blocks);
   }
   result.num_samples = samples;
-  result.num_parameters = 2 * nm + nl * windows.size();
+  result.num_parameters = 2 * nm + nl * windows.size() + (chirped ? 1 : 0);
   if (samples <= result.num_parameters) {
     result.message = fmt::format("{} samples for {} parameters", samples, result.num_parameters);
     return result;
@@ -161,7 +216,8 @@ RefinerResult refine_decays(std::span<const DecayView> windows,
   result.noise_variance =
       result.rss / static_cast<double>(result.num_samples - result.num_parameters);
   for (std::size_t m = 0; m < nm; ++m) {
-    result.modes.push_back(DampedMode{mode_params[m][0], mode_params[m][1]});
+    result.modes.push_back(
+        DampedMode{mode_params[m][0], mode_params[m][1], m == chirp_index ? chirp : fixed_chirp[m]});
   }
   for (std::size_t w = 0; w < windows.size(); ++w) {
     WindowCoefficients c;
@@ -171,12 +227,17 @@ RefinerResult refine_decays(std::span<const DecayView> windows,
     }
     c.offset = linear[w][2 * nm];
     c.drift = options.fit_drift ? linear[w][2 * nm + 1] : 0.0;
+    if (chirped) {
+      c.harmonic_mode = chirp_index;
+      c.harmonic_cos = linear[w][nl - 2];
+      c.harmonic_sin = linear[w][nl - 1];
+    }
     result.windows.push_back(std::move(c));
   }
   result.covariance.assign(nm, Eigen::Matrix2d::Zero());
   if (!result.converged || !options.compute_covariance) return result;
 
-  if (options.covariance_algorithm == CovarianceAlgorithm::ceres) {
+  if (options.covariance_algorithm == CovarianceAlgorithm::ceres && !chirped) {
     // ceres::Covariance gives (JᵀJ)⁻¹, i.e. unit-variance residuals: scale by σ̂².
     ceres::Covariance::Options cov_options;
     cov_options.algorithm_type = ceres::SPARSE_QR;
@@ -200,7 +261,8 @@ RefinerResult refine_decays(std::span<const DecayView> windows,
   // Normal equations: JᵀJ accumulated window by window (modes first, then each window's
   // linear block), Jacobi-scaled, inverted by an eigendecomposition with a condition check.
   const auto p = static_cast<Eigen::Index>(result.num_parameters);
-  const auto pm = static_cast<Eigen::Index>(2 * nm);
+  // The chirp (one window only) is the last column of the shared block.
+  const auto pm = static_cast<Eigen::Index>(2 * nm + (chirped ? 1 : 0));
   const auto pl = static_cast<Eigen::Index>(nl);
   Eigen::MatrixXd jtj = Eigen::MatrixXd::Zero(p, p);
   for (std::size_t w = 0; w < windows.size(); ++w) {
@@ -215,9 +277,15 @@ RefinerResult refine_decays(std::span<const DecayView> windows,
     }
     params.push_back(linear[w].data());
     jac.push_back(jl.data());
+    Eigen::VectorXd jchirp(n);
+    if (chirped) {
+      params.push_back(&chirp);
+      jac.push_back(jchirp.data());
+    }
     Eigen::VectorXd r(n);
     if (!costs[w]->Evaluate(params.data(), r.data(), jac.data())) return result;
     for (std::size_t m = 0; m < nm; ++m) jm.middleCols(static_cast<Eigen::Index>(2 * m), 2) = jmodes[m];
+    if (chirped) jm.col(pm - 1) = jchirp;
     const Eigen::Index off = pm + static_cast<Eigen::Index>(w) * pl;
     jtj.topLeftCorner(pm, pm) += jm.transpose() * jm;
     const Eigen::MatrixXd cross = jm.transpose() * jl;
@@ -239,6 +307,15 @@ RefinerResult refine_decays(std::span<const DecayView> windows,
   for (std::size_t m = 0; m < nm; ++m) {
     const auto i = static_cast<Eigen::Index>(2 * m);
     result.covariance[m] = cov.block<2, 2>(i, i) * result.noise_variance;
+  }
+  if (chirped) {
+    const std::array<Eigen::Index, 3> idx = {static_cast<Eigen::Index>(2 * chirp_index),
+                                             static_cast<Eigen::Index>(2 * chirp_index + 1),
+                                             pm - 1};
+    for (std::size_t r = 0; r < 3; ++r)
+      for (std::size_t c = 0; c < 3; ++c)
+        result.chirp_covariance(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(c)) =
+            cov(idx[r], idx[c]) * result.noise_variance;
   }
   return result;
 }

@@ -124,6 +124,16 @@ const std::vector<TrackedMode>& ModeTracker::update(std::span<const ModeEstimate
     }
     track.estimate.amplitude = amplitude;
     track.estimate.contribution = contribution;
+    // The band of an amplitude-dependent mode is that of the latest window (it depends on the
+    // amplitude the move left, not on the history).
+    track.estimate.amplitude_dependent = z.amplitude_dependent;
+    track.estimate.chirp_rad = z.chirp_rad;
+    track.estimate.chirp_std_rad = z.chirp_std_rad;
+    track.estimate.band_lo_hz = z.band_lo_hz;
+    track.estimate.band_hi_hz = z.band_hi_hz;
+    track.estimate.band_lo_std_hz = z.band_lo_std_hz;
+    track.estimate.band_hi_std_hz = z.band_hi_std_hz;
+    track.estimate.small_amplitude_frequency_hz = z.small_amplitude_frequency_hz;
   }
   for (std::size_t t = 0; t < track_used.size(); ++t)
     if (!track_used[t]) ++tracks_[t].missed;

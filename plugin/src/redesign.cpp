@@ -16,6 +16,18 @@ namespace {
 
 constexpr double kTwoPi = 2.0 * std::numbers::pi;
 
+// "nonlinear mode: frequency spans 4.0-4.3 Hz over the window, beyond the shapers'
+// insensitivity: " for each amplitude-dependent mode, as the start of a refusal's detail.
+std::string nonlinear_note(std::span<const identification::ModeEstimate> modes) {
+  std::string note;
+  for (const auto& m : modes)
+    if (m.amplitude_dependent)
+      note += fmt::format("nonlinear mode: frequency spans {:.3g}-{:.3g} Hz over the window, "
+                          "beyond the shapers' insensitivity: ",
+                          m.band_lo_hz, m.band_hi_hz);
+  return note;
+}
+
 shaping::DiscreteShaper discretize_for(const shaping::Shaper& shaper, double cycle_period_s,
                                        std::span<const shaping::Mode> modes) {
   shaping::DiscretizationOptions o;
@@ -25,9 +37,19 @@ shaping::DiscreteShaper discretize_for(const shaping::Shaper& shaper, double cyc
 
 }  // namespace
 
+double design_frequency_std_hz(const identification::ModeEstimate& e) {
+  if (!e.amplitude_dependent) return e.frequency_std_hz;
+  // The band is of damped frequencies; the design works in undamped ones.
+  const double bz = std::sqrt(std::max(1.0 - e.damping_ratio * e.damping_ratio, 1e-12));
+  const double lo = (e.band_lo_hz - 3.0 * e.band_lo_std_hz) / bz;
+  const double hi = (e.band_hi_hz + 3.0 * e.band_hi_std_hz) / bz;
+  const double half = std::max(hi - e.frequency_hz, e.frequency_hz - lo);
+  return std::max(e.frequency_std_hz, half / 3.0);
+}
+
 UncertaintyBand uncertainty_band(const identification::ModeEstimate& e, double drift_margin) {
   const double w = kTwoPi * e.frequency_hz;
-  const double sw = kTwoPi * e.frequency_std_hz;
+  const double sw = kTwoPi * design_frequency_std_hz(e);
   UncertaintyBand b;
   b.omega_lo_rad_s = std::max(1e-3 * w, w * (1.0 - drift_margin) - 3.0 * sw);
   b.omega_hi_rad_s = w * (1.0 + drift_margin) + 3.0 * sw;
@@ -112,7 +134,7 @@ DesignOutcome design_shaper(std::span<const identification::ModeEstimate> modes,
     std::vector<shaping::UncertainMode> uncertain;
     for (const auto& m : shaped) {
       uncertain.push_back({shaping::Mode::from_hz(m.frequency_hz, m.damping_ratio),
-                           kTwoPi * m.frequency_std_hz, m.damping_ratio_std});
+                           kTwoPi * design_frequency_std_hz(m), m.damping_ratio_std});
       design_modes.push_back(uncertain.back().estimate);
     }
     shaping::RobustDesignOptions ro;
@@ -126,12 +148,12 @@ DesignOutcome design_shaper(std::span<const identification::ModeEstimate> modes,
       robust = shaping::design_robust_shaper(uncertain, ro);
     } catch (const shaping::InvalidArgument& e) {
       out.reason = "too_long";
-      out.detail = e.what();
+      out.detail = nonlinear_note(shaped) + e.what();
       return out;
     }
     if (!robust.meets_tolerance) {
       out.reason = "no_shaper_within_tolerance";
-      out.detail = robust.reason;
+      out.detail = nonlinear_note(shaped) + robust.reason;
       return out;
     }
     static constexpr const char* kNames[] = {"zv", "zvd", "zvdd", "zvddd"};

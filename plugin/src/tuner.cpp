@@ -25,11 +25,20 @@ nlohmann::json shaper_json(const shaping::Shaper& s) {
 }
 
 nlohmann::json estimate_json(const identification::ModeEstimate& e) {
-  return {{"frequency_hz", e.frequency_hz},
-          {"frequency_std_hz", e.frequency_std_hz},
-          {"damping_ratio", e.damping_ratio},
-          {"damping_ratio_std", e.damping_ratio_std},
-          {"contribution", e.contribution}};
+  nlohmann::json j = {{"frequency_hz", e.frequency_hz},
+                      {"frequency_std_hz", e.frequency_std_hz},
+                      {"damping_ratio", e.damping_ratio},
+                      {"damping_ratio_std", e.damping_ratio_std},
+                      {"contribution", e.contribution}};
+  if (e.amplitude_dependent) {
+    j["amplitude_dependent"] = true;
+    j["beta"] = e.chirp_rad;
+    j["beta_std"] = e.chirp_std_rad;
+    j["band_hz"] = {e.band_lo_hz, e.band_hi_hz};
+    j["band_std_hz"] = {e.band_lo_std_hz, e.band_hi_std_hz};
+    j["small_amplitude_frequency_hz"] = e.small_amplitude_frequency_hz;
+  }
+  return j;
 }
 
 }  // namespace

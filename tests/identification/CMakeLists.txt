@@ -8,5 +8,6 @@ autoshaper_test(identification_tests
     tracker_test.cpp
     csv_reader_test.cpp
     baselines_test.cpp
+    nonlinear_test.cpp
   LIBS autoshaper::identification
   LABELS identification)

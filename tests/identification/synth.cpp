@@ -13,7 +13,9 @@ double signal(const std::vector<SynthMode>& modes, const SynthOptions& o, double
   for (const SynthMode& m : modes) {
     const double wn = 2.0 * std::numbers::pi * m.frequency_hz;
     const double wd = wn * std::sqrt(1.0 - m.damping_ratio * m.damping_ratio);
-    s += m.amplitude * std::exp(-m.damping_ratio * wn * tau) * std::cos(wd * tau + m.phase_rad);
+    const double chirp = m.chirp_rad * (1.0 - std::exp(-2.0 * m.damping_ratio * wn * tau));
+    s += m.amplitude * std::exp(-m.damping_ratio * wn * tau) *
+         std::cos(wd * tau + chirp + m.phase_rad);
   }
   return s;
 }

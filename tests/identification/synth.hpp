@@ -13,6 +13,8 @@ struct SynthMode {
   double damping_ratio = 0.03;
   double amplitude = 1.0;
   double phase_rad = 0.3;
+  // Amplitude-dependent frequency: extra phase β (1 - e^{-2ζω_n τ}) (see DampedMode::chirp_rad).
+  double chirp_rad = 0.0;
 };
 
 struct SynthOptions {

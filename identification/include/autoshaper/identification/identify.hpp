@@ -11,7 +11,8 @@
 //
 // Pipeline per window: content checks (clipped, disturbed, gaps) -> matrix pencil on the
 // longest gap-free run (no starting guess) -> Ceres refinement at the real timestamps ->
-// covariance scaled by σ̂² (widened when encoder quantization dominates the noise) -> gate.
+// covariance scaled by σ̂² (widened when encoder quantization dominates the noise) -> gate
+// (and, when only the residual checks fail, a refit with an amplitude-dependent frequency).
 // Offline, window estimates must agree (χ² test with a tolerance for real variation between
 // moves); the agreeing windows (at most max_windows_in_fit, the strongest) are then refined
 // jointly and gated again.
@@ -60,6 +61,14 @@ struct ConfidenceOptions {
   // at least half the confident windows must remain.
   double agreement_frequency_tolerance = 0.02;
   double agreement_damping_tolerance = 0.25;
+  // Amplitude-dependent modes (hardening or softening: bearings, belts, gibs): a window whose
+  // linear fit fails only the residual checks (whiteness, balance, noise floor) is refitted
+  // with a phase chirp β on its strongest mode (DampedMode::chirp_rad). That fit must pass
+  // every gate, β must be significant (F of the extra parameter above the mode threshold),
+  // and the instantaneous frequency over the window may change by at most max_band_ratio
+  // (beyond it the mode is not mildly nonlinear; a frequency doubling is refused).
+  bool fit_amplitude_dependence = true;
+  double max_band_ratio = 1.3;
 
   bool is_valid(std::string* error) const;
 };

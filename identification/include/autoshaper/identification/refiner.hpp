@@ -6,12 +6,15 @@
 //   s_w(τ) = Σ_m e^{-ζ_m ω_m τ} (a_wm cos(ω_dm τ) + b_wm sin(ω_dm τ)) + c_w + d_w τ,
 //   τ = t - start_w,  ω_dm = ω_m √(1 - ζ_m²).
 //
+// A mode may carry a phase chirp β (see DampedMode::chirp_rad) for amplitude-dependent modes.
+//
 // (a, b) carry amplitude and phase (A = √(a² + b²)) without a phase wrap; the nonlinear
 // parameters are (ω_n, ζ) directly, with analytic Jacobians.
 #pragma once
 
 #include <Eigen/Core>
 #include <cstddef>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -21,6 +24,11 @@ namespace autoshaper::identification {
 struct DampedMode {
   double natural_frequency_rad_s = 0.0;
   double damping_ratio = 0.0;
+  // Amplitude-dependent (Duffing-like) mode: extra phase β (rad) accumulated over the decay,
+  //   u(τ) = e^{-στ} (a cos θ + b sin θ),  θ = ω_d τ + β (1 - e^{-2στ}),  σ = ζ ω_n,
+  // from a backbone ω(A) = ω_0 (1 + κ A²) with A = A_0 e^{-στ}: ∫ κ ω A² dτ = β (1 - e^{-2στ}).
+  // The instantaneous frequency is ω_d + 2σβ e^{-2στ}. 0: the linear mode (the default).
+  double chirp_rad = 0.0;
 };
 
 // Linear coefficients of one window's model.
@@ -29,6 +37,11 @@ struct WindowCoefficients {
   std::vector<double> sin_coeff;  // b_m
   double offset = 0.0;            // c
   double drift = 0.0;             // d (units/s); 0 when drift is not fitted
+  // Third harmonic of a chirped mode (fitted with it): e^{-3στ} (h_c cos 3θ + h_s sin 3θ), the
+  // odd harmonic a hardening or softening restoring force adds (∝ A³). 0 otherwise.
+  std::size_t harmonic_mode = 0;
+  double harmonic_cos = 0.0;
+  double harmonic_sin = 0.0;
 
   double amplitude(std::size_t mode) const;  // √(a² + b²): the mode's amplitude at τ = 0
 };
@@ -42,6 +55,8 @@ struct DecayView {
 
 // One mode's part of the model at τ.
 double mode_component(const DampedMode& mode, double cos_coeff, double sin_coeff, double tau);
+// The third-harmonic part of a chirped mode at τ (see WindowCoefficients::harmonic_cos).
+double harmonic_component(const DampedMode& mode, double cos_coeff, double sin_coeff, double tau);
 // The whole model of one window at τ.
 double decay_model(std::span<const DampedMode> modes, const WindowCoefficients& c, double tau);
 
@@ -79,6 +94,8 @@ struct RefinerResult {
   std::vector<Eigen::Matrix2d> covariance;
   bool covariance_ok = false;
   std::vector<WindowCoefficients> windows;
+  // With chirp_mode: covariance of (ω_n, ζ, β) of that mode (σ̂²-scaled, normal equations).
+  Eigen::Matrix3d chirp_covariance = Eigen::Matrix3d::Zero();
   double rss = 0.0;
   std::size_t num_samples = 0;
   std::size_t num_parameters = 0;
@@ -86,8 +103,13 @@ struct RefinerResult {
   int iterations = 0;
 };
 
+// chirp_mode: also fit the phase chirp β of initial[*chirp_mode] and its third harmonic (one
+// window only; its
+// covariance is then always computed from the normal equations). Without it, β of every mode
+// stays as given (0 for a linear fit).
 RefinerResult refine_decays(std::span<const DecayView> windows,
                             std::span<const DampedMode> initial,
-                            const RefinerOptions& options = {});
+                            const RefinerOptions& options = {},
+                            std::optional<std::size_t> chirp_mode = std::nullopt);
 
 }  // namespace autoshaper::identification

@@ -84,6 +84,19 @@ struct ModeEstimate {
   double contribution = 0.0;       // share of the fitted residual-vibration energy, 0..1
   Eigen::Matrix2d covariance = Eigen::Matrix2d::Zero();  // of (ω_n [rad/s], ζ), widened as
                                                          // reported (quantization)
+  // Amplitude-dependent mode (frequency rising with the amplitude: hardening, chirp_rad > 0;
+  // falling: softening): the window's frequency moved over the decay. frequency_hz (and its
+  // std, covariance) is then the design frequency, the geometric middle of the band, as the
+  // undamped frequency whose damped frequency it is; the band is the instantaneous damped
+  // frequency at the window's end and start (small and large amplitude).
+  bool amplitude_dependent = false;
+  double chirp_rad = 0.0;       // β: extra phase accumulated over the whole decay
+  double chirp_std_rad = 0.0;
+  double band_lo_hz = 0.0;      // 0 unless amplitude_dependent
+  double band_hi_hz = 0.0;
+  double band_lo_std_hz = 0.0;
+  double band_hi_std_hz = 0.0;
+  double small_amplitude_frequency_hz = 0.0;  // ω_0 / 2π of the backbone (the fit's ω_n)
 
   double natural_frequency_rad_s() const;
   shaping::Mode mode() const;

@@ -14,13 +14,19 @@
 namespace autoshaper::plugin {
 
 // The plants a shaper must handle for one estimate: ω̂ (1 ± drift) ± 3σ_ω, ζ̂ ± 3σ_ζ (as
-// shaping::design_robust_shaper).
+// shaping::design_robust_shaper), σ_ω from design_frequency_std_hz.
 struct UncertaintyBand {
   double omega_lo_rad_s = 0.0;
   double omega_hi_rad_s = 0.0;
   double zeta_lo = 0.0;
   double zeta_hi = 0.0;
 };
+// σ of the frequency a design must cover: the estimate's, or for an amplitude-dependent mode
+// (a hardening or softening spring) enough that ±3σ spans its whole band ±3σ of each end: the
+// band's half-width is frequency uncertainty to the shaper, so a wide band selects a more
+// robust family (ZVDD...) and one wider than any family covers is declined.
+double design_frequency_std_hz(const identification::ModeEstimate& estimate);
+
 UncertaintyBand uncertainty_band(const identification::ModeEstimate& estimate,
                                  double drift_margin);
 

@@ -1,0 +1,154 @@
+// Amplitude-dependent (hardening / softening) modes: the phase-chirp refit of a window whose
+// linear fit fails only the residual checks (identify.hpp, ConfidenceOptions::max_band_ratio).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <numbers>
+
+#include "autoshaper/identification/identify.hpp"
+#include "synth.hpp"
+
+namespace autoshaper::identification {
+namespace {
+
+using testing::SynthMode;
+using testing::SynthOptions;
+using testing::synth_decay;
+
+constexpr double kTwoPi = 2.0 * std::numbers::pi;
+
+// Instantaneous damped frequency of a chirped synthetic mode at τ: ω_d + 2σβ e^{-2στ}.
+double instantaneous_hz(const SynthMode& m, double tau) {
+  const double wn = kTwoPi * m.frequency_hz;
+  const double sigma = m.damping_ratio * wn;
+  const double wd = wn * std::sqrt(1.0 - m.damping_ratio * m.damping_ratio);
+  return (wd + 2.0 * sigma * m.chirp_rad * std::exp(-2.0 * sigma * tau)) / kTwoPi;
+}
+
+IdentificationOptions linear_only() {
+  IdentificationOptions o;
+  o.confidence.fit_amplitude_dependence = false;
+  return o;
+}
+
+// Hardening (β > 0) and softening (β < 0) of ±3 % and ±6 % at the start of a 2 s window of a
+// 5 Hz mode (ζ = 0.02: the chirp spreads over the window, as on the plant of
+// tests/plugin/measurement_faults_test.cpp) at the noise of the other tests: the linear model is refused (not white), the chirped refit is
+// confident, β lies within ±3σ of the truth in nearly all trials, the band holds the true
+// instantaneous frequency at both ends of the window (±3σ), and the design frequency lies in
+// the band.
+TEST(AmplitudeDependentMode, RecoversTheChirpAndABandThatHoldsTheTrueFrequencies) {
+  // 2σβ = x ω_d: β = x √(1-ζ²) / (2ζ) ≈ 25x.
+  for (const double beta : {0.75, -0.75, 1.5, -1.5}) {
+    SCOPED_TRACE(beta);
+    int beta_covered = 0, band_covered = 0;
+    constexpr int kTrials = 20;
+    for (int seed = 1; seed <= kTrials; ++seed) {
+      SynthOptions o;
+      o.noise_std = 0.01;
+      o.duration_s = 2.0;
+      o.seed = static_cast<std::uint64_t>(seed);
+      const SynthMode truth{5.0, 0.02, 1.0, 0.4, beta};
+      const FreeDecay d = synth_decay({truth}, o);
+      const DecayEstimate lin = estimate_decay(d, linear_only());
+      ASSERT_FALSE(lin.confident()) << "seed " << seed;
+      EXPECT_NE(lin.rejection->detail.find("not white"), std::string::npos)
+          << lin.rejection->detail;
+      const DecayEstimate e = estimate_decay(d, IdentificationOptions{});
+      ASSERT_TRUE(e.confident()) << "seed " << seed << ": " << e.rejection->detail;
+      ASSERT_EQ(e.modes.size(), 1u);
+      const ModeEstimate& m = e.modes[0];
+      ASSERT_TRUE(m.amplitude_dependent);
+      ASSERT_GT(m.chirp_std_rad, 0.0);
+      if (std::abs(m.chirp_rad - beta) <= 3.0 * m.chirp_std_rad) ++beta_covered;
+      // The window spans its samples plus one period (fit_stats).
+      const double t_end = d.time_s.back() - d.start_s + 1e-3;
+      const double f_start = instantaneous_hz(truth, 0.0), f_end = instantaneous_hz(truth, t_end);
+      const double lo = std::min(f_start, f_end), hi = std::max(f_start, f_end);
+      if (std::abs(m.band_lo_hz - lo) <= 3.0 * m.band_lo_std_hz &&
+          std::abs(m.band_hi_hz - hi) <= 3.0 * m.band_hi_std_hz)
+        ++band_covered;
+      EXPECT_LT(m.band_lo_hz, m.band_hi_hz);
+      const double design_damped = m.frequency_hz * std::sqrt(1.0 - m.damping_ratio * m.damping_ratio);
+      EXPECT_GT(design_damped, m.band_lo_hz);
+      EXPECT_LT(design_damped, m.band_hi_hz);
+      EXPECT_NEAR(m.small_amplitude_frequency_hz, 5.0, 0.01);
+      EXPECT_NEAR(m.damping_ratio, 0.02, 5.0 * m.damping_ratio_std);
+      if (seed == 1)
+        std::printf("β = %+.1f: fitted β = %.4f ± %.4f, band %.4f-%.4f Hz (±%.4f, ±%.4f), "
+                    "true %.4f-%.4f Hz, design %.4f Hz\n",
+                    beta, m.chirp_rad, m.chirp_std_rad, m.band_lo_hz, m.band_hi_hz,
+                    m.band_lo_std_hz, m.band_hi_std_hz, lo, hi, m.frequency_hz);
+    }
+    // ±3σ covers 99.7 %: at most one miss in 20 trials (P(2+ misses) < 2e-3).
+    EXPECT_GE(beta_covered, kTrials - 1);
+    EXPECT_GE(band_covered, kTrials - 2);  // two ends, each at 99.7 %
+  }
+}
+
+// A linear decay never reaches the refit: its estimate is bit for bit what the linear model
+// alone gives, and it is not marked amplitude-dependent.
+TEST(AmplitudeDependentMode, ALinearDecayKeepsItsLinearEstimate) {
+  for (std::uint64_t seed = 1; seed <= 10; ++seed) {
+    SynthOptions o;
+    o.noise_std = 0.02;
+    o.seed = seed;
+    const FreeDecay d = synth_decay({{20.37, 0.03, 1.0, 0.5}, {47.0, 0.02, 0.4, 1.0}}, o);
+    const DecayEstimate a = estimate_decay(d, IdentificationOptions{});
+    const DecayEstimate b = estimate_decay(d, linear_only());
+    ASSERT_TRUE(a.confident() && b.confident()) << "seed " << seed;
+    ASSERT_EQ(a.modes.size(), b.modes.size());
+    for (std::size_t i = 0; i < a.modes.size(); ++i) {
+      EXPECT_FALSE(a.modes[i].amplitude_dependent);
+      EXPECT_EQ(a.modes[i].frequency_hz, b.modes[i].frequency_hz);
+      EXPECT_EQ(a.modes[i].frequency_std_hz, b.modes[i].frequency_std_hz);
+      EXPECT_EQ(a.modes[i].damping_ratio, b.modes[i].damping_ratio);
+      EXPECT_EQ(a.modes[i].damping_ratio_std, b.modes[i].damping_ratio_std);
+    }
+  }
+}
+
+// Pure noise gives no estimate, amplitude-dependent or not.
+TEST(AmplitudeDependentMode, PureNoiseIsNotConfident) {
+  for (std::uint64_t seed = 1; seed <= 20; ++seed) {
+    SynthOptions o;
+    o.noise_std = 1.0;
+    o.seed = seed;
+    o.drift_per_s = seed % 2 ? 0.0 : 0.3;
+    const DecayEstimate e = estimate_decay(synth_decay({}, o), IdentificationOptions{});
+    EXPECT_FALSE(e.confident()) << "seed " << seed;
+  }
+}
+
+// A chirp whose frequency doubles over the window (2σβ = ω_d) and one that rises by half are
+// not a mildly nonlinear mode: refused, and the reason says what was wrong.
+TEST(AmplitudeDependentMode, AFrequencyDoublingIsNotConfident) {
+  const double zeta = 0.03;
+  const double doubling = std::sqrt(1.0 - zeta * zeta) / (2.0 * zeta);
+  for (const double beta : {doubling, 0.5 * doubling}) {
+    for (std::uint64_t seed = 1; seed <= 5; ++seed) {
+      SynthOptions o;
+      o.noise_std = 0.01;
+      o.seed = seed;
+      const SynthMode truth{20.0, zeta, 1.0, 0.4, beta};
+      const DecayEstimate e = estimate_decay(synth_decay({truth}, o), IdentificationOptions{});
+      EXPECT_FALSE(e.confident()) << "β = " << beta << " seed " << seed << ": "
+                                  << e.modes[0].frequency_hz << " Hz";
+      ASSERT_TRUE(e.rejection);
+      EXPECT_FALSE(e.rejection->detail.empty());
+      if (seed == 1) std::printf("β = %.2f: %s\n", beta, e.rejection->detail.c_str());
+    }
+  }
+}
+
+TEST(AmplitudeDependentMode, BandRatioBelowOneIsInvalid) {
+  IdentificationOptions o;
+  o.confidence.max_band_ratio = 0.9;
+  std::string error;
+  EXPECT_FALSE(o.is_valid(&error));
+  EXPECT_NE(error.find("max_band_ratio"), std::string::npos) << error;
+}
+
+}  // namespace
+}  // namespace autoshaper::identification
