@@ -13,27 +13,39 @@ double mode_component(const DampedMode& mode, double cos_coeff, double sin_coeff
   const double wn = mode.natural_frequency_rad_s;
   const double z = mode.damping_ratio;
   const double wd = wn * std::sqrt(1.0 - z * z);
-  double theta = wd * tau;
-  if (mode.chirp_rad != 0.0) theta += mode.chirp_rad * (1.0 - std::exp(-2.0 * z * wn * tau));
-  return std::exp(-z * wn * tau) * (cos_coeff * std::cos(theta) + sin_coeff * std::sin(theta));
+  if (mode.chirp_rad != 0.0 || mode.amplitude_correction != 0.0) {
+    const double e = std::exp(-z * wn * tau);
+    const double theta = wd * tau + mode.chirp_rad * (1.0 - e * e);
+    return e * (1.0 + mode.amplitude_correction * e * e) *
+           (cos_coeff * std::cos(theta) + sin_coeff * std::sin(theta));
+  }
+  return std::exp(-z * wn * tau) * (cos_coeff * std::cos(wd * tau) + sin_coeff * std::sin(wd * tau));
 }
 
-double harmonic_component(const DampedMode& mode, double cos_coeff, double sin_coeff, double tau) {
+double harmonic_component(const DampedMode& mode, const WindowCoefficients& c, double tau) {
   const double wn = mode.natural_frequency_rad_s;
   const double z = mode.damping_ratio;
   const double wd = wn * std::sqrt(1.0 - z * z);
   const double e = std::exp(-z * wn * tau);
   const double theta = wd * tau + mode.chirp_rad * (1.0 - e * e);
-  return e * e * e * (cos_coeff * std::cos(3.0 * theta) + sin_coeff * std::sin(3.0 * theta));
+  return e * e * e * (c.harmonic_cos * std::cos(3.0 * theta) + c.harmonic_sin * std::sin(3.0 * theta));
 }
+
+namespace {
+
+bool has_harmonics(const WindowCoefficients& c) {
+  return c.harmonic_cos != 0.0 || c.harmonic_sin != 0.0;
+}
+
+}  // namespace
 
 double decay_model(std::span<const DampedMode> modes, const WindowCoefficients& c, double tau) {
   double s = c.offset + c.drift * tau;
   for (std::size_t m = 0; m < modes.size(); ++m) {
     s += mode_component(modes[m], c.cos_coeff[m], c.sin_coeff[m], tau);
   }
-  if ((c.harmonic_cos != 0.0 || c.harmonic_sin != 0.0) && c.harmonic_mode < modes.size())
-    s += harmonic_component(modes[c.harmonic_mode], c.harmonic_cos, c.harmonic_sin, tau);
+  if (has_harmonics(c) && c.harmonic_mode < modes.size())
+    s += harmonic_component(modes[c.harmonic_mode], c, tau);
   return s;
 }
 
@@ -51,9 +63,13 @@ WindowCoefficients fit_coefficients(const DecayView& window, std::span<const Dam
       const double wd = md.natural_frequency_rad_s * std::sqrt(1.0 - md.damping_ratio * md.damping_ratio);
       const double e = std::exp(-md.damping_ratio * md.natural_frequency_rad_s * tau);
       double theta = wd * tau;
-      if (md.chirp_rad != 0.0) theta += md.chirp_rad * (1.0 - e * e);
-      a(i, 2 * m) = e * std::cos(theta);
-      a(i, 2 * m + 1) = e * std::sin(theta);
+      double envelope = e;
+      if (md.chirp_rad != 0.0 || md.amplitude_correction != 0.0) {
+        theta += md.chirp_rad * (1.0 - e * e);
+        envelope *= 1.0 + md.amplitude_correction * e * e;
+      }
+      a(i, 2 * m) = envelope * std::cos(theta);
+      a(i, 2 * m + 1) = envelope * std::sin(theta);
     }
     a(i, 2 * nm) = 1.0;
     if (fit_drift) a(i, 2 * nm + 1) = tau;

@@ -80,8 +80,8 @@ FitStats fit_stats(std::span<const DecayView> views, const RefinerResult& fit, b
         s.mode_energy[m] += u * u;
         model += u;
       }
-      if ((c.harmonic_cos != 0.0 || c.harmonic_sin != 0.0) && c.harmonic_mode < nm)
-        model += harmonic_component(fit.modes[c.harmonic_mode], c.harmonic_cos, c.harmonic_sin, tau);
+      if (c.harmonic_mode < nm && (c.harmonic_cos != 0.0 || c.harmonic_sin != 0.0))
+        model += harmonic_component(fit.modes[c.harmonic_mode], c, tau);
       r[i] = v.value[i] - model;
     }
     // n samples cover n sample periods (a window of exactly two periods holds two cycles).
@@ -432,10 +432,10 @@ Outcome fit_with_search(std::span<const DecayView> views, std::vector<DampedMode
 }
 
 // A window whose linear fit failed only the residual-structure checks: refit its strongest mode
-// with the phase chirp β (an amplitude-dependent frequency, DampedMode::chirp_rad) and the third
-// harmonic such a restoring force adds. Confident only if the refit passes every gate and the
-// extra terms are significant: their F statistic, (RSS_linear - RSS_chirp) / 3 / σ̂², above the
-// same threshold as a mode's.
+// with the phase chirp β (an amplitude-dependent frequency, DampedMode::chirp_rad), the
+// envelope's correction γ and the third harmonic such a restoring force adds. Confident only if
+// the refit passes every gate and the extra terms are significant: their F statistic,
+// (RSS_linear - RSS_chirp) / 4 / σ̂², above the same threshold as a mode's.
 Outcome fit_chirped(const DecayView& view, const Outcome& linear, const Context& ctx) {
   std::vector<DampedMode> init = linear.fit.modes;
   std::size_t strongest = 0;
@@ -444,9 +444,9 @@ Outcome fit_chirped(const DecayView& view, const Outcome& linear, const Context&
   std::swap(init[0], init[strongest]);
   Outcome out = fit_and_gate(std::span<const DecayView>(&view, 1), init, ctx, true);
   if (out.reason || !out.fit.converged) return out;
-  // Three extra parameters: β and the third harmonic's two coefficients.
+  // Four extra parameters: β, γ and the third harmonic's two coefficients.
   const double f_chirp = out.fit.noise_variance > 0.0
-                             ? (linear.fit.rss - out.fit.rss) / 3.0 / out.fit.noise_variance
+                             ? (linear.fit.rss - out.fit.rss) / 4.0 / out.fit.noise_variance
                              : 0.0;
   if (!(f_chirp >= out.f_thr)) {
     out.modes.clear();

@@ -34,23 +34,23 @@ namespace {
 // then the window's linear block [a_0, b_0, a_1, b_1, ..., c, (d)].
 class WindowCost final : public ceres::CostFunction {
  public:
-  // chirp_mode < modes: that mode's β is a parameter block of its own (after the linear one);
-  // the β of the other modes is taken from `fixed_chirp` (0 for a linear model).
+  // chirp_mode < modes: that mode's (β, γ) are a parameter block of its own (after the linear
+  // one), its third harmonic two more linear coefficients (see chirped_mode); the other modes
+  // are linear.
   WindowCost(const DecayView& window, std::size_t modes, bool fit_drift, double max_zeta,
-             std::size_t chirp_mode, std::vector<double> fixed_chirp)
+             std::size_t chirp_mode)
       : window_(window),
         modes_(modes),
         drift_(fit_drift),
         max_zeta_(max_zeta),
-        chirp_mode_(chirp_mode),
-        fixed_chirp_(std::move(fixed_chirp)) {
+        chirp_mode_(chirp_mode) {
     set_num_residuals(static_cast<int>(window.time_s.size()));
     for (std::size_t m = 0; m < modes; ++m) mutable_parameter_block_sizes()->push_back(2);
     mutable_parameter_block_sizes()->push_back(static_cast<int>(linear_size()));
-    if (chirp_mode_ < modes_) mutable_parameter_block_sizes()->push_back(1);
+    if (chirp_mode_ < modes_) mutable_parameter_block_sizes()->push_back(2);
   }
 
-  // [a_0, b_0, ..., c, (d), (h_c, h_s)]: the chirped mode's third harmonic last.
+  // [a_0, b_0, ..., c, (d), (p, q)]: the chirped mode's third harmonic last.
   std::size_t linear_size() const {
     return 2 * modes_ + 1 + (drift_ ? 1 : 0) + (chirp_mode_ < modes_ ? 2 : 0);
   }
@@ -76,52 +76,26 @@ class WindowCost final : public ceres::CostFunction {
         const double beta = std::sqrt(std::max(1.0 - z * z, 1e-12));
         const double wd = wn * beta;
         const double e = std::exp(-z * wn * tau);
-        const bool chirped = m == chirp_mode_;
-        const double chirp = chirped ? parameters[modes_ + 1][0] : fixed_chirp_[m];
-        double theta = wd * tau;
-        if (chirp != 0.0 || chirped) theta += chirp * (1.0 - e * e);
-        const double c = std::cos(theta);
-        const double sn = std::sin(theta);
         const double a = lin[2 * m];
         const double b = lin[2 * m + 1];
+        if (m == chirp_mode_) {
+          s += chirped_mode(parameters, jacobians, i, tau, wn, z, a, b, lin);
+          continue;
+        }
+        const double c = std::cos(wd * tau);
+        const double sn = std::sin(wd * tau);
         const double u = e * (a * c + b * sn);
         s += u;
         if (jacobians) {
-          // α = ζω_n enters the envelope and, with a chirp, the phase: ∂θ/∂α = 2βτ e^{-2ατ}.
-          double du_dalpha = -tau * u;
+          const double du_dalpha = -tau * u;
           const double du_dwd = tau * e * (-a * sn + b * c);
-          if (chirp != 0.0) du_dalpha += du_dwd * 2.0 * chirp * e * e;
           if (jacobians[m]) {
             jacobians[m][2 * i] = z * du_dalpha + beta * du_dwd;
             jacobians[m][2 * i + 1] = wn * du_dalpha - (wn * z / beta) * du_dwd;
           }
-          if (chirped && jacobians[modes_ + 1])
-            jacobians[modes_ + 1][i] = e * (-a * sn + b * c) * (1.0 - e * e);
           if (jacobians[modes_]) {
             jacobians[modes_][nl * i + 2 * m] = e * c;
             jacobians[modes_][nl * i + 2 * m + 1] = e * sn;
-          }
-        }
-        if (chirped) {
-          // Third harmonic of the nonlinear restoring force, ∝ A³: e^{-3ατ} (h_c cos 3θ + h_s sin 3θ).
-          const double e3 = e * e * e;
-          const double c3 = std::cos(3.0 * theta), s3 = std::sin(3.0 * theta);
-          const double hc = lin[nl - 2], hs = lin[nl - 1];
-          const double h = e3 * (hc * c3 + hs * s3);
-          s += h;
-          if (jacobians) {
-            const double dh_dtheta = 3.0 * e3 * (-hc * s3 + hs * c3);
-            const double dh_dalpha = -3.0 * tau * h + dh_dtheta * 2.0 * chirp * tau * e * e;
-            const double dh_dwd = tau * dh_dtheta;
-            if (jacobians[m]) {
-              jacobians[m][2 * i] += z * dh_dalpha + beta * dh_dwd;
-              jacobians[m][2 * i + 1] += wn * dh_dalpha - (wn * z / beta) * dh_dwd;
-            }
-            if (jacobians[modes_ + 1]) jacobians[modes_ + 1][i] += dh_dtheta * (1.0 - e * e);
-            if (jacobians[modes_]) {
-              jacobians[modes_][nl * i + nl - 2] = e3 * c3;
-              jacobians[modes_][nl * i + nl - 1] = e3 * s3;
-            }
           }
         }
       }
@@ -135,12 +109,57 @@ class WindowCost final : public ceres::CostFunction {
   }
 
  private:
+  // The chirped mode at sample i (parameter block modes_ + 1 = [β, γ]):
+  //   u = e^{-ατ} (1 + γ e^{-2ατ}) (a cos θ + b sin θ) + e^{-3ατ} (p cos 3θ + q sin 3θ),
+  //   θ = ω_d τ + β (1 - e^{-2ατ}), α = ζω_n:
+  // β the extra phase, γ the envelope's correction and (p, q) the third harmonic, the terms of
+  // a restoring force with a cubic part (∝ A² in the frequency, ∝ A³ in the signal).
+  double chirped_mode(double const* const* parameters, double** jacobians, std::size_t i,
+                      double tau, double wn, double z, double a, double b,
+                      const double* lin) const {
+    const std::size_t m = chirp_mode_;
+    const std::size_t nl = linear_size();
+    const double chirp = parameters[modes_ + 1][0];
+    const double gamma = parameters[modes_ + 1][1];
+    const double bz = std::sqrt(std::max(1.0 - z * z, 1e-12));
+    const double e = std::exp(-z * wn * tau);
+    const double e2 = e * e;
+    const double g = 1.0 + gamma * e2;
+    const double theta = wn * bz * tau + chirp * (1.0 - e2);
+    const double c = std::cos(theta), sn = std::sin(theta);
+    const double c3 = std::cos(3.0 * theta), s3 = std::sin(3.0 * theta);
+    const double p = lin[nl - 2], q = lin[nl - 1];
+    const double ab = a * c + b * sn;
+    const double h = e2 * e * (p * c3 + q * s3);
+    if (jacobians) {
+      const double du_dtheta = e * g * (-a * sn + b * c) + 3.0 * e2 * e * (-p * s3 + q * c3);
+      // ∂θ/∂α = 2βτ e^{-2ατ}; the envelopes: ∂/∂α [e(1 + γe²)] = -τe(g + 2γe²), ∂e³/∂α = -3τe³.
+      const double du_dalpha = -tau * e * (g + 2.0 * gamma * e2) * ab - 3.0 * tau * h +
+                               du_dtheta * 2.0 * chirp * tau * e2;
+      const double du_dwd = tau * du_dtheta;
+      if (jacobians[m]) {
+        jacobians[m][2 * i] = z * du_dalpha + bz * du_dwd;
+        jacobians[m][2 * i + 1] = wn * du_dalpha - (wn * z / bz) * du_dwd;
+      }
+      if (jacobians[modes_ + 1]) {
+        jacobians[modes_ + 1][2 * i] = du_dtheta * (1.0 - e2);
+        jacobians[modes_ + 1][2 * i + 1] = e2 * e * ab;
+      }
+      if (jacobians[modes_]) {
+        jacobians[modes_][nl * i + 2 * m] = e * g * c;
+        jacobians[modes_][nl * i + 2 * m + 1] = e * g * sn;
+        jacobians[modes_][nl * i + nl - 2] = e2 * e * c3;
+        jacobians[modes_][nl * i + nl - 1] = e2 * e * s3;
+      }
+    }
+    return e * g * ab + h;
+  }
+
   DecayView window_;
   std::size_t modes_;
   bool drift_;
   double max_zeta_;
   std::size_t chirp_mode_;  // >= modes_: none
-  std::vector<double> fixed_chirp_;
 };
 
 }  // namespace
@@ -157,9 +176,8 @@ RefinerResult refine_decays(std::span<const DecayView> windows,
   assert(!chirp_mode || (*chirp_mode < nm && windows.size() == 1));
   const std::size_t chirp_index = chirp_mode.value_or(nm);
   const bool chirped = chirp_index < nm;
-  std::vector<double> fixed_chirp(nm);
-  for (std::size_t m = 0; m < nm; ++m) fixed_chirp[m] = initial[m].chirp_rad;
-  double chirp = chirped ? initial[chirp_index].chirp_rad : 0.0;
+  std::array<double, 2> chirp = {chirped ? initial[chirp_index].chirp_rad : 0.0,
+                                 chirped ? initial[chirp_index].amplitude_correction : 0.0};
   std::vector<std::array<double, 2>> mode_params(nm);
   for (std::size_t m = 0; m < nm; ++m) {
     mode_params[m] = {initial[m].natural_frequency_rad_s,
@@ -185,14 +203,14 @@ RefinerResult refine_decays(std::span<const DecayView> windows,
     std::vector<double*> blocks;
     for (std::size_t m = 0; m < nm; ++m) blocks.push_back(mode_params[m].data());
     blocks.push_back(linear[w].data());
-    if (chirped) blocks.push_back(&chirp);
+    if (chirped) blocks.push_back(chirp.data());
     auto* cost = new WindowCost(windows[w], nm, options.fit_drift, options.max_damping_ratio,
-                                chirp_index, fixed_chirp);
+                                chirp_index);
     costs.push_back(cost);
     problem.AddResidualBlock(cost, nullptr, blocks);
   }
   result.num_samples = samples;
-  result.num_parameters = 2 * nm + nl * windows.size() + (chirped ? 1 : 0);
+  result.num_parameters = 2 * nm + nl * windows.size() + (chirped ? 2 : 0);
   if (samples <= result.num_parameters) {
     result.message = fmt::format("{} samples for {} parameters", samples, result.num_parameters);
     return result;
@@ -216,8 +234,9 @@ RefinerResult refine_decays(std::span<const DecayView> windows,
   result.noise_variance =
       result.rss / static_cast<double>(result.num_samples - result.num_parameters);
   for (std::size_t m = 0; m < nm; ++m) {
-    result.modes.push_back(
-        DampedMode{mode_params[m][0], mode_params[m][1], m == chirp_index ? chirp : fixed_chirp[m]});
+    const bool c = m == chirp_index;
+    result.modes.push_back(DampedMode{mode_params[m][0], mode_params[m][1], c ? chirp[0] : 0.0,
+                                      c ? chirp[1] : 0.0});
   }
   for (std::size_t w = 0; w < windows.size(); ++w) {
     WindowCoefficients c;
@@ -261,8 +280,8 @@ RefinerResult refine_decays(std::span<const DecayView> windows,
   // Normal equations: JᵀJ accumulated window by window (modes first, then each window's
   // linear block), Jacobi-scaled, inverted by an eigendecomposition with a condition check.
   const auto p = static_cast<Eigen::Index>(result.num_parameters);
-  // The chirp (one window only) is the last column of the shared block.
-  const auto pm = static_cast<Eigen::Index>(2 * nm + (chirped ? 1 : 0));
+  // The chirp's (β, γ) (one window only) are the last columns of the shared block.
+  const auto pm = static_cast<Eigen::Index>(2 * nm + (chirped ? 2 : 0));
   const auto pl = static_cast<Eigen::Index>(nl);
   Eigen::MatrixXd jtj = Eigen::MatrixXd::Zero(p, p);
   for (std::size_t w = 0; w < windows.size(); ++w) {
@@ -277,15 +296,15 @@ RefinerResult refine_decays(std::span<const DecayView> windows,
     }
     params.push_back(linear[w].data());
     jac.push_back(jl.data());
-    Eigen::VectorXd jchirp(n);
+    Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor> jchirp(n, 2);
     if (chirped) {
-      params.push_back(&chirp);
+      params.push_back(chirp.data());
       jac.push_back(jchirp.data());
     }
     Eigen::VectorXd r(n);
     if (!costs[w]->Evaluate(params.data(), r.data(), jac.data())) return result;
     for (std::size_t m = 0; m < nm; ++m) jm.middleCols(static_cast<Eigen::Index>(2 * m), 2) = jmodes[m];
-    if (chirped) jm.col(pm - 1) = jchirp;
+    if (chirped) jm.rightCols(2) = jchirp;
     const Eigen::Index off = pm + static_cast<Eigen::Index>(w) * pl;
     jtj.topLeftCorner(pm, pm) += jm.transpose() * jm;
     const Eigen::MatrixXd cross = jm.transpose() * jl;
@@ -311,7 +330,7 @@ RefinerResult refine_decays(std::span<const DecayView> windows,
   if (chirped) {
     const std::array<Eigen::Index, 3> idx = {static_cast<Eigen::Index>(2 * chirp_index),
                                              static_cast<Eigen::Index>(2 * chirp_index + 1),
-                                             pm - 1};
+                                             pm - 2};
     for (std::size_t r = 0; r < 3; ++r)
       for (std::size_t c = 0; c < 3; ++c)
         result.chirp_covariance(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(c)) =

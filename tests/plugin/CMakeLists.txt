@@ -20,6 +20,10 @@ autoshaper_test(plugin_config_test
   SOURCES config_test.cpp
   LIBS autoshaper::plugin_core
   LABELS plugin)
+autoshaper_test(plugin_redesign_test
+  SOURCES redesign_test.cpp
+  LIBS autoshaper::plugin_core
+  LABELS plugin)
 
 # Fault campaign (issue 5): measurement and plant faults, a configuration that changes while
 # running (through the C ABI).

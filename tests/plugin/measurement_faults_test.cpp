@@ -3,6 +3,7 @@
 // sensor, timestamps out of order) or the plant's mode nonlinear, vanishing or jumping.
 // Common checks: the shaped target is always finite and never steps more than the target
 // does, no shaper identified from bad data is swapped in, and the event log says what happened.
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -210,9 +211,17 @@ std::vector<RigMove> run_hardening(FaultRig& rig, double g) {
     moves.push_back(rig.move(distance, {}, hardening));
     distance = -distance;
     const auto ids = rig.events_named("identification");
+    std::string what = ids.empty() ? "" : ids.back().value("reason", "");
+    if (!ids.empty() && ids.back()["confident"].get<bool>()) {
+      const auto& m = ids.back()["measured"][0];
+      what = fmt::format("{:.4f} Hz", m["frequency_hz"].get<double>());
+      if (m.value("amplitude_dependent", false))
+        what += fmt::format(" amplitude-dependent: beta {:.3f} ± {:.3f}, band {:.4f}-{:.4f} Hz",
+                            m["beta"].get<double>(), m["beta_std"].get<double>(),
+                            m["band_hz"][0].get<double>(), m["band_hz"][1].get<double>());
+    }
     std::printf("hardening +%.0f %%: move %d shaper %u residual %.1f %% %s\n", 100.0 * g, k,
-                moves.back().shaper_id, 100.0 * moves.back().ratio(),
-                ids.empty() ? "" : ids.back().value("reason", "").c_str());
+                moves.back().shaper_id, 100.0 * moves.back().ratio(), what.c_str());
   }
   expect_safe(rig);
   return moves;
@@ -227,13 +236,14 @@ void expect_no_ping_pong(FaultRig& rig) {
         << "ping-pong between " << in_use[i] << " and " << in_use[i - 1];
 }
 
-// A mild hardening (+2 % and +10 % at the amplitude of an unshaped move). Expected: a bounded
-// number of swaps, no ping-pong between two designs, no move worse than the first (the shaper
-// before) by more than the verification margin, and the log says why when nothing is tuned.
-// Measured: even at +2 % the chirp over the 2 s window (~30° of phase) fails the whiteness test
-// in every window (portmanteau ~1.8e4 against 29.8 at 2 counts of noise): the axis stays on its
-// shaper, safe but not tuned (reported as a limitation of the linear model's gate).
-TEST(PlantFaults, AMildlyHardeningSpringLeadsToFewSwapsNoPingPongAndNothingWorse) {
+// A mild hardening (+2 % and +10 % at the amplitude of an unshaped move). The linear model's
+// residuals are not white over the 2 s window (portmanteau ~1.8e4 against 29.8 at +2 %), the
+// amplitude-dependent refit (a phase chirp β) is. Expected: the axis is tuned from a confident,
+// amplitude-dependent estimate (its band is frequency uncertainty to the design), the last
+// moves ring clearly less than the first, unshaped one, a bounded number of swaps, no ping-pong
+// between two designs, no move worse than the first, and the log says why when a window is
+// not identified.
+TEST(PlantFaults, AMildlyHardeningSpringIsTunedWithFewSwapsNoPingPongAndNothingWorse) {
   for (const double g : {0.02, 0.1}) {
     SCOPED_TRACE(g);
     FaultRig rig(kAuto, kOneMode, kNoise);
@@ -243,11 +253,37 @@ TEST(PlantFaults, AMildlyHardeningSpringLeadsToFewSwapsNoPingPongAndNothingWorse
     expect_no_ping_pong(rig);
     for (std::size_t k = 1; k < moves.size(); ++k)
       EXPECT_LE(moves[k].shaped_residual, moves[0].shaped_residual * 1.25) << "move " << k + 1;
+    bool amplitude_dependent = false;
     for (const auto& e : rig.events_named("identification")) {
       if (!e["confident"].get<bool>()) {
         EXPECT_FALSE(e.value("reason", "").empty()) << e.dump();
+        continue;
+      }
+      for (const auto& m : e["measured"]) {
+        if (!m.value("amplitude_dependent", false)) continue;
+        amplitude_dependent = true;
+        const double lo = m["band_hz"][0], hi = m["band_hz"][1];
+        EXPECT_LT(lo, hi) << m.dump();
+        EXPECT_GT(m["beta"].get<double>(), 0.0) << "hardening: " << m.dump();
+        // The plant runs between 4 Hz and 4 (1 + 4g) Hz.
+        EXPECT_GT(lo, 3.9) << m.dump();
+        EXPECT_LT(hi, 4.0 * (1.0 + 4.0 * g) + 0.1) << m.dump();
       }
     }
+    EXPECT_TRUE(amplitude_dependent) << "no amplitude-dependent estimate";
+    // The first swap is designed from the first move's window, which is amplitude-dependent.
+    const auto ids = rig.events_named("identification");
+    ASSERT_FALSE(ids.empty());
+    EXPECT_EQ(ids[0]["move"], 1);
+    ASSERT_TRUE(ids[0]["confident"].get<bool>()) << ids[0].dump();
+    EXPECT_TRUE(ids[0]["measured"][0].value("amplitude_dependent", false)) << ids[0].dump();
+    const auto published = rig.events_named("publish");
+    ASSERT_GE(published.size(), 1u) << status.dump();
+    EXPECT_GE(status["swaps"].get<int>(), 1) << status.dump();
+    std::printf("hardening +%.0f %%: first shaper %s\n", 100.0 * g,
+                published[0]["shaper"].get<std::string>().c_str());
+    for (std::size_t k = moves.size() - 3; k < moves.size(); ++k)
+      EXPECT_LE(moves[k].shaped_residual, 0.25 * moves[0].shaped_residual) << "move " << k + 1;
   }
 }
 

@@ -29,6 +29,9 @@ struct DampedMode {
   // from a backbone ω(A) = ω_0 (1 + κ A²) with A = A_0 e^{-στ}: ∫ κ ω A² dτ = β (1 - e^{-2στ}).
   // The instantaneous frequency is ω_d + 2σβ e^{-2στ}. 0: the linear mode (the default).
   double chirp_rad = 0.0;
+  // With a chirp: the envelope's correction γ, e^{-στ} (1 + γ e^{-2στ}) (the amplitude of a
+  // nonlinear oscillator does not decay exactly exponentially). Fitted with β.
+  double amplitude_correction = 0.0;
 };
 
 // Linear coefficients of one window's model.
@@ -37,11 +40,11 @@ struct WindowCoefficients {
   std::vector<double> sin_coeff;  // b_m
   double offset = 0.0;            // c
   double drift = 0.0;             // d (units/s); 0 when drift is not fitted
-  // Third harmonic of a chirped mode (fitted with it): e^{-3στ} (h_c cos 3θ + h_s sin 3θ), the
-  // odd harmonic a hardening or softening restoring force adds (∝ A³). 0 otherwise.
+  // Third harmonic of a chirped mode (fitted with it), which a hardening or softening restoring
+  // force adds (∝ A³): e^{-3στ} (p cos 3θ + q sin 3θ). 0 otherwise.
   std::size_t harmonic_mode = 0;
-  double harmonic_cos = 0.0;
-  double harmonic_sin = 0.0;
+  double harmonic_cos = 0.0;  // p
+  double harmonic_sin = 0.0;  // q
 
   double amplitude(std::size_t mode) const;  // √(a² + b²): the mode's amplitude at τ = 0
 };
@@ -55,8 +58,8 @@ struct DecayView {
 
 // One mode's part of the model at τ.
 double mode_component(const DampedMode& mode, double cos_coeff, double sin_coeff, double tau);
-// The third-harmonic part of a chirped mode at τ (see WindowCoefficients::harmonic_cos).
-double harmonic_component(const DampedMode& mode, double cos_coeff, double sin_coeff, double tau);
+// The third harmonic of a chirped mode at τ (see WindowCoefficients::harmonic_mode).
+double harmonic_component(const DampedMode& mode, const WindowCoefficients& c, double tau);
 // The whole model of one window at τ.
 double decay_model(std::span<const DampedMode> modes, const WindowCoefficients& c, double tau);
 
@@ -103,10 +106,10 @@ struct RefinerResult {
   int iterations = 0;
 };
 
-// chirp_mode: also fit the phase chirp β of initial[*chirp_mode] and its third harmonic (one
-// window only; its
+// chirp_mode: also fit the phase chirp β, envelope correction γ and third harmonic of
+// initial[*chirp_mode] (one window only; its
 // covariance is then always computed from the normal equations). Without it, β of every mode
-// stays as given (0 for a linear fit).
+// and γ of every mode are 0 (the linear model).
 RefinerResult refine_decays(std::span<const DecayView> windows,
                             std::span<const DampedMode> initial,
                             const RefinerOptions& options = {},
