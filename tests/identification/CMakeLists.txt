@@ -11,3 +11,10 @@ autoshaper_test(identification_tests
     nonlinear_test.cpp
   LIBS autoshaper::identification
   LABELS identification)
+
+autoshaper_test(nonlinear_adversarial_tests
+  SOURCES
+    synth.cpp
+    nonlinear_adversarial_test.cpp
+  LIBS autoshaper::identification autoshaper::shaping
+  LABELS identification)
