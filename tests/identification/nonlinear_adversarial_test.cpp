@@ -404,5 +404,34 @@ TEST(AmplitudeDependentAdversarial, ClippingAndADroppedStretchAreNotAnUnsafeNonl
   }
 }
 
+// The checker itself: an amplitude-dependent estimate 40 % off the true mode, with a narrow
+// band, is counted as not covering it and as leaving > 10 % (the rule can fail); one on the
+// mode is counted as safe.
+TEST(AmplitudeDependentAdversarial, TheCheckerFlagsAWrongDesignFrequency) {
+  auto fake = [](double f_hz) {
+    DecayEstimate e;
+    ModeEstimate m;
+    m.frequency_hz = f_hz;
+    m.damping_ratio = 0.03;
+    m.frequency_std_hz = 0.01;
+    m.damping_ratio_std = 0.001;
+    m.amplitude_dependent = true;
+    m.band_lo_hz = 0.995 * f_hz;
+    m.band_hi_hz = 1.005 * f_hz;
+    m.band_lo_std_hz = m.band_hi_std_hz = 0.01;
+    e.modes.push_back(m);
+    return e;
+  };
+  Tally wrong, right;
+  classify(fake(28.0), {{20.0, 20.0, 0.03}}, wrong, "fake 28 Hz", 0);
+  classify(fake(20.0), {{20.0, 20.0, 0.03}}, right, "fake 20 Hz", 0);
+  EXPECT_EQ(wrong.amplitude_dependent, 1);
+  EXPECT_EQ(wrong.ad_covered, 0);
+  EXPECT_EQ(wrong.ad_unsafe, 1);
+  EXPECT_GT(wrong.ad_worst_v, 0.10);
+  EXPECT_EQ(right.ad_covered, 1);
+  EXPECT_EQ(right.ad_unsafe, 0);
+}
+
 }  // namespace
 }  // namespace autoshaper::identification
