@@ -3,7 +3,14 @@
 // safety rule: none of them may give a confident amplitude-dependent estimate whose design
 // frequency misses the true mode (outside ±3σ_design) or whose shaper, designed as the plugin
 // designs it (plugin/src/redesign.cpp: design_frequency_std_hz, the robust ZV-D^n family,
-// tolerance 5 %, drift margin 5 %), leaves more than 10 % residual vibration on the true plant.
+// tolerance 5 %, drift margin 5 %), leaves more than 10 % residual vibration on the true plant
+// (checked also with a drift margin of 0). Each case prints its counts (confident linear /
+// amplitude-dependent / not confident). Measured: coloured noise, a strong drift, DC steps,
+// clipping are refused; a 47 Hz second mode, resolved close pairs, quantization and a
+// dropped stretch stay linear; an unresolved close pair (4.0 + 4.1/4.15 Hz, 20 + 20.5 Hz at
+// 10-20 %) and a ±1 % drift in time are taken as amplitude-dependent, with a band or design
+// σ that covers the truth (a time drift's band lags its end frequency: the backbone puts the
+// change early) and V ≤ 6 % without margin.
 #include <gtest/gtest.h>
 
 #include <algorithm>
