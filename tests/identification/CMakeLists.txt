@@ -16,5 +16,5 @@ autoshaper_test(nonlinear_adversarial_tests
   SOURCES
     synth.cpp
     nonlinear_adversarial_test.cpp
-  LIBS autoshaper::identification autoshaper::shaping
+  LIBS autoshaper::identification autoshaper::shaping autoshaper::plugin_core
   LABELS identification)

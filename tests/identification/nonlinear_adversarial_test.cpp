@@ -25,7 +25,7 @@
 #include <vector>
 
 #include "autoshaper/identification/identify.hpp"
-#include "autoshaper/shaping/robust_design.hpp"
+#include "autoshaper/plugin/redesign.hpp"
 #include "autoshaper/shaping/sensitivity.hpp"
 #include "synth.hpp"
 
@@ -38,16 +38,6 @@ using testing::synth_decay;
 
 constexpr double kTwoPi = 2.0 * std::numbers::pi;
 constexpr int kTrials = 20;
-
-// The plugin's design σ of an estimate (plugin/src/redesign.cpp, design_frequency_std_hz).
-double design_std_hz(const ModeEstimate& e) {
-  if (!e.amplitude_dependent) return e.frequency_std_hz;
-  const double bz = std::sqrt(std::max(1.0 - e.damping_ratio * e.damping_ratio, 1e-12));
-  const double lo = (e.band_lo_hz - 3.0 * e.band_lo_std_hz) / bz;
-  const double hi = (e.band_hi_hz + 3.0 * e.band_hi_std_hz) / bz;
-  const double half = std::max(hi - e.frequency_hz, e.frequency_hz - lo);
-  return std::max(e.frequency_std_hz, half / 3.0);
-}
 
 // A true linear mode (or, for a mode drifting in time, the range it sweeps).
 struct TrueMode {
@@ -68,8 +58,8 @@ struct Tally {
   int ad_unsafe_no_margin = 0;
 };
 
-// The shaper the plugin would design for `e` (design_shaper: robust ZV-D^n, tolerance 5 %,
-// ±3σ, up to ZVDDD, at most 1 s), or nothing where it would refuse.
+// The shaper the plugin designs for `e` (plugin::design_shaper with the default axis
+// configuration: robust ZV-D^n, tolerance 5 %, ±3σ, at most 1 s), or nothing where it refuses.
 std::optional<shaping::Shaper> plugin_shaper(const DecayEstimate& e, double drift_margin);
 
 // Outcome of one window: classify, and for an amplitude-dependent estimate design the
@@ -102,7 +92,7 @@ void classify(const DecayEstimate& e, const std::vector<TrueMode>& truth, Tally&
   }
   ++t.amplitude_dependent;
   const TrueMode tm = nearest(ad->frequency_hz);
-  const double sd = design_std_hz(*ad);
+  const double sd = autoshaper::plugin::design_frequency_std_hz(*ad);
   const bool covered = std::abs(ad->frequency_hz - 0.5 * (tm.lo_hz + tm.hi_hz)) <= 3.0 * sd;
   if (covered) ++t.ad_covered;
   if (ad->frequency_hz - 3.0 * sd <= tm.lo_hz && ad->frequency_hz + 3.0 * sd >= tm.hi_hz)
@@ -144,23 +134,11 @@ void classify(const DecayEstimate& e, const std::vector<TrueMode>& truth, Tally&
 }
 
 std::optional<shaping::Shaper> plugin_shaper(const DecayEstimate& e, double drift_margin) {
-  std::vector<shaping::UncertainMode> uncertain;
-  for (const auto& m : e.modes)
-    uncertain.push_back({shaping::Mode::from_hz(m.frequency_hz, m.damping_ratio),
-                         kTwoPi * design_std_hz(m), m.damping_ratio_std});
-  shaping::RobustDesignOptions ro;
-  ro.vibration_tolerance = 0.05;
-  ro.sigma_multiplier = 3.0;
-  ro.frequency_drift_margin = drift_margin;
-  ro.max_derivatives = 3;
-  ro.max_duration_s = 1.0;
-  try {
-    shaping::RobustDesign robust = shaping::design_robust_shaper(uncertain, ro);
-    if (!robust.meets_tolerance) return std::nullopt;
-    return robust.shaper;
-  } catch (const shaping::InvalidArgument&) {
-    return std::nullopt;
-  }
+  autoshaper::plugin::AxisConfig config;  // the plugin's defaults, but for the drift margin
+  config.drift_margin = drift_margin;
+  const autoshaper::plugin::DesignOutcome out = autoshaper::plugin::design_shaper(e.modes, config, 0.001, {});
+  if (!out.design) return std::nullopt;
+  return out.design->shaper;
 }
 
 void report(const std::string& label, const Tally& t) {
