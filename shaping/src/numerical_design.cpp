@@ -222,6 +222,12 @@ std::vector<double> damping_grid(const ModeConstraint& c) {
   return z;
 }
 
+// v[k] is a local maximum of a scan (an end of the scan counts when it is not below its one
+// neighbour).
+bool is_scan_peak(const std::vector<double>& v, std::size_t k) {
+  return (k == 0 || v[k] >= v[k - 1]) && (k + 1 == v.size() || v[k] >= v[k + 1]);
+}
+
 // The local maxima of V over a (c) block's band, on a grid kFineFactor times finer than the
 // block's samples and refined by a safeguarded Newton search; the band ends count as
 // candidates. With κ_i = ζ (t_i - t_N) + i sqrt(1 - ζ²) t_i, e^{-ζωt_N} R(ω) = Σ a_i e^{ω κ_i}
@@ -269,9 +275,7 @@ std::vector<Peak> find_peaks(const std::vector<double>& t, const std::vector<dou
     }
     for (int j = 0; j < m; ++j) {
       const auto k = static_cast<std::size_t>(j);
-      const bool left_ok = j == 0 || v[k] >= v[k - 1];
-      const bool right_ok = j == m - 1 || v[k] >= v[k + 1];
-      if (!left_ok || !right_ok) continue;
+      if (!is_scan_peak(v, k)) continue;
       if (j == 0 || j == m - 1) {
         // The end value exactly, not the recurrence's.
         peaks.push_back({lo + h * j, zeta, vibration(t, a, j == 0 ? lo : hi, zeta)});
@@ -341,9 +345,7 @@ std::vector<Peak> find_peaks_golden(const std::vector<double>& t, const std::vec
     }
     for (int j = 0; j < m; ++j) {
       const auto k = static_cast<std::size_t>(j);
-      const bool left_ok = j == 0 || v[k] >= v[k - 1];
-      const bool right_ok = j == m - 1 || v[k] >= v[k + 1];
-      if (!left_ok || !right_ok) continue;
+      if (!is_scan_peak(v, k)) continue;
       if (j == 0 || j == m - 1) {
         peaks.push_back({lo + h * j, zeta, v[k]});
         continue;
