@@ -13,6 +13,7 @@ autoshaper_module(can_io
     src/frame.cpp
     src/in_process_bus.cpp
     src/pdo.cpp
+    src/sample_clock.cpp
     src/sdo_client.cpp
     src/socketcan_channel.cpp
     src/transmit_queue.cpp

@@ -3,6 +3,7 @@ autoshaper_module(identification
     src/segmentation.cpp
     src/matrix_pencil.cpp
     src/decay_model.cpp
+    src/noise_model.cpp
     src/refiner.cpp
     src/identify.cpp
     src/tracker.cpp

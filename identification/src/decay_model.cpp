@@ -50,7 +50,7 @@ double decay_model(std::span<const DampedMode> modes, const WindowCoefficients& 
 }
 
 WindowCoefficients fit_coefficients(const DecayView& window, std::span<const DampedMode> modes,
-                                    bool fit_drift, double* rss) {
+                                    bool fit_drift, double* rss, const ArNoise* noise) {
   const auto n = static_cast<Eigen::Index>(window.time_s.size());
   const auto nm = static_cast<Eigen::Index>(modes.size());
   const Eigen::Index p = 2 * nm + 1 + (fit_drift ? 1 : 0);
@@ -74,6 +74,11 @@ WindowCoefficients fit_coefficients(const DecayView& window, std::span<const Dam
     a(i, 2 * nm) = 1.0;
     if (fit_drift) a(i, 2 * nm + 1) = tau;
     y(i) = window.value[static_cast<std::size_t>(i)];
+  }
+  if (noise && !noise->white()) {
+    const std::vector<std::uint8_t> h = run_history(window.time_s);
+    for (Eigen::Index j = 0; j < p; ++j) whiten(*noise, h, a.col(j).data(), static_cast<std::size_t>(n));
+    whiten(*noise, h, y.data(), static_cast<std::size_t>(n));
   }
   const Eigen::VectorXd x = a.colPivHouseholderQr().solve(y);
   WindowCoefficients c;

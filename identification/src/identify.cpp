@@ -12,6 +12,8 @@ namespace autoshaper::identification {
 namespace {
 
 constexpr double kTwoPi = 2.0 * std::numbers::pi;
+// A fitted component whose envelope falls by less than this over the window is persistent.
+constexpr double kPersistentDecay = 0.05;
 
 bool fail_with(std::string* error, std::string message) {
   if (error) *error = std::move(message);
@@ -44,11 +46,16 @@ struct Context {
   const IdentificationOptions* options;
   Band band;
   double quantization_step;  // 0 unknown
+  ArNoise noise = {};        // the noise model the fit is whitened with (white: none)
 };
 
 struct FitStats {
-  double rss0 = 0.0;  // offset(+drift)-only model
+  double rss0 = 0.0;  // offset(+drift)-only model (whitened with coloured noise)
   std::vector<double> mode_energy;
+  // Each mode's energy after the noise model's whitening filter: its share of the information
+  // (what the significance test weighs against the innovation variance). = mode_energy when
+  // the noise is white.
+  std::vector<double> mode_information;
   std::vector<double> mode_amplitude;  // mean over windows
   double whiteness = 0.0;
   double whiteness_dof = 0.0;
@@ -57,32 +64,45 @@ struct FitStats {
 };
 
 FitStats fit_stats(std::span<const DecayView> views, const RefinerResult& fit, bool drift,
-                   std::size_t lags) {
+                   std::size_t lags, const ArNoise& noise) {
   FitStats s;
   const std::size_t nm = fit.modes.size();
   s.mode_energy.assign(nm, 0.0);
+  s.mode_information.assign(nm, 0.0);
   s.mode_amplitude.assign(nm, 0.0);
   std::vector<double> r;
+  std::vector<std::vector<double>> u(noise.white() ? 0 : nm);
   for (std::size_t w = 0; w < views.size(); ++w) {
     const DecayView& v = views[w];
     double rss0 = 0.0;
-    fit_coefficients(v, {}, drift, &rss0);
+    fit_coefficients(v, {}, drift, &rss0, &noise);
     s.rss0 += rss0;
     const WindowCoefficients& c = fit.windows[w];
     for (std::size_t m = 0; m < nm; ++m) s.mode_amplitude[m] += c.amplitude(m) / static_cast<double>(views.size());
     const std::size_t n = v.time_s.size();
     r.resize(n);
+    for (auto& x : u) x.resize(n);
     for (std::size_t i = 0; i < n; ++i) {
       const double tau = v.time_s[i] - v.start_s;
       double model = c.offset + c.drift * tau;
       for (std::size_t m = 0; m < nm; ++m) {
-        const double u = mode_component(fit.modes[m], c.cos_coeff[m], c.sin_coeff[m], tau);
-        s.mode_energy[m] += u * u;
-        model += u;
+        const double um = mode_component(fit.modes[m], c.cos_coeff[m], c.sin_coeff[m], tau);
+        s.mode_energy[m] += um * um;
+        if (!u.empty()) u[m][i] = um;
+        model += um;
       }
       if (c.harmonic_mode < nm && (c.harmonic_cos != 0.0 || c.harmonic_sin != 0.0))
         model += harmonic_component(fit.modes[c.harmonic_mode], c, tau);
       r[i] = v.value[i] - model;
+    }
+    if (!noise.white()) {
+      // The checks below look at the innovations: what the noise model leaves unexplained.
+      const std::vector<std::uint8_t> h = run_history(v.time_s);
+      whiten(noise, h, r.data(), n);
+      for (std::size_t m = 0; m < nm; ++m) {
+        whiten(noise, h, u[m].data(), n);
+        for (const double x : u[m]) s.mode_information[m] += x * x;
+      }
     }
     // n samples cover n sample periods (a window of exactly two periods holds two cycles).
     const double period = n > 1 ? (v.time_s.back() - v.time_s.front()) / static_cast<double>(n - 1) : 0.0;
@@ -97,7 +117,8 @@ FitStats fit_stats(std::span<const DecayView> views, const RefinerResult& fit, b
         q += (rk / r0) * (rk / r0);
       }
       s.whiteness += static_cast<double>(n) * q;
-      s.whiteness_dof += static_cast<double>(lags);
+      // The AR coefficients were fitted to these residuals: their lags carry no test.
+      s.whiteness_dof += static_cast<double>(lags) - static_cast<double>(std::min(noise.order(), lags - 1));
     }
     const std::size_t quarter = n / 4;
     if (quarter >= 8) {
@@ -108,6 +129,7 @@ FitStats fit_stats(std::span<const DecayView> views, const RefinerResult& fit, b
       if (last > 0.0) s.imbalance = std::max(s.imbalance, std::sqrt(first / last));
     }
   }
+  if (noise.white()) s.mode_information = s.mode_energy;
   return s;
 }
 
@@ -125,6 +147,10 @@ struct Outcome {
   // The fit failed only the residual-structure checks (whiteness, balance, noise floor):
   // everything about the modes themselves passed, the model may be wrong (see fit_chirped).
   bool model_mismatch = false;
+  std::vector<std::size_t> mode_index;  // fit.modes index of each of `modes`
+  std::vector<Disturbance> disturbances;  // fitted components that are not modes
+  bool not_white = false;  // the mismatch was the whiteness check
+  ArNoise noise;           // the noise model of the fit
 };
 
 // Frequency band of an amplitude-dependent mode (DampedMode::chirp_rad) over a window of
@@ -175,16 +201,21 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
   const IdentificationOptions& opt = *ctx.options;
   const ConfidenceOptions& conf = opt.confidence;
   Outcome out;
+  std::string dropped_detail;  // why a mode was dropped in an earlier pass
+  std::optional<RejectionReason> dropped_reason;
   for (int pass = 0; pass <= opt.max_modes + 1; ++pass) {
     out = Outcome{};
-    out.fit = refine_decays(views, init, opt.refiner,
+    RefinerOptions refiner = opt.refiner;
+    refiner.noise = ctx.noise;
+    out.noise = ctx.noise;
+    out.fit = refine_decays(views, init, refiner,
                             chirp ? std::optional<std::size_t>(0) : std::nullopt);
     if (!out.fit.converged) {
       out.reason = RejectionReason::low_confidence;
       out.detail = fmt::format("the refinement failed: {}", out.fit.message);
       return out;
     }
-    out.stats = fit_stats(views, out.fit, opt.refiner.fit_drift, conf.whiteness_lags);
+    out.stats = fit_stats(views, out.fit, opt.refiner.fit_drift, conf.whiteness_lags, ctx.noise);
     const double sigma2 = out.fit.noise_variance;
     const std::size_t n = out.fit.num_samples;
     out.f_thr = f_threshold(conf, n);
@@ -210,7 +241,7 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
       const double f = md.natural_frequency_rad_s / kTwoPi;
       const double zeta = md.damping_ratio;
       const double dof = 2.0 + 2.0 * static_cast<double>(views.size());
-      const double f_mode = sigma2 > 0.0 ? out.stats.mode_energy[m] / dof / sigma2 : 0.0;
+      const double f_mode = sigma2 > 0.0 ? out.stats.mode_information[m] / dof / sigma2 : 0.0;
       double widening = 1.0;
       if (out.quantization_limited && out.stats.mode_amplitude[m] > 0.0) {
         // Empirical (20 Hz, ζ = 0.03, σ_a = 0.02 q, 300 trials each): without widening the ζ
@@ -221,6 +252,23 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
       const Eigen::Matrix2d cov = out.fit.covariance[m] * widening * widening;
       const double zeta_std = std::sqrt(std::max(cov(1, 1), 0.0));
       const double cycles = damped_hz(md) * out.stats.max_duration_s;
+      // Components that are not vibration modes stay in the model and are reported apart: a
+      // persistent vibration (it does not decay over the window: a floor, a fan, present at
+      // rest too) and a non-oscillating transient (damped beyond the gate: a servo loop's tail
+      // without feedforward). No shaper acts on either; left out of the model, they would
+      // refuse the window.
+      if (!(chirp && m == 0) && f_mode >= out.f_thr) {
+        const double decay = zeta * md.natural_frequency_rad_s * out.stats.max_duration_s;
+        const bool persistent = decay < kPersistentDecay && f >= ctx.band.lo_hz && f <= ctx.band.hi_hz;
+        const bool transient = zeta >= conf.max_damping_ratio;
+        if (persistent || transient) {
+          keep.push_back(m);
+          out.disturbances.push_back(Disturbance{
+              persistent ? ComponentKind::persistent : ComponentKind::transient, md,
+              out.stats.mode_amplitude[m]});
+          continue;
+        }
+      }
       std::string why;
       RejectionReason reason = RejectionReason::low_confidence;
       std::optional<ChirpBand> nonlinear;
@@ -284,6 +332,7 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
           e.frequency_std_hz = std::sqrt(std::max(e.covariance(0, 0), 0.0)) / kTwoPi;
         }
         out.modes.push_back(e);
+        out.mode_index.push_back(m);
         out.widening = std::max(out.widening, widening);
       } else if (!first_reason || m == strongest) {
         first_failure = why;
@@ -304,11 +353,25 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
       out.detail = first_failure;
       return out;
     }
+    if (!dropped_reason) {
+      dropped_reason = first_reason;
+      dropped_detail = first_failure;
+    }
     std::vector<DampedMode> next;
     for (const std::size_t m : keep) next.push_back(out.fit.modes[m]);
     init = std::move(next);
   }
   out.fitted = out.fit.modes;
+  if (out.modes.empty()) {
+    std::string what;
+    for (const Disturbance& d : out.disturbances)
+      what += fmt::format("{}{} at {:.3g} Hz (ζ {:.3g})", what.empty() ? "" : ", ", to_string(d.kind),
+                          d.frequency_hz(), d.mode.damping_ratio);
+    out.reason = dropped_reason.value_or(RejectionReason::no_oscillation);
+    out.detail = dropped_reason ? fmt::format("{} (besides: {})", dropped_detail, what)
+                                : fmt::format("no decaying vibration mode; only {}", what);
+    return out;
+  }
 
   // Overall checks.
   const double sigma2 = out.fit.noise_variance;
@@ -335,6 +398,7 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
       mismatch = fmt::format("residuals are not white (portmanteau {:.4g} > {:.4g}): "
                              "unmodelled dynamics or coloured noise",
                              out.stats.whiteness, limit);
+      out.not_white = true;
     }
   }
   // Rounding error vanishes where the signal rests on one count: no balance expected then.
@@ -355,17 +419,16 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
     out.model_mismatch = true;
     return refuse(RejectionReason::low_confidence, std::move(mismatch));
   }
-  // Order by contribution to the residual vibration.
+  // Order by contribution to the residual vibration (of the modes; disturbances apart).
+  auto energy = [&](std::size_t i) { return out.stats.mode_energy[out.mode_index[i]]; };
   double total = 0.0;
-  for (const double e : out.stats.mode_energy) total += e;
+  for (std::size_t i = 0; i < out.modes.size(); ++i) total += energy(i);
   std::vector<std::size_t> order(out.modes.size());
   for (std::size_t i = 0; i < order.size(); ++i) {
     order[i] = i;
-    out.modes[i].contribution = total > 0.0 ? out.stats.mode_energy[i] / total : 0.0;
+    out.modes[i].contribution = total > 0.0 ? energy(i) / total : 0.0;
   }
-  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
-    return out.stats.mode_energy[a] > out.stats.mode_energy[b];
-  });
+  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return energy(a) > energy(b); });
   std::vector<ModeEstimate> sorted;
   for (const std::size_t i : order) sorted.push_back(out.modes[i]);
   out.modes = std::move(sorted);
@@ -393,7 +456,7 @@ std::vector<DampedMode> residual_modes(const DecayView& view, const Outcome& out
   const PencilResult p = matrix_pencil(r, run.sample_period_s, po);
   const DecayView rv{view.start_s, view.time_s, residual};
   double rss_without = 0.0;
-  fit_coefficients(rv, {}, ctx.options->refiner.fit_drift, &rss_without);
+  fit_coefficients(rv, {}, ctx.options->refiner.fit_drift, &rss_without, &ctx.noise);
   for (const PencilMode& pm : p.modes) {
     const bool known = std::any_of(out.fit.modes.begin(), out.fit.modes.end(), [&](const DampedMode& m) {
       return std::abs(m.natural_frequency_rad_s - pm.natural_frequency_rad_s) <
@@ -404,7 +467,8 @@ std::vector<DampedMode> residual_modes(const DecayView& view, const Outcome& out
     // residual to pass the significance gate.
     const DampedMode candidate{pm.natural_frequency_rad_s, pm.damping_ratio};
     double rss_with = 0.0;
-    fit_coefficients(rv, std::span(&candidate, 1), ctx.options->refiner.fit_drift, &rss_with);
+    fit_coefficients(rv, std::span(&candidate, 1), ctx.options->refiner.fit_drift, &rss_with,
+                     &ctx.noise);
     const double f = (rss_without - rss_with) / 4.0 / out.fit.noise_variance;
     if (f >= out.f_thr) found.push_back(candidate);
   }
@@ -431,12 +495,55 @@ Outcome fit_with_search(std::span<const DecayView> views, std::vector<DampedMode
   return out;
 }
 
+// The noise model of a fit's residuals (pooled over its windows, runs broken at gaps).
+ArNoise residual_noise(std::span<const DecayView> views, const RefinerResult& fit,
+                       std::size_t max_order) {
+  std::vector<std::vector<double>> r(views.size());
+  std::vector<std::vector<std::uint8_t>> h(views.size());
+  std::vector<std::span<const double>> rs;
+  std::vector<std::span<const std::uint8_t>> hs;
+  for (std::size_t w = 0; w < views.size() && w < fit.windows.size(); ++w) {
+    const DecayView& v = views[w];
+    r[w].resize(v.time_s.size());
+    for (std::size_t i = 0; i < v.time_s.size(); ++i)
+      r[w][i] = v.value[i] - decay_model(fit.modes, fit.windows[w], v.time_s[i] - v.start_s);
+    h[w] = run_history(v.time_s);
+    rs.emplace_back(r[w]);
+    hs.emplace_back(h[w]);
+  }
+  return estimate_ar_noise(rs, hs, max_order);
+}
+
+// White noise first. When the fit fails only its whiteness check, the noise may be coloured:
+// an AR(p) model of the residuals (order by BIC) whitens a second fit (generalized least
+// squares), whose every gate then looks at the innovations. A missing mode is not hidden by
+// it: the residual balance, the residual-mode search and the F tests still apply.
+Outcome fit_with_noise(std::span<const DecayView> views, const std::vector<DampedMode>& init,
+                       const Context& ctx) {
+  Outcome out = fit_with_search(views, init, ctx);
+  const IdentificationOptions& opt = *ctx.options;
+  if (!(out.reason && out.not_white && opt.max_noise_order > 0 && out.fit.converged &&
+        !out.fit.modes.empty()))
+    return out;
+  ArNoise noise = residual_noise(views, out.fit, opt.max_noise_order);
+  if (noise.white()) return out;
+  Context coloured = ctx;
+  coloured.noise = std::move(noise);
+  Outcome c = fit_with_search(views, out.fit.modes, coloured);
+  // Also when it fails only the residual checks: the amplitude-dependent refit goes on from it.
+  if (!c.reason || (c.model_mismatch && !c.not_white)) return c;
+  out.detail += fmt::format("; refitted with AR({}) noise: {}", c.noise.order(), c.detail);
+  return out;
+}
+
 // A window whose linear fit failed only the residual-structure checks: refit its strongest mode
 // with the phase chirp β (an amplitude-dependent frequency, DampedMode::chirp_rad), the
 // envelope's correction γ and the third harmonic such a restoring force adds. Confident only if
 // the refit passes every gate and the extra terms are significant: their F statistic,
 // (RSS_linear - RSS_chirp) / 4 / σ̂², above the same threshold as a mode's.
-Outcome fit_chirped(const DecayView& view, const Outcome& linear, const Context& ctx) {
+Outcome fit_chirped(const DecayView& view, const Outcome& linear, const Context& base) {
+  Context ctx = base;
+  ctx.noise = linear.noise;  // the noise model the linear fit ended with
   std::vector<DampedMode> init = linear.fit.modes;
   std::size_t strongest = 0;
   for (std::size_t m = 0; m < init.size(); ++m)
@@ -552,6 +659,8 @@ bool IdentificationOptions::is_valid(std::string* error) const {
     return fail_with(error, fmt::format("counts_per_unit must be finite and > 0, got {}",
                                         *counts_per_unit));
   if (max_windows_in_fit < 1) return fail_with(error, "max_windows_in_fit must be >= 1");
+  if (max_noise_order > 8)
+    return fail_with(error, fmt::format("max_noise_order must be in 0..8, got {}", max_noise_order));
   PencilOptions p = pencil;
   p.max_modes = max_modes;
   p.min_frequency_hz = 0.0;
@@ -603,7 +712,7 @@ DecayEstimate estimate_decay(const FreeDecay& decay, const IdentificationOptions
   for (const PencilMode& m : pencil.modes) init.push_back({m.natural_frequency_rad_s, m.damping_ratio});
   const Context ctx{&options, band, est.quantization_step};
   const DecayView view = view_of(decay);
-  Outcome out = fit_with_search(std::span<const DecayView>(&view, 1), init, ctx);
+  Outcome out = fit_with_noise(std::span<const DecayView>(&view, 1), init, ctx);
   // Only windows the linear model fails pay for the second fit.
   if (out.reason && out.model_mismatch && ctx.options->confidence.fit_amplitude_dependence) {
     Outcome chirped = fit_chirped(view, out, ctx);
@@ -614,6 +723,8 @@ DecayEstimate estimate_decay(const FreeDecay& decay, const IdentificationOptions
     }
   }
   est.noise_std = std::sqrt(out.fit.noise_variance);
+  est.noise = out.noise;
+  est.disturbances = out.disturbances;
   est.f_statistic = out.f_statistic;
   est.f_threshold = out.f_thr;
   est.quantization_limited = out.quantization_limited;
@@ -806,7 +917,16 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
     sorted_used.push_back(used[i]);
   }
   const Context ctx{&options, band_for(options, min_dt), q};
-  Outcome out = fit_with_search(sorted_views, joint_init, ctx);
+  // The disturbances (persistent vibrations, servo tails) of the strongest window: the same
+  // machine shows them after every move.
+  const DecayEstimate* strongest = nullptr;
+  for (std::size_t w : sorted_used)
+    if (!strongest || estimates[w].f_statistic > strongest->f_statistic) strongest = &estimates[w];
+  if (strongest)
+    for (const Disturbance& d : strongest->disturbances) joint_init.push_back(d.mode);
+  Outcome out = fit_with_noise(sorted_views, joint_init, ctx);
+  result.noise = out.noise;
+  result.disturbances = out.disturbances;
   result.noise_std = std::sqrt(out.fit.noise_variance);
   result.quantization_step = q;
   result.quantization_limited = out.quantization_limited;
@@ -954,5 +1074,19 @@ IdentificationResult identify(const Recording& recording, const IdentificationOp
   }
   return id.finish();
 }
+
+}  // namespace autoshaper::identification
+
+namespace autoshaper::identification {
+
+std::string_view to_string(ComponentKind kind) {
+  switch (kind) {
+    case ComponentKind::persistent: return "persistent vibration";
+    case ComponentKind::transient: return "non-oscillating transient";
+  }
+  return "?";
+}
+
+double Disturbance::frequency_hz() const { return mode.natural_frequency_rad_s / (2.0 * std::numbers::pi); }
 
 }  // namespace autoshaper::identification

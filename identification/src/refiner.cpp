@@ -38,12 +38,14 @@ class WindowCost final : public ceres::CostFunction {
   // one), its third harmonic two more linear coefficients (see chirped_mode); the other modes
   // are linear.
   WindowCost(const DecayView& window, std::size_t modes, bool fit_drift, double max_zeta,
-             std::size_t chirp_mode)
+             std::size_t chirp_mode, const ArNoise& noise)
       : window_(window),
         modes_(modes),
         drift_(fit_drift),
         max_zeta_(max_zeta),
-        chirp_mode_(chirp_mode) {
+        chirp_mode_(chirp_mode),
+        noise_(noise) {
+    if (!noise_.white()) history_ = run_history(window.time_s);
     set_num_residuals(static_cast<int>(window.time_s.size()));
     for (std::size_t m = 0; m < modes; ++m) mutable_parameter_block_sizes()->push_back(2);
     mutable_parameter_block_sizes()->push_back(static_cast<int>(linear_size()));
@@ -105,6 +107,19 @@ class WindowCost final : public ceres::CostFunction {
       }
       residuals[i] = s - window_.value[i];
     }
+    if (!noise_.white()) {
+      // Generalized least squares: the same whitening filter on residuals and Jacobian columns.
+      whiten(noise_, history_, residuals, n);
+      if (jacobians) {
+        for (std::size_t m = 0; m < modes_; ++m)
+          if (jacobians[m])
+            for (std::size_t c = 0; c < 2; ++c) whiten(noise_, history_, jacobians[m] + c, n, 2);
+        if (jacobians[modes_])
+          for (std::size_t c = 0; c < nl; ++c) whiten(noise_, history_, jacobians[modes_] + c, n, nl);
+        if (chirp_mode_ < modes_ && jacobians[modes_ + 1])
+          for (std::size_t c = 0; c < 2; ++c) whiten(noise_, history_, jacobians[modes_ + 1] + c, n, 2);
+      }
+    }
     return true;
   }
 
@@ -160,6 +175,8 @@ class WindowCost final : public ceres::CostFunction {
   bool drift_;
   double max_zeta_;
   std::size_t chirp_mode_;  // >= modes_: none
+  ArNoise noise_;
+  std::vector<std::uint8_t> history_;  // run history of the samples (coloured noise only)
 };
 
 }  // namespace
@@ -192,7 +209,8 @@ RefinerResult refine_decays(std::span<const DecayView> windows,
   problem_options.cost_function_ownership = ceres::TAKE_OWNERSHIP;
   ceres::Problem problem(problem_options);
   for (std::size_t w = 0; w < windows.size(); ++w) {
-    const WindowCoefficients c0 = fit_coefficients(windows[w], initial, options.fit_drift);
+    const WindowCoefficients c0 =
+        fit_coefficients(windows[w], initial, options.fit_drift, nullptr, &options.noise);
     for (std::size_t m = 0; m < nm; ++m) {
       linear[w][2 * m] = c0.cos_coeff[m];
       linear[w][2 * m + 1] = c0.sin_coeff[m];
@@ -205,7 +223,7 @@ RefinerResult refine_decays(std::span<const DecayView> windows,
     blocks.push_back(linear[w].data());
     if (chirped) blocks.push_back(chirp.data());
     auto* cost = new WindowCost(windows[w], nm, options.fit_drift, options.max_damping_ratio,
-                                chirp_index);
+                                chirp_index, options.noise);
     costs.push_back(cost);
     problem.AddResidualBlock(cost, nullptr, blocks);
   }

@@ -5,6 +5,7 @@ autoshaper_test(can_io_tests
     frame_test.cpp
     in_process_bus_test.cpp
     options_test.cpp
+    sample_clock_test.cpp
     transmit_queue_test.cpp
   LIBS autoshaper::can_io autoshaper::test_allocation_counter
   LABELS can_io

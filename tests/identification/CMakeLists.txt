@@ -9,6 +9,7 @@ autoshaper_test(identification_tests
     csv_reader_test.cpp
     baselines_test.cpp
     nonlinear_test.cpp
+    noise_model_test.cpp
   LIBS autoshaper::identification
   LABELS identification)
 

@@ -30,10 +30,15 @@ FreeDecay synth_decay(const std::vector<SynthMode>& modes, const SynthOptions& o
   d.start_s = o.start_s;
   d.rest_position = o.rest_position;
   const auto n = static_cast<std::size_t>(std::llround(o.duration_s * o.sample_rate_hz));
+  const double innovation = std::sqrt(1.0 - o.noise_ar1 * o.noise_ar1);
+  double coloured = 0.0;
   for (std::size_t k = 0; k < n; ++k) {
     const double jitter = o.jitter_s * (2.0 * uni(rng) - 1.0);
     const double drop = uni(rng);
-    const double e = noise(rng);
+    // AR(1) with the stationary variance noise_std² (white when φ = 0); dropped frames do not
+    // stop the noise process.
+    coloured = k == 0 ? noise(rng) : o.noise_ar1 * coloured + innovation * noise(rng);
+    const double e = coloured;
     double tau = static_cast<double>(k) / o.sample_rate_hz + (k > 0 ? jitter : 0.0);
     if (k > 0 && drop < o.drop_fraction) continue;
     double x = o.rest_position + signal(modes, o, tau) + o.noise_std * e;

@@ -20,7 +20,8 @@ struct SynthMode {
 struct SynthOptions {
   double sample_rate_hz = 1000.0;
   double duration_s = 1.0;
-  double noise_std = 0.01;
+  double noise_std = 0.01;     // stationary std of the noise
+  double noise_ar1 = 0.0;      // AR(1) colour φ of the noise, per sample (0: white)
   double jitter_s = 0.0;       // uniform ±jitter_s on each timestamp
   double drop_fraction = 0.0;  // frames dropped at random
   double quantization = 0.0;   // round to this step (0: none)

@@ -80,15 +80,36 @@ std::string le32(std::int32_t v) {
   return fmt::format("{:02X}{:02X}{:02X}{:02X}", u & 0xFF, (u >> 8) & 0xFF, (u >> 16) & 0xFF, u >> 24);
 }
 
-void write_candump(const fs::path& path, const std::vector<Sample>& samples, double cpu, int node = 1) {
+// How the log was captured: the TPDO's latency after its SYNC (uniform in [lo, hi]), the
+// adapter's timestamp batches (0: exact kernel timestamps), the interfaces the same traffic is
+// logged on (candump -L any with one node on two buses).
+struct Capture {
+  double latency_lo_s = 120e-6, latency_hi_s = 120e-6;
+  double batch_s = 0.0;
+  double batch_phase_s = 0.37e-3;  // where the adapter's batches end relative to the SYNCs
+  std::vector<std::string> interfaces = {"can0"};
+  unsigned seed = 3;
+};
+
+void write_candump(const fs::path& path, const std::vector<Sample>& samples, double cpu, int node = 1,
+                   const Capture& c = {}) {
   std::ofstream out(path);
   const double t0 = 1765600000.0;
+  std::mt19937 rng(c.seed);
+  std::uniform_real_distribution<double> latency(c.latency_lo_s, c.latency_hi_s);
+  auto stamp = [&](double t) {
+    return c.batch_s > 0.0 ? std::ceil((t - c.batch_phase_s) / c.batch_s) * c.batch_s + c.batch_phase_s : t;
+  };
   for (const Sample& s : samples) {
     const auto target = static_cast<std::int32_t>(std::lround(s.target * cpu));
     const auto pos = static_cast<std::int32_t>(std::lround(s.measured * cpu));
-    out << fmt::format("({:.6f}) can0 080#\n", t0 + s.t);
-    out << fmt::format("({:.6f}) can0 {:03X}#0F00{}\n", t0 + s.t + 50e-6, 0x200 + node, le32(target));
-    if (!s.dropped) out << fmt::format("({:.6f}) can0 {:03X}#3700{}\n", t0 + s.t + 120e-6, 0x180 + node, le32(pos));
+    const double reply = latency(rng);
+    for (const std::string& iface : c.interfaces) {
+      out << fmt::format("({:.6f}) {} 080#\n", stamp(t0 + s.t), iface);
+      out << fmt::format("({:.6f}) {} {:03X}#0F00{}\n", stamp(t0 + s.t + 50e-6), iface, 0x200 + node, le32(target));
+      if (!s.dropped)
+        out << fmt::format("({:.6f}) {} {:03X}#3700{}\n", stamp(t0 + s.t + reply), iface, 0x180 + node, le32(pos));
+    }
   }
 }
 
@@ -128,7 +149,10 @@ class IdentifyCommand : public ::testing::Test {
                                                    ::testing::UnitTest::GetInstance()->current_test_info()->name());
     fs::create_directories(dir_);
   }
-  void TearDown() override { fs::remove_all(dir_); }
+  // AUTOSHAPER_KEEP_TEST_FILES=1 keeps the logs for a look by hand.
+  void TearDown() override {
+    if (!std::getenv("AUTOSHAPER_KEEP_TEST_FILES")) fs::remove_all(dir_);
+  }
 };
 
 TEST_F(IdentifyCommand, RecoversTheModeFromACandumpLog) {
@@ -293,6 +317,99 @@ TEST_F(IdentifyCommand, ATruncatedLastLineFailsStrictlyAndIsSkippedLeniently) {
       EXPECT_EQ(j["windows_used"], ref["windows_used"]);
     }
   }
+}
+
+// A fine encoder on a ringing axis: the position changes by about 16 counts per 100 µs while it
+// rings, so the TPDO's receive-time jitter is a position error far above the encoder noise.
+Machine lively_machine() {
+  Machine m;
+  m.frequency_hz = 12.0;
+  m.damping = 0.02;
+  m.counts_per_unit = 100000.0;  // 10 nm counts: a linear encoder
+  m.noise_counts = 0.5;
+  return m;
+}
+
+nlohmann::json identify_json(const fs::path& log, const std::string& extra, int expected_exit, CommandRun* run = nullptr) {
+  const CommandRun r = run_command(fmt::format("identify {} --counts-per-unit 100000 --json {}", log.string(), extra));
+  if (run) *run = r;
+  EXPECT_EQ(r.exit_code, expected_exit) << r.err << r.out.substr(0, 3000);
+  return r.out.empty() ? nlohmann::json() : nlohmann::json::parse(r.out);
+}
+
+TEST_F(IdentifyCommand, JitteredRepliesAreSampledAtTheirSyncTime) {
+  const Machine m = lively_machine();
+  const fs::path log = dir_ / "jitter.log";
+  Capture c;
+  c.latency_lo_s = 60e-6;
+  c.latency_hi_s = 200e-6;
+  write_candump(log, simulate(m), m.counts_per_unit, 1, c);
+  const auto j = identify_json(log, "", 0);
+  ASSERT_GE(j["modes"].size(), 1u);
+  EXPECT_NEAR(j["modes"][0]["frequency_hz"].get<double>(), m.frequency_hz, 0.002 * m.frequency_hz);
+  EXPECT_NEAR(j["modes"][0]["damping_ratio"].get<double>(), m.damping, 0.1 * m.damping);
+  EXPECT_EQ(j["time_base"]["mode"], "sync");
+  EXPECT_NEAR(j["time_base"]["mean_reply_latency_s"].get<double>(), 130e-6, 10e-6);
+  EXPECT_NEAR(j["time_base"]["sync_period_s"].get<double>(), 1e-3, 1e-7);
+  // The receive times put the ringing position at the wrong instants: refused.
+  const auto receive = identify_json(log, "--time-base receive", 3);
+  EXPECT_TRUE(receive["modes"].empty());
+}
+
+TEST_F(IdentifyCommand, BatchedTimestampsAreRebuiltFromTheSyncGrid) {
+  const Machine m = lively_machine();
+  const fs::path log = dir_ / "batched.log";
+  Capture c;
+  c.batch_s = 1e-3;
+  c.latency_lo_s = 300e-6;
+  c.latency_hi_s = 900e-6;  // replies in the SYNC's batch or the next one
+  write_candump(log, simulate(m), m.counts_per_unit, 1, c);
+  const auto j = identify_json(log, "", 0);
+  ASSERT_GE(j["modes"].size(), 1u);
+  EXPECT_NEAR(j["modes"][0]["frequency_hz"].get<double>(), m.frequency_hz, 0.002 * m.frequency_hz);
+  EXPECT_NEAR(j["modes"][0]["damping_ratio"].get<double>(), m.damping, 0.15 * m.damping);
+  EXPECT_EQ(j["time_base"]["mode"], "sync-grid");
+  EXPECT_TRUE(j["time_base"]["batched_timestamps"].get<bool>());
+  identify_json(log, "--time-base receive", 3);
+}
+
+TEST_F(IdentifyCommand, ALogOfTwoBusesNeedsTheInterface) {
+  const Machine m;
+  const fs::path log = dir_ / "two-buses.log";
+  Capture c;
+  c.interfaces = {"can0", "can1"};
+  write_candump(log, simulate(m), m.counts_per_unit, 1, c);
+  CommandRun r = run_command(fmt::format("identify {}", log.string()));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("node 1 appears on 2 interfaces (can0, can1): choose one with --interface"), std::string::npos) << r.err;
+  r = run_command(fmt::format("identify {} --interface can1 --counts-per-unit 1000 --json", log.string()));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_NEAR(j["modes"][0]["frequency_hz"].get<double>(), m.frequency_hz, 0.01);
+  r = run_command(fmt::format("identify {} --interface can7", log.string()));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--interface can7: not in"), std::string::npos) << r.err;
+}
+
+TEST_F(IdentifyCommand, CandumpScreenOutputIsNamedAsTheWrongFormat) {
+  const fs::path log = dir_ / "screen.log";
+  std::ofstream(log) << "  can0  080   [0]\n  can0  181   [6]  37 00 10 27 00 00\n";
+  const CommandRun r = run_command(fmt::format("identify {}", log.string()));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("no line is a candump log line"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("candump -l"), std::string::npos) << r.err;
+}
+
+TEST_F(IdentifyCommand, BadTimeBaseFlagsAreNamed) {
+  const Machine m;
+  const fs::path log = dir_ / "machine.log";
+  write_candump(log, simulate(m), m.counts_per_unit);
+  CommandRun r = run_command(fmt::format("identify {} --time-base grid", log.string()));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--time-base must be auto, receive, sync or sync-grid, got 'grid'"), std::string::npos) << r.err;
+  r = run_command(fmt::format("identify {} --sample-offset-s 5", log.string()));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--sample-offset-s must be within"), std::string::npos) << r.err;
 }
 
 }  // namespace

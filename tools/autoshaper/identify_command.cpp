@@ -18,6 +18,7 @@
 #include <fmt/format.h>
 
 #include "autoshaper/can_io/candump.hpp"
+#include "autoshaper/can_io/sample_clock.hpp"
 #include "autoshaper/identification/csv_reader.hpp"
 #include "autoshaper/identification/identify.hpp"
 #include "autoshaper/shaping/robust_design.hpp"
@@ -43,6 +44,9 @@ struct IdentifyOptions {
   bool strict = false;
   bool json = false;
   std::string plot;
+  std::string interface;           // empty: the one the node is on
+  std::string time_base = "auto";  // auto | receive | sync | sync-grid
+  double sample_offset_s = 0.0;
 };
 
 // Where a signal sits in a CAN frame: COB-ID, byte offset, type, scale.
@@ -146,24 +150,175 @@ struct Counters {
   }
 };
 
+// What the first records of a log say about its time base: which interfaces carry the node,
+// whether the bus has SYNC and the signal follows it, and whether the timestamps come in batches.
+struct LogSurvey {
+  std::set<std::string> node_interfaces;  // interfaces with the node's RPDO1 or signal
+  std::uint64_t syncs = 0;
+  std::uint64_t signal_frames = 0;
+  std::uint64_t records = 0;
+  std::uint64_t tied = 0;      // records with the same timestamp as the one before
+  std::uint64_t on_ms = 0;     // records whose timestamp is a whole millisecond
+  bool batched() const {
+    return records >= 100 && (static_cast<double>(tied) > 0.2 * static_cast<double>(records) ||
+                              static_cast<double>(on_ms) > 0.9 * static_cast<double>(records));
+  }
+  // A synchronous signal: about one frame per SYNC (or one per n SYNCs), not several.
+  bool signal_follows_sync() const {
+    return syncs >= 10 && static_cast<double>(signal_frames) <= 1.3 * static_cast<double>(syncs);
+  }
+};
+
+bool is_sync_frame(const can_io::CanFrame& f) {
+  return f.id == 0x080 && !f.extended && !f.remote && !f.error && !f.fd && f.len <= 1;
+}
+
+// The time base of a log: the SYNC timeline and the node's synchronous signal, or receive times.
+struct TimeBaseState {
+  can_io::TimeBase base = can_io::TimeBase::receive;
+  std::string why;  // how the base was chosen
+  bool batched = false;
+  std::optional<can_io::SyncTimeline> timeline;
+  std::optional<can_io::SynchronousStream> stream;
+};
+
 void read_candump(std::istream& in, const IdentifyOptions& o, const SignalSpec& signal,
-                  id::StreamingIdentifier& ident, Counters& n, Progress& progress) {
+                  id::StreamingIdentifier& ident, Counters& n, Progress& progress,
+                  TimeBaseState& tb) {
   can_io::CandumpReader reader(in, {.strict = o.strict});
-  can_io::CandumpRecord rec;
   const std::uint32_t rpdo1 = 0x200u + static_cast<std::uint32_t>(o.node);
-  double last_target_t = -1e300, last_measured_t = -1e300;
-  const double scale = 1.0 / o.counts_per_unit;
-  for (;;) {
+  auto read_one = [&](can_io::CandumpRecord& rec) {
     can_io::CandumpParseError error;
     const can_io::ReadStatus st = reader.read(rec, &error);
-    if (st == can_io::ReadStatus::end_of_input) break;
     if (st == can_io::ReadStatus::malformed) throw UsageError(fmt::format("{}: {}", o.file, error.to_string()));
     if (st == can_io::ReadStatus::stream_error) throw std::runtime_error(fmt::format("{}: read error", o.file));
+    return st == can_io::ReadStatus::record;
+  };
+
+  // Survey the first records (kept, then processed like the rest), to choose the time base.
+  constexpr std::size_t kSurveyRecords = 20000;
+  std::vector<can_io::CandumpRecord> head;
+  LogSurvey survey;
+  {
+    can_io::CandumpRecord rec;
+    std::int64_t last_ns = -1;
+    while (head.size() < kSurveyRecords && read_one(rec)) {
+      const can_io::CanFrame& f = rec.frame;
+      const bool on_interface = o.interface.empty() || rec.interface == o.interface;
+      if (!f.extended && (f.id == rpdo1 || f.id == signal.cob_id)) survey.node_interfaces.insert(rec.interface);
+      if (on_interface) {
+        const std::int64_t ns = rec.timestamp.count();
+        ++survey.records;
+        if (ns == last_ns) ++survey.tied;
+        if (ns % 1'000'000 == 0) ++survey.on_ms;
+        last_ns = ns;
+        if (is_sync_frame(f)) ++survey.syncs;
+        if (!f.extended && f.id == signal.cob_id) ++survey.signal_frames;
+      }
+      head.push_back(rec);
+    }
+  }
+  if (reader.stats().records == 0 && reader.stats().malformed_lines > 0) {
+    const std::string first = reader.skipped().empty() ? std::string() : reader.skipped().front().to_string();
+    throw UsageError(fmt::format(
+        "{}: no line is a candump log line ({} lines skipped; first: {}). autoshaper reads the log "
+        "format of `candump -l` or `candump -L` (\"(1436509052.249713) can0 185#...\"), not "
+        "candump's screen output",
+        o.file, reader.stats().malformed_lines, first));
+  }
+  if (o.interface.empty() && survey.node_interfaces.size() > 1) {
+    std::string names;
+    for (const auto& s : survey.node_interfaces) names += (names.empty() ? "" : ", ") + s;
+    throw UsageError(fmt::format("{}: node {} appears on {} interfaces ({}): choose one with --interface",
+                                 o.file, o.node, survey.node_interfaces.size(), names));
+  }
+  if (!o.interface.empty() && !head.empty()) {
+    std::set<std::string> all;
+    for (const auto& r : head) all.insert(r.interface);
+    auto list = [](const std::set<std::string>& names) {
+      std::string text;
+      for (const auto& name : names) text += (text.empty() ? "" : ", ") + name;
+      return text;
+    };
+    if (!all.contains(o.interface))
+      throw UsageError(fmt::format("--interface {}: not in '{}' (interfaces: {})", o.interface, o.file, list(all)));
+    if (!survey.node_interfaces.empty() && !survey.node_interfaces.contains(o.interface))
+      throw UsageError(fmt::format("--interface {}: node {} is not on it (it is on {})", o.interface, o.node,
+                                   list(survey.node_interfaces)));
+  }
+  std::string interface = o.interface;
+  if (interface.empty() && !survey.node_interfaces.empty()) interface = *survey.node_interfaces.begin();
+
+  // The time base.
+  tb.batched = survey.batched();
+  if (o.time_base == "auto") {
+    if (!survey.signal_follows_sync()) {
+      tb.base = can_io::TimeBase::receive;
+      tb.why = survey.syncs < 10 ? "no SYNC on the bus: receive times"
+                                 : "the signal is not synchronous (more frames than SYNCs): receive times";
+    } else if (tb.batched) {
+      tb.base = can_io::TimeBase::sync_grid;
+      tb.why = "timestamps come in batches: the SYNC grid rebuilt from the SYNC sequence";
+    } else {
+      tb.base = can_io::TimeBase::sync;
+      tb.why = "synchronous PDOs: each sample at the time of its SYNC";
+    }
+  } else {
+    tb.base = *can_io::time_base_from_string(o.time_base);
+    tb.why = "as asked (--time-base)";
+    if (tb.base != can_io::TimeBase::receive && survey.syncs == 0 && !head.empty()) {
+      throw UsageError(fmt::format("--time-base {}: no SYNC (0x080) frames in the first {} records of '{}'",
+                                   o.time_base, head.size(), o.file));
+    }
+  }
+  const bool synced = tb.base != can_io::TimeBase::receive;
+  if (synced) {
+    can_io::SyncTimelineOptions so;
+    so.time_base = tb.base;
+    so.sample_offset_s = o.sample_offset_s;
+    tb.timeline.emplace(so);
+    tb.stream.emplace(*tb.timeline);
+  }
+
+  double last_target_t = -1e300, last_measured_t = -1e300;
+  const double scale = 1.0 / o.counts_per_unit;
+  std::size_t line = 0;
+  auto backwards = [&](double t, double& last) {
+    if (t >= last) {
+      last = t;
+      return false;
+    }
+    if (o.strict) {
+      throw UsageError(fmt::format("{}: line {}: timestamp {:.6f} goes back in time (previous {:.6f})",
+                                   o.file, line, t, last));
+    }
+    if (n.backwards++ == 0) n.first_backwards_line = line;
+    return true;
+  };
+  auto push_measured = [&](double t, double value) {
+    if (backwards(t, last_measured_t)) return;
+    n.saw(t);
+    ident.push_measured(t, value);
+    ++n.measurements;
+  };
+  auto handle = [&](const can_io::CandumpRecord& rec) {
     const can_io::CanFrame& f = rec.frame;
+    line = rec.line;
     if ((n.targets + n.measurements) % 4096 == 0) progress.update(in.tellg() < 0 ? 0 : static_cast<std::uintmax_t>(in.tellg()), ident.windows_seen());
-    if (f.extended || f.remote || f.error || f.fd) continue;
+    if (!interface.empty() && rec.interface != interface) {
+      if (!f.extended && (f.id == rpdo1 || f.id == signal.cob_id) && o.interface.empty()) {
+        throw UsageError(fmt::format("{}: line {}: node {} appears on interface {} too (first on {}): choose one with --interface",
+                                     o.file, rec.line, o.node, rec.interface, interface));
+      }
+      return;
+    }
+    if (f.extended || f.remote || f.error || f.fd) return;
     if (f.id >= 0x181 && f.id <= 0x1FF) n.nodes_seen.insert(static_cast<int>(f.id - 0x180));
     const double t = static_cast<double>(rec.timestamp.count()) * 1e-9;
+    if (synced && is_sync_frame(f)) {
+      tb.timeline->on_sync(t, f.len == 1 ? std::optional<std::uint8_t>(f.data[0]) : std::nullopt);
+      return;
+    }
     auto bad_length = [&](std::size_t need) {
       if (f.len >= need) return false;
       if (o.strict) {
@@ -173,30 +328,39 @@ void read_candump(std::istream& in, const IdentifyOptions& o, const SignalSpec& 
       if (n.wrong_length++ == 0) n.first_wrong_length_line = rec.line;
       return true;
     };
-    auto backwards = [&](double& last) {
-      if (t >= last) {
-        last = t;
-        return false;
-      }
-      if (o.strict) {
-        throw UsageError(fmt::format("{}: line {}: timestamp {:.6f} goes back in time (previous {:.6f})",
-                                     o.file, rec.line, t, last));
-      }
-      if (n.backwards++ == 0) n.first_backwards_line = rec.line;
-      return true;
-    };
-    if (f.id == rpdo1 || f.id == signal.cob_id) n.saw(t);
     if (f.id == rpdo1) {
-      if (bad_length(6) || backwards(last_target_t)) continue;
+      if (bad_length(6)) return;
       const auto target = static_cast<std::int32_t>(static_cast<std::uint32_t>(f.data[2]) | static_cast<std::uint32_t>(f.data[3]) << 8 |
                                                     static_cast<std::uint32_t>(f.data[4]) << 16 | static_cast<std::uint32_t>(f.data[5]) << 24);
-      ident.push_target(t, target * scale);
+      double tt = t;
+      if (synced) {
+        // A set-point sent after SYNC k is taken at SYNC k+1 (CSP).
+        if (!tb.timeline->has_sync()) return;
+        tt = *tb.timeline->time_of(tb.timeline->latest_index()) + tb.timeline->period_s();
+      }
+      if (backwards(tt, last_target_t)) return;
+      n.saw(tt);
+      ident.push_target(tt, target * scale);
       ++n.targets;
     } else if (f.id == signal.cob_id) {
-      if (bad_length(signal.offset + signal.size()) || backwards(last_measured_t)) continue;
-      ident.push_measured(t, extract(f, signal) * scale);
-      ++n.measurements;
+      if (bad_length(signal.offset + signal.size())) return;
+      const double value = extract(f, signal) * scale;
+      if (!synced) {
+        push_measured(t, value);
+        return;
+      }
+      can_io::TimedSample s;
+      if (tb.stream->push(t, value, s)) push_measured(s.time_s, s.value);
     }
+  };
+  for (const auto& rec : head) handle(rec);
+  head.clear();
+  head.shrink_to_fit();
+  can_io::CandumpRecord rec;
+  while (read_one(rec)) handle(rec);
+  if (synced) {
+    can_io::TimedSample s;
+    if (tb.stream->flush(s)) push_measured(s.time_s, s.value);
   }
   n.skipped_lines = reader.stats().malformed_lines;
   for (const auto& e : reader.skipped()) n.skipped.push_back(e.to_string());
@@ -220,6 +384,48 @@ void read_csv(std::istream& in, const IdentifyOptions& o, id::StreamingIdentifie
   } catch (const id::CsvError& e) {
     throw UsageError(fmt::format("{}: {}", o.file, e.what()));
   }
+}
+
+nlohmann::json time_base_json(const TimeBaseState& tb) {
+  nlohmann::json j = {{"mode", std::string(can_io::to_string(tb.base))}, {"why", tb.why}, {"batched_timestamps", tb.batched}};
+  if (tb.timeline) {
+    const auto& ts = tb.timeline->stats();
+    const auto& ss = tb.stream->stats();
+    j["sync_period_s"] = ts.period_s;
+    j["sample_offset_s"] = tb.timeline->options().sample_offset_s;
+    j["mean_reply_latency_s"] = tb.stream->mean_latency_s();
+    j["syncs"] = ts.syncs;
+    j["missing_syncs"] = ts.missing_syncs;
+    j["grid_restarts"] = ts.resyncs;
+    j["bunched_replies"] = ss.bunched;
+    j["dropped_before_first_sync"] = ss.before_sync;
+    j["dropped_extra_replies"] = ss.duplicates;
+  }
+  return j;
+}
+
+nlohmann::json noise_json(const id::ArNoise& noise, double innovation_std) {
+  nlohmann::json j = {{"kind", noise.white() ? "white" : "autoregressive"}, {"innovation_std", innovation_std}};
+  if (!noise.white()) {
+    j["ar"] = noise.ar;
+    j["process_std"] = std::sqrt(noise.process_variance);
+  }
+  return j;
+}
+
+std::string time_base_text(const TimeBaseState& tb) {
+  std::string s = fmt::format("{} ({})", can_io::to_string(tb.base), tb.why);
+  if (tb.timeline) {
+    const auto& ts = tb.timeline->stats();
+    const auto& ss = tb.stream->stats();
+    s += fmt::format("; SYNC period {:.4g} ms, replies {:.0f} µs after SYNC on average", 1e3 * ts.period_s,
+                     1e6 * tb.stream->mean_latency_s());
+    if (ss.bunched) s += fmt::format(", {} late replies put on their own SYNC", ss.bunched);
+    if (ts.missing_syncs) s += fmt::format(", {} SYNCs missing", ts.missing_syncs);
+    if (ts.resyncs) s += fmt::format(", grid restarted {} times", ts.resyncs);
+    if (ss.duplicates) s += fmt::format(", {} extra replies dropped", ss.duplicates);
+  }
+  return s;
 }
 
 void plot_fits(const id::IdentificationResult& r, double t0, const std::string& path) {
@@ -280,6 +486,15 @@ int run_identify(const IdentifyOptions& o, const CLI::App& cmd) {
     throw UsageError(fmt::format("--plot: '{}' must end in .png or .svg", o.plot));
   }
   const SignalSpec signal = parse_signal(o.signal, o.node);
+  if (o.time_base != "auto" && !can_io::time_base_from_string(o.time_base)) {
+    throw UsageError(fmt::format("--time-base must be auto, receive, sync or sync-grid, got '{}'", o.time_base));
+  }
+  if (!(std::isfinite(o.sample_offset_s) && std::abs(o.sample_offset_s) <= 1.0)) {
+    throw UsageError(fmt::format("--sample-offset-s must be within ±1 s, got {}", o.sample_offset_s));
+  }
+  if (format == "csv" && (!o.interface.empty() || o.time_base != "auto")) {
+    throw UsageError("--interface and --time-base apply to candump logs; a CSV file has its own time column");
+  }
   if (format == "csv" && cmd.count("--signal") > 0 && o.signal != "position") {
     throw UsageError("--signal applies to candump logs; a CSV file has its measured column");
   }
@@ -300,9 +515,10 @@ int run_identify(const IdentifyOptions& o, const CLI::App& cmd) {
 
   id::StreamingIdentifier ident(options);
   Counters n;
+  TimeBaseState tb;
   Progress progress(ec ? 0 : size);
   if (format == "candump") {
-    read_candump(in, o, signal, ident, n, progress);
+    read_candump(in, o, signal, ident, n, progress, tb);
   } else {
     read_csv(in, o, ident, n, progress);
   }
@@ -359,6 +575,16 @@ int run_identify(const IdentifyOptions& o, const CLI::App& cmd) {
                         {"skipped_lines", n.skipped_lines},
                         {"wrong_length_frames", n.wrong_length},
                         {"backwards_timestamps", n.backwards}};
+    if (format == "candump") j["time_base"] = time_base_json(tb);
+    j["noise_model"] = noise_json(r.noise, r.noise_std);
+    nlohmann::json disturbances = nlohmann::json::array();
+    for (const auto& d : r.disturbances) {
+      disturbances.push_back({{"kind", d.kind == id::ComponentKind::persistent ? "persistent" : "transient"},
+                              {"frequency_hz", d.frequency_hz()},
+                              {"damping_ratio", d.mode.damping_ratio},
+                              {"amplitude", d.amplitude}});
+    }
+    j["disturbances"] = disturbances;
     j["recommended_shaper"] = recommended ? tools::to_json(*recommended) : nlohmann::json(nullptr);
     if (!r.confident()) j["no_confidence_reason"] = r.no_confidence_reason;
     if (!recommendation_note.empty()) j["recommendation_note"] = recommendation_note;
@@ -377,6 +603,16 @@ int run_identify(const IdentifyOptions& o, const CLI::App& cmd) {
     }
     for (const auto& w : r.windows_rejected) {
       std::printf("  rejected decay at %.3f s: %s (%s)\n", w.start_s - n.first_time_s, std::string(id::to_string(w.reason)).c_str(), w.detail.c_str());
+    }
+    if (format == "candump") std::printf("  time base: %s\n", time_base_text(tb).c_str());
+    if (!r.noise.white()) {
+      std::string phi;
+      for (const double a : r.noise.ar) phi += fmt::format("{}{:.3f}", phi.empty() ? "" : ", ", a);
+      std::printf("  noise: coloured, AR(%zu) with φ = %s (fitted by generalized least squares)\n", r.noise.order(), phi.c_str());
+    }
+    for (const auto& d : r.disturbances) {
+      std::printf("  also fitted, not shaped: %s at %.4g Hz (ζ %.3g, amplitude %.4g)\n",
+                  std::string(id::to_string(d.kind)).c_str(), d.frequency_hz(), d.mode.damping_ratio, d.amplitude);
     }
     for (const auto& note : r.notes) std::printf("  note: %s\n", note.c_str());
     if (recommended) {
@@ -417,6 +653,15 @@ void add_identify_command(CLI::App& app, Runner& run) {
   cmd->add_option("--min-frequency-hz", o->min_frequency_hz, "Lowest frequency of interest")->capture_default_str();
   cmd->add_option("--max-frequency-hz", o->max_frequency_hz, "Highest frequency of interest (0: 0.45 × sample rate)");
   cmd->add_option("--vibration-tolerance", o->tolerance, "Tolerance for the recommended shaper")->capture_default_str();
+  cmd->add_option("--interface", o->interface,
+                  "The bus to read in a log of several (candump -L any); default: the one the node is on");
+  cmd->add_option("--time-base", o->time_base,
+                  "Sample times: auto (SYNC times when the signal is synchronous, the rebuilt SYNC grid "
+                  "when timestamps are batched, else receive times), receive, sync or sync-grid")
+      ->capture_default_str();
+  cmd->add_option("--sample-offset-s", o->sample_offset_s,
+                  "Added to each SYNC time: the drive's latching delay after SYNC (moves no mode)")
+      ->capture_default_str();
   cmd->add_flag("--strict", o->strict, "Fail on the first malformed line or frame instead of skipping it");
   cmd->add_flag("--json", o->json, "Print JSON");
   cmd->add_option("--plot", o->plot, "Write the decays with the fitted model to this .png or .svg");

@@ -85,12 +85,31 @@ struct IdentificationOptions {
   Signal signal = Signal::measured;
   // Offline: the joint fit uses at most this many windows (the strongest); bounds memory.
   std::size_t max_windows_in_fit = 8;
+  // Coloured noise (noise_model.hpp): a fit whose only failure is its whiteness check is
+  // refitted with an AR(p) model of its residuals, p <= max_noise_order chosen by BIC
+  // (generalized least squares; the gates then test the innovations). 0: noise is white.
+  std::size_t max_noise_order = 4;
   SegmentationOptions segmentation;
   PencilOptions pencil;  // band, max_modes are taken from the fields above
   RefinerOptions refiner;
   ConfidenceOptions confidence;
 
   bool is_valid(std::string* error) const;
+};
+
+// A fitted component that is not a vibration mode: kept in the model (so the window is not
+// refused for it), reported apart, never shaped.
+enum class ComponentKind {
+  persistent,  // does not decay over the window: a floor vibration, a fan, mains pick-up
+  transient,   // damped beyond the mode gate: a servo loop's tail (real poles), settling
+};
+std::string_view to_string(ComponentKind kind);
+
+struct Disturbance {
+  ComponentKind kind = ComponentKind::persistent;
+  DampedMode mode;         // as fitted
+  double amplitude = 0.0;  // at the move end (measured units, mean over windows)
+  double frequency_hz() const;
 };
 
 // The fit of one window, for plots and diagnostics.
@@ -106,7 +125,9 @@ struct DecayEstimate {
   double start_s = 0.0;
   std::vector<ModeEstimate> modes;  // confident modes by contribution; empty: see reason
   std::optional<RejectedWindow> rejection;  // set when modes is empty
-  double noise_std = 0.0;         // σ̂ of the residuals
+  double noise_std = 0.0;         // σ̂ of the residuals (of the innovations with coloured noise)
+  ArNoise noise;                  // the noise model of the fit (white unless refitted)
+  std::vector<Disturbance> disturbances;  // fitted components that are not modes
   double f_statistic = 0.0;       // of the fitted modes (0 when no fit)
   double f_threshold = 0.0;
   double quantization_step = 0.0;  // 0 when the data are not quantized (or unknown)
@@ -124,7 +145,9 @@ struct IdentificationResult {
   std::size_t windows_used = 0;
   std::vector<RejectedWindow> windows_rejected;
   std::size_t moves = 0;
-  double noise_std = 0.0;
+  double noise_std = 0.0;  // σ̂ of the joint fit's residuals (innovations with coloured noise)
+  ArNoise noise;           // the joint fit's noise model
+  std::vector<Disturbance> disturbances;  // the joint fit's components that are not modes
   double quantization_step = 0.0;
   bool quantization_limited = false;
   std::vector<std::string> notes;  // e.g. uncertainty widened for quantization

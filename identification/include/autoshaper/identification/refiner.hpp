@@ -19,6 +19,8 @@
 #include <string>
 #include <vector>
 
+#include "autoshaper/identification/noise_model.hpp"
+
 namespace autoshaper::identification {
 
 struct DampedMode {
@@ -65,8 +67,11 @@ double decay_model(std::span<const DampedMode> modes, const WindowCoefficients& 
 
 // Linear least squares of the coefficients for fixed modes (the variable-projection step; it
 // initializes the refiner). Returns the residual sum of squares in *rss when not null.
+// With a coloured `noise` model the problem is whitened first (generalized least squares) and
+// *rss is the whitened residual sum of squares.
 WindowCoefficients fit_coefficients(const DecayView& window, std::span<const DampedMode> modes,
-                                    bool fit_drift, double* rss = nullptr);
+                                    bool fit_drift, double* rss = nullptr,
+                                    const ArNoise* noise = nullptr);
 
 // How the covariance (JᵀJ)⁻¹ at the solution is computed (then scaled by σ̂²).
 enum class CovarianceAlgorithm {
@@ -85,6 +90,10 @@ struct RefinerOptions {
   double max_damping_ratio = 0.95;  // ζ is kept inside (0, max_damping_ratio) during the fit
   bool compute_covariance = true;
   CovarianceAlgorithm covariance_algorithm = CovarianceAlgorithm::normal_equations;
+  // Coloured noise (noise_model.hpp): residuals and Jacobians are whitened by it, so the fit is
+  // generalized least squares, rss and noise_variance are of the whitened residuals (the
+  // innovation variance) and the covariance is honest for that noise. White by default.
+  ArNoise noise;
 
   bool is_valid(std::string* error) const;
 };

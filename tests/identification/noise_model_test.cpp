@@ -1,0 +1,164 @@
+#include "autoshaper/identification/noise_model.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numbers>
+#include <random>
+#include <vector>
+
+#include "autoshaper/identification/identify.hpp"
+#include "synth.hpp"
+
+namespace autoshaper::identification {
+namespace {
+
+using testing::SynthOptions;
+using testing::synth_decay;
+
+std::vector<double> ar_series(const std::vector<double>& phi, std::size_t n, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> e(0.0, 1.0);
+  std::vector<double> x(n + 200, 0.0);
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    double v = e(rng);
+    for (std::size_t j = 0; j < phi.size() && j < i; ++j) v += phi[j] * x[i - 1 - j];
+    x[i] = v;
+  }
+  return {x.begin() + 200, x.end()};  // past the start-up transient
+}
+
+ArNoise estimate_one(const std::vector<double>& x, std::size_t max_order = 4) {
+  std::vector<std::uint8_t> h(x.size());
+  for (std::size_t i = 0; i < h.size(); ++i) h[i] = static_cast<std::uint8_t>(std::min<std::size_t>(i, 255));
+  const std::span<const double> xs(x);
+  const std::span<const std::uint8_t> hs(h);
+  return estimate_ar_noise(std::span(&xs, 1), std::span(&hs, 1), max_order);
+}
+
+TEST(ArNoise, EstimatesAr1AndAr2Coefficients) {
+  const ArNoise a1 = estimate_one(ar_series({0.6}, 4000, 1));
+  ASSERT_EQ(a1.order(), 1u);
+  EXPECT_NEAR(a1.ar[0], 0.6, 0.04);
+  EXPECT_NEAR(a1.innovation_variance, 1.0, 0.08);
+  const ArNoise a2 = estimate_one(ar_series({0.9, -0.5}, 4000, 2));
+  ASSERT_EQ(a2.order(), 2u);
+  EXPECT_NEAR(a2.ar[0], 0.9, 0.04);
+  EXPECT_NEAR(a2.ar[1], -0.5, 0.04);
+}
+
+TEST(ArNoise, BicKeepsWhiteNoiseWhite) {
+  int white = 0;
+  for (std::uint64_t seed = 0; seed < 50; ++seed) white += estimate_one(ar_series({}, 1000, 100 + seed)).white();
+  EXPECT_GE(white, 45);
+}
+
+TEST(ArNoise, CoefficientsGiveTheStartPredictorsOfTheStationaryProcess) {
+  const ArNoise n = ar_noise_from_coefficients({0.6});
+  ASSERT_EQ(n.order(), 1u);
+  EXPECT_TRUE(n.predictors[0].empty());
+  EXPECT_NEAR(n.scale[0], 0.8, 1e-12);  // √(1 - φ²): the first sample's innovation scale
+  EXPECT_NEAR(n.scale[1], 1.0, 1e-12);
+  // AR(2): the order-1 predictor is the lag-1 autocorrelation φ1 / (1 - φ2).
+  const ArNoise m = ar_noise_from_coefficients({0.9, -0.5});
+  ASSERT_EQ(m.predictors[1].size(), 1u);
+  EXPECT_NEAR(m.predictors[1][0], 0.9 / 1.5, 1e-12);
+  // The estimate from data agrees with the model built from its own coefficients.
+  const ArNoise e = estimate_one(ar_series({0.9, -0.5}, 4000, 3));
+  const ArNoise f = ar_noise_from_coefficients(e.ar);
+  ASSERT_EQ(e.order(), f.order());
+  for (std::size_t j = 0; j <= e.order(); ++j) {
+    EXPECT_NEAR(e.scale[j], f.scale[j], 1e-9);
+    for (std::size_t l = 0; l < j; ++l) EXPECT_NEAR(e.predictors[j][l], f.predictors[j][l], 1e-9);
+  }
+}
+
+TEST(ArNoise, WhiteningGivesUnitWhiteInnovationsAndRestartsAfterAGap) {
+  const std::vector<double> x = ar_series({0.6}, 20000, 4);
+  std::vector<double> t(x.size());
+  for (std::size_t i = 0; i < t.size(); ++i) t[i] = 1e-3 * static_cast<double>(i) + (i >= 10000 ? 0.05 : 0.0);
+  const std::vector<std::uint8_t> h = run_history(t);
+  EXPECT_EQ(h[0], 0);
+  EXPECT_EQ(h[1], 1);
+  EXPECT_EQ(h[300], 255);
+  EXPECT_EQ(h[10000], 0);  // the gap starts a new run
+  EXPECT_EQ(h[10001], 1);
+  const ArNoise n = ar_noise_from_coefficients({0.6});
+  std::vector<double> w = x;
+  whiten(n, h, w.data(), w.size());
+  // Stationary AR(1) with unit innovations: variance 1/(1-φ²) = 1.5625; whitened: 1.
+  double v = 0.0, c1 = 0.0;
+  for (std::size_t i = 0; i < w.size(); ++i) {
+    v += w[i] * w[i];
+    if (i > 0) c1 += w[i] * w[i - 1];
+  }
+  v /= static_cast<double>(w.size());
+  c1 /= static_cast<double>(w.size()) * v;
+  EXPECT_NEAR(v, 1.5625 * 0.64, 0.05);  // the scale maps the innovations to the process variance
+  EXPECT_LT(std::abs(c1), 0.03);
+  EXPECT_DOUBLE_EQ(w[10000], 0.8 * x[10000]);  // first sample after the gap: scaled only
+  // Strided: a column of a row-major matrix.
+  std::vector<double> m(2 * 50, 0.0);
+  for (std::size_t i = 0; i < 50; ++i) m[2 * i + 1] = x[i];
+  whiten(n, h, m.data() + 1, 50, 2);
+  for (std::size_t i = 0; i < 50; ++i) {
+    EXPECT_DOUBLE_EQ(m[2 * i + 1], w[i]);
+    EXPECT_EQ(m[2 * i], 0.0);
+  }
+}
+
+// Coloured noise (AR(1), φ per sample): refused as "not white" before; now fitted by
+// generalized least squares, with intervals that cover the truth.
+TEST(EstimateDecay, IdentifiesAModeUnderColouredNoiseWithHonestIntervals) {
+  constexpr double f0 = 20.37, z0 = 0.03;
+  for (const double phi : {0.1, 0.6, 0.85}) {
+    int confident = 0, coloured = 0, covered_f = 0, covered_z = 0;
+    const int trials = 150;
+    for (int k = 0; k < trials; ++k) {
+      SynthOptions o;
+      o.duration_s = 1.0;
+      o.noise_std = 0.05;
+      o.noise_ar1 = phi;
+      o.seed = 5000 + static_cast<std::uint64_t>(k);
+      const FreeDecay d = synth_decay({{f0, z0, 1.0, 0.1 * k}}, o);
+      const DecayEstimate e = estimate_decay(d, IdentificationOptions{});
+      if (!e.confident()) continue;
+      ++confident;
+      coloured += !e.noise.white();
+      const ModeEstimate& m = e.modes[0];
+      covered_f += std::abs(m.frequency_hz - f0) <= 1.96 * m.frequency_std_hz;
+      covered_z += std::abs(m.damping_ratio - z0) <= 1.96 * m.damping_ratio_std;
+    }
+    EXPECT_GE(confident, trials * 97 / 100) << "φ = " << phi;
+    if (phi >= 0.6) {
+      EXPECT_GE(coloured, confident * 9 / 10) << "φ = " << phi;
+    }
+    const double cf = static_cast<double>(covered_f) / confident;
+    const double cz = static_cast<double>(covered_z) / confident;
+    EXPECT_GE(cf, 0.90) << "φ = " << phi;
+    EXPECT_LE(cf, 0.99) << "φ = " << phi;
+    EXPECT_GE(cz, 0.90) << "φ = " << phi;
+    EXPECT_LE(cz, 0.99) << "φ = " << phi;
+  }
+}
+
+// The AR model must not explain a missed mode away: a second, decaying mode left out of the
+// model still shows in the residual balance or is found by the residual search.
+TEST(EstimateDecay, ColouredNoiseDoesNotHideASecondMode) {
+  SynthOptions o;
+  o.noise_std = 0.02;
+  o.seed = 11;
+  const FreeDecay d = synth_decay({{20.0, 0.02, 1.0, 0.2}, {47.0, 0.03, 0.4, 1.0}}, o);
+  IdentificationOptions opt;
+  opt.max_modes = 1;  // the model cannot hold the second mode
+  const DecayEstimate e = estimate_decay(d, opt);
+  EXPECT_FALSE(e.confident() && std::abs(e.modes[0].frequency_hz - 20.0) > 3 * e.modes[0].frequency_std_hz)
+      << "a confident estimate biased by the missed mode";
+  opt.max_modes = 3;
+  const DecayEstimate both = estimate_decay(d, opt);
+  ASSERT_TRUE(both.confident()) << both.rejection->detail;
+  EXPECT_EQ(both.modes.size(), 2u);
+}
+
+}  // namespace
+}  // namespace autoshaper::identification
