@@ -203,7 +203,8 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
   Outcome out;
   std::string dropped_detail;  // why a mode was dropped in an earlier pass
   std::optional<RejectionReason> dropped_reason;
-  for (int pass = 0; pass <= opt.max_modes + 1; ++pass) {
+  const std::size_t max_passes = init.size() + 1;
+  for (std::size_t pass = 0; pass < max_passes; ++pass) {
     out = Outcome{};
     RefinerOptions refiner = opt.refiner;
     refiner.noise = ctx.noise;
@@ -231,6 +232,7 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
     out.quantization_limited = q > 0.0 && sigma < 0.416 * q && max_amp < 100.0 * q;
 
     std::vector<std::size_t> keep;
+    std::vector<std::size_t> failing;
     std::string first_failure;
     std::optional<RejectionReason> first_reason;
     std::size_t strongest = 0;
@@ -258,8 +260,12 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
       // without feedforward). No shaper acts on either; left out of the model, they would
       // refuse the window.
       if (!(chirp && m == 0) && f_mode >= out.f_thr) {
+        // Persistent: its envelope hardly falls over the window, or its damping is not told
+        // apart from zero (a lightly damped mode seen this briefly could not be shaped either).
         const double decay = zeta * md.natural_frequency_rad_s * out.stats.max_duration_s;
-        const bool persistent = decay < kPersistentDecay && f >= ctx.band.lo_hz && f <= ctx.band.hi_hz;
+        const bool undamped = decay < kPersistentDecay ||
+                              (out.fit.covariance_ok && zeta < 2.0 * zeta_std && zeta < 0.01);
+        const bool persistent = undamped && f >= ctx.band.lo_hz && f <= ctx.band.hi_hz;
         const bool transient = zeta >= conf.max_damping_ratio;
         if (persistent || transient) {
           keep.push_back(m);
@@ -334,13 +340,25 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
         out.modes.push_back(e);
         out.mode_index.push_back(m);
         out.widening = std::max(out.widening, widening);
-      } else if (!first_reason || m == strongest) {
-        first_failure = why;
-        first_reason = reason;
+      } else {
+        failing.push_back(m);
+        if (!first_reason || m == strongest) {
+          first_failure = why;
+          first_reason = reason;
+        }
       }
     }
-    if (keep.size() == out.fit.modes.size()) break;
-    if (chirp && (keep.empty() || keep.front() != 0)) {
+    if (failing.empty()) break;
+    // Only the weakest failing component goes: a spurious neighbour (a split pencil pair, a
+    // duplicate of a mode) must not take the real mode down with it in one pass.
+    std::size_t weakest = failing.front();
+    for (const std::size_t m : failing)
+      if (out.stats.mode_energy[m] < out.stats.mode_energy[weakest]) weakest = m;
+    const bool chirped_failed = chirp && std::find(failing.begin(), failing.end(), 0) != failing.end();
+    for (const std::size_t m : failing)
+      if (m != weakest) keep.push_back(m);
+    std::sort(keep.begin(), keep.end());
+    if (chirped_failed) {
       // The chirped mode itself failed: no amplitude-dependent estimate.
       out.modes.clear();
       out.reason = first_reason ? first_reason : RejectionReason::low_confidence;
@@ -710,6 +728,11 @@ DecayEstimate estimate_decay(const FreeDecay& decay, const IdentificationOptions
   }
   std::vector<DampedMode> init;
   for (const PencilMode& m : pencil.modes) init.push_back({m.natural_frequency_rad_s, m.damping_ratio});
+  // A real pole (a servo loop's tail) enters the model as a heavily damped pair: over its short
+  // life that is a sum of decaying exponentials, and the gate reports it as a transient.
+  constexpr double kTransientDamping = 0.99;
+  for (std::size_t i = 0; i < pencil.transient_rates.size() && i < 2; ++i)
+    init.push_back({pencil.transient_rates[i] / kTransientDamping, kTransientDamping});
   const Context ctx{&options, band, est.quantization_step};
   const DecayView view = view_of(decay);
   Outcome out = fit_with_noise(std::span<const DecayView>(&view, 1), init, ctx);

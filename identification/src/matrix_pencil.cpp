@@ -56,13 +56,21 @@ std::vector<std::complex<double>> pencil_poles(const Eigen::MatrixXd& v_top, std
 }
 
 std::vector<PencilMode> physical_modes(const std::vector<std::complex<double>>& z, double dt,
-                                       double f_lo, double f_hi, double max_zeta) {
+                                       double f_lo, double f_hi, double max_zeta,
+                                       double duration_s) {
   std::vector<PencilMode> modes;
   for (const auto& zk : z) {
     if (zk.imag() <= 0.0) continue;  // one of each conjugate pair; real poles are offset/drift
     const double mag = std::abs(zk);
-    if (!(mag > 0.0) || mag >= 1.0) continue;  // negative (or zero) damping
-    const double alpha = -std::log(mag) / dt;
+    if (!(mag > 0.0)) continue;
+    // A persistent sinusoid (a floor vibration) sits on the unit circle; noise may put it just
+    // outside. It is kept, barely damped, when it grows by under 25 % over the data (the
+    // segmentation refuses windows whose vibration really grows).
+    double alpha = -std::log(mag) / dt;
+    if (alpha <= 0.0) {
+      if (-alpha * duration_s > std::log(1.25)) continue;  // growing: not a free decay
+      alpha = 1e-4 * std::arg(zk) / dt;
+    }
     const double omega_d = std::arg(zk) / dt;
     const double wn = std::hypot(alpha, omega_d);
     const double zeta = alpha / wn;
@@ -74,6 +82,23 @@ std::vector<PencilMode> physical_modes(const std::vector<std::complex<double>>& 
     return a.natural_frequency_rad_s < b.natural_frequency_rad_s;
   });
   return modes;
+}
+
+// Real poles 0 < z < 1 that decay by at least e over the data but over ten samples or more
+// (faster ones are what coloured noise looks like), one per 20 % of rate.
+std::vector<double> real_decays(const std::vector<std::complex<double>>& z, double dt,
+                                double duration_s) {
+  std::vector<double> rates;
+  for (const auto& zk : z) {
+    if (zk.imag() != 0.0 || !(zk.real() > 0.0 && zk.real() < 1.0)) continue;
+    const double alpha = -std::log(zk.real()) / dt;
+    if (alpha * duration_s >= 1.0 && alpha * dt < 0.1) rates.push_back(alpha);
+  }
+  std::sort(rates.begin(), rates.end());
+  std::vector<double> distinct;
+  for (const double r : rates)
+    if (distinct.empty() || r > 1.2 * distinct.back()) distinct.push_back(r);
+  return distinct;
 }
 
 }  // namespace
@@ -147,11 +172,14 @@ PencilResult matrix_pencil(std::span<const double> samples, double sample_period
   result.model_order = m;
   if (m < 2) return result;
 
+  const std::vector<std::complex<double>> poles = pencil_poles(v, m);
+  const double duration_s = dt * static_cast<double>(n);
   std::vector<PencilMode> modes =
-      physical_modes(pencil_poles(v, m), dt, f_lo, f_hi, options.max_damping_ratio);
+      physical_modes(poles, dt, f_lo, f_hi, options.max_damping_ratio, duration_s);
+  result.transient_rates = real_decays(poles, dt, duration_s);
   if (options.check_order_stability && m + 2 <= l / 2) {
     const std::vector<PencilMode> more =
-        physical_modes(pencil_poles(v, m + 2), dt, f_lo, f_hi, options.max_damping_ratio);
+        physical_modes(pencil_poles(v, m + 2), dt, f_lo, f_hi, options.max_damping_ratio, duration_s);
     std::vector<PencilMode> stable;
     for (const PencilMode& md : modes) {
       const bool persists = std::any_of(more.begin(), more.end(), [&](const PencilMode& o) {

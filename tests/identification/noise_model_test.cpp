@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 #include <random>
@@ -158,6 +159,86 @@ TEST(EstimateDecay, ColouredNoiseDoesNotHideASecondMode) {
   const DecayEstimate both = estimate_decay(d, opt);
   ASSERT_TRUE(both.confident()) << both.rejection->detail;
   EXPECT_EQ(both.modes.size(), 2u);
+}
+
+}  // namespace
+}  // namespace autoshaper::identification
+
+namespace autoshaper::identification {
+namespace {
+
+// A persistent floor vibration (50 Hz at 1 % of the mode's amplitude) does not decay: it stays in
+// the model, reported apart, and the mode is identified beside it.
+TEST(EstimateDecay, KeepsAPersistentFloorVibrationInTheModelAndReportsItApart) {
+  int confident = 0, covered = 0, hum_found = 0;
+  for (std::uint64_t seed = 0; seed < 20; ++seed) {
+    SynthOptions o;
+    o.duration_s = 2.0;
+    o.noise_std = 0.001;
+    o.hum_hz = 50.0;
+    o.hum_amplitude = 0.01;
+    o.seed = 300 + seed;
+    const DecayEstimate e = estimate_decay(synth_decay({{10.0, 0.02, 1.0, 0.4}}, o), IdentificationOptions{});
+    if (!e.confident()) {
+      ADD_FAILURE() << "seed " << seed << ": " << e.rejection->detail;
+      continue;
+    }
+    ++confident;
+    ASSERT_EQ(e.modes.size(), 1u);
+    covered += std::abs(e.modes[0].frequency_hz - 10.0) < 3 * e.modes[0].frequency_std_hz &&
+               std::abs(e.modes[0].damping_ratio - 0.02) < 3 * e.modes[0].damping_ratio_std;
+    for (const Disturbance& d : e.disturbances)
+      hum_found += d.kind == ComponentKind::persistent && std::abs(d.frequency_hz() - 50.0) < 0.1 &&
+                   std::abs(d.amplitude - 0.01) < 0.002;
+  }
+  EXPECT_EQ(confident, 20);
+  EXPECT_GE(covered, 19);
+  EXPECT_EQ(hum_found, confident);
+}
+
+// A servo loop without feedforward: the position error decays through a real pole at a few Hz,
+// far larger than the 35 Hz mode beside it. The tail is a transient in the model, not a mode.
+TEST(EstimateDecay, KeepsAServoTailInTheModelAndIdentifiesTheModeBesideIt) {
+  int confident = 0, covered = 0, tail_found = 0;
+  for (std::uint64_t seed = 0; seed < 20; ++seed) {
+    SynthOptions o;
+    o.duration_s = 1.0;
+    o.noise_std = 0.002;
+    o.tail_amplitude = 2.0;
+    o.tail_rate_per_s = 2.0 * std::numbers::pi * 3.0;
+    o.seed = 400 + seed;
+    const DecayEstimate e = estimate_decay(synth_decay({{35.0, 0.03, 0.5, 1.1}}, o), IdentificationOptions{});
+    if (!e.confident()) {
+      ADD_FAILURE() << "seed " << seed << ": " << e.rejection->detail;
+      continue;
+    }
+    ++confident;
+    ASSERT_EQ(e.modes.size(), 1u) << e.modes[1].frequency_hz << " Hz, ζ " << e.modes[1].damping_ratio;
+    covered += std::abs(e.modes[0].frequency_hz - 35.0) < 3 * e.modes[0].frequency_std_hz &&
+               std::abs(e.modes[0].damping_ratio - 0.03) < 3 * e.modes[0].damping_ratio_std;
+    for (const Disturbance& d : e.disturbances) tail_found += d.kind == ComponentKind::transient;
+  }
+  EXPECT_EQ(confident, 20);
+  EXPECT_GE(covered, 19);
+  EXPECT_GE(tail_found, confident);
+}
+
+TEST(EstimateDecay, IdentifiesThreeModesFourFifteenAndSixtyHertz) {
+  SynthOptions o;
+  o.duration_s = 3.0;
+  o.noise_std = 0.002;
+  o.seed = 21;
+  const DecayEstimate e = estimate_decay(
+      synth_decay({{4.0, 0.02, 1.0, 0.2}, {15.0, 0.03, 0.5, 1.0}, {60.0, 0.02, 0.2, 2.0}}, o),
+      IdentificationOptions{});
+  ASSERT_TRUE(e.confident()) << e.rejection->detail;
+  ASSERT_EQ(e.modes.size(), 3u);
+  std::vector<double> f;
+  for (const auto& m : e.modes) f.push_back(m.frequency_hz);
+  std::sort(f.begin(), f.end());
+  EXPECT_NEAR(f[0], 4.0, 0.01 * 4.0);
+  EXPECT_NEAR(f[1], 15.0, 0.01 * 15.0);
+  EXPECT_NEAR(f[2], 60.0, 0.01 * 60.0);
 }
 
 }  // namespace

@@ -17,6 +17,10 @@ double signal(const std::vector<SynthMode>& modes, const SynthOptions& o, double
     s += m.amplitude * std::exp(-m.damping_ratio * wn * tau) *
          std::cos(wd * tau + chirp + m.phase_rad);
   }
+  // The hum runs on absolute time (it does not know when the move ended).
+  if (o.hum_amplitude != 0.0)
+    s += o.hum_amplitude * std::sin(2.0 * std::numbers::pi * o.hum_hz * (o.start_s + tau) + 0.7);
+  if (o.tail_amplitude != 0.0) s += o.tail_amplitude * std::exp(-o.tail_rate_per_s * tau);
   return s;
 }
 

@@ -27,6 +27,12 @@ struct SynthOptions {
   double quantization = 0.0;   // round to this step (0: none)
   double offset = 0.0;
   double drift_per_s = 0.0;
+  // A persistent floor vibration (present all the time, not decaying) added to the signal.
+  double hum_hz = 0.0;
+  double hum_amplitude = 0.0;
+  // A servo loop's tail: tail_amplitude · e^{-tail_rate_per_s · τ} (a real pole, no oscillation).
+  double tail_amplitude = 0.0;
+  double tail_rate_per_s = 0.0;
   double start_s = 0.0;
   double rest_position = 0.0;  // added to the raw signal (subtracted again in FreeDecay)
   std::uint64_t seed = 1;

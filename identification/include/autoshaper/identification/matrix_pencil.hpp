@@ -43,6 +43,9 @@ struct PencilMode {
 
 struct PencilResult {
   std::vector<PencilMode> modes;  // physical modes in band, by increasing frequency
+  // Real poles that decay within the data (rates α in 1/s, e^{-ατ}): a servo loop's tail, a
+  // settling transient. Not modes; an offset or a drift (α ≈ 0) is not among them.
+  std::vector<double> transient_rates;
   std::size_t model_order = 0;    // number of singular values counted as signal
   std::size_t pencil_parameter = 0;
   std::size_t decimation = 1;

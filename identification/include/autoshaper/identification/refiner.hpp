@@ -87,7 +87,9 @@ struct RefinerOptions {
   int max_iterations = 60;        // Levenberg-Marquardt iterations
   double function_tolerance = 1e-10;  // relative; far below any statistical error
   double parameter_tolerance = 1e-10;
-  double max_damping_ratio = 0.95;  // ζ is kept inside (0, max_damping_ratio) during the fit
+  // ζ is kept inside (0, max_damping_ratio) during the fit. Near 1 a pair is two close real
+  // poles: that is how a servo loop's tail (a transient, see ComponentKind) is fitted.
+  double max_damping_ratio = 0.999;
   bool compute_covariance = true;
   CovarianceAlgorithm covariance_algorithm = CovarianceAlgorithm::normal_equations;
   // Coloured noise (noise_model.hpp): residuals and Jacobians are whitened by it, so the fit is
