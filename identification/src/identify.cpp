@@ -769,6 +769,70 @@ DecayEstimate estimate_decay(const FreeDecay& decay, const IdentificationOptions
 
 namespace {
 
+// A mode whose frequency moves with the axis position (a stiffness that changes along the
+// travel): weighted least squares of the window frequencies against the rest position, kept
+// when the slope explains the spread that a constant cannot (Δχ² > 15, 1 dof) and what is
+// left is consistent with the windows' own uncertainty.
+struct PositionFit {
+  double slope_hz_per_unit = 0.0, slope_std = 0.0;
+  double lo_hz = 0.0, hi_hz = 0.0, lo_std_hz = 0.0, hi_std_hz = 0.0;
+  double position_lo = 0.0, position_hi = 0.0;
+  double damping_ratio = 0.0, damping_ratio_std = 0.0;
+};
+
+std::optional<PositionFit> position_law(std::span<const double> position, std::span<const double> f,
+                                        std::span<const double> f_std, std::span<const double> z,
+                                        std::span<const double> z_std) {
+  const std::size_t n = f.size();
+  if (n < 3) return std::nullopt;
+  double sw = 0.0, sx = 0.0, sy = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const double w = 1.0 / (f_std[i] * f_std[i]);
+    sw += w;
+    sx += w * position[i];
+    sy += w * f[i];
+  }
+  const double xm = sx / sw, ym = sy / sw;
+  double sxx = 0.0, sxy = 0.0, chi_const = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const double w = 1.0 / (f_std[i] * f_std[i]);
+    sxx += w * (position[i] - xm) * (position[i] - xm);
+    sxy += w * (position[i] - xm) * (f[i] - ym);
+    chi_const += w * (f[i] - ym) * (f[i] - ym);
+  }
+  if (!(sxx > 0.0)) return std::nullopt;
+  const double b = sxy / sxx;
+  double chi_lin = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const double r = f[i] - ym - b * (position[i] - xm);
+    chi_lin += r * r / (f_std[i] * f_std[i]);
+  }
+  if (!(chi_const - chi_lin > 15.0) ||
+      !(chi_lin <= chi2_quantile_999(std::max(static_cast<double>(n) - 2.0, 1.0))))
+    return std::nullopt;
+  PositionFit law;
+  law.slope_hz_per_unit = b;
+  law.slope_std = std::sqrt(1.0 / sxx);
+  law.position_lo = *std::min_element(position.begin(), position.end());
+  law.position_hi = *std::max_element(position.begin(), position.end());
+  // The line at the ends of the travel seen, with its standard deviation there.
+  auto at = [&](double x) { return std::pair(ym + b * (x - xm), std::sqrt(1.0 / sw + (x - xm) * (x - xm) / sxx)); };
+  auto [f1, s1] = at(law.position_lo);
+  auto [f2, s2] = at(law.position_hi);
+  law.lo_hz = std::min(f1, f2);
+  law.hi_hz = std::max(f1, f2);
+  law.lo_std_hz = f1 <= f2 ? s1 : s2;
+  law.hi_std_hz = f1 <= f2 ? s2 : s1;
+  double wz = 0.0, szz = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    wz += 1.0 / (z_std[i] * z_std[i]);
+    szz += z[i] / (z_std[i] * z_std[i]);
+  }
+  law.damping_ratio = szz / wz;
+  law.damping_ratio_std = std::sqrt(1.0 / wz);
+  return law;
+}
+
 // Agreement across windows and the joint fit. `estimates` are confident window estimates;
 // those whose fit.decay holds samples may enter the joint fit.
 IdentificationResult combine(std::vector<DecayEstimate>& estimates,
@@ -777,6 +841,8 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
   IdentificationResult result;
   result.windows_seen = seen;
   result.moves = moves;
+  for (const DecayEstimate& e : estimates)
+    result.window_estimates.push_back({e.start_s, e.fit.decay.rest_position, e.modes, e.noise.order(), true});
   auto finish_without = [&](std::string why) {
     result.no_confidence_reason = std::move(why);
     result.windows_rejected = std::move(rejected);
@@ -841,7 +907,26 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
   const ConfidenceOptions& conf = options.confidence;
   std::vector<DampedMode> init;
   std::vector<double> init_weight;
+  // Clusters whose frequency follows the position: reported from the law, not jointly fitted.
+  std::vector<std::pair<PositionFit, double>> laws;  // with the cluster's contribution
   for (auto& c : clusters) {
+    {
+      std::vector<double> x, f, fs, z, zs;
+      double weight = 0.0;
+      for (const Member& m : c) {
+        if (!consistent[m.window]) continue;
+        x.push_back(estimates[m.window].fit.decay.rest_position);
+        f.push_back(m.mode->frequency_hz);
+        fs.push_back(m.mode->frequency_std_hz);
+        z.push_back(m.mode->damping_ratio);
+        zs.push_back(m.mode->damping_ratio_std);
+        weight += m.mode->contribution;
+      }
+      if (auto law = position_law(x, f, fs, z, zs)) {
+        laws.emplace_back(*law, weight);
+        continue;
+      }
+    }
     for (;;) {
       std::vector<const Member*> live;
       for (const Member& m : c)
@@ -904,10 +989,74 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
     }
   }
   const std::size_t n_consistent = static_cast<std::size_t>(std::count(consistent.begin(), consistent.end(), true));
-  if (n_consistent * 2 < estimates.size() || init.empty()) {
+  for (std::size_t w = 0; w < estimates.size(); ++w) result.window_estimates[w].consistent = consistent[w];
+  if (n_consistent * 2 < estimates.size() || (init.empty() && laws.empty())) {
     return finish_without(fmt::format(
         "the windows disagree: only {} of {} confident windows are consistent with each other",
         n_consistent, estimates.size()));
+  }
+  if (!laws.empty()) {
+    // A mode moves along the travel: one joint fit would refuse windows that disagree by design.
+    // Each mode is reported from its windows; a moving one covers its band by ±3σ.
+    double total = 0.0;
+    for (const auto& [law, weight] : laws) total += weight;
+    for (const double w : init_weight) total += w;
+    for (const auto& [law, weight] : laws) {
+      ModeEstimate e;
+      e.position_dependent = true;
+      e.position_slope_hz_per_unit = law.slope_hz_per_unit;
+      e.position_slope_std_hz_per_unit = law.slope_std;
+      e.position_lo = law.position_lo;
+      e.position_hi = law.position_hi;
+      e.band_lo_hz = law.lo_hz;
+      e.band_hi_hz = law.hi_hz;
+      e.band_lo_std_hz = law.lo_std_hz;
+      e.band_hi_std_hz = law.hi_std_hz;
+      const double lo = law.lo_hz - 2.0 * law.lo_std_hz, hi = law.hi_hz + 2.0 * law.hi_std_hz;
+      e.frequency_hz = std::sqrt(std::max(lo, 1e-9) * hi);
+      e.frequency_std_hz = std::max(hi - e.frequency_hz, e.frequency_hz - lo) / 3.0;
+      e.damping_ratio = law.damping_ratio;
+      e.damping_ratio_std = law.damping_ratio_std;
+      const double w = kTwoPi * e.frequency_std_hz;
+      e.covariance << w * w, 0.0, 0.0, e.damping_ratio_std * e.damping_ratio_std;
+      e.contribution = total > 0.0 ? weight / total : 0.0;
+      result.modes.push_back(e);
+      result.notes.push_back(fmt::format(
+          "the mode at {:.4g}-{:.4g} Hz moves with the axis position ({:+.4g} ± {:.2g} Hz per unit "
+          "over positions {:.4g} to {:.4g}); its σ covers that band",
+          law.lo_hz, law.hi_hz, law.slope_hz_per_unit, law.slope_std, law.position_lo, law.position_hi));
+    }
+    for (std::size_t i = 0; i < init.size(); ++i) {
+      // The other modes: the weighted mean of their windows.
+      double wf = 0.0, sf = 0.0, wz = 0.0, sz = 0.0;
+      for (const DecayEstimate& est : estimates)
+        for (const ModeEstimate& m : est.modes)
+          if (std::abs(std::log(m.frequency_hz * kTwoPi / init[i].natural_frequency_rad_s)) < 0.1) {
+            wf += 1.0 / (m.frequency_std_hz * m.frequency_std_hz);
+            sf += m.frequency_hz / (m.frequency_std_hz * m.frequency_std_hz);
+            wz += 1.0 / (m.damping_ratio_std * m.damping_ratio_std);
+            sz += m.damping_ratio / (m.damping_ratio_std * m.damping_ratio_std);
+          }
+      if (!(wf > 0.0)) continue;
+      ModeEstimate e;
+      e.frequency_hz = sf / wf;
+      e.frequency_std_hz = std::sqrt(1.0 / wf);
+      e.damping_ratio = sz / wz;
+      e.damping_ratio_std = std::sqrt(1.0 / wz);
+      const double w = kTwoPi * e.frequency_std_hz;
+      e.covariance << w * w, 0.0, 0.0, e.damping_ratio_std * e.damping_ratio_std;
+      e.contribution = total > 0.0 ? init_weight[i] / total : 0.0;
+      result.modes.push_back(e);
+    }
+    std::sort(result.modes.begin(), result.modes.end(),
+              [](const ModeEstimate& a, const ModeEstimate& b) { return a.contribution > b.contribution; });
+    if (result.modes.size() > static_cast<std::size_t>(options.max_modes))
+      result.modes.resize(static_cast<std::size_t>(options.max_modes));
+    result.windows_used = n_consistent;
+    result.windows_rejected = std::move(rejected);
+    std::sort(result.windows_rejected.begin(), result.windows_rejected.end(),
+              [](const RejectedWindow& a, const RejectedWindow& b) { return a.start_s < b.start_s; });
+    return result;
   }
   // Modes by total contribution, at most max_modes.
   std::vector<std::size_t> order(init.size());

@@ -1,5 +1,6 @@
 #include "autoshaper/identification/noise_model.hpp"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -239,6 +240,54 @@ TEST(EstimateDecay, IdentifiesThreeModesFourFifteenAndSixtyHertz) {
   EXPECT_NEAR(f[0], 4.0, 0.01 * 4.0);
   EXPECT_NEAR(f[1], 15.0, 0.01 * 15.0);
   EXPECT_NEAR(f[2], 60.0, 0.01 * 60.0);
+}
+
+}  // namespace
+}  // namespace autoshaper::identification
+
+namespace autoshaper::identification {
+namespace {
+
+// Eight windows along 700 mm of travel; the mode's frequency rises linearly by `rise` towards
+// the far end (a stiffness that changes along the axis).
+std::vector<FreeDecay> windows_along_the_travel(double rise, std::uint64_t seed) {
+  std::vector<FreeDecay> d;
+  for (int w = 0; w < 8; ++w) {
+    SynthOptions o;
+    o.duration_s = 1.5;
+    o.noise_std = 0.005;
+    o.rest_position = 100.0 * w;
+    o.start_s = 3.0 * w;
+    o.seed = seed + static_cast<std::uint64_t>(w);
+    d.push_back(synth_decay({{20.0 * (1.0 + rise * w / 7.0), 0.02, 1.0, 0.3 * w}}, o));
+  }
+  return d;
+}
+
+TEST(Identify, AModeThatMovesWithThePositionIsReportedWithItsLawAndBand) {
+  for (const double rise : {0.002, 0.15}) {
+    SCOPED_TRACE(fmt::format("rise {}", rise));
+    const IdentificationResult r = identify_decays(windows_along_the_travel(rise, 40), IdentificationOptions{});
+    ASSERT_TRUE(r.confident()) << r.no_confidence_reason;
+    const ModeEstimate& m = r.modes[0];
+    ASSERT_TRUE(m.position_dependent);
+    const double slope = 20.0 * rise / 700.0;
+    EXPECT_NEAR(m.position_slope_hz_per_unit, slope, 4 * m.position_slope_std_hz_per_unit);
+    EXPECT_NEAR(m.band_lo_hz, 20.0, 4 * m.band_lo_std_hz + 1e-4);
+    EXPECT_NEAR(m.band_hi_hz, 20.0 * (1 + rise), 4 * m.band_hi_std_hz + 1e-4);
+    // The design band (±3σ) holds the frequency at both ends.
+    EXPECT_LE(m.frequency_hz - 3 * m.frequency_std_hz, 20.0);
+    EXPECT_GE(m.frequency_hz + 3 * m.frequency_std_hz, 20.0 * (1 + rise));
+    EXPECT_NEAR(m.damping_ratio, 0.02, 4 * m.damping_ratio_std);
+    EXPECT_EQ(r.windows_used, 8u);
+  }
+}
+
+TEST(Identify, AModeThatStaysPutHasNoPositionLaw) {
+  const IdentificationResult r = identify_decays(windows_along_the_travel(0.0, 60), IdentificationOptions{});
+  ASSERT_TRUE(r.confident()) << r.no_confidence_reason;
+  EXPECT_FALSE(r.modes[0].position_dependent);
+  EXPECT_NEAR(r.modes[0].frequency_hz, 20.0, 4 * r.modes[0].frequency_std_hz);
 }
 
 }  // namespace

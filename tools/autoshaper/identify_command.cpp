@@ -551,14 +551,34 @@ int run_identify(const IdentifyOptions& o, const CLI::App& cmd) {
   }
 
   if (o.json) {
+    auto mode_json = [](const id::ModeEstimate& m) {
+      nlohmann::json j = {{"frequency_hz", m.frequency_hz},
+                          {"damping_ratio", m.damping_ratio},
+                          {"frequency_std_hz", m.frequency_std_hz},
+                          {"damping_ratio_std", m.damping_ratio_std},
+                          {"amplitude", m.amplitude},
+                          {"contribution", m.contribution}};
+      if (m.amplitude_dependent || m.position_dependent) {
+        j["band_hz"] = {m.band_lo_hz, m.band_hi_hz};
+        j["band_std_hz"] = {m.band_lo_std_hz, m.band_hi_std_hz};
+      }
+      if (m.amplitude_dependent) j["amplitude_dependent"] = true;
+      if (m.position_dependent) {
+        j["position_dependent"] = true;
+        j["position_slope_hz_per_unit"] = m.position_slope_hz_per_unit;
+        j["position_slope_std_hz_per_unit"] = m.position_slope_std_hz_per_unit;
+        j["positions"] = {m.position_lo, m.position_hi};
+      }
+      return j;
+    };
     nlohmann::json modes = nlohmann::json::array();
-    for (const auto& m : r.modes) {
-      modes.push_back({{"frequency_hz", m.frequency_hz},
-                       {"damping_ratio", m.damping_ratio},
-                       {"frequency_std_hz", m.frequency_std_hz},
-                       {"damping_ratio_std", m.damping_ratio_std},
-                       {"amplitude", m.amplitude},
-                       {"contribution", m.contribution}});
+    for (const auto& m : r.modes) modes.push_back(mode_json(m));
+    nlohmann::json windows = nlohmann::json::array();
+    for (const auto& w : r.window_estimates) {
+      nlohmann::json wm = nlohmann::json::array();
+      for (const auto& m : w.modes) wm.push_back(mode_json(m));
+      windows.push_back({{"start_s", w.start_s - n.first_time_s}, {"rest_position", w.rest_position},
+                         {"modes", wm}, {"noise_ar_order", w.noise_order}, {"consistent", w.consistent}});
     }
     nlohmann::json rejected = nlohmann::json::array();
     for (const auto& w : r.windows_rejected) {
@@ -577,6 +597,7 @@ int run_identify(const IdentifyOptions& o, const CLI::App& cmd) {
                         {"backwards_timestamps", n.backwards}};
     if (format == "candump") j["time_base"] = time_base_json(tb);
     j["noise_model"] = noise_json(r.noise, r.noise_std);
+    j["window_estimates"] = windows;
     nlohmann::json disturbances = nlohmann::json::array();
     for (const auto& d : r.disturbances) {
       disturbances.push_back({{"kind", d.kind == id::ComponentKind::persistent ? "persistent" : "transient"},

@@ -138,6 +138,16 @@ struct DecayEstimate {
   bool confident() const { return !modes.empty(); }
 };
 
+// A confident window's own estimate, where the axis stood (for laws in position, plots, and
+// to see what each move said).
+struct WindowEstimate {
+  double start_s = 0.0;
+  double rest_position = 0.0;
+  std::vector<ModeEstimate> modes;
+  std::size_t noise_order = 0;  // AR order of its noise model (0: white)
+  bool consistent = true;       // agreed with the others (else listed as inconsistent too)
+};
+
 struct IdentificationResult {
   std::vector<ModeEstimate> modes;  // confident modes by contribution; empty: see reason
   std::string no_confidence_reason;
@@ -152,6 +162,7 @@ struct IdentificationResult {
   bool quantization_limited = false;
   std::vector<std::string> notes;  // e.g. uncertainty widened for quantization
   std::vector<FittedWindow> fits;  // the windows of the final fit (at most max_windows_in_fit)
+  std::vector<WindowEstimate> window_estimates;  // every confident window, in time order
 
   bool confident() const { return !modes.empty(); }
 };

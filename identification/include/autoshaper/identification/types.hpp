@@ -97,6 +97,16 @@ struct ModeEstimate {
   double band_lo_std_hz = 0.0;
   double band_hi_std_hz = 0.0;
   double small_amplitude_frequency_hz = 0.0;  // ω_0 / 2π of the backbone (the fit's ω_n)
+  // Position-dependent mode (offline, several windows): its frequency follows the axis position
+  // (the rest position of each window, measured units), linearly within the windows' σ. The band
+  // is the line's frequency at the two ends of the travel seen; frequency_hz is the geometric
+  // middle of the band widened by 2σ each side and frequency_std_hz a third of its half-width,
+  // so that ±3σ covers it (what the redesign needs); damping_ratio the windows' weighted mean.
+  bool position_dependent = false;
+  double position_slope_hz_per_unit = 0.0;
+  double position_slope_std_hz_per_unit = 0.0;
+  double position_lo = 0.0;  // the travel the windows were taken over
+  double position_hi = 0.0;
 
   double natural_frequency_rad_s() const;
   shaping::Mode mode() const;
