@@ -833,6 +833,53 @@ std::optional<PositionFit> position_law(std::span<const double> position, std::s
   return law;
 }
 
+// The windows' estimates of the mode near f_hz combined: the weighted mean, its σ widened by the
+// Birge ratio √(χ²/dof) when they scatter beyond chance (the 99.9 % quantile). nullopt when
+// fewer than `min_windows` windows hold it. *widening gets the two ratios.
+std::optional<ModeEstimate> combine_windows(const std::vector<DecayEstimate>& estimates,
+                                            const std::vector<bool>& consistent, double f_hz,
+                                            std::size_t min_windows,
+                                            std::pair<double, double>* widening = nullptr) {
+  std::vector<const ModeEstimate*> near;
+  for (std::size_t w = 0; w < estimates.size(); ++w) {
+    if (!consistent[w]) continue;
+    for (const ModeEstimate& e : estimates[w].modes)
+      if (std::abs(std::log(e.frequency_hz / f_hz)) < 0.1) {
+        near.push_back(&e);
+        break;
+      }
+  }
+  if (near.size() < std::max<std::size_t>(min_windows, 1)) return std::nullopt;
+  auto mean_and_std = [&](auto value, auto stdev) {
+    double sw = 0.0, sx = 0.0;
+    for (const ModeEstimate* e : near) {
+      const double w = 1.0 / (stdev(*e) * stdev(*e));
+      sw += w;
+      sx += w * value(*e);
+    }
+    const double mean = sx / sw;
+    double chi2 = 0.0;
+    for (const ModeEstimate* e : near) chi2 += std::pow((value(*e) - mean) / stdev(*e), 2);
+    const double dof = static_cast<double>(near.size()) - 1.0;
+    const double ratio = dof >= 1.0 && chi2 > chi2_quantile_999(dof) ? std::sqrt(chi2 / dof) : 1.0;
+    return std::tuple(mean, std::sqrt(1.0 / sw), ratio);
+  };
+  const auto [f, fs, rf] = mean_and_std([](const ModeEstimate& e) { return e.frequency_hz; },
+                                        [](const ModeEstimate& e) { return e.frequency_std_hz; });
+  const auto [z, zs, rz] = mean_and_std([](const ModeEstimate& e) { return e.damping_ratio; },
+                                        [](const ModeEstimate& e) { return e.damping_ratio_std; });
+  ModeEstimate m;
+  m.frequency_hz = f;
+  m.frequency_std_hz = fs * rf;
+  m.damping_ratio = z;
+  m.damping_ratio_std = zs * rz;
+  for (const ModeEstimate* e : near) m.amplitude += e->amplitude / static_cast<double>(near.size());
+  const double w = kTwoPi * m.frequency_std_hz;
+  m.covariance << w * w, 0.0, 0.0, m.damping_ratio_std * m.damping_ratio_std;
+  if (widening) *widening = {rf, rz};
+  return m;
+}
+
 // Agreement across windows and the joint fit. `estimates` are confident window estimates;
 // those whose fit.decay holds samples may enter the joint fit.
 IdentificationResult combine(std::vector<DecayEstimate>& estimates,
@@ -1028,25 +1075,10 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
     }
     for (std::size_t i = 0; i < init.size(); ++i) {
       // The other modes: the weighted mean of their windows.
-      double wf = 0.0, sf = 0.0, wz = 0.0, sz = 0.0;
-      for (const DecayEstimate& est : estimates)
-        for (const ModeEstimate& m : est.modes)
-          if (std::abs(std::log(m.frequency_hz * kTwoPi / init[i].natural_frequency_rad_s)) < 0.1) {
-            wf += 1.0 / (m.frequency_std_hz * m.frequency_std_hz);
-            sf += m.frequency_hz / (m.frequency_std_hz * m.frequency_std_hz);
-            wz += 1.0 / (m.damping_ratio_std * m.damping_ratio_std);
-            sz += m.damping_ratio / (m.damping_ratio_std * m.damping_ratio_std);
-          }
-      if (!(wf > 0.0)) continue;
-      ModeEstimate e;
-      e.frequency_hz = sf / wf;
-      e.frequency_std_hz = std::sqrt(1.0 / wf);
-      e.damping_ratio = sz / wz;
-      e.damping_ratio_std = std::sqrt(1.0 / wz);
-      const double w = kTwoPi * e.frequency_std_hz;
-      e.covariance << w * w, 0.0, 0.0, e.damping_ratio_std * e.damping_ratio_std;
-      e.contribution = total > 0.0 ? init_weight[i] / total : 0.0;
-      result.modes.push_back(e);
+      auto e = combine_windows(estimates, consistent, init[i].natural_frequency_rad_s / kTwoPi, 1);
+      if (!e) continue;
+      e->contribution = total > 0.0 ? init_weight[i] / total : 0.0;
+      result.modes.push_back(*e);
     }
     std::sort(result.modes.begin(), result.modes.end(),
               [](const ModeEstimate& a, const ModeEstimate& b) { return a.contribution > b.contribution; });
@@ -1109,12 +1141,66 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
     fw.coefficients = out.fit.windows[i];
     result.fits.push_back(std::move(fw));
   }
+  if (out.reason && out.model_mismatch && n_consistent >= 3) {
+    // The windows agree mode by mode but one set of (ω, ζ) does not explain them all: the mode
+    // changes a little from move to move. Each mode from its windows, σ from their scatter.
+    result.fits.clear();
+    for (std::size_t i = 0; i < joint_init.size(); ++i) {
+      const double f0 = joint_init[i].natural_frequency_rad_s / kTwoPi;
+      if (strongest && i >= joint_init.size() - strongest->disturbances.size()) break;
+      std::pair<double, double> r{1.0, 1.0};
+      if (auto e = combine_windows(estimates, consistent, f0, 3, &r)) {
+        result.modes.push_back(*e);
+        if (r.first > 1.0 || r.second > 1.0)
+          result.notes.push_back(fmt::format(
+              "the mode at {:.4g} Hz changes between moves more than each window's σ: its σ "
+              "widened ×{:.2f} (frequency) and ×{:.2f} (damping) by the windows' scatter",
+              e->frequency_hz, r.first, r.second));
+      }
+    }
+    if (!result.modes.empty()) {
+      double total = 0.0;
+      for (const double w : init_weight) total += w;
+      for (ModeEstimate& m : result.modes)
+        for (std::size_t i = 0; i < init.size(); ++i)
+          if (std::abs(std::log(m.frequency_hz * kTwoPi / init[i].natural_frequency_rad_s)) < 0.1)
+            m.contribution = total > 0.0 ? init_weight[i] / total : 0.0;
+      result.windows_used = n_consistent;
+      result.notes.push_back(fmt::format(
+          "one joint fit of {} windows was refused ({}): the modes are the windows' weighted "
+          "means, σ from their scatter",
+          sorted_views.size(), out.detail));
+      result.windows_rejected = std::move(rejected);
+      std::sort(result.windows_rejected.begin(), result.windows_rejected.end(),
+                [](const RejectedWindow& a, const RejectedWindow& b) { return a.start_s < b.start_s; });
+      return result;
+    }
+  }
   if (out.reason) {
     return finish_without(fmt::format("the joint fit of {} windows was refused: {}",
                                       sorted_views.size(), out.detail));
   }
   result.modes = std::move(out.modes);
   result.windows_used = sorted_views.size();
+  // The windows scatter more than their σ says (backlash, friction, a mode that changes a
+  // little from move to move): the joint fit's σ, which assumes they do not, is widened by the
+  // Birge ratio of the consistent windows' estimates.
+  for (ModeEstimate& m : result.modes) {
+    if (m.amplitude_dependent) continue;
+    std::pair<double, double> r{1.0, 1.0};
+    if (!combine_windows(estimates, consistent, m.frequency_hz, 3, &r) || (r.first <= 1.0 && r.second <= 1.0))
+      continue;
+    m.frequency_std_hz *= r.first;
+    m.damping_ratio_std *= r.second;
+    m.covariance(0, 0) *= r.first * r.first;
+    m.covariance(1, 1) *= r.second * r.second;
+    m.covariance(0, 1) *= r.first * r.second;
+    m.covariance(1, 0) *= r.first * r.second;
+    result.notes.push_back(fmt::format(
+        "the mode at {:.4g} Hz changes between moves more than each window's σ: its σ widened "
+        "×{:.2f} (frequency) and ×{:.2f} (damping) by the windows' scatter",
+        m.frequency_hz, r.first, r.second));
+  }
   if (n_consistent > sorted_views.size()) {
     result.notes.push_back(fmt::format(
         "{} more windows agreed but were not refitted (max_windows_in_fit = {})",

@@ -292,3 +292,38 @@ TEST(Identify, AModeThatStaysPutHasNoPositionLaw) {
 
 }  // namespace
 }  // namespace autoshaper::identification
+
+namespace autoshaper::identification {
+namespace {
+
+// Backlash, friction, a mode that changes a little from move to move: the windows scatter far
+// more than each one's σ. The joint estimate's σ follows that scatter (Birge ratio), so the
+// truth of the machine (the mean over its moves) stays within a few σ.
+TEST(Identify, WidensTheJointSigmaWhenWindowsScatterBeyondTheirOwnSigma) {
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> wobble(0.0, 0.003);
+  std::vector<FreeDecay> d;
+  double mean_f = 0.0;
+  for (int w = 0; w < 8; ++w) {
+    SynthOptions o;
+    o.duration_s = 1.5;
+    o.noise_std = 0.005;
+    o.rest_position = 10.0 * (w % 2);
+    o.start_s = 3.0 * w;
+    o.seed = 900 + static_cast<std::uint64_t>(w);
+    const double f = 20.0 * (1.0 + wobble(rng));
+    mean_f += f / 8.0;
+    d.push_back(synth_decay({{f, 0.02, 1.0, 0.3 * w}}, o));
+  }
+  const IdentificationResult r = identify_decays(d, IdentificationOptions{});
+  ASSERT_TRUE(r.confident()) << r.no_confidence_reason;
+  const ModeEstimate& m = r.modes[0];
+  EXPECT_LT(std::abs(m.frequency_hz - mean_f), 3.0 * m.frequency_std_hz)
+      << m.frequency_hz << " ± " << m.frequency_std_hz << " vs " << mean_f;
+  bool noted = false;
+  for (const auto& n : r.notes) noted |= n.find("widened") != std::string::npos;
+  EXPECT_TRUE(noted);
+}
+
+}  // namespace
+}  // namespace autoshaper::identification
