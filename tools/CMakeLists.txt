@@ -31,9 +31,10 @@ add_executable(autoshaper
   autoshaper/demo_command.cpp
   autoshaper/host_command.cpp
   autoshaper/virtual_axis_command.cpp
-  autoshaper/soak_command.cpp)
+  autoshaper/soak_command.cpp
+  autoshaper/scenario_command.cpp)
 target_link_libraries(autoshaper PRIVATE autoshaper::tools_support autoshaper::identification
-  autoshaper::can_io autoshaper::host CLI11::CLI11)
+  autoshaper::can_io autoshaper::host autoshaper::scenarios CLI11::CLI11)
 # Where the demo finds the plugin by default: the build tree's library.
 if(TARGET autoshaper_plugin)
   target_compile_definitions(autoshaper PRIVATE

@@ -5,3 +5,8 @@ autoshaper_test(sim_tests
     drift_test.cpp
   LIBS autoshaper::sim
   LABELS sim)
+autoshaper_test(scenarios_tests
+  SOURCES
+    scenarios_test.cpp
+  LIBS autoshaper::scenarios autoshaper::can_io
+  LABELS sim)

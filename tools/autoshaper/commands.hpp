@@ -31,5 +31,6 @@ void add_demo_command(CLI::App& app, Runner& run);
 void add_host_command(CLI::App& app, Runner& run);
 void add_virtual_axis_command(CLI::App& app, Runner& run);
 void add_soak_command(CLI::App& app, Runner& run);
+void add_scenario_command(CLI::App& app, Runner& run);
 
 }  // namespace autoshaper::cli

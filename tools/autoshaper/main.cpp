@@ -48,6 +48,7 @@ int main(int argc, char** argv) {
   cli::add_virtual_axis_command(app, run);
   cli::add_demo_command(app, run);
   cli::add_soak_command(app, run);
+  cli::add_scenario_command(app, run);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

@@ -1,0 +1,377 @@
+// What `autoshaper identify` makes of the realistic scenario library today.
+//
+//   bench_scenarios [--seeds K] [--first-seed S] [--scenario NAME]... [--autoshaper PATH]
+//                   [--keep DIR]
+//       For each scenario (all by default) and K seeds: writes the candump log to a temporary
+//       folder, runs `autoshaper identify LOG --node N --counts-per-unit C --json` for each
+//       node of the truth (with --interface when the command has it), compares the answer with
+//       the scenario's ground truth and prints a markdown table: confident or refused (and the
+//       reason), frequency and ζ error, share of z-scores within ±2.
+//   bench_scenarios --benchmark_filter=... (any --benchmark_ flag)
+//       Google Benchmark: how fast a scenario's log is generated (scripts/bench runs this).
+//
+// The identification is run as the separate program a user runs, so the test plant and the
+// code it tests share nothing but the log. The binary is taken from --autoshaper, else from
+// the build tree beside this program (../../tools/autoshaper), else from the build's path.
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <optional>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <benchmark/benchmark.h>
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "autoshaper/scenarios/scenario.hpp"
+
+namespace fs = std::filesystem;
+namespace sc = autoshaper::scenarios;
+
+namespace {
+
+struct Options {
+  int seeds = 3;
+  std::uint64_t first_seed = 1;
+  std::vector<std::string> scenarios;
+  std::string autoshaper;
+  std::string keep;
+};
+
+std::string shell_quote(const std::string& s) {
+  std::string q = "'";
+  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
+struct Command {
+  int exit_code = -1;
+  std::string out;
+};
+
+Command run(const std::string& cmd) {
+  Command r;
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) return r;
+  char buf[4096];
+  std::size_t n;
+  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) r.out.append(buf, n);
+  const int st = pclose(p);
+  r.exit_code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  return r;
+}
+
+std::string find_autoshaper(const Options& o) {
+  if (!o.autoshaper.empty()) return o.autoshaper;
+  std::error_code ec;
+  const fs::path self = fs::read_symlink("/proc/self/exe", ec);
+  if (!ec) {
+    for (const fs::path& p : {self.parent_path() / "../../tools/autoshaper", self.parent_path() / "autoshaper"}) {
+      if (fs::exists(p, ec)) return fs::weakly_canonical(p, ec).string();
+    }
+  }
+#ifdef AUTOSHAPER_BINARY
+  return AUTOSHAPER_BINARY;
+#else
+  return "autoshaper";
+#endif
+}
+
+// One estimate compared with the truth mode it is nearest to.
+struct Match {
+  double frequency_error = 0.0;  // relative
+  double damping_error = 0.0;    // relative
+  double damping_error_abs = 0.0;
+  double z_frequency = 0.0, z_damping = 0.0;
+};
+
+struct Run {
+  int exit_code = 0;
+  bool confident = false;
+  std::string reason;         // refusal reason or error message
+  std::vector<Match> matches;  // identifiable truth modes found
+  std::size_t expected = 0;    // identifiable truth modes
+  std::size_t found = 0;       // of them matched by an estimate
+  std::size_t spurious = 0;    // estimates matching no identifiable mode
+};
+
+struct Row {
+  std::string scenario, node;
+  bool expect_refusal = false;
+  std::vector<Run> runs;
+};
+
+std::string short_reason(std::string r) {
+  for (char& c : r) {
+    if (c == '\n' || c == '|') c = ' ';
+  }
+  if (r.size() > 70) r = r.substr(0, 67) + "...";
+  return r;
+}
+
+Run judge(const Command& c, const sc::NodeTruth& truth, const std::string& stderr_text) {
+  Run r;
+  r.exit_code = c.exit_code;
+  std::vector<const sc::ModeTruth*> want;
+  for (const auto& m : truth.modes) {
+    if (m.identifiable) want.push_back(&m);
+  }
+  r.expected = want.size();
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(c.out);
+  } catch (const std::exception&) {
+    std::string msg = stderr_text;
+    while (!msg.empty() && (msg.back() == '\n' || msg.back() == ' ')) msg.pop_back();
+    const auto nl = msg.rfind('\n');
+    r.reason = fmt::format("exit {}: {}", c.exit_code, nl == std::string::npos ? msg : msg.substr(nl + 1));
+    return r;
+  }
+  r.confident = c.exit_code == 0 && !j["modes"].empty();
+  if (!r.confident) {
+    r.reason = j.value("no_confidence_reason", std::string("exit ") + std::to_string(c.exit_code));
+    return r;
+  }
+  std::vector<bool> used(want.size(), false);
+  for (const auto& e : j["modes"]) {
+    const double f = e.value("frequency_hz", 0.0), fs_ = e.value("frequency_std_hz", 0.0);
+    const double z = e.value("damping_ratio", 0.0), zs = e.value("damping_ratio_std", 0.0);
+    std::size_t best = want.size();
+    double best_d = 0.2;  // within 20 % in frequency, or it is spurious
+    for (std::size_t i = 0; i < want.size(); ++i) {
+      const double mid = 0.5 * (want[i]->frequency_min_hz + want[i]->frequency_max_hz);
+      const double d = std::abs(std::log(f / mid));
+      if (!used[i] && d < best_d) best_d = d, best = i;
+    }
+    if (best == want.size()) {
+      ++r.spurious;
+      continue;
+    }
+    used[best] = true;
+    ++r.found;
+    const sc::ModeTruth& t = *want[best];
+    // A mode that moves with position is judged against the middle of its band.
+    const double ft = 0.5 * (t.frequency_min_hz + t.frequency_max_hz);
+    Match m;
+    m.frequency_error = (f - ft) / ft;
+    m.damping_error = (z - t.damping_ratio) / t.damping_ratio;
+    m.damping_error_abs = z - t.damping_ratio;
+    m.z_frequency = fs_ > 0.0 ? (f - ft) / fs_ : INFINITY;
+    m.z_damping = zs > 0.0 ? (z - t.damping_ratio) / zs : INFINITY;
+    r.matches.push_back(m);
+  }
+  return r;
+}
+
+double median(std::vector<double> v) {
+  if (v.empty()) return NAN;
+  std::sort(v.begin(), v.end());
+  return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+}
+
+void print_table(const std::vector<Row>& rows, const Options& o, const std::string& binary) {
+  std::printf("\n## Identification on the scenario library (%d seed%s from %llu; %s)\n\n", o.seeds,
+              o.seeds == 1 ? "" : "s", static_cast<unsigned long long>(o.first_seed), binary.c_str());
+  std::printf("| scenario | node | confident | refusal / error (most frequent) | modes found | freq err %% (median / max) | ζ err %% (median / max) | \\|z\\|<2 | verdict |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|\n");
+  for (const Row& row : rows) {
+    int confident = 0;
+    std::map<std::string, int> reasons;
+    std::vector<double> fe, ze;
+    int z_in = 0, z_all = 0, z_far = 0;
+    std::size_t found = 0, expected = 0, spurious = 0;
+    bool accuracy_ok = true;
+    for (const Run& r : row.runs) {
+      if (r.confident) {
+        ++confident;
+        found += r.found;
+        expected += r.expected;
+        spurious += r.spurious;
+      } else {
+        ++reasons[short_reason(r.reason)];
+      }
+      for (const Match& m : r.matches) {
+        fe.push_back(100 * std::abs(m.frequency_error));
+        ze.push_back(100 * std::abs(m.damping_error));
+        for (double z : {m.z_frequency, m.z_damping}) {
+          ++z_all;
+          if (std::abs(z) < 2) ++z_in;
+          if (std::abs(z) > 4) ++z_far;
+        }
+        if (std::abs(m.frequency_error) > 0.01 || (std::abs(m.damping_error) > 0.2 && std::abs(m.damping_error_abs) > 0.005)) {
+          accuracy_ok = false;
+        }
+      }
+    }
+    std::string reason = "-";
+    if (!reasons.empty()) {
+      const auto top = std::max_element(reasons.begin(), reasons.end(), [](auto& a, auto& b) { return a.second < b.second; });
+      reason = fmt::format("{}× {}", top->second, top->first);
+      if (reasons.size() > 1) reason += fmt::format(" (+{} other)", reasons.size() - 1);
+    }
+    const int n = static_cast<int>(row.runs.size());
+    std::string verdict;
+    if (row.expect_refusal) {
+      verdict = confident == 0 ? "ok (refused)" : fmt::format("**WRONG**: confident on {} of {} logs without a mode", confident, n);
+    } else {
+      std::vector<std::string> bad;
+      if (confident < n) bad.push_back(fmt::format("refused {}/{}", n - confident, n));
+      if (found < expected) bad.push_back(fmt::format("missed {} mode{}", expected - found, expected - found == 1 ? "" : "s"));
+      if (spurious > 0) bad.push_back(fmt::format("{} spurious", spurious));
+      if (!accuracy_ok) bad.push_back("error > 1 % / 20 %");
+      if (z_far > 0) bad.push_back(fmt::format("**{} |z| > 4**", z_far));
+      if (bad.empty()) verdict = "ok";
+      for (std::size_t i = 0; i < bad.size(); ++i) verdict += (i ? ", " : "") + bad[i];
+    }
+    auto pair = [](const std::vector<double>& v) {
+      return v.empty() ? std::string("-") : fmt::format("{:.2f} / {:.2f}", median(v), *std::max_element(v.begin(), v.end()));
+    };
+    std::printf("| %s | %s | %d/%d | %s | %s | %s | %s | %s | %s |\n", row.scenario.c_str(), row.node.c_str(), confident, n,
+                reason.c_str(), confident ? fmt::format("{}/{}", found, expected).c_str() : "-", pair(fe).c_str(),
+                pair(ze).c_str(), z_all ? fmt::format("{:.0f} %", 100.0 * z_in / z_all).c_str() : "-", verdict.c_str());
+  }
+  std::printf("\nfreq/ζ errors are |estimate − truth| / truth over the estimates matched to an identifiable "
+              "truth mode (within 20 %% in frequency; a mode that moves with position is compared with the "
+              "middle of its band); |z|<2 counts both the frequency and the ζ z-score of each matched estimate.\n");
+}
+
+int run_table(const Options& o) {
+  const std::string binary = find_autoshaper(o);
+  const Command help = run(shell_quote(binary) + " identify --help 2>&1");
+  if (help.exit_code != 0) {
+    std::fprintf(stderr, "bench_scenarios: cannot run '%s identify --help' (exit %d); give --autoshaper PATH\n",
+                 binary.c_str(), help.exit_code);
+    return 2;
+  }
+  const bool has_interface = help.out.find("--interface") != std::string::npos;
+  std::error_code ec;
+  fs::path dir = o.keep.empty() ? fs::temp_directory_path() / fmt::format("bench_scenarios.{}", getpid()) : fs::path(o.keep);
+  fs::create_directories(dir, ec);
+  if (ec) {
+    std::fprintf(stderr, "bench_scenarios: cannot create %s: %s\n", dir.c_str(), ec.message().c_str());
+    return 1;
+  }
+  std::vector<std::string> names = o.scenarios;
+  if (names.empty()) {
+    for (const auto& s : sc::scenario_list()) names.emplace_back(s.name);
+  }
+  std::vector<Row> rows;
+  for (const std::string& name : names) {
+    std::map<std::string, std::size_t> row_of;  // "iface node" -> row
+    for (int k = 0; k < o.seeds; ++k) {
+      const std::uint64_t seed = o.first_seed + static_cast<std::uint64_t>(k);
+      const std::optional<sc::Scenario> s = sc::make_scenario(name, seed);
+      if (!s) {
+        std::fprintf(stderr, "bench_scenarios: unknown scenario '%s'\n", name.c_str());
+        return 2;
+      }
+      const sc::ScenarioTruth truth = sc::compute_truth(*s);
+      const fs::path log = dir / fmt::format("{}-{}.log", name, seed);
+      {
+        std::ofstream out(log, std::ios::binary);
+        sc::write_candump(*s, out);
+        std::ofstream(dir / fmt::format("{}-{}.truth.json", name, seed)) << sc::to_json(truth).dump(2) << '\n';
+      }
+      std::map<int, bool> node_done;
+      for (const sc::NodeTruth& n : truth.nodes) {
+        // Without --interface the command mixes the buses; a node is run once then.
+        if (!has_interface && node_done[n.node]) continue;
+        node_done[n.node] = true;
+        const fs::path err = dir / "stderr.txt";
+        std::string cmd = fmt::format("{} identify {} --node {} --counts-per-unit {} --json", shell_quote(binary),
+                                      shell_quote(log.string()), n.node, n.counts_per_unit);
+        if (has_interface) cmd += " --interface " + shell_quote(n.interface);
+        const Command c = run(cmd + " 2>" + shell_quote(err.string()));
+        std::ifstream ein(err);
+        std::stringstream etext;
+        etext << ein.rdbuf();
+        const std::string key = has_interface || truth.nodes.size() == 1
+                                    ? (truth.nodes.size() > 1 ? fmt::format("{} {}", n.interface, n.node) : std::to_string(n.node))
+                                    : fmt::format("{} (no --interface)", n.node);
+        auto it = row_of.find(key);
+        if (it == row_of.end()) {
+          it = row_of.emplace(key, rows.size()).first;
+          rows.push_back({name, key, s->expect_refusal, {}});
+        }
+        rows[it->second].runs.push_back(judge(c, n, etext.str()));
+      }
+      if (o.keep.empty()) fs::remove(log, ec);
+    }
+    std::fprintf(stderr, "bench_scenarios: %s done\n", name.c_str());
+  }
+  if (o.keep.empty()) fs::remove_all(dir, ec);
+  print_table(rows, o, binary);
+  return 0;
+}
+
+// Google Benchmark mode: log generation speed.
+void BM_GenerateLog(benchmark::State& state, const char* name) {
+  const sc::Scenario s = *sc::make_scenario(name, 1);
+  std::uint64_t lines = 0;
+  for (auto _ : state) {
+    std::ostringstream out;
+    lines += sc::write_candump(s, out).lines_written;
+    benchmark::DoNotOptimize(out);
+  }
+  state.counters["lines/s"] = benchmark::Counter(static_cast<double>(lines), benchmark::Counter::kIsRate);
+}
+BENCHMARK_CAPTURE(BM_GenerateLog, clean_baseline, "clean-baseline")->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_GenerateLog, everything_together, "everything-together")->Unit(benchmark::kMillisecond);
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  for (int i = 1; i < argc; ++i) {
+    if (std::strncmp(argv[i], "--benchmark_", 12) == 0) {
+      benchmark::Initialize(&argc, argv);
+      benchmark::RunSpecifiedBenchmarks();
+      benchmark::Shutdown();
+      return 0;
+    }
+  }
+  Options o;
+  auto value = [&](int& i, const char* flag) -> std::string {
+    if (i + 1 >= argc) {
+      std::fprintf(stderr, "bench_scenarios: %s needs a value\n", flag);
+      std::exit(2);
+    }
+    return argv[++i];
+  };
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    try {
+      if (a == "--seeds") o.seeds = std::stoi(value(i, "--seeds"));
+      else if (a == "--first-seed") o.first_seed = std::stoull(value(i, "--first-seed"));
+      else if (a == "--scenario") o.scenarios.push_back(value(i, "--scenario"));
+      else if (a == "--autoshaper") o.autoshaper = value(i, "--autoshaper");
+      else if (a == "--keep") o.keep = value(i, "--keep");
+      else if (a == "--list") {
+        for (const auto& s : sc::scenario_list()) std::printf("%s  %s\n", std::string(s.name).c_str(), std::string(s.description).c_str());
+        return 0;
+      } else if (a == "--help" || a == "-h") {
+        std::puts("bench_scenarios [--seeds K] [--first-seed S] [--scenario NAME]... [--autoshaper PATH] [--keep DIR] | --list");
+        return 0;
+      } else {
+        std::fprintf(stderr, "bench_scenarios: unknown flag '%s' (see --help)\n", a.c_str());
+        return 2;
+      }
+    } catch (const std::logic_error&) {
+      std::fprintf(stderr, "bench_scenarios: bad value for %s\n", a.c_str());
+      return 2;
+    }
+  }
+  if (o.seeds < 1) {
+    std::fprintf(stderr, "bench_scenarios: --seeds must be >= 1\n");
+    return 2;
+  }
+  return run_table(o);
+}
