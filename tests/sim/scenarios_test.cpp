@@ -196,7 +196,9 @@ TEST(ScenarioLibrary, EveryScenarioIsValidWithATruthThatAgreesWithItsIntent) {
     const ScenarioTruth t = compute_truth(*s);
     for (const NodeTruth& n : t.nodes) {
       EXPECT_EQ(n.identifiable(), !s->expect_refusal) << info.name << " node " << n.node;
-      EXPECT_GT(n.residual_amplitude_m, 0.0) << info.name;
+      if (n.identifiable()) {
+        EXPECT_GT(n.residual_amplitude_m, 10 * n.noise_floor_m) << info.name;
+      }
     }
   }
   EXPECT_FALSE(make_scenario("no-such-scenario", 1));

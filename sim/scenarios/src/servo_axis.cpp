@@ -155,18 +155,20 @@ std::vector<ClosedLoopPole> closed_loop_poles(const AxisMechanics& m, double pos
   for (Eigen::Index j = 0; j < n; ++j) {
     const std::complex<double> l = lambda(j);
     if (l.imag() < -1e-9 * std::abs(l)) continue;  // the conjugate's twin is kept
-    // Residue of G(s)/s² at λ: C v_j w_j (B0 + B1 λ + B2 λ²) / λ²; a pair counts twice.
+    // Residue of G(s)/s³ (an acceleration step) at λ: C v_j w_j (B0 + B1 λ + B2 λ²) / λ³; a
+    // pair counts twice.
     const std::complex<double> cv = (lin.c.cast<std::complex<double>>() * v.col(j))(0);
     const Eigen::VectorXcd bin = lin.b.col(0).cast<std::complex<double>>() +
                                  l * lin.b.col(1).cast<std::complex<double>>() +
                                  l * l * lin.b.col(2).cast<std::complex<double>>();
     const std::complex<double> wb = (w.row(j) * bin)(0);
-    const double a = std::abs(cv * wb / (l * l)) * (std::abs(l.imag()) > 1e-9 * std::abs(l) ? 2.0 : 1.0);
+    const double a = std::abs(cv * wb / (l * l * l)) * (std::abs(l.imag()) > 1e-9 * std::abs(l) ? 2.0 : 1.0);
     ClosedLoopPole p;
     p.real_per_s = l.real();
     p.imag_rad_s = std::abs(l.imag()) > 1e-9 * std::abs(l) ? l.imag() : 0.0;
     p.frequency_hz = std::abs(l) / kTwoPi;
     p.damping_ratio = p.imag_rad_s > 0.0 ? -l.real() / std::abs(l) : 1.0;
+    p.step_amplitude_m_per_m_s2 = a;
     poles.push_back(p);
     weight.push_back(a);
     total += a;

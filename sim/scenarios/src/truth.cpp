@@ -14,8 +14,8 @@ namespace {
 
 // Below this ζ a closed-loop pair rings long enough to be identified from a free decay.
 constexpr double kMaxIdentifiableDamping = 0.3;
-// Below this share of the residual a pair is buried under the others.
-constexpr double kMinIdentifiableShare = 0.01;
+// A pair whose ringing is not this many times the noise floor is buried in it (20 dB).
+constexpr double kMinAmplitudeOverNoise = 10.0;
 
 }  // namespace
 
@@ -58,6 +58,9 @@ ScenarioTruth compute_truth(const Scenario& s) {
     // Rest positions the moves visit (the first decay's first).
     std::vector<double> rests;
     for (const auto& mv : plan.moves) rests.push_back(mv.move.end());
+    const MeasurementModel& meas = a.measurement;
+    node.noise_floor_m = std::sqrt(meas.resolution_m * meas.resolution_m / 12.0 + meas.white_noise_m * meas.white_noise_m +
+                                   meas.ar1_noise_m * meas.ar1_noise_m);
     const double first = rests.empty() ? plan.start_position_m : rests.front();
     const std::vector<ClosedLoopPole> poles = closed_loop_poles(m, first);
     const bool moves_with_position =
@@ -83,6 +86,7 @@ ScenarioTruth compute_truth(const Scenario& s) {
       t.frequency_hz = p.frequency_hz;
       t.damping_ratio = p.damping_ratio;
       t.share = p.share;
+      t.amplitude_m = p.step_amplitude_m_per_m_s2 * a.motion.limits.acceleration;
       t.structural_mode = p.structural_mode;
       t.frequency_min_hz = t.frequency_max_hz = p.frequency_hz;
       if (p.structural_mode < 0) {
@@ -91,7 +95,10 @@ ScenarioTruth compute_truth(const Scenario& s) {
         const FlexibleMode& f = m.modes[static_cast<std::size_t>(p.structural_mode)];
         if (!f.expected_identifiable) t.note = "not meant to be identified in this scenario";
         else if (p.damping_ratio >= kMaxIdentifiableDamping) t.note = fmt::format("too damped (ζ {:.2f} >= {})", p.damping_ratio, kMaxIdentifiableDamping);
-        else if (p.share < kMinIdentifiableShare) t.note = fmt::format("too small a share of the residual ({:.1f} %)", 100 * p.share);
+        else if (t.amplitude_m < kMinAmplitudeOverNoise * node.noise_floor_m) {
+          t.note = fmt::format("ringing ~{:.2g} µm is under {}× the noise floor {:.2g} µm", t.amplitude_m * 1e6,
+                               kMinAmplitudeOverNoise, node.noise_floor_m * 1e6);
+        }
         else t.identifiable = true;
         if (f.backlash_m > 0.0) t.note += fmt::format("{}backlash {:.0f} µm: linear only in contact", t.note.empty() ? "" : "; ", f.backlash_m * 1e6);
         if (f.hardening_per_m2 > 0.0) t.note += fmt::format("{}hardening spring: frequency rises with amplitude", t.note.empty() ? "" : "; ");
@@ -133,6 +140,7 @@ nlohmann::json to_json(const ScenarioTruth& t) {
       nlohmann::json j = {{"frequency_hz", m.frequency_hz},
                           {"damping_ratio", m.damping_ratio},
                           {"share", m.share},
+                          {"amplitude_mm", m.amplitude_m * 1e3},
                           {"origin", m.structural_mode < 0 ? std::string("servo") : fmt::format("structural mode {}", m.structural_mode + 1)},
                           {"identifiable", m.identifiable},
                           {"note", m.note},
@@ -151,7 +159,8 @@ nlohmann::json to_json(const ScenarioTruth& t) {
                      {"modes", modes},
                      {"real_poles", real},
                      {"nonlinearities", n.nonlinearities},
-                     {"residual_amplitude_mm", n.residual_amplitude_m * 1e3}});
+                     {"residual_amplitude_mm", n.residual_amplitude_m * 1e3},
+                     {"noise_floor_mm", n.noise_floor_m * 1e3}});
   }
   return {{"name", t.name},
           {"description", t.description},

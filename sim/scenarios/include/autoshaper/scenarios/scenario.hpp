@@ -113,6 +113,9 @@ struct ModeTruth {
   double frequency_hz = 0.0;    // at the axis's first rest position
   double damping_ratio = 0.0;
   double share = 0.0;           // ClosedLoopPole::share
+  // Rough ringing amplitude one acceleration step of the move limits excites (m): the pole's
+  // step amplitude × motion.limits.acceleration. Compared with the measurement noise floor.
+  double amplitude_m = 0.0;
   int structural_mode = -1;     // -1: a servo-loop pole pair
   bool identifiable = false;
   std::string note;             // why not identifiable, or which nonlinearity affects it
@@ -136,6 +139,8 @@ struct NodeTruth {
   std::vector<RealPoleTruth> real_poles;
   std::vector<std::string> nonlinearities;  // "backlash 10 µm", "friction", "hardening", ...
   double residual_amplitude_m = 0.0;  // peak load deviation 0.1-1 s after the first move
+  // sqrt(q²/12 + σ_white² + σ_AR²): what a mode's amplitude must stand out from (m).
+  double noise_floor_m = 0.0;
   bool identifiable() const;
 };
 

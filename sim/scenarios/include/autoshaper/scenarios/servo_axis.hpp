@@ -95,8 +95,11 @@ struct ClosedLoopPole {
   double frequency_hz = 0.0;  // |λ| / 2π (undamped natural frequency)
   double damping_ratio = 1.0;  // −Re λ / |λ| (1 for a real pole)
   // Share of this pole in the load's response to an acceleration step of the reference:
-  // |residue of G(s)/s² at λ| normalized over all poles (G = reference → load position).
+  // |residue of G(s)/s³ at λ| normalized over all poles (G = reference → load position).
   double share = 0.0;
+  // |residue of G(s)/s³ at λ| (twice for a pair): the amplitude of this pole's term in the
+  // load's response to a unit acceleration step of the reference, m per m/s².
+  double step_amplitude_m_per_m_s2 = 0.0;
   int structural_mode = -1;  // index of the FlexibleMode it belongs to, -1 for the servo's
   bool is_complex() const { return imag_rad_s > 0.0; }
 };
