@@ -36,6 +36,7 @@ struct GridReference {
   const std::vector<std::int32_t>* counts = nullptr;
   double period_s = 1e-3;
   double resolution_m = 1e-6;
+  int delay_cycles = 1;
   ReferenceSample operator()(double t) const;
 };
 

@@ -60,9 +60,9 @@ double MovePlan::position(double t) const {
 }
 
 ReferenceSample GridReference::operator()(double t) const {
-  // Knot k (value targets[k]) at time (k + 1) T: the drive applies a set-point one period
-  // after the SYNC whose RPDO carried it, and interpolates linearly.
-  const double u = t / period_s - 1.0;
+  // Knot k (value targets[k]) at time (k + delay) T: the drive reaches a set-point `delay`
+  // periods after the SYNC whose RPDO carried it, and interpolates linearly.
+  const double u = t / period_s - static_cast<double>(delay_cycles);
   const std::size_t n = counts->size();
   auto value = [&](std::int64_t k) {
     k = std::clamp<std::int64_t>(k, 0, static_cast<std::int64_t>(n) - 1);
@@ -182,6 +182,7 @@ bool Scenario::is_valid(std::string* error) const {
     if (!(std::isfinite(q.floor_vibration_hz) && q.floor_vibration_hz > 0.0)) return fail(where + "measurement.floor_vibration_hz must be > 0");
     if (!std::isfinite(q.drift_m_per_s)) return fail(where + "measurement.drift_m_per_s must be finite");
     if (!(std::isfinite(q.drift_wander_period_s) && q.drift_wander_period_s > 0.0)) return fail(where + "measurement.drift_wander_period_s must be > 0");
+    if (a.drive_delay_cycles < 0 || a.drive_delay_cycles > 4) return fail(where + "drive_delay_cycles must be in 0..4");
     if (!finite_nonneg(a.sample_offset_s) || a.sample_offset_s > 0.5 * b.sync_period_s) {
       return fail(where + "sample_offset_s must be in [0, half a SYNC period]");
     }
@@ -302,7 +303,7 @@ GenerationStats generate(const Scenario& s, const std::function<void(const Captu
     run.bus = it->index;
     const detail::MovePlan plan = detail::plan_moves(a.motion, s.seed, i);
     run.targets = detail::target_counts(plan, a.measurement.resolution_m, T, cycles);
-    run.reference = detail::GridReference{&run.targets, T, a.measurement.resolution_m};
+    run.reference = detail::GridReference{&run.targets, T, a.measurement.resolution_m, a.drive_delay_cycles};
     run.axis = std::make_unique<ServoAxis>(a.mechanics, static_cast<double>(run.targets.front()) * a.measurement.resolution_m);
     run.measurement = std::make_unique<Measurement>(a.measurement, s.seed, i);
   }

@@ -22,10 +22,10 @@ constexpr double kMinAmplitudeOverNoise = 10.0;
 double detail::first_move_residual(const AxisScenario& a, const detail::MovePlan& plan, double period_s) {
   if (plan.moves.empty()) return 0.0;
   const detail::TimedMove& first = plan.moves.front();
-  const double end_s = first.start_s + first.move.duration_s() + period_s;  // the drive lags a period
+  const double end_s = first.start_s + first.move.duration_s() + a.drive_delay_cycles * period_s;
   const auto cycles = static_cast<std::uint64_t>(std::ceil((end_s + 1.2) / period_s)) + 2;
   const std::vector<std::int32_t> targets = detail::target_counts(plan, a.measurement.resolution_m, period_s, cycles);
-  const detail::GridReference grid{&targets, period_s, a.measurement.resolution_m};
+  const detail::GridReference grid{&targets, period_s, a.measurement.resolution_m, a.drive_delay_cycles};
   const ReferenceFunction ref = [&grid](double t) { return grid(t); };
   ServoAxis axis(a.mechanics, static_cast<double>(targets.front()) * a.measurement.resolution_m);
   double peak = 0.0;

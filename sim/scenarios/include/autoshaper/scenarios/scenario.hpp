@@ -5,7 +5,7 @@
 // A scenario is a plain value: axes (mechanics, moves, measurement), bus and capture timing, a
 // seed. generate() plays it: the host computes each axis's target on the nominal SYNC grid and
 // sends it in RPDO1 (0x200+n: controlword u16, target i32) after each SYNC (0x080); the drive
-// interpolates the targets linearly (one SYNC period behind), samples its load position AT the
+// interpolates the targets linearly (drive_delay_cycles SYNC periods behind), samples its load position AT the
 // SYNC it receives (plus a constant offset) and answers with TPDO1 (0x180+n: statusword u16,
 // position actual i32) and TPDO2 (0x280+n: following error i32) after a jittered latency. The
 // frames are serialized on each bus by CAN arbitration (lowest id first) and logged with the
@@ -69,6 +69,9 @@ struct AxisScenario {
   MeasurementModel measurement;
   bool following_error_pdo = true;  // also send TPDO2
   double sample_offset_s = 20e-6;   // the drive latches its position this long after SYNC
+  // SYNC periods between the SYNC whose RPDO carried a target and the instant the drive's
+  // interpolated set-point reaches it (0..4; CSP drives apply a target at the next SYNC: 1).
+  int drive_delay_cycles = 1;
 };
 
 // Bus and capture timing, the same for every interface (each has its own SYNC stream).
