@@ -17,6 +17,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -24,6 +25,7 @@
 #include <fstream>
 #include <map>
 #include <optional>
+#include <set>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -88,6 +90,8 @@ std::string find_autoshaper(const Options& o) {
 
 // One estimate compared with the truth mode it is nearest to.
 struct Match {
+  double estimate_hz = 0.0;
+  double band_min_hz = 0.0, band_max_hz = 0.0;  // the truth's band (equal for a fixed mode)
   double frequency_error = 0.0;  // relative
   double damping_error = 0.0;    // relative
   double damping_error_abs = 0.0;
@@ -110,11 +114,39 @@ struct Row {
   std::vector<Run> runs;
 };
 
+// "no window holds a confident mode (10 windows: 7 low_confidence, 3 outlier); first: residuals
+// are not white (portmanteau ...)" -> "low_confidence, outlier: residuals are not white", so
+// that the same cause on different seeds counts once.
 std::string short_reason(std::string r) {
   for (char& c : r) {
     if (c == '\n' || c == '|') c = ' ';
   }
-  if (r.size() > 70) r = r.substr(0, 67) + "...";
+  std::string kinds, first;
+  if (const auto w = r.find("windows: "); w != std::string::npos) {
+    const auto end = r.find(')', w);
+    for (char c : r.substr(w + 9, end == std::string::npos ? std::string::npos : end - w - 9)) {
+      if (!std::isdigit(static_cast<unsigned char>(c))) kinds += c;
+    }
+    while (kinds.find("  ") != std::string::npos) kinds.erase(kinds.find("  "), 1);
+    while (!kinds.empty() && kinds.front() == ' ') kinds.erase(0, 1);
+    while (kinds.find(", ") != std::string::npos && kinds.find(" ,") != std::string::npos) kinds.erase(kinds.find(" ,"), 1);
+  }
+  if (const auto f = r.find("first: "); f != std::string::npos) {
+    first = r.substr(f + 7);
+    for (const char* stop : {" (", ":", ";"}) {
+      if (const auto e = first.find(stop); e != std::string::npos) first.resize(e);
+    }
+  }
+  if (!kinds.empty() || !first.empty()) r = kinds + (first.empty() ? "" : ": " + first);
+  // Numbers differ from seed to seed: "3 sample(s) stand off" and "5 sample(s)" are one cause.
+  std::string out;
+  for (std::size_t i = 0; i < r.size(); ++i) {
+    const bool digit = std::isdigit(static_cast<unsigned char>(r[i])) || (r[i] == '.' && i > 0 && std::isdigit(static_cast<unsigned char>(r[i - 1])));
+    if (!digit) out += r[i];
+    else if (out.empty() || out.back() != '#') out += '#';
+  }
+  r = out;
+  if (r.size() > 90) r = r.substr(0, 87) + "...";
   return r;
 }
 
@@ -162,6 +194,9 @@ Run judge(const Command& c, const sc::NodeTruth& truth, const std::string& stder
     // A mode that moves with position is judged against the middle of its band.
     const double ft = 0.5 * (t.frequency_min_hz + t.frequency_max_hz);
     Match m;
+    m.estimate_hz = f;
+    m.band_min_hz = t.frequency_min_hz;
+    m.band_max_hz = t.frequency_max_hz;
     m.frequency_error = (f - ft) / ft;
     m.damping_error = (z - t.damping_ratio) / t.damping_ratio;
     m.damping_error_abs = z - t.damping_ratio;
@@ -190,6 +225,7 @@ void print_table(const std::vector<Row>& rows, const Options& o, const std::stri
     int z_in = 0, z_all = 0, z_far = 0;
     std::size_t found = 0, expected = 0, spurious = 0;
     bool accuracy_ok = true;
+    std::string band_note;
     for (const Run& r : row.runs) {
       if (r.confident) {
         ++confident;
@@ -200,6 +236,10 @@ void print_table(const std::vector<Row>& rows, const Options& o, const std::stri
         ++reasons[short_reason(r.reason)];
       }
       for (const Match& m : r.matches) {
+        if (m.band_max_hz > 1.0001 * m.band_min_hz && band_note.empty()) {
+          band_note = fmt::format("one estimate ({:.2f} Hz) for a mode that moves over {:.2f}-{:.2f} Hz, no band", m.estimate_hz,
+                                  m.band_min_hz, m.band_max_hz);
+        }
         fe.push_back(100 * std::abs(m.frequency_error));
         ze.push_back(100 * std::abs(m.damping_error));
         for (double z : {m.z_frequency, m.z_damping}) {
@@ -228,7 +268,8 @@ void print_table(const std::vector<Row>& rows, const Options& o, const std::stri
       if (found < expected) bad.push_back(fmt::format("missed {} mode{}", expected - found, expected - found == 1 ? "" : "s"));
       if (spurious > 0) bad.push_back(fmt::format("{} spurious", spurious));
       if (!accuracy_ok) bad.push_back("error > 1 % / 20 %");
-      if (z_far > 0) bad.push_back(fmt::format("**{} |z| > 4**", z_far));
+      if (z_far > 0) bad.push_back(fmt::format("**{} of {} z-scores beyond 4**", z_far, z_all));
+      if (!band_note.empty()) bad.push_back(band_note);
       if (bad.empty()) verdict = "ok";
       for (std::size_t i = 0; i < bad.size(); ++i) verdict += (i ? ", " : "") + bad[i];
     }
@@ -294,9 +335,11 @@ int run_table(const Options& o) {
         std::ifstream ein(err);
         std::stringstream etext;
         etext << ein.rdbuf();
-        const std::string key = has_interface || truth.nodes.size() == 1
-                                    ? (truth.nodes.size() > 1 ? fmt::format("{} {}", n.interface, n.node) : std::to_string(n.node))
-                                    : fmt::format("{} (no --interface)", n.node);
+        std::set<std::string> interfaces;
+        for (const sc::NodeTruth& m : truth.nodes) interfaces.insert(m.interface);
+        const std::string key = interfaces.size() == 1 ? std::to_string(n.node)
+                                : has_interface        ? fmt::format("{} {}", n.interface, n.node)
+                                                       : fmt::format("{} (no --interface: {} compared)", n.node, n.interface);
         auto it = row_of.find(key);
         if (it == row_of.end()) {
           it = row_of.emplace(key, rows.size()).first;
