@@ -86,3 +86,22 @@ autoshaper_cli_test(identify_truncated_data_strict 2 "truncated_in_data.log: lin
   identify ${TOOLS_DATA}/truncated_in_data.log --strict)
 autoshaper_cli_test(identify_truncated_data_lenient 3 "1 frames of the wrong length \\(first at line 5\\)"
   identify ${TOOLS_DATA}/truncated_in_data.log)
+
+# scenario: the realistic scenario library's logs (docs/scenarios.md).
+autoshaper_cli_test(scenario_list 0 "everything-together +4 axes"
+  scenario --list)
+autoshaper_cli_test(scenario_unknown 2 "^autoshaper scenario: unknown scenario 'nope'. known: clean-baseline, "
+  scenario nope --out ${CMAKE_CURRENT_BINARY_DIR}/nope.log)
+autoshaper_cli_test(scenario_no_out 2 "^autoshaper scenario: --out FILE.log is required$"
+  scenario clean-baseline)
+autoshaper_cli_test(scenario_no_name 2 "give a scenario NAME"
+  scenario --out ${CMAKE_CURRENT_BINARY_DIR}/x.log)
+autoshaper_cli_test(scenario_bad_seed 2 "--seed"
+  scenario clean-baseline --seed abc --out ${CMAKE_CURRENT_BINARY_DIR}/x.log)
+autoshaper_cli_test(scenario_unwritable 2 "--out: cannot write '/nonexistent/dir/x.log'"
+  scenario clean-baseline --out /nonexistent/dir/x.log)
+autoshaper_cli_test(scenario_writes 0 "clean-baseline \\(seed 4\\): 24\\.5 s, 24502 SYNC cycles, 98008 lines written"
+  scenario clean-baseline --seed 4 --out ${CMAKE_CURRENT_BINARY_DIR}/clean4.log
+  --truth-json ${CMAKE_CURRENT_BINARY_DIR}/clean4.json)
+autoshaper_cli_test(scenario_negative_seed 2 "--seed"
+  scenario clean-baseline --seed -3 --out ${CMAKE_CURRENT_BINARY_DIR}/x.log)

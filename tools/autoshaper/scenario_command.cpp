@@ -77,6 +77,13 @@ void add_scenario_command(CLI::App& app, Runner& run) {
   cmd->add_option("NAME", o->name, "Scenario name (see --list)");
   cmd->add_flag("--list", o->list, "Print the scenario names and descriptions");
   cmd->add_option("--seed", o->seed, "Seed of the scenario's randomness (noise, jitter, loss, random targets)")
+      ->check(CLI::Validator(
+          [](std::string& v) {
+            return !v.empty() && v.find_first_not_of("0123456789") == std::string::npos
+                       ? std::string()
+                       : "must be a non-negative integer, got '" + v + "'";
+          },
+          "UINT64"))
       ->capture_default_str();
   cmd->add_option("--out", o->out, "The candump log to write (.log)");
   cmd->add_option("--truth-json", o->truth_json, "Also write the ground truth as JSON to this file");

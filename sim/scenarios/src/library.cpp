@@ -54,6 +54,9 @@ const std::vector<Entry>& entries() {
     add("clean-baseline",
         "one axis, 35 Hz load mode (ζ 0.02) in a servo loop with feedforward, 1 µm encoder, constant 100 µs TPDO latency",
         [](Scenario&) {});
+    add("calibration-noisy-encoder",
+        "the baseline with 3 µm white noise: the servo's tail sinks under the noise (a calibration row)",
+        [](Scenario& s) { s.axes[0].measurement.white_noise_m = 3e-6; });
     add("tpdo-jitter", "the baseline with TPDO receive times 60-200 µs after SYNC (uniform)", [](Scenario& s) {
       s.bus.tpdo_latency_min_s = 60e-6;
       s.bus.tpdo_latency_max_s = 200e-6;
