@@ -1,12 +1,14 @@
 // What `autoshaper identify` makes of the realistic scenario library today.
 //
 //   bench_scenarios [--seeds K] [--first-seed S] [--scenario NAME]... [--autoshaper PATH]
-//                   [--keep DIR]
+//                   [--keep DIR] [--min-white-noise-um X]
 //       For each scenario (all by default) and K seeds: writes the candump log to a temporary
 //       folder, runs `autoshaper identify LOG --node N --counts-per-unit C --json` for each
 //       node of the truth (with --interface when the command has it), compares the answer with
 //       the scenario's ground truth and prints a markdown table: confident or refused (and the
-//       reason), frequency and ζ error, share of z-scores within ±2.
+//       reason), frequency and ζ error, share of z-scores within ±2. --min-white-noise-um raises
+//       every axis's white noise (the truth follows): with a few µm the servo's tail sinks under
+//       the noise and each scenario's own effect shows.
 //   bench_scenarios --benchmark_filter=... (any --benchmark_ flag)
 //       Google Benchmark: how fast a scenario's log is generated (scripts/bench runs this).
 //
@@ -47,6 +49,7 @@ struct Options {
   std::vector<std::string> scenarios;
   std::string autoshaper;
   std::string keep;
+  double min_white_noise_m = 0.0;  // raise every axis's white noise to at least this
 };
 
 std::string shell_quote(const std::string& s) {
@@ -214,8 +217,9 @@ double median(std::vector<double> v) {
 }
 
 void print_table(const std::vector<Row>& rows, const Options& o, const std::string& binary) {
-  std::printf("\n## Identification on the scenario library (%d seed%s from %llu; %s)\n\n", o.seeds,
-              o.seeds == 1 ? "" : "s", static_cast<unsigned long long>(o.first_seed), binary.c_str());
+  std::printf("\n## Identification on the scenario library (%d seed%s from %llu; %s%s)\n\n", o.seeds,
+              o.seeds == 1 ? "" : "s", static_cast<unsigned long long>(o.first_seed), binary.c_str(),
+              o.min_white_noise_m > 0.0 ? fmt::format("; white noise raised to at least {:g} µm on every axis", o.min_white_noise_m * 1e6).c_str() : "");
   std::printf("| scenario | node | confident | refusal / error (most frequent) | modes found | freq err %% (median / max) | ζ err %% (median / max) | \\|z\\|<2 | verdict |\n");
   std::printf("|---|---|---|---|---|---|---|---|---|\n");
   for (const Row& row : rows) {
@@ -310,11 +314,12 @@ int run_table(const Options& o) {
     std::map<std::string, std::size_t> row_of;  // "iface node" -> row
     for (int k = 0; k < o.seeds; ++k) {
       const std::uint64_t seed = o.first_seed + static_cast<std::uint64_t>(k);
-      const std::optional<sc::Scenario> s = sc::make_scenario(name, seed);
+      std::optional<sc::Scenario> s = sc::make_scenario(name, seed);
       if (!s) {
         std::fprintf(stderr, "bench_scenarios: unknown scenario '%s'\n", name.c_str());
         return 2;
       }
+      for (sc::AxisScenario& a : s->axes) a.measurement.white_noise_m = std::max(a.measurement.white_noise_m, o.min_white_noise_m);
       const sc::ScenarioTruth truth = sc::compute_truth(*s);
       const fs::path log = dir / fmt::format("{}-{}.log", name, seed);
       {
@@ -397,11 +402,13 @@ int main(int argc, char** argv) {
       else if (a == "--scenario") o.scenarios.push_back(value(i, "--scenario"));
       else if (a == "--autoshaper") o.autoshaper = value(i, "--autoshaper");
       else if (a == "--keep") o.keep = value(i, "--keep");
+      else if (a == "--min-white-noise-um") o.min_white_noise_m = 1e-6 * std::stod(value(i, "--min-white-noise-um"));
       else if (a == "--list") {
         for (const auto& s : sc::scenario_list()) std::printf("%s  %s\n", std::string(s.name).c_str(), std::string(s.description).c_str());
         return 0;
       } else if (a == "--help" || a == "-h") {
-        std::puts("bench_scenarios [--seeds K] [--first-seed S] [--scenario NAME]... [--autoshaper PATH] [--keep DIR] | --list");
+        std::puts("bench_scenarios [--seeds K] [--first-seed S] [--scenario NAME]... [--autoshaper PATH] [--keep DIR]\n"
+                  "                [--min-white-noise-um X] | --list");
         return 0;
       } else {
         std::fprintf(stderr, "bench_scenarios: unknown flag '%s' (see --help)\n", a.c_str());
@@ -412,8 +419,8 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
-  if (o.seeds < 1) {
-    std::fprintf(stderr, "bench_scenarios: --seeds must be >= 1\n");
+  if (o.seeds < 1 || !(o.min_white_noise_m >= 0.0)) {
+    std::fprintf(stderr, "bench_scenarios: --seeds must be >= 1 and --min-white-noise-um >= 0\n");
     return 2;
   }
   return run_table(o);

@@ -154,12 +154,12 @@ const std::vector<Entry>& entries() {
                    s.bus.tpdo_latency_max_s = 250e-6;
                    s.bus.capture_loss_probability = 0.02;
                    s.bus.sync_counter_overflow = 240;
-                   const double hz[4][2] = {{18.0, 47.0}, {12.0, 33.0}, {25.0, 70.0}, {9.0, 28.0}};
+                   const double hz[4][2] = {{18.0, 47.0}, {12.0, 33.0}, {25.0, 40.0}, {9.0, 28.0}};
                    for (int n = 0; n < 4; ++n) {
                      AxisScenario a = base_axis();
                      a.node = n + 1;
                      a.mechanics.modes = {FlexibleMode{.mass_kg = 5.0, .frequency_hz = hz[n][0], .damping_ratio = 0.02},
-                                          FlexibleMode{.mass_kg = 3.0, .frequency_hz = hz[n][1], .damping_ratio = 0.015, .weight = 0.7}};
+                                          FlexibleMode{.mass_kg = 4.0, .frequency_hz = hz[n][1], .damping_ratio = 0.015, .weight = 1.5}};
                      a.mechanics.friction = {.coulomb_n = 15.0, .static_n = 20.0, .viscous_n_s_per_m = 8.0};
                      retune(a);
                      a.motion.profile = sim::ProfileKind::s_curve;

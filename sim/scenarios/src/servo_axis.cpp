@@ -109,7 +109,11 @@ LinearizedAxis linearize(const AxisMechanics& m, double position_m) {
   lin.a(0, 1) = 1.0;
   // v̇ = (F − b v − Σ f_i)/M
   lin.a(1, 0) = -s.velocity_gain_n_s_per_m * s.position_gain_per_s / M;
-  lin.a(1, 1) = (-s.velocity_gain_n_s_per_m - m.friction.viscous_n_s_per_m) / M;
+  // Friction's slope at rest: tanh(v/v_ε) makes Coulomb friction and stiction a damper of
+  // max(F_c, F_s)/v_ε for motions under v_ε, which is what the motor does while the load rings.
+  const FrictionModel& fr = m.friction;
+  const double friction_slope = std::max(fr.coulomb_n, fr.static_n) / fr.smoothing_velocity_m_s + fr.viscous_n_s_per_m;
+  lin.a(1, 1) = (-s.velocity_gain_n_s_per_m - friction_slope) / M;
   lin.a(1, 2) = s.velocity_integral_gain_n_per_m / M;
   lin.b(1, 0) = s.velocity_gain_n_s_per_m * s.position_gain_per_s / M;
   lin.b(1, 1) = s.velocity_gain_n_s_per_m * s.velocity_feedforward / M;

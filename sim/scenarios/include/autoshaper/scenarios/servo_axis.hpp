@@ -104,9 +104,10 @@ struct ClosedLoopPole {
   bool is_complex() const { return imag_rad_s > 0.0; }
 };
 
-// The linearization at rest at motor position θ: viscous friction only (Coulomb and stiction
-// have no slope outside the smoothing band the axis leaves at once), backlash closed, no
-// hardening, no force limit. Input columns: r, ṙ, r̈.
+// The linearization at rest at motor position θ: friction by its slope at zero velocity
+// (max(F_c, F_s)/v_ε + b: the small-amplitude case, exact while the motor's velocity during the
+// ringing stays well under v_ε), backlash closed, no hardening, no force limit. Input columns:
+// r, ṙ, r̈.
 struct LinearizedAxis {
   Eigen::MatrixXd a;  // state matrix (3 + 2N square)
   Eigen::MatrixXd b;  // 3 columns
