@@ -92,25 +92,25 @@ TEST(ScenarioDefaults, OverloadedBusIsRefused) {
   EXPECT_NE(error.find("loaded"), std::string::npos) << error;
 }
 
-// The truth's poles explain the simulated free response: a least-squares fit of the response
-// on e^{σt}cos(ωt), e^{σt}sin(ωt) and e^{λt} with exactly those poles leaves only the
-// integrator's error.
-TEST(ServoAxisTruth, EigenvaluesMatchSimulatedFreeResponse) {
-  const AxisMechanics m = linear_two_mode_axis();
+// Simulates a free response from deflected bodies and fits it by least squares on
+// e^{σt}cos(ωt), e^{σt}sin(ωt) and e^{λt} with exactly the truth's poles; returns the largest
+// misfit relative to the response's peak.
+double modal_fit_misfit(const AxisMechanics& m, double deflection_m) {
   const std::vector<ClosedLoopPole> poles = closed_loop_poles(m, 0.0);
   ServoAxis axis(m, 0.0);
   ServoAxis::State x = axis.state();
-  x(3) = 1e-4;   // body 1 deflected by 100 µm
-  x(5) = -5e-5;  // body 2 the other way
-  x(1) = 0.01;   // the motor moving
+  x(3) = deflection_m;  // body 1 deflected
+  if (m.modes.size() > 1) x(5) = -0.5 * deflection_m;  // body 2 the other way
   axis.set_state(x);
   const ReferenceFunction hold = [](double) { return ReferenceSample{}; };
   std::vector<double> t, y;
+  double peak = 0.0;
   for (int k = 0; k <= 1500; ++k) {
     const double tk = k * 1e-3;
     axis.advance_to(tk, hold);
     t.push_back(tk);
     y.push_back(axis.load_position());
+    peak = std::max(peak, std::abs(y.back()));
   }
   Eigen::Index n_cols = 0;
   for (const auto& p : poles) n_cols += p.is_complex() ? 2 : 1;
@@ -131,12 +131,16 @@ TEST(ServoAxisTruth, EigenvaluesMatchSimulatedFreeResponse) {
     obs(r) = y[k];
   }
   const Eigen::VectorXd coef = basis.colPivHouseholderQr().solve(obs);
-  const double residual = (basis * coef - obs).cwiseAbs().maxCoeff();
-  EXPECT_LT(residual, 1e-9) << "max |y − modal fit| with the truth's poles (response peak ~1e-4 m)";
+  return (basis * coef - obs).cwiseAbs().maxCoeff() / peak;
+}
 
-  // And the poles themselves: the structural pairs sit near the locked frequencies.
+// The truth's poles explain the simulated free response of the linear plant (RK4 at 20 kHz
+// against the eigenvalues of the state matrix).
+TEST(ServoAxisTruth, EigenvaluesMatchSimulatedFreeResponse) {
+  const AxisMechanics m = linear_two_mode_axis();
+  EXPECT_LT(modal_fit_misfit(m, 1e-4), 1e-6);
   int structural = 0;
-  for (const auto& p : poles) {
+  for (const auto& p : closed_loop_poles(m, 0.0)) {
     if (p.structural_mode >= 0) {
       ++structural;
       EXPECT_LT(p.damping_ratio, 0.1);
@@ -145,9 +149,28 @@ TEST(ServoAxisTruth, EigenvaluesMatchSimulatedFreeResponse) {
   EXPECT_EQ(structural, 2);
 }
 
+// With Coulomb friction and stiction the truth linearizes friction by its slope at rest: a
+// small ringing (motor velocity far under v_ε) follows those poles; without the slope the
+// damping would be off by a third (the everything-together axes).
+TEST(ServoAxisTruth, FrictionSlopeAtRestGivesTheSmallRingingPoles) {
+  AxisMechanics m = linear_two_mode_axis();
+  m.friction = {.coulomb_n = 15.0, .static_n = 20.0, .viscous_n_s_per_m = 8.0};
+  EXPECT_LT(modal_fit_misfit(m, 1e-7), 1e-3);
+  AxisMechanics viscous_only = m;
+  viscous_only.friction = {.viscous_n_s_per_m = 8.0};
+  const auto with = closed_loop_poles(m, 0.0), without = closed_loop_poles(viscous_only, 0.0);
+  auto structural_damping = [](const std::vector<ClosedLoopPole>& poles) {
+    for (const auto& p : poles) {
+      if (p.structural_mode == 0) return p.damping_ratio;
+    }
+    return 0.0;
+  };
+  EXPECT_GT(structural_damping(with), 1.1 * structural_damping(without));
+}
+
 // A single lightly damped mode: the period of the simulated ringing is the truth's damped
-// period, and the decay of its envelope the truth's ζω.
-TEST(ServoAxisTruth, RingingPeriodAndDecayMatchTheTruth) {
+// period (Im λ).
+TEST(ServoAxisTruth, RingingPeriodMatchesTheTruth) {
   AxisMechanics m;
   m.modes = {FlexibleMode{.mass_kg = 8.0, .frequency_hz = 35.0, .damping_ratio = 0.02}};
   m.servo = ServoGains::tuned(m.total_mass_kg(), 80.0, 15.0);
