@@ -108,7 +108,8 @@ struct Run {
   std::vector<Match> matches;  // identifiable truth modes found
   std::size_t expected = 0;    // identifiable truth modes
   std::size_t found = 0;       // of them matched by an estimate
-  std::size_t spurious = 0;    // estimates matching no identifiable mode
+  std::size_t spurious = 0;    // estimates matching no closed-loop mode of the truth
+  std::size_t weak = 0;        // estimates of a real mode the truth calls not identifiable
 };
 
 struct Row {
@@ -188,7 +189,11 @@ Run judge(const Command& c, const sc::NodeTruth& truth, const std::string& stder
       if (!used[i] && d < best_d) best_d = d, best = i;
     }
     if (best == want.size()) {
-      ++r.spurious;
+      // A mode the truth has but calls too weak or too damped is not spurious.
+      const bool real = std::any_of(truth.modes.begin(), truth.modes.end(), [&](const sc::ModeTruth& t) {
+        return !t.identifiable && std::abs(std::log(f / t.frequency_hz)) < 0.05;
+      });
+      ++(real ? r.weak : r.spurious);
       continue;
     }
     used[best] = true;
@@ -227,7 +232,7 @@ void print_table(const std::vector<Row>& rows, const Options& o, const std::stri
     std::map<std::string, int> reasons;
     std::vector<double> fe, ze;
     int z_in = 0, z_all = 0, z_far = 0;
-    std::size_t found = 0, expected = 0, spurious = 0;
+    std::size_t found = 0, expected = 0, spurious = 0, weak = 0;
     bool accuracy_ok = true;
     std::string band_note;
     for (const Run& r : row.runs) {
@@ -236,6 +241,7 @@ void print_table(const std::vector<Row>& rows, const Options& o, const std::stri
         found += r.found;
         expected += r.expected;
         spurious += r.spurious;
+        weak += r.weak;
       } else {
         ++reasons[short_reason(r.reason)];
       }
@@ -271,10 +277,13 @@ void print_table(const std::vector<Row>& rows, const Options& o, const std::stri
       if (confident < n) bad.push_back(fmt::format("refused {}/{}", n - confident, n));
       if (found < expected) bad.push_back(fmt::format("missed {} mode{}", expected - found, expected - found == 1 ? "" : "s"));
       if (spurious > 0) bad.push_back(fmt::format("{} spurious", spurious));
+      if (weak > 0) bad.push_back(fmt::format("(+{} estimate{} of a mode the truth calls too weak or damped)", weak, weak == 1 ? "" : "s"));
       if (!accuracy_ok) bad.push_back("error > 1 % / 20 %");
       if (z_far > 0) bad.push_back(fmt::format("**{} of {} z-scores beyond 4**", z_far, z_all));
       if (!band_note.empty()) bad.push_back(band_note);
+      const bool only_weak = bad.size() == 1 && weak > 0;
       if (bad.empty()) verdict = "ok";
+      if (only_weak) verdict = "ok ";
       for (std::size_t i = 0; i < bad.size(); ++i) verdict += (i ? ", " : "") + bad[i];
     }
     auto pair = [](const std::vector<double>& v) {
