@@ -115,6 +115,8 @@ const std::vector<Entry>& entries() {
           a.mechanics.modes[0].frequency_slope_per_m = 0.15 / 0.1;
           a.motion.targets_m = {0.1, 0.0};
         });
+    add("hardening-2pct", "the baseline with a mildly hardening coupling: about 2 % higher frequency at the first ringing amplitude",
+        [](Scenario& s) { s.axes[0].mechanics.modes[0].hardening_per_m2 = 1.1e7; });
     add("backlash-10um", "the baseline with 10 µm of backlash in the load coupling",
         [](Scenario& s) { s.axes[0].mechanics.modes[0].backlash_m = 10e-6; });
     add("sync-4khz-long", "4 kHz SYNC (250 µs), 40 moves, no TPDO2; a long log", [](Scenario& s) {
@@ -171,6 +173,7 @@ const std::vector<Entry>& entries() {
                      a.motion.move_count = 12;
                      a.motion.rest_s = 2.0 + 0.3 * n;
                      a.motion.lead_in_s = 0.5 + 0.2 * n;
+                     a.tpdo_extra_latency_s = 20e-6 * n;  // the drives answer at their own pace
                      a.measurement.white_noise_m = 0.3e-6;
                      a.measurement.ar1_noise_m = 1e-6;
                      a.measurement.ar1_phi = 0.5;

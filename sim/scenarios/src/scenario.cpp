@@ -182,6 +182,9 @@ bool Scenario::is_valid(std::string* error) const {
     if (!(std::isfinite(q.floor_vibration_hz) && q.floor_vibration_hz > 0.0)) return fail(where + "measurement.floor_vibration_hz must be > 0");
     if (!std::isfinite(q.drift_m_per_s)) return fail(where + "measurement.drift_m_per_s must be finite");
     if (!(std::isfinite(q.drift_wander_period_s) && q.drift_wander_period_s > 0.0)) return fail(where + "measurement.drift_wander_period_s must be > 0");
+    if (!finite_nonneg(a.tpdo_extra_latency_s) || b.tpdo_latency_max_s + a.tpdo_extra_latency_s > 0.8 * b.sync_period_s) {
+      return fail(where + "tpdo_extra_latency_s must be >= 0 and keep the latency under 0.8 SYNC periods");
+    }
     if (a.drive_delay_cycles < 0 || a.drive_delay_cycles > 4) return fail(where + "drive_delay_cycles must be in 0..4");
     if (!finite_nonneg(a.sample_offset_s) || a.sample_offset_s > 0.5 * b.sync_period_s) {
       return fail(where + "sample_offset_s must be in [0, half a SYNC period]");
@@ -367,7 +370,7 @@ GenerationStats generate(const Scenario& s, const std::function<void(const Captu
         put_i32(rpdo.frame.data + 2, target);
         Pending tpdo1;
         tpdo1.id = 0x180 + node;
-        tpdo1.ready_s = sync_end + b.tpdo_latency_min_s + (b.tpdo_latency_max_s - b.tpdo_latency_min_s) * unit(bus.latency_rng);
+        tpdo1.ready_s = sync_end + spec.tpdo_extra_latency_s + b.tpdo_latency_min_s + (b.tpdo_latency_max_s - b.tpdo_latency_min_s) * unit(bus.latency_rng);
         tpdo1.frame.kind = FrameKind::tpdo1;
         tpdo1.frame.len = 6;
         tpdo1.frame.sample_time_s = t_sample;

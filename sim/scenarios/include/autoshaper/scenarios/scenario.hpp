@@ -69,6 +69,7 @@ struct AxisScenario {
   MeasurementModel measurement;
   bool following_error_pdo = true;  // also send TPDO2
   double sample_offset_s = 20e-6;   // the drive latches its position this long after SYNC
+  double tpdo_extra_latency_s = 0.0;  // this drive answers this much later than the bus's range
   // SYNC periods between the SYNC whose RPDO carried a target and the instant the drive's
   // interpolated set-point reaches it (0..4; CSP drives apply a target at the next SYNC: 1).
   int drive_delay_cycles = 1;
