@@ -259,7 +259,13 @@ TEST(Measurement, PositionIsQuantizedToTheEncoderCount) {
 
 // φ and σ estimated from generated noise (the axis at rest, a fine encoder).
 void check_ar1(double phi) {
-  Scenario s = quiet_scenario(40.0);
+  // 4 kHz SYNC: many samples for little simulated time (the test runs under ASan too).
+  Scenario s = quiet_scenario(10.0);
+  s.bus.sync_period_s = 250e-6;
+  s.bus.tpdo_latency_min_s = s.bus.tpdo_latency_max_s = 60e-6;
+  s.bus.rpdo_latency_s = 20e-6;
+  s.axes[0].following_error_pdo = false;
+  s.axes[0].sample_offset_s = 10e-6;
   s.axes[0].measurement = {.resolution_m = 1e-9, .white_noise_m = 0.0, .ar1_noise_m = 5e-6, .ar1_phi = phi};
   std::vector<double> e;
   for (const CapturedFrame& f : frames_of(s)) {
@@ -267,7 +273,7 @@ void check_ar1(double phi) {
     const auto counts = static_cast<std::int32_t>(f.data[2] | f.data[3] << 8 | f.data[4] << 16 | f.data[5] << 24);
     e.push_back(counts * 1e-9 - f.load_position_m);
   }
-  ASSERT_GT(e.size(), 30000u);
+  ASSERT_GT(e.size(), 39000u);
   double s0 = 0.0, s1 = 0.0;
   for (std::size_t k = 0; k < e.size(); ++k) {
     s0 += e[k] * e[k];
@@ -329,7 +335,7 @@ TEST(CaptureTiming, WithoutBatchingStampsAreTheReceiveTimeInMicroseconds) {
 }
 
 TEST(CaptureTiming, TpdoLatencyIsUniformBetweenItsBounds) {
-  Scenario s = quiet_scenario(20.0);
+  Scenario s = quiet_scenario(10.0);
   s.bus.tpdo_latency_min_s = 60e-6;
   s.bus.tpdo_latency_max_s = 200e-6;
   s.bus.rpdo_latency_s = 450e-6;  // the RPDOs after the TPDOs: no arbitration delay here
@@ -338,7 +344,7 @@ TEST(CaptureTiming, TpdoLatencyIsUniformBetweenItsBounds) {
   for (const CapturedFrame& f : frames_of(s)) {
     if (f.kind == FrameKind::tpdo1) latency.push_back(f.bus_time_s - frame_s - f.sync_time_s);
   }
-  ASSERT_GT(latency.size(), 19000u);
+  ASSERT_GT(latency.size(), 9500u);
   std::sort(latency.begin(), latency.end());
   EXPECT_GE(latency.front(), 60e-6 - 1e-9);
   EXPECT_LE(latency.back(), 200e-6 + 1e-9);
@@ -360,7 +366,12 @@ TEST(CaptureTiming, DriveSamplesAtTheSyncPlusItsOffset) {
 }
 
 TEST(CaptureTiming, FramesAreLostAtTheConfiguredRate) {
-  Scenario s = quiet_scenario(30.0);
+  Scenario s = quiet_scenario(10.0);
+  s.bus.sync_period_s = 250e-6;
+  s.bus.tpdo_latency_min_s = s.bus.tpdo_latency_max_s = 60e-6;
+  s.bus.rpdo_latency_s = 20e-6;
+  s.axes[0].following_error_pdo = false;
+  s.axes[0].sample_offset_s = 10e-6;
   s.bus.capture_loss_probability = 0.02;
   std::ostringstream log;
   const GenerationStats st = write_candump(s, log);
@@ -406,7 +417,9 @@ TEST(CandumpLog, ParsesBackWithCanIoReader) {
 
 TEST(CandumpLog, TwoInterfacesCarryTheSameNode) {
   std::ostringstream out;
-  write_candump(*make_scenario("two-interfaces", 3), out);
+  Scenario s = *make_scenario("two-interfaces", 3);
+  for (AxisScenario& a : s.axes) a.motion.move_count = 2;
+  write_candump(s, out);
   std::istringstream in(out.str());
   can_io::CandumpReader reader(in);
   can_io::CandumpRecord rec;
@@ -416,13 +429,15 @@ TEST(CandumpLog, TwoInterfacesCarryTheSameNode) {
   }
   ASSERT_EQ(tpdo1.size(), 2u);
   EXPECT_GT(tpdo1["can0"], 1000u);
-  EXPECT_EQ(tpdo1["can0"], tpdo1["can1"]);
+  EXPECT_EQ(tpdo1["can0"], tpdo1["can1"]);  // one SYNC grid: both buses run to the longer axis's end
 }
 
 TEST(CandumpLog, SameSeedGivesTheSameLogAndAnotherSeedAnother) {
   auto log_of = [](std::uint64_t seed) {
     std::ostringstream out;
-    write_candump(*make_scenario("tpdo-jitter", seed), out);
+    Scenario s = *make_scenario("tpdo-jitter", seed);
+    s.axes[0].motion.move_count = 3;
+    write_candump(s, out);
     return out.str();
   };
   const std::string a = log_of(5), b = log_of(5), c = log_of(6);
