@@ -80,7 +80,8 @@ std::string find_autoshaper(const Options& o) {
   std::error_code ec;
   const fs::path self = fs::read_symlink("/proc/self/exe", ec);
   if (!ec) {
-    for (const fs::path& p : {self.parent_path() / "../../tools/autoshaper", self.parent_path() / "autoshaper"}) {
+    for (const fs::path& p :
+         {self.parent_path() / "../../tools/autoshaper", self.parent_path() / "autoshaper"}) {
       if (fs::exists(p, ec)) return fs::weakly_canonical(p, ec).string();
     }
   }
@@ -95,8 +96,8 @@ std::string find_autoshaper(const Options& o) {
 struct Match {
   double estimate_hz = 0.0;
   double band_min_hz = 0.0, band_max_hz = 0.0;  // the truth's band (equal for a fixed mode)
-  double frequency_error = 0.0;  // relative
-  double damping_error = 0.0;    // relative
+  double frequency_error = 0.0;                 // relative
+  double damping_error = 0.0;                   // relative
   double damping_error_abs = 0.0;
   double z_frequency = 0.0, z_damping = 0.0;
 };
@@ -104,7 +105,7 @@ struct Match {
 struct Run {
   int exit_code = 0;
   bool confident = false;
-  std::string reason;         // refusal reason or error message
+  std::string reason;          // refusal reason or error message
   std::vector<Match> matches;  // identifiable truth modes found
   std::size_t expected = 0;    // identifiable truth modes
   std::size_t found = 0;       // of them matched by an estimate
@@ -133,7 +134,8 @@ std::string short_reason(std::string r) {
     }
     while (kinds.find("  ") != std::string::npos) kinds.erase(kinds.find("  "), 1);
     while (!kinds.empty() && kinds.front() == ' ') kinds.erase(0, 1);
-    while (kinds.find(", ") != std::string::npos && kinds.find(" ,") != std::string::npos) kinds.erase(kinds.find(" ,"), 1);
+    while (kinds.find(", ") != std::string::npos && kinds.find(" ,") != std::string::npos)
+      kinds.erase(kinds.find(" ,"), 1);
   }
   if (const auto f = r.find("first: "); f != std::string::npos) {
     first = r.substr(f + 7);
@@ -145,9 +147,12 @@ std::string short_reason(std::string r) {
   // Numbers differ from seed to seed: "3 sample(s) stand off" and "5 sample(s)" are one cause.
   std::string out;
   for (std::size_t i = 0; i < r.size(); ++i) {
-    const bool digit = std::isdigit(static_cast<unsigned char>(r[i])) || (r[i] == '.' && i > 0 && std::isdigit(static_cast<unsigned char>(r[i - 1])));
-    if (!digit) out += r[i];
-    else if (out.empty() || out.back() != '#') out += '#';
+    const bool digit = std::isdigit(static_cast<unsigned char>(r[i])) ||
+                       (r[i] == '.' && i > 0 && std::isdigit(static_cast<unsigned char>(r[i - 1])));
+    if (!digit)
+      out += r[i];
+    else if (out.empty() || out.back() != '#')
+      out += '#';
   }
   r = out;
   if (r.size() > 90) r = r.substr(0, 87) + "...";
@@ -169,7 +174,8 @@ Run judge(const Command& c, const sc::NodeTruth& truth, const std::string& stder
     std::string msg = stderr_text;
     while (!msg.empty() && (msg.back() == '\n' || msg.back() == ' ')) msg.pop_back();
     const auto nl = msg.rfind('\n');
-    r.reason = fmt::format("exit {}: {}", c.exit_code, nl == std::string::npos ? msg : msg.substr(nl + 1));
+    r.reason =
+        fmt::format("exit {}: {}", c.exit_code, nl == std::string::npos ? msg : msg.substr(nl + 1));
     return r;
   }
   r.confident = c.exit_code == 0 && !j["modes"].empty();
@@ -190,9 +196,10 @@ Run judge(const Command& c, const sc::NodeTruth& truth, const std::string& stder
     }
     if (best == want.size()) {
       // A mode the truth has but calls too weak or too damped is not spurious.
-      const bool real = std::any_of(truth.modes.begin(), truth.modes.end(), [&](const sc::ModeTruth& t) {
-        return !t.identifiable && std::abs(std::log(f / t.frequency_hz)) < 0.05;
-      });
+      const bool real =
+          std::any_of(truth.modes.begin(), truth.modes.end(), [&](const sc::ModeTruth& t) {
+            return !t.identifiable && std::abs(std::log(f / t.frequency_hz)) < 0.05;
+          });
       ++(real ? r.weak : r.spurious);
       continue;
     }
@@ -222,10 +229,17 @@ double median(std::vector<double> v) {
 }
 
 void print_table(const std::vector<Row>& rows, const Options& o, const std::string& binary) {
-  std::printf("\n## Identification on the scenario library (%d seed%s from %llu; %s%s)\n\n", o.seeds,
-              o.seeds == 1 ? "" : "s", static_cast<unsigned long long>(o.first_seed), binary.c_str(),
-              o.min_white_noise_m > 0.0 ? fmt::format("; white noise raised to at least {:g} µm on every axis", o.min_white_noise_m * 1e6).c_str() : "");
-  std::printf("| scenario | node | confident | refusal / error (most frequent) | modes found | freq err %% (median / max) | ζ err %% (median / max) | \\|z\\|<2 | verdict |\n");
+  std::printf("\n## Identification on the scenario library (%d seed%s from %llu; %s%s)\n\n",
+              o.seeds, o.seeds == 1 ? "" : "s", static_cast<unsigned long long>(o.first_seed),
+              binary.c_str(),
+              o.min_white_noise_m > 0.0
+                  ? fmt::format("; white noise raised to at least {:g} µm on every axis",
+                                o.min_white_noise_m * 1e6)
+                        .c_str()
+                  : "");
+  std::printf(
+      "| scenario | node | confident | refusal / error (most frequent) | modes found | freq err %% "
+      "(median / max) | ζ err %% (median / max) | \\|z\\|<2 | verdict |\n");
   std::printf("|---|---|---|---|---|---|---|---|---|\n");
   for (const Row& row : rows) {
     int confident = 0;
@@ -247,8 +261,9 @@ void print_table(const std::vector<Row>& rows, const Options& o, const std::stri
       }
       for (const Match& m : r.matches) {
         if (m.band_max_hz > 1.0001 * m.band_min_hz && band_note.empty()) {
-          band_note = fmt::format("one estimate ({:.2f} Hz) for a mode that moves over {:.2f}-{:.2f} Hz, no band", m.estimate_hz,
-                                  m.band_min_hz, m.band_max_hz);
+          band_note = fmt::format(
+              "one estimate ({:.2f} Hz) for a mode that moves over {:.2f}-{:.2f} Hz, no band",
+              m.estimate_hz, m.band_min_hz, m.band_max_hz);
         }
         fe.push_back(100 * std::abs(m.frequency_error));
         ze.push_back(100 * std::abs(m.damping_error));
@@ -257,27 +272,35 @@ void print_table(const std::vector<Row>& rows, const Options& o, const std::stri
           if (std::abs(z) < 2) ++z_in;
           if (std::abs(z) > 4) ++z_far;
         }
-        if (std::abs(m.frequency_error) > 0.01 || (std::abs(m.damping_error) > 0.2 && std::abs(m.damping_error_abs) > 0.005)) {
+        if (std::abs(m.frequency_error) > 0.01 ||
+            (std::abs(m.damping_error) > 0.2 && std::abs(m.damping_error_abs) > 0.005)) {
           accuracy_ok = false;
         }
       }
     }
     std::string reason = "-";
     if (!reasons.empty()) {
-      const auto top = std::max_element(reasons.begin(), reasons.end(), [](auto& a, auto& b) { return a.second < b.second; });
+      const auto top = std::max_element(reasons.begin(), reasons.end(),
+                                        [](auto& a, auto& b) { return a.second < b.second; });
       reason = fmt::format("{}× {}", top->second, top->first);
       if (reasons.size() > 1) reason += fmt::format(" (+{} other)", reasons.size() - 1);
     }
     const int n = static_cast<int>(row.runs.size());
     std::string verdict;
     if (row.expect_refusal) {
-      verdict = confident == 0 ? "ok (refused)" : fmt::format("**WRONG**: confident on {} of {} logs without a mode", confident, n);
+      verdict = confident == 0 ? "ok (refused)"
+                               : fmt::format("**WRONG**: confident on {} of {} logs without a mode",
+                                             confident, n);
     } else {
       std::vector<std::string> bad;
       if (confident < n) bad.push_back(fmt::format("refused {}/{}", n - confident, n));
-      if (found < expected) bad.push_back(fmt::format("missed {} mode{}", expected - found, expected - found == 1 ? "" : "s"));
+      if (found < expected)
+        bad.push_back(
+            fmt::format("missed {} mode{}", expected - found, expected - found == 1 ? "" : "s"));
       if (spurious > 0) bad.push_back(fmt::format("{} spurious", spurious));
-      if (weak > 0) bad.push_back(fmt::format("(+{} estimate{} of a mode the truth calls too weak or damped)", weak, weak == 1 ? "" : "s"));
+      if (weak > 0)
+        bad.push_back(fmt::format("(+{} estimate{} of a mode the truth calls too weak or damped)",
+                                  weak, weak == 1 ? "" : "s"));
       if (!accuracy_ok) bad.push_back("error > 1 % / 20 %");
       if (z_far > 0) bad.push_back(fmt::format("**{} of {} z-scores beyond 4**", z_far, z_all));
       if (!band_note.empty()) bad.push_back(band_note);
@@ -287,31 +310,44 @@ void print_table(const std::vector<Row>& rows, const Options& o, const std::stri
       for (std::size_t i = 0; i < bad.size(); ++i) verdict += (i ? ", " : "") + bad[i];
     }
     auto pair = [](const std::vector<double>& v) {
-      return v.empty() ? std::string("-") : fmt::format("{:.2f} / {:.2f}", median(v), *std::max_element(v.begin(), v.end()));
+      return v.empty()
+                 ? std::string("-")
+                 : fmt::format("{:.2f} / {:.2f}", median(v), *std::max_element(v.begin(), v.end()));
     };
-    std::printf("| %s | %s | %d/%d | %s | %s | %s | %s | %s | %s |\n", row.scenario.c_str(), row.node.c_str(), confident, n,
-                reason.c_str(), confident ? fmt::format("{}/{}", found, expected).c_str() : "-", pair(fe).c_str(),
-                pair(ze).c_str(), z_all ? fmt::format("{:.0f} %", 100.0 * z_in / z_all).c_str() : "-", verdict.c_str());
+    std::printf("| %s | %s | %d/%d | %s | %s | %s | %s | %s | %s |\n", row.scenario.c_str(),
+                row.node.c_str(), confident, n, reason.c_str(),
+                confident ? fmt::format("{}/{}", found, expected).c_str() : "-", pair(fe).c_str(),
+                pair(ze).c_str(),
+                z_all ? fmt::format("{:.0f} %", 100.0 * z_in / z_all).c_str() : "-",
+                verdict.c_str());
   }
-  std::printf("\nfreq/ζ errors are |estimate − truth| / truth over the estimates matched to an identifiable "
-              "truth mode (within 20 %% in frequency; a mode that moves with position is compared with the "
-              "middle of its band); |z|<2 counts both the frequency and the ζ z-score of each matched estimate.\n");
+  std::printf(
+      "\nfreq/ζ errors are |estimate − truth| / truth over the estimates matched to an "
+      "identifiable "
+      "truth mode (within 20 %% in frequency; a mode that moves with position is compared with the "
+      "middle of its band); |z|<2 counts both the frequency and the ζ z-score of each matched "
+      "estimate.\n");
 }
 
 int run_table(const Options& o) {
   const std::string binary = find_autoshaper(o);
   const Command help = run(shell_quote(binary) + " identify --help 2>&1");
   if (help.exit_code != 0) {
-    std::fprintf(stderr, "bench_scenarios: cannot run '%s identify --help' (exit %d); give --autoshaper PATH\n",
-                 binary.c_str(), help.exit_code);
+    std::fprintf(
+        stderr,
+        "bench_scenarios: cannot run '%s identify --help' (exit %d); give --autoshaper PATH\n",
+        binary.c_str(), help.exit_code);
     return 2;
   }
   const bool has_interface = help.out.find("--interface") != std::string::npos;
   std::error_code ec;
-  fs::path dir = o.keep.empty() ? fs::temp_directory_path() / fmt::format("bench_scenarios.{}", getpid()) : fs::path(o.keep);
+  fs::path dir = o.keep.empty()
+                     ? fs::temp_directory_path() / fmt::format("bench_scenarios.{}", getpid())
+                     : fs::path(o.keep);
   fs::create_directories(dir, ec);
   if (ec) {
-    std::fprintf(stderr, "bench_scenarios: cannot create %s: %s\n", dir.c_str(), ec.message().c_str());
+    std::fprintf(stderr, "bench_scenarios: cannot create %s: %s\n", dir.c_str(),
+                 ec.message().c_str());
     return 1;
   }
   std::vector<std::string> names = o.scenarios;
@@ -328,13 +364,15 @@ int run_table(const Options& o) {
         std::fprintf(stderr, "bench_scenarios: unknown scenario '%s'\n", name.c_str());
         return 2;
       }
-      for (sc::AxisScenario& a : s->axes) a.measurement.white_noise_m = std::max(a.measurement.white_noise_m, o.min_white_noise_m);
+      for (sc::AxisScenario& a : s->axes)
+        a.measurement.white_noise_m = std::max(a.measurement.white_noise_m, o.min_white_noise_m);
       const sc::ScenarioTruth truth = sc::compute_truth(*s);
       const fs::path log = dir / fmt::format("{}-{}.log", name, seed);
       {
         std::ofstream out(log, std::ios::binary);
         sc::write_candump(*s, out);
-        std::ofstream(dir / fmt::format("{}-{}.truth.json", name, seed)) << sc::to_json(truth).dump(2) << '\n';
+        std::ofstream(dir / fmt::format("{}-{}.truth.json", name, seed))
+            << sc::to_json(truth).dump(2) << '\n';
       }
       std::map<int, bool> node_done;
       for (const sc::NodeTruth& n : truth.nodes) {
@@ -342,8 +380,9 @@ int run_table(const Options& o) {
         if (!has_interface && node_done[n.node]) continue;
         node_done[n.node] = true;
         const fs::path err = dir / "stderr.txt";
-        std::string cmd = fmt::format("{} identify {} --node {} --counts-per-unit {} --json", shell_quote(binary),
-                                      shell_quote(log.string()), n.node, n.counts_per_unit);
+        std::string cmd =
+            fmt::format("{} identify {} --node {} --counts-per-unit {} --json", shell_quote(binary),
+                        shell_quote(log.string()), n.node, n.counts_per_unit);
         if (has_interface) cmd += " --interface " + shell_quote(n.interface);
         const Command c = run(cmd + " 2>" + shell_quote(err.string()));
         std::ifstream ein(err);
@@ -351,9 +390,10 @@ int run_table(const Options& o) {
         etext << ein.rdbuf();
         std::set<std::string> interfaces;
         for (const sc::NodeTruth& m : truth.nodes) interfaces.insert(m.interface);
-        const std::string key = interfaces.size() == 1 ? std::to_string(n.node)
-                                : has_interface        ? fmt::format("{} {}", n.interface, n.node)
-                                                       : fmt::format("{} (no --interface: {} compared)", n.node, n.interface);
+        const std::string key =
+            interfaces.size() == 1 ? std::to_string(n.node)
+            : has_interface        ? fmt::format("{} {}", n.interface, n.node)
+                            : fmt::format("{} (no --interface: {} compared)", n.node, n.interface);
         auto it = row_of.find(key);
         if (it == row_of.end()) {
           it = row_of.emplace(key, rows.size()).first;
@@ -379,10 +419,12 @@ void BM_GenerateLog(benchmark::State& state, const char* name) {
     lines += sc::write_candump(s, out).lines_written;
     benchmark::DoNotOptimize(out);
   }
-  state.counters["lines/s"] = benchmark::Counter(static_cast<double>(lines), benchmark::Counter::kIsRate);
+  state.counters["lines/s"] =
+      benchmark::Counter(static_cast<double>(lines), benchmark::Counter::kIsRate);
 }
 BENCHMARK_CAPTURE(BM_GenerateLog, clean_baseline, "clean-baseline")->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_GenerateLog, everything_together, "everything-together")->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_GenerateLog, everything_together, "everything-together")
+    ->Unit(benchmark::kMillisecond);
 
 }  // namespace
 
@@ -406,18 +448,27 @@ int main(int argc, char** argv) {
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     try {
-      if (a == "--seeds") o.seeds = std::stoi(value(i, "--seeds"));
-      else if (a == "--first-seed") o.first_seed = std::stoull(value(i, "--first-seed"));
-      else if (a == "--scenario") o.scenarios.push_back(value(i, "--scenario"));
-      else if (a == "--autoshaper") o.autoshaper = value(i, "--autoshaper");
-      else if (a == "--keep") o.keep = value(i, "--keep");
-      else if (a == "--min-white-noise-um") o.min_white_noise_m = 1e-6 * std::stod(value(i, "--min-white-noise-um"));
+      if (a == "--seeds")
+        o.seeds = std::stoi(value(i, "--seeds"));
+      else if (a == "--first-seed")
+        o.first_seed = std::stoull(value(i, "--first-seed"));
+      else if (a == "--scenario")
+        o.scenarios.push_back(value(i, "--scenario"));
+      else if (a == "--autoshaper")
+        o.autoshaper = value(i, "--autoshaper");
+      else if (a == "--keep")
+        o.keep = value(i, "--keep");
+      else if (a == "--min-white-noise-um")
+        o.min_white_noise_m = 1e-6 * std::stod(value(i, "--min-white-noise-um"));
       else if (a == "--list") {
-        for (const auto& s : sc::scenario_list()) std::printf("%s  %s\n", std::string(s.name).c_str(), std::string(s.description).c_str());
+        for (const auto& s : sc::scenario_list())
+          std::printf("%s  %s\n", std::string(s.name).c_str(), std::string(s.description).c_str());
         return 0;
       } else if (a == "--help" || a == "-h") {
-        std::puts("bench_scenarios [--seeds K] [--first-seed S] [--scenario NAME]... [--autoshaper PATH] [--keep DIR]\n"
-                  "                [--min-white-noise-um X] | --list");
+        std::puts(
+            "bench_scenarios [--seeds K] [--first-seed S] [--scenario NAME]... [--autoshaper PATH] "
+            "[--keep DIR]\n"
+            "                [--min-white-noise-um X] | --list");
         return 0;
       } else {
         std::fprintf(stderr, "bench_scenarios: unknown flag '%s' (see --help)\n", a.c_str());

@@ -22,8 +22,9 @@ constexpr double kTwoPi = 2.0 * std::numbers::pi;
 // A linear axis (no Coulomb friction, no backlash, no hardening) with two modes.
 AxisMechanics linear_two_mode_axis() {
   AxisMechanics m;
-  m.modes = {FlexibleMode{.mass_kg = 6.0, .frequency_hz = 18.0, .damping_ratio = 0.02},
-             FlexibleMode{.mass_kg = 2.0, .frequency_hz = 55.0, .damping_ratio = 0.01, .weight = 0.5}};
+  m.modes = {
+      FlexibleMode{.mass_kg = 6.0, .frequency_hz = 18.0, .damping_ratio = 0.02},
+      FlexibleMode{.mass_kg = 2.0, .frequency_hz = 55.0, .damping_ratio = 0.01, .weight = 0.5}};
   m.servo = ServoGains::tuned(m.total_mass_kg(), 80.0, 15.0);
   return m;
 }
@@ -99,7 +100,7 @@ double modal_fit_misfit(const AxisMechanics& m, double deflection_m) {
   const std::vector<ClosedLoopPole> poles = closed_loop_poles(m, 0.0);
   ServoAxis axis(m, 0.0);
   ServoAxis::State x = axis.state();
-  x(3) = deflection_m;  // body 1 deflected
+  x(3) = deflection_m;                                 // body 1 deflected
   if (m.modes.size() > 1) x(5) = -0.5 * deflection_m;  // body 2 the other way
   axis.set_state(x);
   const ReferenceFunction hold = [](double) { return ReferenceSample{}; };
@@ -175,7 +176,8 @@ TEST(ServoAxisTruth, RingingPeriodMatchesTheTruth) {
   m.modes = {FlexibleMode{.mass_kg = 8.0, .frequency_hz = 35.0, .damping_ratio = 0.02}};
   m.servo = ServoGains::tuned(m.total_mass_kg(), 80.0, 15.0);
   const std::vector<ClosedLoopPole> poles = closed_loop_poles(m, 0.0);
-  const auto mode = std::find_if(poles.begin(), poles.end(), [](const ClosedLoopPole& p) { return p.structural_mode == 0; });
+  const auto mode = std::find_if(poles.begin(), poles.end(),
+                                 [](const ClosedLoopPole& p) { return p.structural_mode == 0; });
   ASSERT_NE(mode, poles.end());
   ServoAxis axis(m, 0.0);
   ServoAxis::State x = axis.state();
@@ -189,12 +191,14 @@ TEST(ServoAxisTruth, RingingPeriodMatchesTheTruth) {
     const double tk = k * 50e-6;
     axis.advance_to(tk, hold);
     const double yk = axis.load_position();
-    if (tk > 0.2 && prev < 0.0 && yk >= 0.0) crossings.push_back(prev_t + (tk - prev_t) * (-prev) / (yk - prev));
+    if (tk > 0.2 && prev < 0.0 && yk >= 0.0)
+      crossings.push_back(prev_t + (tk - prev_t) * (-prev) / (yk - prev));
     prev = yk;
     prev_t = tk;
   }
   ASSERT_GT(crossings.size(), 20u);
-  const double period = (crossings.back() - crossings.front()) / static_cast<double>(crossings.size() - 1);
+  const double period =
+      (crossings.back() - crossings.front()) / static_cast<double>(crossings.size() - 1);
   EXPECT_NEAR(1.0 / period, mode->imag_rad_s / kTwoPi, 1e-3 * mode->imag_rad_s / kTwoPi);
 }
 
@@ -230,7 +234,8 @@ TEST(ScenarioLibrary, EveryScenarioIsValidWithATruthThatAgreesWithItsIntent) {
 TEST(ScenarioLibrary, PositionDependentModeReportsItsLaw) {
   const ScenarioTruth t = compute_truth(*make_scenario("position-15pct", 1));
   const auto& modes = t.nodes.at(0).modes;
-  const auto m = std::find_if(modes.begin(), modes.end(), [](const ModeTruth& x) { return x.identifiable; });
+  const auto m =
+      std::find_if(modes.begin(), modes.end(), [](const ModeTruth& x) { return x.identifiable; });
   ASSERT_NE(m, modes.end());
   ASSERT_EQ(m->position_law.size(), 2u);  // the two ends of the travel
   EXPECT_GT(m->frequency_max_hz / m->frequency_min_hz, 1.10);
@@ -240,7 +245,9 @@ TEST(ScenarioLibrary, PositionDependentModeReportsItsLaw) {
 TEST(ScenarioLibrary, ThreeModeScenarioHasThreeIdentifiableModes) {
   const ScenarioTruth t = compute_truth(*make_scenario("three-modes-4-15-60hz", 1));
   const auto& modes = t.nodes.at(0).modes;
-  EXPECT_EQ(std::count_if(modes.begin(), modes.end(), [](const ModeTruth& x) { return x.identifiable; }), 3);
+  EXPECT_EQ(
+      std::count_if(modes.begin(), modes.end(), [](const ModeTruth& x) { return x.identifiable; }),
+      3);
 }
 
 TEST(Measurement, PositionIsQuantizedToTheEncoderCount) {
@@ -250,7 +257,8 @@ TEST(Measurement, PositionIsQuantizedToTheEncoderCount) {
   std::size_t n = 0;
   for (const CapturedFrame& f : frames_of(s)) {
     if (f.kind != FrameKind::tpdo1) continue;
-    const auto counts = static_cast<std::int32_t>(f.data[2] | f.data[3] << 8 | f.data[4] << 16 | f.data[5] << 24);
+    const auto counts =
+        static_cast<std::int32_t>(f.data[2] | f.data[3] << 8 | f.data[4] << 16 | f.data[5] << 24);
     ASSERT_LE(std::abs(counts * 5e-6 - f.load_position_m), 2.5e-6 + 1e-12) << "cycle " << f.cycle;
     ++n;
   }
@@ -266,11 +274,13 @@ void check_ar1(double phi) {
   s.bus.rpdo_latency_s = 20e-6;
   s.axes[0].following_error_pdo = false;
   s.axes[0].sample_offset_s = 10e-6;
-  s.axes[0].measurement = {.resolution_m = 1e-9, .white_noise_m = 0.0, .ar1_noise_m = 5e-6, .ar1_phi = phi};
+  s.axes[0].measurement = {
+      .resolution_m = 1e-9, .white_noise_m = 0.0, .ar1_noise_m = 5e-6, .ar1_phi = phi};
   std::vector<double> e;
   for (const CapturedFrame& f : frames_of(s)) {
     if (f.kind != FrameKind::tpdo1) continue;
-    const auto counts = static_cast<std::int32_t>(f.data[2] | f.data[3] << 8 | f.data[4] << 16 | f.data[5] << 24);
+    const auto counts =
+        static_cast<std::int32_t>(f.data[2] | f.data[3] << 8 | f.data[4] << 16 | f.data[5] << 24);
     e.push_back(counts * 1e-9 - f.load_position_m);
   }
   ASSERT_GT(e.size(), 39000u);
@@ -293,11 +303,13 @@ TEST(Measurement, Ar1PhiIsRecoveredFromGeneratedNoise) {
 
 TEST(Measurement, FloorVibrationIsPresentAtRest) {
   Scenario s = quiet_scenario(2.0);
-  s.axes[0].measurement = {.resolution_m = 1e-9, .floor_vibration_m = 3e-6, .floor_vibration_hz = 50.0};
+  s.axes[0].measurement = {
+      .resolution_m = 1e-9, .floor_vibration_m = 3e-6, .floor_vibration_hz = 50.0};
   double lo = 1e9, hi = -1e9;
   for (const CapturedFrame& f : frames_of(s)) {
     if (f.kind != FrameKind::tpdo1) continue;
-    const auto counts = static_cast<std::int32_t>(f.data[2] | f.data[3] << 8 | f.data[4] << 16 | f.data[5] << 24);
+    const auto counts =
+        static_cast<std::int32_t>(f.data[2] | f.data[3] << 8 | f.data[4] << 16 | f.data[5] << 24);
     lo = std::min(lo, counts * 1e-9);
     hi = std::max(hi, counts * 1e-9);
   }
@@ -320,7 +332,8 @@ TEST(CaptureTiming, HostBatchingGivesWholeMillisecondsNotBeforeTheFrame) {
   }
   int shared = 0;
   for (const auto& [stamp, n] : per_stamp) shared += n > 1 ? 1 : 0;
-  EXPECT_GT(shared, static_cast<int>(per_stamp.size()) / 2) << "frames of one batch share a timestamp";
+  EXPECT_GT(shared, static_cast<int>(per_stamp.size()) / 2)
+      << "frames of one batch share a timestamp";
 }
 
 TEST(CaptureTiming, WithoutBatchingStampsAreTheReceiveTimeInMicroseconds) {
@@ -348,7 +361,9 @@ TEST(CaptureTiming, TpdoLatencyIsUniformBetweenItsBounds) {
   std::sort(latency.begin(), latency.end());
   EXPECT_GE(latency.front(), 60e-6 - 1e-9);
   EXPECT_LE(latency.back(), 200e-6 + 1e-9);
-  auto quantile = [&](double q) { return latency[static_cast<std::size_t>(q * static_cast<double>(latency.size() - 1))]; };
+  auto quantile = [&](double q) {
+    return latency[static_cast<std::size_t>(q * static_cast<double>(latency.size() - 1))];
+  };
   EXPECT_NEAR(quantile(0.25), 95e-6, 3e-6);
   EXPECT_NEAR(quantile(0.50), 130e-6, 3e-6);
   EXPECT_NEAR(quantile(0.75), 165e-6, 3e-6);
@@ -429,7 +444,8 @@ TEST(CandumpLog, TwoInterfacesCarryTheSameNode) {
   }
   ASSERT_EQ(tpdo1.size(), 2u);
   EXPECT_GT(tpdo1["can0"], 1000u);
-  EXPECT_EQ(tpdo1["can0"], tpdo1["can1"]);  // one SYNC grid: both buses run to the longer axis's end
+  EXPECT_EQ(tpdo1["can0"],
+            tpdo1["can1"]);  // one SYNC grid: both buses run to the longer axis's end
 }
 
 TEST(CandumpLog, SameSeedGivesTheSameLogAndAnotherSeedAnother) {

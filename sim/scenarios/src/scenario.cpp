@@ -83,7 +83,8 @@ std::vector<std::int32_t> target_counts(const MovePlan& plan, double resolution_
                                         std::uint64_t cycles) {
   std::vector<std::int32_t> out(cycles);
   for (std::uint64_t k = 0; k < cycles; ++k) {
-    out[k] = static_cast<std::int32_t>(std::llround(plan.position(static_cast<double>(k) * period_s) / resolution_m));
+    out[k] = static_cast<std::int32_t>(
+        std::llround(plan.position(static_cast<double>(k) * period_s) / resolution_m));
   }
   return out;
 }
@@ -100,7 +101,8 @@ using detail::Stream;
 
 double Scenario::duration_s() const {
   double end = 0.0;
-  for (std::size_t i = 0; i < axes.size(); ++i) end = std::max(end, detail::plan_moves(axes[i].motion, seed, i).end_s);
+  for (std::size_t i = 0; i < axes.size(); ++i)
+    end = std::max(end, detail::plan_moves(axes[i].motion, seed, i).end_s);
   return end;
 }
 
@@ -112,20 +114,25 @@ bool Scenario::is_valid(std::string* error) const {
   auto finite_nonneg = [](double v) { return std::isfinite(v) && v >= 0.0; };
   if (axes.empty()) return fail("a scenario needs at least one axis");
   const BusTiming& b = bus;
-  if (!(std::isfinite(b.sync_period_s) && b.sync_period_s >= 2.5e-4 - 1e-12 && b.sync_period_s <= 0.04 + 1e-12)) {
-    return fail(fmt::format("bus.sync_period_s must be in [0.00025, 0.04], got {}", b.sync_period_s));
+  if (!(std::isfinite(b.sync_period_s) && b.sync_period_s >= 2.5e-4 - 1e-12 &&
+        b.sync_period_s <= 0.04 + 1e-12)) {
+    return fail(
+        fmt::format("bus.sync_period_s must be in [0.00025, 0.04], got {}", b.sync_period_s));
   }
   if (!finite_nonneg(b.sync_jitter_s) || 3.0 * b.sync_jitter_s > 0.25 * b.sync_period_s) {
-    return fail(fmt::format("bus.sync_jitter_s must be >= 0 with 3σ under a quarter period, got {}", b.sync_jitter_s));
+    return fail(fmt::format("bus.sync_jitter_s must be >= 0 with 3σ under a quarter period, got {}",
+                            b.sync_jitter_s));
   }
   if (!finite_nonneg(b.interface_offset_s)) return fail("bus.interface_offset_s must be >= 0");
   if (!finite_nonneg(b.tpdo_latency_min_s) || !std::isfinite(b.tpdo_latency_max_s) ||
       b.tpdo_latency_max_s < b.tpdo_latency_min_s) {
-    return fail(fmt::format("bus.tpdo_latency_min_s/max_s must satisfy 0 <= min <= max, got {} / {}",
-                            b.tpdo_latency_min_s, b.tpdo_latency_max_s));
+    return fail(
+        fmt::format("bus.tpdo_latency_min_s/max_s must satisfy 0 <= min <= max, got {} / {}",
+                    b.tpdo_latency_min_s, b.tpdo_latency_max_s));
   }
   if (b.tpdo_latency_max_s > 0.8 * b.sync_period_s) {
-    return fail(fmt::format("bus.tpdo_latency_max_s {} must be under 0.8 SYNC periods", b.tpdo_latency_max_s));
+    return fail(fmt::format("bus.tpdo_latency_max_s {} must be under 0.8 SYNC periods",
+                            b.tpdo_latency_max_s));
   }
   if (!finite_nonneg(b.rpdo_latency_s) || b.rpdo_latency_s > 0.5 * b.sync_period_s) {
     return fail("bus.rpdo_latency_s must be in [0, half a SYNC period]");
@@ -133,12 +140,17 @@ bool Scenario::is_valid(std::string* error) const {
   if (!(std::isfinite(b.bitrate_bps) && b.bitrate_bps >= 1e4 && b.bitrate_bps <= 1e6)) {
     return fail(fmt::format("bus.bitrate_bps must be in [1e4, 1e6], got {}", b.bitrate_bps));
   }
-  if (!finite_nonneg(b.host_batch_s) || b.host_batch_s > 0.1) return fail("bus.host_batch_s must be in [0, 0.1]");
-  if (!(std::isfinite(b.capture_loss_probability) && b.capture_loss_probability >= 0.0 && b.capture_loss_probability <= 0.5)) {
-    return fail(fmt::format("bus.capture_loss_probability must be in [0, 0.5], got {}", b.capture_loss_probability));
+  if (!finite_nonneg(b.host_batch_s) || b.host_batch_s > 0.1)
+    return fail("bus.host_batch_s must be in [0, 0.1]");
+  if (!(std::isfinite(b.capture_loss_probability) && b.capture_loss_probability >= 0.0 &&
+        b.capture_loss_probability <= 0.5)) {
+    return fail(fmt::format("bus.capture_loss_probability must be in [0, 0.5], got {}",
+                            b.capture_loss_probability));
   }
-  if (b.sync_counter_overflow != 0 && (b.sync_counter_overflow < 2 || b.sync_counter_overflow > 240)) {
-    return fail(fmt::format("bus.sync_counter_overflow must be 0 or 2..240, got {}", b.sync_counter_overflow));
+  if (b.sync_counter_overflow != 0 &&
+      (b.sync_counter_overflow < 2 || b.sync_counter_overflow > 240)) {
+    return fail(fmt::format("bus.sync_counter_overflow must be 0 or 2..240, got {}",
+                            b.sync_counter_overflow));
   }
   if (b.epoch_s < 0) return fail("bus.epoch_s must be >= 0");
   std::map<std::string, double> bits_per_cycle;
@@ -147,45 +159,58 @@ bool Scenario::is_valid(std::string* error) const {
     const AxisScenario& a = axes[i];
     const std::string where = fmt::format("axis {} ({} node {}): ", i + 1, a.interface, a.node);
     if (a.interface.empty() || a.interface.size() > 15 ||
-        std::any_of(a.interface.begin(), a.interface.end(), [](char c) { return c <= ' ' || c > '~'; })) {
+        std::any_of(a.interface.begin(), a.interface.end(),
+                    [](char c) { return c <= ' ' || c > '~'; })) {
       return fail(where + "interface must be 1-15 printable characters without spaces");
     }
     if (a.node < 1 || a.node > 127) return fail(where + "node must be in 1..127");
-    if (!seen.insert({a.interface, a.node}).second) return fail(where + "the node appears twice on this interface");
+    if (!seen.insert({a.interface, a.node}).second)
+      return fail(where + "the node appears twice on this interface");
     std::string e;
     if (!a.mechanics.is_valid(&e)) return fail(where + e);
     const MotionProgram& m = a.motion;
     if (m.move_count < 0) return fail(where + "motion.move_count must be >= 0");
     if (!m.limits.is_valid(m.profile, &e)) return fail(where + "motion.limits: " + e);
-    if (!m.random_targets && m.move_count > 0 && m.targets_m.empty()) return fail(where + "motion.targets_m is empty");
+    if (!m.random_targets && m.move_count > 0 && m.targets_m.empty())
+      return fail(where + "motion.targets_m is empty");
     for (double t : m.targets_m) {
       if (!std::isfinite(t)) return fail(where + "motion.targets_m must be finite");
     }
-    if (!std::isfinite(m.start_position_m)) return fail(where + "motion.start_position_m must be finite");
+    if (!std::isfinite(m.start_position_m))
+      return fail(where + "motion.start_position_m must be finite");
     if (m.random_targets && !(std::isfinite(m.travel_min_m) && std::isfinite(m.travel_max_m) &&
                               m.travel_max_m > m.travel_min_m && finite_nonneg(m.min_distance_m) &&
                               m.min_distance_m < 0.5 * (m.travel_max_m - m.travel_min_m))) {
-      return fail(where + "motion: random targets need travel_min_m < travel_max_m and min_distance_m under half the travel");
+      return fail(where +
+                  "motion: random targets need travel_min_m < travel_max_m and min_distance_m "
+                  "under half the travel");
     }
     if (!finite_nonneg(m.rest_s) || !finite_nonneg(m.lead_in_s) || !finite_nonneg(m.tail_s)) {
       return fail(where + "motion.rest_s, lead_in_s and tail_s must be >= 0");
     }
     const MeasurementModel& q = a.measurement;
-    if (!(std::isfinite(q.resolution_m) && q.resolution_m > 0.0)) return fail(where + "measurement.resolution_m must be > 0");
-    if (!finite_nonneg(q.white_noise_m) || !finite_nonneg(q.ar1_noise_m) || !finite_nonneg(q.floor_vibration_m) ||
-        !finite_nonneg(q.drift_wander_m)) {
+    if (!(std::isfinite(q.resolution_m) && q.resolution_m > 0.0))
+      return fail(where + "measurement.resolution_m must be > 0");
+    if (!finite_nonneg(q.white_noise_m) || !finite_nonneg(q.ar1_noise_m) ||
+        !finite_nonneg(q.floor_vibration_m) || !finite_nonneg(q.drift_wander_m)) {
       return fail(where + "measurement: noise, vibration and wander amplitudes must be >= 0");
     }
     if (!(std::isfinite(q.ar1_phi) && q.ar1_phi > -1.0 && q.ar1_phi < 1.0)) {
       return fail(where + fmt::format("measurement.ar1_phi must be in (-1, 1), got {}", q.ar1_phi));
     }
-    if (!(std::isfinite(q.floor_vibration_hz) && q.floor_vibration_hz > 0.0)) return fail(where + "measurement.floor_vibration_hz must be > 0");
-    if (!std::isfinite(q.drift_m_per_s)) return fail(where + "measurement.drift_m_per_s must be finite");
-    if (!(std::isfinite(q.drift_wander_period_s) && q.drift_wander_period_s > 0.0)) return fail(where + "measurement.drift_wander_period_s must be > 0");
-    if (!finite_nonneg(a.tpdo_extra_latency_s) || b.tpdo_latency_max_s + a.tpdo_extra_latency_s > 0.8 * b.sync_period_s) {
-      return fail(where + "tpdo_extra_latency_s must be >= 0 and keep the latency under 0.8 SYNC periods");
+    if (!(std::isfinite(q.floor_vibration_hz) && q.floor_vibration_hz > 0.0))
+      return fail(where + "measurement.floor_vibration_hz must be > 0");
+    if (!std::isfinite(q.drift_m_per_s))
+      return fail(where + "measurement.drift_m_per_s must be finite");
+    if (!(std::isfinite(q.drift_wander_period_s) && q.drift_wander_period_s > 0.0))
+      return fail(where + "measurement.drift_wander_period_s must be > 0");
+    if (!finite_nonneg(a.tpdo_extra_latency_s) ||
+        b.tpdo_latency_max_s + a.tpdo_extra_latency_s > 0.8 * b.sync_period_s) {
+      return fail(where +
+                  "tpdo_extra_latency_s must be >= 0 and keep the latency under 0.8 SYNC periods");
     }
-    if (a.drive_delay_cycles < 0 || a.drive_delay_cycles > 4) return fail(where + "drive_delay_cycles must be in 0..4");
+    if (a.drive_delay_cycles < 0 || a.drive_delay_cycles > 4)
+      return fail(where + "drive_delay_cycles must be in 0..4");
     if (!finite_nonneg(a.sample_offset_s) || a.sample_offset_s > 0.5 * b.sync_period_s) {
       return fail(where + "sample_offset_s must be in [0, half a SYNC period]");
     }
@@ -193,9 +218,12 @@ bool Scenario::is_valid(std::string* error) const {
     bits += 47.0 + 8 * 6 + 47.0 + 8 * 6 + (a.following_error_pdo ? 47.0 + 8 * 4 : 0.0);
   }
   for (auto& [iface, bits] : bits_per_cycle) {
-    const double load = (bits + 47.0 + (b.sync_counter_overflow ? 8.0 : 0.0)) / b.bitrate_bps / b.sync_period_s;
+    const double load =
+        (bits + 47.0 + (b.sync_counter_overflow ? 8.0 : 0.0)) / b.bitrate_bps / b.sync_period_s;
     if (load > 0.97) {
-      return fail(fmt::format("bus {} would be {:.0f} % loaded at this SYNC period and bitrate (at most 97 %)", iface, 100 * load));
+      return fail(fmt::format(
+          "bus {} would be {:.0f} % loaded at this SYNC period and bitrate (at most 97 %)", iface,
+          100 * load));
     }
   }
   return true;
@@ -244,11 +272,16 @@ class Measurement {
   std::int32_t counts(double y, double t) {
     const double white = m_.white_noise_m > 0.0 ? m_.white_noise_m * normal_(rng_) : 0.0;
     if (m_.ar1_noise_m > 0.0) {
-      ar_ = m_.ar1_phi * ar_ + m_.ar1_noise_m * std::sqrt(1.0 - m_.ar1_phi * m_.ar1_phi) * normal_(rng_);
+      ar_ = m_.ar1_phi * ar_ +
+            m_.ar1_noise_m * std::sqrt(1.0 - m_.ar1_phi * m_.ar1_phi) * normal_(rng_);
     }
-    const double floor = m_.floor_vibration_m * std::sin(2.0 * std::numbers::pi * m_.floor_vibration_hz * t + floor_phase_);
-    const double drift = m_.drift_m_per_s * t +
-                         m_.drift_wander_m * std::sin(2.0 * std::numbers::pi * t / m_.drift_wander_period_s + wander_phase_);
+    const double floor =
+        m_.floor_vibration_m *
+        std::sin(2.0 * std::numbers::pi * m_.floor_vibration_hz * t + floor_phase_);
+    const double drift =
+        m_.drift_m_per_s * t +
+        m_.drift_wander_m *
+            std::sin(2.0 * std::numbers::pi * t / m_.drift_wander_period_s + wander_phase_);
     return saturate_i32((y + white + ar_ + floor + drift) / m_.resolution_m);
   }
 
@@ -290,7 +323,8 @@ GenerationStats generate(const Scenario& s, const std::function<void(const Captu
   std::vector<AxisRun> axes(s.axes.size());
   for (std::size_t i = 0; i < s.axes.size(); ++i) {
     const AxisScenario& a = s.axes[i];
-    auto it = std::find_if(buses.begin(), buses.end(), [&](const BusRun& r) { return r.name == a.interface; });
+    auto it = std::find_if(buses.begin(), buses.end(),
+                           [&](const BusRun& r) { return r.name == a.interface; });
     if (it == buses.end()) {
       BusRun r;
       r.name = a.interface;
@@ -306,8 +340,10 @@ GenerationStats generate(const Scenario& s, const std::function<void(const Captu
     run.bus = it->index;
     const detail::MovePlan plan = detail::plan_moves(a.motion, s.seed, i);
     run.targets = detail::target_counts(plan, a.measurement.resolution_m, T, cycles);
-    run.reference = detail::GridReference{&run.targets, T, a.measurement.resolution_m, a.drive_delay_cycles};
-    run.axis = std::make_unique<ServoAxis>(a.mechanics, static_cast<double>(run.targets.front()) * a.measurement.resolution_m);
+    run.reference =
+        detail::GridReference{&run.targets, T, a.measurement.resolution_m, a.drive_delay_cycles};
+    run.axis = std::make_unique<ServoAxis>(
+        a.mechanics, static_cast<double>(run.targets.front()) * a.measurement.resolution_m);
     run.measurement = std::make_unique<Measurement>(a.measurement, s.seed, i);
   }
 
@@ -325,8 +361,11 @@ GenerationStats generate(const Scenario& s, const std::function<void(const Captu
     const double nominal = static_cast<double>(k) * T;
     for (BusRun& bus : buses) {
       pending.clear();
-      double jitter = b.sync_jitter_s > 0.0 ? b.sync_jitter_s * std::clamp(normal(bus.sync_rng), -3.0, 3.0) : 0.0;
-      const double sync_ready = nominal + static_cast<double>(bus.index) * b.interface_offset_s + jitter;
+      double jitter = b.sync_jitter_s > 0.0
+                          ? b.sync_jitter_s * std::clamp(normal(bus.sync_rng), -3.0, 3.0)
+                          : 0.0;
+      const double sync_ready =
+          nominal + static_cast<double>(bus.index) * b.interface_offset_s + jitter;
       // The SYNC has the highest priority: it goes as soon as the bus is free.
       const std::uint8_t sync_len = b.sync_counter_overflow ? 1 : 0;
       const double sync_start = std::max(sync_ready, bus.free_at_s);
@@ -338,7 +377,9 @@ GenerationStats generate(const Scenario& s, const std::function<void(const Captu
         p.ready_s = sync_ready;
         p.frame.kind = FrameKind::sync;
         p.frame.len = sync_len;
-        if (sync_len) p.frame.data[0] = static_cast<std::uint8_t>(1 + k % static_cast<std::uint64_t>(b.sync_counter_overflow));
+        if (sync_len)
+          p.frame.data[0] = static_cast<std::uint8_t>(
+              1 + k % static_cast<std::uint64_t>(b.sync_counter_overflow));
         p.frame.bus_time_s = sync_end;
         p.frame.sync_time_s = sync_end;
         p.frame.interface = bus.name;
@@ -356,7 +397,8 @@ GenerationStats generate(const Scenario& s, const std::function<void(const Captu
         const double y = a.axis->load_position_at(t_sample, ref);
         const std::int32_t counts = a.measurement->counts(y, t_sample);
         const ReferenceSample demand = a.reference(t_sample);
-        const std::int32_t demand_counts = saturate_i32(demand.position_m / spec.measurement.resolution_m);
+        const std::int32_t demand_counts =
+            saturate_i32(demand.position_m / spec.measurement.resolution_m);
         const std::int32_t target = a.targets[k];
         const bool at_rest = demand_counts == target && (k == 0 || a.targets[k - 1] == target);
         const auto status = static_cast<std::uint16_t>(0x0237 | (at_rest ? 0x0400 : 0));
@@ -370,7 +412,8 @@ GenerationStats generate(const Scenario& s, const std::function<void(const Captu
         put_i32(rpdo.frame.data + 2, target);
         Pending tpdo1;
         tpdo1.id = 0x180 + node;
-        tpdo1.ready_s = sync_end + spec.tpdo_extra_latency_s + b.tpdo_latency_min_s + (b.tpdo_latency_max_s - b.tpdo_latency_min_s) * unit(bus.latency_rng);
+        tpdo1.ready_s = sync_end + spec.tpdo_extra_latency_s + b.tpdo_latency_min_s +
+                        (b.tpdo_latency_max_s - b.tpdo_latency_min_s) * unit(bus.latency_rng);
         tpdo1.frame.kind = FrameKind::tpdo1;
         tpdo1.frame.len = 6;
         tpdo1.frame.sample_time_s = t_sample;
@@ -390,7 +433,8 @@ GenerationStats generate(const Scenario& s, const std::function<void(const Captu
           tpdo2.frame.kind = FrameKind::tpdo2;
           tpdo2.frame.len = 4;
           tpdo2.frame.load_position_m = 0.0;
-          put_i32(tpdo2.frame.data, saturate_i32(static_cast<double>(demand_counts) - static_cast<double>(counts)));
+          put_i32(tpdo2.frame.data,
+                  saturate_i32(static_cast<double>(demand_counts) - static_cast<double>(counts)));
           pending.push_back(tpdo2);
         }
         a.last_target = target;
@@ -420,11 +464,13 @@ GenerationStats generate(const Scenario& s, const std::function<void(const Captu
     }
     // Capture: loss and the host's timestamps.
     for (CapturedFrame& f : out) {
-      auto& bus = *std::find_if(buses.begin(), buses.end(), [&](const BusRun& r) { return r.name == f.interface; });
+      auto& bus = *std::find_if(buses.begin(), buses.end(),
+                                [&](const BusRun& r) { return r.name == f.interface; });
       f.lost = b.capture_loss_probability > 0.0 && unit(bus.loss_rng) < b.capture_loss_probability;
       const double true_ns = static_cast<double>(epoch_ns) + f.bus_time_s * 1e9;
       // Rounded up: an adapter cannot stamp a frame before it arrived.
-      const auto whole = static_cast<std::int64_t>(std::ceil(true_ns / static_cast<double>(stamp_ns) - 1e-9));
+      const auto whole =
+          static_cast<std::int64_t>(std::ceil(true_ns / static_cast<double>(stamp_ns) - 1e-9));
       f.logged_ns = whole * stamp_ns;
       ++stats.frames;
       if (f.lost) ++stats.frames_lost;
@@ -433,9 +479,11 @@ GenerationStats generate(const Scenario& s, const std::function<void(const Captu
     out.clear();
     // Emit what cannot be overtaken by the next cycle's frames.
     const double next = static_cast<double>(k + 1) * T - 3.0 * b.sync_jitter_s;
-    std::stable_sort(carry.begin(), carry.end(), [](const CapturedFrame& x, const CapturedFrame& y) {
-      return x.logged_ns != y.logged_ns ? x.logged_ns < y.logged_ns : x.bus_time_s < y.bus_time_s;
-    });
+    std::stable_sort(carry.begin(), carry.end(),
+                     [](const CapturedFrame& x, const CapturedFrame& y) {
+                       return x.logged_ns != y.logged_ns ? x.logged_ns < y.logged_ns
+                                                         : x.bus_time_s < y.bus_time_s;
+                     });
     std::size_t emit = 0;
     const bool last = k + 1 == cycles;
     while (emit < carry.size() && (last || carry[emit].bus_time_s < next)) ++emit;

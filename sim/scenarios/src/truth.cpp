@@ -19,13 +19,16 @@ constexpr double kMinAmplitudeOverNoise = 10.0;
 
 }  // namespace
 
-double detail::first_move_residual(const AxisScenario& a, const detail::MovePlan& plan, double period_s) {
+double detail::first_move_residual(const AxisScenario& a, const detail::MovePlan& plan,
+                                   double period_s) {
   if (plan.moves.empty()) return 0.0;
   const detail::TimedMove& first = plan.moves.front();
   const double end_s = first.start_s + first.move.duration_s() + a.drive_delay_cycles * period_s;
   const auto cycles = static_cast<std::uint64_t>(std::ceil((end_s + 1.2) / period_s)) + 2;
-  const std::vector<std::int32_t> targets = detail::target_counts(plan, a.measurement.resolution_m, period_s, cycles);
-  const detail::GridReference grid{&targets, period_s, a.measurement.resolution_m, a.drive_delay_cycles};
+  const std::vector<std::int32_t> targets =
+      detail::target_counts(plan, a.measurement.resolution_m, period_s, cycles);
+  const detail::GridReference grid{&targets, period_s, a.measurement.resolution_m,
+                                   a.drive_delay_cycles};
   const ReferenceFunction ref = [&grid](double t) { return grid(t); };
   ServoAxis axis(a.mechanics, static_cast<double>(targets.front()) * a.measurement.resolution_m);
   double peak = 0.0;
@@ -59,12 +62,14 @@ ScenarioTruth compute_truth(const Scenario& s) {
     std::vector<double> rests;
     for (const auto& mv : plan.moves) rests.push_back(mv.move.end());
     const MeasurementModel& meas = a.measurement;
-    node.noise_floor_m = std::sqrt(meas.resolution_m * meas.resolution_m / 12.0 + meas.white_noise_m * meas.white_noise_m +
-                                   meas.ar1_noise_m * meas.ar1_noise_m);
+    node.noise_floor_m =
+        std::sqrt(meas.resolution_m * meas.resolution_m / 12.0 +
+                  meas.white_noise_m * meas.white_noise_m + meas.ar1_noise_m * meas.ar1_noise_m);
     const double first = rests.empty() ? plan.start_position_m : rests.front();
     const std::vector<ClosedLoopPole> poles = closed_loop_poles(m, first);
     const bool moves_with_position =
-        std::any_of(m.modes.begin(), m.modes.end(), [](const FlexibleMode& f) { return f.frequency_slope_per_m != 0.0; });
+        std::any_of(m.modes.begin(), m.modes.end(),
+                    [](const FlexibleMode& f) { return f.frequency_slope_per_m != 0.0; });
     std::vector<double> law_positions;
     if (moves_with_position && !rests.empty()) {
       const auto [lo, hi] = std::minmax_element(rests.begin(), rests.end());
@@ -93,15 +98,23 @@ ScenarioTruth compute_truth(const Scenario& s) {
         t.note = "servo-loop pole pair";
       } else {
         const FlexibleMode& f = m.modes[static_cast<std::size_t>(p.structural_mode)];
-        if (!f.expected_identifiable) t.note = "not meant to be identified in this scenario";
-        else if (p.damping_ratio >= kMaxIdentifiableDamping) t.note = fmt::format("too damped (ζ {:.2f} >= {})", p.damping_ratio, kMaxIdentifiableDamping);
+        if (!f.expected_identifiable)
+          t.note = "not meant to be identified in this scenario";
+        else if (p.damping_ratio >= kMaxIdentifiableDamping)
+          t.note =
+              fmt::format("too damped (ζ {:.2f} >= {})", p.damping_ratio, kMaxIdentifiableDamping);
         else if (t.amplitude_m < kMinAmplitudeOverNoise * node.noise_floor_m) {
-          t.note = fmt::format("ringing ~{:.2g} µm is under {}× the noise floor {:.2g} µm", t.amplitude_m * 1e6,
-                               kMinAmplitudeOverNoise, node.noise_floor_m * 1e6);
-        }
-        else t.identifiable = true;
-        if (f.backlash_m > 0.0) t.note += fmt::format("{}backlash {:.0f} µm: linear only in contact", t.note.empty() ? "" : "; ", f.backlash_m * 1e6);
-        if (f.hardening_per_m2 > 0.0) t.note += fmt::format("{}hardening spring: frequency rises with amplitude", t.note.empty() ? "" : "; ");
+          t.note =
+              fmt::format("ringing ~{:.2g} µm is under {}× the noise floor {:.2g} µm",
+                          t.amplitude_m * 1e6, kMinAmplitudeOverNoise, node.noise_floor_m * 1e6);
+        } else
+          t.identifiable = true;
+        if (f.backlash_m > 0.0)
+          t.note += fmt::format("{}backlash {:.0f} µm: linear only in contact",
+                                t.note.empty() ? "" : "; ", f.backlash_m * 1e6);
+        if (f.hardening_per_m2 > 0.0)
+          t.note += fmt::format("{}hardening spring: frequency rises with amplitude",
+                                t.note.empty() ? "" : "; ");
         for (std::size_t j = 0; j < law_positions.size(); ++j) {
           for (const ClosedLoopPole& q : along[j]) {
             if (q.structural_mode != p.structural_mode) continue;
@@ -114,13 +127,18 @@ ScenarioTruth compute_truth(const Scenario& s) {
       node.modes.push_back(t);
     }
     for (const FlexibleMode& f : m.modes) {
-      if (f.backlash_m > 0.0) node.nonlinearities.push_back(fmt::format("backlash {:.0f} µm", f.backlash_m * 1e6));
-      if (f.hardening_per_m2 > 0.0) node.nonlinearities.push_back(fmt::format("hardening spring h = {:.3g} 1/m²", f.hardening_per_m2));
-      if (f.frequency_slope_per_m != 0.0) node.nonlinearities.push_back("position-dependent stiffness");
+      if (f.backlash_m > 0.0)
+        node.nonlinearities.push_back(fmt::format("backlash {:.0f} µm", f.backlash_m * 1e6));
+      if (f.hardening_per_m2 > 0.0)
+        node.nonlinearities.push_back(
+            fmt::format("hardening spring h = {:.3g} 1/m²", f.hardening_per_m2));
+      if (f.frequency_slope_per_m != 0.0)
+        node.nonlinearities.push_back("position-dependent stiffness");
     }
     if (m.friction.coulomb_n > 0.0 || m.friction.static_n > 0.0) {
-      node.nonlinearities.push_back(fmt::format("Coulomb friction {:.3g} N, stiction {:.3g} N", m.friction.coulomb_n,
-                                                std::max(m.friction.static_n, m.friction.coulomb_n)));
+      node.nonlinearities.push_back(
+          fmt::format("Coulomb friction {:.3g} N, stiction {:.3g} N", m.friction.coulomb_n,
+                      std::max(m.friction.static_n, m.friction.coulomb_n)));
     }
     node.residual_amplitude_m = detail::first_move_residual(a, plan, s.bus.sync_period_s);
     truth.nodes.push_back(std::move(node));
@@ -135,13 +153,17 @@ nlohmann::json to_json(const ScenarioTruth& t) {
     for (const ModeTruth& m : n.modes) {
       nlohmann::json law = nlohmann::json::array();
       for (const PositionPoint& p : m.position_law) {
-        law.push_back({{"position_mm", p.position_m * 1e3}, {"frequency_hz", p.frequency_hz}, {"damping_ratio", p.damping_ratio}});
+        law.push_back({{"position_mm", p.position_m * 1e3},
+                       {"frequency_hz", p.frequency_hz},
+                       {"damping_ratio", p.damping_ratio}});
       }
       nlohmann::json j = {{"frequency_hz", m.frequency_hz},
                           {"damping_ratio", m.damping_ratio},
                           {"share", m.share},
                           {"amplitude_mm", m.amplitude_m * 1e3},
-                          {"origin", m.structural_mode < 0 ? std::string("servo") : fmt::format("structural mode {}", m.structural_mode + 1)},
+                          {"origin", m.structural_mode < 0 ? std::string("servo")
+                                                           : fmt::format("structural mode {}",
+                                                                         m.structural_mode + 1)},
                           {"identifiable", m.identifiable},
                           {"note", m.note},
                           {"frequency_min_hz", m.frequency_min_hz},
@@ -150,7 +172,10 @@ nlohmann::json to_json(const ScenarioTruth& t) {
       modes.push_back(j);
     }
     nlohmann::json real = nlohmann::json::array();
-    for (const RealPoleTruth& r : n.real_poles) real.push_back({{"rate_per_s", r.rate_per_s}, {"time_constant_s", 1.0 / r.rate_per_s}, {"share", r.share}});
+    for (const RealPoleTruth& r : n.real_poles)
+      real.push_back({{"rate_per_s", r.rate_per_s},
+                      {"time_constant_s", 1.0 / r.rate_per_s},
+                      {"share", r.share}});
     nodes.push_back({{"interface", n.interface},
                      {"node", n.node},
                      {"counts_per_unit", n.counts_per_unit},

@@ -5,11 +5,11 @@
 // A scenario is a plain value: axes (mechanics, moves, measurement), bus and capture timing, a
 // seed. generate() plays it: the host computes each axis's target on the nominal SYNC grid and
 // sends it in RPDO1 (0x200+n: controlword u16, target i32) after each SYNC (0x080); the drive
-// interpolates the targets linearly (drive_delay_cycles SYNC periods behind), samples its load position AT the
-// SYNC it receives (plus a constant offset) and answers with TPDO1 (0x180+n: statusword u16,
-// position actual i32) and TPDO2 (0x280+n: following error i32) after a jittered latency. The
-// frames are serialized on each bus by CAN arbitration (lowest id first) and logged with the
-// receive time, optionally rounded up to the host adapter's batch and with frames lost.
+// interpolates the targets linearly (drive_delay_cycles SYNC periods behind), samples its load
+// position AT the SYNC it receives (plus a constant offset) and answers with TPDO1 (0x180+n:
+// statusword u16, position actual i32) and TPDO2 (0x280+n: following error i32) after a jittered
+// latency. The frames are serialized on each bus by CAN arbitration (lowest id first) and logged
+// with the receive time, optionally rounded up to the host adapter's batch and with frames lost.
 //
 // All randomness comes from the scenario's seed through std::mt19937_64 streams, one per
 // purpose (so the same seed gives the same log byte for byte).
@@ -39,25 +39,25 @@ struct MotionProgram {
   // random_targets is set.
   std::vector<double> targets_m{0.05, 0.0};
   double start_position_m = 0.0;
-  bool random_targets = false;         // uniform in [travel_min_m, travel_max_m]
+  bool random_targets = false;  // uniform in [travel_min_m, travel_max_m]
   double travel_min_m = 0.0;
   double travel_max_m = 0.1;
-  double min_distance_m = 0.01;        // random targets at least this far from the last
-  double rest_s = 2.0;                 // from the end of one profile to the start of the next
-  double lead_in_s = 0.5;              // at rest before the first move
-  double tail_s = 1.0;                 // after the last rest
+  double min_distance_m = 0.01;  // random targets at least this far from the last
+  double rest_s = 2.0;           // from the end of one profile to the start of the next
+  double lead_in_s = 0.5;        // at rest before the first move
+  double tail_s = 1.0;           // after the last rest
 };
 
 // What the drive's position measurement adds to the load position. Metres.
 struct MeasurementModel {
-  double resolution_m = 1e-6;          // one encoder count (> 0); counts = round(y / resolution)
-  double white_noise_m = 0.0;          // σ of white Gaussian noise
-  double ar1_noise_m = 0.0;            // stationary σ of AR(1) noise e_k = φ e_{k−1} + w_k
-  double ar1_phi = 0.0;                // φ in (−1, 1), per SYNC sample
-  double floor_vibration_m = 0.0;      // amplitude of a persistent sinusoid (floor, hum)
+  double resolution_m = 1e-6;      // one encoder count (> 0); counts = round(y / resolution)
+  double white_noise_m = 0.0;      // σ of white Gaussian noise
+  double ar1_noise_m = 0.0;        // stationary σ of AR(1) noise e_k = φ e_{k−1} + w_k
+  double ar1_phi = 0.0;            // φ in (−1, 1), per SYNC sample
+  double floor_vibration_m = 0.0;  // amplitude of a persistent sinusoid (floor, hum)
   double floor_vibration_hz = 50.0;
-  double drift_m_per_s = 0.0;          // slow linear drift (thermal)
-  double drift_wander_m = 0.0;         // amplitude of a slow sinusoidal wander
+  double drift_m_per_s = 0.0;   // slow linear drift (thermal)
+  double drift_wander_m = 0.0;  // amplitude of a slow sinusoidal wander
   double drift_wander_period_s = 60.0;
 };
 
@@ -67,8 +67,8 @@ struct AxisScenario {
   AxisMechanics mechanics;
   MotionProgram motion;
   MeasurementModel measurement;
-  bool following_error_pdo = true;  // also send TPDO2
-  double sample_offset_s = 20e-6;   // the drive latches its position this long after SYNC
+  bool following_error_pdo = true;    // also send TPDO2
+  double sample_offset_s = 20e-6;     // the drive latches its position this long after SYNC
   double tpdo_extra_latency_s = 0.0;  // this drive answers this much later than the bus's range
   // SYNC periods between the SYNC whose RPDO carried a target and the instant the drive's
   // interpolated set-point reaches it (0..4; CSP drives apply a target at the next SYNC: 1).
@@ -77,17 +77,17 @@ struct AxisScenario {
 
 // Bus and capture timing, the same for every interface (each has its own SYNC stream).
 struct BusTiming {
-  double sync_period_s = 1e-3;          // in [2.5e-4, 0.04]
-  double sync_jitter_s = 0.0;           // σ of the master's SYNC send time (Gaussian, ±3σ)
-  double interface_offset_s = 30e-6;    // SYNC of interface i sent i × this after interface 0's
-  double tpdo_latency_min_s = 100e-6;   // TPDO ready this long after SYNC reception ...
-  double tpdo_latency_max_s = 100e-6;   // ... uniform up to this
-  double rpdo_latency_s = 30e-6;        // the host's RPDOs ready this long after its SYNC
-  double bitrate_bps = 1e6;             // frame durations and arbitration
-  double host_batch_s = 0.0;            // > 0: receive stamps rounded up to multiples of this
+  double sync_period_s = 1e-3;            // in [2.5e-4, 0.04]
+  double sync_jitter_s = 0.0;             // σ of the master's SYNC send time (Gaussian, ±3σ)
+  double interface_offset_s = 30e-6;      // SYNC of interface i sent i × this after interface 0's
+  double tpdo_latency_min_s = 100e-6;     // TPDO ready this long after SYNC reception ...
+  double tpdo_latency_max_s = 100e-6;     // ... uniform up to this
+  double rpdo_latency_s = 30e-6;          // the host's RPDOs ready this long after its SYNC
+  double bitrate_bps = 1e6;               // frame durations and arbitration
+  double host_batch_s = 0.0;              // > 0: receive stamps rounded up to multiples of this
   double capture_loss_probability = 0.0;  // each frame missing from the log, in [0, 0.5]
-  int sync_counter_overflow = 0;        // 0: SYNC without data; 2..240: a counter byte 1..N
-  std::int64_t epoch_s = 1765000000;    // Unix time of the first SYNC (log timestamps)
+  int sync_counter_overflow = 0;          // 0: SYNC without data; 2..240: a counter byte 1..N
+  std::int64_t epoch_s = 1765000000;      // Unix time of the first SYNC (log timestamps)
 };
 
 struct Scenario {
@@ -114,15 +114,15 @@ struct PositionPoint {
 
 // A closed-loop mode of the load position.
 struct ModeTruth {
-  double frequency_hz = 0.0;    // at the axis's first rest position
+  double frequency_hz = 0.0;  // at the axis's first rest position
   double damping_ratio = 0.0;
-  double share = 0.0;           // ClosedLoopPole::share
+  double share = 0.0;  // ClosedLoopPole::share
   // Rough ringing amplitude one acceleration step of the move limits excites (m): the pole's
   // step amplitude × motion.limits.acceleration. Compared with the measurement noise floor.
   double amplitude_m = 0.0;
-  int structural_mode = -1;     // -1: a servo-loop pole pair
+  int structural_mode = -1;  // -1: a servo-loop pole pair
   bool identifiable = false;
-  std::string note;             // why not identifiable, or which nonlinearity affects it
+  std::string note;  // why not identifiable, or which nonlinearity affects it
   // When the mode moves with the axis position: the law over the rest positions the moves
   // visit, and its range. Empty / equal to frequency_hz otherwise.
   std::vector<PositionPoint> position_law;
@@ -142,7 +142,7 @@ struct NodeTruth {
   std::vector<ModeTruth> modes;     // closed-loop pairs, by frequency
   std::vector<RealPoleTruth> real_poles;
   std::vector<std::string> nonlinearities;  // "backlash 10 µm", "friction", "hardening", ...
-  double residual_amplitude_m = 0.0;  // peak load deviation 0.1-1 s after the first move
+  double residual_amplitude_m = 0.0;        // peak load deviation 0.1-1 s after the first move
   // sqrt(q²/12 + σ_white² + σ_AR²): what a mode's amplitude must stand out from (m).
   double noise_floor_m = 0.0;
   bool identifiable() const;
@@ -194,7 +194,8 @@ struct GenerationStats {
 
 // Plays the scenario and hands every frame, in log order, to `sink` (lost ones too, marked).
 // Throws std::invalid_argument for an invalid scenario.
-GenerationStats generate(const Scenario& scenario, const std::function<void(const CapturedFrame&)>& sink);
+GenerationStats generate(const Scenario& scenario,
+                         const std::function<void(const CapturedFrame&)>& sink);
 
 // Writes the candump log (`candump -l` format: "(sec.usec) iface id#data", the interface names
 // as in `candump -L any`) with can_io's writer.

@@ -33,18 +33,18 @@ namespace autoshaper::scenarios {
 
 // One modal body of the load.
 struct FlexibleMode {
-  double mass_kg = 8.0;          // modal mass (> 0)
+  double mass_kg = 8.0;  // modal mass (> 0)
   // Frequency and damping of the body on its coupling with the motor held still (the
   // "motor-locked" mode, > 0). NOT the closed-loop frequency: that is in the truth.
   double frequency_hz = 35.0;
-  double damping_ratio = 0.02;   // c = 2 ζ sqrt(k m), >= 0
-  double weight = 1.0;           // share in the measured load position (> 0; normalized)
+  double damping_ratio = 0.02;  // c = 2 ζ sqrt(k m), >= 0
+  double weight = 1.0;          // share in the measured load position (> 0; normalized)
   // Relative change of the locked frequency per metre of motor position away from
   // `AxisMechanics::reference_position_m`: f(θ) = f (1 + slope (θ − θ_ref)); k follows as f².
   double frequency_slope_per_m = 0.0;
   // Hardening: spring force k dz (1 + h dz²), h in 1/m² (>= 0; 0: linear).
   double hardening_per_m2 = 0.0;
-  double backlash_m = 0.0;       // full width of the dead band in the coupling (>= 0)
+  double backlash_m = 0.0;  // full width of the dead band in the coupling (>= 0)
   // Whether the scenario means this mode to be found (the truth also demands a lightly damped
   // closed-loop pole pair for it).
   bool expected_identifiable = true;
@@ -53,21 +53,21 @@ struct FlexibleMode {
 // Friction on the motor: (F_c + (F_s − F_c) e^{−(v/v_s)²}) tanh(v/v_ε) + b v, a smooth
 // Stribeck curve with stiction F_s. v_ε keeps it integrable at the fixed step.
 struct FrictionModel {
-  double coulomb_n = 0.0;              // F_c, >= 0
-  double static_n = 0.0;               // F_s, >= F_c (0: no stiction peak beyond F_c)
-  double stribeck_velocity_m_s = 2e-3; // v_s, > 0
-  double smoothing_velocity_m_s = 1e-3; // v_ε, > 0: below it friction acts like a damper
-  double viscous_n_s_per_m = 5.0;      // b, >= 0
+  double coulomb_n = 0.0;                // F_c, >= 0
+  double static_n = 0.0;                 // F_s, >= F_c (0: no stiction peak beyond F_c)
+  double stribeck_velocity_m_s = 2e-3;   // v_s, > 0
+  double smoothing_velocity_m_s = 1e-3;  // v_ε, > 0: below it friction acts like a damper
+  double viscous_n_s_per_m = 5.0;        // b, >= 0
 };
 
 struct ServoGains {
   // Defaults: tuned(10 kg, 80 Hz, 15 Hz).
-  double position_gain_per_s = 94.25;             // Kp (1/s), > 0
-  double velocity_gain_n_s_per_m = 10053.0;       // Kv (N per m/s), > 0
+  double position_gain_per_s = 94.25;               // Kp (1/s), > 0
+  double velocity_gain_n_s_per_m = 10053.0;         // Kv (N per m/s), > 0
   double velocity_integral_gain_n_per_m = 2.527e6;  // Ki (N per m of integrated error), >= 0
-  double velocity_feedforward = 1.0;      // k_vff in [0, 1.5]
-  double acceleration_feedforward = 1.0;  // k_aff in [0, 1.5] (× the total moving mass)
-  double force_limit_n = 400.0;           // F_max, > 0
+  double velocity_feedforward = 1.0;                // k_vff in [0, 1.5]
+  double acceleration_feedforward = 1.0;            // k_aff in [0, 1.5] (× the total moving mass)
+  double force_limit_n = 400.0;                     // F_max, > 0
 
   // A PI velocity loop with a double real pole at the bandwidth on the total mass (Kv = 2ωM,
   // Ki = ω²M) and Kp = 2π position_bandwidth_hz.
@@ -76,10 +76,10 @@ struct ServoGains {
 };
 
 struct AxisMechanics {
-  double motor_mass_kg = 2.0;      // motor, screw and coupling reflected to the axis (> 0)
+  double motor_mass_kg = 2.0;  // motor, screw and coupling reflected to the axis (> 0)
   FrictionModel friction;
   ServoGains servo;
-  std::vector<FlexibleMode> modes;  // empty: a rigid axis (y = θ); at most 6
+  std::vector<FlexibleMode> modes;    // empty: a rigid axis (y = θ); at most 6
   double reference_position_m = 0.0;  // where FlexibleMode::frequency_slope_per_m is zero
   double integration_step_s = 50e-6;  // fixed RK4 step, in (0, 1e-3]
 
@@ -90,9 +90,9 @@ struct AxisMechanics {
 
 // A pole of the linearized closed loop.
 struct ClosedLoopPole {
-  double real_per_s = 0.0;  // Re λ
-  double imag_rad_s = 0.0;  // Im λ >= 0 (one per conjugate pair)
-  double frequency_hz = 0.0;  // |λ| / 2π (undamped natural frequency)
+  double real_per_s = 0.0;     // Re λ
+  double imag_rad_s = 0.0;     // Im λ >= 0 (one per conjugate pair)
+  double frequency_hz = 0.0;   // |λ| / 2π (undamped natural frequency)
   double damping_ratio = 1.0;  // −Re λ / |λ| (1 for a real pole)
   // Share of this pole in the load's response to an acceleration step of the reference:
   // |residue of G(s)/s³ at λ| normalized over all poles (G = reference → load position).
@@ -109,8 +109,8 @@ struct ClosedLoopPole {
 // ringing stays well under v_ε), backlash closed, no hardening, no force limit. Input columns:
 // r, ṙ, r̈.
 struct LinearizedAxis {
-  Eigen::MatrixXd a;  // state matrix (3 + 2N square)
-  Eigen::MatrixXd b;  // 3 columns
+  Eigen::MatrixXd a;     // state matrix (3 + 2N square)
+  Eigen::MatrixXd b;     // 3 columns
   Eigen::RowVectorXd c;  // load position
 };
 LinearizedAxis linearize(const AxisMechanics& mechanics, double position_m);
@@ -156,7 +156,7 @@ class ServoAxis {
   void rk4(State& x, double t, double h, const ReferenceFunction& reference) const;
 
   AxisMechanics m_;
-  std::vector<double> weights_;    // normalized
+  std::vector<double> weights_;  // normalized
   std::vector<double> damping_;
   State state_;
   double time_s_ = 0.0;
