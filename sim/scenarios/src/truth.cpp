@@ -57,7 +57,8 @@ ScenarioTruth compute_truth(const Scenario& s) {
     NodeTruth node;
     node.interface = a.interface;
     node.node = a.node;
-    node.counts_per_unit = 1e-3 / a.measurement.resolution_m;
+    // Counts per mm, rounded to 1e-9 so that 1 µm reads 1000, not 1000.0000000000001.
+    node.counts_per_unit = std::round(1e-3 / a.measurement.resolution_m * 1e9) / 1e9;
     // Rest positions the moves visit (the first decay's first).
     std::vector<double> rests;
     for (const auto& mv : plan.moves) rests.push_back(mv.move.end());
