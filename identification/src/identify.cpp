@@ -64,7 +64,7 @@ struct FitStats {
 };
 
 FitStats fit_stats(std::span<const DecayView> views, const RefinerResult& fit, bool drift,
-                   std::size_t lags, const ArNoise& noise) {
+                   std::size_t lags, const ArNoise& noise, double quantization_step) {
   FitStats s;
   const std::size_t nm = fit.modes.size();
   s.mode_energy.assign(nm, 0.0);
@@ -126,7 +126,10 @@ FitStats fit_stats(std::span<const DecayView> views, const RefinerResult& fit, b
       double last = 0.0;
       for (std::size_t i = 0; i < quarter; ++i) first += r[i] * r[i];
       for (std::size_t i = n - quarter; i < n; ++i) last += r[i] * r[i];
-      if (last > 0.0) s.imbalance = std::max(s.imbalance, std::sqrt(first / last));
+      // Rounding error is q²/12 where the signal sweeps through counts and less where it rests
+      // on one: a decay that ends below a few counts has quieter residuals late for that alone.
+      const double rounding = static_cast<double>(quarter) * quantization_step * quantization_step / 12.0;
+      if (last + rounding > 0.0) s.imbalance = std::max(s.imbalance, std::sqrt(first / (last + rounding)));
     }
   }
   if (noise.white()) s.mode_information = s.mode_energy;
@@ -216,7 +219,8 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
       out.detail = fmt::format("the refinement failed: {}", out.fit.message);
       return out;
     }
-    out.stats = fit_stats(views, out.fit, opt.refiner.fit_drift, conf.whiteness_lags, ctx.noise);
+    out.stats = fit_stats(views, out.fit, opt.refiner.fit_drift, conf.whiteness_lags, ctx.noise,
+                          ctx.quantization_step);
     const double sigma2 = out.fit.noise_variance;
     const std::size_t n = out.fit.num_samples;
     out.f_thr = f_threshold(conf, n);
