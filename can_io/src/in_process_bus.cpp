@@ -321,7 +321,12 @@ void InProcessBus::transmit_locked(InProcessEndpoint& sender, const CanFrame& fr
       continue;
     }
     ++stats_.delayed;
-    in_flight_.push_back(InFlight{frame, now + delay, sequence_++, sender.index_, echo});
+    auto due = now + delay;
+    if (f.keep_order) {
+      due = std::max(due, sender.last_due_);
+      sender.last_due_ = due;
+    }
+    in_flight_.push_back(InFlight{frame, due, sequence_++, sender.index_, echo});
     std::push_heap(in_flight_.begin(), in_flight_.end(), Later{});
   }
 }

@@ -10,6 +10,9 @@
 #include "autoshaper/plugin/config.hpp"
 #include "autoshaper/plugin/instance.hpp"
 
+static_assert(AUTOSHAPER_MAX_MEASUREMENTS_PER_CYCLE ==
+              autoshaper::plugin::Instance::kMaxMeasurementsPerCycle);
+
 struct autoshaper_instance {
   explicit autoshaper_instance(autoshaper::plugin::PluginConfig config) : impl(std::move(config)) {}
   autoshaper::plugin::Instance impl;
@@ -96,6 +99,22 @@ int api_process(autoshaper_instance* instance, uint32_t axis, int64_t cycle_time
   return code(instance->impl.process(axis, cycle_time_ns, target, mp, shaped_target));
 }
 
+int api_process_measurements(autoshaper_instance* instance, uint32_t axis,
+                             int64_t cycle_time_ns, double target,
+                             const autoshaper_measurement* measurements, uint32_t count,
+                             double* shaped_target) noexcept {
+  if (!instance) return AUTOSHAPER_INVALID_ARGUMENT;
+  if (count > AUTOSHAPER_MAX_MEASUREMENTS_PER_CYCLE || (count > 0 && !measurements))
+    return AUTOSHAPER_INVALID_ARGUMENT;
+  autoshaper::plugin::RtMeasurement m[AUTOSHAPER_MAX_MEASUREMENTS_PER_CYCLE];
+  for (uint32_t k = 0; k < count; ++k) {
+    m[k].position = measurements[k].position;
+    m[k].timestamp_ns = measurements[k].timestamp_ns;
+    m[k].fresh = (measurements[k].flags & AUTOSHAPER_MEASUREMENT_FRESH) != 0;
+  }
+  return code(instance->impl.process(axis, cycle_time_ns, target, m, count, shaped_target));
+}
+
 int api_status_json(autoshaper_instance* instance, char* buffer, size_t size, size_t* needed) {
   if (!instance) return AUTOSHAPER_INVALID_ARGUMENT;
   try {
@@ -159,7 +178,7 @@ const autoshaper_plugin_api kApi = {
     AUTOSHAPER_ABI_MAJOR, AUTOSHAPER_ABI_MINOR, sizeof(autoshaper_plugin_api), 0u,
     "autoshaper", AUTOSHAPER_PLUGIN_VERSION,
     api_create, api_destroy, api_activate, api_deactivate, api_process, api_status_json,
-    api_take_events, api_command, api_axis_count};
+    api_take_events, api_command, api_axis_count, api_process_measurements};
 
 }  // namespace
 

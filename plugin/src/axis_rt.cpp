@@ -62,21 +62,36 @@ void AxisRt::complete_swap() noexcept {
   adopting_.store(false, std::memory_order_release);
 }
 
+void AxisRt::take_measurement(const RtMeasurement& m, Sample& s) noexcept {
+  if (std::isfinite(m.position)) {
+    s.measured = m.position;
+    s.measured_time_ns = m.timestamp_ns;
+    s.flags |= Sample::kMeasured | (m.fresh ? Sample::kFresh : 0u);
+  } else {
+    bump(counters_.bad_measurements);
+    s.flags |= Sample::kNonFinite;
+  }
+}
+
 double AxisRt::process(std::int64_t cycle_time_ns, double target,
-                       const RtMeasurement* measurement) noexcept {
+                       const RtMeasurement* measurements, std::size_t count) noexcept {
   bump(counters_.cycles);
+  if (!measurements) count = 0;
+  // All but the newest measurement go first, each a sample of its own, so that none is lost
+  // when replies arrive bunched (the worker orders nothing: they come oldest first).
+  for (std::size_t k = 0; k + 1 < count; ++k) {
+    Sample extra;
+    extra.time_ns = cycle_time_ns;
+    extra.flags = Sample::kMeasurementOnly;
+    take_measurement(measurements[k], extra);
+    extra.target = last_target_;
+    extra.shaped = last_shaped_;
+    extra.shaper_id = current_->id;
+    if (!samples_.try_push(extra)) bump(counters_.ring_overflows);
+  }
   Sample s;
   s.time_ns = cycle_time_ns;
-  if (measurement) {
-    if (std::isfinite(measurement->position)) {
-      s.measured = measurement->position;
-      s.measured_time_ns = measurement->timestamp_ns;
-      s.flags |= Sample::kMeasured | (measurement->fresh ? Sample::kFresh : 0u);
-    } else {
-      bump(counters_.bad_measurements);
-      s.flags |= Sample::kNonFinite;
-    }
-  }
+  if (count > 0) take_measurement(measurements[count - 1], s);
   if (!std::isfinite(target)) {
     bump(counters_.bad_targets);
     return last_shaped_;  // the history does not advance on a bad target

@@ -85,7 +85,8 @@ std::string read_string(const json& j, const std::string& path) {
   return j.get<std::string>();
 }
 
-shaping::Shaper parse_shaper(const json& j, const std::string& path) {
+shaping::Shaper parse_shaper(const json& j, const std::string& path,
+                             std::vector<shaping::Mode>* design_modes) {
   if (j.is_null()) return shaping::Shaper();
   if (j.is_string()) {
     if (j.get<std::string>() == "none") return shaping::Shaper();
@@ -129,7 +130,9 @@ shaping::Shaper parse_shaper(const json& j, const std::string& path) {
       if (!(z >= 0.0 && z < 1.0))
         fail(join(path, "damping_ratio"), fmt::format("must be in [0, 1), got {}", z));
     }
-    return shaping::design_shaper(st, shaping::Mode::from_hz(f, z));
+    const shaping::Mode mode = shaping::Mode::from_hz(f, z);
+    design_modes->assign(1, mode);
+    return shaping::design_shaper(st, mode);
   } catch (const shaping::InvalidArgument& e) {
     fail(path, e.what());
   }
@@ -139,7 +142,8 @@ AxisConfig parse_axis(const json& j, const std::string& path, std::size_t index)
   require_object(j, path);
   reject_unknown(j, path,
                  {"name", "node_id", "counts_per_unit", "signal", "initial_shaper", "tolerance",
-                  "bounds", "mode", "drift_margin", "swap", "verification", "identification"});
+                  "bounds", "mode", "drift_margin", "swap", "verification", "identification",
+                  "target_resolution"});
   AxisConfig a;
   a.name = fmt::format("axis{}", index);
   if (j.contains("name")) a.name = read_string(j["name"], join(path, "name"));
@@ -154,9 +158,12 @@ AxisConfig parse_axis(const json& j, const std::string& path, std::size_t index)
     else fail(join(path, "signal"), fmt::format("must be position or following_error, got \"{}\"", s));
   }
   if (j.contains("initial_shaper")) {
-    shaping::Shaper s = parse_shaper(j["initial_shaper"], join(path, "initial_shaper"));
+    shaping::Shaper s = parse_shaper(j["initial_shaper"], join(path, "initial_shaper"),
+                                     &a.initial_shaper_modes);
     if (s.size() > 1) a.initial_shaper = std::move(s);
+    else a.initial_shaper_modes.clear();
   }
+  read_number(j, path, "target_resolution", a.target_resolution, 0.0, true, 1e9);
   read_number(j, path, "tolerance", a.tolerance, 0.0, false, 0.5);
   if (j.contains("bounds")) {
     const std::string p = join(path, "bounds");
@@ -196,7 +203,10 @@ AxisConfig parse_axis(const json& j, const std::string& path, std::size_t index)
   if (j.contains("identification")) {
     const std::string p = join(path, "identification");
     const json& v = require_object(j["identification"], p);
-    reject_unknown(v, p, {"window_s", "min_window_s", "max_modes", "min_contribution"});
+    reject_unknown(v, p, {"window_s", "min_window_s", "max_modes", "min_contribution",
+                          "min_run_samples", "min_run_s"});
+    read_int(v, p, "min_run_samples", a.identification.min_run_samples, 8, 1000000);
+    read_number(v, p, "min_run_s", a.identification.min_run_s, 0.0, true, 60.0);
     read_number(v, p, "window_s", a.identification.window_s, 0.0, false, 60.0);
     read_number(v, p, "min_window_s", a.identification.min_window_s, 0.0, false, 60.0);
     read_int(v, p, "max_modes", a.identification.max_modes, 1, 3);

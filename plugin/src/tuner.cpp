@@ -54,6 +54,7 @@ AxisTuner::AxisTuner(AxisConfig config, std::size_t axis_index, EventLog& events
         return o;
       }()) {
   initial_.shaper = config_.initial_shaper.value_or(shaping::Shaper());
+  initial_.design_modes = config_.initial_shaper_modes;  // one discretization for all shapers
   initial_.description = config_.initial_shaper ? "configured" : "none";
   initial_.origin = "initial";
 }
@@ -67,6 +68,9 @@ double AxisTuner::time_s(std::int64_t ns) const {
 void AxisTuner::log(const std::string& event, nlohmann::json fields) {
   nlohmann::json e = {{"axis", index_}, {"name", config_.name}, {"event", event}};
   e["time_s"] = last_sample_s_;
+  // The same instant on the host's clock (the cycle_time_ns it passed), so that a host can put
+  // these lines on its own time base beside its own events.
+  if (have_sample_) e["time_ns"] = last_sample_ns_;
   for (auto it = fields.begin(); it != fields.end(); ++it) e[it.key()] = it.value();
   events_.log(e);
 }
@@ -81,6 +85,11 @@ std::unique_ptr<AxisRt> AxisTuner::make_rt(double cycle_period_s, std::size_t ri
   if (!(id_options_.max_frequency_hz > id_options_.min_frequency_hz))
     id_options_.max_frequency_hz = 0.0;
   id_options_.segmentation.min_window_s = config_.identification.min_window_s;
+  id_options_.segmentation.min_samples =
+      config_.identification.min_run_s > 0.0
+          ? static_cast<std::size_t>(
+                std::max(8.0, std::ceil(config_.identification.min_run_s / cycle_period_s - 1e-9)))
+          : static_cast<std::size_t>(config_.identification.min_run_samples);
   id_options_.segmentation.max_window_s = config_.identification.window_s + 1.0;
   id_options_.segmentation.target_rest_tolerance = config_.swap.rest_tolerance;
   std::string why;
@@ -141,6 +150,13 @@ void AxisTuner::on_sample(const Sample& s) {
     last_shaped_ = rest_position_ = previous_rest_ = s.shaped;
   }
   last_sample_s_ = time_s(s.time_ns);
+  last_sample_ns_ = s.time_ns;
+  if (s.flags & Sample::kMeasurementOnly) {
+    // One of several measurements that arrived in one cycle: it joins the open window (with
+    // its own sampling time) and is no cycle of the move segmentation.
+    if (window_open_) add_measurement(s);
+    return;
+  }
   if (s.shaper_id != seen_active_id_) {
     seen_active_id_ = s.shaper_id;
     ++swaps_adopted_;
@@ -151,7 +167,16 @@ void AxisTuner::on_sample(const Sample& s) {
                     {"crossfade", (s.flags & Sample::kCrossfade) != 0}});
     prune_records();
   }
-  const bool changed = std::abs(s.shaped - last_shaped_) > config_.swap.rest_tolerance;
+  // A move starts when the shaped target leaves the rest position by more than the axis's
+  // resolution (a shaper swapped at rest moves the output by rounding, ~1e-12 counts: no
+  // move); once moving, it ends at the first cycle the output stops changing (within
+  // rest_tolerance), as before.
+  const double step = std::abs(s.shaped - last_shaped_);
+  const bool changed =
+      in_move_ ? step > config_.swap.rest_tolerance
+               : step > config_.swap.rest_tolerance &&
+                     std::abs(s.shaped - rest_position_) >
+                         std::max(config_.target_resolution, config_.swap.rest_tolerance);
   last_shaped_ = s.shaped;
   if (changed) {
     if (window_open_) close_window();  // the next move started
@@ -179,6 +204,12 @@ void AxisTuner::on_sample(const Sample& s) {
   }
   if (!window_open_) return;
   ++window_cycles_;
+  add_measurement(s);
+  window_.end_s = time_s(s.time_ns);
+  if (window_.end_s - window_.start_s >= config_.identification.window_s) close_window();
+}
+
+void AxisTuner::add_measurement(const Sample& s) {
   // A NaN or inf measurement was ignored by the RT half: the window has a gap there.
   if (s.flags & Sample::kNonFinite) ++window_non_finite_;
   if ((s.flags & Sample::kMeasured) && (s.flags & Sample::kFresh) &&
@@ -195,8 +226,6 @@ void AxisTuner::on_sample(const Sample& s) {
       window_peak_ = std::max(window_peak_, std::abs(v));
     }
   }
-  window_.end_s = time_s(s.time_ns);
-  if (window_.end_s - window_.start_s >= config_.identification.window_s) close_window();
 }
 
 void AxisTuner::close_window() {

@@ -131,6 +131,67 @@ TEST(ClosedLoop, RollsBackWhenASwapMakesThingsWorse) {
   EXPECT_LE(last.ratio(), 0.05);
 }
 
+// Issue 16: a shaper swapped at rest changes the shaped target by rounding only (~1e-12
+// counts); that used to count as a move with a residual ratio near 1e13.
+TEST(ClosedLoop, AShaperSwappedAtRestIsNoMove) {
+  Loop loop(kOneAxis, {{4.0, 0.02, 1.0}});
+  double distance = 12345.0;
+  for (int k = 0; k < 3; ++k) {
+    loop.move(distance);
+    distance = -distance;
+  }
+  const auto before = loop.tuner().status();
+  ASSERT_GE(before["swaps"].get<int>(), 1) << before.dump();
+  ASSERT_GT(loop.tuner().active_shaper().duration_s(), 0.0);
+  // Back to the configured identity, adopted while the axis rests.
+  std::string error;
+  ASSERT_EQ(loop.instance().command(0, TunerCommand::set_mode, "fixed", &error), Result::ok);
+  ASSERT_EQ(loop.instance().command(0, TunerCommand::reset, "", &error), Result::ok) << error;
+  const MoveResult rest = loop.move(0.0);
+  const auto after = loop.tuner().status();
+  EXPECT_EQ(after["swaps"].get<int>(), before["swaps"].get<int>() + 1) << after.dump();
+  EXPECT_EQ(loop.tuner().active_shaper().duration_s(), 0.0);
+  EXPECT_GT(rest.max_shaped_step, 0.0);   // the swap did change the output ...
+  EXPECT_LT(rest.max_shaped_step, 1e-6);  // ... by rounding only
+  EXPECT_EQ(after["moves"], before["moves"]);  // and that is no move
+  const std::string events = events_of(loop.instance());
+  EXPECT_EQ(count(events, "\"event\":\"move\""), 3u) << events;
+}
+
+// Issue 16: a configured ZVD used to be put on the cycle by a plain linear split (0.4 % left
+// at its own mode on a 40 ms cycle) while the redesign's ZVD got the exact discretization.
+// Both go through the same one now: the same residual vibration at the same mode.
+TEST(ClosedLoop, AConfiguredAndARedesignedZvdAtTheSameModeLeaveTheSameVibration) {
+  constexpr double kPeriod = 0.04;  // coarse: where a linear split shows
+  Loop configured(R"({"axes": [{"node_id": 1, "mode": "fixed",
+      "initial_shaper": {"type": "zvd", "frequency_hz": 4.0, "damping_ratio": 0.02}}]})",
+                  {{4.0, 0.02, 1.0}}, kPeriod);
+  Loop redesigned(kOneAxis, {{4.0, 0.02, 1.0}}, kPeriod);
+  identification::ModeEstimate e;
+  e.frequency_hz = 4.0;
+  e.damping_ratio = 0.02;
+  e.frequency_std_hz = 0.004;  // with the 5 % drift margin too wide for ZV: a ZVD at 4 Hz
+  e.damping_ratio_std = 0.001;
+  e.contribution = 1.0;
+  redesigned.tuner().inject_estimates({e});
+  redesigned.move(20000.0);  // unshaped; "identified" by the injection, redesigned
+  std::string error;
+  ASSERT_EQ(redesigned.instance().command(0, TunerCommand::set_mode, "fixed", &error), Result::ok);
+  ASSERT_EQ(redesigned.tuner().status()["shaper"]["description"], "zvd@4Hz")
+      << redesigned.tuner().status().dump();
+  configured.move(20000.0);
+  double distance = -20000.0;
+  for (int k = 0; k < 3; ++k) {
+    const MoveResult a = configured.move(distance);
+    const MoveResult b = redesigned.move(distance);
+    distance = -distance;
+    std::printf("move %d: configured zvd %.4f %%, redesigned zvd %.4f %%\n", k + 2,
+                100.0 * a.ratio(), 100.0 * b.ratio());
+    EXPECT_NEAR(a.ratio(), b.ratio(), 5e-4) << "move " << k + 2;
+    EXPECT_LE(a.ratio(), 1e-3) << "move " << k + 2;
+  }
+}
+
 TEST(ClosedLoop, RecommendModeReportsButNeverSwaps) {
   Loop loop(R"({"axes": [{"node_id": 1, "mode": "recommend"}]})", {{4.0, 0.02, 1.0}});
   double distance = 20000.0;

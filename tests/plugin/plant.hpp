@@ -3,6 +3,8 @@
 // that every run is deterministic.
 #pragma once
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <cstdint>
 #include <numbers>
@@ -152,8 +154,23 @@ class Loop {
     r.shaped_residual = residual(shaped_cmd, shaped_load);
     r.unshaped_residual = residual(raw_cmd, raw_load);
     instance_->run_worker_once();
+    if (std::abs(distance) >= 1.0) ++moves_made_;
+    check_no_phantom_move();
     return r;
   }
+
+  // Every move the plugin counted is one this loop made (no move from a shaper swapped at
+  // rest, whose output differs by rounding), and every move it judged went the whole way.
+  void check_no_phantom_move() {
+    const auto status = tuner().status();
+    EXPECT_EQ(status["moves"].get<std::uint64_t>(), moves_made_)
+        << "the plugin counted a move the loop did not make (a phantom move)";
+    for (const MoveRecord& m : tuner().moves())
+      EXPECT_GE(m.distance, 1.0) << "phantom move " << m.index << ": distance " << m.distance
+                                 << ", residual ratio " << m.residual_ratio << "; moves counted "
+                                 << status["moves"] << ", made " << moves_made_;
+  }
+  std::uint64_t moves_made() const { return moves_made_; }
 
  private:
   static double residual(const std::vector<double>& cmd, const std::vector<double>& load) {
@@ -175,6 +192,7 @@ class Loop {
   double position_ = 0.0;
   double measured_ = 0.0;
   double last_shaped_ = 0.0;
+  std::uint64_t moves_made_ = 0;
 };
 
 }  // namespace autoshaper::plugin::testing

@@ -15,6 +15,12 @@
  * for reports. Times are nanoseconds on the host's clock (CLOCK_MONOTONIC or the CAN receive
  * timestamps, consistently) and seconds in the configuration.
  *
+ * Time of a measurement. A synchronous TPDO carries values the drive latched at the SYNC that
+ * triggered it: a measurement's timestamp_ns is that SYNC's time (its transmit timestamp, plus
+ * the drive's constant latch offset), not the TPDO's receive time, whose bus and adapter
+ * jitter reads as position error at speed. Only without SYNC is the receive time the best
+ * estimate. The plugin fits the decays at these times.
+ *
  * Versioning. A host passes the ABI major it was built against; the entry returns NULL when it
  * differs. Minor versions only append fields to the table; a host checks struct_size before
  * using a field added after the version it knows.
@@ -30,7 +36,7 @@ extern "C" {
 #endif
 
 #define AUTOSHAPER_ABI_MAJOR 1u
-#define AUTOSHAPER_ABI_MINOR 0u
+#define AUTOSHAPER_ABI_MINOR 1u
 
 #if defined(AUTOSHAPER_BUILDING_PLUGIN)
 #define AUTOSHAPER_EXPORT __attribute__((visibility("default")))
@@ -53,9 +59,12 @@ enum autoshaper_result {
 /* Flags of a measurement. */
 #define AUTOSHAPER_MEASUREMENT_FRESH 0x1u /* received since the previous cycle */
 
+/* ABI 1.1: most measurements process_measurements() takes in one call. */
+#define AUTOSHAPER_MAX_MEASUREMENTS_PER_CYCLE 64u
+
 typedef struct autoshaper_measurement {
   double position;      /* measured (load-side) position, drive units */
-  int64_t timestamp_ns; /* when it was measured or received */
+  int64_t timestamp_ns; /* when it was sampled: its SYNC's time (see "Time of a measurement") */
   uint32_t flags;       /* AUTOSHAPER_MEASUREMENT_* */
   uint32_t reserved;    /* zero */
 } autoshaper_measurement;
@@ -116,6 +125,19 @@ typedef struct autoshaper_plugin_api {
 
   /* [any] Number of configured axes. */
   uint32_t (*axis_count)(const autoshaper_instance* instance);
+
+  /* ---- ABI 1.1 (present when struct_size >= offsetof(autoshaper_plugin_api,
+   * process_measurements) + sizeof(void*)) ---- */
+
+  /* [rt] As process(), with every measurement received since the previous cycle: `count`
+   * (0..AUTOSHAPER_MAX_MEASUREMENTS_PER_CYCLE) of them in `measurements`, oldest first, each
+   * with its own sampling time (replies to two SYNCs that arrive in one cycle are two
+   * measurements with two SYNC times). All of them reach the tuning worker; process() can
+   * hand over one per cycle only. Same real-time guarantees as process(). */
+  int (*process_measurements)(autoshaper_instance* instance, uint32_t axis,
+                              int64_t cycle_time_ns, double target,
+                              const autoshaper_measurement* measurements, uint32_t count,
+                              double* shaped_target);
 } autoshaper_plugin_api;
 
 /* The one exported symbol. Returns NULL when host_abi_major != AUTOSHAPER_ABI_MAJOR. */

@@ -87,6 +87,10 @@ struct FaultPlan {
   std::uint32_t duplicate_next = 0;      // duplicate the next N frames
   std::chrono::nanoseconds delay{0};     // added latency for every frame
   std::chrono::nanoseconds jitter{0};    // plus a uniform 0..jitter (frames may then overtake)
+  // Delayed frames keep their order: one is never due before the sender's previous one, so a
+  // late frame holds back those behind it and they arrive bunched (a CAN bus never reorders
+  // one node's frames; a busy host or a batching adapter delivers them late and together).
+  bool keep_order = false;
   double reorder_probability = 0.0;      // the frame is held and goes after the sender's next one
   std::uint32_t reorder_next = 0;        // hold back the next N frames (one at a time)
   bool transmit_busy = false;            // every send fails with no_buffer_space (full tx queue)
@@ -167,6 +171,7 @@ class InProcessEndpoint final : public CanChannel {
   ChannelStats stats_;
   FaultPlan faults_;
   bool has_held_ = false;  // a reorder fault holds one frame
+  std::chrono::nanoseconds last_due_{0};  // keep_order: the latest frame due
   CanFrame held_;
   std::size_t held_copies_ = 1;  // 2 when the held frame was also duplicated
   int event_fd_ = -1;

@@ -22,6 +22,9 @@ struct Sample {
     kFresh = 0x2,      // ... received since the previous cycle
     kCrossfade = 0x4,  // the output was a crossfade between two shapers
     kNonFinite = 0x8,  // a measurement was given but was NaN or infinite (ignored)
+    // One more measurement of the cycle that follows (several arrived in one cycle): only
+    // `measured`, `measured_time_ns` and the flags above count; it is no cycle of its own.
+    kMeasurementOnly = 0x10,
   };
   std::int64_t time_ns = 0;
   double target = 0.0;
@@ -66,7 +69,13 @@ class AxisRt {
 
   // [rt] One cycle: returns the shaped target (always finite). `measurement` may be null.
   double process(std::int64_t cycle_time_ns, double target,
-                 const RtMeasurement* measurement) noexcept;
+                 const RtMeasurement* measurement) noexcept {
+    return process(cycle_time_ns, target, measurement, measurement ? 1u : 0u);
+  }
+  // [rt] The same with `count` measurements (oldest first; the host's bunched replies, each
+  // with its own sampling time): every one goes to the worker.
+  double process(std::int64_t cycle_time_ns, double target, const RtMeasurement* measurements,
+                 std::size_t count) noexcept;
 
   // [worker] Hands over a new shaper; one not yet taken by the RT side is replaced (and
   // freed). False when the shaper does not fit the history (nothing published).
@@ -88,6 +97,8 @@ class AxisRt {
 
  private:
   void complete_swap() noexcept;
+  // Fills the measurement fields of `s` from `m` (counts a NaN / inf one).
+  void take_measurement(const RtMeasurement& m, Sample& s) noexcept;
 
   shaping::StreamingShaper streaming_;
   SpscRing<Sample> samples_;

@@ -40,6 +40,11 @@ struct VerificationOptions {
 struct IdentificationSettings {
   double window_s = 2.0;         // free decay analysed after each move end (at most)
   double min_window_s = 0.3;     // shorter rests are not analysed
+  // The shortest gap-free (uniformly sampled) run identification starts from, in samples;
+  // min_run_s, when set (> 0), gives it in seconds instead (rounded up to whole cycles at
+  // activate). At a 40 ms cycle the default 40 samples is 1.6 s of decay.
+  int min_run_samples = 40;
+  double min_run_s = 0.0;
   int max_modes = 3;             // modes identified per window
   double min_contribution = 0.05;  // modes with a smaller share of the vibration are not shaped
 };
@@ -51,6 +56,13 @@ struct AxisConfig {
   SignalKind signal = SignalKind::position;
   // The shaper at start and after reset: none (identity) when unset.
   std::optional<shaping::Shaper> initial_shaper;
+  // The mode a typed initial shaper was designed for ({"type", "frequency_hz", ...}): its
+  // zero-vibration and derivative conditions are kept on the cycle exactly, as for a
+  // redesign. Empty for an impulse list (no mode known: only ΣA and the centroid are kept).
+  std::vector<shaping::Mode> initial_shaper_modes;
+  // Smallest change of the shaped target that is a move (drive units): a shaper swapped at
+  // rest changes the output by rounding (~1e-12 counts), which is no move. Half a count.
+  double target_resolution = 0.5;
   double tolerance = 0.05;       // largest residual vibration V over the uncertainty band
   Bounds bounds;
   TuningMode mode = TuningMode::automatic;

@@ -41,6 +41,18 @@ class Instance {
     *shaped_target = rt_[axis]->process(cycle_time_ns, target, measurement);
     return Result::ok;
   }
+  // [rt] With `count` measurements (oldest first), at most kMaxMeasurementsPerCycle.
+  static constexpr std::size_t kMaxMeasurementsPerCycle = 64;
+  Result process(std::uint32_t axis, std::int64_t cycle_time_ns, double target,
+                 const RtMeasurement* measurements, std::size_t count,
+                 double* shaped_target) noexcept {
+    if (axis >= axis_count_) return Result::no_such_axis;
+    if (!shaped_target || (count > 0 && !measurements) || count > kMaxMeasurementsPerCycle)
+      return Result::invalid_argument;
+    if (!active_.load(std::memory_order_acquire)) return Result::wrong_state;
+    *shaped_target = rt_[axis]->process(cycle_time_ns, target, measurements, count);
+    return Result::ok;
+  }
 
   // [ctl] One pass of the worker over all axes (what the worker thread does periodically).
   void run_worker_once();

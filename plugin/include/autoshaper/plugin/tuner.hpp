@@ -79,6 +79,7 @@ class AxisTuner {
   };
 
   void on_sample(const Sample& s);
+  void add_measurement(const Sample& s);  // into the open window
   void close_window();
   bool analyse(MoveRecord& move);  // identifies and tracks; true when confident
   // Data checks the identification cannot make (it only sees the samples kept): NaN/inf
@@ -124,6 +125,7 @@ class AxisTuner {
   // Segmentation.
   bool have_sample_ = false;
   double last_sample_s_ = 0.0;
+  std::int64_t last_sample_ns_ = 0;  // the newest sample's cycle time (the host's clock)
   std::int64_t t0_ns_ = 0;
   double last_shaped_ = 0.0;
   bool in_move_ = false;
