@@ -14,6 +14,7 @@ add_library(autoshaper_host STATIC
   host/src/lockstep_channel.cpp
   host/src/plugin_library.cpp
   host/src/realtime.cpp
+  host/src/run_report.cpp
   host/src/virtual_axis.cpp)
 add_library(autoshaper::host ALIAS autoshaper_host)
 target_include_directories(autoshaper_host PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/host/include

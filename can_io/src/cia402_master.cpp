@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cassert>
 #include <set>
 #include <stdexcept>
@@ -335,6 +336,7 @@ Cia402Master::Cia402Master(Cia402MasterOptions options, std::vector<Cia402AxisCo
   for (auto& c : axes) {
     Axis a(c, c.mapping.value_or(PdoMapping::default_for(c.node)), options_.sdo);
     a.state.node = c.node;
+    a.positions.resize(std::max<std::size_t>(options_.position_queue_capacity, 1));
     a.heartbeat_timeout = c.heartbeat_timeout.count() > 0
                               ? c.heartbeat_timeout
                               : std::chrono::milliseconds(3 * c.heartbeat_producer_ms);
@@ -596,6 +598,9 @@ void Cia402Master::advance(std::size_t i, nanoseconds now, FrameSink& out) noexc
       if (!push(out, encode_nmt({NmtCommand::start, n}))) return;
       enter(a, AxisPhase::checking_mode, now);
       a.nmt_started = true;
+      // The drive answers SYNCs from the next one on: its replies are matched from there (an
+      // earlier SYNC within the reply latency would shift every later sample's time).
+      a.reply_sync = syncs_sent_;
       a.state.last_heartbeat = now;
       a.state.heartbeat_lost = false;
       a.sdo_started = a.sdo.read(kModesOfOperationDisplay, 0, now, out);
@@ -749,6 +754,8 @@ CycleStatus Cia402Master::cycle(nanoseconds now, FrameSink& out) noexcept {
     sync.counter = sync_counter_;
   }
   push(out, encode_sync(sync, options_.sync_cob_id));
+  syncs_[syncs_sent_ % kSyncHistory] = SyncRecord{now, now};
+  ++syncs_sent_;
   for (auto& a : axes_) {
     a.tpdo1_this_cycle = false;
     if (!a.rpdo_active) continue;
@@ -785,7 +792,13 @@ CycleStatus Cia402Master::cycle(nanoseconds now, FrameSink& out) noexcept {
 
 void Cia402Master::on_frame(const ReceivedFrame& rx) noexcept {
   ++stats_.frames_received;
-  if (rx.own) return;
+  if (rx.own) {
+    // The transmit confirmation of a SYNC carries its transmit timestamp: the time the
+    // drives' values of this cycle belong to.
+    if (!rx.frame.error && !rx.frame.extended && rx.frame.id == options_.sync_cob_id)
+      on_sync_echo(rx.timestamp);
+    return;
+  }
   const CanFrame& f = rx.frame;
   if (f.error) {
     ++stats_.error_frames;
@@ -864,11 +877,30 @@ void Cia402Master::on_tpdo(std::size_t i, Route route, const ReceivedFrame& rx) 
         st.statusword = static_cast<std::uint16_t>(values[k]);
         st.drive_state = decode_statusword(st.statusword);
         break;
-      case kPositionActual:
+      case kPositionActual: {
         st.position_counts = sign_extend(values[k], entry.bits);
         st.position_time = t;
         st.have_position = true;
+        std::uint64_t index = 0;
+        if (!match_sync(a, t, index)) {
+          ++st.unmatched_positions;
+          break;
+        }
+        PositionSample p;
+        p.position_counts = st.position_counts;
+        p.sample_time = syncs_[index % kSyncHistory].time + options_.sample_offset;
+        p.receive_time = t;
+        p.sync_index = index;
+        st.position_sample_time = p.sample_time;
+        if (a.positions_count == a.positions.size()) {  // full: drop the oldest
+          a.positions_head = (a.positions_head + 1) % a.positions.size();
+          --a.positions_count;
+          ++st.positions_dropped;
+        }
+        a.positions[(a.positions_head + a.positions_count) % a.positions.size()] = p;
+        ++a.positions_count;
         break;
+      }
       case kFollowingError:
         st.following_error_counts = sign_extend(values[k], entry.bits);
         st.following_error_time = t;
@@ -894,6 +926,49 @@ void Cia402Master::on_tpdo(std::size_t i, Route route, const ReceivedFrame& rx) 
       stop_axis(i, Cia402EventKind::drive_state_changed, now_);
     }
   }
+}
+
+bool Cia402Master::match_sync(Axis& a, nanoseconds received, std::uint64_t& index) noexcept {
+  if (syncs_sent_ == 0) return false;
+  const nanoseconds latency =
+      options_.max_reply_latency.count() > 0 ? options_.max_reply_latency : options_.cycle_period;
+  std::uint64_t k = std::max(a.reply_sync,
+                             syncs_sent_ > kSyncHistory ? syncs_sent_ - kSyncHistory : 0);
+  // A SYNC whose reply is overdue lost it: the frame answers a later one.
+  while (k < syncs_sent_ && syncs_[k % kSyncHistory].time + latency <= received) ++k;
+  if (k >= syncs_sent_) return false;  // every SYNC answered: a duplicate
+  index = k;
+  a.reply_sync = k + 1;
+  return true;
+}
+
+void Cia402Master::on_sync_echo(nanoseconds timestamp) noexcept {
+  if (timestamp.count() == 0) return;
+  // An echo later than the next SYNC's queueing belongs to that one (the earlier SYNC never
+  // went out, e.g. dropped from a full transmit backlog).
+  while (sync_echoes_ + 1 < syncs_sent_ &&
+         syncs_[(sync_echoes_ + 1) % kSyncHistory].queued <= timestamp)
+    ++sync_echoes_;
+  if (syncs_sent_ > kSyncHistory && sync_echoes_ < syncs_sent_ - kSyncHistory)
+    sync_echoes_ = syncs_sent_ - kSyncHistory;
+  if (sync_echoes_ >= syncs_sent_) return;
+  syncs_[sync_echoes_ % kSyncHistory].time = timestamp;
+  ++sync_echoes_;
+}
+
+bool Cia402Master::pop_position(std::size_t axis, PositionSample& out) noexcept {
+  if (axis >= axes_.size()) return false;
+  Axis& a = axes_[axis];
+  if (a.positions_count == 0) return false;
+  out = a.positions[a.positions_head];
+  a.positions_head = (a.positions_head + 1) % a.positions.size();
+  --a.positions_count;
+  return true;
+}
+
+std::optional<nanoseconds> Cia402Master::sync_time(std::uint64_t index) const noexcept {
+  if (index >= syncs_sent_ || index + kSyncHistory < syncs_sent_) return std::nullopt;
+  return syncs_[index % kSyncHistory].time;
 }
 
 void Cia402Master::report_malformed(std::size_t i, const CanFrame& f,

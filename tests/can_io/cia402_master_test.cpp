@@ -309,6 +309,90 @@ TEST(Cia402MasterCycle, RecordsReceiveTimestamps) {
   EXPECT_EQ(h.master.axis(0).position_age(h.now + 1ms), 900us);
 }
 
+// Issue 16: a synchronous TPDO's position was latched at its SYNC; it is stamped with that
+// SYNC's time (plus the configured offset), not the TPDO's arrival, and replies to several
+// SYNCs that arrive together each get their own.
+TEST(Cia402MasterCycle, StampsEachPositionWithItsSyncTimeEvenWhenRepliesArriveBunched) {
+  Cia402MasterOptions o;
+  o.sample_offset = 50us;
+  o.max_reply_latency = 15ms;
+  o.max_missing_cycles = 0;
+  Harness h(o, axes_for({1}));
+  ASSERT_TRUE(h.bring_up());
+  PositionSample p;
+  while (h.master.pop_position(0, p)) {
+  }
+  std::vector<CanFrame> held;
+  h.to_master_filter = [&](CanFrame& f) {
+    if (f.id != 0x181) return true;
+    held.push_back(f);
+    return false;
+  };
+  std::vector<std::chrono::nanoseconds> sync_times;
+  for (int k = 0; k < 6; ++k) {
+    h.step();
+    sync_times.push_back(h.now);
+  }
+  ASSERT_EQ(held.size(), 6u);
+  EXPECT_FALSE(h.master.pop_position(0, p));
+  // All six arrive in one cycle, 6.1 ms after the first SYNC.
+  for (const CanFrame& f : held) {
+    ReceivedFrame rx;
+    rx.frame = f;
+    rx.timestamp = h.now + 100us;
+    h.master.on_frame(rx);
+  }
+  for (int k = 0; k < 6; ++k) {
+    ASSERT_TRUE(h.master.pop_position(0, p)) << k;
+    EXPECT_EQ(p.sample_time, sync_times[static_cast<std::size_t>(k)] + 50us) << k;
+    EXPECT_EQ(p.receive_time, h.now + 100us);
+  }
+  EXPECT_FALSE(h.master.pop_position(0, p));
+  EXPECT_EQ(h.master.axis(0).position_sample_time, sync_times.back() + 50us);
+  EXPECT_EQ(h.master.axis(0).positions_dropped, 0u);
+}
+
+TEST(Cia402MasterCycle, ALostReplyDoesNotShiftTheTimesOfTheNextOnes) {
+  Cia402MasterOptions o;
+  o.max_missing_cycles = 0;
+  Harness h(o, axes_for({1}));  // default latency: one cycle
+  ASSERT_TRUE(h.bring_up());
+  PositionSample p;
+  while (h.master.pop_position(0, p)) {
+  }
+  int cycle = 0;
+  h.to_master_filter = [&](CanFrame& f) { return !(f.id == 0x181 && (cycle == 3 || cycle == 4)); };
+  for (cycle = 0; cycle < 8; ++cycle) {
+    h.step();
+    const bool lost = cycle == 3 || cycle == 4;
+    ASSERT_EQ(h.master.pop_position(0, p), !lost) << cycle;
+    if (!lost) {
+      EXPECT_EQ(p.sample_time, h.now) << cycle;  // this cycle's SYNC, not a lost one's
+    }
+    EXPECT_FALSE(h.master.pop_position(0, p));
+  }
+}
+
+TEST(Cia402MasterCycle, UsesTheSyncsTransmitConfirmationAsItsTime) {
+  Harness h({1});
+  ASSERT_TRUE(h.bring_up());
+  PositionSample p;
+  while (h.master.pop_position(0, p)) {
+  }
+  h.now += h.period;
+  h.master.cycle(h.now, h.master_out);
+  // The SYNC's echo (CAN_RAW_RECV_OWN_MSGS): it made it onto the bus 30 us after the cycle.
+  ReceivedFrame echo;
+  echo.frame = h.master_out.frames().front();
+  ASSERT_EQ(echo.frame.id, 0x080u);
+  echo.own = true;
+  echo.timestamp = h.now + 30us;
+  h.master.on_frame(echo);
+  h.deliver();
+  ASSERT_TRUE(h.master.pop_position(0, p));
+  EXPECT_EQ(p.sample_time, h.now + 30us);
+}
+
 TEST(Cia402MasterCycle, SchedulesSyncAtTheCyclePeriodWithoutDrift) {
   Cia402Master m({}, axes_for({1}));
   FrameOutbox out(16);

@@ -6,6 +6,7 @@
 // The pass-through refuses a configuration whose axis has a tolerance outside (0, 0.5].
 #define AUTOSHAPER_BUILDING_PLUGIN
 #include <cmath>
+#include <cstddef>
 #include <cstdio>
 #include <cstring>
 #include <new>
@@ -93,8 +94,10 @@ std::uint32_t axis_count(const autoshaper_instance* i) { return i->axes; }
 [[maybe_unused]] autoshaper_plugin_api make_table(std::uint32_t major) {
   autoshaper_plugin_api t{};
   t.abi_major = major;
-  t.abi_minor = AUTOSHAPER_ABI_MINOR;
-  t.struct_size = sizeof(autoshaper_plugin_api);
+  // A plugin built against ABI 1.0: its table ends at axis_count (no process_measurements),
+  // so the host must hand it one measurement per cycle (the older hosts' way).
+  t.abi_minor = 0;
+  t.struct_size = static_cast<std::uint32_t>(offsetof(autoshaper_plugin_api, process_measurements));
   t.name = "fake";
   t.version = "0.0.1";
   t.create = create;

@@ -28,12 +28,15 @@
 #include "autoshaper/host/plugin_library.hpp"
 #include "autoshaper/host/program.hpp"
 #include "autoshaper/host/realtime.hpp"
+#include "autoshaper/host/run_report.hpp"
 #include "autoshaper/plugin/spsc_ring.hpp"
 #include "autoshaper/tools/report.hpp"
 #include "commands.hpp"
 
 namespace autoshaper::cli {
 namespace {
+
+static_assert(host::kRunExitNoFeedback == tools::kExitNoFeedback);
 
 std::atomic<bool> g_stop{false};
 extern "C" void on_host_signal(int) { g_stop.store(true); }
@@ -204,14 +207,15 @@ void add_host_command(CLI::App& app, Runner& run) {
           }
           take_master_events();
           if (event_file.is_open() && std::chrono::steady_clock::now() - last_events > std::chrono::milliseconds(100)) {
-            event_file << plugin.take_events();
+            // One time base: the plugin's lines on the host's (seconds since it started).
+            event_file << host::rebase_plugin_events(plugin.take_events(), t0, realtime_now());
             event_file.flush();
             last_events = std::chrono::steady_clock::now();
           }
           std::this_thread::sleep_for(std::chrono::milliseconds(2));
         }
         take_master_events();
-        if (event_file.is_open()) event_file << plugin.take_events();
+        if (event_file.is_open()) event_file << host::rebase_plugin_events(plugin.take_events(), t0, realtime_now());
       });
 
       // Only the cycle's thread gets SCHED_FIFO (the logger and the worker were started
@@ -263,13 +267,14 @@ void add_host_command(CLI::App& app, Runner& run) {
       }
       // Axes the master stopped while running (heartbeat lost, EMCY, missing TPDOs, bus-off...).
       std::vector<bool> fault_stopped(cycle.axis_count(), false);
+      bool fault = false;
       std::vector<bool> heartbeat_lost_at_stop(cycle.axis_count(), false);
       if (!failed && !g_stop.load()) {
         std::cout << fmt::format("{} axes enabled\n", cycle.axis_count()) << std::flush;
         const auto now0 = realtime_now();
         if (program) cycle.start_program(*program);
         const auto start = std::chrono::steady_clock::now();
-        bool fault = false;
+        fault = false;
         while (!g_stop.load()) {
           wait_next();
           const auto now = realtime_now();
@@ -323,10 +328,39 @@ void add_host_command(CLI::App& app, Runner& run) {
         std::error_code ec;
         channel.send(nmt, ec);
       }
+      // What the run achieved (the plugin's status before it stops: its counts stay valid).
+      const bool interrupted = g_stop.load();
+      const bool ran = !failed;
+      nlohmann::json plugin_status = nlohmann::json::parse(plugin.status_json(), nullptr, false);
       plugin.deactivate();
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
       logger_stop.store(true);
       logger.join();
+      std::vector<host::AxisRunInput> run_axes;
+      for (std::size_t i = 0; i < cycle.axis_count(); ++i) {
+        host::AxisRunInput in;
+        in.end = !ran || cycle.axis(i).cycles == 0 ? host::AxisEnd::not_started
+                 : fault_stopped[i]                 ? host::AxisEnd::stopped_by_fault
+                 : interrupted                      ? host::AxisEnd::interrupted
+                                                    : host::AxisEnd::finished;
+        in.cycles = cycle.axis(i).cycles;
+        in.measurements = cycle.axis(i).measurements;
+        in.moved = program && cycle.program_axis(i) >= 0 && !cycle.player()->moves(
+                                                                  static_cast<std::size_t>(cycle.program_axis(i))).empty();
+        in.tuning = false;
+        if (plugin_status.is_object() && plugin_status.contains("axes") && plugin_status["axes"].size() > i) {
+          const nlohmann::json& a = plugin_status["axes"][i];
+          in.tuning = a.value("mode", std::string()) != "fixed";
+          in.identified_moves = a.value("identified_moves", std::uint64_t{0});
+          in.judged_moves = in.identified_moves + a.value("unidentified_moves", std::uint64_t{0});
+        }
+        run_axes.push_back(in);
+      }
+      // Only a run that got to its end is judged on feedback and identification (exit 5); a
+      // fault (4), a failed bring-up (1) or Ctrl-C keep their meaning.
+      const host::RunReport verdict =
+          host::assess_run(run_axes, config.max_missing_feedback_share, exit_code);
+      if (!interrupted) exit_code = verdict.exit_code;
       for (std::size_t i = 0; i < cycle.axis_count(); ++i) {
         const auto& d = cycle.axis(i);
         const can_io::Cia402AxisState& s = master.axis(i);
@@ -339,6 +373,10 @@ void add_host_command(CLI::App& app, Runner& run) {
                                  i + 1, config.axes[i].node_id, to_string(s.phase), s.tpdo1_received, s.missing_total,
                                  s.wrong_length_pdos, s.emcy_count, s.last_emcy_code,
                                  s.heartbeat_lost ? "lost" : (s.heartbeat_seen ? "ok" : "not seen"));
+        std::cout << fmt::format("axis {} (node {}): {}; positions to the plugin {} (up to {} in one cycle), "
+                                 "SYNC-stamped\n",
+                                 i + 1, config.axes[i].node_id, verdict.axes[i].summary, d.measurements,
+                                 d.max_measurements_per_cycle);
         if (heartbeat_lost_at_stop[i] && !s.heartbeat_lost)
           std::cout << fmt::format("axis {} (node {}): its heartbeat came back after the stop; the axis stays "
                                    "stopped (run the host again to move it)\n",
@@ -353,11 +391,13 @@ void add_host_command(CLI::App& app, Runner& run) {
       std::cout << fmt::format("{} cycles, {} late by more than half a period, worst {:.1f} us, {} SYNC slots "
                                "skipped\n",
                                cycles, late, static_cast<double>(worst_late_ns) * 1e-3, skipped);
+      if (!interrupted && ran && !fault) std::cout << verdict.verdict << "\n";
       if (event_file.is_open()) {
         nlohmann::json j;
         j["source"] = "host";
         j["event"] = "end";
         j["exit_code"] = exit_code;
+        j["verdict"] = verdict.verdict;
         j["time_s"] = static_cast<double>((realtime_now() - t0).count()) * 1e-9;
         j["unknown_cob_ids"] = ms.unknown_cob_ids;
         j["wrong_length_pdos"] = ms.wrong_length_pdos;
@@ -368,7 +408,12 @@ void add_host_command(CLI::App& app, Runner& run) {
           const can_io::Cia402AxisState& s = master.axis(i);
           j["axes"].push_back({{"node", config.axes[i].node_id},
                                {"phase", std::string(to_string(s.phase))},
+                               {"status", std::string(to_string(verdict.axes[i].end))},
                                {"fault_stopped", static_cast<bool>(fault_stopped[i])},
+                               {"missing_feedback_share", verdict.axes[i].missing_feedback_share},
+                               {"feedback_missing", verdict.axes[i].feedback_missing},
+                               {"never_identified", verdict.axes[i].never_identified},
+                               {"positions", cycle.axis(i).measurements},
                                {"tpdo1_received", s.tpdo1_received},
                                {"tpdo1_missed_cycles", s.missing_total},
                                {"wrong_length_pdos", s.wrong_length_pdos},

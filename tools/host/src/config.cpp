@@ -79,8 +79,19 @@ HostConfig parse_host_config(std::string_view text) {
         c.max_missing_cycles = static_cast<unsigned>(integer(*it, where, p, 1, 1000));
       } else if (it.key() == "realtime_priority") {
         c.realtime_priority = static_cast<int>(integer(*it, where, p, 1, 99));
+      } else if (it.key() == "sample_offset_s" || it.key() == "max_reply_latency_s" ||
+                 it.key() == "max_missing_feedback_share") {
+        if (!it->is_number()) fail(where, p, "must be a number");
+        const double v = it->get<double>();
+        const double hi = 1.0;
+        const double lo = it.key() == "sample_offset_s" ? -1.0 : 0.0;
+        if (!(v >= lo && v <= hi)) fail(where, p, fmt::format("must be in [{}, {}], got {}", lo, hi, v));
+        if (it.key() == "sample_offset_s") c.sample_offset_s = v;
+        else if (it.key() == "max_reply_latency_s") c.max_reply_latency_s = v;
+        else c.max_missing_feedback_share = v;
       } else {
-        fail(where, p, "unknown field (expected cycle_period_s, heartbeat_ms, max_missing_cycles, realtime_priority)");
+        fail(where, p, "unknown field (expected cycle_period_s, heartbeat_ms, max_missing_cycles, realtime_priority, "
+                       "sample_offset_s, max_reply_latency_s, max_missing_feedback_share)");
       }
     }
     doc.erase("host");

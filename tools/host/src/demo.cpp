@@ -14,6 +14,7 @@
 #include "autoshaper/can_io/in_process_bus.hpp"
 #include "autoshaper/can_io/socketcan_channel.hpp"
 #include "autoshaper/host/config.hpp"
+#include "autoshaper/host/fault_scenario.hpp"
 #include "autoshaper/host/host_cycle.hpp"
 #include "autoshaper/host/lockstep_channel.hpp"
 #include "autoshaper/host/plugin_library.hpp"
@@ -83,7 +84,11 @@ DemoResult run_demo(const DemoOptions& o, std::ostream* progress) {
 
   // Configuration: the host's part and the plugin's.
   const HostConfig host_config =
-      detail::scenario_config({{"cycle_period_s", T}, {"heartbeat_ms", 100}}, o.axes, o.counts_per_unit,
+      detail::scenario_config([&] {
+        nlohmann::json h = {{"cycle_period_s", T}, {"heartbeat_ms", 100}};
+        h.merge_patch(detail::axis_overrides(o.host_overrides, "demo (host overrides)"));
+        return h;
+      }(), o.axes, o.counts_per_unit,
                               o.shaper_duration_max_s, detail::axis_overrides(o.plugin_axis_overrides, "demo"));
 
   DemoResult result;
@@ -100,6 +105,7 @@ DemoResult run_demo(const DemoOptions& o, std::ostream* progress) {
   std::unique_ptr<can_io::SocketCanChannel> host_socket, drive_socket;
   can_io::CanChannel* host_raw = nullptr;
   can_io::CanChannel* drive_raw = nullptr;
+  can_io::InProcessEndpoint* drive_ep = nullptr;
   if (o.iface) {
     try {
       host_socket = std::make_unique<can_io::SocketCanChannel>(*o.iface);
@@ -117,7 +123,8 @@ DemoResult run_demo(const DemoOptions& o, std::ostream* progress) {
     can_io::EndpointOptions eo;
     eo.receive_capacity = 8192;
     host_raw = &bus->add_endpoint("host", eo);
-    drive_raw = &bus->add_endpoint("drives", eo);
+    drive_ep = &bus->add_endpoint("drives", eo);
+    drive_raw = drive_ep;
     result.bus = "in-process";
   }
   LockstepChannel host_channel(*host_raw, *clock, kLockstepMarkerHost, kLockstepMarkerDrives);
@@ -196,6 +203,14 @@ DemoResult run_demo(const DemoOptions& o, std::ostream* progress) {
     program.axes.push_back(ap);
   }
   host.start_program(program);
+  if (o.drive_faults) {
+    if (!bus) throw shaping::InvalidArgument("demo: drive_faults need the in-process bus");
+    can_io::FaultPlan plan = *o.drive_faults;
+    if (plan.applies_to.id == can_io::kAcceptAll.id && plan.applies_to.mask == can_io::kAcceptAll.mask &&
+        plan.applies_to.invert == can_io::kAcceptAll.invert)
+      plan.applies_to = not_lockstep_markers();
+    bus->set_faults(*drive_ep, plan);
+  }
   const nanoseconds program_start = now;
   ProgramPlayer player(program, std::vector<double>(o.axes.size(), 0.0));
 
@@ -311,7 +326,11 @@ DemoResult run_demo(const DemoOptions& o, std::ostream* progress) {
   for (std::size_t i = 0; i < host.axis_count(); ++i) {
     result.max_target_step_counts.push_back(host.axis(i).max_target_step_counts);
     result.max_shaped_step_counts.push_back(host.axis(i).max_shaped_step_counts);
+    result.measurements.push_back(host.axis(i).measurements);
+    result.max_measurements_per_cycle.push_back(host.axis(i).max_measurements_per_cycle);
+    result.missing_feedback_share.push_back(host.axis(i).missing_feedback_share());
   }
+  result.final_status = plugin.status_json();
   // Stop cleanly: quick stop, a few cycles for it to go out.
   host.quick_stop_all();
   for (int k = 0; k < 5; ++k) turn();

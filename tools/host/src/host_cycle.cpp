@@ -24,6 +24,9 @@ can_io::Cia402MasterOptions master_options(const HostConfig& c) {
   can_io::Cia402MasterOptions o;
   o.cycle_period = std::chrono::nanoseconds(static_cast<std::int64_t>(std::llround(c.cycle_period_s * 1e9)));
   o.max_missing_cycles = c.max_missing_cycles;
+  o.sample_offset = std::chrono::nanoseconds(std::llround(c.sample_offset_s * 1e9));
+  o.max_reply_latency = std::chrono::nanoseconds(std::llround(c.max_reply_latency_s * 1e9));
+  o.position_queue_capacity = AUTOSHAPER_MAX_MEASUREMENTS_PER_CYCLE;
   return o;
 }
 
@@ -61,6 +64,8 @@ HostCycle::HostCycle(const HostConfig& config, can_io::CanChannel& channel, Plug
       suspended_(config.axes.size(), false),
       settling_(config.axes.size(), false),
       settled_cycles_(config.axes.size(), 0),
+      pending_(config.axes.size()),
+      several_measurements_(plugin && plugin->takes_several_measurements()),
       program_axis_(config.axes.size(), -1) {
   if (plugin_ && plugin_->axis_count() != config_.axes.size())
     throw HostError(fmt::format("the plugin has {} axes, the configuration {}", plugin_->axis_count(),
@@ -120,23 +125,45 @@ void HostCycle::cycle(std::chrono::nanoseconds now) noexcept {
   for (std::size_t i = 0; i < data_.size(); ++i) {
     AxisCycleData& d = data_[i];
     const can_io::Cia402AxisState& s = master_.axis(i);
-    const bool fresh = s.tpdo1_received != tpdo_seen_[i];
     tpdo_seen_[i] = s.tpdo1_received;
-    if (s.have_position && (fresh || !have_raw_[i])) {
-      // Modular difference: correct as long as the axis moves less than 2^31 counts between
-      // two TPDOs.
+    // Modular difference: correct as long as the axis moves less than 2^31 counts between
+    // two TPDOs.
+    auto unwrap = [&](std::int32_t raw) noexcept {
       if (have_raw_[i]) {
-        const auto delta = static_cast<std::int32_t>(static_cast<std::uint32_t>(s.position_counts) -
+        const auto delta = static_cast<std::int32_t>(static_cast<std::uint32_t>(raw) -
                                                      static_cast<std::uint32_t>(last_raw_counts_[i]));
         unwrapped_counts_[i] += delta;
       } else {
-        unwrapped_counts_[i] = s.position_counts;
+        unwrapped_counts_[i] = raw;
         have_raw_[i] = true;
       }
-      last_raw_counts_[i] = s.position_counts;
+      last_raw_counts_[i] = raw;
+      return static_cast<double>(unwrapped_counts_[i]);
+    };
+    // Every position that arrived, oldest first, stamped with its SYNC's time (not the
+    // TPDO's receive time: DESIGN.md, "Time of a sample").
+    MeasurementQueue& q = pending_[i];
+    std::uint32_t fresh_count = 0;
+    can_io::PositionSample ps;
+    while (master_.pop_position(i, ps)) {
+      autoshaper_measurement m{};
+      m.position = unwrap(ps.position_counts);
+      m.timestamp_ns = ps.sample_time.count();
+      m.flags = AUTOSHAPER_MEASUREMENT_FRESH;
+      ++fresh_count;
+      if (q.count == q.items.size()) {  // an old plugin fell behind by a full queue
+        q.head = (q.head + 1) % q.items.size();
+        --q.count;
+        ++d.measurements_dropped;
+      }
+      q.items[(q.head + q.count) % q.items.size()] = m;
+      ++q.count;
     }
+    if (s.have_position && !have_raw_[i]) unwrap(s.position_counts);
+    const bool fresh = fresh_count > 0;
     const double measured = static_cast<double>(unwrapped_counts_[i]);
     if (!s.enabled()) {
+      q.head = q.count = 0;  // nothing to shape: the plugin sees none of it
       // Not (or no longer) enabled: the master holds its target (what a quick-stopped drive
       // holds; the actual position after a fault or a new bring-up).
       hold_counts_[i] = s.target_counts;
@@ -157,13 +184,32 @@ void HostCycle::cycle(std::chrono::nanoseconds now) noexcept {
       d.move = m ? m->number : 0;
     }
     double shaped = target;
+    d.measurements_this_cycle = fresh_count;
+    d.measurements += fresh_count;
+    d.max_measurements_per_cycle = std::max<std::uint64_t>(d.max_measurements_per_cycle, fresh_count);
     if (plugin_) {
-      autoshaper_measurement m{};
-      m.position = measured;
-      m.timestamp_ns = s.position_time.count();
-      m.flags = fresh ? AUTOSHAPER_MEASUREMENT_FRESH : 0u;
-      d.plugin_result = plugin_->process(static_cast<std::uint32_t>(i), now.count(), target,
-                                         s.have_position ? &m : nullptr, &shaped);
+      const auto axis = static_cast<std::uint32_t>(i);
+      if (several_measurements_) {
+        // ABI 1.1: all of them at once (the queue is contiguous after a rotation to 0).
+        std::array<autoshaper_measurement, kMeasurementCapacity> batch;
+        for (std::size_t k = 0; k < q.count; ++k) batch[k] = q.items[(q.head + k) % q.items.size()];
+        const auto n = static_cast<std::uint32_t>(q.count);
+        q.head = q.count = 0;
+        d.plugin_result = plugin_->process_measurements(axis, now.count(), target, batch.data(), n, &shaped);
+      } else {
+        // ABI 1.0: one a cycle, oldest first, each with its own time; none is lost while the
+        // replies average one per cycle. Without a new one, the last, not fresh.
+        autoshaper_measurement m{};
+        m.position = measured;
+        m.timestamp_ns = s.position_sample_time.count();
+        if (q.count > 0) {
+          m = q.items[q.head];
+          q.head = (q.head + 1) % q.items.size();
+          --q.count;
+        }
+        d.measurements_queued_max = std::max<std::uint64_t>(d.measurements_queued_max, q.count);
+        d.plugin_result = plugin_->process(axis, now.count(), target, s.have_position ? &m : nullptr, &shaped);
+      }
       if (d.plugin_result != AUTOSHAPER_OK || !std::isfinite(shaped)) {
         ++d.plugin_errors;
         shaped = started_[i] ? d.shaped_counts : target;
@@ -177,6 +223,7 @@ void HostCycle::cycle(std::chrono::nanoseconds now) noexcept {
         shaped = target;
       }
     }
+    if (!plugin_) q.head = q.count = 0;
     if (started_[i]) {
       d.max_target_step_counts = std::max(d.max_target_step_counts, std::abs(target - d.target_counts));
       d.max_shaped_step_counts = std::max(d.max_shaped_step_counts, std::abs(shaped - d.shaped_counts));

@@ -76,6 +76,29 @@ struct Cia402MasterOptions {
   std::size_t event_capacity = 256;
   // Wrong-length PDOs and unknown COB-IDs are counted always, reported at most this often.
   std::chrono::nanoseconds report_interval = std::chrono::seconds(1);
+  // Time of a sample (see PositionSample): the values of a synchronous TPDO were latched at
+  // the SYNC that triggered it; their time is that SYNC's time plus this constant offset (the
+  // drive's latch delay).
+  std::chrono::nanoseconds sample_offset{0};
+  // A TPDO carrying the position answers the oldest SYNC it has not answered yet, unless that
+  // SYNC is this long or longer before the frame's receive time: then its reply counts as lost
+  // and the next SYNC is tried. 0: one cycle period (a drive that answers within the cycle).
+  // Set it above the bus's worst reply latency (e.g. 15 ms for replies 5-11 ms late).
+  std::chrono::nanoseconds max_reply_latency{0};
+  // Positions kept per axis until the host takes them (pop_position); when full the oldest
+  // is dropped and counted (positions_dropped).
+  std::size_t position_queue_capacity = 64;
+};
+
+// One measured position with the time it was sampled at: the SYNC it answers (its transmit
+// timestamp when the channel confirms own frames, else the time cycle() queued it) plus
+// Cia402MasterOptions::sample_offset. Replies to two SYNCs that arrive in one cycle are two
+// samples with two SYNC times.
+struct PositionSample {
+  std::int32_t position_counts = 0;
+  std::chrono::nanoseconds sample_time{0};
+  std::chrono::nanoseconds receive_time{0};
+  std::uint64_t sync_index = 0;  // 0-based count of the SYNCs this master sent
 };
 
 // What an axis is doing.
@@ -108,7 +131,11 @@ struct Cia402AxisState {
   Cia402State drive_state = Cia402State::unknown;
   bool have_position = false;
   std::int32_t position_counts = 0;
-  std::chrono::nanoseconds position_time{0};
+  std::chrono::nanoseconds position_time{0};  // receive time
+  // The newest position's sampling time (its SYNC's, see PositionSample); 0 before any.
+  std::chrono::nanoseconds position_sample_time{0};
+  std::uint64_t positions_dropped = 0;  // queue full: the host did not take them in time
+  std::uint64_t unmatched_positions = 0;  // no SYNC left to answer (a duplicate): not queued
   std::int32_t following_error_counts = 0;
   std::chrono::nanoseconds following_error_time{0};
   std::int32_t velocity_counts_s = 0;
@@ -251,6 +278,13 @@ class Cia402Master {
   // True for the COB-IDs cycle() sends every cycle: SYNC and the axes' RPDO1 (standard ids).
   bool is_cyclic_output(std::uint32_t cob_id) const noexcept;
 
+  // [cycle] The oldest position (with its SYNC time) the host has not taken yet; false when
+  // none. Every TPDO that carries the position and answers a SYNC is queued here.
+  bool pop_position(std::size_t axis, PositionSample& out) noexcept;
+  // Time of the SYNC with this index (see PositionSample), if still remembered.
+  std::optional<std::chrono::nanoseconds> sync_time(std::uint64_t index) const noexcept;
+  std::uint64_t syncs_sent() const noexcept { return syncs_sent_; }
+
   // The SDO client of an axis, for the host's own transfers while the axis is not bringing up
   // (poll() drives its timeouts).
   SdoClient& sdo(std::size_t axis);
@@ -307,7 +341,20 @@ class Cia402Master {
     bool sdo_started = false;  // the SDO client's transfer is a bring-up step
     std::chrono::nanoseconds last_length_report{-1};
     Failure failure;
+    std::uint64_t reply_sync = 0;  // the SYNC the next position reply answers (at the earliest)
+    std::vector<PositionSample> positions;  // ring, capacity fixed at construction
+    std::size_t positions_head = 0;
+    std::size_t positions_count = 0;
   };
+  static constexpr std::size_t kSyncHistory = 256;  // SYNC times remembered (power of two)
+  struct SyncRecord {
+    std::chrono::nanoseconds queued{0};  // when cycle() sent it
+    std::chrono::nanoseconds time{0};    // its transmit timestamp (echo), else `queued`
+  };
+  // The SYNC the position of a TPDO received at `received` answers (lost replies skipped),
+  // or false when there is none (a duplicate).
+  bool match_sync(Axis& a, std::chrono::nanoseconds received, std::uint64_t& index) noexcept;
+  void on_sync_echo(std::chrono::nanoseconds timestamp) noexcept;
 
   void enter(Axis& a, AxisPhase phase, std::chrono::nanoseconds now) noexcept;
   void start_enable_sequence(Axis& a, std::chrono::nanoseconds now) noexcept;
@@ -334,6 +381,9 @@ class Cia402Master {
   std::chrono::nanoseconds now_{0};  // the latest time given to poll()/cycle()
   std::chrono::nanoseconds next_cycle_{0};
   std::uint8_t sync_counter_ = 0;
+  std::array<SyncRecord, kSyncHistory> syncs_{};
+  std::uint64_t syncs_sent_ = 0;
+  std::uint64_t sync_echoes_ = 0;  // SYNCs whose echo came back (or was given up)
   EmcyMessage last_emcy_{};  // for the event stop_axis() queues
   std::chrono::nanoseconds last_unknown_report_{-1};
   std::error_code last_channel_error_;

@@ -2,7 +2,8 @@
 // optional "host" object the host takes out before handing the rest to the plugin:
 //
 //   { "host": { "cycle_period_s": 0.001, "heartbeat_ms": 100, "realtime_priority": 80,
-//               "max_missing_cycles": 3 },
+//               "max_missing_cycles": 3, "sample_offset_s": 0, "max_reply_latency_s": 0,
+//               "max_missing_feedback_share": 0.05 },
 //     "axes": [ { "node_id": 1, "counts_per_unit": 1000, ... }, ... ], ... }
 //
 // The host reads each axis's node_id and counts_per_unit (user units -> drive counts for the
@@ -26,6 +27,14 @@ struct HostConfig {
   std::uint16_t heartbeat_ms = 100;
   int realtime_priority = 80;     // SCHED_FIFO priority asked for (1..99)
   unsigned max_missing_cycles = 3;  // cycles without TPDO1 before an axis is stopped
+  // A measurement's time is its SYNC's plus this (the drive's latch delay), see DESIGN.md.
+  double sample_offset_s = 0.0;
+  // A position reply later than this after its SYNC is taken as lost (the next reply answers
+  // the next SYNC); 0: one cycle period. Above the bus's worst reply latency.
+  double max_reply_latency_s = 0.0;
+  // The run's verdict (exit code 5) when an enabled axis went without a fresh position in
+  // more than this share of its cycles.
+  double max_missing_feedback_share = 0.05;
   std::vector<HostAxis> axes;
   std::string plugin_config_json;  // the document without "host"
 };

@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "autoshaper/can_io/in_process_bus.hpp"
 #include "autoshaper/sim/plant.hpp"
 #include "autoshaper/sim/profile.hpp"
 #include "autoshaper/sim/residual.hpp"
@@ -47,6 +48,13 @@ struct DemoOptions {
   std::optional<std::string> iface;    // a SocketCAN interface instead of the in-process bus
   // Wall time allowed for the plugin's worker to catch up before each move.
   double worker_wait_s = 3.0;
+  // In-process bus only: faults on the drives' frames from the program's start (applies_to
+  // is what the plan says; the lockstep markers are always exempt), e.g. TPDO1s 5-13 ms late
+  // in order (keep_order): they arrive bunched.
+  std::optional<can_io::FaultPlan> drive_faults;
+  // Extra fields of the configuration's "host" object (JSON object text), e.g.
+  // {"max_reply_latency_s": 0.02, "max_missing_cycles": 30} for such a bus.
+  std::string host_overrides;
 };
 
 struct DemoMove {
@@ -74,6 +82,12 @@ struct DemoResult {
   double simulated_s = 0.0;
   double wall_s = 0.0;
   std::string events;                        // the plugin's event log (JSON lines)
+  // Per axis: positions handed to the plugin, the most in one cycle, and the enabled cycles
+  // whose SYNC got no reply (share).
+  std::vector<std::uint64_t> measurements;
+  std::vector<std::uint64_t> max_measurements_per_cycle;
+  std::vector<double> missing_feedback_share;
+  std::string final_status;                  // the plugin's status_json() at the end
 };
 
 // Throws HostError (plugin, bring-up, bus) or shaping::InvalidArgument (options).

@@ -1,10 +1,11 @@
 // The reference host's cycle: a Cia402Master over a CanChannel, the plugin between the move
-// program and the RPDOs. Each cycle: take the TPDOs that arrived (measured position with its
-// receive time), compute each axis's target from the program, let the plugin shape it, send
+// program and the RPDOs. Each cycle: take the TPDOs that arrived (every measured position with
+// the time of the SYNC it was sampled at, several when replies arrive bunched), compute each axis's target from the program, let the plugin shape it, send
 // SYNC and the RPDOs. The cycle allocates nothing, takes no lock of its own and never
 // throws; everything that allocates happens in the constructor and start_program().
 #pragma once
 
+#include <array>
 #include <chrono>
 #include <cstdint>
 #include <memory>
@@ -26,12 +27,26 @@ struct AxisCycleData {
   std::int32_t sent_counts = 0;  // the RPDO's target
   double measured_counts = 0.0;  // unwrapped: continuous across the int32 wrap of 0x6064
   bool measurement_fresh = false;
+  // Positions handed to the plugin this cycle (replies that arrived bunched: several), each
+  // with its SYNC's time; and in all, over the enabled cycles.
+  std::uint32_t measurements_this_cycle = 0;
+  std::uint64_t measurements = 0;
+  std::uint64_t max_measurements_per_cycle = 0;
+  // An old (ABI 1.0) plugin takes one measurement a cycle: the rest wait here, oldest first.
+  std::uint64_t measurements_queued_max = 0;
+  std::uint64_t measurements_dropped = 0;  // the host's queue for an old plugin was full
   int move = 0;                 // the program's move in progress (1-based; 0 before)
   int plugin_result = 0;        // of the last process() call
   std::uint64_t plugin_errors = 0;
   double max_target_step_counts = 0.0;  // largest |Δ target| per cycle so far
   double max_shaped_step_counts = 0.0;  // largest |Δ shaped target| per cycle so far
   std::uint64_t cycles = 0;  // cycles in which this axis was enabled and these fields updated
+  // Share of the enabled cycles whose SYNC got no position (lost replies), 0..1.
+  double missing_feedback_share() const noexcept {
+    return cycles == 0 ? 0.0
+                       : static_cast<double>(cycles > measurements ? cycles - measurements : 0) /
+                             static_cast<double>(cycles);
+  }
 };
 
 class HostCycle {
@@ -102,6 +117,14 @@ class HostCycle {
   std::vector<bool> suspended_;
   std::vector<bool> settling_;
   std::vector<unsigned> settled_cycles_;
+  // Per axis: the measurements of this cycle, and (old plugin) those still to hand over.
+  static constexpr std::size_t kMeasurementCapacity = AUTOSHAPER_MAX_MEASUREMENTS_PER_CYCLE;
+  struct MeasurementQueue {
+    std::array<autoshaper_measurement, kMeasurementCapacity> items{};
+    std::size_t head = 0, count = 0;
+  };
+  std::vector<MeasurementQueue> pending_;
+  bool several_measurements_ = false;  // the plugin has process_measurements (ABI >= 1.1)
   std::unique_ptr<ProgramPlayer> player_;
   std::vector<int> program_axis_;
   std::uint64_t program_cycles_ = 0;  // cycles since start_program

@@ -2,6 +2,7 @@
 // what does not speak this host's ABI, and an owning handle for one plugin instance.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <memory>
 #include <stdexcept>
@@ -56,6 +57,21 @@ class PluginInstance {
   int process(std::uint32_t axis, std::int64_t cycle_time_ns, double target,
               const autoshaper_measurement* measurement, double* shaped_target) noexcept {
     return api_->process(instance_, axis, cycle_time_ns, target, measurement, shaped_target);
+  }
+
+  // True when the plugin's table has process_measurements (ABI >= 1.1).
+  bool takes_several_measurements() const noexcept {
+    return api_->struct_size >= offsetof(autoshaper_plugin_api, process_measurements) +
+                                    sizeof(api_->process_measurements) &&
+           api_->process_measurements != nullptr;
+  }
+  // [rt] ABI 1.1: every measurement of the cycle (count <= AUTOSHAPER_MAX_MEASUREMENTS_PER_CYCLE).
+  // Only when takes_several_measurements().
+  int process_measurements(std::uint32_t axis, std::int64_t cycle_time_ns, double target,
+                           const autoshaper_measurement* measurements, std::uint32_t count,
+                           double* shaped_target) noexcept {
+    return api_->process_measurements(instance_, axis, cycle_time_ns, target, measurements, count,
+                                      shaped_target);
   }
 
   std::uint32_t axis_count() const noexcept { return api_->axis_count(instance_); }

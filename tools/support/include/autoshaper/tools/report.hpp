@@ -18,6 +18,10 @@ enum ExitCode : int {
   kExitBadInput = 2,       // a bad flag, value, file or line
   kExitNoConfidence = 3,   // identify: the data support no confident estimate
   kExitAxesStopped = 4,    // host: the CiA 402 master stopped an axis (heartbeat, EMCY, ...)
+  // host: the program completed but the tuning could not work: an axis went without position
+  // feedback in more than host.max_missing_feedback_share of its cycles, or an auto /
+  // recommend axis that moved was never identified.
+  kExitNoFeedback = 5,
 };
 
 struct ShaperReport {
