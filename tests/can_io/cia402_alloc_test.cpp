@@ -19,6 +19,12 @@ TEST(Cia402RealTime, CycleAndTpdoConsumptionAllocateNothing) {
   FrameOutbox drive_out(64);
   std::vector<ReceivedFrame> replies;
   replies.reserve(64);
+  for (std::size_t i = 0; i < 8; ++i) {
+    PositionSample p;
+    while (h.master.pop_position(i, p)) {
+    }
+  }
+  std::size_t positions = 0;
   const long before = static_cast<long>(autoshaper::testing::allocations_total());
   for (int k = 0; k < 1000; ++k) {
     h.now += 1ms;
@@ -31,12 +37,20 @@ TEST(Cia402RealTime, CycleAndTpdoConsumptionAllocateNothing) {
     }
     for (auto& d : h.drives) d->poll(h.now, drive_out);
     for (const auto& f : drive_out.frames()) h.master.on_frame({f, h.now + 50us, false});
+    // Each position with its SYNC's time (issue 16): matched and queued without allocating.
+    for (std::size_t i = 0; i < 8; ++i) {
+      PositionSample p;
+      while (h.master.pop_position(i, p)) {
+        positions += p.sample_time == h.now;
+      }
+    }
   }
   const long after = static_cast<long>(autoshaper::testing::allocations_total());
   EXPECT_EQ(after - before, 0);
   EXPECT_TRUE(h.master.all_enabled());
   EXPECT_EQ(h.master.axis(7).position_counts, 998);
   EXPECT_EQ(h.master.stats().transmit_refused, 0u);
+  EXPECT_EQ(positions, 8u * 1000u);
 }
 
 TEST(Cia402RealTime, TheCounterSeesAllocations) {

@@ -3,6 +3,8 @@
 #include <dlfcn.h>
 #include <gtest/gtest.h>
 
+#include <cstddef>
+
 #include <array>
 #include <cmath>
 #include <cstdio>
@@ -86,6 +88,40 @@ TEST(PluginAbi, CreateRefusesABadConfigurationWithAMessageNamingTheField) {
   EXPECT_EQ(api->create(nullptr, error, sizeof error), nullptr);
   EXPECT_EQ(api->create("{", error, 4), nullptr);  // a short error buffer is still terminated
   EXPECT_EQ(std::string(error).size(), 3u);
+}
+
+// ABI 1.1 (issue 16): process_measurements appended to the table; the 1.0 entries unchanged.
+TEST(PluginAbi, TakesSeveralMeasurementsPerCycleThroughTheTable) {
+  Library lib;
+  const autoshaper_plugin_api* api = lib.entry()(AUTOSHAPER_ABI_MAJOR);
+  ASSERT_NE(api, nullptr);
+  EXPECT_EQ(api->abi_minor, 1u);
+  ASSERT_GE(api->struct_size,
+            offsetof(autoshaper_plugin_api, process_measurements) + sizeof(void*));
+  ASSERT_NE(api->process_measurements, nullptr);
+  char error[512] = "";
+  autoshaper_instance* inst = api->create(R"({"axes": [{"node_id": 1}]})", error, sizeof error);
+  ASSERT_NE(inst, nullptr) << error;
+  ASSERT_EQ(api->activate(inst, 1e-3, error, sizeof error), AUTOSHAPER_OK) << error;
+  autoshaper_measurement m[AUTOSHAPER_MAX_MEASUREMENTS_PER_CYCLE + 1] = {};
+  for (std::uint32_t k = 0; k <= AUTOSHAPER_MAX_MEASUREMENTS_PER_CYCLE; ++k) {
+    m[k].position = 1.0;
+    m[k].timestamp_ns = k;
+    m[k].flags = AUTOSHAPER_MEASUREMENT_FRESH;
+  }
+  double y = 0.0;
+  EXPECT_EQ(api->process_measurements(inst, 0, 10, 1.0, m, 3, &y), AUTOSHAPER_OK);
+  EXPECT_EQ(y, 1.0);
+  EXPECT_EQ(api->process_measurements(inst, 0, 11, 1.0, nullptr, 0, &y), AUTOSHAPER_OK);
+  EXPECT_EQ(api->process_measurements(inst, 0, 12, 1.0, m, AUTOSHAPER_MAX_MEASUREMENTS_PER_CYCLE, &y),
+            AUTOSHAPER_OK);
+  EXPECT_EQ(api->process_measurements(inst, 0, 13, 1.0, m, AUTOSHAPER_MAX_MEASUREMENTS_PER_CYCLE + 1, &y),
+            AUTOSHAPER_INVALID_ARGUMENT);
+  EXPECT_EQ(api->process_measurements(inst, 0, 13, 1.0, nullptr, 2, &y), AUTOSHAPER_INVALID_ARGUMENT);
+  EXPECT_EQ(api->process_measurements(inst, 1, 13, 1.0, m, 1, &y), AUTOSHAPER_NO_SUCH_AXIS);
+  EXPECT_EQ(api->deactivate(inst), AUTOSHAPER_OK);
+  EXPECT_EQ(api->process_measurements(inst, 0, 14, 1.0, m, 1, &y), AUTOSHAPER_WRONG_STATE);
+  api->destroy(inst);
 }
 
 TEST(PluginAbi, RunsAnInstanceThroughTheTable) {

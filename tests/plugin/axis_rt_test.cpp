@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
+
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -156,6 +158,44 @@ TEST(AxisRt, RefusesAShaperLongerThanTheHistory) {
 
 // 10^5 cycles on a real-time thread while another thread publishes and reclaims shapers:
 // process() allocates nothing.
+// Issue 16: replies that arrive bunched are several measurements in one cycle, each with its
+// own (SYNC) time. Every one reaches the worker, oldest first; the cycle allocates nothing.
+TEST(AxisRt, SeveralMeasurementsInOneCycleAllReachTheWorkerWithoutAllocating) {
+  AxisRt rt(1000, 1 << 14, kPeriod, swap_options(), make(1, 4.0));
+  std::array<RtMeasurement, 4> batch{};
+  std::int64_t next_time = 0;
+  std::size_t given = 0;
+  std::size_t allocations = 1;
+  {
+    const testing::AllocationScope scope;
+    for (int k = 0; k < 3000; ++k) {
+      // 0, 1, 2, 3, 0, 1, ... measurements per cycle: bunched and missing cycles.
+      const std::size_t n = static_cast<std::size_t>(k % 4);
+      for (std::size_t j = 0; j < n; ++j) {
+        batch[j] = RtMeasurement{static_cast<double>(next_time), next_time, true};
+        ++next_time;
+      }
+      given += n;
+      rt.process(std::int64_t{k} * 1'000'000, k < 1000 ? 0.0 : 500.0, batch.data(), n);
+    }
+    allocations = scope.count();
+  }
+  EXPECT_EQ(allocations, 0u);
+  Sample s;
+  std::size_t measured = 0, cycles = 0;
+  std::int64_t last = -1;
+  while (rt.pop_sample(s)) {
+    if (!(s.flags & Sample::kMeasurementOnly)) ++cycles;
+    if (!(s.flags & Sample::kMeasured)) continue;
+    ++measured;
+    EXPECT_EQ(s.measured_time_ns, last + 1) << "in order, none lost";
+    last = s.measured_time_ns;
+  }
+  EXPECT_EQ(measured, given);
+  EXPECT_EQ(cycles, 3000u);
+  EXPECT_EQ(rt.counters().ring_overflows.load(), 0u);
+}
+
 TEST(AxisRt, ProcessAllocatesNothingOverManyCyclesWithSwaps) {
   AxisRt rt(1024, 1 << 12, kPeriod, swap_options(0.05, 0.02), identity(1));
   std::atomic<bool> done{false};

@@ -77,6 +77,33 @@ TEST(PluginConfig, ReadsEveryField) {
   EXPECT_EQ(c->ring_capacity, 8192u);
 }
 
+// Issue 16: the move resolution, the minimum identification run and the design mode of a
+// typed initial shaper.
+TEST(PluginConfig, ReadsTheMoveResolutionTheMinimumRunAndTheInitialShapersMode) {
+  std::string error;
+  const auto c = parse_config(R"({"axes": [
+      {"node_id": 1, "target_resolution": 2.0,
+       "initial_shaper": {"type": "zvd", "frequency_hz": 4.0, "damping_ratio": 0.02},
+       "identification": {"min_run_samples": 20}},
+      {"node_id": 2, "identification": {"min_run_s": 0.8},
+       "initial_shaper": {"impulses": [{"time_s": 0, "amplitude": 0.5},
+                                       {"time_s": 0.1, "amplitude": 0.5}]}}]})", &error);
+  ASSERT_TRUE(c) << error;
+  EXPECT_EQ(c->axes[0].target_resolution, 2.0);
+  EXPECT_EQ(c->axes[1].target_resolution, 0.5);  // half a count
+  EXPECT_EQ(c->axes[0].identification.min_run_samples, 20);
+  EXPECT_EQ(c->axes[1].identification.min_run_samples, 40);
+  EXPECT_EQ(c->axes[1].identification.min_run_s, 0.8);
+  ASSERT_EQ(c->axes[0].initial_shaper_modes.size(), 1u);
+  EXPECT_NEAR(c->axes[0].initial_shaper_modes[0].frequency_hz(), 4.0, 1e-12);
+  EXPECT_NEAR(c->axes[0].initial_shaper_modes[0].damping_ratio, 0.02, 1e-12);
+  EXPECT_TRUE(c->axes[1].initial_shaper_modes.empty());  // impulses: no mode known
+  EXPECT_NE(error_of(R"({"axes": [{"node_id": 1, "target_resolution": -1}]})")
+                .find("axes[0].target_resolution"), std::string::npos);
+  EXPECT_NE(error_of(R"({"axes": [{"node_id": 1, "identification": {"min_run_samples": 3}}]})")
+                .find("axes[0].identification.min_run_samples"), std::string::npos);
+}
+
 TEST(PluginConfig, ErrorsNameTheField) {
   EXPECT_EQ(error_of(R"({"axes": [{"node_id": 1},
       {"node_id": 2, "bounds": {"frequency_min_hz": 2.0, "frequency_max_hz": 1.0}}]})"),
