@@ -192,6 +192,33 @@ TEST(ClosedLoop, AConfiguredAndARedesignedZvdAtTheSameModeLeaveTheSameVibration)
   }
 }
 
+// Issue 16: on a slow cycle the fixed 40-sample minimum run needed 1.6 s of decay at 40 ms;
+// the minimum is configurable (in samples or seconds).
+TEST(ClosedLoop, TheMinimumIdentificationRunIsConfigurable) {
+  constexpr double kPeriod = 0.04;
+  struct Outcome {
+    int identified = 0;
+    bool analysed = false;  // the window went to identification (a note was made)
+  };
+  auto run = [&](const char* identification) {
+    Loop loop(std::string(R"({"axes": [{"node_id": 1, "identification": )") + identification + "}]}",
+              {{4.0, 0.02, 1.0}}, kPeriod);
+    loop.move(20000.0, 2.5);
+    loop.move(-20000.0, 2.5);
+    const auto status = loop.tuner().status();
+    return Outcome{status["identified_moves"].get<int>(),
+                   !status["last_identification_note"].get<std::string>().empty()};
+  };
+  // 2 s windows hold 50 samples at 40 ms: enough for the default 40, not for 60 (or 2.4 s).
+  EXPECT_GE(run(R"({"window_s": 2.0})").identified, 1);
+  EXPECT_EQ(run(R"({"window_s": 2.0, "min_run_samples": 60})").identified, 0);
+  EXPECT_EQ(run(R"({"window_s": 2.0, "min_run_s": 2.4})").identified, 0);
+  // 1.2 s windows (30 samples) are skipped by default, analysed with a lower minimum.
+  EXPECT_FALSE(run(R"({"window_s": 1.2})").analysed);
+  EXPECT_TRUE(run(R"({"window_s": 1.2, "min_run_samples": 24})").analysed);
+  EXPECT_TRUE(run(R"({"window_s": 1.2, "min_run_s": 0.96})").analysed);
+}
+
 TEST(ClosedLoop, RecommendModeReportsButNeverSwaps) {
   Loop loop(R"({"axes": [{"node_id": 1, "mode": "recommend"}]})", {{4.0, 0.02, 1.0}});
   double distance = 20000.0;
