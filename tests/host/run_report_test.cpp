@@ -66,6 +66,7 @@ TEST(RunReport, AFaultKeepsItsExitCodeAndSaysStoppedByAFault) {
   EXPECT_EQ(r.exit_code, 4);
   EXPECT_EQ(to_string(r.axes[0].end), "stopped by a fault");
   EXPECT_EQ(to_string(r.axes[1].end), "finished");
+  EXPECT_EQ(to_string(AxisEnd::stopped_with_others), "stopped by another axis's fault");
 }
 
 TEST(RunReport, PluginEventsGoOnTheHostsTimeBase) {

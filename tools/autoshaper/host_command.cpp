@@ -341,6 +341,7 @@ void add_host_command(CLI::App& app, Runner& run) {
         host::AxisRunInput in;
         in.end = !ran || cycle.axis(i).cycles == 0 ? host::AxisEnd::not_started
                  : fault_stopped[i]                 ? host::AxisEnd::stopped_by_fault
+                 : fault                            ? host::AxisEnd::stopped_with_others
                  : interrupted                      ? host::AxisEnd::interrupted
                                                     : host::AxisEnd::finished;
         in.cycles = cycle.axis(i).cycles;

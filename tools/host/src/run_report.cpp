@@ -11,6 +11,7 @@ std::string_view to_string(AxisEnd end) noexcept {
   switch (end) {
     case AxisEnd::finished: return "finished";
     case AxisEnd::stopped_by_fault: return "stopped by a fault";
+    case AxisEnd::stopped_with_others: return "stopped by another axis's fault";
     case AxisEnd::interrupted: return "interrupted";
     case AxisEnd::not_started: return "not started";
   }

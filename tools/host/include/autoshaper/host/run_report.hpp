@@ -18,6 +18,7 @@ inline constexpr int kRunExitNoFeedback = 5;
 enum class AxisEnd {
   finished,          // the program (or --duration) ran to its end; then the host stopped it
   stopped_by_fault,  // the master stopped it (heartbeat, EMCY, missing TPDOs, bus-off...)
+  stopped_with_others,  // the host stopped it because the master stopped another axis
   interrupted,       // Ctrl-C / SIGTERM
   not_started,       // bring-up failed or never finished
 };
