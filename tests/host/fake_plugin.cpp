@@ -1,5 +1,6 @@
 // Test doubles of the plugin, one shared library per variant (FAKE_VARIANT):
-//   1 pass-through: a well-behaved ABI 1 plugin whose shaped target is the target;
+//   1 pass-through: a well-behaved ABI 1.0 plugin whose shaped target is the target; it counts
+//     the fresh measurements it gets (axis 0) and those whose time is not after the previous;
 //   2 wrong ABI: the entry answers only ABI major 2 (NULL for this host);
 //   3 lying table: the entry answers, but its table says major 2;
 //   4 no entry: a library without autoshaper_plugin_entry.
@@ -21,6 +22,9 @@ struct autoshaper_instance {
   bool active = false;
   double last[64] = {};
   std::uint64_t calls = 0;
+  std::uint64_t fresh = 0;         // fresh measurements of axis 0
+  std::uint64_t out_of_order = 0;  // ... whose timestamp was not after the previous one
+  std::int64_t last_time_ns = 0;
   bool event_pending = true;
 };
 
@@ -60,17 +64,24 @@ int deactivate(autoshaper_instance* i) {
   return AUTOSHAPER_OK;
 }
 int process(autoshaper_instance* i, std::uint32_t axis, std::int64_t, double target,
-            const autoshaper_measurement*, double* shaped) {
+            const autoshaper_measurement* m, double* shaped) {
   if (!i || !shaped) return AUTOSHAPER_INVALID_ARGUMENT;
   if (axis >= i->axes) return AUTOSHAPER_NO_SUCH_AXIS;
   if (!i->active) return AUTOSHAPER_WRONG_STATE;
+  if (axis == 0 && m && (m->flags & AUTOSHAPER_MEASUREMENT_FRESH)) {
+    if (i->fresh > 0 && m->timestamp_ns <= i->last_time_ns) ++i->out_of_order;
+    i->last_time_ns = m->timestamp_ns;
+    ++i->fresh;
+  }
   if (std::isfinite(target)) i->last[axis] = target;
   *shaped = i->last[axis];
   ++i->calls;
   return AUTOSHAPER_OK;
 }
 int status_json(autoshaper_instance* i, char* buffer, std::size_t size, std::size_t* needed) {
-  const std::string s = "{\"plugin\":\"fake\",\"calls\":" + std::to_string(i->calls) + "}";
+  const std::string s = "{\"plugin\":\"fake\",\"calls\":" + std::to_string(i->calls) +
+                        ",\"fresh\":" + std::to_string(i->fresh) +
+                        ",\"out_of_order\":" + std::to_string(i->out_of_order) + "}";
   if (needed) *needed = s.size() + 1;
   if (size < s.size() + 1) return AUTOSHAPER_BUFFER_TOO_SMALL;
   std::memcpy(buffer, s.c_str(), s.size() + 1);

@@ -1,8 +1,10 @@
 #include <chrono>
 #include <cmath>
 #include <memory>
+#include <string>
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include "allocation_counter.hpp"
 #include "autoshaper/can_io/in_process_bus.hpp"
@@ -26,8 +28,10 @@ struct Bench {
   can_io::InProcessEndpoint& drive_end = bus.add_endpoint("drives");
   LockstepChannel host_ch{host_end, *clock, kLockstepMarkerHost, kLockstepMarkerDrives};
   LockstepChannel drive_ch{drive_end, *clock, kLockstepMarkerDrives, kLockstepMarkerHost};
-  HostConfig config = parse_host_config(
-      R"({"axes":[{"node_id":1,"counts_per_unit":1000},{"node_id":2,"counts_per_unit":1000}]})");
+  explicit Bench(const std::string& host_settings = "{}")
+      : config(parse_host_config(R"({"host":)" + host_settings +
+                                 R"(,"axes":[{"node_id":1,"counts_per_unit":1000},{"node_id":2,"counts_per_unit":1000}]})")) {}
+  HostConfig config;
   PluginLibrary lib{FAKE_PLUGIN_PASSTHROUGH};
   PluginInstance plugin{lib, config.plugin_config_json};
   VirtualAxis a1{make_axis(1, 4.0)}, a2{make_axis(2, 11.0)};
@@ -118,6 +122,38 @@ TEST(HostCycle, AStalledCycleDelaysTheProgramInsteadOfJumpingTheSetPoint) {
   EXPECT_EQ(b.host.axis(0).sent_counts, 50000);
   // The whole program took its planned number of cycles (the stall added none to them).
   EXPECT_NEAR(cycles * 0.001, b.host.player()->end_s(), 0.0015);
+}
+
+// Issue 16: an ABI 1.0 plugin takes one measurement per cycle. With the drives' TPDO1s 3-7 ms
+// late and bunched, the host queues the rest and hands every one over, each with its own
+// SYNC time (strictly increasing), and allocates nothing doing it.
+TEST(HostCycle, BunchedRepliesReachAnOldPluginOneACycleWithTheirSyncTimes) {
+  Bench b(R"({"max_reply_latency_s": 0.01, "max_missing_cycles": 20})");
+  ASSERT_FALSE(b.plugin.takes_several_measurements());
+  b.activate_and_bring_up();
+  ASSERT_TRUE(b.host.master().all_enabled()) << b.host.master().bring_up_error(0);
+  can_io::FaultPlan late;
+  late.applies_to = can_io::standard_id_mask(0x180, 0x780);  // TPDO1
+  late.delay = 3ms;
+  late.jitter = 4ms;
+  late.keep_order = true;
+  b.bus.set_faults(b.drive_end, late);
+  const MoveProgram program = parse_program(R"({"start_delay_s":0.1,"axes":[
+      {"node_id":1,"moves":[{"to":10,"velocity":100,"acceleration":1000,"dwell_s":0.5}]}]})");
+  b.host.start_program(program);
+  std::size_t allocations = 0;
+  for (int k = 0; k < 200; ++k) b.turn();  // the delay sets in
+  while (!b.host.program_finished()) b.turn(true, &allocations);
+  EXPECT_EQ(allocations, 0u);
+  EXPECT_GE(b.host.axis(0).max_measurements_per_cycle, 3u) << "bunched";
+  EXPECT_LE(b.host.axis(0).measurements_queued_max, 8u);
+  EXPECT_EQ(b.host.axis(0).measurements_dropped, 0u);
+  EXPECT_LE(b.host.axis(0).missing_feedback_share(), 0.01);
+  const auto status = nlohmann::json::parse(b.plugin.status_json());
+  EXPECT_EQ(status["out_of_order"], 0u) << status.dump();
+  // Every position the master matched went to the plugin, but for the few still queued.
+  EXPECT_GE(status["fresh"].get<std::uint64_t>() + 8, b.host.axis(0).measurements);
+  EXPECT_TRUE(b.host.master().all_enabled());
 }
 
 TEST(HostCycle, RefusesAPluginWithAnotherAxisCount) {

@@ -151,7 +151,12 @@ void add_host_command(CLI::App& app, Runner& run) {
       std::cout << "plugin: " << library.describe() << " from " << o->plugin << "\n";
       host::PluginInstance plugin(library, config.plugin_config_json);
 
-      can_io::SocketCanChannel channel(o->iface);
+      // Own frames back (transmit confirmations): the SYNC's echo carries its transmit
+      // timestamp, the time the drives' positions of that cycle belong to (docs/host.md, "Time
+      // of a sample"). The master ignores the other echoes.
+      can_io::SocketCanOptions channel_options;
+      channel_options.receive_own = true;
+      can_io::SocketCanChannel channel(o->iface, channel_options);
       std::unique_ptr<can_io::SocketCanChannel> log_channel;
       std::ofstream log_file, event_file;
       if (!o->log.empty()) {
