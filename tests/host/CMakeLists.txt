@@ -24,6 +24,10 @@ autoshaper_test(host_tests
   LIBS autoshaper::host autoshaper::test_allocation_counter
   LABELS host)
 target_compile_definitions(host_tests PRIVATE ${_fake_defs})
+if(TARGET autoshaper_plugin)
+  target_compile_definitions(host_tests PRIVATE AUTOSHAPER_REAL_PLUGIN="$<TARGET_FILE:autoshaper_plugin>")
+  add_dependencies(host_tests autoshaper_plugin)
+endif()
 foreach(v ${_fake_variants})
   string(REPLACE "=" ";" kv ${v})
   list(GET kv 0 name)

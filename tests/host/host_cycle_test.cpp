@@ -28,11 +28,12 @@ struct Bench {
   can_io::InProcessEndpoint& drive_end = bus.add_endpoint("drives");
   LockstepChannel host_ch{host_end, *clock, kLockstepMarkerHost, kLockstepMarkerDrives};
   LockstepChannel drive_ch{drive_end, *clock, kLockstepMarkerDrives, kLockstepMarkerHost};
-  explicit Bench(const std::string& host_settings = "{}")
+  explicit Bench(const std::string& host_settings = "{}", const char* plugin_path = FAKE_PLUGIN_PASSTHROUGH)
       : config(parse_host_config(R"({"host":)" + host_settings +
-                                 R"(,"axes":[{"node_id":1,"counts_per_unit":1000},{"node_id":2,"counts_per_unit":1000}]})")) {}
+                                 R"(,"axes":[{"node_id":1,"counts_per_unit":1000},{"node_id":2,"counts_per_unit":1000}]})")),
+        lib(plugin_path) {}
   HostConfig config;
-  PluginLibrary lib{FAKE_PLUGIN_PASSTHROUGH};
+  PluginLibrary lib;
   PluginInstance plugin{lib, config.plugin_config_json};
   VirtualAxis a1{make_axis(1, 4.0)}, a2{make_axis(2, 11.0)};
   VirtualAxisRunner drives{drive_ch, {&a1, &a2}};
@@ -154,6 +155,39 @@ TEST(HostCycle, BunchedRepliesReachAnOldPluginOneACycleWithTheirSyncTimes) {
   // Every position the master matched went to the plugin, but for the few still queued.
   EXPECT_GE(status["fresh"].get<std::uint64_t>() + 8, b.host.axis(0).measurements);
   EXPECT_TRUE(b.host.master().all_enabled());
+}
+
+// The same with the real plugin (ABI 1.1): every position of the cycle in one call
+// (process_measurements); the host's cycle, the master's matching and the plugin's real-time
+// path allocate nothing (the worker thread does, on its own thread).
+TEST(HostCycle, BunchedRepliesReachThePluginInOneCallWithoutAllocating) {
+#ifndef AUTOSHAPER_REAL_PLUGIN
+  FAIL() << "the plugin (plugin/CMakeLists.txt) is not part of this build";
+#else
+  Bench b(R"({"max_reply_latency_s": 0.01, "max_missing_cycles": 20})", AUTOSHAPER_REAL_PLUGIN);
+  ASSERT_TRUE(b.plugin.takes_several_measurements());
+  b.activate_and_bring_up();
+  ASSERT_TRUE(b.host.master().all_enabled()) << b.host.master().bring_up_error(0);
+  can_io::FaultPlan late;
+  late.applies_to = can_io::standard_id_mask(0x180, 0x780);  // TPDO1
+  late.delay = 3ms;
+  late.jitter = 4ms;
+  late.keep_order = true;
+  b.bus.set_faults(b.drive_end, late);
+  const MoveProgram program = parse_program(R"({"start_delay_s":0.1,"axes":[
+      {"node_id":1,"moves":[{"to":10,"velocity":100,"acceleration":1000,"dwell_s":0.5}]},
+      {"node_id":2,"moves":[{"to":-5,"velocity":100,"acceleration":1000,"dwell_s":0.5}]}]})");
+  b.host.start_program(program);
+  for (int k = 0; k < 200; ++k) b.turn();  // the delay sets in
+  std::size_t allocations = 0;
+  while (!b.host.program_finished()) b.turn(true, &allocations);
+  EXPECT_EQ(allocations, 0u);
+  EXPECT_GE(b.host.axis(0).max_measurements_per_cycle, 3u) << "bunched";
+  EXPECT_EQ(b.host.axis(0).plugin_errors, 0u);
+  EXPECT_LE(b.host.axis(0).missing_feedback_share(), 0.01);
+  const auto status = nlohmann::json::parse(b.plugin.status_json());
+  EXPECT_EQ(status["axes"][0]["ring_overflows"], 0u) << status.dump();
+#endif
 }
 
 TEST(HostCycle, RefusesAPluginWithAnotherAxisCount) {
