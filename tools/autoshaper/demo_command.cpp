@@ -1,4 +1,5 @@
 // autoshaper demo: host + plugin + virtual axes, three variants side by side.
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -74,6 +75,7 @@ void add_demo_command(CLI::App& app, Runner& run) {
     int payload_move = 10;
     double payload_change = -30.0;
     double noise = 0.5;
+    double tpdo_delay_ms = 0.0, tpdo_jitter_ms = 0.0;
   };
   auto o = std::make_shared<Opts>();
   cmd->add_option("--iface", o->iface, "run over this SocketCAN interface (e.g. vcan0) in lockstep");
@@ -84,6 +86,9 @@ void add_demo_command(CLI::App& app, Runner& run) {
   cmd->add_option("--payload-change", o->payload_change, "change of axis 1's first mode, % (default -30)");
   cmd->add_option("--noise-counts", o->noise, "encoder noise sigma in counts (default 0.5)");
   cmd->add_option("--plugin", o->plugin, "the plugin library (default: the one built with this command)");
+  cmd->add_option("--tpdo-delay-ms", o->tpdo_delay_ms,
+                  "in-process bus: the drives' TPDO1s this late (in order, so they arrive bunched; default 0)");
+  cmd->add_option("--tpdo-jitter-ms", o->tpdo_jitter_ms, "... plus a uniform 0..this (default 0)");
   cmd->callback([o, &run] {
     run = [o] {
       host::DemoOptions d;
@@ -96,6 +101,23 @@ void add_demo_command(CLI::App& app, Runner& run) {
       if (!std::isfinite(o->noise) || o->noise < 0) throw UsageError("--noise-counts must be >= 0");
       d.noise_counts = o->noise;
       if (!o->iface.empty()) d.iface = o->iface;
+      if (!(o->tpdo_delay_ms >= 0 && o->tpdo_delay_ms <= 100) || !(o->tpdo_jitter_ms >= 0 && o->tpdo_jitter_ms <= 100))
+        throw UsageError("--tpdo-delay-ms and --tpdo-jitter-ms must be in [0, 100]");
+      if (o->tpdo_delay_ms + o->tpdo_jitter_ms > 0) {
+        if (d.iface) throw UsageError("--tpdo-delay-ms needs the in-process bus (no --iface)");
+        can_io::FaultPlan p;
+        p.applies_to = can_io::standard_id_mask(0x180, 0x780);  // every node's TPDO1
+        p.delay = std::chrono::nanoseconds(std::llround(o->tpdo_delay_ms * 1e6));
+        p.jitter = std::chrono::nanoseconds(std::llround(o->tpdo_jitter_ms * 1e6));
+        p.keep_order = true;
+        d.drive_faults = p;
+        // The host must know the bus is late: replies matched to SYNCs up to 5 ms beyond the
+        // worst latency, and the gaps bunching leaves not taken for lost TPDOs.
+        const double worst_ms = o->tpdo_delay_ms + o->tpdo_jitter_ms;
+        d.host_overrides = fmt::format(R"({{"max_reply_latency_s": {}, "max_missing_cycles": {}}})",
+                                       (worst_ms + 5.0) * 1e-3,
+                                       static_cast<int>(std::ceil(o->tpdo_jitter_ms + 1.0)) * 4 + 3);
+      }
       if (!o->plot.empty() && !tools::is_plot_path(o->plot))
         throw UsageError(fmt::format("--plot '{}': the file must end in .png or .svg", o->plot));
       d.plugin_path = o->plugin;
