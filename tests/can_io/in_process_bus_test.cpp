@@ -246,6 +246,32 @@ TEST_F(Bus, JitterReordersButDeliversEverythingInTimestampOrder) {
   EXPECT_TRUE(out_of_order);
 }
 
+// keep_order (issue 16): late frames never overtake each other; a late one holds back those
+// behind it, and they arrive together (bunched), as on a CAN bus read by a busy host.
+TEST_F(Bus, JitterWithKeepOrderDeliversInSendOrderAndBunches) {
+  auto& a = bus.add_endpoint("a");
+  auto& b = bus.add_endpoint("b");
+  FaultPlan plan;
+  plan.delay = 5ms;
+  plan.jitter = 8ms;
+  plan.keep_order = true;
+  bus.set_faults(plan);
+  for (std::uint8_t i = 0; i < 50; ++i) {
+    a.send(frame(0x100, i));
+    clock->advance(1ms);
+  }
+  clock->advance(20ms);
+  const auto got = drain(b);
+  ASSERT_EQ(got.size(), 50u);
+  int same_time = 0;
+  for (std::size_t i = 1; i < got.size(); ++i) {
+    EXPECT_EQ(got[i].frame.data[0], got[i - 1].frame.data[0] + 1) << "in order";
+    EXPECT_LE(got[i - 1].timestamp, got[i].timestamp);
+    same_time += got[i].timestamp - got[i - 1].timestamp < 1ms;
+  }
+  EXPECT_GT(same_time, 5) << "bunched: several within less than the send interval";
+}
+
 TEST_F(Bus, ReorderSwapsAFrameWithTheNext) {
   auto& a = bus.add_endpoint("a");
   auto& b = bus.add_endpoint("b");
