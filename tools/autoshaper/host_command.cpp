@@ -383,6 +383,11 @@ void add_host_command(CLI::App& app, Runner& run) {
                                  "SYNC-stamped\n",
                                  i + 1, config.axes[i].node_id, verdict.axes[i].summary, d.measurements,
                                  d.max_measurements_per_cycle);
+        if (s.unmatched_positions > 0)
+          std::cout << fmt::format("axis {} (node {}): {} position replies answered no SYNC (duplicates, or later than "
+                                   "host.max_reply_latency_s = {:.4g} s: raise it on a late bus) and were not used\n",
+                                   i + 1, config.axes[i].node_id, s.unmatched_positions,
+                                   config.max_reply_latency_s > 0 ? config.max_reply_latency_s : config.cycle_period_s);
         if (heartbeat_lost_at_stop[i] && !s.heartbeat_lost)
           std::cout << fmt::format("axis {} (node {}): its heartbeat came back after the stop; the axis stays "
                                    "stopped (run the host again to move it)\n",
@@ -420,6 +425,7 @@ void add_host_command(CLI::App& app, Runner& run) {
                                {"feedback_missing", verdict.axes[i].feedback_missing},
                                {"never_identified", verdict.axes[i].never_identified},
                                {"positions", cycle.axis(i).measurements},
+                               {"unmatched_positions", s.unmatched_positions},
                                {"tpdo1_received", s.tpdo1_received},
                                {"tpdo1_missed_cycles", s.missing_total},
                                {"wrong_length_pdos", s.wrong_length_pdos},
