@@ -330,11 +330,11 @@ DemoResult run_demo(const DemoOptions& o, std::ostream* progress) {
     result.max_measurements_per_cycle.push_back(host.axis(i).max_measurements_per_cycle);
     result.missing_feedback_share.push_back(host.axis(i).missing_feedback_share());
   }
-  result.final_status = plugin.status_json();
   // Stop cleanly: quick stop, a few cycles for it to go out.
   host.quick_stop_all();
   for (int k = 0; k < 5; ++k) turn();
-  plugin.deactivate();
+  plugin.deactivate();  // the worker has taken every sample: the status is final
+  result.final_status = plugin.status_json();
   result.events += plugin.take_events();
   result.simulated_s = static_cast<double>(now.count()) * 1e-9;
   result.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
