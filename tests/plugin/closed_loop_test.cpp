@@ -475,6 +475,7 @@ TEST(ClosedLoop, RunsWithTheWorkerThread) {
   const auto status = nlohmann::json::parse(instance.status_json())["axes"][0];
   EXPECT_GE(status["swaps"], 1u) << status.dump();
   EXPECT_EQ(status["ring_overflows"], 0u);
+  EXPECT_EQ(status["moves"], 4u) << "no phantom move (e.g. from a swap at rest)\n" << status.dump();
 }
 
 }  // namespace
