@@ -83,7 +83,8 @@ struct Cia402MasterOptions {
   // A TPDO carrying the position answers the oldest SYNC it has not answered yet, unless that
   // SYNC is this long or longer before the frame's receive time: then its reply counts as lost
   // and the next SYNC is tried. 0: one cycle period (a drive that answers within the cycle).
-  // Set it above the bus's worst reply latency (e.g. 15 ms for replies 5-11 ms late).
+  // Set it above the bus's worst reply latency (e.g. 20 ms for replies 5-13 ms late); the
+  // last kSyncHistory (256) SYNCs are remembered, so at most 256 cycles.
   std::chrono::nanoseconds max_reply_latency{0};
   // Positions kept per axis until the host takes them (pop_position); when full the oldest
   // is dropped and counted (positions_dropped).
