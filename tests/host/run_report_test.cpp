@@ -31,7 +31,8 @@ TEST(RunReport, AFinishedRunWithFeedbackAndIdentificationIsDone) {
   EXPECT_EQ(r.axes[0].end, AxisEnd::finished);
   EXPECT_NEAR(r.axes[0].missing_feedback_share, 0.001, 1e-12);
   EXPECT_NE(r.axes[0].summary.find("finished"), std::string::npos) << r.axes[0].summary;
-  EXPECT_NE(r.axes[0].summary.find("7 of 9 moves identified"), std::string::npos) << r.axes[0].summary;
+  EXPECT_NE(r.axes[0].summary.find("7 of 9 moves identified"), std::string::npos)
+      << r.axes[0].summary;
 }
 
 TEST(RunReport, MissingFeedbackBeyondTheShareIsExitFive) {
@@ -41,7 +42,8 @@ TEST(RunReport, MissingFeedbackBeyondTheShareIsExitFive) {
   EXPECT_EQ(r.exit_code, 5);
   EXPECT_TRUE(r.axes[1].feedback_missing);
   EXPECT_FALSE(r.axes[0].feedback_missing);
-  EXPECT_NE(r.verdict.find("axis 2: position feedback missing in 58.0 %"), std::string::npos) << r.verdict;
+  EXPECT_NE(r.verdict.find("axis 2: position feedback missing in 58.0 %"), std::string::npos)
+      << r.verdict;
 }
 
 TEST(RunReport, ATuningAxisThatMovedAndWasNeverIdentifiedIsExitFive) {
@@ -71,20 +73,23 @@ TEST(RunReport, AFaultKeepsItsExitCodeAndSaysStoppedByAFault) {
 
 TEST(RunReport, PluginEventsGoOnTheHostsTimeBase) {
   using std::chrono::nanoseconds;
-  const std::string lines =
-      R"({"axis":0,"event":"move","time_s":2.5,"time_ns":13500000000})" "\n"
-      R"({"axis":0,"event":"command","time_s":0.0})" "\n"
-      "not json\n";
-  const std::string out = rebase_plugin_events(lines, nanoseconds(10'000'000'000), nanoseconds(14'000'000'000));
+  const std::string lines = R"({"axis":0,"event":"move","time_s":2.5,"time_ns":13500000000})"
+                            "\n"
+                            R"({"axis":0,"event":"command","time_s":0.0})"
+                            "\n"
+                            "not json\n";
+  const std::string out =
+      rebase_plugin_events(lines, nanoseconds(10'000'000'000), nanoseconds(14'000'000'000));
   std::vector<nlohmann::json> j;
   std::size_t start = 0;
-  for (std::size_t end = out.find('\n'); end != std::string::npos; start = end + 1, end = out.find('\n', start))
+  for (std::size_t end = out.find('\n'); end != std::string::npos;
+       start = end + 1, end = out.find('\n', start))
     j.push_back(nlohmann::json::parse(out.substr(start, end - start), nullptr, false));
   ASSERT_EQ(j.size(), 3u);
   EXPECT_DOUBLE_EQ(j[0]["time_s"].get<double>(), 3.5);  // host: since it started
   EXPECT_DOUBLE_EQ(j[0]["axis_time_s"].get<double>(), 2.5);
   EXPECT_DOUBLE_EQ(j[1]["time_s"].get<double>(), 4.0);  // no time_ns: when it was taken
-  EXPECT_TRUE(j[2].is_discarded());                      // passed as it was
+  EXPECT_TRUE(j[2].is_discarded());                     // passed as it was
 }
 
 TEST(HostConfig, ReadsTheSampleTimingAndFeedbackSettings) {
@@ -96,7 +101,9 @@ TEST(HostConfig, ReadsTheSampleTimingAndFeedbackSettings) {
   EXPECT_DOUBLE_EQ(c.max_missing_feedback_share, 0.1);
   const HostConfig d = parse_host_config(R"({"axes":[{"node_id":1}]})");
   EXPECT_DOUBLE_EQ(d.max_missing_feedback_share, 0.05);
-  EXPECT_THROW(parse_host_config(R"({"host":{"max_missing_feedback_share":2},"axes":[{"node_id":1}]})"), HostError);
+  EXPECT_THROW(
+      parse_host_config(R"({"host":{"max_missing_feedback_share":2},"axes":[{"node_id":1}]})"),
+      HostError);
 }
 
 }  // namespace

@@ -4,21 +4,26 @@
 
 #include <nlohmann/json.hpp>
 
-
 namespace autoshaper::host {
 
 std::string_view to_string(AxisEnd end) noexcept {
   switch (end) {
-    case AxisEnd::finished: return "finished";
-    case AxisEnd::stopped_by_fault: return "stopped by a fault";
-    case AxisEnd::stopped_with_others: return "stopped by another axis's fault";
-    case AxisEnd::interrupted: return "interrupted";
-    case AxisEnd::not_started: return "not started";
+    case AxisEnd::finished:
+      return "finished";
+    case AxisEnd::stopped_by_fault:
+      return "stopped by a fault";
+    case AxisEnd::stopped_with_others:
+      return "stopped by another axis's fault";
+    case AxisEnd::interrupted:
+      return "interrupted";
+    case AxisEnd::not_started:
+      return "not started";
   }
   return "?";
 }
 
-RunReport assess_run(const std::vector<AxisRunInput>& axes, double max_missing_share, int base_exit_code) {
+RunReport assess_run(const std::vector<AxisRunInput>& axes, double max_missing_share,
+                     int base_exit_code) {
   RunReport r;
   r.exit_code = base_exit_code;
   std::string why;
@@ -32,18 +37,22 @@ RunReport assess_run(const std::vector<AxisRunInput>& axes, double max_missing_s
     }
     a.feedback_missing = in.cycles > 0 && a.missing_feedback_share > max_missing_share;
     a.never_identified = in.tuning && in.moved && in.identified_moves == 0;
-    a.summary = fmt::format("{}; position feedback in {:.1f} % of {} cycles{}", to_string(in.end),
-                            100.0 * (1.0 - a.missing_feedback_share), in.cycles,
-                            a.feedback_missing ? fmt::format(" (missing beyond {:.1f} %)", 100.0 * max_missing_share)
-                                               : "");
+    a.summary = fmt::format(
+        "{}; position feedback in {:.1f} % of {} cycles{}", to_string(in.end),
+        100.0 * (1.0 - a.missing_feedback_share), in.cycles,
+        a.feedback_missing ? fmt::format(" (missing beyond {:.1f} %)", 100.0 * max_missing_share)
+                           : "");
     if (in.tuning)
-      a.summary += fmt::format("; {} of {} moves identified{}", in.identified_moves, in.judged_moves,
-                               a.never_identified ? " (never identified)" : "");
+      a.summary += fmt::format("; {} of {} moves identified{}", in.identified_moves,
+                               in.judged_moves, a.never_identified ? " (never identified)" : "");
     if (a.feedback_missing)
-      why += fmt::format("{}axis {}: position feedback missing in {:.1f} % of its cycles (limit {:.1f} %)",
-                         why.empty() ? "" : "; ", i + 1, 100.0 * a.missing_feedback_share, 100.0 * max_missing_share);
+      why += fmt::format(
+          "{}axis {}: position feedback missing in {:.1f} % of its cycles (limit {:.1f} %)",
+          why.empty() ? "" : "; ", i + 1, 100.0 * a.missing_feedback_share,
+          100.0 * max_missing_share);
     if (a.never_identified)
-      why += fmt::format("{}axis {}: the plugin never identified it", why.empty() ? "" : "; ", i + 1);
+      why +=
+          fmt::format("{}axis {}: the plugin never identified it", why.empty() ? "" : "; ", i + 1);
     r.axes.push_back(std::move(a));
   }
   if (base_exit_code == 0 && !why.empty()) {
@@ -74,7 +83,8 @@ std::string rebase_plugin_events(const std::string& lines, std::chrono::nanoseco
       continue;
     }
     std::int64_t ns = now.count();
-    if (j.contains("time_ns") && j["time_ns"].is_number_integer()) ns = j["time_ns"].get<std::int64_t>();
+    if (j.contains("time_ns") && j["time_ns"].is_number_integer())
+      ns = j["time_ns"].get<std::int64_t>();
     if (j.contains("time_s")) j["axis_time_s"] = j["time_s"];
     j["time_s"] = static_cast<double>(ns - t0.count()) * 1e-9;
     out += j.dump() + "\n";

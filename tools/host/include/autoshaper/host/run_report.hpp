@@ -16,11 +16,11 @@ inline constexpr int kRunExitNoFeedback = 5;
 
 // How an axis ended.
 enum class AxisEnd {
-  finished,          // the program (or --duration) ran to its end; then the host stopped it
-  stopped_by_fault,  // the master stopped it (heartbeat, EMCY, missing TPDOs, bus-off...)
+  finished,             // the program (or --duration) ran to its end; then the host stopped it
+  stopped_by_fault,     // the master stopped it (heartbeat, EMCY, missing TPDOs, bus-off...)
   stopped_with_others,  // the host stopped it because the master stopped another axis
-  interrupted,       // Ctrl-C / SIGTERM
-  not_started,       // bring-up failed or never finished
+  interrupted,          // Ctrl-C / SIGTERM
+  not_started,          // bring-up failed or never finished
 };
 std::string_view to_string(AxisEnd end) noexcept;  // "finished", "stopped by a fault", ...
 
@@ -39,19 +39,20 @@ struct AxisRunReport {
   double missing_feedback_share = 0.0;  // enabled cycles whose SYNC got no position
   bool feedback_missing = false;        // ... above the configured share
   bool never_identified = false;        // a tuning axis that moved, never identified
-  std::string summary;                  // "finished; feedback 99.8 % of cycles; 7 of 9 moves identified"
+  std::string summary;  // "finished; feedback 99.8 % of cycles; 7 of 9 moves identified"
 };
 
 struct RunReport {
   std::vector<AxisRunReport> axes;
-  int exit_code = 0;        // tools::kExit*
-  std::string verdict;      // one line: "done", "fault: ...", "done, but ...: exit 5"
+  int exit_code = 0;    // tools::kExit*
+  std::string verdict;  // one line: "done", "fault: ...", "done, but ...: exit 5"
 };
 
 // fault / interrupted / bring-up failures keep their codes (4, 0, 1); a finished run is 5 when
 // any axis's feedback was missing beyond max_missing_share or a tuning axis that moved was
 // never identified.
-RunReport assess_run(const std::vector<AxisRunInput>& axes, double max_missing_share, int base_exit_code);
+RunReport assess_run(const std::vector<AxisRunInput>& axes, double max_missing_share,
+                     int base_exit_code);
 
 // The plugin's event lines (JSON, `time_s` since each axis's first sample, `time_ns` on the
 // host's clock) put on the host's time base: time_s = (time_ns - t0) s, the plugin's own value
