@@ -20,9 +20,14 @@ autoshaper_test(host_tests
     plugin_library_test.cpp
     config_test.cpp
     host_cycle_test.cpp
+    run_report_test.cpp
   LIBS autoshaper::host autoshaper::test_allocation_counter
   LABELS host)
 target_compile_definitions(host_tests PRIVATE ${_fake_defs})
+if(TARGET autoshaper_plugin)
+  target_compile_definitions(host_tests PRIVATE AUTOSHAPER_REAL_PLUGIN="$<TARGET_FILE:autoshaper_plugin>")
+  add_dependencies(host_tests autoshaper_plugin)
+endif()
 foreach(v ${_fake_variants})
   string(REPLACE "=" ";" kv ${v})
   list(GET kv 0 name)
@@ -31,7 +36,7 @@ endforeach()
 
 # The acceptance scenario with the real plugin (fails where it is not built).
 autoshaper_test(demo_acceptance_tests
-  SOURCES demo_acceptance_test.cpp
+  SOURCES demo_acceptance_test.cpp late_bus_test.cpp
   LIBS autoshaper::host
   LABELS "host;acceptance")
 target_compile_definitions(demo_acceptance_tests PRIVATE ${_fake_defs})

@@ -1,11 +1,13 @@
 // Test doubles of the plugin, one shared library per variant (FAKE_VARIANT):
-//   1 pass-through: a well-behaved ABI 1 plugin whose shaped target is the target;
+//   1 pass-through: a well-behaved ABI 1.0 plugin whose shaped target is the target; it counts
+//     the fresh measurements it gets (axis 0) and those whose time is not after the previous;
 //   2 wrong ABI: the entry answers only ABI major 2 (NULL for this host);
 //   3 lying table: the entry answers, but its table says major 2;
 //   4 no entry: a library without autoshaper_plugin_entry.
 // The pass-through refuses a configuration whose axis has a tolerance outside (0, 0.5].
 #define AUTOSHAPER_BUILDING_PLUGIN
 #include <cmath>
+#include <cstddef>
 #include <cstdio>
 #include <cstring>
 #include <new>
@@ -20,6 +22,9 @@ struct autoshaper_instance {
   bool active = false;
   double last[64] = {};
   std::uint64_t calls = 0;
+  std::uint64_t fresh = 0;         // fresh measurements of axis 0
+  std::uint64_t out_of_order = 0;  // ... whose timestamp was not after the previous one
+  std::int64_t last_time_ns = 0;
   bool event_pending = true;
 };
 
@@ -59,17 +64,24 @@ int deactivate(autoshaper_instance* i) {
   return AUTOSHAPER_OK;
 }
 int process(autoshaper_instance* i, std::uint32_t axis, std::int64_t, double target,
-            const autoshaper_measurement*, double* shaped) {
+            const autoshaper_measurement* m, double* shaped) {
   if (!i || !shaped) return AUTOSHAPER_INVALID_ARGUMENT;
   if (axis >= i->axes) return AUTOSHAPER_NO_SUCH_AXIS;
   if (!i->active) return AUTOSHAPER_WRONG_STATE;
+  if (axis == 0 && m && (m->flags & AUTOSHAPER_MEASUREMENT_FRESH)) {
+    if (i->fresh > 0 && m->timestamp_ns <= i->last_time_ns) ++i->out_of_order;
+    i->last_time_ns = m->timestamp_ns;
+    ++i->fresh;
+  }
   if (std::isfinite(target)) i->last[axis] = target;
   *shaped = i->last[axis];
   ++i->calls;
   return AUTOSHAPER_OK;
 }
 int status_json(autoshaper_instance* i, char* buffer, std::size_t size, std::size_t* needed) {
-  const std::string s = "{\"plugin\":\"fake\",\"calls\":" + std::to_string(i->calls) + "}";
+  const std::string s = "{\"plugin\":\"fake\",\"calls\":" + std::to_string(i->calls) +
+                        ",\"fresh\":" + std::to_string(i->fresh) +
+                        ",\"out_of_order\":" + std::to_string(i->out_of_order) + "}";
   if (needed) *needed = s.size() + 1;
   if (size < s.size() + 1) return AUTOSHAPER_BUFFER_TOO_SMALL;
   std::memcpy(buffer, s.c_str(), s.size() + 1);
@@ -93,8 +105,10 @@ std::uint32_t axis_count(const autoshaper_instance* i) { return i->axes; }
 [[maybe_unused]] autoshaper_plugin_api make_table(std::uint32_t major) {
   autoshaper_plugin_api t{};
   t.abi_major = major;
-  t.abi_minor = AUTOSHAPER_ABI_MINOR;
-  t.struct_size = sizeof(autoshaper_plugin_api);
+  // A plugin built against ABI 1.0: its table ends at axis_count (no process_measurements),
+  // so the host must hand it one measurement per cycle (the older hosts' way).
+  t.abi_minor = 0;
+  t.struct_size = static_cast<std::uint32_t>(offsetof(autoshaper_plugin_api, process_measurements));
   t.name = "fake";
   t.version = "0.0.1";
   t.create = create;
