@@ -202,6 +202,10 @@ TEST_F(IdentifyCommand, NoiseOnlyGivesNoConfidentEstimateAndExitCode3) {
   const auto j = nlohmann::json::parse(r.out);
   EXPECT_TRUE(j["modes"].empty());
   EXPECT_TRUE(j["recommended_shaper"].is_null());
+  // Nothing fitted: the plot is an empty frame, and the exit code still says why.
+  const CommandRun p = run_command(fmt::format("identify {} --plot {}", log.string(), (dir_ / "none.png").string()));
+  EXPECT_EQ(p.exit_code, 3) << p.err;
+  EXPECT_TRUE(fs::exists(dir_ / "none.png")) << p.err;
 }
 
 TEST_F(IdentifyCommand, AMissingNodeIsNamed) {

@@ -106,7 +106,8 @@ void render(const Figure& figure, const std::filesystem::path& output) {
                                   quoted(s.title)));
     }
     if (plots.empty()) {
-      script << "plot NaN notitle\n";
+      // An empty frame (gnuplot refuses to autoscale a plot with no points).
+      script << "set xrange [0:1]\nset yrange [0:1]\nplot NaN notitle\n";
       continue;
     }
     script << "plot ";
