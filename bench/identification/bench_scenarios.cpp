@@ -100,6 +100,8 @@ struct Match {
   double damping_error = 0.0;                   // relative
   double damping_error_abs = 0.0;
   double z_frequency = 0.0, z_damping = 0.0;
+  bool reported_band = false;  // the estimate says the mode moves (band_hz in the JSON)
+  bool design_covers = false;  // its frequency ± 3σ holds the truth's whole band
 };
 
 struct Run {
@@ -217,6 +219,8 @@ Run judge(const Command& c, const sc::NodeTruth& truth, const std::string& stder
     m.damping_error_abs = z - t.damping_ratio;
     m.z_frequency = fs_ > 0.0 ? (f - ft) / fs_ : INFINITY;
     m.z_damping = zs > 0.0 ? (z - t.damping_ratio) / zs : INFINITY;
+    m.reported_band = e.contains("band_hz");
+    m.design_covers = f - 3 * fs_ <= t.frequency_min_hz && f + 3 * fs_ >= t.frequency_max_hz;
     r.matches.push_back(m);
   }
   return r;
@@ -261,9 +265,13 @@ void print_table(const std::vector<Row>& rows, const Options& o, const std::stri
       }
       for (const Match& m : r.matches) {
         if (m.band_max_hz > 1.0001 * m.band_min_hz && band_note.empty()) {
-          band_note = fmt::format(
-              "one estimate ({:.2f} Hz) for a mode that moves over {:.2f}-{:.2f} Hz, no band",
-              m.estimate_hz, m.band_min_hz, m.band_max_hz);
+          band_note = m.reported_band
+                          ? fmt::format("band reported; ±3σ {} the truth's {:.2f}-{:.2f} Hz",
+                                        m.design_covers ? "covers" : "does not cover", m.band_min_hz,
+                                        m.band_max_hz)
+                          : fmt::format("one estimate ({:.2f} Hz) for a mode that moves over "
+                                        "{:.2f}-{:.2f} Hz, no band",
+                                        m.estimate_hz, m.band_min_hz, m.band_max_hz);
         }
         fe.push_back(100 * std::abs(m.frequency_error));
         ze.push_back(100 * std::abs(m.damping_error));

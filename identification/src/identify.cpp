@@ -782,6 +782,8 @@ struct PositionFit {
   double lo_hz = 0.0, hi_hz = 0.0, lo_std_hz = 0.0, hi_std_hz = 0.0;
   double position_lo = 0.0, position_hi = 0.0;
   double damping_ratio = 0.0, damping_ratio_std = 0.0;
+  double amplitude = 0.0;  // mean over the windows
+  double observed_lo_hz = 0.0, observed_hi_hz = 0.0;  // the windows' own extremes ∓ 2σ
 };
 
 std::optional<PositionFit> position_law(std::span<const double> position, std::span<const double> f,
@@ -827,6 +829,12 @@ std::optional<PositionFit> position_law(std::span<const double> position, std::s
   law.hi_hz = std::max(f1, f2);
   law.lo_std_hz = f1 <= f2 ? s1 : s2;
   law.hi_std_hz = f1 <= f2 ? s2 : s1;
+  law.observed_lo_hz = 1e300;
+  law.observed_hi_hz = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    law.observed_lo_hz = std::min(law.observed_lo_hz, f[i] - 2.0 * f_std[i]);
+    law.observed_hi_hz = std::max(law.observed_hi_hz, f[i] + 2.0 * f_std[i]);
+  }
   double wz = 0.0, szz = 0.0;
   for (std::size_t i = 0; i < n; ++i) {
     wz += 1.0 / (z_std[i] * z_std[i]);
@@ -935,6 +943,34 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
     }
     clusters.back().push_back(m);
   }
+  // A mode that moves along the travel by more than the clustering's 10 % splits in two
+  // clusters, one per end: neighbouring clusters (within 35 %) with no window in common are
+  // one mode when one line in position explains them both.
+  for (std::size_t c = 0; c + 1 < clusters.size();) {
+    auto& a = clusters[c];
+    auto& b = clusters[c + 1];
+    bool shared = false;
+    for (const Member& x : a)
+      for (const Member& y : b) shared |= x.window == y.window;
+    const bool near = std::log(b.front().mode->frequency_hz / a.back().mode->frequency_hz) < 0.35;
+    if (!shared && near) {
+      std::vector<double> x, f, fs, z, zs;
+      for (const auto* cl : {&a, &b})
+        for (const Member& m : *cl) {
+          x.push_back(estimates[m.window].fit.decay.rest_position);
+          f.push_back(m.mode->frequency_hz);
+          fs.push_back(m.mode->frequency_std_hz);
+          z.push_back(m.mode->damping_ratio);
+          zs.push_back(m.mode->damping_ratio_std);
+        }
+      if (position_law(x, f, fs, z, zs)) {
+        a.insert(a.end(), b.begin(), b.end());
+        clusters.erase(clusters.begin() + static_cast<std::ptrdiff_t>(c + 1));
+        continue;
+      }
+    }
+    ++c;
+  }
   std::vector<bool> consistent(estimates.size(), true);
   const double n_windows = static_cast<double>(estimates.size());
   // A window whose dominant mode is in a cluster most windows do not share is inconsistent.
@@ -963,7 +999,7 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
   for (auto& c : clusters) {
     {
       std::vector<double> x, f, fs, z, zs;
-      double weight = 0.0;
+      double weight = 0.0, amplitude = 0.0;
       for (const Member& m : c) {
         if (!consistent[m.window]) continue;
         x.push_back(estimates[m.window].fit.decay.rest_position);
@@ -972,8 +1008,10 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
         z.push_back(m.mode->damping_ratio);
         zs.push_back(m.mode->damping_ratio_std);
         weight += m.mode->contribution;
+        amplitude += m.mode->amplitude;
       }
       if (auto law = position_law(x, f, fs, z, zs)) {
+        law->amplitude = amplitude / static_cast<double>(x.size());
         laws.emplace_back(*law, weight);
         continue;
       }
@@ -1063,11 +1101,15 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
       e.band_hi_hz = law.hi_hz;
       e.band_lo_std_hz = law.lo_std_hz;
       e.band_hi_std_hz = law.hi_std_hz;
-      const double lo = law.lo_hz - 2.0 * law.lo_std_hz, hi = law.hi_hz + 2.0 * law.hi_std_hz;
+      // The design band holds the line's ends and every window's own estimate (a frequency
+      // that is not quite linear in position), each widened by 2σ.
+      const double lo = std::min(law.lo_hz - 2.0 * law.lo_std_hz, law.observed_lo_hz);
+      const double hi = std::max(law.hi_hz + 2.0 * law.hi_std_hz, law.observed_hi_hz);
       e.frequency_hz = std::sqrt(std::max(lo, 1e-9) * hi);
       e.frequency_std_hz = std::max(hi - e.frequency_hz, e.frequency_hz - lo) / 3.0;
       e.damping_ratio = law.damping_ratio;
       e.damping_ratio_std = law.damping_ratio_std;
+      e.amplitude = law.amplitude;
       const double w = kTwoPi * e.frequency_std_hz;
       e.covariance << w * w, 0.0, 0.0, e.damping_ratio_std * e.damping_ratio_std;
       e.contribution = total > 0.0 ? weight / total : 0.0;

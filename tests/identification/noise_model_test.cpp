@@ -327,3 +327,33 @@ TEST(Identify, WidensTheJointSigmaWhenWindowsScatterBeyondTheirOwnSigma) {
 
 }  // namespace
 }  // namespace autoshaper::identification
+
+namespace autoshaper::identification {
+namespace {
+
+// Moves back and forth between two ends of the travel whose frequencies differ by 15 %: the
+// frequency clusters split in two; they are one mode with a law, not a majority and a minority
+// (which would leave one end's frequency, confident, for the whole axis).
+TEST(Identify, TwoEndsOfTheTravelFifteenPercentApartAreOneModeWithABand) {
+  std::vector<FreeDecay> d;
+  for (int w = 0; w < 8; ++w) {
+    SynthOptions o;
+    o.duration_s = 1.5;
+    o.noise_std = 0.005;
+    o.rest_position = w % 2 ? 100.0 : 0.0;
+    o.start_s = 3.0 * w;
+    o.seed = 1200 + static_cast<std::uint64_t>(w);
+    d.push_back(synth_decay({{w % 2 ? 23.0 : 20.0, 0.02, 1.0, 0.3 * w}}, o));
+  }
+  const IdentificationResult r = identify_decays(d, IdentificationOptions{});
+  ASSERT_TRUE(r.confident()) << r.no_confidence_reason;
+  ASSERT_EQ(r.modes.size(), 1u);
+  const ModeEstimate& m = r.modes[0];
+  EXPECT_TRUE(m.position_dependent);
+  EXPECT_LE(m.frequency_hz - 3 * m.frequency_std_hz, 20.0);
+  EXPECT_GE(m.frequency_hz + 3 * m.frequency_std_hz, 23.0);
+  EXPECT_EQ(r.windows_used, 8u);
+}
+
+}  // namespace
+}  // namespace autoshaper::identification
