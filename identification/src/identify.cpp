@@ -902,11 +902,15 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
   result.moves = moves;
   for (const DecayEstimate& e : estimates)
     result.window_estimates.push_back({e.start_s, e.fit.decay.rest_position, e.modes, e.noise.order(), true});
-  auto finish_without = [&](std::string why) {
-    result.no_confidence_reason = std::move(why);
+  // The rejected windows into the result, in time order.
+  auto keep_rejections = [&] {
     result.windows_rejected = std::move(rejected);
     std::sort(result.windows_rejected.begin(), result.windows_rejected.end(),
               [](const RejectedWindow& a, const RejectedWindow& b) { return a.start_s < b.start_s; });
+  };
+  auto finish_without = [&](std::string why) {
+    result.no_confidence_reason = std::move(why);
+    keep_rejections();
     return result;
   };
   if (estimates.empty()) {
@@ -1131,9 +1135,7 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
     if (result.modes.size() > static_cast<std::size_t>(options.max_modes))
       result.modes.resize(static_cast<std::size_t>(options.max_modes));
     result.windows_used = n_consistent;
-    result.windows_rejected = std::move(rejected);
-    std::sort(result.windows_rejected.begin(), result.windows_rejected.end(),
-              [](const RejectedWindow& a, const RejectedWindow& b) { return a.start_s < b.start_s; });
+    keep_rejections();
     return result;
   }
   // Modes by total contribution, at most max_modes.
@@ -1216,9 +1218,7 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
           "one joint fit of {} windows was refused ({}): the modes are the windows' weighted "
           "means, σ from their scatter",
           sorted_views.size(), out.detail));
-      result.windows_rejected = std::move(rejected);
-      std::sort(result.windows_rejected.begin(), result.windows_rejected.end(),
-                [](const RejectedWindow& a, const RejectedWindow& b) { return a.start_s < b.start_s; });
+      keep_rejections();
       return result;
     }
   }
@@ -1258,9 +1258,7 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
         "a count (step {:.4g}); uncertainty widened ×{:.2f}",
         q, out.widening));
   }
-  result.windows_rejected = std::move(rejected);
-  std::sort(result.windows_rejected.begin(), result.windows_rejected.end(),
-            [](const RejectedWindow& a, const RejectedWindow& b) { return a.start_s < b.start_s; });
+  keep_rejections();
   return result;
 }
 
