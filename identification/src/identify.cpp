@@ -908,6 +908,13 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
     std::sort(result.windows_rejected.begin(), result.windows_rejected.end(),
               [](const RejectedWindow& a, const RejectedWindow& b) { return a.start_s < b.start_s; });
   };
+  // Without one joint model, the plots show each kept window with its own fit.
+  auto own_fits = [&] {
+    result.fits.clear();
+    for (std::size_t w = 0; w < estimates.size(); ++w)
+      if (result.window_estimates[w].consistent && !estimates[w].fit.decay.time_s.empty())
+        result.fits.push_back(estimates[w].fit);
+  };
   auto finish_without = [&](std::string why) {
     result.no_confidence_reason = std::move(why);
     keep_rejections();
@@ -1135,6 +1142,7 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
     if (result.modes.size() > static_cast<std::size_t>(options.max_modes))
       result.modes.resize(static_cast<std::size_t>(options.max_modes));
     result.windows_used = n_consistent;
+    own_fits();
     keep_rejections();
     return result;
   }
@@ -1192,7 +1200,7 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
   if (out.reason && out.model_mismatch && n_consistent >= 3) {
     // The windows agree mode by mode but one set of (ω, ζ) does not explain them all: the mode
     // changes a little from move to move. Each mode from its windows, σ from their scatter.
-    result.fits.clear();
+    own_fits();
     for (std::size_t i = 0; i < joint_init.size(); ++i) {
       const double f0 = joint_init[i].natural_frequency_rad_s / kTwoPi;
       if (strongest && i >= joint_init.size() - strongest->disturbances.size()) break;

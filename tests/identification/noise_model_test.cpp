@@ -353,6 +353,10 @@ TEST(Identify, TwoEndsOfTheTravelFifteenPercentApartAreOneModeWithABand) {
   EXPECT_LE(m.frequency_hz - 3 * m.frequency_std_hz, 20.0);
   EXPECT_GE(m.frequency_hz + 3 * m.frequency_std_hz, 23.0);
   EXPECT_EQ(r.windows_used, 8u);
+  // No joint model: the plots get each kept window with its own fit.
+  ASSERT_FALSE(r.fits.empty());
+  EXPECT_FALSE(r.fits[0].modes.empty());
+  EXPECT_FALSE(r.fits[0].decay.time_s.empty());
 }
 
 }  // namespace
