@@ -58,7 +58,8 @@ void SyncTimeline::on_sync(double time_s, std::optional<std::uint8_t> counter) {
     if (counter && last_counter_) {
       // CiA 301 counter: 1..N, then 1 again (N = the overflow value, learnt as the largest seen).
       int d = static_cast<int>(*counter) - static_cast<int>(*last_counter_);
-      if (d <= 0) d += std::max<int>(max_counter_, *last_counter_);
+      // The same value twice (a repeated frame) is counted by order, not as a whole wrap.
+      if (d < 0) d += std::max<int>(max_counter_, *last_counter_);
       if (d > 0) steps = static_cast<std::uint64_t>(d);
     } else if (locked_) {
       // Without a counter, SYNCs are counted by their order, and a gap counts as missing SYNCs

@@ -1182,6 +1182,7 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
   const DecayEstimate* strongest = nullptr;
   for (std::size_t w : sorted_used)
     if (!strongest || estimates[w].f_statistic > strongest->f_statistic) strongest = &estimates[w];
+  const std::size_t joint_modes = joint_init.size();  // the disturbances follow them
   if (strongest)
     for (const Disturbance& d : strongest->disturbances) joint_init.push_back(d.mode);
   Outcome out = fit_with_noise(sorted_views, joint_init, ctx);
@@ -1201,9 +1202,8 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
     // The windows agree mode by mode but one set of (ω, ζ) does not explain them all: the mode
     // changes a little from move to move. Each mode from its windows, σ from their scatter.
     own_fits();
-    for (std::size_t i = 0; i < joint_init.size(); ++i) {
+    for (std::size_t i = 0; i < joint_modes; ++i) {
       const double f0 = joint_init[i].natural_frequency_rad_s / kTwoPi;
-      if (strongest && i >= joint_init.size() - strongest->disturbances.size()) break;
       std::pair<double, double> r{1.0, 1.0};
       if (auto e = combine_windows(estimates, consistent, f0, 3, &r)) {
         result.modes.push_back(*e);

@@ -112,6 +112,14 @@ TEST(SyncTimeline, CountsMissingSyncsFromTheCounterAcrossItsWrap) {
   EXPECT_EQ(timeline.stats().missing_syncs, 500u / 37 + (500 % 37 > 20 ? 1 : 0));
 }
 
+TEST(SyncTimeline, ARepeatedCounterValueIsOneSyncNotAWrap) {
+  SyncTimeline timeline;
+  for (std::uint8_t c = 1; c <= 10; ++c) timeline.on_sync(1e-3 * c, c);
+  timeline.on_sync(0.0105, 10);  // the same SYNC frame twice
+  EXPECT_EQ(timeline.latest_index(), 10u);
+  EXPECT_EQ(timeline.stats().missing_syncs, 0u);
+}
+
 TEST(SyncTimeline, CountsAStallOfTheMasterFromTheTimeGap) {
   SyncTimeline timeline;
   for (int k = 0; k < 100; ++k) timeline.on_sync(1e-3 * k);
