@@ -73,17 +73,27 @@ FlexiblePlant::FlexiblePlant(PlantOptions options) : period_s_(options.cycle_per
   reset(options.initial_position);
 }
 
-void FlexiblePlant::discretize(Mode& mode) const {
-  const double w = kTwoPi * mode.truth.frequency_hz;
-  const double z = mode.truth.damping_ratio;
-  // Augmented state [x, ẋ, u, u̇]: ẍ = -ω²x - 2ζωẋ + ω²u, u̇ constant over the cycle.
+namespace {
+
+// The exact transition over dt of one mode driven by a target ramp: [x, ẋ] from the state, the
+// held target's Γ0 and the ramp rate's Γ1 (augmented state [x, ẋ, u, u̇]:
+// ẍ = -ω²x - 2ζωẋ + ω²u, u̇ constant over dt).
+Eigen::Matrix4d transition(const ModeTruth& truth, double dt) noexcept {
+  const double w = kTwoPi * truth.frequency_hz;
+  const double z = truth.damping_ratio;
   Eigen::Matrix4d m = Eigen::Matrix4d::Zero();
   m(0, 1) = 1.0;
   m(1, 0) = -w * w;
   m(1, 1) = -2.0 * z * w;
   m(1, 2) = w * w;
   m(2, 3) = 1.0;
-  const Eigen::Matrix4d e = (m * period_s_).exp();
+  return (m * dt).exp();
+}
+
+}  // namespace
+
+void FlexiblePlant::discretize(Mode& mode) const {
+  const Eigen::Matrix4d e = transition(mode.truth, period_s_);
   for (int r = 0; r < 2; ++r) {
     mode.phi[r][0] = e(r, 0);
     mode.phi[r][1] = e(r, 1);
@@ -107,6 +117,23 @@ double FlexiblePlant::step(double target) noexcept {
   }
   previous_target_ = target;
   ++steps_;
+  return position();
+}
+
+double FlexiblePlant::step_for(double target, double duration_s) noexcept {
+  if (!(duration_s > 0.0)) return position();
+  const double u0 = previous_target_;
+  const double du_dt = (target - u0) / duration_s;
+  for (Mode& m : modes_) {
+    const Eigen::Matrix4d e = transition(m.truth, duration_s);  // as step(), for this duration
+    const double d = m.x - u0;
+    const double nd = e(0, 0) * d + e(0, 1) * m.v + e(0, 3) * du_dt;
+    const double nv = e(1, 0) * d + e(1, 1) * m.v + e(1, 3) * du_dt;
+    m.x = u0 + nd;
+    m.v = nv;
+  }
+  previous_target_ = target;
+  extra_time_s_ += duration_s;
   return position();
 }
 

@@ -14,6 +14,9 @@
 #include "autoshaper/host/lockstep_channel.hpp"
 #include "autoshaper/host/plugin_library.hpp"
 #include "autoshaper/host/virtual_axis.hpp"
+#include "autoshaper/shaping/designs.hpp"
+#include "autoshaper/shaping/discretization.hpp"
+#include "autoshaper/shaping/sensitivity.hpp"
 
 namespace autoshaper::host {
 namespace {
@@ -28,9 +31,11 @@ struct Bench {
   can_io::InProcessEndpoint& drive_end = bus.add_endpoint("drives");
   LockstepChannel host_ch{host_end, *clock, kLockstepMarkerHost, kLockstepMarkerDrives};
   LockstepChannel drive_ch{drive_end, *clock, kLockstepMarkerDrives, kLockstepMarkerHost};
-  explicit Bench(const std::string& host_settings = "{}", const char* plugin_path = FAKE_PLUGIN_PASSTHROUGH)
-      : config(parse_host_config(R"({"host":)" + host_settings +
-                                 R"(,"axes":[{"node_id":1,"counts_per_unit":1000},{"node_id":2,"counts_per_unit":1000}]})")),
+  // axis1_settings: more of axis 1's plugin configuration (JSON members, with a leading comma).
+  explicit Bench(const std::string& host_settings = "{}", const char* plugin_path = FAKE_PLUGIN_PASSTHROUGH,
+                 const std::string& axis1_settings = "")
+      : config(parse_host_config(R"({"host":)" + host_settings + R"(,"axes":[{"node_id":1,"counts_per_unit":1000)" +
+                                 axis1_settings + R"(},{"node_id":2,"counts_per_unit":1000}]})")),
         lib(plugin_path) {}
   HostConfig config;
   PluginLibrary lib;
@@ -230,6 +235,72 @@ TEST(Demo, WithAPassThroughPluginTheAutoshaperColumnIsTheUnshapedOne) {
   EXPECT_NE(j.find("\"payload_change_move\": 2"), std::string::npos);
   EXPECT_NE(j.find("\"fixed_zvd_residual_vibration_percent\""), std::string::npos);
 }
+
+// The virtual axis's measure of each move's residual vibration, which the vcan late-bus test
+// (tests/vcan/host-faults/late-bus) compares two runs of one program by. Axis 1 (4 Hz, ζ 0.02)
+// makes three 10 mm moves 1.75 s apart, so each inherits ringing from the one before.
+std::vector<MoveResidual> three_moves(Bench& b) {
+  b.activate_and_bring_up();
+  EXPECT_TRUE(b.host.master().all_enabled()) << b.host.master().bring_up_error(0);
+  const MoveProgram program = parse_program(R"({"start_delay_s":0.1,"axes":[
+      {"node_id":1,"moves":[{"to":10,"velocity":100,"acceleration":2000,"dwell_s":1.6},
+                            {"to":0,"velocity":100,"acceleration":2000,"dwell_s":1.6},
+                            {"to":10,"velocity":100,"acceleration":2000,"dwell_s":1.6}]}]})");
+  b.host.start_program(program);
+  std::vector<MoveResidual> out;
+  for (int k = 0; k < 8000 && !b.host.program_finished(); ++k) {
+    b.turn();
+    if (auto r = b.a1.take_move_residual()) out.push_back(*r);
+  }
+  for (int k = 0; k < 2000 && out.size() < 3; ++k) {
+    b.turn();
+    if (auto r = b.a1.take_move_residual()) out.push_back(*r);
+  }
+  return out;
+}
+
+TEST(VirtualAxis, MeasuresWhatEachMoveCausesNotWhatItInherited) {
+  Bench b;  // pass-through: every move unshaped
+  const auto r = three_moves(b);
+  ASSERT_EQ(r.size(), 3u);
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_EQ(r[static_cast<std::size_t>(k)].move, k + 1);
+    EXPECT_EQ(r[static_cast<std::size_t>(k)].vibration.samples, 1000u);  // 1 s at 1 ms
+  }
+  // A 10 mm trapezoid (50 ms ramps) at 4 Hz rings with millimetres; the moves are alike, so
+  // with the inherited ringing taken out their residuals agree. Move 2's window still holds
+  // move 1's ringing at e^(-ζω·1.75 s) = 42 % of its start: without the copy, it would differ.
+  EXPECT_GT(r[0].vibration.rms, 0.1);
+  EXPECT_NEAR(r[1].vibration.rms / r[0].vibration.rms, 1.0, 0.01);
+  EXPECT_NEAR(r[2].vibration.rms / r[0].vibration.rms, 1.0, 0.01);
+}
+
+#ifdef AUTOSHAPER_REAL_PLUGIN
+TEST(VirtualAxis, AShapedRunOverAnUnshapedOneIsTheShapersVibrationAtTheTrueMode) {
+  Bench unshaped;
+  const auto u = three_moves(unshaped);
+  // A ZV designed 10 % above the true mode, fixed (no identification): its V at the true mode
+  // (the seed's (12), closed form) is what the measure must give, move by move.
+  Bench shaped("{}", AUTOSHAPER_REAL_PLUGIN,
+               R"(,"mode":"fixed","initial_shaper":{"type":"zv","frequency_hz":4.4,"damping_ratio":0.02})");
+  const auto s = three_moves(shaped);
+  ASSERT_EQ(u.size(), 3u);
+  ASSERT_EQ(s.size(), 3u);
+  const auto design = shaping::Mode::from_hz(4.4, 0.02);
+  shaping::DiscretizationOptions on_cycle;
+  on_cycle.design_modes = {design};
+  const shaping::Shaper zv = shaping::discretize(shaping::zv_shaper(design), 0.001, on_cycle);
+  const shaping::Mode plant = shaping::Mode::from_hz(4.0, 0.02);
+  // V compares with an impulse's ringing at the last impulse t_N; both runs are measured at
+  // the same instants, which is V·e^(ζω t_N). The RMS of a decaying sinusoid over a window
+  // depends a little on its phase (of the order of ζ): 3 %.
+  const double v = shaping::residual_vibration(zv, plant) *
+                   std::exp(plant.damping_ratio * plant.natural_frequency_rad_s * zv.duration_s());
+  ASSERT_GT(v, 0.1);
+  for (std::size_t k = 0; k < 3; ++k)
+    EXPECT_NEAR(s[k].vibration.rms / u[k].vibration.rms, v, 0.03 * v) << "move " << k + 1;
+}
+#endif
 
 }  // namespace
 }  // namespace autoshaper::host

@@ -52,6 +52,30 @@ TEST(FlexiblePlant, FirstOrderHoldMatchesFineStepIntegration) {
   EXPECT_LT(max_err, 1e-9 * max_pos);
 }
 
+// A virtual axis whose SYNCs come irregularly advances its plant by each gap (step_for):
+// against RK4 on the same targets, with gaps of 0.3 to 2.7 periods and held segments.
+TEST(FlexiblePlant, StepForAnyDurationMatchesFineStepIntegration) {
+  PlantOptions o;
+  o.modes = {ModeSpec{7.0, 0.03, 1.0}};
+  o.cycle_period_s = 0.004;
+  FlexiblePlant plant(o);
+  Rk4Mode ref{2 * kPi * 7.0, 0.03};
+  double u = 0.0;
+  const double gaps[] = {0.3, 1.0, 2.7, 0.9, 1.6};
+  for (int k = 0; k < 200; ++k) {
+    const double dt = gaps[k % 5] * o.cycle_period_s;
+    const double next = k < 60 ? 0.1 * k : (k % 7 == 0 ? u : 6.0);  // a ramp, holds, a step
+    const double y = plant.step_for(next, dt);
+    ref.advance(u, next, dt, 400);
+    u = next;
+    ASSERT_NEAR(y, ref.x, 1e-9) << "step " << k;
+  }
+  // One period by step_for is the fixed step.
+  FlexiblePlant a(o), b(o);
+  for (int k = 0; k < 50; ++k) EXPECT_NEAR(a.step(0.2 * k), b.step_for(0.2 * k, o.cycle_period_s), 1e-12);
+  EXPECT_NEAR(a.time_s(), b.time_s(), 1e-12);
+}
+
 TEST(FlexiblePlant, StepResponseOvershootFollowsDamping) {
   for (double zeta : {0.0, 0.02, 0.1, 0.3}) {
     PlantOptions o;

@@ -70,6 +70,7 @@ void add_virtual_axis_command(CLI::App& app, Runner& run) {
     int node = 1;
     std::vector<std::string> modes, drifts;
     double counts_per_unit = 1000.0, noise_counts = 0.0, cycle_period_s = 0.001, duration_s = 0.0;
+    std::vector<double> residual_window{0.6, 1.0};
     std::uint64_t seed = 1;
   };
   auto o = std::make_shared<Opts>();
@@ -82,6 +83,12 @@ void add_virtual_axis_command(CLI::App& app, Runner& run) {
   cmd->add_option("--noise-counts", o->noise_counts, "Gaussian encoder noise sigma, counts (default 0)");
   cmd->add_option("--cycle-period", o->cycle_period_s, "SYNC period the plant steps by, s (default 0.001)");
   cmd->add_option("--seed", o->seed, "noise generator seed");
+  cmd->add_option("--residual-window", o->residual_window,
+                  "DELAY_S,LENGTH_S: where each move's residual vibration is measured (from the\n"
+                  "simulated truth, what earlier moves still ring taken out), in seconds after the\n"
+                  "move's start; printed as 'node N: move K residual ...' (default 0.6,1.0)")
+      ->delimiter(',')
+      ->expected(2);
   cmd->add_option("--duration", o->duration_s, "stop after this many seconds (default: until Ctrl-C)");
   cmd->callback([o, &run] {
     run = [o] {
@@ -94,6 +101,10 @@ void add_virtual_axis_command(CLI::App& app, Runner& run) {
       vo.encoder = sim::EncoderOptions{require_positive("--counts-per-unit", o->counts_per_unit),
                                        o->noise_counts, o->seed};
       for (const auto& d : o->drifts) vo.drifts.push_back(sim::parse_drift(d));
+      vo.residual_window.delay_s = require_finite("--residual-window delay", o->residual_window[0]);
+      if (vo.residual_window.delay_s < 0.0)
+        throw UsageError(fmt::format("--residual-window delay must be >= 0, got {}", vo.residual_window.delay_s));
+      vo.residual_window.length_s = require_positive("--residual-window length", o->residual_window[1]);
       host::VirtualAxis axis(vo);  // validates (shaping::InvalidArgument -> exit 2)
       can_io::SocketCanChannel channel(o->iface);
       host::VirtualAxisRunner runner(channel, {&axis});
@@ -118,6 +129,12 @@ void add_virtual_axis_command(CLI::App& app, Runner& run) {
           moves = axis.moves();
           std::cout << truth_line(axis) << std::endl;
         }
+        if (const auto r = axis.take_move_residual())
+          std::cout << fmt::format("node {}: move {} residual vibration rms {:.6g} units, peak-to-peak {:.6g} "
+                                   "({:g}-{:g} s after its start)",
+                                   o->node, r->move, r->vibration.rms, r->vibration.peak_to_peak,
+                                   vo.residual_window.delay_s, vo.residual_window.delay_s + vo.residual_window.length_s)
+                    << std::endl;
         if (o->duration_s > 0 &&
             std::chrono::steady_clock::now() - start > std::chrono::duration<double>(o->duration_s))
           break;

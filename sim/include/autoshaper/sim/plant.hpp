@@ -48,11 +48,15 @@ class FlexiblePlant {
   // Advances one cycle: the target moves linearly from the previous one to `target`; returns
   // the load position at the end of the cycle. Allocates nothing.
   double step(double target) noexcept;
+  // The same over any duration > 0 (a cycle that came early or late): the target moves
+  // linearly from the previous one to `target` over `duration_s`. Computes the transition for
+  // that duration (a 4×4 matrix exponential per mode); allocates nothing.
+  double step_for(double target, double duration_s) noexcept;
 
   double position() const noexcept;
   double velocity() const noexcept;
   double target() const noexcept { return previous_target_; }
-  double time_s() const noexcept { return static_cast<double>(steps_) * period_s_; }
+  double time_s() const noexcept { return static_cast<double>(steps_) * period_s_ + extra_time_s_; }
   std::uint64_t steps() const noexcept { return steps_; }
   double cycle_period_s() const noexcept { return period_s_; }
 
@@ -83,6 +87,7 @@ class FlexiblePlant {
   double period_s_;
   double previous_target_ = 0.0;
   std::uint64_t steps_ = 0;
+  double extra_time_s_ = 0.0;  // advanced by step_for()
 };
 
 // An incremental encoder on the load: counts = round(y · counts_per_unit + N(0, σ²)), with a

@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -15,6 +16,7 @@
 #include "autoshaper/can_io/cia402_drive.hpp"
 #include "autoshaper/sim/drift.hpp"
 #include "autoshaper/sim/plant.hpp"
+#include "autoshaper/sim/residual.hpp"
 
 namespace autoshaper::host {
 
@@ -23,6 +25,18 @@ struct VirtualAxisOptions {
   sim::PlantOptions plant;            // in user units; the cycle is the plant's step
   sim::EncoderOptions encoder;        // counts_per_unit also converts the target
   std::vector<sim::FrequencyDrift> drifts;  // "at move" counts moves from the target stream
+  // Where each move's residual vibration is measured, in seconds after the move's start (the
+  // first cycle its target changed): the same instants for a shaped and an unshaped run of one
+  // program, so that two runs can be compared move by move (sim/residual.hpp).
+  sim::ResidualWindow residual_window;
+};
+
+// The residual vibration one move caused at the load, from the simulated truth (no encoder
+// noise): the RMS over the window of the load position minus the end position, with what
+// earlier moves still ring taken out (a copy of the machine left to ring with the target held).
+struct MoveResidual {
+  int move = 0;  // 1-based, as the drift schedule counts
+  sim::ResidualVibration vibration;
 };
 
 class VirtualAxis {
@@ -43,9 +57,20 @@ class VirtualAxis {
   // what a check for jumps at the machine looks at.
   std::int32_t last_setpoint_counts() const { return last_setpoint_; }
   std::uint64_t plant_steps() const { return plant_steps_; }
+  // The residual vibration of a move, once, when its window is over; nothing for a move that
+  // the next one cut short.
+  std::optional<MoveResidual> take_move_residual() { return std::exchange(residual_, std::nullopt); }
+  // The bus time of the SYNC about to be handled (its receive timestamp). The machine runs in
+  // real time, whatever the host does: the plant advances by the time between SYNCs, the
+  // set-point held where a SYNC came late (as a CSP drive holds its last target), so that each
+  // position it reports belongs to its SYNC's time. SYNCs one period apart, as in simulated
+  // time, step it by exactly one period each.
+  void on_sync_time(std::chrono::nanoseconds bus_time) noexcept { sync_time_ = bus_time; }
 
  private:
   std::int32_t step(std::int32_t target_counts);
+  double advance(double target, std::chrono::nanoseconds since_previous_sync);
+  void measure(double target, double response);
 
   VirtualAxisOptions options_;
   sim::FlexiblePlant plant_;
@@ -55,6 +80,16 @@ class VirtualAxis {
   bool truth_changed_ = false;
   std::int32_t last_setpoint_ = 0;
   std::uint64_t plant_steps_ = 0;
+  std::chrono::nanoseconds sync_time_{0}, last_sync_time_{0};
+  bool stepped_ = false;
+  // The move being measured: a freely ringing copy of the machine from its start, the meter,
+  // and the time since the start.
+  std::unique_ptr<sim::FlexiblePlant> ringing_;
+  double previous_target_ = 0.0, held_target_ = 0.0, window_target_ = 0.0;
+  sim::ResidualMeter meter_;
+  std::chrono::nanoseconds time_in_move_{0};
+  bool window_open_ = false;
+  std::optional<MoveResidual> residual_;
   can_io::Cia402Drive drive_;
 };
 
