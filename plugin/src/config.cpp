@@ -110,7 +110,7 @@ shaping::Shaper parse_shaper(const json& j, const std::string& path,
         impulses.push_back({number(list[i]["time_s"], join(ip, "time_s")),
                             number(list[i]["amplitude"], join(ip, "amplitude"))});
       }
-      return shaping::Shaper("configured", std::move(impulses));
+      return shaping::Shaper("configured", std::move(impulses));  // limits: check_limits()
     }
     reject_unknown(j, path, {"type", "frequency_hz", "damping_ratio"});
     if (!j.contains("type") || !j.contains("frequency_hz"))
@@ -138,12 +138,28 @@ shaping::Shaper parse_shaper(const json& j, const std::string& path,
   }
 }
 
+// Empty when `shaper` keeps the axis's amplitude and step-overshoot limits, else why not.
+std::string shaper_limit_violation(const shaping::Shaper& shaper, const AxisConfig& a) {
+  double sum = 0.0;
+  for (std::size_t i = 0; i < shaper.impulses().size(); ++i) {
+    const double amp = shaper.impulses()[i].amplitude;
+    if (!(std::abs(amp) <= a.max_impulse_amplitude))
+      return fmt::format("impulse {} has amplitude {}, beyond max_impulse_amplitude ({})", i, amp,
+                         a.max_impulse_amplitude);
+    sum += amp;
+    if (!(sum >= -a.max_step_overshoot && sum <= 1.0 + a.max_step_overshoot))
+      return fmt::format("a unit step reaches {} after impulse {}, beyond max_step_overshoot ({})",
+                         sum, i, a.max_step_overshoot);
+  }
+  return {};
+}
+
 AxisConfig parse_axis(const json& j, const std::string& path, std::size_t index) {
   require_object(j, path);
   reject_unknown(j, path,
                  {"name", "node_id", "counts_per_unit", "signal", "initial_shaper", "tolerance",
                   "bounds", "mode", "drift_margin", "swap", "verification", "identification",
-                  "target_resolution"});
+                  "target_resolution", "max_impulse_amplitude", "max_step_overshoot"});
   AxisConfig a;
   a.name = fmt::format("axis{}", index);
   if (j.contains("name")) a.name = read_string(j["name"], join(path, "name"));
@@ -157,6 +173,8 @@ AxisConfig parse_axis(const json& j, const std::string& path, std::size_t index)
     else if (s == "following_error") a.signal = SignalKind::following_error;
     else fail(join(path, "signal"), fmt::format("must be position or following_error, got \"{}\"", s));
   }
+  read_number(j, path, "max_impulse_amplitude", a.max_impulse_amplitude, 1.0, true, 100.0);
+  read_number(j, path, "max_step_overshoot", a.max_step_overshoot, 0.0, true, 100.0);
   if (j.contains("initial_shaper")) {
     shaping::Shaper s = parse_shaper(j["initial_shaper"], join(path, "initial_shaper"),
                                      &a.initial_shaper_modes);
@@ -215,6 +233,10 @@ AxisConfig parse_axis(const json& j, const std::string& path, std::size_t index)
       fail(join(p, "window_s"), fmt::format("must be > min_window_s ({})",
                                             a.identification.min_window_s));
   }
+  if (a.initial_shaper) {
+    const std::string why = shaper_limit_violation(*a.initial_shaper, a);
+    if (!why.empty()) fail(join(path, "initial_shaper"), why);
+  }
   if (a.initial_shaper && a.initial_shaper->duration_s() > a.bounds.duration_max_s)
     fail(join(path, "initial_shaper"),
          fmt::format("lasts {} s, longer than bounds.duration_max_s ({} s)",
@@ -247,7 +269,7 @@ PluginConfig parse_document(const json& root) {
   if (static_cast<double>(c.ring_capacity) * 64.0 * static_cast<double>(c.axes.size()) > 1073741824.0)
     fail("ring_capacity", fmt::format("{} samples × {} axes would take more than 1 GiB",
                                       c.ring_capacity, c.axes.size()));
-  read_number(root, "", "worker_period_s", c.worker_period_s, 0.0, false, 1.0);
+  read_number(root, "", "worker_period_s", c.worker_period_s, kMinWorkerPeriodS, true, 1.0);
   if (root.contains("event_capacity")) {
     int v = 0;
     read_int(root, "", "event_capacity", v, 16, 1 << 20);
@@ -282,8 +304,8 @@ bool PluginConfig::is_valid(std::string* error) const {
   if (axes.empty() || axes.size() > 256) return bad("axes: must hold 1 to 256 axes");
   if (ring_capacity < 64 || (ring_capacity & (ring_capacity - 1)) != 0)
     return bad("ring_capacity: must be a power of two >= 64");
-  if (!(worker_period_s > 0.0 && worker_period_s <= 1.0))
-    return bad("worker_period_s: must be in (0, 1]");
+  if (!(worker_period_s >= kMinWorkerPeriodS && worker_period_s <= 1.0))
+    return bad(fmt::format("worker_period_s: must be in [{}, 1]", kMinWorkerPeriodS));
   for (std::size_t i = 0; i < axes.size(); ++i) {
     const AxisConfig& a = axes[i];
     const std::string p = fmt::format("axes[{}]", i);
@@ -297,6 +319,12 @@ bool PluginConfig::is_valid(std::string* error) const {
     if (!(a.bounds.duration_max_s > 0.0 && a.bounds.duration_max_s <= 10.0))
       return bad(p + ".bounds.duration_max_s: must be in (0, 10]");
     if (!(a.bounds.max_change_ratio > 0.0)) return bad(p + ".bounds.max_change_ratio: must be > 0");
+    if (!(a.max_impulse_amplitude >= 1.0) || !(a.max_step_overshoot >= 0.0))
+      return bad(p + ".max_impulse_amplitude: must be >= 1 (max_step_overshoot >= 0)");
+    if (a.initial_shaper) {
+      const std::string why = shaper_limit_violation(*a.initial_shaper, a);
+      if (!why.empty()) return bad(p + ".initial_shaper: " + why);
+    }
     if (!(a.drift_margin >= 0.0 && a.drift_margin <= 1.0))
       return bad(p + ".drift_margin: must be in [0, 1]");
     if (!(a.identification.window_s > a.identification.min_window_s &&

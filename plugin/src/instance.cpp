@@ -35,6 +35,39 @@ Result Instance::activate(double cycle_period_s, std::string* error, bool start_
                   fmt::format("axes[{}].bounds.frequency_min_hz: {} Hz is above 0.45 × the "
                               "cycle rate ({} Hz)", i, config_.axes[i].bounds.frequency_min_hz,
                               1.0 / cycle_period_s));
+  for (std::size_t i = 0; i < config_.axes.size(); ++i) {
+    const AxisConfig& a = config_.axes[i];
+    const double nyquist_hz = 0.5 / cycle_period_s;
+    for (const shaping::Mode& m : a.initial_shaper_modes)
+      if (m.frequency_hz() >= nyquist_hz)
+        return fail(Result::invalid_argument,
+                    fmt::format("axes[{}].initial_shaper.frequency_hz: {} Hz is at or above the "
+                                "Nyquist frequency of the {} s cycle ({} Hz)",
+                                i, m.frequency_hz(), cycle_period_s, nyquist_hz));
+  }
+  // What activate reserves, counted before anything is allocated: the identification window
+  // (two doubles a cycle), the ring and the shaper history of every axis.
+  double reserved_bytes = 0.0, largest_window_bytes = 0.0;
+  std::size_t largest_window_axis = 0;
+  for (std::size_t i = 0; i < config_.axes.size(); ++i) {
+    const AxisConfig& a = config_.axes[i];
+    const double window = (a.identification.window_s / cycle_period_s + 64.0) * 2.0 * sizeof(double);
+    const double history = (a.bounds.duration_max_s / cycle_period_s + 4.0) * 2.0 * sizeof(double);
+    reserved_bytes += window + history + static_cast<double>(config_.ring_capacity) * sizeof(Sample);
+    if (window > largest_window_bytes) {
+      largest_window_bytes = window;
+      largest_window_axis = i;
+    }
+  }
+  if (reserved_bytes > kMaxReservedBytes)
+    return fail(Result::invalid_argument,
+                fmt::format("axes[{}].identification.window_s: {} axes at a {} s cycle would "
+                            "reserve {:.0f} MiB (this axis's window alone {:.0f} MiB), more than "
+                            "the {:.0f} MiB limit; shorten window_s or ring_capacity, or use "
+                            "fewer axes",
+                            largest_window_axis, config_.axes.size(), cycle_period_s,
+                            reserved_bytes / 1048576.0, largest_window_bytes / 1048576.0,
+                            kMaxReservedBytes / 1048576.0));
   {
     std::lock_guard lock(tuner_mutex_);
     std::vector<std::unique_ptr<AxisRt>> fresh(tuners_.size());

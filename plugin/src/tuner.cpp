@@ -62,7 +62,11 @@ AxisTuner::AxisTuner(AxisConfig config, std::size_t axis_index, EventLog& events
 AxisTuner::~AxisTuner() = default;
 
 double AxisTuner::time_s(std::int64_t ns) const {
-  return 1e-9 * static_cast<double>(ns - t0_ns_);
+  // Any two int64 stamps: their difference can overflow int64 (UB), not double.
+  std::int64_t d = 0;
+  if (__builtin_sub_overflow(ns, t0_ns_, &d))
+    return 1e-9 * (static_cast<double>(ns) - static_cast<double>(t0_ns_));
+  return 1e-9 * static_cast<double>(d);
 }
 
 void AxisTuner::log(const std::string& event, nlohmann::json fields) {

@@ -170,5 +170,31 @@ TEST(PluginConfig, HostileInputIsRefusedWithoutCrashing) {
   EXPECT_GE(accepted, 1u);  // the untruncated original
 }
 
+// Issue 15 row 3: amplitudes 1e6 and -999999 sum to 1 and were accepted (a 1-count step
+// became a 1e6-count target); row 13: a 1 ns worker period burnt a quarter of a core.
+TEST(PluginConfig, ImpulseAmplitudesTheStepOvershootAndTheWorkerPeriodAreBounded) {
+  EXPECT_EQ(error_of(R"({"axes": [{"node_id": 1, "initial_shaper": {"impulses": [
+      {"time_s": 0, "amplitude": 1e6}, {"time_s": 0.01, "amplitude": -999999}]}}]})"),
+            "axes[0].initial_shaper: impulse 0 has amplitude 1000000, beyond "
+            "max_impulse_amplitude (2)");
+  EXPECT_EQ(error_of(R"({"axes": [{"node_id": 1, "max_step_overshoot": 0.2, "initial_shaper":
+      {"impulses": [{"time_s": 0, "amplitude": 1.5}, {"time_s": 0.01, "amplitude": -0.5}]}}]})"),
+            "axes[0].initial_shaper: a unit step reaches 1.5 after impulse 0, beyond "
+            "max_step_overshoot (0.2)");
+  EXPECT_EQ(error_of(R"({"axes": [{"node_id": 1, "max_impulse_amplitude": 0.5}]})"),
+            "axes[0].max_impulse_amplitude: must be >= 1, got 0.5");
+  EXPECT_EQ(error_of(R"({"axes": [{"node_id": 1}], "worker_period_s": 1e-9})"),
+            "worker_period_s: must be >= 0.0001, got 1e-09");
+  // A specified-negative shaper within the bounds still loads.
+  std::string error;
+  const auto c = parse_config(R"({"axes": [{"node_id": 1, "initial_shaper": {"impulses": [
+      {"time_s": 0, "amplitude": 1.0}, {"time_s": 0.05, "amplitude": -1.0},
+      {"time_s": 0.1, "amplitude": 1.0}]}}]})", &error);
+  EXPECT_TRUE(c.has_value()) << error;
+  PluginConfig bad = *c;
+  bad.axes[0].max_impulse_amplitude = 0.9;
+  EXPECT_FALSE(bad.is_valid(&error));
+}
+
 }  // namespace
 }  // namespace autoshaper::plugin

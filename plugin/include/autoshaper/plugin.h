@@ -105,7 +105,9 @@ typedef struct autoshaper_plugin_api {
   /* [rt] One cycle of one axis: shapes `target` (drive units) into *shaped_target and hands
    * the cycle's data to the worker. `measurement` may be NULL (none this cycle). A NaN or
    * infinite target or measurement is ignored and counted; *shaped_target is always finite
-   * (on a bad target it holds the previous shaped target). */
+   * (on a bad target it holds the previous shaped target). Before the axis's first finite
+   * target there is nothing to hold: a bad target returns AUTOSHAPER_INVALID_ARGUMENT and
+   * leaves *shaped_target as it was. */
   int (*process)(autoshaper_instance* instance, uint32_t axis, int64_t cycle_time_ns,
                  double target, const autoshaper_measurement* measurement,
                  double* shaped_target);

@@ -72,6 +72,8 @@ class AxisRt {
                  const RtMeasurement* measurement) noexcept {
     return process(cycle_time_ns, target, measurement, measurement ? 1u : 0u);
   }
+  // [rt] False until the first finite target: process() has nothing to hold then.
+  bool primed() const noexcept { return primed_; }
   // [rt] The same with `count` measurements (oldest first; the host's bunched replies, each
   // with its own sampling time): every one goes to the worker.
   double process(std::int64_t cycle_time_ns, double target, const RtMeasurement* measurements,

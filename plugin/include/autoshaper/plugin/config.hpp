@@ -63,6 +63,12 @@ struct AxisConfig {
   // Smallest change of the shaped target that is a move (drive units): a shaper swapped at
   // rest changes the output by rounding (~1e-12 counts), which is no move. Half a count.
   double target_resolution = 0.5;
+  // Limits on a configured impulse list (initial_shaper.impulses): every |amplitude| at most
+  // max_impulse_amplitude, and a unit step shaped by it stays within
+  // [-max_step_overshoot, 1 + max_step_overshoot] (the running sums of the amplitudes). A
+  // list with amplitudes 1e6 and -999999 sums to 1 and turns a 1-count step into 1e6 counts.
+  double max_impulse_amplitude = 2.0;
+  double max_step_overshoot = 1.0;
   double tolerance = 0.05;       // largest residual vibration V over the uncertainty band
   Bounds bounds;
   TuningMode mode = TuningMode::automatic;
@@ -72,10 +78,16 @@ struct AxisConfig {
   IdentificationSettings identification;
 };
 
+// Below this the idle worker spins (1 ns burnt a quarter of a core doing nothing).
+inline constexpr double kMinWorkerPeriodS = 1e-4;
+// The most memory activate() reserves for all axes together (rings, identification windows,
+// shaper histories); a configuration needing more is refused with the size it would need.
+inline constexpr double kMaxReservedBytes = 1073741824.0;  // 1 GiB
+
 struct PluginConfig {
   std::vector<AxisConfig> axes;  // at least one, at most 256
   std::uint32_t ring_capacity = 16384;  // samples per axis between RT and worker (power of 2)
-  double worker_period_s = 0.005;       // worker wake-up period
+  double worker_period_s = 0.005;       // worker wake-up period, in [kMinWorkerPeriodS, 1]
   std::uint32_t event_capacity = 4096;  // events kept until take_events()
 
   bool is_valid(std::string* error) const;

@@ -38,7 +38,10 @@ class Instance {
     if (axis >= axis_count_) return Result::no_such_axis;
     if (!shaped_target) return Result::invalid_argument;
     if (!active_.load(std::memory_order_acquire)) return Result::wrong_state;
-    *shaped_target = rt_[axis]->process(cycle_time_ns, target, measurement);
+    const double y = rt_[axis]->process(cycle_time_ns, target, measurement);
+    // No finite target yet: there is no previous shaped target to hold (0 would be a jump).
+    if (!rt_[axis]->primed()) return Result::invalid_argument;
+    *shaped_target = y;
     return Result::ok;
   }
   // [rt] With `count` measurements (oldest first), at most kMaxMeasurementsPerCycle.
@@ -50,7 +53,9 @@ class Instance {
     if (!shaped_target || (count > 0 && !measurements) || count > kMaxMeasurementsPerCycle)
       return Result::invalid_argument;
     if (!active_.load(std::memory_order_acquire)) return Result::wrong_state;
-    *shaped_target = rt_[axis]->process(cycle_time_ns, target, measurements, count);
+    const double y = rt_[axis]->process(cycle_time_ns, target, measurements, count);
+    if (!rt_[axis]->primed()) return Result::invalid_argument;
+    *shaped_target = y;
     return Result::ok;
   }
 
