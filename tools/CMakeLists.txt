@@ -1,5 +1,5 @@
 # Support shared by the subcommands: plots, reports.
-add_library(autoshaper_tools_support STATIC support/src/plot.cpp support/src/report.cpp)
+add_library(autoshaper_tools_support STATIC support/src/plot.cpp support/src/process.cpp support/src/report.cpp)
 add_library(autoshaper::tools_support ALIAS autoshaper_tools_support)
 target_include_directories(autoshaper_tools_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support/include)
 target_link_libraries(autoshaper_tools_support PUBLIC autoshaper::shaping nlohmann_json::nlohmann_json fmt::fmt)
@@ -13,6 +13,7 @@ add_library(autoshaper_host STATIC
   host/src/host_cycle.cpp
   host/src/lockstep_channel.cpp
   host/src/plugin_library.cpp
+  host/src/private_file.cpp
   host/src/realtime.cpp
   host/src/run_report.cpp
   host/src/virtual_axis.cpp)

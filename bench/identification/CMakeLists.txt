@@ -9,6 +9,6 @@ target_include_directories(bench_identification PRIVATE ${CMAKE_CURRENT_SOURCE_D
 # Benchmark of the log generation with --benchmark_* flags, as scripts/bench runs it).
 autoshaper_bench(bench_scenarios
   SOURCES bench_scenarios.cpp
-  LIBS autoshaper::scenarios nlohmann_json::nlohmann_json fmt::fmt)
+  LIBS autoshaper::scenarios autoshaper::tools_support nlohmann_json::nlohmann_json fmt::fmt)
 target_compile_definitions(bench_scenarios PRIVATE AUTOSHAPER_BINARY="$<TARGET_FILE:autoshaper>")
 add_dependencies(bench_scenarios autoshaper)

@@ -36,6 +36,8 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "autoshaper/tools/process.hpp"
+
 #include "autoshaper/scenarios/scenario.hpp"
 
 namespace fs = std::filesystem;
@@ -52,27 +54,15 @@ struct Options {
   double min_white_noise_m = 0.0;  // raise every axis's white noise to at least this
 };
 
-std::string shell_quote(const std::string& s) {
-  std::string q = "'";
-  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return q + "'";
-}
-
 struct Command {
   int exit_code = -1;
-  std::string out;
+  std::string out, err;
 };
 
-Command run(const std::string& cmd) {
-  Command r;
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return r;
-  char buf[4096];
-  std::size_t n;
-  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) r.out.append(buf, n);
-  const int st = pclose(p);
-  r.exit_code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  return r;
+// The binary run without a shell.
+Command run(const std::vector<std::string>& argv) {
+  const autoshaper::tools::ProcessRun p = autoshaper::tools::run_process(argv);
+  return {p.started ? p.exit_code : -1, p.out, p.err};
 }
 
 std::string find_autoshaper(const Options& o) {
@@ -339,7 +329,7 @@ void print_table(const std::vector<Row>& rows, const Options& o, const std::stri
 
 int run_table(const Options& o) {
   const std::string binary = find_autoshaper(o);
-  const Command help = run(shell_quote(binary) + " identify --help 2>&1");
+  const Command help = run({binary, "identify", "--help"});
   if (help.exit_code != 0) {
     std::fprintf(
         stderr,
@@ -388,11 +378,15 @@ int run_table(const Options& o) {
         if (!has_interface && node_done[n.node]) continue;
         node_done[n.node] = true;
         const fs::path err = dir / "stderr.txt";
-        std::string cmd =
-            fmt::format("{} identify {} --node {} --counts-per-unit {} --json", shell_quote(binary),
-                        shell_quote(log.string()), n.node, n.counts_per_unit);
-        if (has_interface) cmd += " --interface " + shell_quote(n.interface);
-        const Command c = run(cmd + " 2>" + shell_quote(err.string()));
+        std::vector<std::string> cmd{binary, "identify", log.string(), "--node",
+                                     std::to_string(n.node), "--counts-per-unit",
+                                     fmt::format("{}", n.counts_per_unit), "--json"};
+        if (has_interface) {
+          cmd.push_back("--interface");
+          cmd.push_back(n.interface);
+        }
+        const Command c = run(cmd);
+        std::ofstream(err) << c.err;
         std::ifstream ein(err);
         std::stringstream etext;
         etext << ein.rdbuf();

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cctype>
 #include <charconv>
+#include <cstring>
+#include <stdexcept>
 #include <cmath>
 #include <fmt/format.h>
 #include <string_view>
@@ -47,13 +49,61 @@ CsvError::CsvError(std::size_t line, const std::string& message)
       line_(line) {}
 
 bool CsvOptions::is_valid(std::string* error) const {
-  (void)error;
+  if (max_line_length < 64) {
+    if (error) *error = fmt::format("CSV reader options: max_line_length must be >= 64, got {}", max_line_length);
+    return false;
+  }
   return true;
 }
 
-CsvReader::CsvReader(std::istream& in, CsvOptions options) : in_(in), options_(options) {
-  while (std::getline(in_, buffer_)) {
+namespace {
+const CsvOptions& validated(const CsvOptions& options) {
+  std::string error;
+  if (!options.is_valid(&error)) throw std::invalid_argument(error);
+  return options;
+}
+constexpr std::streamsize kMaxSkippedLine = 1 << 20;
+}  // namespace
+
+bool CsvReader::read_line() {
+  too_long_ = false;
+  buffer_.clear();
+  if (in_.bad() || in_.eof() || (in_.fail() && !in_.eof())) return false;
+  in_.getline(line_buffer_.data(), static_cast<std::streamsize>(line_buffer_.size()));
+  const auto got = static_cast<std::size_t>(in_.gcount());
+  if (in_.bad()) return false;
+  std::size_t length = got;
+  if (in_.fail()) {
+    if (got == 0 && in_.eof()) return false;  // nothing left
+    if (!in_.eof()) {
+      // The line did not fit: skip its rest, at most kMaxSkippedLine bytes of it.
+      too_long_ = true;
+      in_.clear();
+      in_.ignore(kMaxSkippedLine, '\n');
+      if (in_.gcount() == kMaxSkippedLine && !in_.eof()) {
+        throw CsvError(line_ + 1, fmt::format("no end of line within {} bytes: not a CSV "
+                                              "recording", kMaxSkippedLine));
+      }
+      if (in_.eof()) in_.clear(std::ios::eofbit);
+    } else {
+      in_.clear(std::ios::eofbit);  // a last line without a newline
+    }
+  } else if (got > 0) {
+    length = got - 1;  // the newline was extracted and counted
+  }
+  buffer_.assign(line_buffer_.data(), std::min(length, options_.max_line_length));
+  return true;
+}
+
+CsvReader::CsvReader(std::istream& in, CsvOptions options)
+    : in_(in), options_(validated(options)), line_buffer_(options_.max_line_length + 1) {
+  buffer_.reserve(options_.max_line_length);
+  while (read_line()) {
     ++line_;
+    if (too_long_) {
+      throw CsvError(line_, fmt::format("the header is longer than {} bytes (expected "
+                                        "'time_s,target,measured')", options_.max_line_length));
+    }
     if (!buffer_.empty() && buffer_.back() == '\r') buffer_.pop_back();
     if (line_ == 1 && buffer_.size() >= 3 && buffer_.compare(0, 3, "\xEF\xBB\xBF") == 0)
       buffer_.erase(0, 3);  // UTF-8 byte order mark
@@ -85,8 +135,12 @@ bool CsvReader::reject(const std::string& message) {
 }
 
 bool CsvReader::next(CsvRow& row) {
-  while (std::getline(in_, buffer_)) {
+  while (read_line()) {
     ++line_;
+    if (too_long_) {
+      reject(fmt::format("longer than {} bytes", options_.max_line_length));
+      continue;
+    }
     if (!buffer_.empty() && buffer_.back() == '\r') buffer_.pop_back();
     if (skippable(buffer_)) continue;
     const auto fields = split(buffer_);

@@ -19,6 +19,19 @@ void validate_period(double t) {
   }
 }
 
+// The most samples a shaper may span on its grid: beyond, the sample index is not exact in a
+// double and, far beyond, not representable in an integer at all (a 1e-300 s period).
+constexpr double kMaxSpanSamples = 1e9;
+
+void validate_span(const Shaper& shaper, double period_s) {
+  const double last = shaper.impulses().empty() ? 0.0 : shaper.impulses().back().time_s;
+  if (!(last / period_s <= kMaxSpanSamples)) {
+    throw InvalidArgument(fmt::format(
+        "the shaper lasts {} s, {} samples of {} s: more than {} samples", last, last / period_s,
+        period_s, kMaxSpanSamples));
+  }
+}
+
 long long sample_of(double time_s, double period_s) {
   return static_cast<long long>(std::floor(time_s / period_s + 1e-9));
 }
@@ -81,6 +94,7 @@ int satisfied_derivative_order(const Shaper& shaper, const Mode& mode, int max_o
 
 Shaper round_to_samples(const Shaper& shaper, double sample_period_s) {
   validate_period(sample_period_s);
+  validate_span(shaper, sample_period_s);
   std::vector<Impulse> out;
   for (const Impulse& imp : shaper.impulses()) {
     out.push_back({std::round(imp.time_s / sample_period_s) * sample_period_s, imp.amplitude});
@@ -197,6 +211,7 @@ GridSolution solve_on_grid(const Shaper& shaper, double sample_period_s,
 Shaper discretize(const Shaper& shaper, double sample_period_s,
                   const DiscretizationOptions& options) {
   validate_period(sample_period_s);
+  validate_span(shaper, sample_period_s);
   std::string error;
   if (!options.is_valid(&error)) throw InvalidArgument(error);
   // Two samples per impulse where that is enough; a wider support where it is not.

@@ -51,8 +51,8 @@ FrequencyDrift parse_drift(std::string_view spec) {
   std::string_view rest = spec;
   if (auto colon = rest.find(':'); colon != std::string_view::npos) {
     const double m = parse_number(rest.substr(0, colon), spec, "mode");
-    if (m < 1 || m != std::floor(m))
-      throw shaping::InvalidArgument(fmt::format("drift '{}': mode must be 1, 2, ...", spec));
+    if (m < 1 || m > 64 || m != std::floor(m))
+      throw shaping::InvalidArgument(fmt::format("drift '{}': mode must be 1, 2, ... 64", spec));
     d.mode = static_cast<std::size_t>(m) - 1;
     rest.remove_prefix(colon + 1);
   }
@@ -73,8 +73,10 @@ FrequencyDrift parse_drift(std::string_view spec) {
   }
   if (when.substr(0, 4) == "move") {
     const double m = parse_number(when.substr(4), spec, "move");
-    if (m != std::floor(m))
-      throw shaping::InvalidArgument(fmt::format("drift '{}': move must be a whole number", spec));
+    // Checked before the cast: 3e9 is no int (the cast was UB and said "got -2147483648").
+    if (m != std::floor(m) || m < 1 || m > 1e9)
+      throw shaping::InvalidArgument(
+          fmt::format("drift '{}': move must be a whole number in 1..1000000000, got {}", spec, m));
     d.at_move = static_cast<int>(m);
   } else {
     d.at_time_s = parse_number(strip_suffix(when, "s"), spec, "time");

@@ -464,45 +464,64 @@ TEST_F(Vcan, CangenFloodIsCountedAsReceivedOrDropped) {
 }
 
 // Not a timed test: it checks that nothing is lost when the reader keeps up, and prints the
-// rate (relative figures only: the VM emulates the CPU).
+// rate (relative figures only: the VM emulates the CPU). The sender never blocks on vcan, so
+// on a starved guest (host load 8-10) it used to outrun the reader and overflow the receive
+// buffer (127 of 20000 dropped). Now it is paced: at most kInFlight frames sent and not yet
+// received, in a receive buffer sized for many times that, so a descheduled reader delays
+// the test but cannot lose a frame; any drop is counted by SO_RXQ_OVFL and reported.
 TEST_F(Vcan, SendReceiveThroughputWithoutLoss) {
   SocketCanChannel tx("vcan0", SocketCanOptions{.filters = {}});
-  SocketCanChannel rx_ch("vcan0", SocketCanOptions{.filters = {exact_standard_id(0x182)}});
+  SocketCanOptions rx_options{.filters = {exact_standard_id(0x182)}};
+  // Asks for 1 MiB; the kernel caps it at net.core.rmem_max (about 208 KiB by default, still
+  // some 250 frames: several times kInFlight).
+  rx_options.receive_buffer_bytes = 1 << 20;
+  SocketCanChannel rx_ch("vcan0", rx_options);
   constexpr std::uint32_t kFrames = 20000;
+  constexpr std::uint32_t kInFlight = 64;
   std::uint32_t received = 0;
   std::uint32_t in_order = 0;
+  std::uint64_t paced_waits = 0;
   ReceivedFrame rx;
   std::error_code ec;
+  auto take = [&](const ReceivedFrame& r) {
+    std::uint32_t v = 0;
+    std::memcpy(&v, r.frame.data.data(), 4);
+    in_order += v == received ? 1 : 0;
+    ++received;
+  };
   const auto start = Clock::now();
   for (std::uint32_t i = 0; i < kFrames; ++i) {
+    while (i - received >= kInFlight) {
+      ++paced_waits;
+      auto r = receive_within(rx_ch, 5s);
+      ASSERT_TRUE(r) << "frame " << received << " not received within 5 s; dropped "
+                     << rx_ch.stats().receive_dropped;
+      take(*r);
+    }
     CanFrame f = classic(0x182, {0, 0, 0, 0});
     std::memcpy(f.data.data(), &i, 4);
     while (!tx.send(f, ec)) {
       ASSERT_TRUE(is_busy(ec)) << ec.message();
-      while (rx_ch.receive(rx, ec)) ++received;
+      while (rx_ch.receive(rx, ec)) take(rx);
     }
-    while (rx_ch.receive(rx, ec)) {
-      std::uint32_t v = 0;
-      std::memcpy(&v, rx.frame.data.data(), 4);
-      in_order += v == received ? 1 : 0;
-      ++received;
-    }
+    while (rx_ch.receive(rx, ec)) take(rx);
   }
   while (received < kFrames) {
-    auto r = receive_within(rx_ch, 2s);
+    auto r = receive_within(rx_ch, 5s);
     if (!r) break;
-    std::uint32_t v = 0;
-    std::memcpy(&v, r->frame.data.data(), 4);
-    in_order += v == received ? 1 : 0;
-    ++received;
+    take(*r);
   }
   const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
-  EXPECT_EQ(received, kFrames);
+  const auto dropped = rx_ch.stats().receive_dropped;
+  EXPECT_EQ(dropped, 0u) << "the receive buffer overflowed with at most " << kInFlight
+                         << " frames in flight";
+  EXPECT_EQ(received, kFrames) << dropped << " dropped";
   EXPECT_EQ(in_order, kFrames);
-  EXPECT_EQ(rx_ch.stats().receive_dropped, 0u);
-  std::printf("[vcan] %u frames sent and received in %.3f s: %.0f frames/s (%llu busy sends)\n",
+  std::printf("[vcan] %u frames sent and received in %.3f s: %.0f frames/s (%llu busy sends, "
+              "%llu waits for the reader)\n",
               kFrames, seconds, kFrames / seconds,
-              static_cast<unsigned long long>(tx.stats().transmit_busy));
+              static_cast<unsigned long long>(tx.stats().transmit_busy),
+              static_cast<unsigned long long>(paced_waits));
 }
 
 TEST_F(Vcan, SendAndReceiveAllocateNothing) {

@@ -10,7 +10,7 @@ autoshaper_test(plugin_axis_rt_test
   CONCURRENCY "AxisRt.ProcessAllocatesNothingOverManyCyclesWithSwaps")
 autoshaper_test(plugin_abi_test
   SOURCES abi_test.cpp
-  LIBS ${CMAKE_DL_LIBS}
+  LIBS ${CMAKE_DL_LIBS} autoshaper::tools_support
   LABELS plugin)
 target_include_directories(plugin_abi_test PRIVATE ${PROJECT_SOURCE_DIR}/plugin/include)
 target_compile_definitions(plugin_abi_test PRIVATE

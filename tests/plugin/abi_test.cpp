@@ -6,6 +6,7 @@
 #include <cstddef>
 
 #include <array>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -14,9 +15,13 @@
 #include <set>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
+#include <fmt/format.h>
+
 #include "autoshaper/plugin.h"
+#include "autoshaper/tools/process.hpp"
 
 #ifndef AUTOSHAPER_PLUGIN_PATH
 #error "AUTOSHAPER_PLUGIN_PATH must name libautoshaper_plugin.so"
@@ -38,19 +43,8 @@ struct Library {
   void* handle;
 };
 
-std::string run(const std::string& command) {
-  std::string out;
-  FILE* p = popen(command.c_str(), "r");
-  if (!p) return out;
-  std::array<char, 4096> buf{};
-  std::size_t n = 0;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
-  pclose(p);
-  return out;
-}
-
 TEST(PluginAbi, ExportsExactlyTheEntrySymbol) {
-  const std::string out = run(std::string("nm -D --defined-only '") + AUTOSHAPER_PLUGIN_PATH + "'");
+  const std::string out = autoshaper::tools::run_process({"nm", "-D", "--defined-only", AUTOSHAPER_PLUGIN_PATH}).out;
   std::istringstream lines(out);
   std::set<std::string> names;
   std::string line;
@@ -190,3 +184,86 @@ TEST(PluginAbi, RunsAnInstanceThroughTheTable) {
 }
 
 }  // namespace
+
+// Issue 15 row 4: a NaN target before any finite one has no previous shaped target to hold
+// (the plugin answered OK with 0, a jump to position 0), and stamps far apart overflowed
+// `ns - t0` in the tuner (UB; events said time_s -9.2e9).
+TEST(PluginAbi, RefusesANanFirstTargetAndTimesEventsFromStampsFarApart) {
+  Library lib;
+  const autoshaper_plugin_api* api = lib.entry()(AUTOSHAPER_ABI_MAJOR);
+  ASSERT_NE(api, nullptr);
+  char error[512] = "";
+  autoshaper_instance* inst = api->create(R"({"axes": [{"node_id": 1}]})", error, sizeof error);
+  ASSERT_NE(inst, nullptr) << error;
+  ASSERT_EQ(api->activate(inst, 1e-3, error, sizeof error), AUTOSHAPER_OK) << error;
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const std::int64_t lo = std::numeric_limits<std::int64_t>::min();
+  const std::int64_t hi = std::numeric_limits<std::int64_t>::max();
+  double y = 1234.0;
+  EXPECT_EQ(api->process(inst, 0, lo, nan, nullptr, &y), AUTOSHAPER_INVALID_ARGUMENT);
+  EXPECT_EQ(y, 1234.0);
+  autoshaper_measurement m{5.0, lo, AUTOSHAPER_MEASUREMENT_FRESH, 0};
+  EXPECT_EQ(api->process(inst, 0, lo, 5.0, &m, &y), AUTOSHAPER_OK);
+  EXPECT_EQ(y, 5.0);
+  EXPECT_EQ(api->process(inst, 0, lo + 1, nan, &m, &y), AUTOSHAPER_OK);  // holds 5 now
+  EXPECT_EQ(y, 5.0);
+  for (int k = 0; k < 50; ++k) {
+    m.timestamp_ns = hi - 50 + k;
+    ASSERT_EQ(api->process(inst, 0, m.timestamp_ns, 5.0 + k, &m, &y), AUTOSHAPER_OK);
+    EXPECT_TRUE(std::isfinite(y));
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));  // the worker polls
+  EXPECT_EQ(api->command(inst, 0, AUTOSHAPER_COMMAND_FREEZE, "on", error, sizeof error),
+            AUTOSHAPER_OK);
+  std::vector<char> events(1 << 16);
+  size_t written = 0;
+  ASSERT_EQ(api->take_events(inst, events.data(), events.size(), &written), AUTOSHAPER_OK);
+  std::istringstream lines(std::string(events.data(), written));
+  int timed = 0;
+  for (std::string line; std::getline(lines, line);) {
+    const auto at = line.find("\"time_s\":");
+    if (at == std::string::npos) continue;
+    const double t = std::strtod(line.c_str() + at + 9, nullptr);
+    EXPECT_TRUE(std::isfinite(t) && t >= 0.0) << line;
+    ++timed;
+  }
+  EXPECT_GT(timed, 0);
+  EXPECT_EQ(api->deactivate(inst), AUTOSHAPER_OK);
+  api->destroy(inst);
+}
+
+// Issue 15 row 13: a shaper above the cycle's Nyquist frequency, and identification windows
+// that would reserve 12 GB (a bare "std::bad_alloc" before), are refused at activate with a
+// message naming the field and the size.
+TEST(PluginAbi, ActivateRefusesAnAboveNyquistShaperAndAHugeReservationNamingTheField) {
+  Library lib;
+  const autoshaper_plugin_api* api = lib.entry()(AUTOSHAPER_ABI_MAJOR);
+  ASSERT_NE(api, nullptr);
+  char error[512] = "";
+  autoshaper_instance* inst = api->create(
+      R"({"axes": [{"node_id": 1, "initial_shaper": {"type": "zv", "frequency_hz": 5000},
+                    "bounds": {"frequency_max_hz": 10000}}]})",
+      error, sizeof error);
+  ASSERT_NE(inst, nullptr) << error;
+  EXPECT_EQ(api->activate(inst, 1e-3, error, sizeof error), AUTOSHAPER_INVALID_ARGUMENT);
+  EXPECT_NE(std::string(error).find("axes[0].initial_shaper.frequency_hz: 5000 Hz is at or above "
+                                    "the Nyquist frequency"),
+            std::string::npos)
+      << error;
+  api->destroy(inst);
+
+  std::string axes;
+  for (int n = 1; n <= 127; ++n)
+    axes += fmt::format("{}{{\"node_id\": {}, \"identification\": {{\"window_s\": 60}}}}",
+                        n > 1 ? ", " : "", n);
+  inst = api->create(("{\"axes\": [" + axes + "], \"ring_capacity\": 64}").c_str(), error,
+                     sizeof error);
+  ASSERT_NE(inst, nullptr) << error;
+  EXPECT_EQ(api->activate(inst, 1e-5, error, sizeof error), AUTOSHAPER_INVALID_ARGUMENT);
+  EXPECT_NE(std::string(error).find("identification.window_s: 127 axes at a 1e-05 s cycle would "
+                                    "reserve 118"),
+            std::string::npos)
+      << error;
+  EXPECT_NE(std::string(error).find("more than the 1024 MiB limit"), std::string::npos) << error;
+  api->destroy(inst);
+}

@@ -51,7 +51,8 @@ autoshaper_cli_test(sensitivity_csv_unwritable 2 "--csv: cannot write"
   sensitivity --frequency-hz 1 --damping 0.2 --csv /nonexistent/dir/x.csv)
 
 add_executable(identify_cli_tests identify_cli_test.cpp)
-target_link_libraries(identify_cli_tests PRIVATE GTest::gtest GTest::gtest_main fmt::fmt nlohmann_json::nlohmann_json)
+target_link_libraries(identify_cli_tests PRIVATE GTest::gtest GTest::gtest_main fmt::fmt nlohmann_json::nlohmann_json
+  autoshaper::tools_support)
 target_compile_definitions(identify_cli_tests PRIVATE AUTOSHAPER_BINARY="$<TARGET_FILE:autoshaper>")
 add_dependencies(identify_cli_tests autoshaper)
 gtest_discover_tests(identify_cli_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS tools)
@@ -105,3 +106,27 @@ autoshaper_cli_test(scenario_writes 0 "clean-baseline \\(seed 4\\): 24\\.5 s, 24
   --truth-json ${CMAKE_CURRENT_BINARY_DIR}/clean4.json)
 autoshaper_cli_test(scenario_negative_seed 2 "--seed"
   scenario clean-baseline --seed -3 --out ${CMAKE_CURRENT_BINARY_DIR}/x.log)
+
+# Issue 15 row 11: design and sensitivity inputs that overflowed, or passed with a useless shaper.
+autoshaper_cli_test(design_tiny_frequency 2 "--sample-period-s \\(0\\.001 s\\) must be shorter than half the period"
+  design --frequency-hz 1e6 --damping 0.1 --sample-period-s 0.001)
+autoshaper_cli_test(design_overflowing_span 2 "samples of 1e-300 s: more than"
+  design --frequency-hz 1 --damping 0.1 --sample-period-s 1e-300)
+autoshaper_cli_test(design_tiny_frequency_span 2 "samples of 0\\.001 s: more than"
+  design --frequency-hz 1e-300 --damping 0.1 --sample-period-s 0.001)
+autoshaper_cli_test(design_comma_shaper 2 "unknown shaper ','"
+  design --shaper , --damping 0.1)
+autoshaper_cli_test(sensitivity_wide_band 2 "--to-ratio must be at most 100"
+  sensitivity --frequency-hz 1 --damping 0.2 --to-ratio 1e6)
+autoshaper_cli_test(sensitivity_long_period 2 "must be shorter than half the period of the 1 Hz mode"
+  sensitivity --frequency-hz 1 --damping 0.2 --sample-period-s 0.7)
+
+# Issue 15 row 12: values past an int or a double (UB casts, bare nlohmann messages).
+autoshaper_cli_test(virtual_axis_huge_drift_move 2 "drift '\\+5%@move3e9': move must be a whole number in 1\\.\\.1000000000, got 3000000000"
+  virtual-axis --iface vcan0 --mode 4,0.02 --drift=+5%@move3e9)
+autoshaper_cli_test(demo_huge_payload_change 2 "--payload-change must be in \\[-90, 300\\] %, got 100000"
+  demo --moves 3 --payload-change 1e5)
+autoshaper_cli_test(host_huge_number 2 "huge_number_config\\.json': config: not valid JSON: .*number overflow"
+  host --iface vcan0 --config ${TOOLS_DATA}/huge_number_config.json --plugin /nonexistent.so)
+autoshaper_cli_test(host_huge_node_id 2 "axes\\[0\\]\\.node_id: must be in \\[1, 127\\], got 18446744073709551615"
+  host --iface vcan0 --config ${TOOLS_DATA}/huge_node_config.json --plugin /nonexistent.so)

@@ -15,6 +15,8 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "autoshaper/tools/process.hpp"
+
 #ifndef AUTOSHAPER_BINARY
 #error "AUTOSHAPER_BINARY must name the autoshaper executable"
 #endif
@@ -126,19 +128,13 @@ struct CommandRun {
   std::string out, err;
 };
 
+// Runs the binary without a shell: `args` split at spaces (no test path holds one).
 CommandRun run_command(const std::string& args) {
-  const fs::path dir = fs::temp_directory_path();
-  const fs::path out = dir / fmt::format("identify-{}.out", ::getpid());
-  const fs::path err = dir / fmt::format("identify-{}.err", ::getpid());
-  const std::string cmd = fmt::format("{} {} > {} 2> {}", AUTOSHAPER_BINARY, args, out.string(), err.string());
-  const int status = std::system(cmd.c_str());
-  auto slurp = [](const fs::path& p) {
-    std::ifstream in(p);
-    std::stringstream ss;
-    ss << in.rdbuf();
-    return ss.str();
-  };
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, slurp(out), slurp(err)};
+  std::vector<std::string> argv{AUTOSHAPER_BINARY};
+  std::istringstream words(args);
+  for (std::string w; words >> w;) argv.push_back(w);
+  const autoshaper::tools::ProcessRun r = autoshaper::tools::run_process(argv);
+  return {r.started ? r.exit_code : -1, r.out, r.err};
 }
 
 class IdentifyCommand : public ::testing::Test {
@@ -214,7 +210,7 @@ TEST_F(IdentifyCommand, AMissingNodeIsNamed) {
   write_candump(log, simulate(m), m.counts_per_unit);
   const CommandRun r = run_command(fmt::format("identify {} --node 5", log.string()));
   EXPECT_EQ(r.exit_code, 2);
-  EXPECT_NE(r.err.find("node 5: no RPDO1 (0x205) frames"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("node 5: no usable RPDO1 (0x205) frames"), std::string::npos) << r.err;
   EXPECT_NE(r.err.find("nodes with TPDO1: 1"), std::string::npos) << r.err;
 }
 
@@ -414,6 +410,117 @@ TEST_F(IdentifyCommand, BadTimeBaseFlagsAreNamed) {
   r = run_command(fmt::format("identify {} --sample-offset-s 5", log.string()));
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("--sample-offset-s must be within"), std::string::npos) << r.err;
+}
+
+CommandRun run_argv(std::vector<std::string> args) {
+  args.insert(args.begin(), AUTOSHAPER_BINARY);
+  const autoshaper::tools::ProcessRun r = autoshaper::tools::run_process(args);
+  return {r.started ? r.exit_code : -1, r.out, r.err};
+}
+
+// Issue 15 row 2: a plot name went into a gnuplot double-quoted string (gnuplot runs
+// backquotes there) and the command line through sh -c. Names with a backquote, a newline or
+// a quote are now only ever a file system name.
+TEST_F(IdentifyCommand, PlotNamesAndTitlesAreNeverRunAsCode) {
+  // The commands would run in the current folder: the marker's name has no '/'.
+  const std::string mark = fmt::format("autoshaper-pwned-{}", ::getpid());
+  const fs::path marker = fs::current_path() / mark;
+  for (const std::string name :
+       {"a`touch " + mark + "`.png", "b\nset output '" + mark + "'\n.png", "c'\"$(touch " + mark + ").svg"}) {
+    const fs::path out = dir_ / name;
+    const CommandRun r = run_argv({"sensitivity", "--frequency-hz", "1", "--damping", "0.2", "--plot", out.string()});
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    EXPECT_TRUE(fs::exists(out)) << name;
+    EXPECT_FALSE(fs::exists(marker)) << name;
+  }
+  // TMPDIR reached sh -c too.
+  const std::vector<std::string> argv{"env", "TMPDIR=/tmp/`touch " + mark + "`", AUTOSHAPER_BINARY,
+                                      "sensitivity", "--frequency-hz", "1", "--damping", "0.2",
+                                      "--plot", (dir_ / "tmpdir.png").string()};
+  const autoshaper::tools::ProcessRun r = autoshaper::tools::run_process(argv);
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_FALSE(fs::exists(marker));
+  // No half file and no leftover temporary beside a name gnuplot cannot be asked to write.
+  EXPECT_EQ(std::distance(fs::directory_iterator(dir_), fs::directory_iterator()), 4);
+}
+
+// Issue 15 row 5: a CSV line without an end (/dev/zero, a sparse file) grew the memory
+// without bound in std::getline; now the header is refused at its length.
+TEST_F(IdentifyCommand, AnEndlessCsvLineIsRefusedInBoundedMemory) {
+  CommandRun r = run_argv({"identify", "/dev/zero", "--format", "csv"});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("line 1: no end of line within 1048576 bytes"), std::string::npos) << r.err;
+  const fs::path csv = dir_ / "long.csv";
+  {
+    std::ofstream out(csv);
+    out << "time_s,target,measured\n" << std::string(3 << 20, '0');
+  }
+  r = run_argv({"identify", csv.string()});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("line 2: no end of line within 1048576 bytes"), std::string::npos) << r.err;
+  {
+    std::ofstream out(csv);
+    out << std::string(5000, 'x') << "\n";
+  }
+  r = run_argv({"identify", csv.string()});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("line 1: the header is longer than 4096 bytes"), std::string::npos) << r.err;
+  {
+    std::ofstream out(csv);
+    out << "time_s,target,measured\n" << std::string(5000, '1') << "\n";
+  }
+  r = run_argv({"identify", csv.string(), "--strict"});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("line 2: longer than 4096 bytes"), std::string::npos) << r.err;
+}
+
+// Issue 15 row 6: "-4" went through stoul (wrapping, reading before the frame's data) and a
+// COB-ID above 32 bits was truncated to 0x183.
+TEST_F(IdentifyCommand, SignalSpecsAreParsedStrictly) {
+  const Machine m;
+  const fs::path log = dir_ / "machine.log";
+  write_candump(log, simulate(m), m.counts_per_unit);
+  CommandRun r = run_argv({"identify", log.string(), "--signal", "183:-4:i32"});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--signal '183:-4:i32': byte offset '-4' must be a decimal number 0 to 7"), std::string::npos)
+      << r.err;
+  r = run_argv({"identify", log.string(), "--signal", "100000183:2:i32"});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("COB-ID '100000183' must be hexadecimal digits 0 to 7FF"), std::string::npos) << r.err;
+  r = run_argv({"identify", log.string(), "--signal", " 183:2:i32"});
+  EXPECT_EQ(r.exit_code, 2);
+}
+
+// Issue 15 rows 8 and 10: control bytes from a file reach the terminal escaped; a directory,
+// a header-only CSV, short RPDO1s and an infinite frequency get a message that says so.
+TEST_F(IdentifyCommand, MessagesAreEscapedAndSayWhatIsWrong) {
+  const fs::path csv = dir_ / "esc.csv";
+  std::ofstream(csv) << "time_s,\x1b]0;owned\x07target\n1,2\n";
+  CommandRun r = run_argv({"identify", csv.string()});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_EQ(r.err.find('\x1b'), std::string::npos) << r.err;
+  EXPECT_EQ(r.err.find('\x07'), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("\\x1b]0;owned\\x07"), std::string::npos) << r.err;
+
+  r = run_argv({"identify", dir_.string(), "--format", "csv"});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("is a directory, not a recording"), std::string::npos) << r.err;
+
+  const fs::path header = dir_ / "header.csv";
+  std::ofstream(header) << "time_s,target,measured\n";
+  r = run_argv({"identify", header.string()});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("no data rows after the header (the file holds only its header)"), std::string::npos) << r.err;
+
+  const fs::path shortpdo = dir_ / "short.log";
+  std::ofstream(shortpdo) << "(1.000000) can0 201#0F000000\n(1.001000) can0 181#0000000000000000\n";
+  r = run_argv({"identify", shortpdo.string()});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("frames were too short for their mapping (first at line 1"), std::string::npos) << r.err;
+
+  r = run_argv({"identify", header.string(), "--min-frequency-hz", "inf"});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--min-frequency-hz must be finite and > 0, got inf"), std::string::npos) << r.err;
 }
 
 }  // namespace

@@ -8,6 +8,8 @@
 
 #include <CLI/CLI.hpp>
 
+#include "autoshaper/shaping/shaper.hpp"
+
 namespace autoshaper::cli {
 
 using Runner = std::function<int()>;
@@ -23,6 +25,8 @@ class UsageError : public std::runtime_error {
 double require_finite(const std::string& flag, double value);
 double require_positive(const std::string& flag, double value);
 double require_damping(const std::string& flag, double value);
+// A sample period (> 0) shorter than half the period of `mode` (Nyquist), else UsageError.
+double require_sampled(const std::string& flag, double period_s, const shaping::Mode& mode);
 
 void add_design_command(CLI::App& app, Runner& run);
 void add_sensitivity_command(CLI::App& app, Runner& run);

@@ -96,7 +96,11 @@ void add_demo_command(CLI::App& app, Runner& run) {
       d.moves = o->moves;
       if (o->payload_move < 0) throw UsageError("--payload-move must be >= 0");
       d.payload_change_move = o->payload_move;
-      d.payload_change = require_finite("--payload-change", o->payload_change) / 100.0;
+      // A mode moved far beyond the simulated machine's band killed the demo at the change.
+      const double change = require_finite("--payload-change", o->payload_change);
+      if (!(change >= -90.0 && change <= 300.0))
+        throw UsageError(fmt::format("--payload-change must be in [-90, 300] %, got {}", change));
+      d.payload_change = change / 100.0;
       if (d.payload_change <= -0.9) throw UsageError("--payload-change must be > -90 %");
       if (!std::isfinite(o->noise) || o->noise < 0) throw UsageError("--noise-counts must be >= 0");
       d.noise_counts = o->noise;

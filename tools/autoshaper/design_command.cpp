@@ -102,6 +102,7 @@ int run_numeric(const DesignOptions& o, const CLI::App& cmd) {
   std::optional<double> period, rounded;
   if (cmd.count("--sample-period-s") > 0) {
     period = require_positive("--sample-period-s", o.sample_period_s);
+    for (const auto& c : n.constraints) require_sampled("--sample-period-s", *period, c.mode);
     rounded = shaping::residual_vibration(shaping::round_to_samples(shaper, *period), design);
     std::vector<shaping::Mode> modes;
     for (const auto& c : n.constraints) modes.push_back(c.mode);
@@ -130,9 +131,10 @@ int run_numeric(const DesignOptions& o, const CLI::App& cmd) {
 int run_design(const DesignOptions& o, const CLI::App& cmd) {
   if (o.numeric) return run_numeric(o, cmd);
   if (!o.constraints.empty()) throw UsageError("--constraints goes with --numeric");
+  // The shaper's name first: "--shaper ," said "--frequency-hz is required".
+  const shaping::ShaperType type = shaping::shaper_type_from_string(o.shaper);
   if (cmd.count("--frequency-hz") == 0) throw UsageError("--frequency-hz is required");
   if (cmd.count("--damping") == 0) throw UsageError("--damping is required");
-  const shaping::ShaperType type = shaping::shaper_type_from_string(o.shaper);
   const shaping::Mode mode = shaping::Mode::from_hz(require_positive("--frequency-hz", o.frequency_hz),
                                                     require_damping("--damping", o.damping));
   if (!(o.tolerance > 0.0 && o.tolerance < 1.0)) {
@@ -141,7 +143,7 @@ int run_design(const DesignOptions& o, const CLI::App& cmd) {
   shaping::Shaper shaper = shaping::design_shaper(type, mode, o.tolerance);
   std::optional<double> period, rounded;
   if (cmd.count("--sample-period-s") > 0) {
-    period = require_positive("--sample-period-s", o.sample_period_s);
+    period = require_sampled("--sample-period-s", o.sample_period_s, mode);
     rounded = shaping::residual_vibration(shaping::round_to_samples(shaper, *period), mode);
     shaper = shaping::discretize(shaper, *period, {.design_modes = {mode}});
   }

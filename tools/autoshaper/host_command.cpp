@@ -26,6 +26,7 @@
 #include "autoshaper/host/config.hpp"
 #include "autoshaper/host/host_cycle.hpp"
 #include "autoshaper/host/plugin_library.hpp"
+#include "autoshaper/host/private_file.hpp"
 #include "autoshaper/host/program.hpp"
 #include "autoshaper/host/realtime.hpp"
 #include "autoshaper/host/run_report.hpp"
@@ -131,7 +132,7 @@ void add_host_command(CLI::App& app, Runner& run) {
       "The reference host: loads the plugin, brings up the configured CiA 402 drives (CSP) on a\n"
       "SocketCAN interface, runs a move program at the SYNC period; Ctrl-C stops cleanly.");
   struct Opts {
-    std::string iface, config, plugin, program, log, events;
+    std::string iface, config, plugin, program, log, events, run_as;
     double duration_s = 0.0;
   };
   auto o = std::make_shared<Opts>();
@@ -141,6 +142,8 @@ void add_host_command(CLI::App& app, Runner& run) {
   cmd->add_option("--program", o->program, "move program (JSON); without one the axes hold");
   cmd->add_option("--log", o->log, "candump log of the bus (events go to LOG.events.jsonl)");
   cmd->add_option("--events", o->events, "the plugin's event log, JSON lines");
+  cmd->add_option("--run-as", o->run_as,
+                  "after the real-time set-up, drop root for this user (its groups; no capabilities kept)");
   cmd->add_option("--duration", o->duration_s, "stop after this many seconds (default: at the program's end)");
   cmd->callback([o, &run] {
     run = [o] {
@@ -160,14 +163,12 @@ void add_host_command(CLI::App& app, Runner& run) {
       std::unique_ptr<can_io::SocketCanChannel> log_channel;
       std::ofstream log_file, event_file;
       if (!o->log.empty()) {
-        log_file.open(o->log);
-        if (!log_file) throw host::HostError(fmt::format("--log '{}': cannot write", o->log));
+        host::open_private_file(log_file, o->log, "--log");
         log_channel = std::make_unique<can_io::SocketCanChannel>(o->iface);
       }
       const std::string events_path = !o->events.empty() ? o->events : (o->log.empty() ? "" : o->log + ".events.jsonl");
       if (!events_path.empty()) {
-        event_file.open(events_path);
-        if (!event_file) throw host::HostError(fmt::format("events '{}': cannot write", events_path));
+        host::open_private_file(event_file, events_path, "events");
       }
       host::HostCycle cycle(config, channel, &plugin);
       can_io::Cia402Master& master = cycle.master();
@@ -227,6 +228,7 @@ void add_host_command(CLI::App& app, Runner& run) {
       // before, so they keep the normal policy).
       const host::RealtimeReport rt = host::request_realtime(config.realtime_priority);
       std::cout << rt.summary() << "\n";
+      if (!o->run_as.empty()) std::cout << host::drop_privileges(o->run_as) << "\n";
 
       const long period_ns = std::lround(config.cycle_period_s * 1e9);
       timespec next{};

@@ -6,7 +6,10 @@
 // bounded memory. On a terminal a progress line shows how far it got.
 #include <unistd.h>
 
+#include <charconv>
 #include <chrono>
+#include <cmath>
+#include <optional>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -58,6 +61,15 @@ struct SignalSpec {
   std::size_t size() const { return type == "i8" || type == "u8" ? 1 : type == "i16" || type == "u16" ? 2 : 4; }
 };
 
+// A whole field of digits in `base`, at most `max`; nothing for a sign, a space or overflow.
+std::optional<std::uint64_t> parse_digits(const std::string& text, int base, std::uint64_t max) {
+  std::uint64_t v = 0;
+  const char* end = text.data() + text.size();
+  const auto [ptr, ec] = std::from_chars(text.data(), end, v, base);
+  if (text.empty() || ec != std::errc() || ptr != end || v > max) return std::nullopt;
+  return v;
+}
+
 SignalSpec parse_signal(const std::string& text, int node) {
   if (text == "position") return {0x180u + static_cast<std::uint32_t>(node), 2, "i32", 1.0};
   if (text == "following-error") return {0x280u + static_cast<std::uint32_t>(node), 0, "i32", 1.0};
@@ -75,19 +87,28 @@ SignalSpec parse_signal(const std::string& text, int node) {
       "(e.g. 181:2:i32 or 381:0:i16:0.001; TYPE one of i8 u8 i16 u16 i32 u32 f32)", text);
   if (parts.size() < 3 || parts.size() > 4) throw UsageError(usage);
   SignalSpec s;
-  try {
-    std::size_t used = 0;
-    s.cob_id = static_cast<std::uint32_t>(std::stoul(parts[0], &used, 16));
-    if (used != parts[0].size() || s.cob_id > 0x7FF) throw UsageError(usage);
-    s.offset = std::stoul(parts[1], &used, 10);
-    if (used != parts[1].size()) throw UsageError(usage);
-    s.type = parts[2];
-    if (parts.size() == 4) {
-      s.scale = std::stod(parts[3], &used);
-      if (used != parts[3].size() || !std::isfinite(s.scale) || s.scale == 0.0) throw UsageError(usage);
-    }
-  } catch (const std::logic_error&) {
-    throw UsageError(usage);
+  // Digits only: std::stoul took "-4" (wrapping to a huge offset that read before the frame's
+  // data) and "100000183" (truncated to 0x183 by the cast to 32 bits).
+  const auto cob_id = parse_digits(parts[0], 16, 0x7FF);
+  if (!cob_id) {
+    throw UsageError(fmt::format("--signal '{}': COB-ID '{}' must be hexadecimal digits 0 to 7FF",
+                                 text, parts[0]));
+  }
+  s.cob_id = static_cast<std::uint32_t>(*cob_id);
+  const auto offset = parse_digits(parts[1], 10, 7);
+  if (!offset) {
+    throw UsageError(
+        fmt::format("--signal '{}': byte offset '{}' must be a decimal number 0 to 7", text, parts[1]));
+  }
+  s.offset = static_cast<std::size_t>(*offset);
+  s.type = parts[2];
+  if (parts.size() == 4) {
+    const char* begin = parts[3].data();
+    const char* end = begin + parts[3].size();
+    const auto [ptr, ec] = std::from_chars(begin, end, s.scale);
+    if (parts[3].empty() || ec != std::errc() || ptr != end || !std::isfinite(s.scale) ||
+        s.scale == 0.0)
+      throw UsageError(usage);
   }
   static const std::set<std::string> kTypes{"i8", "u8", "i16", "u16", "i32", "u32", "f32"};
   if (!kTypes.contains(s.type)) throw UsageError(usage);
@@ -499,9 +520,19 @@ int run_identify(const IdentifyOptions& o, const CLI::App& cmd) {
     throw UsageError("--signal applies to candump logs; a CSV file has its measured column");
   }
 
+  if (!(std::isfinite(o.min_frequency_hz) && o.min_frequency_hz > 0.0)) {
+    throw UsageError(fmt::format("--min-frequency-hz must be finite and > 0, got {}", o.min_frequency_hz));
+  }
+  if (!(std::isfinite(o.max_frequency_hz) && o.max_frequency_hz >= 0.0)) {
+    throw UsageError(fmt::format("--max-frequency-hz must be finite and >= 0 (0: 0.45 × the sample rate), got {}",
+                                 o.max_frequency_hz));
+  }
+  std::error_code ec;
+  if (std::filesystem::is_directory(o.file, ec)) {
+    throw UsageError(fmt::format("'{}' is a directory, not a recording", o.file));
+  }
   std::ifstream in(o.file, std::ios::binary);
   if (!in) throw UsageError(fmt::format("cannot open '{}': {}", o.file, std::strerror(errno)));
-  std::error_code ec;
   const std::uintmax_t size = std::filesystem::file_size(o.file, ec);
   if (!ec && size == 0) throw UsageError(fmt::format("'{}' is empty", o.file));
 
@@ -526,8 +557,21 @@ int run_identify(const IdentifyOptions& o, const CLI::App& cmd) {
   if (format == "candump" && n.targets == 0) {
     std::string seen;
     for (int node : n.nodes_seen) seen += fmt::format("{}{}", seen.empty() ? "" : ", ", node);
-    throw UsageError(fmt::format("node {}: no RPDO1 (0x{:03X}) frames in '{}'{}", o.node, 0x200 + o.node, o.file,
-                                 seen.empty() ? std::string(" (no TPDO1 of any node either)") : "; nodes with TPDO1: " + seen));
+    std::string why;
+    if (n.wrong_length > 0) {
+      why = fmt::format("; {} frames were too short for their mapping (first at line {}: an RPDO1 needs 6 "
+                        "bytes, control word and target)",
+                        n.wrong_length, n.first_wrong_length_line);
+    }
+    if (n.skipped_lines > 0) why += fmt::format("; {} lines were malformed and skipped", n.skipped_lines);
+    throw UsageError(fmt::format("node {}: no usable RPDO1 (0x{:03X}) frames in '{}'{}{}", o.node, 0x200 + o.node,
+                                 o.file, seen.empty() ? std::string(" (no TPDO1 of any node either)") : "; nodes with TPDO1: " + seen,
+                                 why));
+  }
+  if (format == "csv" && n.measurements == 0) {
+    throw UsageError(fmt::format("'{}': no data rows after the header{}", o.file,
+                                 n.skipped_lines > 0 ? fmt::format(" ({} lines skipped as malformed)", n.skipped_lines)
+                                                     : std::string(" (the file holds only its header)")));
   }
   if (n.measurements == 0) {
     throw UsageError(fmt::format("no measured samples in '{}' (signal {:03X} for node {})", o.file, signal.cob_id, o.node));
@@ -648,11 +692,11 @@ int run_identify(const IdentifyOptions& o, const CLI::App& cmd) {
                  n.wrong_length ? fmt::format(" (first at line {})", n.first_wrong_length_line).c_str() : "",
                  static_cast<unsigned long long>(n.backwards),
                  n.backwards ? fmt::format(" (first at line {})", n.first_backwards_line).c_str() : "");
-    for (const auto& s : n.skipped) std::fprintf(stderr, "  %s\n", s.c_str());
+    for (const auto& s : n.skipped) std::fprintf(stderr, "  %s\n", tools::printable(s, false).c_str());
   }
   if (!o.plot.empty()) plot_fits(r, n.first_time_s, o.plot);
   if (!r.confident()) {
-    std::fprintf(stderr, "autoshaper identify: no confident estimate: %s\n", r.no_confidence_reason.c_str());
+    std::fprintf(stderr, "autoshaper identify: no confident estimate: %s\n", tools::printable(r.no_confidence_reason).c_str());
     return tools::kExitNoConfidence;
   }
   return tools::kExitOk;

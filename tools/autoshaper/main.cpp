@@ -23,6 +23,18 @@ double require_positive(const std::string& flag, double value) {
   return value;
 }
 
+// A sample period that can carry the mode: shorter than half its period (Nyquist). A longer
+// one put the whole shaper on one sample: a 1-impulse "shaper" with V = 100 %, exit 0.
+double require_sampled(const std::string& flag, double period_s, const shaping::Mode& mode) {
+  require_positive(flag, period_s);
+  const double half_period_s = 0.5 / mode.frequency_hz();
+  if (!(period_s < half_period_s)) {
+    throw UsageError(fmt::format("{} ({} s) must be shorter than half the period of the {} Hz mode ({} s)",
+                                 flag, period_s, mode.frequency_hz(), half_period_s));
+  }
+  return period_s;
+}
+
 double require_damping(const std::string& flag, double value) {
   if (!std::isfinite(value) || value < 0.0 || value >= 1.0) {
     throw UsageError(fmt::format("{} must be in [0, 1), got {}", flag, value));
@@ -59,24 +71,24 @@ int main(int argc, char** argv) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
     std::fprintf(stderr, "autoshaper: %s\nRun 'autoshaper --help' or 'autoshaper COMMAND --help'.\n",
-                 e.what());
+                 tools::printable(e.what()).c_str());
     return tools::kExitBadInput;
   }
   const std::string command = app.get_subcommands().empty() ? "" : app.get_subcommands().front()->get_name();
   try {
     return run();
   } catch (const cli::UsageError& e) {
-    std::fprintf(stderr, "autoshaper %s: %s\n", command.c_str(), e.what());
+    std::fprintf(stderr, "autoshaper %s: %s\n", command.c_str(), tools::printable(e.what()).c_str());
     return tools::kExitBadInput;
   } catch (const host::HostError& e) {
     // A refused plugin, configuration or program: the user's to fix.
-    std::fprintf(stderr, "autoshaper %s: %s\n", command.c_str(), e.what());
+    std::fprintf(stderr, "autoshaper %s: %s\n", command.c_str(), tools::printable(e.what()).c_str());
     return tools::kExitBadInput;
   } catch (const shaping::InvalidArgument& e) {
-    std::fprintf(stderr, "autoshaper %s: %s\n", command.c_str(), e.what());
+    std::fprintf(stderr, "autoshaper %s: %s\n", command.c_str(), tools::printable(e.what()).c_str());
     return tools::kExitBadInput;
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "autoshaper %s: %s\n", command.c_str(), e.what());
+    std::fprintf(stderr, "autoshaper %s: %s\n", command.c_str(), tools::printable(e.what()).c_str());
     return tools::kExitInternal;
   }
 }

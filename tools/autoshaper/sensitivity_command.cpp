@@ -51,6 +51,10 @@ int run_sensitivity(const SensitivityOptions& o, const CLI::App& cmd) {
                                 : design.damping_ratio;
   require_positive("--from-ratio", o.from_ratio);
   require_positive("--to-ratio", o.to_ratio);
+  if (o.to_ratio > 100.0) {
+    throw UsageError(fmt::format("--to-ratio must be at most 100 (a band of 100 × the design frequency), got {}",
+                                 o.to_ratio));
+  }
   if (o.to_ratio <= o.from_ratio) {
     throw UsageError(fmt::format("--to-ratio ({}) must be above --from-ratio ({})", o.to_ratio, o.from_ratio));
   }
@@ -65,7 +69,7 @@ int run_sensitivity(const SensitivityOptions& o, const CLI::App& cmd) {
     throw UsageError(fmt::format("--plot: '{}' must end in .png or .svg", o.plot));
   }
   std::optional<double> period;
-  if (cmd.count("--sample-period-s") > 0) period = require_positive("--sample-period-s", o.sample_period_s);
+  if (cmd.count("--sample-period-s") > 0) period = require_sampled("--sample-period-s", o.sample_period_s, design);
 
   std::vector<Analysed> all;
   for (const std::string& name : o.shapers) {

@@ -1,6 +1,7 @@
 #include "autoshaper/host/config.hpp"
 
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 
@@ -25,6 +26,9 @@ json parse_json(std::string_view text, const std::string& where) {
     return json::parse(text.begin(), text.end());
   } catch (const json::parse_error& e) {
     throw HostError(fmt::format("{}: not valid JSON: {}", where, e.what()));
+  } catch (const json::exception& e) {
+    // e.g. 1e400: out_of_range.406, which named neither the file nor the problem.
+    throw HostError(fmt::format("{}: not valid JSON: {}", where, e.what()));
   }
 }
 
@@ -44,17 +48,30 @@ double positive(const json& j, const std::string& where, const std::string& path
 long integer(const json& j, const std::string& where, const std::string& path, long lo, long hi) {
   if (!j.is_number_integer())
     fail(where, path, fmt::format("must be an integer, got {}", j.dump()));
+  // An unsigned above LONG_MAX (2^64 - 1) read as a long said "got -1".
+  if (j.is_number_unsigned() && j.get<std::uint64_t>() > static_cast<std::uint64_t>(hi))
+    fail(where, path, fmt::format("must be in [{}, {}], got {}", lo, hi, j.dump()));
   const long v = j.get<long>();
   if (v < lo || v > hi) fail(where, path, fmt::format("must be in [{}, {}], got {}", lo, hi, v));
   return v;
 }
 
 std::string read_file(const std::string& path, const std::string& what) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec))
+    throw HostError(fmt::format("{} '{}': is a directory", what, path));
   std::ifstream in(path, std::ios::binary);
   if (!in) throw HostError(fmt::format("{} '{}': cannot read the file", what, path));
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
+  // Bounded: /dev/zero or a huge file is refused at the limit instead of filling the memory.
+  constexpr std::size_t kMaxBytes = 16u << 20;
+  std::string text;
+  char buf[65536];
+  while (in.read(buf, sizeof buf) || in.gcount() > 0) {
+    text.append(buf, static_cast<std::size_t>(in.gcount()));
+    if (text.size() > kMaxBytes)
+      throw HostError(fmt::format("{} '{}': larger than {} MiB", what, path, kMaxBytes >> 20));
+  }
+  return text;
 }
 
 }  // namespace

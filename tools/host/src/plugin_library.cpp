@@ -1,6 +1,14 @@
 #include "autoshaper/host/plugin_library.hpp"
 
 #include <dlfcn.h>
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <climits>
+#include <cstdlib>
+#include <string>
 
 #include <algorithm>
 #include <array>
@@ -12,9 +20,65 @@
 
 namespace autoshaper::host {
 
+namespace {
+
+// Who may have put code at `st`: root or this user, and nobody else may write it.
+std::string untrusted_because(const struct stat& st, bool directory) {
+  const uid_t me = geteuid();
+  if (st.st_uid != 0 && st.st_uid != me)
+    return fmt::format("owned by uid {}, neither root nor this user ({})", st.st_uid, me);
+  // A world-writable folder with the sticky bit (/tmp) still lets others add files but not
+  // replace ours; the file itself must then be ours (checked on the file).
+  if ((st.st_mode & S_IWOTH) != 0 && !(directory && (st.st_mode & S_ISVTX) != 0))
+    return "writable by others";
+  if ((st.st_mode & S_IWGRP) != 0 && st.st_gid != 0 && st.st_gid != getegid())
+    return fmt::format("writable by group {}", st.st_gid);
+  return {};
+}
+
+// Opens the plugin file for dlopen: an absolute path (a bare name would be searched in
+// LD_LIBRARY_PATH and run the constructor of whatever is found first, as root), a regular
+// file, it and every folder above it owned by root or this user and writable by nobody else.
+// Returns the resolved path: with every folder up to / writable only by root or this user,
+// nobody else can swap the file between this check and dlopen.
+std::string trusted_plugin_path(const std::string& path) {
+  if (path.empty() || path.front() != '/')
+    throw HostError(fmt::format("cannot load plugin '{}': give an absolute path (a bare name is "
+                                "searched in LD_LIBRARY_PATH)", path));
+  char resolved[PATH_MAX];
+  if (!realpath(path.c_str(), resolved))
+    throw HostError(fmt::format("cannot load plugin '{}': {}", path, std::strerror(errno)));
+  const int fd = ::open(resolved, O_RDONLY | O_CLOEXEC | O_NOFOLLOW);
+  if (fd < 0) throw HostError(fmt::format("cannot load plugin '{}': {}", path, std::strerror(errno)));
+  struct stat st {};
+  std::string why;
+  if (fstat(fd, &st) != 0) why = std::strerror(errno);
+  else if (!S_ISREG(st.st_mode)) why = "not a regular file";
+  else why = untrusted_because(st, false);
+  // The folders from the file's up to /.
+  for (std::string dir = resolved; why.empty() && dir.size() > 1;) {
+    dir.erase(std::max<std::size_t>(dir.rfind('/'), 1));
+    struct stat ds {};
+    if (lstat(dir.c_str(), &ds) != 0) {
+      why = fmt::format("folder '{}': {}", dir, std::strerror(errno));
+    } else if (const std::string w = untrusted_because(ds, true); !w.empty()) {
+      why = fmt::format("folder '{}' is {}", dir, w);
+    }
+  }
+  if (!why.empty()) {
+    ::close(fd);
+    throw HostError(fmt::format("refusing plugin '{}' ({}): {}", path, resolved, why));
+  }
+  ::close(fd);
+  return resolved;
+}
+
+}  // namespace
+
 PluginLibrary::PluginLibrary(const std::string& path) : path_(path) {
+  const std::string resolved = trusted_plugin_path(path);
   dlerror();
-  handle_ = dlopen(path.c_str(), RTLD_NOW | RTLD_LOCAL);
+  handle_ = dlopen(resolved.c_str(), RTLD_NOW | RTLD_LOCAL);
   if (!handle_) {
     const char* why = dlerror();
     throw HostError(fmt::format("cannot load plugin '{}': {}", path, why ? why : "unknown error"));

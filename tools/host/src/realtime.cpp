@@ -1,13 +1,19 @@
 #include "autoshaper/host/realtime.hpp"
 
+#include <grp.h>
 #include <pthread.h>
+#include <pwd.h>
 #include <sched.h>
 #include <sys/mman.h>
+#include <unistd.h>
 
 #include <cerrno>
 #include <cstring>
+#include <vector>
 
 #include <fmt/format.h>
+
+#include "autoshaper/host/plugin_library.hpp"
 
 namespace autoshaper::host {
 
@@ -39,6 +45,26 @@ RealtimeReport request_realtime(int priority) {
                               rc == EPERM ? ", needs CAP_SYS_NICE or an rtprio limit" : "");
   }
   return r;
+}
+
+std::string drop_privileges(const std::string& user) {
+  passwd pw{};
+  passwd* found = nullptr;
+  std::vector<char> buf(16384);
+  if (getpwnam_r(user.c_str(), &pw, buf.data(), buf.size(), &found) != 0 || !found)
+    throw HostError(fmt::format("--run-as '{}': no such user", user));
+  if (pw.pw_uid == 0) throw HostError(fmt::format("--run-as '{}': that is root", user));
+  auto failed = [&](const char* step) {
+    const int e = errno;
+    return HostError(fmt::format("--run-as '{}': {} failed: {}", user, step, std::strerror(e)));
+  };
+  // Groups before the user id (afterwards there is no right left to change them).
+  if (initgroups(pw.pw_name, pw.pw_gid) != 0) throw failed("initgroups");
+  if (setresgid(pw.pw_gid, pw.pw_gid, pw.pw_gid) != 0) throw failed("setresgid");
+  if (setresuid(pw.pw_uid, pw.pw_uid, pw.pw_uid) != 0) throw failed("setresuid");
+  if (setuid(0) == 0 || geteuid() == 0) throw HostError(fmt::format("--run-as '{}': root could be regained", user));
+  return fmt::format("privileges: running as {} (uid {}, gid {}); memory lock and SCHED_FIFO kept",
+                     user, pw.pw_uid, pw.pw_gid);
 }
 
 }  // namespace autoshaper::host

@@ -1,11 +1,13 @@
 #include "autoshaper/tools/plot.hpp"
 
-#include <sys/wait.h>
+#include "autoshaper/tools/process.hpp"
+
+#include <sys/stat.h>
 #include <unistd.h>
 
-#include <cstdio>
-#include <cstdlib>
-#include <fstream>
+#include <cerrno>
+#include <cstring>
+#include <sstream>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -13,33 +15,67 @@
 namespace autoshaper::tools {
 namespace {
 
+// A gnuplot single-quoted string: gnuplot runs backquotes and expands backslashes only in
+// double-quoted ones; a quote is doubled, and control characters (a newline would end the
+// command) become spaces.
 std::string quoted(const std::string& s) {
-  std::string out = "\"";
+  std::string out = "'";
   for (char c : s) {
-    if (c == '"' || c == '\\') out += '\\';
-    out += c;
+    if (c == '\'') out += '\'';
+    out += (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) ? ' ' : c;
   }
-  return out + "\"";
+  return out + "'";
 }
 
-// A private temporary folder, removed on scope exit.
-class TempDir {
+// A "with" clause ("lines", "points pt 7 ps 0.6", ...): letters, digits, '.', '-' and spaces
+// only, so no string, backquote or second command can be in it.
+std::string quoted_style(const std::string& style) {
+  std::string out;
+  for (char c : style) {
+    if ((c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '.' || c == '-' || c == ' ') out += c;
+  }
+  return out.empty() ? "lines" : out;
+}
+
+// The output written beside its final name and renamed onto it once gnuplot succeeded: a
+// failed plot leaves no half file, and an existing symlink at the name is replaced, not
+// followed.
+class PendingFile {
  public:
-  TempDir() {
-    std::string tmpl = (std::filesystem::temp_directory_path() / "autoshaper-plot-XXXXXX").string();
-    if (!mkdtemp(tmpl.data())) throw std::runtime_error("plot: cannot create a temporary folder");
+  explicit PendingFile(const std::filesystem::path& final_path) : final_(final_path) {
+    std::string tmpl = final_path.string() + ".XXXXXX";
+    fd_ = mkstemp(tmpl.data());  // O_CREAT | O_EXCL, mode 0600
+    if (fd_ < 0) {
+      throw std::runtime_error(
+          fmt::format("plot: cannot create '{}': {}", tmpl, std::strerror(errno)));
+    }
     path_ = tmpl;
   }
-  ~TempDir() {
-    std::error_code ec;
-    std::filesystem::remove_all(path_, ec);
+  ~PendingFile() {
+    if (fd_ >= 0) ::close(fd_);
+    if (!committed_) ::unlink(path_.c_str());
   }
-  TempDir(const TempDir&) = delete;
-  TempDir& operator=(const TempDir&) = delete;
-  const std::filesystem::path& path() const { return path_; }
+  PendingFile(const PendingFile&) = delete;
+  PendingFile& operator=(const PendingFile&) = delete;
+  int fd() const { return fd_; }
+  void commit() {
+    const mode_t mask = ::umask(0);
+    ::umask(mask);
+    ::fchmod(fd_, 0666 & ~mask);
+    if (::close(fd_) != 0 || ::rename(path_.c_str(), final_.c_str()) != 0) {
+      fd_ = -1;
+      throw std::runtime_error(
+          fmt::format("plot: cannot write '{}': {}", final_.string(), std::strerror(errno)));
+    }
+    fd_ = -1;
+    committed_ = true;
+  }
 
  private:
-  std::filesystem::path path_;
+  std::filesystem::path final_;
+  std::string path_;
+  int fd_ = -1;
+  bool committed_ = false;
 };
 
 }  // namespace
@@ -61,20 +97,32 @@ void render(const Figure& figure, const std::filesystem::path& output) {
     throw std::runtime_error(
         fmt::format("plot file '{}' must end in .png or .svg", output.string()));
   }
-  TempDir dir;
-  const std::filesystem::path script_path = dir.path() / "plot.gp";
-  std::ofstream script(script_path);
+  // The script goes to gnuplot's standard input and the image comes back on its standard
+  // output ("set output" without a name): no file name and no data path is ever written into
+  // gnuplot code, and no shell runs.
+  std::ostringstream script;
   script << "set terminal " << terminal << "\n";
-  script << "set output " << quoted(std::filesystem::absolute(output).string()) << "\n";
+  script << "set output\n";
   script << "set grid lc rgb '#dddddd'\nset key outside right top box opaque\n";
   script << "set border lc rgb '#444444'\nset tics nomirror\n";
   // Fixed margins so that stacked panels share their x axis position.
   script << "set lmargin 12\nset rmargin 26\n";
+  // The data as inline data blocks ($d0, $d1, ...), all defined before the first plot.
+  int data_index = 0;
+  for (const Panel& panel : figure.panels) {
+    for (const Series& s : panel.series) {
+      script << fmt::format("$d{} << EOD\n", data_index++);
+      for (std::size_t i = 0; i < s.x.size() && i < s.y.size(); ++i) {
+        script << fmt::format("{:.10g} {:.10g}\n", s.x[i], s.y[i]);
+      }
+      script << "EOD\n";
+    }
+  }
   if (figure.panels.size() > 1 || !figure.title.empty()) {
     script << fmt::format("set multiplot layout {},1 title {} font \"sans,13\"\n",
                           std::max<std::size_t>(1, figure.panels.size()), quoted(figure.title));
   }
-  int data_index = 0;
+  data_index = 0;
   for (const Panel& panel : figure.panels) {
     script << "unset arrow\nunset logscale y\n";
     script << "set title " << quoted(panel.title) << "\n";
@@ -94,16 +142,10 @@ void render(const Figure& figure, const std::filesystem::path& output) {
     }
     std::vector<std::string> plots;
     for (const Series& s : panel.series) {
-      const std::filesystem::path data = dir.path() / fmt::format("d{}.dat", data_index++);
-      std::ofstream out(data);
-      for (std::size_t i = 0; i < s.x.size() && i < s.y.size(); ++i) {
-        out << fmt::format("{:.10g} {:.10g}\n", s.x[i], s.y[i]);
-      }
-      std::string style = fmt::format("with {} lw {}", s.style, s.width);
+      std::string style = fmt::format("with {} lw {}", quoted_style(s.style), s.width);
       if (!s.color.empty()) style += fmt::format(" lc rgb {}", quoted(s.color));
       if (s.dashed) style += " dt 2";
-      plots.push_back(fmt::format("{} using 1:2 {} title {}", quoted(data.string()), style,
-                                  quoted(s.title)));
+      plots.push_back(fmt::format("$d{} using 1:2 {} title {}", data_index++, style, quoted(s.title)));
     }
     if (plots.empty()) {
       // An empty frame (gnuplot refuses to autoscale a plot with no points).
@@ -115,20 +157,18 @@ void render(const Figure& figure, const std::filesystem::path& output) {
     script << "\n";
   }
   if (figure.panels.size() > 1 || !figure.title.empty()) script << "unset multiplot\n";
-  script.close();
+  script << "unset output\n";
 
-  const std::filesystem::path log = dir.path() / "gnuplot.log";
-  const std::string command =
-      fmt::format("gnuplot {} > {} 2>&1", quoted(script_path.string()), quoted(log.string()));
-  const int status = std::system(command.c_str());
-  if (status != 0) {
-    std::ifstream in(log);
-    std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    if (WIFEXITED(status) && WEXITSTATUS(status) == 127) {
-      throw std::runtime_error("plot: gnuplot is not installed (Debian: apt-get install gnuplot-nox)");
-    }
-    throw std::runtime_error(fmt::format("plot: gnuplot failed writing '{}': {}", output.string(), text));
+  PendingFile image(output);
+  const ProcessRun run = run_process({"gnuplot"}, script.str(), image.fd());
+  if (!run.started) {
+    throw std::runtime_error("plot: gnuplot is not installed (Debian: apt-get install gnuplot-nox)");
   }
+  if (run.exit_code != 0) {
+    throw std::runtime_error(
+        fmt::format("plot: gnuplot failed writing '{}': {}", output.string(), run.err));
+  }
+  image.commit();
 }
 
 }  // namespace autoshaper::tools

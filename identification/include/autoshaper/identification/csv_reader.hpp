@@ -36,7 +36,11 @@ class CsvError : public std::runtime_error {
 struct CsvOptions {
   bool strict = false;                  // throw on the first bad line instead of skipping it
   std::size_t max_kept_issues = 20;     // bad lines remembered (all are counted)
-  bool is_valid(std::string* error) const;
+  // The longest line read (bytes, without the newline): a longer one is a bad line, its rest
+  // skipped without being stored, so /dev/zero or a sparse file cannot grow the memory (an
+  // unbounded std::getline held 2 GB). A line with no end within 1 MiB is no CSV: CsvError.
+  std::size_t max_line_length = 4096;
+  bool is_valid(std::string* error) const;  // max_line_length >= 64
 };
 
 struct CsvRow {
@@ -67,6 +71,9 @@ class CsvReader {
 
  private:
   bool reject(const std::string& message);
+  // One line into buffer_ (at most max_line_length bytes); false at the end of the input.
+  // Sets too_long_ when the line was longer (its rest is skipped).
+  bool read_line();
 
   std::istream& in_;
   CsvOptions options_;
@@ -80,6 +87,8 @@ class CsvReader {
   bool have_time_ = false;
   double last_time_ = 0.0;
   std::string buffer_;
+  std::vector<char> line_buffer_;
+  bool too_long_ = false;
   std::vector<CsvIssue> issues_;
 };
 

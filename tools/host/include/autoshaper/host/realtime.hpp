@@ -19,4 +19,9 @@ struct RealtimeReport {
 // For the calling thread.
 RealtimeReport request_realtime(int priority);
 
+// After request_realtime (the locked memory and the FIFO policy stay): becomes `user` (its
+// primary group and supplementary groups) for the whole process, every thread, and checks
+// that root cannot be regained. Returns what it did; throws HostError when it cannot.
+std::string drop_privileges(const std::string& user);
+
 }  // namespace autoshaper::host

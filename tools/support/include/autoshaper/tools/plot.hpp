@@ -1,6 +1,7 @@
 // Plots as PNG or SVG files, drawn by gnuplot from a generated script. Figures are plain
-// data (panels of series); `render` writes the data and script to a temporary folder and
-// runs gnuplot on it.
+// data (panels of series); `render` feeds gnuplot the script (data inline) on its standard
+// input without a shell and takes the image from its standard output, so no title or file
+// name is ever gnuplot or shell code.
 #pragma once
 
 #include <filesystem>

@@ -3,6 +3,7 @@
 
 #include <optional>
 #include <string>
+#include <string_view>
 
 #include <nlohmann/json.hpp>
 
@@ -23,6 +24,11 @@ enum ExitCode : int {
   // recommend axis that moved was never identified.
   kExitNoFeedback = 5,
 };
+
+// `text` safe to print on a terminal: control characters (ESC, BEL, CR, ...; C1 controls
+// in UTF-8 too) shown as \xNN, so an interface name or a CSV header from a file cannot move
+// the cursor, retitle the window or ring the bell. Newlines stay when keep_newlines.
+std::string printable(std::string_view text, bool keep_newlines = true);
 
 struct ShaperReport {
   std::string kind;                   // "zvd", "ei", "numeric", ...
