@@ -2,6 +2,7 @@
 
 #include "autoshaper/tools/process.hpp"
 
+#include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -44,7 +45,7 @@ class PendingFile {
  public:
   explicit PendingFile(const std::filesystem::path& final_path) : final_(final_path) {
     std::string tmpl = final_path.string() + ".XXXXXX";
-    fd_ = mkstemp(tmpl.data());  // O_CREAT | O_EXCL, mode 0600
+    fd_ = mkostemp(tmpl.data(), O_CLOEXEC);  // O_CREAT | O_EXCL, mode 0600
     if (fd_ < 0) {
       throw std::runtime_error(
           fmt::format("plot: cannot create '{}': {}", tmpl, std::strerror(errno)));

@@ -1,5 +1,6 @@
 #include "autoshaper/tools/process.hpp"
 
+#include <fcntl.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -20,6 +21,8 @@ using File = std::unique_ptr<std::FILE, int (*)(std::FILE*)>;
 File anonymous_file() {
   File f(std::tmpfile(), &std::fclose);
   if (!f) throw std::runtime_error("cannot create a temporary file");
+  // Only the dup2'ed copies reach the child (dup2 clears FD_CLOEXEC on the copy).
+  ::fcntl(fileno(f.get()), F_SETFD, FD_CLOEXEC);
   return f;
 }
 
