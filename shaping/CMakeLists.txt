@@ -6,6 +6,7 @@ autoshaper_module(shaping
     src/discretization.cpp
     src/streaming.cpp
     src/robust_design.cpp
+    src/shortest_design.cpp
     src/numerical_design.cpp
   DEPS Eigen3::Eigen fmt::fmt
   PRIVATE_DEPS Ceres::ceres)

@@ -35,6 +35,7 @@
 
 #include <algorithm>
 #include <array>
+#include <chrono>
 #include <cmath>
 #include <complex>
 #include <memory>
@@ -444,6 +445,7 @@ class Designer {
     int best_n = counts.front();
     auto sweep = [&](auto&& solve) {
       for (int n : counts) {
+        if (!best.delta.empty() && expired()) break;
         Candidate c = solve(n);
         if (c.feasible && best.feasible && c.duration > 0.99 * best.duration) break;
         if (better(c, best)) {
@@ -455,15 +457,23 @@ class Designer {
     // (c) blocks alone, positive amplitudes: SQP, fast and converged to the local optimum.
     // Without a feasible result (or for other problems) the Ceres strategies below.
     if (sqp_applies()) sweep([&](int n) { return solve_band_sqp_starts(n); });
-    if (!best.feasible) {
+    if (!best.feasible && !expired()) {
       sweep([&](int n) { return has_insensitivity() ? solve_band(n) : solve_count(n); });
     }
     out.impulse_count = best_n;
     finish(best, &out);
+    out.deadline_reached = expired_;
     return out;
   }
 
  private:
+  // True once options.deadline has passed (and from then on): the loops stop at their next
+  // check and the best result so far is returned.
+  bool expired() const {
+    if (!expired_ && o_.deadline && std::chrono::steady_clock::now() >= *o_.deadline) expired_ = true;
+    return expired_;
+  }
+
   static bool better(const Candidate& a, const Candidate& b) {
     if (a.feasible != b.feasible) return a.feasible;
     if (a.feasible) return a.duration < b.duration;
@@ -511,6 +521,7 @@ class Designer {
   Candidate solve_band_sqp_starts(int n) {
     Candidate best;
     for (int s = 0; s < o_.num_starts; ++s) {
+      if (s > 0 && expired()) break;
       Candidate c = solve_band_sqp(n, starting_guess(n, s));
       ++starts_;
       if (better(c, best)) best = std::move(c);
@@ -585,6 +596,7 @@ class Designer {
     Eigen::VectorXd value;
     int short_steps = 0;
     for (int it = 0; it < kMaxSqpIterations; ++it) {
+      if (it > 0 && expired()) break;
       ++iterations_;
       gradients(x, peaks, &grad, &value);
       const Eigen::Index np = grad.rows();
@@ -722,6 +734,7 @@ class Designer {
     double d = expected_span_s(n) / t_ref_s_;
     for (int k = 0; k < 8 && !best.feasible; ++k, d *= 1.25) {
       for (int s = 0; s < o_.num_starts; ++s) {
+        if (s > 0 && expired()) break;
         Candidate start = starting_guess(n, s);
         const double span = std::accumulate(start.delta.begin(), start.delta.end(), 0.0);
         for (double& g : start.delta) g *= d / span * (start_scale(s));
@@ -734,7 +747,7 @@ class Designer {
     if (!best.feasible) return best;
     double hi = best.duration;
     double lo = 0.7 * hi;
-    for (int it = 0; it < 40 && hi - lo > kDurationResolution * hi; ++it) {
+    for (int it = 0; it < 40 && hi - lo > kDurationResolution * hi && !expired(); ++it) {
       const double mid = 0.5 * (lo + hi);
       Candidate c = feasible_at(&spec, n, mid, best);
       for (int s = 0; s < std::min(o_.num_starts, 1) && !c.feasible; ++s) {
@@ -750,7 +763,7 @@ class Designer {
     }
     // Polish: a local minimisation of the duration from the bisection's answer, which can
     // slip along the narrow feasible set where the fixed-duration solves could not.
-    for (int round = 0; round < kMaxPolishRounds; ++round) {
+    for (int round = 0; round < kMaxPolishRounds && !expired(); ++round) {
       Candidate polished = run_alm(spec, n, best);
       if (!polished.feasible || polished.duration >= best.duration) break;
       const double shorter = polished.duration;
@@ -847,6 +860,11 @@ class Designer {
     so.logging_type = ceres::SILENT;
     so.minimizer_progress_to_stdout = false;
     so.num_threads = 1;
+    if (o_.deadline) {
+      const double left =
+          std::chrono::duration<double>(*o_.deadline - std::chrono::steady_clock::now()).count();
+      so.max_solver_time_in_seconds = std::max(left, 1e-4);
+    }
     return so;
   }
 
@@ -932,6 +950,7 @@ class Designer {
     double prev_duration = std::numeric_limits<double>::infinity();
     int stalled = 0;
     for (int outer = 0; outer < o_.max_outer_iterations; ++outer) {
+      if (outer > 0 && expired()) break;
       ceres::Solver::Summary summary;
       ceres::Solve(so, &problem, &summary);
       iterations_ += summary.num_successful_steps + summary.num_unsuccessful_steps;
@@ -1054,6 +1073,7 @@ class Designer {
   int iterations_ = 0;
   int outer_iterations_ = 0;
   int starts_ = 0;
+  mutable bool expired_ = false;
 };
 
 bool fail(std::string* error, std::string message) {

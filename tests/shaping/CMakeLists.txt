@@ -4,6 +4,7 @@ autoshaper_test(shaping_tests
     design_test.cpp
     discretization_test.cpp
     robust_design_test.cpp
+    shortest_design_test.cpp
     numerical_design_test.cpp
   LIBS autoshaper::shaping
   LABELS shaping)

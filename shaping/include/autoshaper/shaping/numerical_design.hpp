@@ -33,6 +33,7 @@
 //    polish of the shortest feasible solution.
 #pragma once
 
+#include <chrono>
 #include <limits>
 #include <optional>
 #include <span>
@@ -110,6 +111,11 @@ struct NumericalDesignOptions {
   int max_solver_iterations = 100;
   // The name given to the resulting Shaper.
   std::string name = "numeric";
+  // Wall-clock limit (steady clock). Once it has passed, the designer stops at its next check
+  // (between SQP steps, Ceres solves and starts; a Ceres solve is cut at the deadline too) and
+  // returns the best result so far, flagged in the summary. Unset: no limit. Why: design (c)
+  // has a slow tail (tens to hundreds of ms) that a redesign on a worker must bound.
+  std::optional<std::chrono::steady_clock::time_point> deadline;
 
   // False, with a message naming the offending field, for a value the designer cannot use.
   bool is_valid(std::string* error) const;
@@ -142,6 +148,9 @@ struct NumericalDesignSummary {
   int starts = 0;
   // The impulse count N the solver used (the shaper may have fewer after clean-up).
   int impulse_count = 0;
+  // The deadline of the options passed before the search finished: the result is the best
+  // found in time (possibly not converged, possibly longer than the unhurried one).
+  bool deadline_reached = false;
 
   bool converged() const { return termination == DesignTermination::kConverged; }
   // One line: termination, N, duration, violation, iterations.

@@ -1,0 +1,294 @@
+#include "autoshaper/shaping/shortest_design.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include <fmt/format.h>
+
+#include "autoshaper/shaping/designs.hpp"
+#include "autoshaper/shaping/numerical_design.hpp"
+#include "autoshaper/shaping/sensitivity.hpp"
+
+namespace autoshaper::shaping {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+// Design (c) works on bands rounded outwards onto these grids: a cached design then covers
+// exactly every band that rounds to the same key (it was designed for a superset), at a cost
+// of at most 0.25 % of band width on each side.
+constexpr double kFrequencyStep = 0.0025;  // relative (a logarithmic grid)
+constexpr double kDampingStep = 0.001;
+// Design (c) aims this far under the tolerance so that the check grid (finer in ζ than the
+// designer's samples) passes.
+constexpr double kDesignTolerance = 0.995;
+
+long frequency_index(double omega, bool up) {
+  const double x = std::log(omega) / std::log1p(kFrequencyStep);
+  return static_cast<long>(up ? std::ceil(x - 1e-9) : std::floor(x + 1e-9));
+}
+double frequency_at(long index) { return std::exp(static_cast<double>(index) * std::log1p(kFrequencyStep)); }
+long damping_index(double zeta, bool up) {
+  const double x = zeta / kDampingStep;
+  return static_cast<long>(up ? std::ceil(x - 1e-9) : std::floor(x + 1e-9));
+}
+
+double worst_over(const Shaper& s, std::span<const ModeBand> bands, const ShortestDesignOptions& o) {
+  double worst = 0.0;
+  for (const ModeBand& b : bands) {
+    worst = std::max(worst, worst_residual_vibration(s, b.omega_lo_rad_s, b.omega_hi_rad_s, b.zeta_lo,
+                                                     b.zeta_hi, o.check_frequency_points,
+                                                     o.check_damping_points)
+                                .v);
+  }
+  return worst;
+}
+
+bool wants_flatness(const ModeBand& b, const ShortestDesignOptions& o) {
+  switch (o.flatness) {
+    case Flatness::kOn: return true;
+    case Flatness::kOff: return false;
+    case Flatness::kAuto: return b.relative_width() >= o.flatness_min_width;
+  }
+  return false;
+}
+
+class Search {
+ public:
+  Search(const ShortestDesignOptions& o, DesignCache* cache)
+      : o_(o), cache_(cache), start_(Clock::now()) {
+    if (std::isfinite(o.time_budget_s)) {
+      deadline_ = start_ + std::chrono::duration_cast<Clock::duration>(
+                               std::chrono::duration<double>(o.time_budget_s));
+    }
+  }
+
+  bool budget_exhausted() const { return exhausted_; }
+  double elapsed_s() const { return std::chrono::duration<double>(Clock::now() - start_).count(); }
+
+  DesignCandidate check(std::string family, std::optional<Shaper> shaper,
+                        std::span<const ModeBand> bands, std::string note = {}) const {
+    DesignCandidate c;
+    c.family = std::move(family);
+    c.note = std::move(note);
+    if (!shaper) return c;
+    c.duration_s = shaper->duration_s();
+    c.worst_vibration = worst_over(*shaper, bands, o_);
+    const double tol = o_.band.vibration_tolerance;
+    const bool long_ok = c.duration_s <= o_.band.max_duration_s * (1 + 1e-12);
+    const bool sign_ok = o_.amplitude_lower_bound < 0.0 || !shaper->has_negative_amplitudes();
+    c.meets_tolerance = c.worst_vibration <= tol && long_ok && sign_ok;
+    if (!long_ok) {
+      c.note = fmt::format("longer than {:.4g} s", o_.band.max_duration_s);
+    } else if (c.worst_vibration > tol) {
+      c.note += fmt::format("{}V {:.2f} % > {:.2f} %", c.note.empty() ? "" : "; ",
+                            100 * c.worst_vibration, 100 * tol);
+    }
+    c.shaper = std::move(shaper);
+    return c;
+  }
+
+  // Design (c) over `bands` (one block each), with (27) at each estimate where `flat`.
+  DesignCandidate insensitivity(std::string family, std::span<const ModeBand> bands,
+                                const std::vector<bool>& flat) {
+    const double tol = o_.band.vibration_tolerance;
+    NumericalDesignOptions n;
+    n.amplitude_lower_bound = o_.amplitude_lower_bound;
+    n.name = family;
+    std::string key = fmt::format("{}|{:.9g}|{:.9g}", bands.size(), tol, o_.amplitude_lower_bound);
+    for (std::size_t i = 0; i < bands.size(); ++i) {
+      const ModeBand& b = bands[i];
+      const long ilo = frequency_index(b.omega_lo_rad_s, false);
+      const long ihi = frequency_index(b.omega_hi_rad_s, true);
+      const long iest = std::lround(std::log(b.estimate.natural_frequency_rad_s) / std::log1p(kFrequencyStep));
+      const long zlo = std::max(0L, damping_index(b.zeta_lo, false));
+      const long zhi = std::min(990L, std::max(zlo, damping_index(b.zeta_hi, true)));
+      const long zest = std::clamp(std::lround(b.estimate.damping_ratio / kDampingStep), zlo, zhi);
+      key += fmt::format("|{},{},{},{},{},{},{}", ilo, ihi, zlo, zhi, iest, zest, flat[i] ? 1 : 0);
+      const Mode est{frequency_at(iest), static_cast<double>(zest) * kDampingStep};
+      ModeConstraint c = ModeConstraint::specified_insensitivity(
+          est, frequency_at(ilo) / est.natural_frequency_rad_s,
+          frequency_at(ihi) / est.natural_frequency_rad_s, kDesignTolerance * tol);
+      if (zhi > zlo) {
+        c.damping_lo = static_cast<double>(zlo) * kDampingStep;
+        c.damping_hi = static_cast<double>(zhi) * kDampingStep;
+      }
+      n.constraints.push_back(c);
+      if (flat[i]) n.constraints.push_back(ModeConstraint::zero_vibration_derivatives(est, 1));
+    }
+    if (cache_) {
+      if (const DesignCache::Entry* e = cache_->find(key)) {
+        return check(family, e->shaper, bands, e->deadline_reached ? "cached, cut by the budget" : "cached");
+      }
+    }
+    if (deadline_ && Clock::now() >= *deadline_) {
+      exhausted_ = true;
+      return check(family, std::nullopt, bands, "not run: time budget spent");
+    }
+    n.deadline = deadline_;
+    const NumericalDesignSummary s = design_numerical(n);
+    exhausted_ = exhausted_ || s.deadline_reached;
+    std::optional<Shaper> shaper;
+    if (s.converged()) shaper = Shaper(family, {s.shaper.impulses().begin(), s.shaper.impulses().end()});
+    if (cache_) cache_->insert(key, {shaper, s.deadline_reached});
+    std::string note = s.deadline_reached ? "cut by the time budget" : "";
+    if (!shaper) note = s.deadline_reached ? "out of time" : "design (c) found no feasible shaper";
+    return check(family, std::move(shaper), bands, note);
+  }
+
+  // Every single-mode candidate for one band.
+  std::vector<DesignCandidate> single(const ModeBand& b) {
+    std::vector<DesignCandidate> out;
+    const std::span<const ModeBand> bands(&b, 1);
+    const double tol = o_.band.vibration_tolerance;
+    for (int d = 0; d <= o_.band.max_derivatives; ++d) {
+      const Shaper s = zv_dn_shaper(b.estimate, d);
+      out.push_back(check(std::string(d <= 3 ? to_string(static_cast<ShaperType>(d)) : "zv-dn"), s, bands));
+    }
+    out.push_back(check("mzv", mzv_shaper(b.estimate), bands));
+    // The EI family at a hair under the tolerance: its humps are exactly at the design value.
+    const double ei_tol = kDesignTolerance * tol;
+    out.push_back(check("ei", ei_shaper(b.estimate, ei_tol), bands));
+    out.push_back(check("2hei", two_hump_ei_shaper(b.estimate, ei_tol), bands));
+    out.push_back(check("3hei", three_hump_ei_shaper(b.estimate, ei_tol), bands));
+    if (o_.time_budget_s > 0.0) {
+      const bool flat = wants_flatness(b, o_);
+      out.push_back(insensitivity(flat ? "insensitivity+flat" : "insensitivity", bands, {flat}));
+    }
+    return out;
+  }
+
+ private:
+  const ShortestDesignOptions& o_;
+  DesignCache* cache_;
+  Clock::time_point start_;
+  std::optional<Clock::time_point> deadline_;
+  bool exhausted_ = false;
+};
+
+const DesignCandidate* shortest_meeting(const std::vector<DesignCandidate>& cs) {
+  const DesignCandidate* best = nullptr;
+  for (const DesignCandidate& c : cs)
+    if (c.meets_tolerance && (!best || c.duration_s < best->duration_s)) best = &c;
+  return best;
+}
+
+}  // namespace
+
+ModeBand mode_band(const UncertainMode& m, const RobustDesignOptions& options) {
+  ModeBand b;
+  b.estimate = m.estimate;
+  const double w = m.estimate.natural_frequency_rad_s;
+  const double dw = options.sigma_multiplier * m.frequency_std_rad_s + options.frequency_drift_margin * w;
+  b.omega_lo_rad_s = std::max(w - dw, 1e-3 * w);
+  b.omega_hi_rad_s = w + dw;
+  b.zeta_lo = std::max(0.0, m.estimate.damping_ratio - options.sigma_multiplier * m.damping_std);
+  b.zeta_hi = std::min(0.99, m.estimate.damping_ratio + options.sigma_multiplier * m.damping_std);
+  return b;
+}
+
+bool ShortestDesignOptions::is_valid(std::string* error) const {
+  if (!band.is_valid(error)) return false;
+  auto fail = [&](std::string message) {
+    if (error) *error = std::move(message);
+    return false;
+  };
+  if (!(std::isfinite(amplitude_lower_bound) && amplitude_lower_bound <= 0.0))
+    return fail(fmt::format("amplitude_lower_bound must be finite and <= 0, got {}", amplitude_lower_bound));
+  if (!(flatness_min_width > 0.0)) return fail(fmt::format("flatness_min_width must be > 0, got {}", flatness_min_width));
+  if (!(time_budget_s >= 0.0)) return fail(fmt::format("time_budget_s must be >= 0, got {}", time_budget_s));
+  if (check_frequency_points < 2 || check_damping_points < 1)
+    return fail("the check grid needs at least 2 frequencies and 1 damping ratio");
+  return true;
+}
+
+const DesignCache::Entry* DesignCache::find(const std::string& key) {
+  const auto it = index_.find(key);
+  if (it == index_.end()) {
+    ++misses_;
+    return nullptr;
+  }
+  ++hits_;
+  entries_.splice(entries_.begin(), entries_, it->second);
+  return &it->second->second;
+}
+
+void DesignCache::insert(const std::string& key, Entry entry) {
+  if (capacity_ == 0) return;
+  if (const auto it = index_.find(key); it != index_.end()) {
+    it->second->second = std::move(entry);
+    entries_.splice(entries_.begin(), entries_, it->second);
+    return;
+  }
+  entries_.emplace_front(key, std::move(entry));
+  index_[key] = entries_.begin();
+  if (entries_.size() > capacity_) {
+    index_.erase(entries_.back().first);
+    entries_.pop_back();
+  }
+}
+
+ShortestDesign design_shortest_shaper(std::span<const UncertainMode> modes,
+                                      const ShortestDesignOptions& options, DesignCache* cache) {
+  std::string error;
+  if (!options.is_valid(&error)) throw InvalidArgument(error);
+  ShortestDesign out;
+  out.ladder = design_robust_shaper(modes, options.band);  // validates the modes
+  Search search(options, cache);
+  std::vector<ModeBand> bands;
+  for (const UncertainMode& m : modes) bands.push_back(mode_band(m, options.band));
+
+  std::vector<DesignCandidate> all;
+  if (bands.size() == 1) {
+    all = search.single(bands[0]);
+  } else if (!bands.empty()) {
+    all.push_back(search.check(out.ladder.name(), out.ladder.shaper, bands, "the ladder, convolved"));
+    // The convolution of each mode's shortest: with amplitudes >= 0 every factor has |R| <= 1,
+    // so each mode stays under its own factor's V (checked anyway).
+    std::vector<Shaper> factors;
+    std::string family;
+    for (const ModeBand& b : bands) {
+      const std::vector<DesignCandidate> own = search.single(b);
+      const DesignCandidate* best = shortest_meeting(own);
+      if (!best) break;
+      factors.push_back(*best->shaper);
+      family += (family.empty() ? "" : "*") + best->family;
+    }
+    if (factors.size() == bands.size()) {
+      all.push_back(search.check(family, convolve_all(factors), bands, "per-mode shortest, convolved"));
+    }
+    if (options.joint_design && options.time_budget_s > 0.0) {
+      std::vector<bool> flat;
+      for (const ModeBand& b : bands) flat.push_back(wants_flatness(b, options));
+      all.push_back(search.insensitivity("joint-insensitivity", bands, flat));
+    }
+  }
+  std::stable_sort(all.begin(), all.end(), [](const DesignCandidate& a, const DesignCandidate& b) {
+    if (a.meets_tolerance != b.meets_tolerance) return a.meets_tolerance;
+    return a.meets_tolerance && a.duration_s < b.duration_s;
+  });
+  out.candidates = std::move(all);
+  out.budget_exhausted = search.budget_exhausted();
+  if (!out.candidates.empty() && out.candidates.front().meets_tolerance) {
+    const DesignCandidate& c = out.candidates.front();
+    out.shaper = *c.shaper;
+    out.family = c.family;
+    out.worst_vibration = c.worst_vibration;
+    out.meets_tolerance = true;
+  } else {
+    // Nothing passed the check grid: the ladder's pick, with its own verdict.
+    out.shaper = out.ladder.shaper;
+    out.family = out.ladder.name();
+    out.worst_vibration = worst_over(out.shaper, bands, options);
+    out.meets_tolerance = out.ladder.meets_tolerance;
+    out.reason = out.ladder.meets_tolerance
+                     ? fmt::format("no candidate under {:.2f} % on the check grid; the ladder's pick",
+                                   100 * options.band.vibration_tolerance)
+                     : out.ladder.reason;
+  }
+  out.elapsed_s = search.elapsed_s();
+  return out;
+}
+
+}  // namespace autoshaper::shaping

@@ -1,0 +1,155 @@
+#include "autoshaper/shaping/shortest_design.hpp"
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cmath>
+#include <numbers>
+
+#include "autoshaper/shaping/sensitivity.hpp"
+
+namespace autoshaper::shaping {
+namespace {
+
+UncertainMode uncertain(double f_hz, double zeta, double f_std_rel, double zeta_std = 0.0) {
+  const Mode m = Mode::from_hz(f_hz, zeta);
+  return {m, f_std_rel * m.natural_frequency_rad_s, zeta_std};
+}
+
+// The worst V over a band from sensitivity curves (not the designer's check): 2001 frequencies
+// at each of 11 damping ratios.
+double worst_by_curves(const Shaper& s, const ModeBand& b) {
+  double worst = 0.0;
+  const double w = b.estimate.natural_frequency_rad_s;
+  for (int k = 0; k <= 10; ++k) {
+    const double z = b.zeta_lo + (b.zeta_hi - b.zeta_lo) * k / 10.0;
+    for (const SensitivityPoint& p :
+         sensitivity_curve(s, w, z, b.omega_lo_rad_s / w, b.omega_hi_rad_s / w, 2001))
+      worst = std::max(worst, p.v);
+  }
+  return worst;
+}
+
+double periods(const Shaper& s, const Mode& m) {
+  return s.duration_s() * m.damped_frequency_rad_s() / (2 * std::numbers::pi);
+}
+
+TEST(ShortestDesign, EveryChoiceMeetsTheToleranceAndIsNeverLongerThanTheLadder) {
+  ShortestDesignOptions o;
+  o.time_budget_s = 0.05;
+  for (double half : {0.01, 0.03, 0.05, 0.1, 0.2, 0.3}) {
+    for (double zeta : {0.005, 0.05, 0.2}) {
+      for (double zeta_std_rel : {0.0, 0.1}) {
+        // The band ±half from 3σ alone (no drift margin).
+        UncertainMode m = uncertain(10.0, zeta, half / 3.0, zeta_std_rel * zeta);
+        const ShortestDesign d = design_shortest_shaper(std::span(&m, 1), o);
+        const ModeBand b = mode_band(m, o.band);
+        SCOPED_TRACE(::testing::Message() << "±" << half << " ζ " << zeta << " σζ " << zeta_std_rel
+                                          << ": " << d.family);
+        if (!d.meets_tolerance) {
+          // Only where the ladder cannot either (±30 % needs more than ZVDDD at 5 %).
+          EXPECT_FALSE(d.ladder.meets_tolerance);
+          continue;
+        }
+        EXPECT_LE(worst_by_curves(d.shaper, b), o.band.vibration_tolerance + 1e-9);
+        EXPECT_FALSE(d.shaper.has_negative_amplitudes());
+        if (d.ladder.meets_tolerance) {
+          EXPECT_LE(d.shaper.duration_s(), d.ladder.shaper.duration_s() * (1 + 1e-9));
+        }
+      }
+    }
+  }
+}
+
+TEST(ShortestDesign, FillsTheGapsOfTheLadder) {
+  // The table: 10 Hz, ζ 0.03, V <= 5 %; the ladder needs ZVD (1.0 period) from ±5 %.
+  ShortestDesignOptions o;
+  o.time_budget_s = std::numeric_limits<double>::infinity();
+  struct Row { double half, at_most_periods; };
+  for (const Row row : {Row{0.03, 0.51}, Row{0.05, 0.75}, Row{0.07, 0.84}, Row{0.10, 0.90}}) {
+    const UncertainMode m = uncertain(10.0, 0.03, row.half / 3.0);
+    const ShortestDesign d = design_shortest_shaper(std::span(&m, 1), o);
+    ASSERT_TRUE(d.meets_tolerance) << row.half;
+    EXPECT_LE(periods(d.shaper, m.estimate), row.at_most_periods) << row.half << " " << d.family;
+  }
+}
+
+TEST(ShortestDesign, ClosedFormsOnlyWithoutABudget) {
+  ShortestDesignOptions o;
+  o.time_budget_s = 0.0;
+  const UncertainMode m = uncertain(10.0, 0.03, 0.05 / 3.0);
+  const ShortestDesign d = design_shortest_shaper(std::span(&m, 1), o);
+  ASSERT_TRUE(d.meets_tolerance);
+  EXPECT_EQ(d.family.find("insensitivity"), std::string::npos);
+  EXPECT_LE(d.shaper.duration_s(), d.ladder.shaper.duration_s());
+}
+
+TEST(ShortestDesign, ABudgetBoundsTheTimeAndTheLadderRemains) {
+  ShortestDesignOptions o;
+  o.time_budget_s = 1e-4;
+  const UncertainMode m = uncertain(10.0, 0.05, 0.2 / 3.0, 0.01);
+  const auto t0 = std::chrono::steady_clock::now();
+  const ShortestDesign d = design_shortest_shaper(std::span(&m, 1), o);
+  const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_TRUE(d.meets_tolerance);
+  EXPECT_LT(elapsed, 0.02);
+  EXPECT_LE(d.shaper.duration_s(), d.ladder.shaper.duration_s() * (1 + 1e-9));
+}
+
+TEST(ShortestDesign, TheCacheReturnsTheSameDesignForTheSameBand) {
+  ShortestDesignOptions o;
+  o.time_budget_s = std::numeric_limits<double>::infinity();
+  DesignCache cache;
+  const UncertainMode m = uncertain(10.0, 0.03, 0.07 / 3.0);
+  const ShortestDesign a = design_shortest_shaper(std::span(&m, 1), o, &cache);
+  EXPECT_EQ(cache.misses(), 1u);
+  // A band a hair narrower rounds to the same key.
+  const UncertainMode m2 = uncertain(10.0, 0.03, 0.0699 / 3.0);
+  const ShortestDesign b = design_shortest_shaper(std::span(&m2, 1), o, &cache);
+  EXPECT_EQ(cache.hits(), 1u);
+  EXPECT_EQ(a.shaper, b.shaper);
+  EXPECT_TRUE(b.meets_tolerance);
+}
+
+TEST(ShortestDesign, TwoModesJointlyOrConvolvedWhicheverIsShorter) {
+  ShortestDesignOptions o;
+  o.time_budget_s = std::numeric_limits<double>::infinity();
+  const UncertainMode modes[] = {uncertain(4.0, 0.02, 0.05 / 3.0), uncertain(11.0, 0.05, 0.08 / 3.0)};
+  const ShortestDesign d = design_shortest_shaper(modes, o);
+  ASSERT_TRUE(d.meets_tolerance) << d.reason;
+  for (const UncertainMode& m : modes)
+    EXPECT_LE(worst_by_curves(d.shaper, mode_band(m, o.band)), o.band.vibration_tolerance + 1e-9);
+  EXPECT_LE(d.shaper.duration_s(), d.ladder.shaper.duration_s() * (1 + 1e-9));
+  bool joint = false, convolved = false;
+  for (const DesignCandidate& c : d.candidates) {
+    joint = joint || c.family == "joint-insensitivity";
+    convolved = convolved || c.note == "per-mode shortest, convolved";
+    if (c.meets_tolerance) {
+      EXPECT_GE(c.duration_s, d.shaper.duration_s());
+    }
+  }
+  EXPECT_TRUE(joint);
+  EXPECT_TRUE(convolved);
+}
+
+TEST(ShortestDesign, NegativeAmplitudesOnlyWhenAllowed) {
+  ShortestDesignOptions o;
+  o.time_budget_s = std::numeric_limits<double>::infinity();
+  o.amplitude_lower_bound = -0.5;
+  const UncertainMode m = uncertain(10.0, 0.03, 0.1 / 3.0);
+  const ShortestDesign d = design_shortest_shaper(std::span(&m, 1), o);
+  ASSERT_TRUE(d.meets_tolerance);
+  EXPECT_LE(worst_by_curves(d.shaper, mode_band(m, o.band)), 0.05 + 1e-9);
+}
+
+TEST(ShortestDesign, RejectsBadOptions) {
+  ShortestDesignOptions o;
+  o.time_budget_s = -1;
+  std::string error;
+  EXPECT_FALSE(o.is_valid(&error));
+  EXPECT_NE(error.find("time_budget_s"), std::string::npos);
+  EXPECT_TRUE(ShortestDesignOptions{}.is_valid(nullptr));
+}
+
+}  // namespace
+}  // namespace autoshaper::shaping
