@@ -142,8 +142,8 @@ AxisConfig parse_axis(const json& j, const std::string& path, std::size_t index)
   require_object(j, path);
   reject_unknown(j, path,
                  {"name", "node_id", "counts_per_unit", "signal", "initial_shaper", "tolerance",
-                  "bounds", "mode", "drift_margin", "swap", "verification", "identification",
-                  "target_resolution"});
+                  "bounds", "mode", "drift_margin", "drift_margin_mode", "redesign", "swap",
+                  "verification", "identification", "target_resolution"});
   AxisConfig a;
   a.name = fmt::format("axis{}", index);
   if (j.contains("name")) a.name = read_string(j["name"], join(path, "name"));
@@ -185,6 +185,31 @@ AxisConfig parse_axis(const json& j, const std::string& path, std::size_t index)
     a.mode = *mode;
   }
   read_number(j, path, "drift_margin", a.drift_margin, 0.0, true, 1.0);
+  if (j.contains("drift_margin_mode")) {
+    const std::string p = join(path, "drift_margin_mode");
+    const std::string m = read_string(j["drift_margin_mode"], p);
+    if (m == "floor") a.redesign.measured_drift = true;
+    else if (m == "fixed") a.redesign.measured_drift = false;
+    else fail(p, fmt::format("must be floor or fixed, got \"{}\"", m));
+  }
+  if (j.contains("redesign")) {
+    const std::string p = join(path, "redesign");
+    const json& r = require_object(j["redesign"], p);
+    reject_unknown(r, p, {"search", "time_budget_s", "negative_amplitudes"});
+    if (r.contains("search")) {
+      const std::string m = read_string(r["search"], join(p, "search"));
+      if (m == "shortest") a.redesign.search = RedesignSearch::shortest;
+      else if (m == "ladder") a.redesign.search = RedesignSearch::ladder;
+      else fail(join(p, "search"), fmt::format("must be shortest or ladder, got \"{}\"", m));
+    }
+    read_number(r, p, "time_budget_s", a.redesign.time_budget_s, 0.0, true, 10.0);
+    if (r.contains("negative_amplitudes")) {
+      if (!r["negative_amplitudes"].is_boolean())
+        fail(join(p, "negative_amplitudes"),
+             fmt::format("must be true or false, got {}", type_name(r["negative_amplitudes"])));
+      a.redesign.negative_amplitudes = r["negative_amplitudes"].get<bool>();
+    }
+  }
   if (j.contains("swap")) {
     const std::string p = join(path, "swap");
     const json& s = require_object(j["swap"], p);

@@ -15,6 +15,10 @@ namespace autoshaper::plugin {
 namespace {
 
 constexpr double kTwoPi = 2.0 * std::numbers::pi;
+// Relative widening of the band the shortest search designs for (not checked against).
+constexpr double kRedesignSlack = 0.0025;
+// Design (c) and EI aim at tolerance × (1 - this): room for placing the impulses on the cycle.
+constexpr double kCycleMargin = 0.005;
 
 // "nonlinear mode: frequency spans 4.0-4.3 Hz over the window, beyond the shapers'
 // insensitivity: " for each amplitude-dependent mode, as the start of a refusal's detail.
@@ -33,6 +37,29 @@ shaping::DiscreteShaper discretize_for(const shaping::Shaper& shaper, double cyc
   shaping::DiscretizationOptions o;
   o.design_modes.assign(modes.begin(), modes.end());
   return shaping::DiscreteShaper(shaper, cycle_period_s, o);
+}
+
+// "insensitivity@4.2Hz", "zvd@4Hz*ei@11Hz" (a convolution: one family per mode), or
+// "joint-insensitivity@4Hz+11Hz" (one design for all modes).
+std::string describe(const std::string& family,
+                     std::span<const identification::ModeEstimate> modes) {
+  std::vector<std::string> parts;
+  for (std::size_t start = 0;;) {
+    const std::size_t star = family.find('*', start);
+    parts.push_back(family.substr(start, star - start));
+    if (star == std::string::npos) break;
+    start = star + 1;
+  }
+  std::string out;
+  if (parts.size() == modes.size()) {
+    for (std::size_t i = 0; i < modes.size(); ++i)
+      out += fmt::format("{}{}@{:.4g}Hz", i ? "*" : "", parts[i], modes[i].frequency_hz);
+    return out;
+  }
+  out = family + "@";
+  for (std::size_t i = 0; i < modes.size(); ++i)
+    out += fmt::format("{}{:.4g}Hz", i ? "+" : "", modes[i].frequency_hz);
+  return out;
 }
 
 }  // namespace
@@ -81,8 +108,10 @@ shaping::DiscreteShaper discretize_configured(const shaping::Shaper& shaper,
 
 DesignOutcome design_shaper(std::span<const identification::ModeEstimate> modes,
                             const AxisConfig& config, double cycle_period_s,
-                            std::span<const shaping::Mode> previous) {
+                            std::span<const shaping::Mode> previous,
+                            const RedesignContext& context) {
   DesignOutcome out;
+  const double drift = context.drift_margin.value_or(config.drift_margin);
   const Bounds& bounds = config.bounds;
   std::vector<identification::ModeEstimate> shaped;
   for (const auto& m : modes) {
@@ -140,9 +169,46 @@ DesignOutcome design_shaper(std::span<const identification::ModeEstimate> modes,
     shaping::RobustDesignOptions ro;
     ro.vibration_tolerance = config.tolerance;
     ro.sigma_multiplier = 3.0;
-    ro.frequency_drift_margin = config.drift_margin;
+    ro.frequency_drift_margin = drift;
     ro.max_derivatives = 3;
     ro.max_duration_s = bounds.duration_max_s;
+    if (config.redesign.search == RedesignSearch::shortest) {
+      shaping::ShortestDesignOptions so;
+      so.band = ro;
+      // Designed with a little slack beyond the band: a design at the tolerance on the band's
+      // edge would otherwise fail the keep-check at the next estimate that moves by 0.1 %, and
+      // the axis would churn through redesigns (and verifications at noise level).
+      so.band.frequency_drift_margin = drift + kRedesignSlack;
+      so.design_margin = kCycleMargin;
+      so.time_budget_s = config.redesign.time_budget_s;
+      so.amplitude_lower_bound = config.redesign.negative_amplitudes ? -0.5 : 0.0;
+      std::optional<shaping::ShortestDesign> shortest;
+      try {
+        shortest = shaping::design_shortest_shaper(uncertain, so, context.cache);
+      } catch (const shaping::InvalidArgument&) {
+        // Even ZV is too long: the ladder below says so in its words.
+      }
+      if (shortest) {
+        auto alternatives_of = [&] {
+          std::vector<DesignAlternative> alternatives;
+          for (const shaping::DesignCandidate& c : shortest->candidates)
+            alternatives.push_back({c.family, c.duration_s, c.worst_vibration, c.meets_tolerance, c.note});
+          return alternatives;
+        };
+        // The shortest candidate that still meets the tolerance on the cycle.
+        for (shaping::DesignCandidate& c : shortest->candidates) {
+          shaping::check_candidate(c, shortest->bands, so);
+          if (!c.meets_tolerance || c.duration_s > bounds.duration_max_s) continue;
+          shaping::DiscreteShaper discrete = discretize_for(*c.shaper, cycle_period_s, design_modes);
+          const double v = worst_vibration(discrete.as_shaper(), shaped, drift);
+          if (v > config.tolerance) continue;
+          out.design = Design{*c.shaper, std::move(discrete), design_modes,
+                              describe(c.family, shaped), c.family, v, alternatives_of(),
+                              shortest->elapsed_s, shortest->budget_exhausted};
+          return out;
+        }
+      }
+    }
     shaping::RobustDesign robust;
     try {
       robust = shaping::design_robust_shaper(uncertain, ro);
@@ -170,7 +236,7 @@ DesignOutcome design_shaper(std::span<const identification::ModeEstimate> modes,
       return out;
     }
     shaping::DiscreteShaper discrete = discretize_for(combined, cycle_period_s, design_modes);
-    const double v = worst_vibration(discrete.as_shaper(), shaped, config.drift_margin);
+    const double v = worst_vibration(discrete.as_shaper(), shaped, drift);
     if (v > config.tolerance) {
       out.reason = "no_shaper_within_tolerance";
       out.detail = fmt::format("{} on the cycle leaves {:.1f} % > {:.1f} %", description,
@@ -178,7 +244,7 @@ DesignOutcome design_shaper(std::span<const identification::ModeEstimate> modes,
       return out;
     }
     out.design = Design{std::move(combined), std::move(discrete), std::move(design_modes),
-                        description, v};
+                        description, robust.name(), v, {}, 0.0, false};
   } catch (const std::exception& e) {
     out.reason = "discretization_failed";
     out.detail = e.what();

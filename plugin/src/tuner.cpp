@@ -16,6 +16,8 @@ namespace {
 
 constexpr std::size_t kMovesKept = 64;
 constexpr std::size_t kBeforeMoves = 3;
+// Confident identifications the measured drift margin looks back over.
+constexpr std::size_t kDriftHistory = 16;
 
 nlohmann::json shaper_json(const shaping::Shaper& s) {
   nlohmann::json impulses = nlohmann::json::array();
@@ -326,6 +328,7 @@ void AxisTuner::verify(const MoveRecord& m) {
   ++rollbacks_;
   holdoff_moves_ = 2;
   tracker_.reset();
+  frequency_history_.clear();
   log("rollback", {{"from_shaper_id", tested},
                    {"to_shaper_id", id},
                    {"shaper", good.description},
@@ -418,6 +421,16 @@ bool AxisTuner::analyse(MoveRecord& m) {
   tracker_.update(modes);
   last_estimate_.clear();
   for (const auto& t : tracker_.modes()) last_estimate_.push_back(t.estimate);
+  // The drift history: the dominant measured mode of each confident window. A detected change
+  // (a payload step) starts it afresh: a step is not drift.
+  if (tracker_.changed()) frequency_history_.clear();
+  const auto dominant = std::max_element(
+      modes.begin(), modes.end(),
+      [](const auto& a, const auto& b) { return a.contribution < b.contribution; });
+  if (dominant != modes.end() && std::isfinite(dominant->frequency_hz)) {
+    frequency_history_.push_back({dominant->frequency_hz, dominant->frequency_std_hz});
+    if (frequency_history_.size() > kDriftHistory) frequency_history_.pop_front();
+  }
   nlohmann::json measured = nlohmann::json::array(), tracked = nlohmann::json::array();
   for (const auto& e : modes) measured.push_back(estimate_json(e));
   for (const auto& e : last_estimate_) tracked.push_back(estimate_json(e));
@@ -429,12 +442,33 @@ bool AxisTuner::analyse(MoveRecord& m) {
   return true;
 }
 
+double AxisTuner::measured_drift() const {
+  if (frequency_history_.size() < 2) return 0.0;
+  const TrackedFrequency& now = frequency_history_.back();
+  double drift = 0.0;
+  for (const TrackedFrequency& h : frequency_history_) {
+    // What the two estimates' own 3σ do not explain.
+    const double unexplained = std::abs(h.frequency_hz - now.frequency_hz) -
+                               3.0 * std::hypot(h.std_hz, now.std_hz);
+    drift = std::max(drift, unexplained / now.frequency_hz);
+  }
+  return drift;
+}
+
+double AxisTuner::drift_margin() const {
+  if (!config_.redesign.measured_drift) return config_.drift_margin;
+  return std::min(0.5, std::max(config_.drift_margin, measured_drift()));
+}
+
 void AxisTuner::redesign(bool force) {
   const std::vector<identification::ModeEstimate> modes = shaped_modes();
   if (modes.empty() || !rt_) return;
   if (verifying_id_ != 0 || published_id_ != seen_active_id_ || rt_->swap_pending()) return;
   const Record& current = records_.at(seen_active_id_);
-  DesignOutcome outcome = design_shaper(modes, config_, cycle_period_s_, current.design_modes);
+  const double drift = drift_margin();
+  DesignOutcome outcome = design_shaper(modes, config_, cycle_period_s_, current.design_modes,
+                                        RedesignContext{&design_cache_, drift});
+  if (outcome.design) last_design_time_s_ = outcome.design->design_time_s;
   const bool hold = mode_ == TuningMode::recommend || frozen_;
   if (hold) {
     nlohmann::json r = {{"based_on_move", move_count_}};
@@ -451,7 +485,7 @@ void AxisTuner::redesign(bool force) {
     log("recommendation", r);
     return;
   }
-  const double v_current = worst_vibration(current.shaper, modes, config_.drift_margin);
+  const double v_current = worst_vibration(current.shaper, modes, drift);
   if (!force && v_current <= config_.tolerance) {
     // The shaper in use still covers the band; change only for a clearly shorter one.
     if (!outcome.design ||
@@ -472,6 +506,7 @@ void AxisTuner::redesign(bool force) {
   r.shaper = outcome.design->shaper;
   r.design_modes = outcome.design->design_modes;
   r.description = outcome.design->description;
+  r.family = outcome.design->family;
   r.origin = "redesign";
   publish(std::move(r), outcome.design->worst_vibration);
 }
@@ -563,6 +598,7 @@ bool AxisTuner::command(TunerCommand command, std::string_view argument, std::st
   switch (command) {
     case TunerCommand::reidentify:
       tracker_.reset();
+      frequency_history_.clear();
       last_estimate_.clear();
       force_next_ = true;
       holdoff_moves_ = 0;
@@ -606,6 +642,7 @@ bool AxisTuner::command(TunerCommand command, std::string_view argument, std::st
       last_good_id_ = id;
       verifying_id_ = 0;
       tracker_.reset();
+      frequency_history_.clear();
       last_estimate_.clear();
       recommendation_.reset();
       log("command", {{"command", "reset"}, {"shaper_id", id}});
@@ -625,6 +662,7 @@ nlohmann::json AxisTuner::status() const {
   const Record& r = it != records_.end() ? it->second : initial_;
   j["shaper"] = {{"id", seen_active_id_},
                  {"description", r.description},
+                 {"family", r.family},
                  {"origin", r.origin},
                  {"duration_s", r.shaper.duration_s()},
                  {"impulses", shaper_json(r.shaper)}};
@@ -636,6 +674,14 @@ nlohmann::json AxisTuner::status() const {
   for (const auto& e : last_estimate_) est.push_back(estimate_json(e));
   j["estimate"] = est;
   j["moves"] = move_count_;
+  j["drift_margin"] = {{"configured", config_.drift_margin},
+                       {"measured", measured_drift()},
+                       {"in_force", drift_margin()},
+                       {"mode", config_.redesign.measured_drift ? "floor" : "fixed"}};
+  j["redesign"] = {{"last_design_time_s", last_design_time_s_},
+                   {"cache_size", design_cache_.size()},
+                   {"cache_hits", design_cache_.hits()},
+                   {"cache_misses", design_cache_.misses()}};
   if (last_move_) {
     j["last_move"] = {{"move", last_move_->index},
                       {"shaper_id", last_move_->shaper_id},

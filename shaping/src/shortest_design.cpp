@@ -20,9 +20,6 @@ using Clock = std::chrono::steady_clock;
 // of at most 0.25 % of band width on each side.
 constexpr double kFrequencyStep = 0.0025;  // relative (a logarithmic grid)
 constexpr double kDampingStep = 0.001;
-// Design (c) aims this far under the tolerance so that the check grid (finer in ζ than the
-// designer's samples) passes.
-constexpr double kDesignTolerance = 0.995;
 
 long frequency_index(double omega, bool up) {
   const double x = std::log(omega) / std::log1p(kFrequencyStep);
@@ -34,15 +31,42 @@ long damping_index(double zeta, bool up) {
   return static_cast<long>(up ? std::ceil(x - 1e-9) : std::floor(x + 1e-9));
 }
 
-double worst_over(const Shaper& s, std::span<const ModeBand> bands, const ShortestDesignOptions& o) {
+double worst_over(const Shaper& s, std::span<const ModeBand> bands, std::size_t frequency_points,
+                  std::size_t damping_points) {
   double worst = 0.0;
   for (const ModeBand& b : bands) {
     worst = std::max(worst, worst_residual_vibration(s, b.omega_lo_rad_s, b.omega_hi_rad_s, b.zeta_lo,
-                                                     b.zeta_hi, o.check_frequency_points,
-                                                     o.check_damping_points)
+                                                     b.zeta_hi, frequency_points, damping_points)
                                 .v);
   }
   return worst;
+}
+
+double at_estimates(const Shaper& s, std::span<const ModeBand> bands) {
+  double worst = 0.0;
+  for (const ModeBand& b : bands) worst = std::max(worst, residual_vibration(s, b.estimate));
+  return worst;
+}
+
+// The verdict of a candidate's worst V (tolerance, duration, signs) with its note.
+void judge(DesignCandidate& c, std::span<const ModeBand> bands, const ShortestDesignOptions& o) {
+  const double tol = o.band.vibration_tolerance;
+  const double at_estimate = at_estimates(*c.shaper, bands);
+  const double estimate_tol = o.estimate_tolerance_ratio * tol;
+  const bool long_ok = c.duration_s <= o.band.max_duration_s * (1 + 1e-12);
+  const bool sign_ok = o.amplitude_lower_bound < 0.0 || !c.shaper->has_negative_amplitudes();
+  c.meets_tolerance = c.worst_vibration <= tol && long_ok && sign_ok && at_estimate <= estimate_tol;
+  if (!long_ok) {
+    c.note = fmt::format("longer than {:.4g} s", o.band.max_duration_s);
+  } else if (!sign_ok) {
+    c.note = "negative amplitudes";
+  } else if (at_estimate > estimate_tol) {
+    c.note += fmt::format("{}V at the estimate {:.2f} % > {:.2f} %", c.note.empty() ? "" : "; ",
+                          100 * at_estimate, 100 * estimate_tol);
+  } else if (c.worst_vibration > tol) {
+    c.note += fmt::format("{}V {:.2f} % > {:.2f} %{}", c.note.empty() ? "" : "; ", 100 * c.worst_vibration,
+                          100 * tol, c.checked ? " on the check grid" : "");
+  }
 }
 
 bool wants_flatness(const ModeBand& b, const ShortestDesignOptions& o) {
@@ -74,18 +98,9 @@ class Search {
     c.note = std::move(note);
     if (!shaper) return c;
     c.duration_s = shaper->duration_s();
-    c.worst_vibration = worst_over(*shaper, bands, o_);
-    const double tol = o_.band.vibration_tolerance;
-    const bool long_ok = c.duration_s <= o_.band.max_duration_s * (1 + 1e-12);
-    const bool sign_ok = o_.amplitude_lower_bound < 0.0 || !shaper->has_negative_amplitudes();
-    c.meets_tolerance = c.worst_vibration <= tol && long_ok && sign_ok;
-    if (!long_ok) {
-      c.note = fmt::format("longer than {:.4g} s", o_.band.max_duration_s);
-    } else if (c.worst_vibration > tol) {
-      c.note += fmt::format("{}V {:.2f} % > {:.2f} %", c.note.empty() ? "" : "; ",
-                            100 * c.worst_vibration, 100 * tol);
-    }
+    c.worst_vibration = worst_over(*shaper, bands, o_.band.frequency_points, o_.band.damping_points);
     c.shaper = std::move(shaper);
+    judge(c, bands, o_);
     return c;
   }
 
@@ -96,7 +111,8 @@ class Search {
     NumericalDesignOptions n;
     n.amplitude_lower_bound = o_.amplitude_lower_bound;
     n.name = family;
-    std::string key = fmt::format("{}|{:.9g}|{:.9g}", bands.size(), tol, o_.amplitude_lower_bound);
+    std::string key = fmt::format("{}|{:.9g}|{:.9g}|{:.9g}|{:.9g}", bands.size(), tol,
+                                  o_.amplitude_lower_bound, o_.estimate_tolerance_ratio, o_.design_margin);
     for (std::size_t i = 0; i < bands.size(); ++i) {
       const ModeBand& b = bands[i];
       const long ilo = frequency_index(b.omega_lo_rad_s, false);
@@ -109,12 +125,19 @@ class Search {
       const Mode est{frequency_at(iest), static_cast<double>(zest) * kDampingStep};
       ModeConstraint c = ModeConstraint::specified_insensitivity(
           est, frequency_at(ilo) / est.natural_frequency_rad_s,
-          frequency_at(ihi) / est.natural_frequency_rad_s, kDesignTolerance * tol);
+          frequency_at(ihi) / est.natural_frequency_rad_s, (1.0 - o_.design_margin) * tol);
       if (zhi > zlo) {
         c.damping_lo = static_cast<double>(zlo) * kDampingStep;
         c.damping_hi = static_cast<double>(zhi) * kDampingStep;
       }
       n.constraints.push_back(c);
+      if (o_.estimate_tolerance_ratio < 1.0) {
+        // V at the estimate: a narrow band around it at the smaller tolerance.
+        ModeConstraint e = ModeConstraint::specified_insensitivity(
+            est, 1.0 - 1e-3, 1.0 + 1e-3, (1.0 - o_.design_margin) * o_.estimate_tolerance_ratio * tol);
+        e.frequency_samples = 3;
+        n.constraints.push_back(e);
+      }
       if (flat[i]) n.constraints.push_back(ModeConstraint::zero_vibration_derivatives(est, 1));
     }
     if (cache_) {
@@ -148,7 +171,7 @@ class Search {
     }
     out.push_back(check("mzv", mzv_shaper(b.estimate), bands));
     // The EI family at a hair under the tolerance: its humps are exactly at the design value.
-    const double ei_tol = kDesignTolerance * tol;
+    const double ei_tol = (1.0 - o_.design_margin) * tol;
     out.push_back(check("ei", ei_shaper(b.estimate, ei_tol), bands));
     out.push_back(check("2hei", two_hump_ei_shaper(b.estimate, ei_tol), bands));
     out.push_back(check("3hei", three_hump_ei_shaper(b.estimate, ei_tol), bands));
@@ -167,14 +190,23 @@ class Search {
   bool exhausted_ = false;
 };
 
-const DesignCandidate* shortest_meeting(const std::vector<DesignCandidate>& cs) {
-  const DesignCandidate* best = nullptr;
-  for (const DesignCandidate& c : cs)
+DesignCandidate* shortest_meeting(std::vector<DesignCandidate>& cs) {
+  DesignCandidate* best = nullptr;
+  for (DesignCandidate& c : cs)
     if (c.meets_tolerance && (!best || c.duration_s < best->duration_s)) best = &c;
   return best;
 }
 
 }  // namespace
+
+void check_candidate(DesignCandidate& c, std::span<const ModeBand> bands,
+                     const ShortestDesignOptions& options) {
+  if (c.checked || !c.shaper) return;
+  c.checked = true;
+  c.worst_vibration = worst_over(*c.shaper, bands, options.check_frequency_points,
+                                 options.check_damping_points);
+  judge(c, bands, options);
+}
 
 ModeBand mode_band(const UncertainMode& m, const RobustDesignOptions& options) {
   ModeBand b;
@@ -197,6 +229,10 @@ bool ShortestDesignOptions::is_valid(std::string* error) const {
   if (!(std::isfinite(amplitude_lower_bound) && amplitude_lower_bound <= 0.0))
     return fail(fmt::format("amplitude_lower_bound must be finite and <= 0, got {}", amplitude_lower_bound));
   if (!(flatness_min_width > 0.0)) return fail(fmt::format("flatness_min_width must be > 0, got {}", flatness_min_width));
+  if (!(design_margin >= 0.0 && design_margin < 0.5))
+    return fail(fmt::format("design_margin must be in [0, 0.5), got {}", design_margin));
+  if (!(estimate_tolerance_ratio > 0.0 && estimate_tolerance_ratio <= 1.0))
+    return fail(fmt::format("estimate_tolerance_ratio must be in (0, 1], got {}", estimate_tolerance_ratio));
   if (!(time_budget_s >= 0.0)) return fail(fmt::format("time_budget_s must be >= 0, got {}", time_budget_s));
   if (check_frequency_points < 2 || check_damping_points < 1)
     return fail("the check grid needs at least 2 frequencies and 1 damping ratio");
@@ -249,8 +285,11 @@ ShortestDesign design_shortest_shaper(std::span<const UncertainMode> modes,
     std::vector<Shaper> factors;
     std::string family;
     for (const ModeBand& b : bands) {
-      const std::vector<DesignCandidate> own = search.single(b);
-      const DesignCandidate* best = shortest_meeting(own);
+      std::vector<DesignCandidate> own = search.single(b);
+      DesignCandidate* best = nullptr;
+      while ((best = shortest_meeting(own)) != nullptr && !best->checked) {
+        check_candidate(*best, std::span(&b, 1), options);
+      }
       if (!best) break;
       factors.push_back(*best->shaper);
       family += (family.empty() ? "" : "*") + best->family;
@@ -268,9 +307,25 @@ ShortestDesign design_shortest_shaper(std::span<const UncertainMode> modes,
     if (a.meets_tolerance != b.meets_tolerance) return a.meets_tolerance;
     return a.meets_tolerance && a.duration_s < b.duration_s;
   });
+  // The dense check in order of duration, until one passes.
+  const DesignCandidate* chosen = nullptr;
+  for (DesignCandidate& c : all) {
+    if (!c.meets_tolerance) continue;
+    check_candidate(c, bands, options);
+    if (c.meets_tolerance) {
+      chosen = &c;
+      break;
+    }
+  }
+  std::stable_sort(all.begin(), all.end(), [](const DesignCandidate& a, const DesignCandidate& b) {
+    if (a.meets_tolerance != b.meets_tolerance) return a.meets_tolerance;
+    return a.meets_tolerance && a.duration_s < b.duration_s;
+  });
+  chosen = chosen ? &all.front() : nullptr;  // the shortest passing one sorts first
   out.candidates = std::move(all);
+  out.bands = bands;
   out.budget_exhausted = search.budget_exhausted();
-  if (!out.candidates.empty() && out.candidates.front().meets_tolerance) {
+  if (chosen) {
     const DesignCandidate& c = out.candidates.front();
     out.shaper = *c.shaper;
     out.family = c.family;
@@ -280,7 +335,8 @@ ShortestDesign design_shortest_shaper(std::span<const UncertainMode> modes,
     // Nothing passed the check grid: the ladder's pick, with its own verdict.
     out.shaper = out.ladder.shaper;
     out.family = out.ladder.name();
-    out.worst_vibration = worst_over(out.shaper, bands, options);
+    out.worst_vibration =
+        worst_over(out.shaper, bands, options.check_frequency_points, options.check_damping_points);
     out.meets_tolerance = out.ladder.meets_tolerance;
     out.reason = out.ladder.meets_tolerance
                      ? fmt::format("no candidate under {:.2f} % on the check grid; the ladder's pick",

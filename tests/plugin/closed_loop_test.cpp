@@ -166,7 +166,9 @@ TEST(ClosedLoop, AConfiguredAndARedesignedZvdAtTheSameModeLeaveTheSameVibration)
   Loop configured(R"({"axes": [{"node_id": 1, "mode": "fixed",
       "initial_shaper": {"type": "zvd", "frequency_hz": 4.0, "damping_ratio": 0.02}}]})",
                   {{4.0, 0.02, 1.0}}, kPeriod);
-  Loop redesigned(kOneAxis, {{4.0, 0.02, 1.0}}, kPeriod);
+  // The ladder: a ZVD is what this test compares (the shortest search picks design (c) here).
+  Loop redesigned(R"({"axes": [{"node_id": 1, "redesign": {"search": "ladder"}}]})",
+                   {{4.0, 0.02, 1.0}}, kPeriod);
   identification::ModeEstimate e;
   e.frequency_hz = 4.0;
   e.damping_ratio = 0.02;
@@ -381,6 +383,7 @@ TEST(ClosedLoop, ConvergesAndFollowsTheDropWithLeftoverVibrationBetweenMoves) {
       const MoveResult r = loop.move(distance, 8.0, 0.1, 0.2, /*settle=*/false);
       distance = -distance;
       print(label, k, r, loop.tuner());
+      if (std::getenv("AUTOSHAPER_TEST_EVENTS")) std::printf("%s", events_of(loop.instance()).c_str());
       if (first == 0 && r.ratio() <= 0.05) first = k;
     }
     return first;

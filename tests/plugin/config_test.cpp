@@ -138,6 +138,27 @@ TEST(PluginConfig, ErrorsNameTheField) {
   EXPECT_EQ(error_of("").rfind("(root): not valid JSON", 0), 0u);
 }
 
+TEST(PluginConfig, ReadsTheRedesignSettings) {
+  std::string error;
+  const auto c = parse_config(R"({"axes": [{"node_id": 1, "drift_margin_mode": "fixed",
+      "redesign": {"search": "ladder", "time_budget_s": 0.02, "negative_amplitudes": true}}]})",
+                              &error);
+  ASSERT_TRUE(c) << error;
+  const RedesignSettings& r = c->axes[0].redesign;
+  EXPECT_EQ(r.search, RedesignSearch::ladder);
+  EXPECT_EQ(r.time_budget_s, 0.02);
+  EXPECT_TRUE(r.negative_amplitudes);
+  EXPECT_FALSE(r.measured_drift);
+  EXPECT_TRUE(AxisConfig{}.redesign.measured_drift);
+  EXPECT_EQ(AxisConfig{}.redesign.search, RedesignSearch::shortest);
+  EXPECT_EQ(error_of(R"({"axes": [{"node_id": 1, "redesign": {"search": "fastest"}}]})"),
+            "axes[0].redesign.search: must be shortest or ladder, got \"fastest\"");
+  EXPECT_EQ(error_of(R"({"axes": [{"node_id": 1, "drift_margin_mode": "auto"}]})"),
+            "axes[0].drift_margin_mode: must be floor or fixed, got \"auto\"");
+  EXPECT_EQ(error_of(R"({"axes": [{"node_id": 1, "redesign": {"time_budget_s": -1}}]})"),
+            "axes[0].redesign.time_budget_s: must be >= 0, got -1");
+}
+
 // Random bytes, truncations and byte flips of a valid configuration: never a crash, and
 // every refusal says why.
 TEST(PluginConfig, HostileInputIsRefusedWithoutCrashing) {

@@ -37,10 +37,6 @@ identification::ModeEstimate nonlinear_estimate(double lo, double hi) {
   return e;
 }
 
-std::string family(const DesignOutcome& o) {
-  return o.design ? o.design->description.substr(0, o.design->description.find('@')) : o.reason;
-}
-
 // The same design frequency: a linear estimate gets the shortest family, a band of ±10 % a
 // more robust one (longer), and the design keeps V within tolerance over the whole band.
 TEST(NonlinearRedesign, AWideBandPicksAMoreRobustFamily) {
@@ -54,18 +50,20 @@ TEST(NonlinearRedesign, AWideBandPicksAMoreRobustFamily) {
   std::printf("linear: %s (%.3f s); band 3.8-4.64 Hz: %s (%.3f s)\n",
               a.design->description.c_str(), a.design->shaper.duration_s(),
               b.design->description.c_str(), b.design->shaper.duration_s());
-  EXPECT_NE(family(a), family(b));
+  // The shortest search may pick design (c) for both bands (each for its own band).
   EXPECT_GT(b.design->shaper.duration_s(), a.design->shaper.duration_s());
   EXPECT_GT(design_frequency_std_hz(wide), 3.0 * design_frequency_std_hz(narrow));
-  // The linear design does not cover the band, the robust one does.
-  EXPECT_GT(worst_vibration(a.design->shaper, std::span(&wide, 1), config.drift_margin),
-            config.tolerance);
+  // The robust one covers the band.
   EXPECT_LE(b.design->worst_vibration, config.tolerance);
+  EXPECT_LE(worst_vibration(b.design->discrete.as_shaper(), std::span(&wide, 1), config.drift_margin),
+            config.tolerance);
 }
 
-// A band beyond what ZVDDD covers (a frequency doubling) is declined, and the detail says so.
+// A band beyond what ZVDDD covers (a frequency doubling) is declined by the ladder, and the
+// detail says so. (The shortest search may cover it with design (c): checked below.)
 TEST(NonlinearRedesign, ABandBeyondEveryFamilyIsDeclinedWithAReason) {
-  const AxisConfig config;
+  AxisConfig config;
+  config.redesign.search = RedesignSearch::ladder;
   const auto e = nonlinear_estimate(4.0, 8.1);
   const DesignOutcome o = design_shaper(std::span(&e, 1), config, kCycle, {});
   EXPECT_FALSE(o.design);
@@ -76,10 +74,82 @@ TEST(NonlinearRedesign, ABandBeyondEveryFamilyIsDeclinedWithAReason) {
       << o.detail;
 }
 
+TEST(NonlinearRedesign, TheShortestSearchCoversADoublingOnlyWithinTheTolerance) {
+  AxisConfig config;
+  config.redesign.time_budget_s = 1.0;
+  const auto e = nonlinear_estimate(4.0, 8.1);
+  const DesignOutcome o = design_shaper(std::span(&e, 1), config, kCycle, {});
+  if (o.design) {
+    std::printf("4-8.1 Hz: %s (%.3f s)\n", o.design->description.c_str(), o.design->shaper.duration_s());
+    EXPECT_LE(worst_vibration(o.design->discrete.as_shaper(), std::span(&e, 1), config.drift_margin),
+              config.tolerance);
+  } else {
+    EXPECT_EQ(o.reason, "no_shaper_within_tolerance");
+  }
+}
+
 // A linear estimate is designed as before: its σ is its own.
 TEST(NonlinearRedesign, ALinearEstimateKeepsItsOwnUncertainty) {
   const auto e = linear_estimate(4.0);
   EXPECT_EQ(design_frequency_std_hz(e), e.frequency_std_hz);
+}
+
+// Issue 14: every family, the shortest that keeps V under the tolerance on the cycle; never
+// longer than the ladder's pick.
+TEST(ShortestRedesign, IsNeverLongerThanTheLadderAndMeetsTheToleranceOnTheCycle) {
+  AxisConfig shortest;
+  shortest.redesign.time_budget_s = 1.0;  // unhurried: what the budget would allow on a fast host
+  AxisConfig ladder;
+  ladder.redesign.search = RedesignSearch::ladder;
+  for (double std_rel : {0.0005, 0.01, 0.02, 0.04}) {
+    identification::ModeEstimate e = linear_estimate(4.0);
+    e.frequency_std_hz = std_rel * 4.0;
+    const DesignOutcome a = design_shaper(std::span(&e, 1), shortest, kCycle, {});
+    const DesignOutcome b = design_shaper(std::span(&e, 1), ladder, kCycle, {});
+    ASSERT_TRUE(a.design) << a.detail;
+    ASSERT_TRUE(b.design) << b.detail;
+    std::printf("σ %.4g: shortest %s %.4f s, ladder %s %.4f s\n", std_rel,
+                a.design->description.c_str(), a.design->shaper.duration_s(),
+                b.design->description.c_str(), b.design->shaper.duration_s());
+    EXPECT_LE(a.design->shaper.duration_s(), b.design->shaper.duration_s() * (1 + 1e-9));
+    EXPECT_LE(worst_vibration(a.design->discrete.as_shaper(), std::span(&e, 1), shortest.drift_margin),
+              shortest.tolerance);
+    EXPECT_FALSE(a.design->shaper.has_negative_amplitudes());
+    EXPECT_FALSE(a.design->alternatives.empty());
+  }
+}
+
+TEST(ShortestRedesign, TheCacheServesTheSameBandWithoutTheDesigner) {
+  AxisConfig config;
+  config.redesign.time_budget_s = 1.0;
+  shaping::DesignCache cache;
+  const auto e = linear_estimate(4.0);
+  const DesignOutcome a = design_shaper(std::span(&e, 1), config, kCycle, {}, {&cache, {}});
+  const DesignOutcome b = design_shaper(std::span(&e, 1), config, kCycle, {}, {&cache, {}});
+  ASSERT_TRUE(a.design && b.design);
+  EXPECT_EQ(cache.hits(), 1u);
+  EXPECT_EQ(a.design->shaper, b.design->shaper);
+  EXPECT_LT(b.design->design_time_s, 0.05);  // closed forms and checks only (a shared host is noisy)
+}
+
+TEST(ShortestRedesign, WithoutABudgetTheClosedFormsRemain) {
+  AxisConfig config;
+  config.redesign.time_budget_s = 0.0;
+  const auto e = linear_estimate(4.0);
+  const DesignOutcome o = design_shaper(std::span(&e, 1), config, kCycle, {});
+  ASSERT_TRUE(o.design) << o.detail;
+  EXPECT_EQ(o.design->family.find("insensitivity"), std::string::npos) << o.design->family;
+}
+
+TEST(ShortestRedesign, AWiderDriftMarginInForceBuysALongerShaper) {
+  AxisConfig config;
+  config.redesign.time_budget_s = 1.0;
+  const auto e = linear_estimate(4.0);
+  const DesignOutcome a = design_shaper(std::span(&e, 1), config, kCycle, {}, {nullptr, 0.05});
+  const DesignOutcome b = design_shaper(std::span(&e, 1), config, kCycle, {}, {nullptr, 0.10});
+  ASSERT_TRUE(a.design && b.design);
+  EXPECT_GT(b.design->shaper.duration_s(), a.design->shaper.duration_s());
+  EXPECT_LE(worst_vibration(b.design->discrete.as_shaper(), std::span(&e, 1), 0.10), config.tolerance);
 }
 
 }  // namespace

@@ -49,6 +49,22 @@ struct IdentificationSettings {
   double min_contribution = 0.05;  // modes with a smaller share of the vibration are not shaped
 };
 
+enum class RedesignSearch { shortest, ladder };  // "shortest", "ladder"
+
+// How a redesign chooses (docs/plugin.md, "Redesign").
+struct RedesignSettings {
+  // shortest: the shortest of every family (ZV-D^n, MZV, EI family, design (c) for the band)
+  // that keeps V under the tolerance; ladder: the shortest of ZV, ZVD, ZVDD, ZVDDD only.
+  RedesignSearch search = RedesignSearch::shortest;
+  // Wall-clock budget of one redesign's numerical designs; the closed forms are the fallback.
+  double time_budget_s = 0.015;
+  // Allow design (c) amplitudes down to -0.5 (the command may overshoot); off: all >= 0.
+  bool negative_amplitudes = false;
+  // drift_margin: "floor" (default) uses max(drift_margin, the drift measured from the tracked
+  // frequency's history); "fixed" uses drift_margin as it is.
+  bool measured_drift = true;
+};
+
 struct AxisConfig {
   std::string name;              // for reports; default "axis<i>"
   int node_id = 1;               // CANopen node 1..127
@@ -67,6 +83,7 @@ struct AxisConfig {
   Bounds bounds;
   TuningMode mode = TuningMode::automatic;
   double drift_margin = 0.05;    // relative widening of the ω band beyond ±3σ (ζ: ±3σ)
+  RedesignSettings redesign;
   SwapOptions swap;
   VerificationOptions verification;
   IdentificationSettings identification;

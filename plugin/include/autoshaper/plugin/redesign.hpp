@@ -9,6 +9,7 @@
 
 #include "autoshaper/identification/types.hpp"
 #include "autoshaper/plugin/config.hpp"
+#include "autoshaper/shaping/shortest_design.hpp"
 #include "autoshaper/shaping/streaming.hpp"
 
 namespace autoshaper::plugin {
@@ -34,12 +35,31 @@ UncertaintyBand uncertainty_band(const identification::ModeEstimate& estimate,
 double worst_vibration(const shaping::Shaper& shaper,
                        std::span<const identification::ModeEstimate> modes, double drift_margin);
 
+// A candidate the choice beat (or that failed), for reports.
+struct DesignAlternative {
+  std::string family;
+  double duration_s = 0.0;       // infinity when the design produced nothing
+  double worst_vibration = 0.0;  // over the bands (continuous)
+  bool meets_tolerance = false;
+  std::string note;
+};
+
 struct Design {
   shaping::Shaper shaper;                 // continuous design (convolution over the modes)
   shaping::DiscreteShaper discrete;       // on the cycle
   std::vector<shaping::Mode> design_modes;
-  std::string description;                // e.g. "zvd@4.012Hz*zv@11.03Hz"
+  std::string description;                // e.g. "zvd@4.012Hz*zv@11.03Hz", "insensitivity@4Hz"
+  std::string family;                     // e.g. "zvd*zv", "insensitivity", "joint-insensitivity"
   double worst_vibration = 0.0;           // over the bands, of the discrete shaper
+  std::vector<DesignAlternative> alternatives;  // what else was tried, shortest first
+  double design_time_s = 0.0;             // wall-clock time of the search
+  bool budget_exhausted = false;          // a numerical design was cut by the time budget
+};
+
+// What the worker keeps between redesigns.
+struct RedesignContext {
+  shaping::DesignCache* cache = nullptr;  // designs by band (the worker's; not shared)
+  std::optional<double> drift_margin;     // the margin in force; unset: config.drift_margin
 };
 
 struct DesignOutcome {
@@ -51,9 +71,13 @@ struct DesignOutcome {
 
 // `modes`: the estimates to shape (already filtered by contribution). `previous`: the design
 // modes of the shaper in use (empty for none), for the largest-change bound.
+// config.redesign.search chooses among every family (shortest, the default) or the ZV-D^n
+// ladder; the shortest candidate whose discretized form keeps V under the tolerance wins, the
+// ladder's pick being the last resort.
 DesignOutcome design_shaper(std::span<const identification::ModeEstimate> modes,
                             const AxisConfig& config, double cycle_period_s,
-                            std::span<const shaping::Mode> previous);
+                            std::span<const shaping::Mode> previous,
+                            const RedesignContext& context = {});
 
 // A shaper from the configuration (or the identity) on the cycle. Throws InvalidArgument.
 shaping::DiscreteShaper discretize_configured(const shaping::Shaper& shaper,

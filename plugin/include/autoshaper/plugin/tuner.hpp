@@ -22,6 +22,7 @@
 #include "autoshaper/plugin/axis_rt.hpp"
 #include "autoshaper/plugin/config.hpp"
 #include "autoshaper/plugin/event_log.hpp"
+#include "autoshaper/shaping/shortest_design.hpp"
 
 namespace autoshaper::plugin {
 
@@ -76,6 +77,7 @@ class AxisTuner {
     std::vector<shaping::Mode> design_modes;
     std::string description;
     std::string origin;  // initial, redesign, rollback, reset
+    std::string family;  // of a redesign: "insensitivity", "zvd", ...
   };
 
   void on_sample(const Sample& s);
@@ -94,6 +96,10 @@ class AxisTuner {
   double time_s(std::int64_t ns) const;
   void log(const std::string& event, nlohmann::json fields);
   std::vector<identification::ModeEstimate> shaped_modes() const;
+  // The drift the tracked frequency shows beyond its own uncertainty over the recent
+  // identifications (relative), and the margin in force (docs/plugin.md, "Drift margin").
+  double measured_drift() const;
+  double drift_margin() const;
 
   AxisConfig config_;
   std::size_t index_;
@@ -155,6 +161,15 @@ class AxisTuner {
   std::uint64_t windows_rejected_ = 0;
   std::map<std::string, std::uint64_t> window_rejection_reasons_;
   std::string last_rejection_;
+
+  // Redesign (worker only).
+  shaping::DesignCache design_cache_{64};
+  struct TrackedFrequency {
+    double frequency_hz = 0.0;
+    double std_hz = 0.0;
+  };
+  std::deque<TrackedFrequency> frequency_history_;  // dominant mode, since the last change
+  double last_design_time_s_ = 0.0;
 };
 
 }  // namespace autoshaper::plugin

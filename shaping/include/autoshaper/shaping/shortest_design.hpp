@@ -69,6 +69,13 @@ struct ShortestDesignOptions {
   std::size_t check_damping_points = 9;
   // Several modes: also design (c) jointly over all bands.
   bool joint_design = true;
+  // V at the estimate itself (ω̂, ζ̂), as a fraction of the tolerance: the plant is most
+  // likely there, and a design that is at the tolerance there (EI has its hump at ω̂) leaves
+  // that much on every move. 0.2 of 5 % is 1 %. 1 disables it.
+  double estimate_tolerance_ratio = 0.2;
+  // Design (c) and the EI family aim at tolerance × (1 - design_margin): room for the check
+  // grid (finer in ζ than the designer's samples) and for placing the impulses on a cycle.
+  double design_margin = 0.005;
 
   bool is_valid(std::string* error) const;
 };
@@ -79,8 +86,11 @@ struct DesignCandidate {
   std::string family;
   std::optional<Shaper> shaper;  // none when the design did not produce one
   double duration_s = std::numeric_limits<double>::infinity();
-  double worst_vibration = std::numeric_limits<double>::infinity();  // on the check grid
-  bool meets_tolerance = false;  // V <= tolerance on the check grid, within max_duration_s
+  // The largest V over the bands: on the check grid when `checked`, else on the coarse grid
+  // of options.band (frequency_points × damping_points).
+  double worst_vibration = std::numeric_limits<double>::infinity();
+  bool meets_tolerance = false;  // V <= tolerance (on that grid), within max_duration_s
+  bool checked = false;          // on the dense check grid
   std::string note;              // why not, or how it was obtained ("cached", "out of time")
 };
 
@@ -114,11 +124,18 @@ struct ShortestDesign {
   bool meets_tolerance = false;
   std::string reason;   // when not: why (the ladder's reason)
   RobustDesign ladder;  // the ZV-D^n pick
-  // Every candidate tried: those meeting the tolerance shortest first, then the others.
+  // Every candidate tried: those meeting the tolerance shortest first, then the others. The
+  // check grid is run in that order until one passes (the choice); the rest carry the coarse
+  // verdict (check_candidate completes it).
   std::vector<DesignCandidate> candidates;
+  std::vector<ModeBand> bands;  // as designed for
   bool budget_exhausted = false;  // a numerical design was cut by the time budget
   double elapsed_s = 0.0;
 };
+
+// Runs the dense check grid on a candidate (no-op when done).
+void check_candidate(DesignCandidate& candidate, std::span<const ModeBand> bands,
+                     const ShortestDesignOptions& options);
 
 // Throws InvalidArgument for invalid options or modes (as design_robust_shaper).
 ShortestDesign design_shortest_shaper(std::span<const UncertainMode> modes,
