@@ -329,6 +329,10 @@ void AxisTuner::verify(const MoveRecord& m) {
   holdoff_moves_ = 2;
   tracker_.reset();
   frequency_history_.clear();
+  // A shorter design that covered the band on paper did worse on the plant: until the plant
+  // is seen to change, a shaper that still covers the band is not swapped for a shorter one
+  // (else the same short design comes back and the axis ping-pongs between the two).
+  shorter_swap_blocked_ = true;
   log("rollback", {{"from_shaper_id", tested},
                    {"to_shaper_id", id},
                    {"shaper", good.description},
@@ -423,7 +427,10 @@ bool AxisTuner::analyse(MoveRecord& m) {
   for (const auto& t : tracker_.modes()) last_estimate_.push_back(t.estimate);
   // The drift history: the dominant measured mode of each confident window. A detected change
   // (a payload step) starts it afresh: a step is not drift.
-  if (tracker_.changed()) frequency_history_.clear();
+  if (tracker_.changed()) {
+    frequency_history_.clear();
+    shorter_swap_blocked_ = false;
+  }
   const auto dominant = std::max_element(
       modes.begin(), modes.end(),
       [](const auto& a, const auto& b) { return a.contribution < b.contribution; });
@@ -488,7 +495,7 @@ void AxisTuner::redesign(bool force) {
   const double v_current = worst_vibration(current.shaper, modes, drift);
   if (!force && v_current <= config_.tolerance) {
     // The shaper in use still covers the band; change only for a clearly shorter one.
-    if (!outcome.design ||
+    if (!outcome.design || shorter_swap_blocked_ ||
         !(outcome.design->shaper.duration_s() < 0.9 * current.shaper.duration_s()))
       return;
   }
@@ -599,6 +606,7 @@ bool AxisTuner::command(TunerCommand command, std::string_view argument, std::st
     case TunerCommand::reidentify:
       tracker_.reset();
       frequency_history_.clear();
+      shorter_swap_blocked_ = false;
       last_estimate_.clear();
       force_next_ = true;
       holdoff_moves_ = 0;

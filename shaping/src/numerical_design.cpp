@@ -491,6 +491,7 @@ class Designer {
     if (square) {
       const double unbounded = std::numeric_limits<double>::max();
       for (int s = 0; s < o_.num_starts; ++s) {
+        if (s > 0 && expired()) break;
         Candidate c = solve_feasibility(base_spec_, n, unbounded, starting_guess(n, s));
         ++starts_;
         if (better(c, best)) best = std::move(c);
@@ -498,6 +499,7 @@ class Designer {
       if (best.feasible) return best;
     }
     for (int s = 0; s < o_.num_starts; ++s) {
+      if (s > 0 && expired()) break;
       Candidate c = run_alm(base_spec_, n, starting_guess(n, s));
       ++starts_;
       if (better(c, best)) best = std::move(c);
@@ -732,7 +734,7 @@ class Designer {
     ConstraintSpec spec = base_spec_;
     Candidate best;  // feasible, or the least violating
     double d = expected_span_s(n) / t_ref_s_;
-    for (int k = 0; k < 8 && !best.feasible; ++k, d *= 1.25) {
+    for (int k = 0; k < 8 && !best.feasible && !(k > 0 && expired()); ++k, d *= 1.25) {
       for (int s = 0; s < o_.num_starts; ++s) {
         if (s > 0 && expired()) break;
         Candidate start = starting_guess(n, s);
@@ -782,6 +784,7 @@ class Designer {
       for (double& g : x.delta) g *= d / span;
     }
     for (int round = 0; round < kMaxExchanges; ++round) {
+      if (round > 0 && expired()) break;
       x = solve_feasibility(*spec, n, d, std::move(x));
       if (!x.feasible) return x;
       const std::vector<double> t = times_from(x.delta, t_ref_s_);

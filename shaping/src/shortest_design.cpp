@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <numbers>
 
 #include <fmt/format.h>
 
@@ -170,15 +171,22 @@ class Search {
       out.push_back(check(std::string(d <= 3 ? to_string(static_cast<ShaperType>(d)) : "zv-dn"), s, bands));
     }
     out.push_back(check("mzv", mzv_shaper(b.estimate), bands));
-    // The EI family at a hair under the tolerance: its humps are exactly at the design value.
-    const double ei_tol = (1.0 - o_.design_margin) * tol;
-    out.push_back(check("ei", ei_shaper(b.estimate, ei_tol), bands));
-    out.push_back(check("2hei", two_hump_ei_shaper(b.estimate, ei_tol), bands));
-    out.push_back(check("3hei", three_hump_ei_shaper(b.estimate, ei_tol), bands));
     if (o_.time_budget_s > 0.0) {
       const bool flat = wants_flatness(b, o_);
       out.push_back(insensitivity(flat ? "insensitivity+flat" : "insensitivity", bands, {flat}));
     }
+    // The EI family at a hair under the tolerance (its humps are exactly at the design value).
+    // Each is solved by Newton's method (0.3-0.6 ms): skipped unless evaluate_all when a
+    // candidate that already passes is shorter than its 1, 1.5 or 2 damped periods.
+    double best = std::numeric_limits<double>::infinity();
+    for (const DesignCandidate& c : out)
+      if (c.meets_tolerance) best = std::min(best, c.duration_s);
+    const double period = 2.0 * std::numbers::pi / b.estimate.damped_frequency_rad_s();
+    const double ei_tol = (1.0 - o_.design_margin) * tol;
+    auto wanted = [&](double periods) { return o_.evaluate_all || 0.99 * periods * period < best; };
+    if (wanted(1.0)) out.push_back(check("ei", ei_shaper(b.estimate, ei_tol), bands));
+    if (wanted(1.5)) out.push_back(check("2hei", two_hump_ei_shaper(b.estimate, ei_tol), bands));
+    if (wanted(2.0)) out.push_back(check("3hei", three_hump_ei_shaper(b.estimate, ei_tol), bands));
     return out;
   }
 

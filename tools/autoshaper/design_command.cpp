@@ -152,6 +152,7 @@ int run_robust(const DesignOptions& o, const CLI::App& cmd) {
   so.band.frequency_drift_margin = o.drift_margin;
   so.time_budget_s = o.time_budget_s < 0 ? std::numeric_limits<double>::infinity() : o.time_budget_s;
   so.amplitude_lower_bound = o.negative_amplitudes ? -0.5 : 0.0;
+  so.evaluate_all = true;
   std::string error;
   if (!so.is_valid(&error)) throw UsageError(error);
   const shaping::ShortestDesign d = shaping::design_shortest_shaper(std::span(&m, 1), so);

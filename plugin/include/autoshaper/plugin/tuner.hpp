@@ -170,6 +170,7 @@ class AxisTuner {
   };
   std::deque<TrackedFrequency> frequency_history_;  // dominant mode, since the last change
   double last_design_time_s_ = 0.0;
+  bool shorter_swap_blocked_ = false;  // after a rollback, until a change is detected
 };
 
 }  // namespace autoshaper::plugin

@@ -69,6 +69,9 @@ struct ShortestDesignOptions {
   std::size_t check_damping_points = 9;
   // Several modes: also design (c) jointly over all bands.
   bool joint_design = true;
+  // Evaluate every closed form even where a shorter candidate has passed already (for
+  // reports such as `design --robust`); the choice is the same.
+  bool evaluate_all = false;
   // V at the estimate itself (ω̂, ζ̂), as a fraction of the tolerance: the plant is most
   // likely there, and a design that is at the tolerance there (EI has its hump at ω̂) leaves
   // that much on every move. 0.2 of 5 % is 1 %. 1 disables it.
