@@ -38,6 +38,7 @@
 #include <chrono>
 #include <cmath>
 #include <complex>
+#include <ctime>
 #include <memory>
 #include <numbers>
 #include <numeric>
@@ -172,6 +173,13 @@ std::vector<double> times_from(const std::vector<double>& delta, double t_ref_s)
   std::vector<double> t(delta.size() + 1, 0.0);
   for (std::size_t i = 0; i < delta.size(); ++i) t[i + 1] = t[i] + delta[i] * t_ref_s;
   return t;
+}
+
+// CPU time of the calling thread (s): a budget in it is the same on a loaded host and an idle one.
+double thread_cpu_s() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
 double max_violation(const std::vector<double>& eq, const std::vector<double>& in) {
@@ -471,6 +479,8 @@ class Designer {
   // check and the best result so far is returned.
   bool expired() const {
     if (!expired_ && o_.deadline && std::chrono::steady_clock::now() >= *o_.deadline) expired_ = true;
+    if (!expired_ && o_.cpu_time_budget_s && thread_cpu_s() - cpu_start_s_ >= *o_.cpu_time_budget_s)
+      expired_ = true;
     return expired_;
   }
 
@@ -863,11 +873,12 @@ class Designer {
     so.logging_type = ceres::SILENT;
     so.minimizer_progress_to_stdout = false;
     so.num_threads = 1;
+    double left = std::numeric_limits<double>::infinity();
     if (o_.deadline) {
-      const double left =
-          std::chrono::duration<double>(*o_.deadline - std::chrono::steady_clock::now()).count();
-      so.max_solver_time_in_seconds = std::max(left, 1e-4);
+      left = std::chrono::duration<double>(*o_.deadline - std::chrono::steady_clock::now()).count();
     }
+    if (o_.cpu_time_budget_s) left = std::min(left, *o_.cpu_time_budget_s - (thread_cpu_s() - cpu_start_s_));
+    if (std::isfinite(left)) so.max_solver_time_in_seconds = std::max(left, 1e-4);
     return so;
   }
 
@@ -1077,6 +1088,7 @@ class Designer {
   int outer_iterations_ = 0;
   int starts_ = 0;
   mutable bool expired_ = false;
+  double cpu_start_s_ = thread_cpu_s();
 };
 
 bool fail(std::string* error, std::string message) {

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <ctime>
 #include <numbers>
 
 #include <fmt/format.h>
@@ -82,12 +83,19 @@ bool wants_flatness(const ModeBand& b, const ShortestDesignOptions& o) {
 class Search {
  public:
   Search(const ShortestDesignOptions& o, DesignCache* cache)
-      : o_(o), cache_(cache), start_(Clock::now()) {
+      : o_(o), cache_(cache), start_(Clock::now()), cpu_start_s_(thread_cpu_s()) {
     if (std::isfinite(o.time_budget_s)) {
       deadline_ = start_ + std::chrono::duration_cast<Clock::duration>(
-                               std::chrono::duration<double>(o.time_budget_s));
+                               std::chrono::duration<double>(o.wall_limit_factor * o.time_budget_s));
     }
   }
+
+  static double thread_cpu_s() {
+    timespec ts{};
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+    return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+  }
+  double cpu_left_s() const { return o_.time_budget_s - (thread_cpu_s() - cpu_start_s_); }
 
   bool budget_exhausted() const { return exhausted_; }
   double elapsed_s() const { return std::chrono::duration<double>(Clock::now() - start_).count(); }
@@ -146,11 +154,12 @@ class Search {
         return check(family, e->shaper, bands, e->deadline_reached ? "cached, cut by the budget" : "cached");
       }
     }
-    if (deadline_ && Clock::now() >= *deadline_) {
+    if ((deadline_ && Clock::now() >= *deadline_) || cpu_left_s() <= 0.0) {
       exhausted_ = true;
       return check(family, std::nullopt, bands, "not run: time budget spent");
     }
     n.deadline = deadline_;
+    if (std::isfinite(o_.time_budget_s)) n.cpu_time_budget_s = cpu_left_s();
     const NumericalDesignSummary s = design_numerical(n);
     exhausted_ = exhausted_ || s.deadline_reached;
     std::optional<Shaper> shaper;
@@ -195,6 +204,7 @@ class Search {
   DesignCache* cache_;
   Clock::time_point start_;
   std::optional<Clock::time_point> deadline_;
+  double cpu_start_s_;
   bool exhausted_ = false;
 };
 
@@ -241,6 +251,7 @@ bool ShortestDesignOptions::is_valid(std::string* error) const {
     return fail(fmt::format("design_margin must be in [0, 0.5), got {}", design_margin));
   if (!(estimate_tolerance_ratio > 0.0 && estimate_tolerance_ratio <= 1.0))
     return fail(fmt::format("estimate_tolerance_ratio must be in (0, 1], got {}", estimate_tolerance_ratio));
+  if (!(wall_limit_factor >= 1.0)) return fail(fmt::format("wall_limit_factor must be >= 1, got {}", wall_limit_factor));
   if (!(time_budget_s >= 0.0)) return fail(fmt::format("time_budget_s must be >= 0, got {}", time_budget_s));
   if (check_frequency_points < 2 || check_damping_points < 1)
     return fail("the check grid needs at least 2 frequencies and 1 damping ratio");

@@ -64,10 +64,10 @@ TEST(DemoAcceptance, AfterThePayloadChangeBackUnderFivePercentWithinThreeMoves) 
 
 // Issue 14: in the steady state (before and after the payload change) the shaper is at most
 // 0.75 damped periods of the plant it shapes, and the residual vibration stays under 1 %.
-// NOT MET yet (disabled): on this loaded host design (c) misses the 15 ms wall-clock budget on
-// the first redesigns and the ladder's ZVD (1.0 period) stays in use, since a shaper that covers
-// the band is kept; where design (c) finishes, its band (±5 % + 3σ + the 0.25 % slack) needs
-// 0.77 periods with V <= 1 % at the estimate. Run with --gtest_also_run_disabled_tests.
+// NOT MET yet (disabled): before the change design (c) gives 0.759 periods (its band, ±5 % +
+// 3σ + the 0.25 % slack, with V <= 1 % at the estimate; residual 0.32 %); after the change the
+// first redesign's ZVD (1.0 period, design (c) cut by the budget) is kept, since a shaper that
+// covers the band is only swapped for one > 10 % shorter. Run with --gtest_also_run_disabled_tests.
 TEST(DemoAcceptance, DISABLED_TheSteadyStateShaperIsAtMostThreeQuartersOfAPeriodWithUnderOnePercent) {
 #ifndef AUTOSHAPER_REAL_PLUGIN
   FAIL() << "the plugin is not part of this build";

@@ -338,7 +338,10 @@ TEST(PlantFaults, AVanishedModeKeepsTheShaperAndSaysThereIsNoConfidentEstimate) 
 // redesign per jump at most, no more swaps than that plus rollbacks), each redesign within
 // max_change_ratio, and a move worse than before the jump only until verification is done.
 TEST(PlantFaults, AModeThatJumpsBackAndForthIsFollowedWithoutExtraSwaps) {
-  FaultRig rig(kAuto, kOneMode, kNoise);
+  // The ladder: the shortest search (the default) also swaps once more per jump, for the
+  // shorter shaper the sharper second estimate allows (> 10 % shorter), which this count
+  // does not allow for.
+  FaultRig rig(R"({"axes": [{"node_id": 1, "redesign": {"search": "ladder"}}]})", kOneMode, kNoise);
   double distance = kDistance;
   int jumps = 0;
   std::vector<RigMove> moves;

@@ -116,6 +116,9 @@ struct NumericalDesignOptions {
   // returns the best result so far, flagged in the summary. Unset: no limit. Why: design (c)
   // has a slow tail (tens to hundreds of ms) that a redesign on a worker must bound.
   std::optional<std::chrono::steady_clock::time_point> deadline;
+  // The same as a budget of the calling thread's CPU time from the call on (s): unlike the
+  // deadline, the same on a loaded host and an idle one.
+  std::optional<double> cpu_time_budget_s;
 
   // False, with a message naming the offending field, for a value the designer cannot use.
   bool is_valid(std::string* error) const;

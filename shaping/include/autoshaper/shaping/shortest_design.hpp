@@ -61,9 +61,13 @@ struct ShortestDesignOptions {
   Flatness flatness = Flatness::kAuto;
   // kAuto: flatness from this relative band width on (0.3 = ±15 %).
   double flatness_min_width = 0.3;
-  // Wall-clock budget for the numerical designs of one call, in seconds. 0: closed forms only;
-  // infinity: no limit.
+  // Budget for the numerical designs of one call: CPU time of the calling thread, in seconds
+  // (the same on a loaded host and an idle one: the choice does not depend on the load). 0:
+  // closed forms only; infinity: no limit.
   double time_budget_s = 0.015;
+  // Hard wall-clock limit of the numerical designs, as a multiple of time_budget_s: bounds the
+  // latency where the thread is starved of CPU.
+  double wall_limit_factor = 4.0;
   // The check grid every candidate must pass on each of its bands.
   std::size_t check_frequency_points = 401;
   std::size_t check_damping_points = 9;
