@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cassert>
 #include <set>
+#include <utility>
 #include <stdexcept>
 
 namespace autoshaper::can_io {
@@ -90,9 +91,57 @@ bool waiting_for_state(AxisPhase p) {
   }
 }
 
+bool shutting_down_phase(AxisPhase p) {
+  switch (p) {
+    case AxisPhase::halting:
+    case AxisPhase::disabling_operation:
+    case AxisPhase::switching_off:
+    case AxisPhase::quick_stopping:
+    case AxisPhase::disabling_voltage:
+    case AxisPhase::off:
+      return true;
+    default:
+      return false;
+  }
+}
+
+bool orderly_shutdown_phase(AxisPhase p) {
+  return p == AxisPhase::halting || p == AxisPhase::disabling_operation ||
+         p == AxisPhase::switching_off;
+}
+
 bool bringing_up_phase(AxisPhase p) {
   return p != AxisPhase::idle && p != AxisPhase::enabled && p != AxisPhase::stopped &&
-         p != AxisPhase::failed;
+         p != AxisPhase::failed && !shutting_down_phase(p);
+}
+
+nanoseconds phase_timeout(const Cia402Timeouts& t, AxisPhase p) {
+  switch (p) {
+    case AxisPhase::resetting:
+      return t.boot;
+    case AxisPhase::waiting_position:
+      return t.first_tpdo;
+    case AxisPhase::fault_reset_low:
+    case AxisPhase::fault_reset_high:
+      return t.fault_reset;
+    case AxisPhase::disabling:
+    case AxisPhase::shutting_down:
+    case AxisPhase::switching_off:
+    case AxisPhase::disabling_voltage:
+      return t.shutdown;
+    case AxisPhase::switching_on:
+      return t.switch_on;
+    case AxisPhase::enabling:
+      return t.enable_operation;
+    case AxisPhase::halting:
+      return t.halt;
+    case AxisPhase::disabling_operation:
+      return t.disable_operation;
+    case AxisPhase::quick_stopping:
+      return t.quick_stop;
+    default:
+      return t.enable_operation;  // SDO steps have the SDO client's own timeouts
+  }
 }
 
 std::uint16_t phase_controlword(AxisPhase p) {
@@ -111,15 +160,30 @@ std::uint16_t phase_controlword(AxisPhase p) {
       return kCwEnableOperation;
     case AxisPhase::enabled:
       return kCwEnableOperation;
+    case AxisPhase::halting:
+      return kCwEnableOperation | kCwHalt;
+    case AxisPhase::disabling_operation:
+      return kCwSwitchOn;
+    case AxisPhase::switching_off:
+      return kCwShutdown;
+    case AxisPhase::disabling_voltage:
+      return kCwDisableVoltage;
     default:
-      return kCwQuickStop;  // stopped, failed: quick stop, target held
+      return kCwQuickStop;  // stopped, failed, quick_stopping: quick stop, target held
   }
 }
 
 Cia402State phase_goal(AxisPhase p) {
   switch (p) {
     case AxisPhase::disabling:
+    case AxisPhase::disabling_voltage:
       return Cia402State::switch_on_disabled;
+    case AxisPhase::disabling_operation:
+      return Cia402State::switched_on;
+    case AxisPhase::switching_off:
+      return Cia402State::ready_to_switch_on;
+    case AxisPhase::quick_stopping:
+      return Cia402State::quick_stop_active;
     case AxisPhase::shutting_down:
       return Cia402State::ready_to_switch_on;
     case AxisPhase::switching_on:
@@ -133,6 +197,12 @@ Cia402State phase_goal(AxisPhase p) {
 
 bool is_fault(Cia402State s) {
   return s == Cia402State::fault || s == Cia402State::fault_reaction_active;
+}
+
+// The power stage is off: nothing the host sends can move the axis until it enables it again.
+bool power_off(Cia402State s) {
+  return s == Cia402State::switch_on_disabled || s == Cia402State::not_ready_to_switch_on ||
+         s == Cia402State::fault;
 }
 
 }  // namespace
@@ -167,6 +237,18 @@ std::string_view to_string(AxisPhase p) noexcept {
       return "stopped";
     case AxisPhase::failed:
       return "failed";
+    case AxisPhase::halting:
+      return "controlword 0x010F (halt, target held)";
+    case AxisPhase::disabling_operation:
+      return "controlword 0x07 (disable operation)";
+    case AxisPhase::switching_off:
+      return "controlword 0x06 (shutdown, end of the run)";
+    case AxisPhase::quick_stopping:
+      return "controlword 0x02 (quick stop)";
+    case AxisPhase::disabling_voltage:
+      return "controlword 0x00 (disable voltage, end of the run)";
+    case AxisPhase::off:
+      return "off";
   }
   return "unknown phase";
 }
@@ -252,6 +334,26 @@ std::string describe(const Cia402Event& e) {
 
 // ---------------------------------------------------------------------------------------------
 
+bool Cia402Timeouts::is_valid(std::string* error) const {
+  const std::pair<const char*, nanoseconds> fields[] = {
+      {"boot", boot},
+      {"first_tpdo", first_tpdo},
+      {"fault_reset", fault_reset},
+      {"shutdown", shutdown},
+      {"switch_on", switch_on},
+      {"enable_operation", enable_operation},
+      {"halt", halt},
+      {"disable_operation", disable_operation},
+      {"quick_stop", quick_stop}};
+  for (const auto& [name, value] : fields) {
+    if (value <= nanoseconds{0}) {
+      if (error) *error = fmt::format("{} must be positive, got {} ns", name, value.count());
+      return false;
+    }
+  }
+  return true;
+}
+
 bool Cia402Master::validate(const Cia402MasterOptions& o, const std::vector<Cia402AxisConfig>& axes,
                             std::string* error) {
   auto fail = [&](std::string m) {
@@ -273,8 +375,10 @@ bool Cia402Master::validate(const Cia402MasterOptions& o, const std::vector<Cia4
                             o.sync_counter_overflow));
   }
   if (o.sdo.timeout <= nanoseconds{0}) return fail("sdo.timeout must be positive");
-  if (o.boot_timeout <= nanoseconds{0}) return fail("boot_timeout must be positive");
-  if (o.state_timeout <= nanoseconds{0}) return fail("state_timeout must be positive");
+  {
+    std::string e;
+    if (!o.timeouts.is_valid(&e)) return fail("timeouts." + e);
+  }
   if (o.event_capacity == 0) return fail("event_capacity must be at least 1");
   if (axes.empty()) return fail("no axes configured");
   std::set<std::uint32_t> ids = {kNmtCobId, o.sync_cob_id};
@@ -289,6 +393,11 @@ bool Cia402Master::validate(const Cia402MasterOptions& o, const std::vector<Cia4
   };
   for (const auto& a : axes) {
     if (!valid_node_id(a.node)) return fail(fmt::format("node id {} is not 1..127", a.node));
+    if (a.sdo && a.sdo->timeout <= nanoseconds{0})
+      return fail(fmt::format("axis node {}: sdo.timeout must be positive", a.node));
+    std::string e;
+    if (a.timeouts && !a.timeouts->is_valid(&e))
+      return fail(fmt::format("axis node {}: timeouts.{}", a.node, e));
     if (!claim(kEmcyBase + a.node, a.node, "EMCY") ||
         !claim(kSdoReplyBase + a.node, a.node, "SDO reply") ||
         !claim(kSdoRequestBase + a.node, a.node, "SDO request") ||
@@ -334,7 +443,7 @@ Cia402Master::Cia402Master(Cia402MasterOptions options, std::vector<Cia402AxisCo
   to_interpolation_period(options_.cycle_period, interpolation_);
   axes_.reserve(axes.size());
   for (auto& c : axes) {
-    Axis a(c, c.mapping.value_or(PdoMapping::default_for(c.node)), options_.sdo);
+    Axis a(c, c.mapping.value_or(PdoMapping::default_for(c.node)), options_.sdo, options_.timeouts);
     a.state.node = c.node;
     a.positions.resize(std::max<std::size_t>(options_.position_queue_capacity, 1));
     a.heartbeat_timeout = c.heartbeat_timeout.count() > 0
@@ -428,8 +537,7 @@ void Cia402Master::enter(Axis& a, AxisPhase phase, nanoseconds now) noexcept {
   a.state.phase = phase;
   a.phase_cycles = 0;
   a.nmt_sent = false;
-  a.deadline =
-      now + (phase == AxisPhase::resetting ? options_.boot_timeout : options_.state_timeout);
+  a.deadline = now + phase_timeout(a.timeouts, phase);
 }
 
 void Cia402Master::bring_up(std::size_t i, nanoseconds now) {
@@ -477,6 +585,126 @@ void Cia402Master::quick_stop(std::size_t i) noexcept {
   assert(i < axes_.size());
   Axis& a = axes_[i];
   if (a.state.phase == AxisPhase::enabled) a.state.phase = AxisPhase::stopped;
+}
+
+void Cia402Master::end_off(Axis& a, std::uint16_t controlword) noexcept {
+  a.state.phase = AxisPhase::off;
+  a.off_controlword = controlword;
+}
+
+void Cia402Master::shut_down(std::size_t i, nanoseconds now) noexcept {
+  assert(i < axes_.size());
+  Axis& a = axes_[i];
+  if (shutting_down_phase(a.state.phase)) return;  // on its way already
+  if (a.state.phase == AxisPhase::enabled) {
+    a.keep_target = true;
+    enter(a, AxisPhase::halting, now);
+    return;
+  }
+  disable(i, now);
+}
+
+void Cia402Master::disable(std::size_t i, nanoseconds now) noexcept {
+  assert(i < axes_.size());
+  Axis& a = axes_[i];
+  const AxisPhase p = a.state.phase;
+  if (p == AxisPhase::quick_stopping || p == AxisPhase::disabling_voltage || p == AxisPhase::off)
+    return;
+  if (!a.rpdo_active) {  // the master never sent it a controlword: nothing to undo
+    if (a.sdo_started && a.sdo.busy()) a.sdo_started = false;  // a bring-up step: abandoned
+    end_off(a, kCwDisableVoltage);
+    return;
+  }
+  a.keep_target = true;
+  if (p == AxisPhase::enabled || p == AxisPhase::stopped || orderly_shutdown_phase(p)) {
+    enter(a, AxisPhase::quick_stopping, now);
+  } else {
+    enter(a, AxisPhase::disabling_voltage, now);  // enabling or failed: no motion to stop
+  }
+}
+
+bool Cia402Master::all_off() const {
+  for (const Axis& a : axes_) {
+    const AxisPhase p = a.state.phase;
+    if (p == AxisPhase::off || p == AxisPhase::idle) continue;
+    if (!a.rpdo_active && !bringing_up_phase(p)) continue;
+    return false;
+  }
+  return true;
+}
+
+bool Cia402Master::shutdown_incomplete(std::size_t i) const {
+  assert(i < axes_.size());
+  return axes_[i].shutdown_incomplete;
+}
+
+const Cia402Timeouts& Cia402Master::timeouts(std::size_t i) const {
+  assert(i < axes_.size());
+  return axes_[i].timeouts;
+}
+
+void Cia402Master::advance_shutdown(Axis& a, nanoseconds now) noexcept {
+  const AxisPhase p = a.state.phase;
+  const Cia402State s = a.state.drive_state;
+  // Two RPDOs with the phase's controlword before its statusword counts: the first reply may
+  // still show the state before it.
+  const bool settled = a.phase_cycles >= 2;
+  const bool late = now >= a.deadline;
+  auto give_up = [&] {
+    a.shutdown_incomplete = true;
+    if (p == AxisPhase::disabling_voltage) {
+      end_off(a, kCwDisableVoltage);
+    } else {
+      enter(a, AxisPhase::disabling_voltage, now);
+    }
+  };
+  switch (p) {
+    case AxisPhase::halting:
+      if (settled && is_fault(s)) {
+        enter(a, AxisPhase::disabling_voltage, now);
+      } else if (late) {
+        enter(a, AxisPhase::disabling_operation, now);
+      }
+      return;
+    case AxisPhase::disabling_operation:
+      if (!settled) return;
+      if (s == Cia402State::switched_on || s == Cia402State::ready_to_switch_on) {
+        enter(a, AxisPhase::switching_off, now);
+      } else if (power_off(s)) {
+        end_off(a, kCwDisableVoltage);
+      } else if (late) {
+        give_up();
+      }
+      return;
+    case AxisPhase::switching_off:
+      if (!settled) return;
+      if (s == Cia402State::ready_to_switch_on) {
+        end_off(a, kCwShutdown);
+      } else if (power_off(s)) {
+        end_off(a, kCwDisableVoltage);
+      } else if (late) {
+        give_up();
+      }
+      return;
+    case AxisPhase::quick_stopping:
+      if (!settled) return;
+      if (s == Cia402State::quick_stop_active || power_off(s)) {
+        enter(a, AxisPhase::disabling_voltage, now);
+      } else if (late) {
+        give_up();
+      }
+      return;
+    case AxisPhase::disabling_voltage:
+      if (!settled) return;
+      if (power_off(s)) {
+        end_off(a, kCwDisableVoltage);
+      } else if (late) {
+        give_up();
+      }
+      return;
+    default:
+      return;
+  }
 }
 
 bool Cia402Master::is_cyclic_output(std::uint32_t cob_id) const noexcept {
@@ -548,7 +776,7 @@ void Cia402Master::advance(std::size_t i, nanoseconds now, FrameSink& out) noexc
         a.boot_seen = false;
         if (push(out, encode_nmt({NmtCommand::reset_communication, n}))) {
           a.nmt_sent = true;
-          a.deadline = now + options_.boot_timeout;
+          a.deadline = now + a.timeouts.boot;
         }
         return;
       }
@@ -651,6 +879,13 @@ void Cia402Master::advance(std::size_t i, nanoseconds now, FrameSink& out) noexc
         return;
       }
       if (now >= a.deadline) fail(i, now);
+      return;
+    case AxisPhase::halting:
+    case AxisPhase::disabling_operation:
+    case AxisPhase::switching_off:
+    case AxisPhase::quick_stopping:
+    case AxisPhase::disabling_voltage:
+      advance_shutdown(a, now);
       return;
     case AxisPhase::disabling:
     case AxisPhase::shutting_down:
@@ -761,7 +996,7 @@ CycleStatus Cia402Master::cycle(nanoseconds now, FrameSink& out) noexcept {
     if (!a.rpdo_active) continue;
     const AxisPhase p = a.state.phase;
     if (waiting_for_state(p) && !a.keep_target) a.state.target_counts = a.state.position_counts;
-    a.state.controlword = phase_controlword(p);
+    a.state.controlword = p == AxisPhase::off ? a.off_controlword : phase_controlword(p);
     const PdoConfig& pdo = a.mapping.rpdo1;
     std::uint32_t values[kMaxPdoEntries] = {};
     for (std::size_t k = 0; k < pdo.count; ++k) {
@@ -1070,6 +1305,9 @@ void Cia402Master::stop_axis(std::size_t i, Cia402EventKind reason, nanoseconds 
     return;
   } else if (a.state.phase == AxisPhase::stopped || a.state.phase == AxisPhase::failed) {
     stopped = a.rpdo_active;  // already sending quick stop
+  } else if (orderly_shutdown_phase(a.state.phase)) {
+    disable(i, now);  // a fault while the run ends: the fault path from here
+    stopped = true;
   }
   e.stopped = stopped;
   push_event(e);
@@ -1176,7 +1414,7 @@ std::string Cia402Master::bring_up_error(std::size_t i) const {
       return fmt::format(
           "node {}: step '{}': no boot-up message within {} ms after NMT reset "
           "communication (the drive never answered)",
-          n, to_string(f.phase), to_ms(options_.boot_timeout));
+          n, to_string(f.phase), to_ms(a.timeouts.boot));
     case AxisPhase::configuring: {
       const SdoStep& s = a.steps[std::min(f.sdo_step, a.steps.size() - 1)];
       return fmt::format("node {}: step 'SDO write 0x{:04X}:{:02X} ({})' failed: {}", n, s.index,
@@ -1195,11 +1433,11 @@ std::string Cia402Master::bring_up_error(std::size_t i) const {
       return fmt::format(
           "node {}: step '{}': no TPDO1 (COB-ID 0x{:03X}) within {} ms after NMT "
           "start",
-          n, to_string(f.phase), a.mapping.tpdo1.cob_id, to_ms(options_.state_timeout));
+          n, to_string(f.phase), a.mapping.tpdo1.cob_id, to_ms(a.timeouts.first_tpdo));
     case AxisPhase::fault_reset_low:
     case AxisPhase::fault_reset_high:
       return fmt::format("node {}: step '{}': the fault did not clear within {} ms ({})", n,
-                         to_string(f.phase), to_ms(options_.state_timeout), sw);
+                         to_string(f.phase), to_ms(a.timeouts.fault_reset), sw);
     case AxisPhase::disabling:
     case AxisPhase::shutting_down:
     case AxisPhase::switching_on:
@@ -1210,7 +1448,7 @@ std::string Cia402Master::bring_up_error(std::size_t i) const {
       }
       return fmt::format("node {}: step '{}': the drive did not reach '{}' within {} ms ({})", n,
                          to_string(f.phase), to_string(phase_goal(f.phase)),
-                         to_ms(options_.state_timeout), sw);
+                         to_ms(phase_timeout(a.timeouts, f.phase)), sw);
     default:
       return fmt::format("node {}: bring-up failed in step '{}'", n, to_string(f.phase));
   }

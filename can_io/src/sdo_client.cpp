@@ -60,9 +60,8 @@ bool SdoClient::start(bool write, std::uint16_t index, std::uint8_t subindex, st
                       std::uint8_t size, std::chrono::nanoseconds now, FrameSink& out) noexcept {
   if (status_ == SdoStatus::pending) return false;
   send_owed_abort(out);  // before the new request: the abort names the old transfer
-  late_ = LateAnswers{};
-  if (status_ == SdoStatus::done && result_.attempts > 1)
-    late_ = LateAnswers{result_.write, result_.index, result_.subindex, result_.attempts - 1};
+  // late_ survives acknowledge() and the start of this transfer: it was noted when the
+  // previous one finished (finish()), whatever the caller did with the result since.
   result_ = SdoResult{};
   result_.write = write;
   result_.index = index;
@@ -90,6 +89,13 @@ void SdoClient::fail(CanopenErrc e) noexcept {
   status_ = SdoStatus::failed;
 }
 
+void SdoClient::finish_with_late_answers(unsigned due) noexcept {
+  // Each resent request may still be answered, after this transfer and possibly while the
+  // next is pending. A transfer without resends leaves the older record: its answers may
+  // still be on their way.
+  if (due > 0) late_ = LateAnswers{result_.write, result_.index, result_.subindex, due};
+}
+
 bool SdoClient::on_frame(const CanFrame& frame) noexcept {
   if (frame.id != kSdoReplyBase + node_ || frame.extended || frame.remote || frame.error) {
     return false;
@@ -97,6 +103,7 @@ bool SdoClient::on_frame(const CanFrame& frame) noexcept {
   SdoMessage m;
   const DecodeStatus s = decode_sdo(frame, node_, false, m);
   if (status_ != SdoStatus::pending) {
+    if (s && late_.due > 0 && m.index == late_.index && m.subindex == late_.subindex) --late_.due;
     ++stray_replies_;
     return true;
   }
@@ -139,6 +146,7 @@ bool SdoClient::on_frame(const CanFrame& frame) noexcept {
       return true;
     }
     status_ = SdoStatus::done;
+    finish_with_late_answers(result_.attempts - 1);
     return true;
   }
   switch (m.kind) {
@@ -146,6 +154,7 @@ bool SdoClient::on_frame(const CanFrame& frame) noexcept {
       result_.value = m.value;
       result_.size = m.size;
       status_ = SdoStatus::done;
+      finish_with_late_answers(result_.attempts - 1);
       return true;
     case SdoKind::upload_segmented:
       fail(CanopenErrc::sdo_not_expedited);
@@ -177,6 +186,7 @@ void SdoClient::poll(std::chrono::nanoseconds now, FrameSink& out) noexcept {
   }
   result_.abort_code = sdo_abort::kTimeout;
   fail(CanopenErrc::sdo_timeout);
+  finish_with_late_answers(result_.attempts);  // a slow server may answer every copy
   owe_abort(sdo_abort::kTimeout);
   send_owed_abort(out);
 }

@@ -7,6 +7,7 @@
 #include <functional>
 #include <memory>
 #include <set>
+#include <utility>
 #include <vector>
 
 #include "autoshaper/can_io/cia402_drive.hpp"
@@ -68,6 +69,10 @@ class Harness {
       for (auto& f : to_master) {
         if (record) bus_log.push_back(f);
         if (to_master_filter && !to_master_filter(f)) continue;
+        if (sdo_reply_delay.count() > 0 && f.id > 0x580 && f.id < 0x600) {
+          delayed.push_back({now + sdo_reply_delay, f});
+          continue;
+        }
         ReceivedFrame rx;
         rx.frame = f;
         rx.timestamp = now + 100us;
@@ -79,6 +84,7 @@ class Harness {
   // One cycle: master cycle, frames delivered, drives' heartbeat producers.
   void step() {
     now += period;
+    release_delayed();
     master.cycle(now, master_out);
     deliver();
     for (auto& d : drives) {
@@ -117,8 +123,22 @@ class Harness {
     return false;
   }
 
+  // SDO replies due by now reach the master (in the order the drives sent them).
+  void release_delayed() {
+    while (!delayed.empty() && delayed.front().first <= now) {
+      ReceivedFrame rx;
+      rx.frame = delayed.front().second;
+      rx.timestamp = now;
+      delayed.erase(delayed.begin());
+      master.on_frame(rx);
+    }
+  }
+
   Cia402Master master;
   std::chrono::nanoseconds period;
+  // A slow SDO server: every SDO reply reaches the master this much later.
+  std::chrono::nanoseconds sdo_reply_delay{0};
+  std::vector<std::pair<std::chrono::nanoseconds, CanFrame>> delayed;
   std::vector<std::unique_ptr<Cia402Drive>> drives;
   std::chrono::nanoseconds now{1s};
   FrameOutbox master_out{1024};

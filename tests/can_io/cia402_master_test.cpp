@@ -191,6 +191,29 @@ TEST(Cia402MasterBringUp, FailsWithATimeoutOnADriveThatNeverAnswers) {
   EXPECT_TRUE(contains(e, "no boot-up message within 2000 ms")) << e;
 }
 
+// Issue 12: a drive that answers SDOs in 60 ms while the master resends after 50 ms. Each
+// request goes out twice and is answered twice (`605#2B1710...` x2, `585#601710...` x2); the
+// second answer arrives while the next transfer is pending. The master used to acknowledge()
+// between steps, which forgot the owed answer: "SDO read 0x6061:00 answered for another
+// object 0x1017:00" (or an earlier step), and the bring-up failed.
+TEST(Cia402MasterBringUp, ALateAnswerToAResentSdoRequestIsNotTakenForTheNextOne) {
+  Cia402MasterOptions o;
+  o.sdo = {50ms, 2};
+  Harness h(o, axes_for({5}));
+  h.sdo_reply_delay = 60ms;
+  h.record = true;
+  ASSERT_TRUE(h.bring_up()) << h.master.bring_up_error(0);
+  // The sequence of the issue's candump happened: the 0x1017 write twice, two answers.
+  int requests = 0, answers = 0;
+  for (const auto& f : h.bus_log) {
+    if (f.id == 0x605 && f.data[0] == 0x2B && f.data[1] == 0x17 && f.data[2] == 0x10) ++requests;
+    if (f.id == 0x585 && f.data[0] == 0x60 && f.data[1] == 0x17 && f.data[2] == 0x10) ++answers;
+  }
+  EXPECT_EQ(requests, 2);
+  EXPECT_EQ(answers, 2);
+  EXPECT_GE(h.master.sdo(0).stray_replies(), 4u);
+}
+
 TEST(Cia402MasterBringUp, CanStartWithEnterPreOperationalInsteadOfAReset) {
   Cia402MasterOptions o;
   o.reset_communication = false;
@@ -253,7 +276,7 @@ TEST(Cia402MasterBringUp, FailsWhenTheDriveDoesNotSwitchOn) {
   ASSERT_FALSE(h.bring_up());
   const std::string e = h.master.bring_up_error(0);
   EXPECT_TRUE(contains(e, "controlword 0x06 (shutdown)")) << e;
-  EXPECT_TRUE(contains(e, "did not reach 'ready to switch on' within 500 ms")) << e;
+  EXPECT_TRUE(contains(e, "did not reach 'ready to switch on' within 1000 ms")) << e;
   EXPECT_TRUE(contains(e, "statusword 0x0240: switch on disabled")) << e;
 }
 

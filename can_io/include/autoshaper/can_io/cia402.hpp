@@ -38,6 +38,7 @@ inline constexpr std::uint16_t kCwShutdown = 0x0006;
 inline constexpr std::uint16_t kCwSwitchOn = 0x0007;
 inline constexpr std::uint16_t kCwEnableOperation = 0x000F;
 inline constexpr std::uint16_t kCwFaultReset = 0x0080;
+inline constexpr std::uint16_t kCwHalt = 0x0100;  // bit 8: halt (stop on the profile's halt option)
 
 // Statusword bits beyond the state pattern.
 inline constexpr std::uint16_t kSwFault = 0x0008;

@@ -45,6 +45,27 @@
 
 namespace autoshaper::can_io {
 
+// Time allowed for each step of an axis's state machine. Real drives take hundreds of ms to
+// enable (brake release, commutation); the defaults leave room for that.
+struct Cia402Timeouts {
+  std::chrono::nanoseconds boot = std::chrono::seconds(2);        // boot-up after NMT reset
+  std::chrono::nanoseconds first_tpdo = std::chrono::seconds(1);  // first TPDO1 after NMT start
+  std::chrono::nanoseconds fault_reset = std::chrono::seconds(1);  // fault cleared after 0x80
+  // 0x06 -> ready to switch on; also 0x00 -> switch on disabled (recovery, end of a run).
+  std::chrono::nanoseconds shutdown = std::chrono::seconds(1);
+  std::chrono::nanoseconds switch_on = std::chrono::seconds(1);  // 0x07 -> switched on
+  std::chrono::nanoseconds enable_operation = std::chrono::seconds(2);  // 0x0F -> enabled
+  // End of a run: the target held with the halt bit (0x010F) before disable operation.
+  std::chrono::nanoseconds halt = std::chrono::milliseconds(200);
+  // 0x07 from operation enabled -> switched on (disable operation).
+  std::chrono::nanoseconds disable_operation = std::chrono::seconds(1);
+  // 0x02 -> quick stop active (or switch on disabled, for quick stop option codes 0..4).
+  std::chrono::nanoseconds quick_stop = std::chrono::seconds(2);
+
+  // All positive; `error` names the field.
+  bool is_valid(std::string* error) const;
+};
+
 struct Cia402AxisConfig {
   std::uint8_t node = 0;  // 1..127
   // A mapping written to the drive during bring-up; without one the drive's default mapping
@@ -54,6 +75,10 @@ struct Cia402AxisConfig {
   std::uint16_t heartbeat_producer_ms = 100;
   // Heartbeat consumer timeout; 0: 3 x heartbeat_producer_ms.
   std::chrono::nanoseconds heartbeat_timeout{0};
+  // This axis's SDO timeout and resends; empty: Cia402MasterOptions::sdo.
+  std::optional<SdoClientOptions> sdo;
+  // This axis's state machine timeouts; empty: Cia402MasterOptions::timeouts.
+  std::optional<Cia402Timeouts> timeouts;
 };
 
 struct Cia402MasterOptions {
@@ -62,14 +87,13 @@ struct Cia402MasterOptions {
   std::uint32_t sync_cob_id = kSyncCobId;
   // 0: SYNC without counter; 2..240: SYNC carries a counter 1..overflow (CiA 301 0x1019).
   std::uint8_t sync_counter_overflow = 0;
+  // Default SDO timeout and resends of every axis (Cia402AxisConfig::sdo overrides).
   SdoClientOptions sdo{};
   // Bring-up starts with NMT reset communication and waits for the boot-up message; false:
   // NMT enter pre-operational and go on at once.
   bool reset_communication = true;
-  std::chrono::nanoseconds boot_timeout = std::chrono::seconds(2);
-  // Time allowed for each statusword transition, for the first TPDO1 after NMT start, and for
-  // a fault reset.
-  std::chrono::nanoseconds state_timeout = std::chrono::milliseconds(500);
+  // Default time allowed for each step (Cia402AxisConfig::timeouts overrides).
+  Cia402Timeouts timeouts{};
   // Consecutive cycles without TPDO1 before an enabled axis is stopped (0: never).
   unsigned max_missing_cycles = 3;
   // Capacity of the event queue; further events are counted as dropped.
@@ -118,6 +142,14 @@ enum class AxisPhase : std::uint8_t {
   enabled,           // operation enabled: the host's target goes out every cycle
   stopped,           // quick-stopped after an event; recover() or bring_up() to resume
   failed,            // bring-up failed; bring_up_error() says where
+  // End of a run (shut_down): target held with halt, 0x07, 0x06.
+  halting,              // 0x010F, the target held, for Cia402Timeouts::halt
+  disabling_operation,  // 0x07 -> switched on
+  switching_off,        // 0x06 -> ready to switch on
+  // After a fault (disable): 0x02, then 0x00.
+  quick_stopping,     // 0x02 -> quick stop active (or switch on disabled)
+  disabling_voltage,  // 0x00 -> switch on disabled
+  off,                // the power stage is off (or the drive is in fault): nothing more to do
 };
 std::string_view to_string(AxisPhase phase) noexcept;
 
@@ -250,6 +282,23 @@ class Cia402Master {
   bool recover(std::size_t axis, std::chrono::nanoseconds now);
   // Quick stop on the host's request (no event is queued).
   void quick_stop(std::size_t axis) noexcept;
+  // The orderly end of a run for an enabled axis: the target held with the halt bit, disable
+  // operation (0x07), shutdown (0x06): the axis ends `off` in ready to switch on. Any other
+  // axis that the master drives (RPDO1 going out) takes the fault path (disable()); one that
+  // never got that far is `off` at once. A step that times out falls back to disable
+  // voltage (0x00). Nothing is queued; off() tells when it is over.
+  void shut_down(std::size_t axis, std::chrono::nanoseconds now) noexcept;
+  // After a fault or an error: quick stop (0x02), then disable voltage (0x00): the axis ends
+  // `off` in switch on disabled (or the drive's fault state, which has the power off too).
+  void disable(std::size_t axis, std::chrono::nanoseconds now) noexcept;
+  // True when every axis is `off`, idle, or failed without RPDO1 going out: nothing left
+  // that a drive could be enabled by.
+  bool all_off() const;
+  // A shutdown step that did not reach its state in time (the axis went on to disable
+  // voltage, or ended `off` without confirmation).
+  bool shutdown_incomplete(std::size_t axis) const;
+  // The timeouts in force for this axis.
+  const Cia402Timeouts& timeouts(std::size_t axis) const;
   bool bringing_up(std::size_t axis) const;
   bool all_enabled() const;
   bool any_bringing_up() const;
@@ -321,13 +370,17 @@ class Cia402Master {
     bool interrupted = false;
   };
   struct Axis {
-    Axis(const Cia402AxisConfig& c, const PdoMapping& m, const SdoClientOptions& o)
-        : config(c), mapping(m), sdo(c.node, o) {}
+    Axis(const Cia402AxisConfig& c, const PdoMapping& m, const SdoClientOptions& o,
+         const Cia402Timeouts& t)
+        : config(c), mapping(m), sdo(c.node, c.sdo.value_or(o)), timeouts(c.timeouts.value_or(t)) {}
     Cia402AxisConfig config;
     PdoMapping mapping;
     std::vector<SdoStep> steps;
     SdoClient sdo;
+    Cia402Timeouts timeouts;
     Cia402AxisState state;
+    std::uint16_t off_controlword = 0;  // what an `off` axis keeps sending
+    bool shutdown_incomplete = false;
     std::size_t step = 0;
     std::chrono::nanoseconds deadline{0};
     std::chrono::nanoseconds heartbeat_timeout{0};
@@ -358,6 +411,8 @@ class Cia402Master {
   void on_sync_echo(std::chrono::nanoseconds timestamp) noexcept;
 
   void enter(Axis& a, AxisPhase phase, std::chrono::nanoseconds now) noexcept;
+  void advance_shutdown(Axis& a, std::chrono::nanoseconds now) noexcept;
+  void end_off(Axis& a, std::uint16_t controlword) noexcept;
   void start_enable_sequence(Axis& a, std::chrono::nanoseconds now) noexcept;
   void advance(std::size_t i, std::chrono::nanoseconds now, FrameSink& out) noexcept;
   void fail(std::size_t i, std::chrono::nanoseconds now) noexcept;

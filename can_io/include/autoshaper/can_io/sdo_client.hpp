@@ -14,8 +14,10 @@
 namespace autoshaper::can_io {
 
 struct SdoClientOptions {
-  // Time to wait for a reply before resending the request.
-  std::chrono::nanoseconds timeout = std::chrono::milliseconds(50);
+  // Time to wait for a reply before resending the request. Real drives answer in tens to
+  // hundreds of ms (and a busy one slower): a shorter timeout only makes resends and late
+  // answers.
+  std::chrono::nanoseconds timeout = std::chrono::milliseconds(500);
   // Resends after a timeout, before the transfer fails (0: one attempt only).
   unsigned retries = 2;
 };
@@ -64,7 +66,8 @@ class SdoClient {
   SdoStatus status() const { return status_; }
   bool busy() const { return status_ == SdoStatus::pending; }
   const SdoResult& result() const { return result_; }
-  // Back to idle after reading a result.
+  // Back to idle after reading a result. The record of late answers owed by resent requests
+  // is kept: they may still arrive during the next transfer.
   void acknowledge() noexcept;
 
   // Replies that arrived while no transfer was pending, and late answers to a request of the
@@ -76,6 +79,7 @@ class SdoClient {
              std::uint8_t size, std::chrono::nanoseconds now, FrameSink& out) noexcept;
   bool send_request(std::chrono::nanoseconds now, FrameSink& out) noexcept;
   void fail(CanopenErrc e) noexcept;
+  void finish_with_late_answers(unsigned due) noexcept;
 
   std::uint8_t node_;
   SdoClientOptions options_;
@@ -88,7 +92,8 @@ class SdoClient {
   bool owe_abort_ = false;  // an abort to send to the server on the next poll
   CanFrame owed_abort_{};   // built when owed: it names the transfer it belongs to
   std::uint64_t stray_replies_ = 0;
-  // The last transfer that succeeded after resends: its late answers are still due.
+  // The last transfer that finished after resends (done or timed out): its late answers are
+  // still due. Noted when it finishes, so that acknowledge() does not forget it.
   struct LateAnswers {
     bool write = false;
     std::uint16_t index = 0;
