@@ -1,3 +1,4 @@
+#include <chrono>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -37,6 +38,43 @@ TEST(HostConfig, TakesOutTheHostPartAndPassesTheRest) {
   EXPECT_DOUBLE_EQ(c.axes[0].counts_per_unit, 100.0);
   EXPECT_EQ(c.plugin_config_json.find("host"), std::string::npos);
   EXPECT_NE(c.plugin_config_json.find("ring_capacity"), std::string::npos);
+}
+
+TEST(HostConfig, TakesEachAxissDriveSettingsOutOfThePluginsPart) {
+  const HostConfig c = parse_host_config(
+      R"({"host":{"end_nmt":"pre_operational"},"axes":[{"node_id":3,"drive":{"sdo_timeout_s":0.3,"sdo_retries":1,)"
+      R"("timeouts_s":{"enable_operation":3.5}}},{"node_id":4}]})");
+  ASSERT_EQ(c.axes.size(), 2u);
+  ASSERT_TRUE(c.axes[0].sdo.has_value());
+  EXPECT_EQ(c.axes[0].sdo->timeout, std::chrono::milliseconds(300));
+  EXPECT_EQ(c.axes[0].sdo->retries, 1u);
+  ASSERT_TRUE(c.axes[0].timeouts.has_value());
+  EXPECT_EQ(c.axes[0].timeouts->enable_operation, std::chrono::milliseconds(3500));
+  EXPECT_EQ(c.axes[0].timeouts->boot, can_io::Cia402Timeouts{}.boot);
+  EXPECT_FALSE(c.axes[1].sdo.has_value());
+  EXPECT_FALSE(c.axes[1].timeouts.has_value());
+  EXPECT_EQ(c.end_nmt, EndNmt::pre_operational);
+  EXPECT_EQ(c.plugin_config_json.find("drive"), std::string::npos);
+}
+
+TEST(HostConfig, DefaultTimeoutsSuitRealDrives) {
+  const can_io::Cia402Timeouts t;
+  std::string error;
+  EXPECT_TRUE(t.is_valid(&error)) << error;
+  EXPECT_GE(t.enable_operation, std::chrono::seconds(2));
+  EXPECT_GE(can_io::SdoClientOptions{}.timeout, std::chrono::milliseconds(200));
+}
+
+TEST(HostConfig, BadDriveSettingsAreRefusedNamingTheField) {
+  EXPECT_EQ(config_error(R"({"axes":[{"node_id":1,"drive":{"sdo_timeout_s":-1}}]})"),
+            "config: axes[0].drive.sdo_timeout_s: must be > 0, got -1");
+  EXPECT_EQ(config_error(R"({"axes":[{"node_id":1,"drive":{"timeouts_s":{"enable":2}}}]})").rfind(
+                "config: axes[0].drive.timeouts_s.enable: unknown field", 0),
+            0u);
+  EXPECT_EQ(config_error(R"({"axes":[{"node_id":1,"drive":{"sdo_retries":11}}]})"),
+            "config: axes[0].drive.sdo_retries: must be in [0, 10], got 11");
+  EXPECT_EQ(config_error(R"({"host":{"end_nmt":"off"},"axes":[{"node_id":1}]})"),
+            "config: host.end_nmt: must be \"stop\", \"pre_operational\" or \"none\", got \"off\"");
 }
 
 TEST(HostConfig, CorruptOrHostileConfigurationsAreRefusedWithReasons) {

@@ -1,6 +1,8 @@
 #include "autoshaper/host/config.hpp"
 
+#include <chrono>
 #include <cmath>
+#include <utility>
 #include <fstream>
 #include <sstream>
 
@@ -57,6 +59,56 @@ std::string read_file(const std::string& path, const std::string& what) {
   return s.str();
 }
 
+std::chrono::nanoseconds seconds_field(const json& j, const std::string& where,
+                                       const std::string& path, double hi_s) {
+  const double v = positive(j, where, path);
+  if (v > hi_s) fail(where, path, fmt::format("must be at most {} s, got {}", hi_s, v));
+  return std::chrono::nanoseconds(std::llround(v * 1e9));
+}
+
+// An axis's "drive" object (see config.hpp).
+void parse_drive(const json& d, const std::string& where, const std::string& path, HostAxis& a) {
+  if (!d.is_object()) fail(where, path, "must be an object");
+  for (auto it = d.begin(); it != d.end(); ++it) {
+    const std::string p = path + "." + it.key();
+    if (it.key() == "sdo_timeout_s") {
+      if (!a.sdo) a.sdo = can_io::SdoClientOptions{};
+      a.sdo->timeout = seconds_field(*it, where, p, 60.0);
+    } else if (it.key() == "sdo_retries") {
+      if (!a.sdo) a.sdo = can_io::SdoClientOptions{};
+      a.sdo->retries = static_cast<unsigned>(integer(*it, where, p, 0, 10));
+    } else if (it.key() == "timeouts_s") {
+      if (!it->is_object()) fail(where, p, "must be an object");
+      can_io::Cia402Timeouts t;
+      const std::pair<const char*, std::chrono::nanoseconds can_io::Cia402Timeouts::*> fields[] = {
+          {"boot", &can_io::Cia402Timeouts::boot},
+          {"first_tpdo", &can_io::Cia402Timeouts::first_tpdo},
+          {"fault_reset", &can_io::Cia402Timeouts::fault_reset},
+          {"shutdown", &can_io::Cia402Timeouts::shutdown},
+          {"switch_on", &can_io::Cia402Timeouts::switch_on},
+          {"enable_operation", &can_io::Cia402Timeouts::enable_operation},
+          {"halt", &can_io::Cia402Timeouts::halt},
+          {"disable_operation", &can_io::Cia402Timeouts::disable_operation},
+          {"quick_stop", &can_io::Cia402Timeouts::quick_stop}};
+      for (auto f = it->begin(); f != it->end(); ++f) {
+        bool known = false;
+        for (const auto& [name, member] : fields) {
+          if (f.key() != name) continue;
+          t.*member = seconds_field(*f, where, p + "." + f.key(), 600.0);
+          known = true;
+        }
+        if (!known)
+          fail(where, p + "." + f.key(),
+               "unknown field (expected boot, first_tpdo, fault_reset, shutdown, switch_on, "
+               "enable_operation, halt, disable_operation, quick_stop)");
+      }
+      a.timeouts = t;
+    } else {
+      fail(where, p, "unknown field (expected sdo_timeout_s, sdo_retries, timeouts_s)");
+    }
+  }
+}
+
 }  // namespace
 
 HostConfig parse_host_config(std::string_view text) {
@@ -89,16 +141,22 @@ HostConfig parse_host_config(std::string_view text) {
         if (it.key() == "sample_offset_s") c.sample_offset_s = v;
         else if (it.key() == "max_reply_latency_s") c.max_reply_latency_s = v;
         else c.max_missing_feedback_share = v;
+      } else if (it.key() == "end_nmt") {
+        const std::string v = it->is_string() ? it->get<std::string>() : "";
+        if (v == "stop") c.end_nmt = EndNmt::stop;
+        else if (v == "pre_operational") c.end_nmt = EndNmt::pre_operational;
+        else if (v == "none") c.end_nmt = EndNmt::none;
+        else fail(where, p, fmt::format("must be \"stop\", \"pre_operational\" or \"none\", got {}", it->dump()));
       } else {
         fail(where, p, "unknown field (expected cycle_period_s, heartbeat_ms, max_missing_cycles, realtime_priority, "
-                       "sample_offset_s, max_reply_latency_s, max_missing_feedback_share)");
+                       "sample_offset_s, max_reply_latency_s, max_missing_feedback_share, end_nmt)");
       }
     }
     doc.erase("host");
   }
   if (!doc.contains("axes") || !doc["axes"].is_array() || doc["axes"].empty())
     fail(where, "axes", "must be a non-empty array of axes");
-  const json& axes = doc["axes"];
+  json& axes = doc["axes"];
   for (std::size_t i = 0; i < axes.size(); ++i) {
     const std::string p = fmt::format("axes[{}]", i);
     if (!axes[i].is_object()) fail(where, p, "must be an object");
@@ -107,6 +165,10 @@ HostConfig parse_host_config(std::string_view text) {
     a.node_id = static_cast<std::uint8_t>(integer(axes[i]["node_id"], where, p + ".node_id", 1, 127));
     if (axes[i].contains("counts_per_unit"))
       a.counts_per_unit = positive(axes[i]["counts_per_unit"], where, p + ".counts_per_unit");
+    if (axes[i].contains("drive")) {
+      parse_drive(axes[i]["drive"], where, p + ".drive", a);
+      axes[i].erase("drive");  // the host's, not the plugin's
+    }
     for (const HostAxis& other : c.axes)
       if (other.node_id == a.node_id)
         fail(where, p + ".node_id", fmt::format("node {} is configured twice", a.node_id));

@@ -15,6 +15,8 @@ std::vector<can_io::Cia402AxisConfig> master_axes(const HostConfig& c) {
     can_io::Cia402AxisConfig ac;
     ac.node = a.node_id;
     ac.heartbeat_producer_ms = c.heartbeat_ms;
+    ac.sdo = a.sdo;
+    ac.timeouts = a.timeouts;
     axes.push_back(ac);
   }
   return axes;

@@ -7,20 +7,39 @@
 //     "axes": [ { "node_id": 1, "counts_per_unit": 1000, ... }, ... ], ... }
 //
 // The host reads each axis's node_id and counts_per_unit (user units -> drive counts for the
-// move program); everything else is the plugin's to validate.
+// move program), and takes out each axis's optional "drive" object (the drive's own needs):
+//
+//   "drive": { "sdo_timeout_s": 0.5, "sdo_retries": 2,
+//              "timeouts_s": { "boot": 2, "first_tpdo": 1, "fault_reset": 1, "shutdown": 1,
+//                              "switch_on": 1, "enable_operation": 2, "halt": 0.2,
+//                              "disable_operation": 1, "quick_stop": 2 } }
+//
+// Everything else is the plugin's to validate. "host"."end_nmt" says what the host does to
+// the nodes after the drives are disabled at the end of a run: "stop" (default),
+// "pre_operational" or "none".
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
+
+#include "autoshaper/can_io/cia402_master.hpp"
 
 namespace autoshaper::host {
 
 struct HostAxis {
   std::uint8_t node_id = 1;
   double counts_per_unit = 1.0;
+  // From the axis's "drive" object; empty: the master's defaults (500 ms, 2 resends; the
+  // timeouts of can_io::Cia402Timeouts).
+  std::optional<can_io::SdoClientOptions> sdo;
+  std::optional<can_io::Cia402Timeouts> timeouts;
 };
+
+// What the host does to the nodes at the end of a run, after the drives are disabled.
+enum class EndNmt : std::uint8_t { stop, pre_operational, none };
 
 struct HostConfig {
   double cycle_period_s = 0.001;  // SYNC period, also 0x60C2
@@ -35,6 +54,7 @@ struct HostConfig {
   // The run's verdict (exit code 5) when an enabled axis went without a fresh position in
   // more than this share of its cycles.
   double max_missing_feedback_share = 0.05;
+  EndNmt end_nmt = EndNmt::stop;
   std::vector<HostAxis> axes;
   std::string plugin_config_json;  // the document without "host"
 };
