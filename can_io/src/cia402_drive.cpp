@@ -82,6 +82,14 @@ std::uint32_t lookup(std::uint16_t index, std::uint8_t sub, ObjectInfo& info) {
       return only_sub0(4, false);
     case kErrorRegister:
       return only_sub0(1, false);
+    case kDeviceName:
+    case kHardwareVersion:
+    case kSoftwareVersion:
+      return only_sub0(0, false);  // a string: served by on_sdo
+    case kIdentity:
+      if (sub > 4) return sdo_abort::kNoSubindex;
+      info = {static_cast<std::uint8_t>(sub == 0 ? 1 : 4), false, false};
+      return 0;
     case kProducerHeartbeat:
       return only_sub0(2, true);
     case kErrorCode:
@@ -479,8 +487,19 @@ void Cia402Drive::on_sdo(const CanFrame& f, FrameSink& out) noexcept {
     return;
   }
   std::uint32_t abort = 0;
+  if (m.kind != SdoKind::segment) upload_.active = false;  // a new request ends an upload
   switch (m.kind) {
     case SdoKind::upload_request: {
+      const std::string_view text = string_object(m.index);
+      if (m.subindex == 0 && text.size() > 4) {
+        // Initiate a segmented upload, size indicated (0x41).
+        CanFrame r = encode_sdo_upload_reply(n, m.index, m.subindex,
+                                             static_cast<std::uint32_t>(text.size()), 4);
+        r.data[0] = 0x41;
+        upload_ = Upload{true, m.index, text, 0, false};
+        out.push(r);
+        return;
+      }
       std::uint32_t value = 0;
       std::uint8_t size = 0;
       abort = read_object(m.index, m.subindex, value, size);
@@ -498,13 +517,58 @@ void Cia402Drive::on_sdo(const CanFrame& f, FrameSink& out) noexcept {
       }
       break;
     case SdoKind::abort:
-      return;  // no transfer of ours to abort
+      upload_.active = false;
+      return;  // the client ended the transfer
+    case SdoKind::segment:
+      if (upload_.active && (m.command >> 5) == 3) {
+        on_upload_segment(m, out);
+        return;
+      }
+      abort = sdo_abort::kInvalidCommand;  // no segmented upload open (downloads: expedited only)
+      break;
     default:
       abort = sdo_abort::kInvalidCommand;  // segmented and block transfers are not served
       break;
   }
   out.push(encode_sdo_abort(n, false, m.index, m.subindex, abort));
   ++stats_.sdo_aborts_sent;
+}
+
+void Cia402Drive::on_upload_segment(const SdoMessage& m, FrameSink& out) noexcept {
+  const std::uint8_t n = options_.node;
+  const bool t = (m.command & 0x10) != 0;
+  if (t != upload_.toggle) {
+    upload_.active = false;
+    out.push(encode_sdo_abort(n, false, upload_.index, 0, sdo_abort::kToggleBit));
+    ++stats_.sdo_aborts_sent;
+    return;
+  }
+  const std::size_t k = std::min<std::size_t>(7, upload_.bytes.size() - upload_.sent);
+  const bool last = upload_.sent + k == upload_.bytes.size();
+  CanFrame r;
+  r.id = kSdoReplyBase + n;
+  r.len = 8;
+  r.data = {};
+  r.data[0] = static_cast<std::uint8_t>((t ? 0x10 : 0x00) | (7 - k) << 1 | (last ? 1 : 0));
+  for (std::size_t j = 0; j < k; ++j)
+    r.data[1 + j] = static_cast<std::uint8_t>(upload_.bytes[upload_.sent + j]);
+  upload_.sent += k;
+  upload_.toggle = !upload_.toggle;
+  if (last) upload_.active = false;
+  out.push(r);
+}
+
+std::string_view Cia402Drive::string_object(std::uint16_t index) const noexcept {
+  switch (index) {
+    case kDeviceName:
+      return options_.device_name;
+    case kHardwareVersion:
+      return options_.hardware_version;
+    case kSoftwareVersion:
+      return options_.software_version;
+    default:
+      return {};
+  }
 }
 
 std::uint32_t Cia402Drive::read_object(std::uint16_t index, std::uint8_t sub, std::uint32_t& value,
@@ -528,6 +592,23 @@ std::uint32_t Cia402Drive::read_object(std::uint16_t index, std::uint8_t sub, st
     case kErrorRegister:
       value = error_register_;
       break;
+    case kIdentity: {
+      const std::uint32_t identity[] = {4, options_.vendor_id, options_.product_code,
+                                        options_.revision, options_.serial};
+      value = identity[sub];
+      break;
+    }
+    case kDeviceName:
+    case kHardwareVersion:
+    case kSoftwareVersion: {
+      // Expedited access to a string: its first bytes (on_sdo serves the whole of it).
+      const std::string_view text = string_object(index);
+      value = 0;
+      size = static_cast<std::uint8_t>(std::min<std::size_t>(4, text.size()));
+      for (std::size_t k = 0; k < size; ++k)
+        value |= static_cast<std::uint32_t>(static_cast<std::uint8_t>(text[k])) << (8 * k);
+      break;
+    }
     case kProducerHeartbeat:
       value = heartbeat_ms_;
       break;

@@ -3,6 +3,9 @@
 
 #include <gtest/gtest.h>
 
+#include <string>
+#include <vector>
+
 #include "autoshaper/can_io/cia402_drive.hpp"
 
 namespace autoshaper::can_io {
@@ -302,14 +305,99 @@ TEST_F(SdoClientTest, RejectsAWriteReplyToARead) {
   EXPECT_EQ(client.result().error, std::error_code(CanopenErrc::sdo_unexpected_reply));
 }
 
-TEST_F(SdoClientTest, RejectsASegmentedUploadAndReleasesTheServer) {
-  rewrite = [](CanFrame& f) { f.data[0] = 0x41; };
+// A segmented upload longer than the client's buffer: refused at once, the server released.
+TEST_F(SdoClientTest, RefusesASegmentedUploadLongerThanItsBufferAndReleasesTheServer) {
+  rewrite = [](CanFrame& f) {
+    f.data[0] = 0x41;
+    put_le32(f.data.data() + 4, 1000);
+  };
   ASSERT_TRUE(client.read(0x6041, 0, now, to_server));
   finish();
-  EXPECT_EQ(client.result().error, std::error_code(CanopenErrc::sdo_not_expedited));
+  EXPECT_EQ(client.result().error, std::error_code(CanopenErrc::sdo_abort));
+  EXPECT_EQ(client.result().abort_code, sdo_abort::kOutOfMemory);
   ASSERT_FALSE(sent.empty());
   EXPECT_EQ(sent.back().data[0], 0x80);
-  EXPECT_EQ(get_le32(sent.back().data.data() + 4), sdo_abort::kInvalidCommand);
+  EXPECT_EQ(get_le32(sent.back().data.data() + 4), sdo_abort::kOutOfMemory);
+}
+
+// Issue 12: names and versions of real drives are longer than 4 bytes.
+TEST_F(SdoClientTest, ReadsTheDeviceNameBySegmentedUpload) {
+  ASSERT_TRUE(client.read(0x1008, 0, now, to_server));
+  finish();
+  ASSERT_EQ(client.status(), SdoStatus::done) << describe(client.result(), 3);
+  EXPECT_TRUE(client.result().segmented);
+  EXPECT_EQ(client.text(), "autoshaper virtual axis");
+  EXPECT_EQ(describe(client.result(), 3), "node 3: SDO read 0x1008:00 = 23 bytes (segmented)");
+  // 0x41 + 23 bytes in 4 segments (7, 7, 7, 2): the toggle alternates, the last has c = 1.
+  std::vector<std::uint8_t> requests;
+  for (const auto& f : sent) requests.push_back(f.data[0]);
+  EXPECT_EQ(requests, (std::vector<std::uint8_t>{0x40, 0x60, 0x70, 0x60, 0x70}));
+  ASSERT_TRUE(client.read(0x100A, 0, now, to_server));
+  finish();
+  EXPECT_EQ(client.text(), "autoshaper 0.1");
+}
+
+TEST_F(SdoClientTest, ReadsAnExpeditedValueAsBytesToo) {
+  ASSERT_TRUE(client.read(0x1018, 0, now, to_server));
+  finish();
+  ASSERT_EQ(client.status(), SdoStatus::done);
+  EXPECT_EQ(client.result().value, 4u);
+  ASSERT_EQ(client.data().size(), 1u);
+  EXPECT_FALSE(client.result().segmented);
+}
+
+TEST_F(SdoClientTest, AbortsASegmentedUploadWhoseToggleBitIsWrong) {
+  ASSERT_TRUE(client.read(0x1008, 0, now, to_server));
+  rewrite = [](CanFrame& f) {
+    if ((f.data[0] >> 5) == 0) f.data[0] ^= 0x10;  // every upload segment's toggle flipped
+  };
+  finish();
+  EXPECT_EQ(client.result().error, std::error_code(CanopenErrc::sdo_unexpected_reply));
+  EXPECT_EQ(sent.back().data[0], 0x80);
+  EXPECT_EQ(get_le32(sent.back().data.data() + 4), sdo_abort::kToggleBit);
+}
+
+// The drive serves only expedited downloads: a small segmented download server (CiA 301
+// 7.2.4.3.3) stands in for a drive that takes a string.
+TEST(SdoClientSegmented, WritesMoreThanFourBytesBySegmentedDownload) {
+  SdoClient client{7, {50ms, 2}};
+  FrameOutbox to_server{16};
+  std::vector<std::uint8_t> received, commands;
+  std::uint32_t announced = 0;
+  nanoseconds now{1s};
+  const std::string text = "a longer string, 33 bytes in all!";
+  ASSERT_TRUE(client.write_bytes(0x2001, 0,
+                                 std::span(reinterpret_cast<const std::uint8_t*>(text.data()),
+                                           text.size()),
+                                 now, to_server));
+  for (int i = 0; i < 50 && client.busy(); ++i) {
+    for (const auto& f : to_server.frames()) {
+      commands.push_back(f.data[0]);
+      CanFrame r;
+      r.id = 0x587;
+      r.len = 8;
+      r.data = {};
+      if (f.data[0] == 0x21) {
+        announced = get_le32(f.data.data() + 4);
+        r.data = {0x60, f.data[1], f.data[2], f.data[3], 0, 0, 0, 0};
+      } else {
+        const std::size_t k = 7 - ((f.data[0] >> 1) & 7);
+        received.insert(received.end(), f.data.begin() + 1, f.data.begin() + 1 + k);
+        r.data[0] = static_cast<std::uint8_t>(0x20 | (f.data[0] & 0x10));
+      }
+      client.on_frame(r);
+    }
+    to_server.clear();
+    now += 1ms;
+    client.poll(now, to_server);
+  }
+  ASSERT_EQ(client.status(), SdoStatus::done) << describe(client.result(), 7);
+  EXPECT_EQ(announced, text.size());
+  EXPECT_EQ(std::string(received.begin(), received.end()), text);
+  // Initiate, then 5 segments: toggles 0,1,0,1,0; the last (5 bytes: n = 2) has c = 1.
+  EXPECT_EQ(commands, (std::vector<std::uint8_t>{0x21, 0x00, 0x10, 0x00, 0x10, 0x05}));
+  EXPECT_EQ(describe(client.result(), 7),
+            "node 7: SDO write 0x2001:00 (33 bytes, segmented) done");
 }
 
 TEST_F(SdoClientTest, SendsAnOwedAbortBeforeTheNextRequest) {

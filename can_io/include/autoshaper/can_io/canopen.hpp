@@ -28,7 +28,7 @@ enum class CanopenErrc {
   sdo_timeout,           // no reply within the timeout after all retries
   sdo_wrong_object,      // the reply names another index/subindex than the request
   sdo_unexpected_reply,  // a reply that does not belong to an expedited transfer (toggle...)
-  sdo_not_expedited,     // the server answered with a segmented transfer (not supported)
+  sdo_not_expedited,     // (no longer produced: SdoClient follows segmented uploads)
   sdo_busy,              // a transfer to this node is already outstanding
   transmit_failed,       // the outbox or channel refused the frame
   bring_up_failed,       // a CiA 402 bring-up step did not complete
@@ -218,8 +218,9 @@ enum class SdoKind : std::uint8_t {
   download_request,  // expedited write, client -> server (0x23/0x27/0x2B/0x2F, or 0x22)
   download_reply,    // write confirmation, server -> client (0x60)
   abort,             // either direction (0x80)
-  upload_segmented,  // server starts a segmented upload (0x41): not supported here
-  segment,           // a segment request or reply (toggle protocol): not supported here
+  upload_segmented,  // server starts a segmented upload (0x40/0x41; SdoClient follows it)
+  segment,           // a segment request or reply (toggle protocol; index, subindex and
+                     // value then hold the raw bytes 1..7)
   other,             // block transfer and other command specifiers
 };
 

@@ -12,6 +12,8 @@
 #include <chrono>
 #include <cstdint>
 #include <functional>
+#include <string>
+#include <string_view>
 
 #include "autoshaper/can_io/canopen.hpp"
 #include "autoshaper/can_io/cia402.hpp"
@@ -33,6 +35,16 @@ struct Cia402DriveOptions {
   std::uint16_t default_heartbeat_ms = 0;
   // 0x1000: profile 402, servo drive.
   std::uint32_t device_type = 0x00020192;
+  // 0x1018 (mandatory in CiA 301): vendor-ID, product code, revision, serial number.
+  std::uint32_t vendor_id = 0;
+  std::uint32_t product_code = 0;
+  std::uint32_t revision = 0;
+  std::uint32_t serial = 0;
+  // 0x1008, 0x1009, 0x100A (read by segmented upload when longer than 4 bytes; at most
+  // kSdoMaxBytes of the client, 256).
+  std::string device_name = "autoshaper virtual axis";
+  std::string hardware_version = "simulated";
+  std::string software_version = "autoshaper 0.1";
   // false: 0x6061 does not follow 0x6060, as a drive that refuses the mode (for tests).
   bool confirm_mode = true;
   // Following error window (0x6065): |set-point - actual| above it while enabled faults the
@@ -92,6 +104,8 @@ class Cia402Drive {
   // Object dictionary access as the SDO server does it. Return 0 or an SDO abort code.
   std::uint32_t read_object(std::uint16_t index, std::uint8_t sub, std::uint32_t& value,
                             std::uint8_t& size) const noexcept;
+  // 0x1008 / 0x1009 / 0x100A, empty for other indices.
+  std::string_view string_object(std::uint16_t index) const noexcept;
   // `size` 0: not indicated (the object's size is taken).
   std::uint32_t write_object(std::uint16_t index, std::uint8_t sub, std::uint32_t value,
                              std::uint8_t size) noexcept;
@@ -102,6 +116,16 @@ class Cia402Drive {
   void boot(std::chrono::nanoseconds now, FrameSink& out) noexcept;
   void on_nmt(const CanFrame& f, std::chrono::nanoseconds now, FrameSink& out) noexcept;
   void on_sdo(const CanFrame& f, FrameSink& out) noexcept;
+  // A segmented upload in progress (one at a time, CiA 301 7.2.4.3.3).
+  void on_upload_segment(const SdoMessage& m, FrameSink& out) noexcept;
+  struct Upload {
+    bool active = false;
+    std::uint16_t index = 0;
+    std::string_view bytes;
+    std::size_t sent = 0;
+    bool toggle = false;
+  };
+  Upload upload_{};
   void on_sync(std::chrono::nanoseconds now, FrameSink& out) noexcept;
   void on_rpdo(const CanFrame& f, FrameSink& out) noexcept;
   void apply_controlword(std::uint16_t cw) noexcept;

@@ -1,12 +1,18 @@
-// An SDO client for expedited transfers to one node, sans-IO: requests go into a FrameSink,
+// An SDO client for expedited and segmented transfers to one node, sans-IO: requests go into a FrameSink,
 // replies come in through on_frame, time comes in through poll(now). One transfer is
 // outstanding at a time; a timeout resends the request up to `retries` times, then aborts
-// the transfer on the server (0x05040000) and fails. Nothing here allocates.
+// the transfer on the server (0x05040000) and fails. Segmented transfers (CiA 301 7.2.4.3.3:
+// strings such as 0x1008..0x100A) move up to kSdoMaxBytes through a buffer the client owns;
+// only their initiate request is resent. Nothing here allocates.
 #pragma once
 
 #include <chrono>
+#include <array>
+#include <cstddef>
 #include <cstdint>
+#include <span>
 #include <string>
+#include <string_view>
 #include <system_error>
 
 #include "autoshaper/can_io/canopen.hpp"
@@ -22,6 +28,9 @@ struct SdoClientOptions {
   unsigned retries = 2;
 };
 
+// The most bytes one segmented transfer moves (device names and versions are far shorter).
+inline constexpr std::size_t kSdoMaxBytes = 256;
+
 enum class SdoStatus : std::uint8_t { idle, pending, done, failed };
 
 struct SdoResult {
@@ -33,6 +42,8 @@ struct SdoResult {
   std::uint8_t size = 0;         // bytes read (0: server did not indicate, value has 4 bytes)
   std::uint32_t abort_code = 0;  // for sdo_abort (from the server or sent by the client)
   unsigned attempts = 0;         // requests sent
+  bool segmented = false;        // the server chose (or the client needed) a segmented transfer
+  std::size_t length = 0;        // bytes moved: segmented transfers (data() has them)
   SdoMessage reply{};            // the offending reply, for wrong_object / unexpected_reply
 };
 
@@ -53,6 +64,17 @@ class SdoClient {
             FrameSink& out) noexcept;
   bool write(std::uint16_t index, std::uint8_t subindex, std::uint32_t value, std::uint8_t size,
              std::chrono::nanoseconds now, FrameSink& out) noexcept;
+
+  // A write of any length up to kSdoMaxBytes: expedited for 1..4 bytes, segmented above. The
+  // bytes are copied. False when a transfer is pending or the data is empty or too long.
+  bool write_bytes(std::uint16_t index, std::uint8_t subindex, std::span<const std::uint8_t> data,
+                   std::chrono::nanoseconds now, FrameSink& out) noexcept;
+  // The bytes of the last finished upload (expedited or segmented), valid until the next
+  // transfer starts; text() the same as characters (a VISIBLE_STRING such as 0x1008).
+  std::span<const std::uint8_t> data() const noexcept { return {buffer_.data(), buffer_size_}; }
+  std::string_view text() const noexcept {
+    return {reinterpret_cast<const char*>(buffer_.data()), buffer_size_};
+  }
 
   // Consumes the frame if it is an SDO reply from this node (COB-ID 0x580 + node) and returns
   // true; other frames are left alone (false). When a transfer was resent after a timeout, the
@@ -79,6 +101,8 @@ class SdoClient {
              std::uint8_t size, std::chrono::nanoseconds now, FrameSink& out) noexcept;
   bool send_request(std::chrono::nanoseconds now, FrameSink& out) noexcept;
   void fail(CanopenErrc e) noexcept;
+  void on_segment(const SdoMessage& m) noexcept;
+  void send_segment(std::chrono::nanoseconds now, FrameSink& out) noexcept;
   void finish_with_late_answers(unsigned due) noexcept;
 
   std::uint8_t node_;
@@ -101,6 +125,16 @@ class SdoClient {
     unsigned due = 0;  // answers still possible (attempts - 1)
   };
   LateAnswers late_{};
+  // Segmented transfers: the phase after the initiate exchange, the toggle bit, the bytes.
+  enum class Segments : std::uint8_t { none, upload, download };
+  Segments segments_ = Segments::none;
+  bool toggle_ = false;
+  bool download_segmented_ = false;  // the pending write has more than 4 bytes
+  bool segment_due_ = false;         // a segment request to send on the next poll
+  std::size_t expected_size_ = 0;    // upload: size the server indicated (0: not indicated)
+  std::size_t sent_ = 0;             // download: bytes sent so far
+  std::array<std::uint8_t, kSdoMaxBytes> buffer_{};
+  std::size_t buffer_size_ = 0;
 };
 
 }  // namespace autoshaper::can_io
