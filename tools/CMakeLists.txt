@@ -11,6 +11,7 @@ add_library(autoshaper_host STATIC
   host/src/demo.cpp
   host/src/fault_scenario.cpp
   host/src/host_cycle.cpp
+  host/src/host_run.cpp
   host/src/lockstep_channel.cpp
   host/src/plugin_library.cpp
   host/src/realtime.cpp

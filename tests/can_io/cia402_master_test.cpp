@@ -818,3 +818,88 @@ TEST(Cia402MasterHost, RunsTwoBusesIndependently) {
 
 }  // namespace
 }  // namespace autoshaper::can_io
+
+namespace autoshaper::can_io {
+namespace {
+
+using namespace std::chrono_literals;
+using testing::axes_for;
+using testing::Harness;
+
+std::vector<std::uint16_t> controlwords(const std::vector<CanFrame>& log, std::uint32_t rpdo) {
+  std::vector<std::uint16_t> v;
+  for (const auto& f : log) {
+    if (f.id != rpdo) continue;
+    const auto cw = static_cast<std::uint16_t>(f.data[0] | f.data[1] << 8);
+    if (v.empty() || v.back() != cw) v.push_back(cw);
+  }
+  return v;
+}
+
+// Issue 12 item 4: the end of a run leaves the drive de-energized, not in quick stop active.
+TEST(Cia402MasterShutdown, TheOrderlyEndHaltsDisablesOperationAndShutsDown) {
+  Harness h({1, 2});
+  ASSERT_TRUE(h.bring_up());
+  h.events();
+  h.record = true;
+  for (std::size_t i = 0; i < 2; ++i) h.master.shut_down(i, h.now);
+  ASSERT_TRUE(h.run_until([&] { return h.master.all_off(); }));
+  for (std::size_t i = 0; i < 2; ++i) {
+    EXPECT_EQ(h.drive(i).state(), Cia402State::ready_to_switch_on);
+    EXPECT_EQ(h.master.axis(i).phase, AxisPhase::off);
+    EXPECT_FALSE(h.master.shutdown_incomplete(i));
+  }
+  EXPECT_EQ(controlwords(h.bus_log, 0x201), (std::vector<std::uint16_t>{0x010F, 0x0007, 0x0006}));
+  EXPECT_TRUE(h.events().empty());  // an orderly end is no event
+}
+
+TEST(Cia402MasterShutdown, AfterAFaultQuickStopThenDisableVoltage) {
+  Harness h({1, 2});
+  ASSERT_TRUE(h.bring_up());
+  h.record = true;
+  h.drive(1).raise_fault(0x2310, h.now, h.drive_out);
+  h.run(5);
+  EXPECT_EQ(h.master.axis(1).phase, AxisPhase::stopped);
+  for (std::size_t i = 0; i < 2; ++i) h.master.disable(i, h.now);
+  ASSERT_TRUE(h.run_until([&] { return h.master.all_off(); }));
+  EXPECT_EQ(h.drive(0).state(), Cia402State::switch_on_disabled);
+  EXPECT_EQ(h.drive(1).state(), Cia402State::fault);  // its power stage is off already
+  EXPECT_EQ(controlwords(h.bus_log, 0x201), (std::vector<std::uint16_t>{0x000F, 0x0002, 0x0000}));
+}
+
+TEST(Cia402MasterShutdown, ADriveThatIgnoresTheStepsEndsWithDisableVoltageAndIsReported) {
+  Harness h({1});
+  ASSERT_TRUE(h.bring_up());
+  h.to_drive_filter = [](CanFrame& f) { return f.id != 0x201; };  // RPDO1s lost from now on
+  h.master.shut_down(0, h.now);
+  ASSERT_TRUE(h.run_until([&] { return h.master.all_off(); }, 10000));
+  EXPECT_TRUE(h.master.shutdown_incomplete(0));
+  EXPECT_EQ(h.master.axis(0).phase, AxisPhase::off);
+}
+
+TEST(Cia402MasterShutdown, AnAxisThatNeverGotPastConfigurationIsOffAtOnce) {
+  Harness h({1, 5});
+  h.dead.insert(5);
+  h.power_on();
+  h.master.bring_up_all(h.now);
+  h.run(5);
+  h.master.disable(1, h.now);
+  EXPECT_EQ(h.master.axis(1).phase, AxisPhase::off);
+}
+
+TEST(Cia402MasterTimeouts, AnAxisCanWaitLongerForOperationEnabled) {
+  Cia402MasterOptions o;
+  auto axes = axes_for({1});
+  axes[0].timeouts = Cia402Timeouts{};
+  axes[0].timeouts->enable_operation = 5s;
+  Harness h(o, axes);
+  EXPECT_EQ(h.master.timeouts(0).enable_operation, 5s);
+  EXPECT_EQ(Cia402MasterOptions{}.timeouts.enable_operation, 2s);
+  std::string error;
+  axes[0].timeouts->halt = 0s;
+  EXPECT_FALSE(Cia402Master::validate(o, axes, &error));
+  EXPECT_EQ(error, "axis node 1: timeouts.halt must be positive, got 0 ns");
+}
+
+}  // namespace
+}  // namespace autoshaper::can_io

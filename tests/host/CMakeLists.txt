@@ -20,6 +20,7 @@ autoshaper_test(host_tests
     plugin_library_test.cpp
     config_test.cpp
     host_cycle_test.cpp
+    host_run_test.cpp
     run_report_test.cpp
   LIBS autoshaper::host autoshaper::test_allocation_counter
   LABELS host)

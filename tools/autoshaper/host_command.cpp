@@ -25,6 +25,7 @@
 #include "autoshaper/can_io/socketcan_channel.hpp"
 #include "autoshaper/host/config.hpp"
 #include "autoshaper/host/host_cycle.hpp"
+#include "autoshaper/host/host_run.hpp"
 #include "autoshaper/host/plugin_library.hpp"
 #include "autoshaper/host/program.hpp"
 #include "autoshaper/host/realtime.hpp"
@@ -147,6 +148,9 @@ void add_host_command(CLI::App& app, Runner& run) {
       const host::HostConfig config = host::load_host_config(o->config);
       std::optional<host::MoveProgram> program;
       if (!o->program.empty()) program = host::load_program(o->program);
+      // Before anything reaches a drive: a program for the wrong nodes, a node twice, a move
+      // outside the drive's position range (issue 15 row 1).
+      if (program) host::validate_program(*program, config);
       host::PluginLibrary library(o->plugin);
       std::cout << "plugin: " << library.describe() << " from " << o->plugin << "\n";
       host::PluginInstance plugin(library, config.plugin_config_json);
@@ -222,6 +226,16 @@ void add_host_command(CLI::App& app, Runner& run) {
         take_master_events();
         if (event_file.is_open()) event_file << host::rebase_plugin_events(plugin.take_events(), t0, realtime_now());
       });
+      // Joined on every way out, an exception included (a joinable std::thread at unwinding
+      // is std::terminate, with the drives left enabled: issue 15 row 1).
+      struct JoinLogger {
+        std::atomic<bool>& stop;
+        std::thread& thread;
+        ~JoinLogger() {
+          stop.store(true);
+          if (thread.joinable()) thread.join();
+        }
+      } join_logger{logger_stop, logger};
 
       // Only the cycle's thread gets SCHED_FIFO (the logger and the worker were started
       // before, so they keep the normal policy).
@@ -250,89 +264,50 @@ void add_host_command(CLI::App& app, Runner& run) {
         }
       };
       int exit_code = tools::kExitOk;
-      cycle.bring_up(realtime_now());
-      const auto bring_up_deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
-      bool failed = false;
-      while (!g_stop.load() && !master.all_enabled()) {
+      // Bring-up, program, end and the stop of every axis (orderly, or quick stop + disable
+      // after a fault or an exception): host::run_host owns it (host_run.hpp).
+      host::RunSettings settings;
+      settings.duration_s = o->duration_s;
+      settings.interrupt = &g_stop;
+      settings.after_cycle = drain_master_events;
+      bool announced = false;
+      settings.on_stage = [&](host::RunStage stage) {
+        if (stage == host::RunStage::enabled && !announced) {
+          announced = true;
+          std::cout << fmt::format("{} axes enabled\n", cycle.axis_count()) << std::flush;
+        }
+      };
+      const host::RunOutcome outcome = host::run_host(cycle, channel, program, [&] {
         wait_next();
-        cycle.cycle(realtime_now());
-        drain_master_events();
+        return realtime_now();
+      }, settings);
+      cycles = outcome.cycles;
+      const bool failed = outcome.bring_up_failed;
+      const bool fault = outcome.fault;
+      const std::vector<bool>& fault_stopped = outcome.fault_stopped;
+      const std::vector<bool>& heartbeat_lost_at_stop = outcome.heartbeat_lost_at_stop;
+      for (const std::string& why : outcome.bring_up_errors) std::cerr << "bring-up failed: " << why << "\n";
+      if (failed) {
+        exit_code = tools::kExitInternal;
+      } else if (fault) {
+        exit_code = tools::kExitAxesStopped;
+        std::string which;
         for (std::size_t i = 0; i < cycle.axis_count(); ++i) {
-          const std::string why = master.bring_up_error(i);
-          if (!why.empty()) {
-            std::cerr << "bring-up failed: " << why << "\n";
-            failed = true;
-          }
+          if (!fault_stopped[i]) continue;
+          which += fmt::format("{}axis {} (node {})", which.empty() ? "" : ", ", i + 1, config.axes[i].node_id);
         }
-        if (std::chrono::steady_clock::now() > bring_up_deadline) {
-          std::cerr << "bring-up did not finish within 10 s\n";
-          failed = true;
-        }
-        if (failed) break;
+        std::cout << fmt::format("fault: the master stopped {} ({:.3f} s into the run, see the events above); "
+                                 "all axes quick-stopped and disabled, none is re-enabled\n",
+                                 which, outcome.fault_time_s)
+                  << std::flush;
+      } else if (announced) {
+        std::cout << (g_stop.load() ? "interrupted: " : "done: ")
+                  << "stopping the axes (halt, disable operation, shutdown, then NMT)\n"
+                  << std::flush;
       }
-      // Axes the master stopped while running (heartbeat lost, EMCY, missing TPDOs, bus-off...).
-      std::vector<bool> fault_stopped(cycle.axis_count(), false);
-      bool fault = false;
-      std::vector<bool> heartbeat_lost_at_stop(cycle.axis_count(), false);
-      if (!failed && !g_stop.load()) {
-        std::cout << fmt::format("{} axes enabled\n", cycle.axis_count()) << std::flush;
-        const auto now0 = realtime_now();
-        if (program) cycle.start_program(*program);
-        const auto start = std::chrono::steady_clock::now();
-        fault = false;
-        while (!g_stop.load()) {
-          wait_next();
-          const auto now = realtime_now();
-          cycle.cycle(now);
-          drain_master_events();
-          ++cycles;
-          // A fault on one axis breaks a coordinated program: stop them all and end the run.
-          // No axis is re-enabled by the host, even when its drive comes back (a restart
-          // after a fault must be a deliberate act: run the host again).
-          if (!master.all_enabled()) {
-            fault = true;
-            break;
-          }
-          if (program && o->duration_s <= 0 && cycle.program_finished()) break;
-          if (o->duration_s > 0 &&
-              std::chrono::steady_clock::now() - start > std::chrono::duration<double>(o->duration_s))
-            break;
-        }
-        if (fault) {
-          exit_code = tools::kExitAxesStopped;
-          std::string which;
-          for (std::size_t i = 0; i < cycle.axis_count(); ++i) {
-            if (master.axis(i).enabled()) continue;
-            fault_stopped[i] = true;
-            heartbeat_lost_at_stop[i] = master.axis(i).heartbeat_lost;
-            which += fmt::format("{}axis {} (node {})", which.empty() ? "" : ", ", i + 1, config.axes[i].node_id);
-          }
-          std::cout << fmt::format("fault: the master stopped {} ({:.3f} s into the run, see the events above); "
-                                   "stopping all axes, none is re-enabled\n",
-                                   which, static_cast<double>((realtime_now() - now0).count()) * 1e-9)
-                    << std::flush;
-        } else {
-          std::cout << (g_stop.load() ? "interrupted: " : "done: ") << "stopping the axes\n" << std::flush;
-        }
-      } else {
-        exit_code = failed ? tools::kExitInternal : tools::kExitOk;
-      }
-      // Clean stop: quick stop (targets held) for a few cycles, NMT stop, close.
-      cycle.quick_stop_all();
-      for (int k = 0; k < 50; ++k) {
-        wait_next();
-        cycle.cycle(realtime_now());
-        drain_master_events();
-      }
-      for (const host::HostAxis& a : config.axes) {
-        can_io::CanFrame nmt;
-        nmt.id = 0x000;
-        nmt.len = 2;
-        nmt.data[0] = 0x02;  // stop remote node
-        nmt.data[1] = a.node_id;
-        std::error_code ec;
-        channel.send(nmt, ec);
-      }
+      if (!outcome.stop.incomplete_nodes.empty())
+        std::cout << fmt::format("stop: node(s) {} did not confirm every step in time (disable voltage sent)\n",
+                                 fmt::join(outcome.stop.incomplete_nodes, ", "));
       // What the run achieved (the plugin's status before it stops: its counts stay valid).
       const bool interrupted = g_stop.load();
       const bool ran = !failed;
@@ -340,7 +315,7 @@ void add_host_command(CLI::App& app, Runner& run) {
       plugin.deactivate();
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
       logger_stop.store(true);
-      logger.join();
+      if (logger.joinable()) logger.join();
       std::vector<host::AxisRunInput> run_axes;
       for (std::size_t i = 0; i < cycle.axis_count(); ++i) {
         host::AxisRunInput in;
