@@ -161,6 +161,13 @@ Cia402Drive::Cia402Drive(Cia402DriveOptions options, Cia402Plant plant)
 void Cia402Drive::reset_communication() noexcept {
   heartbeat_ms_ = options_.default_heartbeat_ms;
   mapping_ = PdoMapping::default_for(options_.node);
+  if (options_.cia402_default_mapping) {
+    // CiA 402: RPDO1 controlword, TPDO1 statusword; TPDO2 not used here.
+    mapping_.rpdo1 = make_pdo(kRpdo1Base + options_.node, {{kControlword, 0, 16}});
+    mapping_.tpdo1 = make_pdo(kTpdo1Base + options_.node, {{kStatusword, 0, 16}});
+    mapping_.tpdo2.enabled = false;
+  }
+  sdo_delayed_count_ = 0;
   tpdo1_sync_count_ = tpdo2_sync_count_ = 0;
 }
 
@@ -265,6 +272,19 @@ void Cia402Drive::on_nmt(const CanFrame& f, nanoseconds now, FrameSink& out) noe
 
 void Cia402Drive::poll(nanoseconds now, FrameSink& out) noexcept {
   now_ = now;
+  // Slow SDO replies that are due, in order.
+  std::size_t sent = 0;
+  while (sent < sdo_delayed_count_ && sdo_delayed_[sent].due <= now) {
+    if (powered_) out.push(sdo_delayed_[sent].frame);
+    ++sent;
+  }
+  if (sent > 0) {
+    std::copy(sdo_delayed_.begin() + static_cast<std::ptrdiff_t>(sent),
+              sdo_delayed_.begin() + static_cast<std::ptrdiff_t>(sdo_delayed_count_),
+              sdo_delayed_.begin());
+    sdo_delayed_count_ -= sent;
+  }
+  finish_enable();
   if (state_ == Cia402State::fault_reaction_active) state_ = Cia402State::fault;
   if (fault_reset_emcy_ && powered_ && nmt_ != NmtState::stopped) {
     fault_reset_emcy_ = false;
@@ -339,13 +359,18 @@ void Cia402Drive::apply_controlword(std::uint16_t cw) noexcept {
     case S::ready_to_switch_on:
       if (c == Cia402Command::switch_on)
         state_ = S::switched_on;  // 3
+      else if (c == Cia402Command::enable_operation && options_.enable_delay.count() > 0)
+        state_ = S::switched_on;  // 3, then 4 after the delay
       else if (c == Cia402Command::enable_operation)
         state_ = S::operation_enabled;  // 3 + 4
       else if (c == Cia402Command::disable_voltage || c == Cia402Command::quick_stop)
         state_ = S::switch_on_disabled;  // 7
       break;
     case S::switched_on:
-      if (c == Cia402Command::enable_operation)
+      if (c == Cia402Command::enable_operation && options_.enable_delay.count() > 0) {
+        if (!enable_pending_) enable_asked_ = now_;  // 4 once the delay is over
+        enable_pending_ = true;
+      } else if (c == Cia402Command::enable_operation)
         state_ = S::operation_enabled;  // 4
       else if (c == Cia402Command::shutdown)
         state_ = S::ready_to_switch_on;  // 6
@@ -371,7 +396,16 @@ void Cia402Drive::apply_controlword(std::uint16_t cw) noexcept {
     default:
       break;
   }
+  if (c != Cia402Command::enable_operation || state_ != S::switched_on) enable_pending_ = false;
   if (state_ != S::operation_enabled && state_ != S::quick_stop_active) setpoint_ = position_;
+}
+
+void Cia402Drive::finish_enable() noexcept {
+  if (!enable_pending_ || state_ != Cia402State::switched_on) return;
+  if (now_ - enable_asked_ < options_.enable_delay) return;
+  enable_pending_ = false;
+  state_ = Cia402State::operation_enabled;
+  setpoint_ = target_ = position_;
 }
 
 void Cia402Drive::on_sync(nanoseconds now, FrameSink& out) noexcept {
@@ -380,6 +414,7 @@ void Cia402Drive::on_sync(nanoseconds now, FrameSink& out) noexcept {
     apply_controlword(pending_controlword_);
     rpdo_pending_ = false;
   }
+  finish_enable();
   if (fault_reset_emcy_) {
     fault_reset_emcy_ = false;
     send_emcy(0x0000, 0, out);
@@ -482,7 +517,7 @@ void Cia402Drive::on_sdo(const CanFrame& f, FrameSink& out) noexcept {
     // Not 8 bytes: answer with an abort naming whatever object the bytes name.
     const std::uint16_t index = f.len >= 3 ? get_le16(f.data.data() + 1) : 0;
     const std::uint8_t sub = f.len >= 4 ? f.data[3] : 0;
-    out.push(encode_sdo_abort(n, false, index, sub, sdo_abort::kInvalidCommand));
+    send_sdo(encode_sdo_abort(n, false, index, sub, sdo_abort::kInvalidCommand), out);
     ++stats_.sdo_aborts_sent;
     return;
   }
@@ -497,14 +532,14 @@ void Cia402Drive::on_sdo(const CanFrame& f, FrameSink& out) noexcept {
                                              static_cast<std::uint32_t>(text.size()), 4);
         r.data[0] = 0x41;
         upload_ = Upload{true, m.index, text, 0, false};
-        out.push(r);
+        send_sdo(r, out);
         return;
       }
       std::uint32_t value = 0;
       std::uint8_t size = 0;
       abort = read_object(m.index, m.subindex, value, size);
       if (abort == 0) {
-        out.push(encode_sdo_upload_reply(n, m.index, m.subindex, value, size));
+        send_sdo(encode_sdo_upload_reply(n, m.index, m.subindex, value, size), out);
         return;
       }
       break;
@@ -512,7 +547,7 @@ void Cia402Drive::on_sdo(const CanFrame& f, FrameSink& out) noexcept {
     case SdoKind::download_request:
       abort = write_object(m.index, m.subindex, m.value, m.size);
       if (abort == 0) {
-        out.push(encode_sdo_download_reply(n, m.index, m.subindex));
+        send_sdo(encode_sdo_download_reply(n, m.index, m.subindex), out);
         return;
       }
       break;
@@ -530,7 +565,7 @@ void Cia402Drive::on_sdo(const CanFrame& f, FrameSink& out) noexcept {
       abort = sdo_abort::kInvalidCommand;  // segmented and block transfers are not served
       break;
   }
-  out.push(encode_sdo_abort(n, false, m.index, m.subindex, abort));
+  send_sdo(encode_sdo_abort(n, false, m.index, m.subindex, abort), out);
   ++stats_.sdo_aborts_sent;
 }
 
@@ -539,7 +574,7 @@ void Cia402Drive::on_upload_segment(const SdoMessage& m, FrameSink& out) noexcep
   const bool t = (m.command & 0x10) != 0;
   if (t != upload_.toggle) {
     upload_.active = false;
-    out.push(encode_sdo_abort(n, false, upload_.index, 0, sdo_abort::kToggleBit));
+    send_sdo(encode_sdo_abort(n, false, upload_.index, 0, sdo_abort::kToggleBit), out);
     ++stats_.sdo_aborts_sent;
     return;
   }
@@ -555,7 +590,16 @@ void Cia402Drive::on_upload_segment(const SdoMessage& m, FrameSink& out) noexcep
   upload_.sent += k;
   upload_.toggle = !upload_.toggle;
   if (last) upload_.active = false;
-  out.push(r);
+  send_sdo(r, out);
+}
+
+void Cia402Drive::send_sdo(const CanFrame& f, FrameSink& out) noexcept {
+  if (options_.sdo_latency.count() <= 0) {
+    out.push(f);
+    return;
+  }
+  if (sdo_delayed_count_ == sdo_delayed_.size()) return;  // a flooding client: lost, as on a busy drive
+  sdo_delayed_[sdo_delayed_count_++] = DelayedSdo{now_ + options_.sdo_latency, f};
 }
 
 std::string_view Cia402Drive::string_object(std::uint16_t index) const noexcept {
@@ -574,6 +618,8 @@ std::string_view Cia402Drive::string_object(std::uint16_t index) const noexcept 
 std::uint32_t Cia402Drive::read_object(std::uint16_t index, std::uint8_t sub, std::uint32_t& value,
                                        std::uint8_t& size) const noexcept {
   ObjectInfo info;
+  if (index == kInterpolationPeriod && !options_.has_interpolation_period)
+    return sdo_abort::kNoObject;
   if (const auto a = lookup(index, sub, info); a != 0) return a;
   size = info.size;
   auto pdo_comm = [&](const PdoConfig& p) -> std::uint32_t {
@@ -671,6 +717,8 @@ std::uint32_t Cia402Drive::read_object(std::uint16_t index, std::uint8_t sub, st
 std::uint32_t Cia402Drive::write_object(std::uint16_t index, std::uint8_t sub, std::uint32_t value,
                                         std::uint8_t size) noexcept {
   ObjectInfo info;
+  if (index == kInterpolationPeriod && !options_.has_interpolation_period)
+    return sdo_abort::kNoObject;
   if (const auto a = lookup(index, sub, info); a != 0) return a;
   if (!info.writable) return sdo_abort::kReadOnly;
   if (size == 0) size = info.size;
@@ -752,7 +800,8 @@ std::uint32_t Cia402Drive::write_pdo_object(PdoConfig& pdo, bool receive, bool m
     unsigned bits = 0;
     for (std::size_t i = 0; i < value; ++i) {
       const PdoEntry& e = pdo.entries[i];
-      if (mappable_size(e.index, e.subindex, receive) * 8u != e.bits || e.bits == 0) {
+      if (mappable_size(e.index, e.subindex, receive) * 8u != e.bits || e.bits == 0 ||
+          (e.index == kFollowingError && !options_.following_error_mappable)) {
         return sdo_abort::kCannotMap;
       }
       bits += e.bits;
@@ -765,6 +814,7 @@ std::uint32_t Cia402Drive::write_pdo_object(PdoConfig& pdo, bool receive, bool m
   const PdoEntry e = PdoEntry::from_mapping_value(value);
   const std::uint8_t bytes = mappable_size(e.index, e.subindex, receive);
   if (bytes == 0 || bytes * 8u != e.bits) return sdo_abort::kCannotMap;
+  if (e.index == kFollowingError && !options_.following_error_mappable) return sdo_abort::kCannotMap;
   pdo.entries[sub - 1u] = e;
   return 0;
 }

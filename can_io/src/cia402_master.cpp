@@ -283,6 +283,8 @@ std::string_view to_string(Cia402EventKind k) noexcept {
       return "channel error";
     case Cia402EventKind::malformed_frame:
       return "malformed frame";
+    case Cia402EventKind::configuration_skipped:
+      return "configuration step skipped";
   }
   return "unknown event";
 }
@@ -328,6 +330,15 @@ std::string describe(const Cia402Event& e) {
     case Cia402EventKind::malformed_frame:
       return fmt::format("{}: malformed frame COB-ID 0x{:03X} with {} bytes, expected {}{}", where,
                          e.cob_id, e.length, e.expected_length, stop);
+    case Cia402EventKind::configuration_skipped:
+      if (e.code == kTpdo2Mapping)
+        return fmt::format(
+            "{}: warning: TPDO2 (following error 0x60F4) not mapped, the drive refused it: "
+            "abort 0x{:08X} ({}); running without it",
+            where, e.count, sdo_abort_name(static_cast<std::uint32_t>(e.count)));
+      return fmt::format(
+          "{}: warning: optional object 0x{:04X}:{:02X} skipped: abort 0x{:08X} ({})", where,
+          e.code, e.length, e.count, sdo_abort_name(static_cast<std::uint32_t>(e.count)));
   }
   return fmt::format("{}: {}", where, to_string(e.kind));
 }
@@ -450,30 +461,40 @@ Cia402Master::Cia402Master(Cia402MasterOptions options, std::vector<Cia402AxisCo
                               ? c.heartbeat_timeout
                               : std::chrono::milliseconds(3 * c.heartbeat_producer_ms);
     auto& s = a.steps;
+    if (c.check_device_type)
+      s.push_back({false, kDeviceType, 0, 402, 4, "device type: profile 402", false, 0, 0xFFFF});
+    if (c.vendor_id)
+      s.push_back({false, kIdentity, 1, *c.vendor_id, 4, "identity: vendor-ID", false, 0, ~0u});
+    if (c.product_code)
+      s.push_back({false, kIdentity, 2, *c.product_code, 4, "identity: product code", false, 0, ~0u});
     s.push_back({true, kModesOfOperation, 0,
                  static_cast<std::uint8_t>(kModeCyclicSynchronousPosition), 1,
                  "modes of operation = 8 (CSP)"});
-    s.push_back(
-        {true, kInterpolationPeriod, 1, interpolation_.value, 1, "interpolation period value"});
+    // Optional in CiA 402: a drive without it interpolates on the SYNC period it measures.
+    s.push_back({true, kInterpolationPeriod, 1, interpolation_.value, 1,
+                 "interpolation period value", true});
     s.push_back({true, kInterpolationPeriod, 2, static_cast<std::uint8_t>(interpolation_.index), 1,
-                 "interpolation period index (power of ten)"});
+                 "interpolation period index (power of ten)", true});
     s.push_back(
         {true, kProducerHeartbeat, 0, c.heartbeat_producer_ms, 2, "producer heartbeat time (ms)"});
     if (c.mapping) {
-      auto add_pdo = [&](const PdoConfig& p, std::uint16_t comm, std::uint16_t map) {
-        s.push_back({true, comm, 1, p.cob_id | 0x80000000u, 4, "PDO COB-ID (disable)"});
-        s.push_back({true, map, 0, 0, 1, "PDO mapping count = 0"});
+      // CiA 301 order: disable the PDO, zero the count, the entries, the count, the
+      // transmission type, enable.
+      auto add_pdo = [&](const PdoConfig& p, std::uint16_t comm, std::uint16_t map,
+                         std::uint8_t pdo) {
+        s.push_back({true, comm, 1, p.cob_id | 0x80000000u, 4, "PDO COB-ID (disable)", false, pdo});
+        s.push_back({true, map, 0, 0, 1, "PDO mapping count = 0", false, pdo});
         for (std::size_t k = 0; k < p.count; ++k) {
           s.push_back({true, map, static_cast<std::uint8_t>(k + 1), p.entries[k].mapping_value(), 4,
-                       "PDO mapping entry"});
+                       "PDO mapping entry", false, pdo});
         }
-        s.push_back({true, map, 0, p.count, 1, "PDO mapping count"});
-        s.push_back({true, comm, 2, p.transmission_type, 1, "PDO transmission type"});
-        if (p.enabled) s.push_back({true, comm, 1, p.cob_id, 4, "PDO COB-ID (enable)"});
+        s.push_back({true, map, 0, p.count, 1, "PDO mapping count", false, pdo});
+        s.push_back({true, comm, 2, p.transmission_type, 1, "PDO transmission type", false, pdo});
+        if (p.enabled) s.push_back({true, comm, 1, p.cob_id, 4, "PDO COB-ID (enable)", false, pdo});
       };
-      add_pdo(a.mapping.rpdo1, kRpdo1Communication, kRpdo1Mapping);
-      add_pdo(a.mapping.tpdo1, kTpdo1Communication, kTpdo1Mapping);
-      add_pdo(a.mapping.tpdo2, kTpdo2Communication, kTpdo2Mapping);
+      add_pdo(a.mapping.rpdo1, kRpdo1Communication, kRpdo1Mapping, 1);
+      add_pdo(a.mapping.tpdo1, kTpdo1Communication, kTpdo1Mapping, 2);
+      add_pdo(a.mapping.tpdo2, kTpdo2Communication, kTpdo2Mapping, 3);
     }
     axes_.push_back(std::move(a));
   }
@@ -800,26 +821,41 @@ void Cia402Master::advance(std::size_t i, nanoseconds now, FrameSink& out) noexc
         switch (a.sdo.status()) {
           case SdoStatus::pending:
             return;
-          case SdoStatus::failed:
+          case SdoStatus::failed: {
+            const SdoResult r = a.sdo.result();
+            a.sdo.acknowledge();
+            a.sdo_started = false;
+            if (skip_optional_step(i, r, now)) break;
             a.failure.phase = AxisPhase::configuring;
             a.failure.sdo_step = a.step;
-            a.failure.sdo = a.sdo.result();
+            a.failure.sdo = r;
             a.failure.sdo_failed = true;
-            a.sdo.acknowledge();
-            a.sdo_started = false;
             fail(i, now);
             return;
-          default:
+          }
+          default: {
+            const SdoResult r = a.sdo.result();
             a.sdo.acknowledge();
             a.sdo_started = false;
+            const SdoStep& done = a.steps[a.step];
+            if (!done.write && (r.value & done.mask) != done.value) {
+              a.failure.phase = AxisPhase::configuring;
+              a.failure.sdo_step = a.step;
+              a.failure.sdo = r;
+              a.failure.check_mismatch = true;
+              fail(i, now);
+              return;
+            }
             ++a.step;
             break;
+          }
         }
       }
       if (a.sdo.busy()) return;  // the host's own transfer: wait for it
       if (a.step < a.steps.size()) {
         const SdoStep& s = a.steps[a.step];
-        a.sdo_started = a.sdo.write(s.index, s.subindex, s.value, s.size, now, out);
+        a.sdo_started = s.write ? a.sdo.write(s.index, s.subindex, s.value, s.size, now, out)
+                                : a.sdo.read(s.index, s.subindex, now, out);
         return;
       }
       // Configured: NMT start, then confirm the mode.
@@ -927,6 +963,32 @@ void Cia402Master::advance(std::size_t i, nanoseconds now, FrameSink& out) noexc
     default:
       return;
   }
+}
+
+bool Cia402Master::skip_optional_step(std::size_t i, const SdoResult& r, nanoseconds now) noexcept {
+  Axis& a = axes_[i];
+  const SdoStep& s = a.steps[a.step];
+  const bool aborted = r.error == make_error_code(CanopenErrc::sdo_abort);
+  const bool missing = aborted && (r.abort_code == sdo_abort::kNoObject ||
+                                   r.abort_code == sdo_abort::kNoSubindex);
+  // TPDO2 carries the following error only; a drive that cannot map it runs without it.
+  const bool tpdo2_unmappable = aborted && s.pdo == 3 && r.abort_code == sdo_abort::kCannotMap;
+  if (!(s.optional && missing) && !tpdo2_unmappable) return false;
+  Cia402Event e = axis_event(Cia402EventKind::configuration_skipped, i);
+  e.time = now;
+  e.code = s.index;
+  e.length = s.subindex;
+  e.count = r.abort_code;
+  push_event(e);
+  if (tpdo2_unmappable) {
+    // Its COB-ID was written invalid first (CiA 301 order): the PDO stays off.
+    while (a.step < a.steps.size() && a.steps[a.step].pdo == 3) ++a.step;
+    routes_[a.mapping.tpdo2.cob_id] = 0;
+    a.mapping.tpdo2.enabled = false;
+    return true;
+  }
+  ++a.step;
+  return true;
 }
 
 void Cia402Master::monitor(std::size_t i, nanoseconds now) noexcept {
@@ -1417,8 +1479,15 @@ std::string Cia402Master::bring_up_error(std::size_t i) const {
           n, to_string(f.phase), to_ms(a.timeouts.boot));
     case AxisPhase::configuring: {
       const SdoStep& s = a.steps[std::min(f.sdo_step, a.steps.size() - 1)];
-      return fmt::format("node {}: step 'SDO write 0x{:04X}:{:02X} ({})' failed: {}", n, s.index,
-                         s.subindex, s.what, describe(f.sdo, n));
+      if (f.check_mismatch)
+        return fmt::format(
+            "node {}: step 'SDO read 0x{:04X}:{:02X} ({})': the drive has 0x{:X}, expected "
+            "0x{:X} (mask 0x{:X}){}",
+            n, s.index, s.subindex, s.what, f.sdo.value, s.value, s.mask,
+            s.index == kDeviceType ? ": not a CiA 402 drive" : "");
+      return fmt::format("node {}: step 'SDO {} 0x{:04X}:{:02X} ({})' failed: {}", n,
+                         s.write ? "write" : "read", s.index, s.subindex, s.what,
+                         describe(f.sdo, n));
     }
     case AxisPhase::checking_mode:
       if (f.mode_mismatch) {

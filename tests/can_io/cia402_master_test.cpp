@@ -234,7 +234,7 @@ TEST(Cia402MasterBringUp, NamesTheSdoStepWhenTheDriveStaysSilent) {
   h.dead.insert(5);
   ASSERT_FALSE(h.bring_up());
   const std::string e = h.master.bring_up_error(0);
-  EXPECT_TRUE(contains(e, "node 5: step 'SDO write 0x6060:00")) << e;
+  EXPECT_TRUE(contains(e, "node 5: step 'SDO read 0x1000:00 (device type: profile 402)'")) << e;
   EXPECT_TRUE(contains(e, "timed out")) << e;
 }
 
@@ -899,6 +899,111 @@ TEST(Cia402MasterTimeouts, AnAxisCanWaitLongerForOperationEnabled) {
   axes[0].timeouts->halt = 0s;
   EXPECT_FALSE(Cia402Master::validate(o, axes, &error));
   EXPECT_EQ(error, "axis node 1: timeouts.halt must be positive, got 0 ns");
+}
+
+}  // namespace
+}  // namespace autoshaper::can_io
+
+// ---- drives that are not the host's own (issue 12 item 5) ----
+
+namespace autoshaper::can_io {
+namespace {
+
+using namespace std::chrono_literals;
+using testing::axes_for;
+using testing::Harness;
+
+std::vector<Cia402AxisConfig> mapped_axes(std::initializer_list<std::uint8_t> nodes) {
+  auto v = axes_for(nodes);
+  for (auto& a : v) a.mapping = PdoMapping::default_for(a.node);
+  return v;
+}
+
+TEST(Cia402MasterDrives, MapsTheDrivesPdosFromTheCia402DefaultMapping) {
+  Harness h(Cia402MasterOptions{}, mapped_axes({3}),
+            [](Cia402DriveOptions& d) { d.cia402_default_mapping = true; });
+  ASSERT_TRUE(h.bring_up()) << h.master.bring_up_error(0);
+  EXPECT_EQ(h.drive(0).mapping(), PdoMapping::default_for(3));
+  h.run(20);
+  EXPECT_TRUE(h.master.axis(0).enabled());
+  EXPECT_GT(h.master.axis(0).tpdo2_received, 0u);
+}
+
+TEST(Cia402MasterDrives, WithoutItsOwnMappingTheCia402DefaultIsAWrongLengthTpdo) {
+  // What the host did before it configured PDOs: "PDO COB-ID 0x183 with 2 bytes, mapping has 6".
+  Harness h({3}, [](Cia402DriveOptions& d) { d.cia402_default_mapping = true; });
+  EXPECT_FALSE(h.bring_up());
+}
+
+TEST(Cia402MasterDrives, SkipsAMissing60C2WithAWarning) {
+  Harness h(Cia402MasterOptions{}, mapped_axes({3}),
+            [](Cia402DriveOptions& d) { d.has_interpolation_period = false; });
+  ASSERT_TRUE(h.bring_up()) << h.master.bring_up_error(0);
+  int skipped = 0;
+  for (const auto& e : h.events()) {
+    if (e.kind != Cia402EventKind::configuration_skipped) continue;
+    ++skipped;
+    EXPECT_TRUE(contains(describe(e), "optional object 0x60C2:0")) << describe(e);
+    EXPECT_TRUE(contains(describe(e), "abort 0x06020000")) << describe(e);
+  }
+  EXPECT_EQ(skipped, 2);
+}
+
+TEST(Cia402MasterDrives, RunsWithoutTpdo2WhenTheFollowingErrorCannotBeMapped) {
+  Harness h(Cia402MasterOptions{}, mapped_axes({3}),
+            [](Cia402DriveOptions& d) { d.following_error_mappable = false; });
+  ASSERT_TRUE(h.bring_up()) << h.master.bring_up_error(0);
+  const auto events = h.events();
+  ASSERT_TRUE(Harness::has(events, Cia402EventKind::configuration_skipped));
+  h.run(20);
+  EXPECT_TRUE(h.master.axis(0).enabled());
+  EXPECT_EQ(h.master.axis(0).tpdo2_received, 0u);
+  EXPECT_FALSE(h.drive(0).mapping().tpdo2.enabled);
+  EXPECT_EQ(h.master.stats().unknown_cob_ids, 0u);
+}
+
+TEST(Cia402MasterDrives, WaitsForADriveThatNeeds800msToEnable) {
+  Harness h({3}, [](Cia402DriveOptions& d) { d.enable_delay = 800ms; });
+  const auto start = h.now;
+  ASSERT_TRUE(h.bring_up()) << h.master.bring_up_error(0);
+  EXPECT_GE(h.now - start, 800ms);
+}
+
+TEST(Cia402MasterDrives, GivesUpOnEnableAfterTheAxissTimeout) {
+  auto axes = axes_for({3});
+  axes[0].timeouts = Cia402Timeouts{};
+  axes[0].timeouts->enable_operation = 500ms;
+  Harness h(Cia402MasterOptions{}, axes, [](Cia402DriveOptions& d) { d.enable_delay = 800ms; });
+  ASSERT_FALSE(h.bring_up());
+  EXPECT_TRUE(contains(h.master.bring_up_error(0), "within 500 ms")) << h.master.bring_up_error(0);
+}
+
+TEST(Cia402MasterDrives, BringsUpADriveThatAnswersSdosIn150ms) {
+  Harness h(Cia402MasterOptions{}, mapped_axes({3}), [](Cia402DriveOptions& d) {
+    d.sdo_latency = 150ms;
+    d.cia402_default_mapping = true;
+  });
+  ASSERT_TRUE(h.bring_up()) << h.master.bring_up_error(0);
+  EXPECT_EQ(h.master.sdo(0).result().attempts, 1u);  // no resend at the 500 ms default
+}
+
+TEST(Cia402MasterDrives, RefusesADriveWithAnotherProfile) {
+  Harness h({3}, [](Cia402DriveOptions& d) { d.device_type = 0x00000191; });
+  ASSERT_FALSE(h.bring_up());
+  const std::string e = h.master.bring_up_error(0);
+  EXPECT_TRUE(contains(e, "SDO read 0x1000:00 (device type: profile 402)': the drive has 0x191, "
+                          "expected 0x192 (mask 0xFFFF): not a CiA 402 drive"))
+      << e;
+}
+
+TEST(Cia402MasterDrives, ChecksTheIdentityWhenConfigured) {
+  auto axes = axes_for({3});
+  axes[0].vendor_id = 0x1234;
+  Harness ok(Cia402MasterOptions{}, axes, [](Cia402DriveOptions& d) { d.vendor_id = 0x1234; });
+  EXPECT_TRUE(ok.bring_up()) << ok.master.bring_up_error(0);
+  Harness wrong(Cia402MasterOptions{}, axes, [](Cia402DriveOptions& d) { d.vendor_id = 0x99; });
+  EXPECT_FALSE(wrong.bring_up());
+  EXPECT_TRUE(contains(wrong.master.bring_up_error(0), "0x1018:01 (identity: vendor-ID)"));
 }
 
 }  // namespace

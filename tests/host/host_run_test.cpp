@@ -7,6 +7,7 @@
 #include <memory>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -34,22 +35,24 @@ struct RunBench {
       R"({"axes":[{"node_id":1,"counts_per_unit":1000},{"node_id":2,"counts_per_unit":1000}]})");
   PluginLibrary lib{FAKE_PLUGIN_PASSTHROUGH};
   PluginInstance plugin{lib, config.plugin_config_json};
-  VirtualAxis a1{axis(1)}, a2{axis(2)};
+  explicit RunBench(const can_io::Cia402DriveOptions& variant = {}) : variant_(variant) {
+    plugin.activate(0.001);
+    drives.power_on(now);
+  }
+  can_io::Cia402DriveOptions variant_;
+  VirtualAxis a1{axis(1, variant_)}, a2{axis(2, variant_)};
   VirtualAxisRunner drives{drive_ch, {&a1, &a2}};
   HostCycle host{config, host_ch, &plugin};
   std::chrono::nanoseconds now{0};
   std::function<void()> during_turn;  // e.g. a drive fault at some time
 
-  static VirtualAxisOptions axis(std::uint8_t node) {
+  static VirtualAxisOptions axis(std::uint8_t node, const can_io::Cia402DriveOptions& variant) {
     VirtualAxisOptions o;
+    o.drive = variant;
     o.node = node;
     o.plant.modes = {sim::ModeSpec{4.0, 0.02, 1.0}};
     o.encoder.counts_per_unit = 1000;
     return o;
-  }
-  RunBench() {
-    plugin.activate(0.001);
-    drives.power_on(now);
   }
   // The pacing: the drives take their turn, then time moves one period.
   std::chrono::nanoseconds turn() {
@@ -121,6 +124,57 @@ TEST(HostRun, ADriveFaultQuickStopsAndDisablesEveryAxis) {
   EXPECT_EQ(b.a2.drive().state(), Cia402State::fault);
   for (VirtualAxis* a : {&b.a1, &b.a2}) EXPECT_EQ(a->drive().nmt_state(), can_io::NmtState::stopped);
 }
+
+// Issue 12 item 5: drives that are not the host's own; each brings up and completes the
+// program (the host maps the PDOs by SDO after reset communication, skips what is optional).
+struct Variant {
+  const char* name;
+  void (*tweak)(can_io::Cia402DriveOptions&);
+};
+class HostRunDrive : public ::testing::TestWithParam<Variant> {};
+
+TEST_P(HostRunDrive, BringsUpTheDriveAndCompletesAProgram) {
+  can_io::Cia402DriveOptions d;
+  GetParam().tweak(d);
+  RunBench b(d);
+  std::vector<std::string> warnings;
+  RunSettings s;
+  s.after_cycle = [&] {
+    can_io::Cia402Event e;
+    while (b.host.master().pop_event(e))
+      if (e.kind == can_io::Cia402EventKind::configuration_skipped) warnings.push_back(describe(e));
+  };
+  const RunOutcome r = b.run(short_program(), s);
+  b.settle();
+  ASSERT_FALSE(r.bring_up_failed) << (r.bring_up_errors.empty() ? "" : r.bring_up_errors[0]);
+  EXPECT_FALSE(r.fault);
+  EXPECT_TRUE(r.stop.all_off);
+  EXPECT_DOUBLE_EQ(b.host.axis(0).target_counts, 5000);
+  EXPECT_GT(b.host.axis(0).measurements, 100u);
+  EXPECT_EQ(b.a1.drive().state(), Cia402State::ready_to_switch_on);
+  const std::string name = GetParam().name;
+  if (name == "no_60C2" || name == "no_60F4_mapping") {
+    EXPECT_FALSE(warnings.empty());
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Variants, HostRunDrive,
+    ::testing::Values(
+        Variant{"cia402_default_mapping", [](can_io::Cia402DriveOptions& d) { d.cia402_default_mapping = true; }},
+        Variant{"sdo_150ms", [](can_io::Cia402DriveOptions& d) { d.sdo_latency = 150ms; }},
+        Variant{"enable_800ms", [](can_io::Cia402DriveOptions& d) { d.enable_delay = 800ms; }},
+        Variant{"no_60C2", [](can_io::Cia402DriveOptions& d) { d.has_interpolation_period = false; }},
+        Variant{"no_60F4_mapping", [](can_io::Cia402DriveOptions& d) { d.following_error_mappable = false; }},
+        Variant{"all_of_them",
+                [](can_io::Cia402DriveOptions& d) {
+                  d.cia402_default_mapping = true;
+                  d.sdo_latency = 150ms;
+                  d.enable_delay = 800ms;
+                  d.has_interpolation_period = false;
+                  d.following_error_mappable = false;
+                }}),
+    [](const ::testing::TestParamInfo<Variant>& p) { return std::string(p.param.name); });
 
 // Issue 15 row 1 / item 2: whatever throws after bring-up started, every drive ends disabled.
 class HostRunFailure : public ::testing::TestWithParam<RunStage> {};

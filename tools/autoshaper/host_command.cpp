@@ -73,6 +73,7 @@ std::string_view event_name(can_io::Cia402EventKind k) {
     case K::bus_off: return "bus_off";
     case K::channel_error: return "channel_error";
     case K::malformed_frame: return "malformed_frame";
+    case K::configuration_skipped: return "configuration_skipped";
   }
   return "unknown";
 }

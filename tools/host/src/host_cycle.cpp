@@ -17,6 +17,9 @@ std::vector<can_io::Cia402AxisConfig> master_axes(const HostConfig& c) {
     ac.heartbeat_producer_ms = c.heartbeat_ms;
     ac.sdo = a.sdo;
     ac.timeouts = a.timeouts;
+    // Written by SDO in pre-operational, after NMT reset communication (which restores the
+    // drive's own defaults, e.g. the CiA 402 TPDO1 = statusword alone), before NMT start.
+    ac.mapping = can_io::PdoMapping::default_for(a.node_id);
     axes.push_back(ac);
   }
   return axes;

@@ -10,11 +10,14 @@ VirtualAxis::VirtualAxis(VirtualAxisOptions options)
       encoder_(options_.encoder),
       drifts_(options_.drifts, plant_),
       counter_(20, 0.5 / options_.encoder.counts_per_unit),
-      drive_(can_io::Cia402DriveOptions{options_.node,
-                                        static_cast<std::int32_t>(
-                                            options_.plant.initial_position * options_.encoder.counts_per_unit),
-                                        0, 0x00020192, true},
-             [this](std::int32_t target) { return step(target); }) {}
+      drive_(drive_options(options_), [this](std::int32_t target) { return step(target); }) {}
+
+can_io::Cia402DriveOptions VirtualAxis::drive_options(const VirtualAxisOptions& o) {
+  can_io::Cia402DriveOptions d = o.drive;
+  d.node = o.node;
+  d.initial_position_counts = static_cast<std::int32_t>(o.plant.initial_position * o.encoder.counts_per_unit);
+  return d;
+}
 
 std::int32_t VirtualAxis::step(std::int32_t target_counts) {
   last_setpoint_ = target_counts;

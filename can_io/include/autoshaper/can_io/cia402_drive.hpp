@@ -9,6 +9,7 @@
 // drive is operation enabled (or quick-stopping).
 #pragma once
 
+#include <array>
 #include <chrono>
 #include <cstdint>
 #include <functional>
@@ -47,6 +48,18 @@ struct Cia402DriveOptions {
   std::string software_version = "autoshaper 0.1";
   // false: 0x6061 does not follow 0x6060, as a drive that refuses the mode (for tests).
   bool confirm_mode = true;
+  // Variants of real drives (issue 12):
+  // The CiA 402 default mapping after reset communication (RPDO1 = controlword, TPDO1 =
+  // statusword alone) instead of the host's layout (PdoMapping::default_for).
+  bool cia402_default_mapping = false;
+  // Every SDO reply goes out this long after the request (released by poll()).
+  std::chrono::nanoseconds sdo_latency{0};
+  // Switched on -> operation enabled takes this long (brake release, commutation).
+  std::chrono::nanoseconds enable_delay{0};
+  // false: 0x60C2 does not exist (abort 0x06020000).
+  bool has_interpolation_period = true;
+  // false: 0x60F4 cannot be mapped into a PDO (abort 0x06040041).
+  bool following_error_mappable = true;
   // Following error window (0x6065): |set-point - actual| above it while enabled faults the
   // drive with EMCY 0x8611 (0: no monitoring).
   std::uint32_t following_error_window_counts = 0;
@@ -134,6 +147,17 @@ class Cia402Drive {
   std::uint32_t write_pdo_object(PdoConfig& pdo, bool receive, bool mapping_object,
                                  std::uint8_t sub, std::uint32_t value) noexcept;
   void send_emcy(std::uint16_t code, std::uint8_t reg, FrameSink& out) noexcept;
+  void send_sdo(const CanFrame& f, FrameSink& out) noexcept;
+  void finish_enable() noexcept;
+  // Delayed SDO replies (sdo_latency): a small fixed queue, oldest first.
+  struct DelayedSdo {
+    std::chrono::nanoseconds due{0};
+    CanFrame frame{};
+  };
+  std::array<DelayedSdo, 8> sdo_delayed_{};
+  std::size_t sdo_delayed_count_ = 0;
+  bool enable_pending_ = false;  // enable operation asked for, enable_delay not over yet
+  std::chrono::nanoseconds enable_asked_{0};
 
   Cia402DriveOptions options_;
   Cia402Plant plant_;

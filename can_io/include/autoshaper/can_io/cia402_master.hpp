@@ -4,8 +4,10 @@
 // full control of time. Cia402ChannelRunner (cia402_channel.hpp) runs it over a CanChannel.
 //
 // Bring-up of each axis (bring_up()): NMT reset communication and wait for the boot-up; in
-// pre-operational SDO writes 0x6060 = 8 (CSP), 0x60C2 (interpolation period = cycle period),
-// 0x1017 (heartbeat) and, where configured, the PDO mapping; NMT start; SDO read 0x6061 must
+// pre-operational SDO reads 0x1000 (profile 402) and, where configured, 0x1018 (vendor,
+// product), writes 0x6060 = 8 (CSP), 0x60C2 (interpolation period = cycle period; skipped with
+// a warning event where the drive lacks it), 0x1017 (heartbeat) and, where configured, the
+// PDO mapping (TPDO2 left off with a warning where 0x60F4 cannot be mapped); NMT start; SDO read 0x6061 must
 // be 8; wait for TPDO1 and set the target to the actual position; fault reset if the drive
 // shows a fault (bit 7 low first, then the rising edge); controlword 0x06 -> 0x07 -> 0x0F,
 // checking the statusword after each step. Each step has a timeout; a failure names the node
@@ -75,6 +77,11 @@ struct Cia402AxisConfig {
   std::uint16_t heartbeat_producer_ms = 100;
   // Heartbeat consumer timeout; 0: 3 x heartbeat_producer_ms.
   std::chrono::nanoseconds heartbeat_timeout{0};
+  // Read 0x1000 during configuration and require profile 402 in its low 16 bits.
+  bool check_device_type = true;
+  // Read 0x1018:01 / :02 during configuration and require these values when given.
+  std::optional<std::uint32_t> vendor_id;
+  std::optional<std::uint32_t> product_code;
   // This axis's SDO timeout and resends; empty: Cia402MasterOptions::sdo.
   std::optional<SdoClientOptions> sdo;
   // This axis's state machine timeouts; empty: Cia402MasterOptions::timeouts.
@@ -211,6 +218,9 @@ enum class Cia402EventKind : std::uint8_t {
   bus_off,              // the channel reported bus-off
   channel_error,        // the channel failed to send or receive (interface down...)
   malformed_frame,      // an EMCY or heartbeat that does not decode (a malformed EMCY stops)
+  // An optional configuration step the drive refused (code: index, length: subindex, count:
+  // abort code): 0x60C2 missing, or TPDO2 with 0x60F4 not mappable (then TPDO2 stays off).
+  configuration_skipped,
 };
 std::string_view to_string(Cia402EventKind kind) noexcept;
 
@@ -353,9 +363,12 @@ class Cia402Master {
     bool write = true;
     std::uint16_t index = 0;
     std::uint8_t subindex = 0;
-    std::uint32_t value = 0;
+    std::uint32_t value = 0;  // written, or expected (reads: value & mask == expected)
     std::uint8_t size = 0;
     const char* what = "";
+    bool optional = false;     // the object may be missing: skip on 0x06020000 / 0x06090011
+    std::uint8_t pdo = 0;      // mapping steps: 1 RPDO1, 2 TPDO1, 3 TPDO2 (0: none)
+    std::uint32_t mask = 0;    // reads: the bits checked
   };
   struct Failure {
     AxisPhase phase = AxisPhase::idle;
@@ -366,6 +379,7 @@ class Cia402Master {
     bool have_statusword = false;
     std::int8_t mode_read = 0;
     bool mode_mismatch = false;
+    bool check_mismatch = false;  // a configuration read did not show the expected value
     Cia402EventKind interrupted_by{};
     bool interrupted = false;
   };
@@ -412,6 +426,7 @@ class Cia402Master {
 
   void enter(Axis& a, AxisPhase phase, std::chrono::nanoseconds now) noexcept;
   void advance_shutdown(Axis& a, std::chrono::nanoseconds now) noexcept;
+  bool skip_optional_step(std::size_t i, const SdoResult& r, std::chrono::nanoseconds now) noexcept;
   void end_off(Axis& a, std::uint16_t controlword) noexcept;
   void start_enable_sequence(Axis& a, std::chrono::nanoseconds now) noexcept;
   void advance(std::size_t i, std::chrono::nanoseconds now, FrameSink& out) noexcept;

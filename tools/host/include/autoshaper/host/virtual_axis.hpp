@@ -23,6 +23,9 @@ struct VirtualAxisOptions {
   sim::PlantOptions plant;            // in user units; the cycle is the plant's step
   sim::EncoderOptions encoder;        // counts_per_unit also converts the target
   std::vector<sim::FrequencyDrift> drifts;  // "at move" counts moves from the target stream
+  // The drive's own options (variants of real drives: CiA 402 default mapping, slow SDO,
+  // slow enable, no 0x60C2...); node and initial position are taken from the fields above.
+  can_io::Cia402DriveOptions drive;
 };
 
 class VirtualAxis {
@@ -46,6 +49,7 @@ class VirtualAxis {
 
  private:
   std::int32_t step(std::int32_t target_counts);
+  static can_io::Cia402DriveOptions drive_options(const VirtualAxisOptions& o);
 
   VirtualAxisOptions options_;
   sim::FlexiblePlant plant_;
