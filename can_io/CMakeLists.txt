@@ -9,6 +9,7 @@ autoshaper_module(can_io
     src/cia402_channel.cpp
     src/cia402_drive.cpp
     src/cia402_master.cpp
+    src/eds.cpp
     src/errors.cpp
     src/frame.cpp
     src/in_process_bus.cpp

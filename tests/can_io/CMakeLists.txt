@@ -29,8 +29,11 @@ autoshaper_test(can_io_cia402_tests
     cia402_drive_test.cpp
     cia402_master_test.cpp
     cia402_channel_test.cpp
+    eds_test.cpp
   LIBS autoshaper::can_io
   LABELS can_io)
+target_compile_definitions(can_io_cia402_tests PRIVATE
+  AUTOSHAPER_VIRTUAL_AXIS_EDS="${PROJECT_SOURCE_DIR}/tools/host/data/autoshaper-virtual-axis.eds")
 autoshaper_test(can_io_cia402_alloc_tests
   SOURCES
     cia402_alloc_test.cpp
