@@ -471,10 +471,12 @@ Cia402Master::Cia402Master(Cia402MasterOptions options, std::vector<Cia402AxisCo
                  static_cast<std::uint8_t>(kModeCyclicSynchronousPosition), 1,
                  "modes of operation = 8 (CSP)"});
     // Optional in CiA 402: a drive without it interpolates on the SYNC period it measures.
-    s.push_back({true, kInterpolationPeriod, 1, interpolation_.value, 1,
-                 "interpolation period value", true});
-    s.push_back({true, kInterpolationPeriod, 2, static_cast<std::uint8_t>(interpolation_.index), 1,
-                 "interpolation period index (power of ten)", true});
+    if (c.interpolation_period) {
+      s.push_back({true, kInterpolationPeriod, 1, interpolation_.value, 1,
+                   "interpolation period value", true});
+      s.push_back({true, kInterpolationPeriod, 2, static_cast<std::uint8_t>(interpolation_.index),
+                   1, "interpolation period index (power of ten)", true});
+    }
     s.push_back(
         {true, kProducerHeartbeat, 0, c.heartbeat_producer_ms, 2, "producer heartbeat time (ms)"});
     if (c.mapping) {

@@ -24,7 +24,8 @@ autoshaper_test(host_tests
     run_report_test.cpp
   LIBS autoshaper::host autoshaper::test_allocation_counter
   LABELS host)
-target_compile_definitions(host_tests PRIVATE ${_fake_defs})
+target_compile_definitions(host_tests PRIVATE ${_fake_defs}
+  AUTOSHAPER_VIRTUAL_AXIS_EDS="${PROJECT_SOURCE_DIR}/tools/host/data/autoshaper-virtual-axis.eds")
 if(TARGET autoshaper_plugin)
   target_compile_definitions(host_tests PRIVATE AUTOSHAPER_REAL_PLUGIN="$<TARGET_FILE:autoshaper_plugin>")
   add_dependencies(host_tests autoshaper_plugin)

@@ -1,4 +1,6 @@
 #include <chrono>
+#include <filesystem>
+#include <fstream>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -55,6 +57,34 @@ TEST(HostConfig, TakesEachAxissDriveSettingsOutOfThePluginsPart) {
   EXPECT_FALSE(c.axes[1].timeouts.has_value());
   EXPECT_EQ(c.end_nmt, EndNmt::pre_operational);
   EXPECT_EQ(c.plugin_config_json.find("drive"), std::string::npos);
+}
+
+// Issue 12 item 1: "eds" relative to the configuration file.
+TEST(HostConfig, LoadsEachAxissEdsRelativeToTheConfigurationFile) {
+  const auto dir = std::filesystem::temp_directory_path() / "autoshaper_config_eds_test";
+  std::filesystem::create_directories(dir / "drives");
+  std::filesystem::copy_file(AUTOSHAPER_VIRTUAL_AXIS_EDS, dir / "drives" / "va.eds",
+                             std::filesystem::copy_options::overwrite_existing);
+  {
+    std::ofstream(dir / "host.json")
+        << R"({"axes":[{"node_id":2,"drive":{"eds":"drives/va.eds","vendor_id":0}}]})";
+    std::ofstream(dir / "bad.eds") << "[1000]\nParameterName=Device type\nDataType=0x0007\nAccessType=rx\n";
+    std::ofstream(dir / "bad.json") << R"({"axes":[{"node_id":2,"drive":{"eds":"bad.eds"}}]})";
+  }
+  const HostConfig c = load_host_config((dir / "host.json").string());
+  ASSERT_TRUE(c.axes[0].eds.has_value());
+  EXPECT_NE(c.axes[0].eds->find(0x1018, 2), nullptr);
+  EXPECT_TRUE(c.axes[0].eds->find(0x60F4, 0)->pdo_mappable);
+  EXPECT_EQ(c.axes[0].vendor_id, 0u);
+  try {
+    load_host_config((dir / "bad.json").string());
+    ADD_FAILURE() << "a bad EDS was accepted";
+  } catch (const HostError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("axes[0].drive.eds: "), std::string::npos) << m;
+    EXPECT_NE(m.find("bad.eds:4: [1000] AccessType: 'rx'"), std::string::npos) << m;
+  }
+  std::filesystem::remove_all(dir);
 }
 
 TEST(HostConfig, DefaultTimeoutsSuitRealDrives) {

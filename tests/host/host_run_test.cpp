@@ -31,11 +31,13 @@ struct RunBench {
   can_io::InProcessEndpoint& drive_end = bus.add_endpoint("drives");
   LockstepChannel host_ch{host_end, *clock, kLockstepMarkerHost, kLockstepMarkerDrives};
   LockstepChannel drive_ch{drive_end, *clock, kLockstepMarkerDrives, kLockstepMarkerHost};
-  HostConfig config = parse_host_config(
-      R"({"axes":[{"node_id":1,"counts_per_unit":1000},{"node_id":2,"counts_per_unit":1000}]})");
+  static constexpr const char* kTwoAxes =
+      R"({"axes":[{"node_id":1,"counts_per_unit":1000},{"node_id":2,"counts_per_unit":1000}]})";
+  HostConfig config;
   PluginLibrary lib{FAKE_PLUGIN_PASSTHROUGH};
   PluginInstance plugin{lib, config.plugin_config_json};
-  explicit RunBench(const can_io::Cia402DriveOptions& variant = {}) : variant_(variant) {
+  explicit RunBench(const can_io::Cia402DriveOptions& variant = {}, const std::string& json = kTwoAxes)
+      : config(parse_host_config(json)), variant_(variant) {
     plugin.activate(0.001);
     drives.power_on(now);
   }
@@ -175,6 +177,19 @@ INSTANTIATE_TEST_SUITE_P(
                   d.following_error_mappable = false;
                 }}),
     [](const ::testing::TestParamInfo<Variant>& p) { return std::string(p.param.name); });
+
+// Issue 12 "done when": the host with "eds" completes a program against virtual-axis with
+// its shipped EDS, and against a drive whose EDS has no 0x60C2 and no mappable 0x60F4.
+TEST(HostRun, CompletesAProgramWithTheShippedEds) {
+  const std::string eds = AUTOSHAPER_VIRTUAL_AXIS_EDS;
+  RunBench b({}, R"({"axes":[{"node_id":1,"counts_per_unit":1000,"drive":{"eds":")" + eds +
+                     R"("}},{"node_id":2,"counts_per_unit":1000,"drive":{"eds":")" + eds + R"("}}]})");
+  const RunOutcome r = b.run(short_program());
+  ASSERT_FALSE(r.bring_up_failed) << (r.bring_up_errors.empty() ? "" : r.bring_up_errors[0]);
+  EXPECT_TRUE(r.stop.all_off);
+  EXPECT_DOUBLE_EQ(b.host.axis(1).target_counts, -5000);
+  EXPECT_GT(b.host.master().axis(0).tpdo2_received, 0u);
+}
 
 // Issue 15 row 1 / item 2: whatever throws after bring-up started, every drive ends disabled.
 class HostRunFailure : public ::testing::TestWithParam<RunStage> {};

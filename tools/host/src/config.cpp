@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <filesystem>
 #include <utility>
 #include <fstream>
 #include <sstream>
@@ -67,11 +68,25 @@ std::chrono::nanoseconds seconds_field(const json& j, const std::string& where,
 }
 
 // An axis's "drive" object (see config.hpp).
-void parse_drive(const json& d, const std::string& where, const std::string& path, HostAxis& a) {
+void parse_drive(const json& d, const std::string& where, const std::string& path, HostAxis& a,
+                 const std::string& base_dir) {
   if (!d.is_object()) fail(where, path, "must be an object");
+  if (d.contains("eds") && d.contains("dcf")) fail(where, path, "give \"eds\" or \"dcf\", not both");
   for (auto it = d.begin(); it != d.end(); ++it) {
     const std::string p = path + "." + it.key();
-    if (it.key() == "sdo_timeout_s") {
+    if (it.key() == "eds" || it.key() == "dcf") {
+      if (!it->is_string() || it->get<std::string>().empty()) fail(where, p, "must be a file name");
+      const std::filesystem::path file = it->get<std::string>();
+      const std::filesystem::path full = file.is_absolute() ? file : std::filesystem::path(base_dir) / file;
+      try {
+        a.eds = can_io::load_eds(full.string());
+      } catch (const can_io::EdsError& e) {
+        fail(where, p, e.what());
+      }
+    } else if (it.key() == "vendor_id" || it.key() == "product_code") {
+      const auto v = static_cast<std::uint32_t>(integer(*it, where, p, 0, 0xFFFFFFFFL));
+      (it.key() == "vendor_id" ? a.vendor_id : a.product_code) = v;
+    } else if (it.key() == "sdo_timeout_s") {
       if (!a.sdo) a.sdo = can_io::SdoClientOptions{};
       a.sdo->timeout = seconds_field(*it, where, p, 60.0);
     } else if (it.key() == "sdo_retries") {
@@ -104,14 +119,16 @@ void parse_drive(const json& d, const std::string& where, const std::string& pat
       }
       a.timeouts = t;
     } else {
-      fail(where, p, "unknown field (expected sdo_timeout_s, sdo_retries, timeouts_s)");
+      fail(where, p,
+           "unknown field (expected eds, dcf, vendor_id, product_code, sdo_timeout_s, sdo_retries, "
+           "timeouts_s)");
     }
   }
 }
 
 }  // namespace
 
-HostConfig parse_host_config(std::string_view text) {
+HostConfig parse_host_config(std::string_view text, const std::string& base_dir) {
   const std::string where = "config";
   json doc = parse_json(text, where);
   if (!doc.is_object()) fail(where, "(top level)", "must be an object");
@@ -166,7 +183,7 @@ HostConfig parse_host_config(std::string_view text) {
     if (axes[i].contains("counts_per_unit"))
       a.counts_per_unit = positive(axes[i]["counts_per_unit"], where, p + ".counts_per_unit");
     if (axes[i].contains("drive")) {
-      parse_drive(axes[i]["drive"], where, p + ".drive", a);
+      parse_drive(axes[i]["drive"], where, p + ".drive", a, base_dir);
       axes[i].erase("drive");  // the host's, not the plugin's
     }
     for (const HostAxis& other : c.axes)
@@ -181,7 +198,8 @@ HostConfig parse_host_config(std::string_view text) {
 HostConfig load_host_config(const std::string& path) {
   const std::string text = read_file(path, "config");
   try {
-    return parse_host_config(text);
+    const std::filesystem::path dir = std::filesystem::path(path).parent_path();
+    return parse_host_config(text, dir.empty() ? "." : dir.string());
   } catch (const HostError& e) {
     throw HostError(fmt::format("'{}': {}", path, e.what()));
   }

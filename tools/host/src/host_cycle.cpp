@@ -20,6 +20,16 @@ std::vector<can_io::Cia402AxisConfig> master_axes(const HostConfig& c) {
     // Written by SDO in pre-operational, after NMT reset communication (which restores the
     // drive's own defaults, e.g. the CiA 402 TPDO1 = statusword alone), before NMT start.
     ac.mapping = can_io::PdoMapping::default_for(a.node_id);
+    ac.vendor_id = a.vendor_id;
+    ac.product_code = a.product_code;
+    if (a.eds) {
+      ac.interpolation_period = a.eds->find(0x60C2, 1) != nullptr;
+      const can_io::EdsEntry* fe = a.eds->find(0x60F4, 0);
+      if (!fe || !fe->pdo_mappable) {  // TPDO2 carries only the following error: off
+        ac.mapping->tpdo2.enabled = false;
+        ac.mapping->tpdo2.count = 0;
+      }
+    }
     axes.push_back(ac);
   }
   return axes;

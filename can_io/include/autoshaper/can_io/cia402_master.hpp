@@ -77,6 +77,9 @@ struct Cia402AxisConfig {
   std::uint16_t heartbeat_producer_ms = 100;
   // Heartbeat consumer timeout; 0: 3 x heartbeat_producer_ms.
   std::chrono::nanoseconds heartbeat_timeout{0};
+  // Write 0x60C2 (false: the drive's EDS says it has none; true: written, and skipped with a
+  // warning when the drive answers 0x06020000).
+  bool interpolation_period = true;
   // Read 0x1000 during configuration and require profile 402 in its low 16 bits.
   bool check_device_type = true;
   // Read 0x1018:01 / :02 during configuration and require these values when given.

@@ -9,7 +9,9 @@
 // The host reads each axis's node_id and counts_per_unit (user units -> drive counts for the
 // move program), and takes out each axis's optional "drive" object (the drive's own needs):
 //
-//   "drive": { "sdo_timeout_s": 0.5, "sdo_retries": 2,
+//   "drive": { "eds": "vendor.eds" (or "dcf": "axis1.dcf"; relative to the configuration
+//              file), "vendor_id": 0x..., "product_code": ... (checked against 0x1018),
+//              "sdo_timeout_s": 0.5, "sdo_retries": 2,
 //              "timeouts_s": { "boot": 2, "first_tpdo": 1, "fault_reset": 1, "shutdown": 1,
 //                              "switch_on": 1, "enable_operation": 2, "halt": 0.2,
 //                              "disable_operation": 1, "quick_stop": 2 } }
@@ -26,6 +28,7 @@
 #include <vector>
 
 #include "autoshaper/can_io/cia402_master.hpp"
+#include "autoshaper/can_io/eds.hpp"
 
 namespace autoshaper::host {
 
@@ -36,6 +39,11 @@ struct HostAxis {
   // timeouts of can_io::Cia402Timeouts).
   std::optional<can_io::SdoClientOptions> sdo;
   std::optional<can_io::Cia402Timeouts> timeouts;
+  // The drive's EDS or DCF: the host writes 0x60C2 only where it exists and maps TPDO2
+  // (0x60F4) only where it is PDO-mappable.
+  std::optional<can_io::EdsFile> eds;
+  std::optional<std::uint32_t> vendor_id;
+  std::optional<std::uint32_t> product_code;
 };
 
 // What the host does to the nodes at the end of a run, after the drives are disabled.
@@ -60,7 +68,8 @@ struct HostConfig {
 };
 
 // Throws HostError: "config: not valid JSON: ..." or "config: axes[1].node_id: ...".
-HostConfig parse_host_config(std::string_view json);
+// `base_dir`: where relative "eds"/"dcf" paths start (load_host_config: the file's directory).
+HostConfig parse_host_config(std::string_view json, const std::string& base_dir = ".");
 // Reads the file first ("config 'PATH': cannot read: ...").
 HostConfig load_host_config(const std::string& path);
 
