@@ -92,6 +92,10 @@ std::uint32_t lookup(std::uint16_t index, std::uint8_t sub, ObjectInfo& info) {
       return 0;
     case kProducerHeartbeat:
       return only_sub0(2, true);
+    case kConsumerHeartbeat:
+      if (sub > 1) return sdo_abort::kNoSubindex;
+      info = {static_cast<std::uint8_t>(sub == 0 ? 1 : 4), sub == 1, false};
+      return 0;
     case kErrorCode:
       return only_sub0(2, false);
     case kControlword:
@@ -168,6 +172,8 @@ void Cia402Drive::reset_communication() noexcept {
     mapping_.tpdo2.enabled = false;
   }
   sdo_delayed_count_ = 0;
+  consumer_ = 0;
+  consumer_armed_ = false;
   tpdo1_sync_count_ = tpdo2_sync_count_ = 0;
 }
 
@@ -225,6 +231,11 @@ void Cia402Drive::on_frame(const CanFrame& f, nanoseconds now, FrameSink& out) n
   if (f.id == kNmtCobId) {
     on_nmt(f, now, out);
     return;
+  }
+  const std::uint32_t watched = consumer_ >> 16 & 0x7F;
+  if (watched != 0 && (consumer_ & 0xFFFF) != 0 && f.id == kHeartbeatBase + watched && f.len == 1) {
+    consumer_armed_ = true;
+    consumer_seen_ = now;
   }
   if (nmt_ == NmtState::stopped) return;  // only NMT (and heartbeat production) when stopped
   if (f.id == kSdoRequestBase + options_.node) {
@@ -285,6 +296,12 @@ void Cia402Drive::poll(nanoseconds now, FrameSink& out) noexcept {
     sdo_delayed_count_ -= sent;
   }
   finish_enable();
+  if (consumer_armed_ && powered_ &&
+      now - consumer_seen_ > std::chrono::milliseconds(consumer_ & 0xFFFF)) {
+    consumer_armed_ = false;  // re-armed by the next heartbeat
+    if (state_ == Cia402State::operation_enabled || state_ == Cia402State::quick_stop_active)
+      raise_fault(0x8130, now, out);  // heartbeat error: the host is gone
+  }
   if (state_ == Cia402State::fault_reaction_active) state_ = Cia402State::fault;
   if (fault_reset_emcy_ && powered_ && nmt_ != NmtState::stopped) {
     fault_reset_emcy_ = false;
@@ -620,6 +637,7 @@ std::uint32_t Cia402Drive::read_object(std::uint16_t index, std::uint8_t sub, st
   ObjectInfo info;
   if (index == kInterpolationPeriod && !options_.has_interpolation_period)
     return sdo_abort::kNoObject;
+  if (index == kConsumerHeartbeat && !options_.has_heartbeat_consumer) return sdo_abort::kNoObject;
   if (const auto a = lookup(index, sub, info); a != 0) return a;
   size = info.size;
   auto pdo_comm = [&](const PdoConfig& p) -> std::uint32_t {
@@ -657,6 +675,9 @@ std::uint32_t Cia402Drive::read_object(std::uint16_t index, std::uint8_t sub, st
     }
     case kProducerHeartbeat:
       value = heartbeat_ms_;
+      break;
+    case kConsumerHeartbeat:
+      value = sub == 0 ? 1 : consumer_;
       break;
     case kErrorCode:
       value = error_code_;
@@ -719,8 +740,15 @@ std::uint32_t Cia402Drive::write_object(std::uint16_t index, std::uint8_t sub, s
   ObjectInfo info;
   if (index == kInterpolationPeriod && !options_.has_interpolation_period)
     return sdo_abort::kNoObject;
+  if (index == kConsumerHeartbeat && !options_.has_heartbeat_consumer) return sdo_abort::kNoObject;
   if (const auto a = lookup(index, sub, info); a != 0) return a;
   if (!info.writable) return sdo_abort::kReadOnly;
+  if (index == kConsumerHeartbeat) {
+    if (size != 0 && size != 4) return sdo_abort::kLengthMismatch;
+    consumer_ = value;
+    consumer_armed_ = false;
+    return 0;
+  }
   if (size == 0) size = info.size;
   if (size > info.size) return sdo_abort::kLengthTooHigh;
   if (size < info.size) return sdo_abort::kLengthTooLow;

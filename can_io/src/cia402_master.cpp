@@ -391,8 +391,12 @@ bool Cia402Master::validate(const Cia402MasterOptions& o, const std::vector<Cia4
     if (!o.timeouts.is_valid(&e)) return fail("timeouts." + e);
   }
   if (o.event_capacity == 0) return fail("event_capacity must be at least 1");
+  if (o.host_node_id > 127) return fail(fmt::format("host_node_id {} is not 0..127", o.host_node_id));
+  if (o.host_node_id != 0 && (o.host_heartbeat_ms == 0 || o.host_heartbeat_timeout_ms <= o.host_heartbeat_ms))
+    return fail("host heartbeat: host_heartbeat_ms must be > 0 and below host_heartbeat_timeout_ms");
   if (axes.empty()) return fail("no axes configured");
   std::set<std::uint32_t> ids = {kNmtCobId, o.sync_cob_id};
+  if (o.host_node_id != 0) ids.insert(kHeartbeatBase + o.host_node_id);
   auto claim = [&](std::uint32_t id, std::uint8_t node, std::string_view what) {
     if (!ids.insert(id).second) {
       if (error) {
@@ -479,6 +483,11 @@ Cia402Master::Cia402Master(Cia402MasterOptions options, std::vector<Cia402AxisCo
     }
     s.push_back(
         {true, kProducerHeartbeat, 0, c.heartbeat_producer_ms, 2, "producer heartbeat time (ms)"});
+    if (options_.host_node_id != 0)
+      s.push_back({true, kConsumerHeartbeat, 1,
+                   static_cast<std::uint32_t>(options_.host_node_id) << 16 |
+                       options_.host_heartbeat_timeout_ms,
+                   4, "consumer heartbeat time (the host's heartbeat)", true});
     if (c.mapping) {
       // CiA 301 order: disable the PDO, zero the count, the entries, the count, the
       // transmission type, enable.
@@ -1005,6 +1014,14 @@ void Cia402Master::monitor(std::size_t i, nanoseconds now) noexcept {
 
 void Cia402Master::poll(nanoseconds now, FrameSink& out) noexcept {
   now_ = now;
+  if (options_.host_node_id != 0 && now >= next_host_heartbeat_) {
+    if (push(out, encode_heartbeat({options_.host_node_id, NmtState::operational}))) {
+      const auto period = std::chrono::milliseconds(options_.host_heartbeat_ms);
+      next_host_heartbeat_ = next_host_heartbeat_.count() == 0 || now - next_host_heartbeat_ > period
+                                 ? now + period
+                                 : next_host_heartbeat_ + period;
+    }
+  }
   for (std::size_t i = 0; i < axes_.size(); ++i) {
     Axis& a = axes_[i];
     a.sdo.poll(now, out);

@@ -1008,3 +1008,57 @@ TEST(Cia402MasterDrives, ChecksTheIdentityWhenConfigured) {
 
 }  // namespace
 }  // namespace autoshaper::can_io
+
+// ---- the host's heartbeat (issue 12 item 2) ----
+
+namespace autoshaper::can_io {
+namespace {
+
+using namespace std::chrono_literals;
+using testing::axes_for;
+using testing::Harness;
+
+TEST(Cia402MasterHeartbeat, ProducesTheHostsHeartbeatAndSetsTheDrivesConsumer) {
+  Cia402MasterOptions o;
+  o.host_node_id = 0x7F;
+  Harness h(o, axes_for({3}));
+  h.record = true;
+  ASSERT_TRUE(h.bring_up()) << h.master.bring_up_error(0);
+  EXPECT_EQ(h.drive(0).heartbeat_consumer(), 0x7F012Cu);  // node 0x7F, 300 ms
+  h.run(300);
+  int beats = 0;
+  for (const auto& f : h.bus_log)
+    if (f.id == 0x77F && f.len == 1 && f.data[0] == 0x05) ++beats;
+  EXPECT_GE(beats, 3);
+}
+
+TEST(Cia402MasterHeartbeat, ADriveWhoseHostFallsSilentFaults) {
+  Cia402MasterOptions o;
+  o.host_node_id = 0x7F;
+  Harness h(o, axes_for({3}));
+  ASSERT_TRUE(h.bring_up());
+  h.run(200);
+  h.to_drive_filter = [](CanFrame& f) { return f.id != 0x77F; };  // the host's heartbeat lost
+  h.run(400);
+  EXPECT_EQ(h.drive(0).state(), Cia402State::fault);
+  EXPECT_EQ(h.drive(0).error_code(), 0x8130);
+}
+
+TEST(Cia402MasterHeartbeat, SkipsTheConsumerOnADriveWithout1016) {
+  Cia402MasterOptions o;
+  o.host_node_id = 0x7F;
+  Harness h(o, axes_for({3}), [](Cia402DriveOptions& d) { d.has_heartbeat_consumer = false; });
+  ASSERT_TRUE(h.bring_up()) << h.master.bring_up_error(0);
+  EXPECT_TRUE(Harness::has(h.events(), Cia402EventKind::configuration_skipped));
+}
+
+TEST(Cia402MasterHeartbeat, RefusesAHostNodeIdThatADriveHas) {
+  Cia402MasterOptions o;
+  o.host_node_id = 3;
+  std::string error;
+  EXPECT_FALSE(Cia402Master::validate(o, axes_for({3}), &error));
+  EXPECT_NE(error.find("heartbeat COB-ID 0x703 is already used"), std::string::npos) << error;
+}
+
+}  // namespace
+}  // namespace autoshaper::can_io

@@ -191,6 +191,15 @@ TEST(HostRun, CompletesAProgramWithTheShippedEds) {
   EXPECT_GT(b.host.master().axis(0).tpdo2_received, 0u);
 }
 
+TEST(HostRun, WithTheHostsHeartbeatTheDrivesWatchItAndTheRunCompletes) {
+  RunBench b({}, R"({"host":{"host_node_id":127},"axes":[{"node_id":1,"counts_per_unit":1000},)"
+                 R"({"node_id":2,"counts_per_unit":1000}]})");
+  const RunOutcome r = b.run(short_program());
+  ASSERT_FALSE(r.bring_up_failed) << (r.bring_up_errors.empty() ? "" : r.bring_up_errors[0]);
+  EXPECT_FALSE(r.fault);
+  EXPECT_EQ(b.a1.drive().heartbeat_consumer(), 0x7F012Cu);
+}
+
 // Issue 15 row 1 / item 2: whatever throws after bring-up started, every drive ends disabled.
 class HostRunFailure : public ::testing::TestWithParam<RunStage> {};
 

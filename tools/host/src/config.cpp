@@ -158,6 +158,12 @@ HostConfig parse_host_config(std::string_view text, const std::string& base_dir)
         if (it.key() == "sample_offset_s") c.sample_offset_s = v;
         else if (it.key() == "max_reply_latency_s") c.max_reply_latency_s = v;
         else c.max_missing_feedback_share = v;
+      } else if (it.key() == "host_node_id") {
+        c.host_node_id = static_cast<std::uint8_t>(integer(*it, where, p, 0, 127));
+      } else if (it.key() == "host_heartbeat_ms") {
+        c.host_heartbeat_ms = static_cast<std::uint16_t>(integer(*it, where, p, 1, 65535));
+      } else if (it.key() == "host_heartbeat_timeout_ms") {
+        c.host_heartbeat_timeout_ms = static_cast<std::uint16_t>(integer(*it, where, p, 1, 65535));
       } else if (it.key() == "end_nmt") {
         const std::string v = it->is_string() ? it->get<std::string>() : "";
         if (v == "stop") c.end_nmt = EndNmt::stop;
@@ -166,7 +172,8 @@ HostConfig parse_host_config(std::string_view text, const std::string& base_dir)
         else fail(where, p, fmt::format("must be \"stop\", \"pre_operational\" or \"none\", got {}", it->dump()));
       } else {
         fail(where, p, "unknown field (expected cycle_period_s, heartbeat_ms, max_missing_cycles, realtime_priority, "
-                       "sample_offset_s, max_reply_latency_s, max_missing_feedback_share, end_nmt)");
+                       "sample_offset_s, max_reply_latency_s, max_missing_feedback_share, end_nmt, host_node_id, host_heartbeat_ms, "
+                       "host_heartbeat_timeout_ms)");
       }
     }
     doc.erase("host");

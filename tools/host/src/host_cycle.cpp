@@ -42,6 +42,9 @@ can_io::Cia402MasterOptions master_options(const HostConfig& c) {
   o.sample_offset = std::chrono::nanoseconds(std::llround(c.sample_offset_s * 1e9));
   o.max_reply_latency = std::chrono::nanoseconds(std::llround(c.max_reply_latency_s * 1e9));
   o.position_queue_capacity = AUTOSHAPER_MAX_MEASUREMENTS_PER_CYCLE;
+  o.host_node_id = c.host_node_id;
+  o.host_heartbeat_ms = c.host_heartbeat_ms;
+  o.host_heartbeat_timeout_ms = c.host_heartbeat_timeout_ms;
   return o;
 }
 

@@ -15,6 +15,7 @@ inline constexpr std::uint16_t kDeviceName = 0x1008;       // VISIBLE_STRING, co
 inline constexpr std::uint16_t kHardwareVersion = 0x1009;  // VISIBLE_STRING, constant
 inline constexpr std::uint16_t kSoftwareVersion = 0x100A;  // VISIBLE_STRING, constant
 inline constexpr std::uint16_t kIdentity = 0x1018;  // vendor, product, revision, serial (u32)
+inline constexpr std::uint16_t kConsumerHeartbeat = 0x1016;  // sub 1: node << 16 | ms
 inline constexpr std::uint16_t kProducerHeartbeat = 0x1017;
 inline constexpr std::uint16_t kRpdo1Communication = 0x1400;
 inline constexpr std::uint16_t kRpdo1Mapping = 0x1600;

@@ -60,6 +60,8 @@ struct Cia402DriveOptions {
   bool has_interpolation_period = true;
   // false: 0x60F4 cannot be mapped into a PDO (abort 0x06040041).
   bool following_error_mappable = true;
+  // false: no 0x1016 (a drive that cannot watch the host's heartbeat).
+  bool has_heartbeat_consumer = true;
   // Following error window (0x6065): |set-point - actual| above it while enabled faults the
   // drive with EMCY 0x8611 (0: no monitoring).
   std::uint32_t following_error_window_counts = 0;
@@ -109,6 +111,8 @@ class Cia402Drive {
                                      static_cast<std::uint32_t>(position_));
   }
   std::uint16_t heartbeat_ms() const { return heartbeat_ms_; }
+  // 0x1016:01: the node watched (0: none) and its timeout.
+  std::uint32_t heartbeat_consumer() const { return consumer_; }
   InterpolationPeriod interpolation_period() const { return interpolation_; }
   const PdoMapping& mapping() const { return mapping_; }
   std::uint16_t error_code() const { return error_code_; }
@@ -156,6 +160,11 @@ class Cia402Drive {
   };
   std::array<DelayedSdo, 8> sdo_delayed_{};
   std::size_t sdo_delayed_count_ = 0;
+  // Heartbeat consumer (0x1016:01): armed by the first heartbeat of the watched node; a
+  // timeout is a fault (EMCY 0x8130), as CiA 301 / 402 have it.
+  std::uint32_t consumer_ = 0;
+  bool consumer_armed_ = false;
+  std::chrono::nanoseconds consumer_seen_{0};
   bool enable_pending_ = false;  // enable operation asked for, enable_delay not over yet
   std::chrono::nanoseconds enable_asked_{0};
 

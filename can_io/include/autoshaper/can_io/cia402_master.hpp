@@ -102,6 +102,13 @@ struct Cia402MasterOptions {
   // Bring-up starts with NMT reset communication and waits for the boot-up message; false:
   // NMT enter pre-operational and go on at once.
   bool reset_communication = true;
+  // The host's own heartbeat producer: COB-ID 0x700 + host_node_id every host_heartbeat_ms,
+  // state operational; each drive's consumer (0x1016:01) is set to watch it with
+  // host_heartbeat_timeout_ms (skipped, with a warning, where the drive has no 0x1016).
+  // host_node_id 0: no heartbeat, 0x1016 not written.
+  std::uint8_t host_node_id = 0;
+  std::uint16_t host_heartbeat_ms = 100;
+  std::uint16_t host_heartbeat_timeout_ms = 300;
   // Default time allowed for each step (Cia402AxisConfig::timeouts overrides).
   Cia402Timeouts timeouts{};
   // Consecutive cycles without TPDO1 before an enabled axis is stopped (0: never).
@@ -453,6 +460,7 @@ class Cia402Master {
   std::size_t event_head_ = 0;
   std::size_t event_count_ = 0;
   std::chrono::nanoseconds now_{0};  // the latest time given to poll()/cycle()
+  std::chrono::nanoseconds next_host_heartbeat_{0};
   std::chrono::nanoseconds next_cycle_{0};
   std::uint8_t sync_counter_ = 0;
   std::array<SyncRecord, kSyncHistory> syncs_{};

@@ -63,6 +63,11 @@ struct HostConfig {
   // more than this share of its cycles.
   double max_missing_feedback_share = 0.05;
   EndNmt end_nmt = EndNmt::stop;
+  // The host's heartbeat (0x700 + host_node_id) and each drive's consumer of it (0x1016); 0:
+  // off (the default until it has been tried on the VM tests).
+  std::uint8_t host_node_id = 0;
+  std::uint16_t host_heartbeat_ms = 100;
+  std::uint16_t host_heartbeat_timeout_ms = 300;
   std::vector<HostAxis> axes;
   std::string plugin_config_json;  // the document without "host"
 };
