@@ -816,15 +816,6 @@ TEST(Cia402MasterHost, RunsTwoBusesIndependently) {
   EXPECT_TRUE(b.master.axis(0).enabled());
 }
 
-}  // namespace
-}  // namespace autoshaper::can_io
-
-namespace autoshaper::can_io {
-namespace {
-
-using namespace std::chrono_literals;
-using testing::axes_for;
-using testing::Harness;
 
 std::vector<std::uint16_t> controlwords(const std::vector<CanFrame>& log, std::uint32_t rpdo) {
   std::vector<std::uint16_t> v;
@@ -901,17 +892,7 @@ TEST(Cia402MasterTimeouts, AnAxisCanWaitLongerForOperationEnabled) {
   EXPECT_EQ(error, "axis node 1: timeouts.halt must be positive, got 0 ns");
 }
 
-}  // namespace
-}  // namespace autoshaper::can_io
-
 // ---- drives that are not the host's own (issue 12 item 5) ----
-
-namespace autoshaper::can_io {
-namespace {
-
-using namespace std::chrono_literals;
-using testing::axes_for;
-using testing::Harness;
 
 std::vector<Cia402AxisConfig> mapped_axes(std::initializer_list<std::uint8_t> nodes) {
   auto v = axes_for(nodes);
@@ -1006,17 +987,7 @@ TEST(Cia402MasterDrives, ChecksTheIdentityWhenConfigured) {
   EXPECT_TRUE(contains(wrong.master.bring_up_error(0), "0x1018:01 (identity: vendor-ID)"));
 }
 
-}  // namespace
-}  // namespace autoshaper::can_io
-
 // ---- the host's heartbeat (issue 12 item 2) ----
-
-namespace autoshaper::can_io {
-namespace {
-
-using namespace std::chrono_literals;
-using testing::axes_for;
-using testing::Harness;
 
 TEST(Cia402MasterHeartbeat, ProducesTheHostsHeartbeatAndSetsTheDrivesConsumer) {
   Cia402MasterOptions o;

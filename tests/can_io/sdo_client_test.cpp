@@ -202,23 +202,32 @@ TEST_F(SdoClientTest, IgnoresALateAnswerToAResentRequestOfThePreviousTransfer) {
 // candump: `605#2B17100064000000` twice (resent after 50 ms), `585#6017100000000000` twice,
 // the second one after `605#4061600000000000`. acknowledge() must not forget that a late
 // answer is owed ("SDO read 0x6061:00 answered for another object 0x1017:00" before).
-TEST_F(SdoClientTest, ALateAnswerAfterAcknowledgeIsStillRecognised) {
-  ASSERT_TRUE(client.write(0x1017, 0, 100, 2, now, to_server));
+// The write of 0x1017 resent after 50 ms, both copies answered; the first answer taken and
+// acknowledged as the master does. Returns the second, late answer.
+CanFrame resend_answer_twice_and_acknowledge(SdoClient& client, Cia402Drive& drive,
+                                             FrameOutbox& to_server, FrameOutbox& to_client,
+                                             nanoseconds& now) {
+  EXPECT_TRUE(client.write(0x1017, 0, 100, 2, now, to_server));
   now += 50ms;
   client.poll(now, to_server);
-  ASSERT_EQ(to_server.frames().size(), 2u);
+  EXPECT_EQ(to_server.frames().size(), 2u);
   EXPECT_EQ(to_server.frames()[0].data[0], 0x2B);
   EXPECT_EQ(to_server.frames()[1], to_server.frames()[0]);
   for (const auto& f : to_server.frames()) drive.on_frame(f, now, to_client);
   to_server.clear();
-  ASSERT_EQ(to_client.frames().size(), 2u);
+  EXPECT_EQ(to_client.frames().size(), 2u);
   const CanFrame first = to_client.frames()[0], late = to_client.frames()[1];
   EXPECT_EQ(first.id, 0x583u);
   EXPECT_EQ(first.data[0], 0x60);
   to_client.clear();
   client.on_frame(first);
-  ASSERT_EQ(client.status(), SdoStatus::done);
+  EXPECT_EQ(client.status(), SdoStatus::done);
   client.acknowledge();  // what Cia402Master::advance() does before its next step
+  return late;
+}
+
+TEST_F(SdoClientTest, ALateAnswerAfterAcknowledgeIsStillRecognised) {
+  const CanFrame late = resend_answer_twice_and_acknowledge(client, drive, to_server, to_client, now);
 
   ASSERT_TRUE(client.read(0x6061, 0, now, to_server));
   EXPECT_TRUE(client.on_frame(late));
@@ -232,15 +241,7 @@ TEST_F(SdoClientTest, ALateAnswerAfterAcknowledgeIsStillRecognised) {
 // A late answer that comes while the client is idle uses up what was owed: one more answer
 // of that object during the next transfer is the wrong object again.
 TEST_F(SdoClientTest, ALateAnswerWhileIdleIsCountedOnce) {
-  ASSERT_TRUE(client.write(0x1017, 0, 100, 2, now, to_server));
-  now += 50ms;
-  client.poll(now, to_server);
-  for (const auto& f : to_server.frames()) drive.on_frame(f, now, to_client);
-  to_server.clear();
-  const CanFrame first = to_client.frames()[0], late = to_client.frames()[1];
-  to_client.clear();
-  client.on_frame(first);
-  client.acknowledge();
+  const CanFrame late = resend_answer_twice_and_acknowledge(client, drive, to_server, to_client, now);
   EXPECT_TRUE(client.on_frame(late));  // idle: stray
   ASSERT_TRUE(client.read(0x6061, 0, now, to_server));
   client.on_frame(late);

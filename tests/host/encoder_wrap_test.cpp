@@ -34,15 +34,9 @@ using namespace std::chrono_literals;
 constexpr double kCountsPerUnit = 1000.0;
 
 // One axis (4 Hz mode, ζ 0.02) starting at `start_counts`, with an encoder that wraps.
-struct WrapBench {
+struct WrapBench : InProcessLockstep {
   explicit WrapBench(double start_counts) : a1(make_axis(start_counts)) {}
 
-  std::shared_ptr<can_io::ManualClock> clock = std::make_shared<can_io::ManualClock>();
-  can_io::InProcessBus bus{can_io::BusOptions{clock, 4096, 1}};
-  can_io::InProcessEndpoint& host_end = bus.add_endpoint("host");
-  can_io::InProcessEndpoint& drive_end = bus.add_endpoint("drives");
-  LockstepChannel host_ch{host_end, *clock, kLockstepMarkerHost, kLockstepMarkerDrives};
-  LockstepChannel drive_ch{drive_end, *clock, kLockstepMarkerDrives, kLockstepMarkerHost};
   HostConfig config = parse_host_config(
       R"({"axes":[{"node_id":1,"counts_per_unit":1000}],"worker_period_s":0.001})");
   PluginLibrary lib{AUTOSHAPER_REAL_PLUGIN};

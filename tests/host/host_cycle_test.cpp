@@ -21,13 +21,7 @@ namespace {
 using namespace std::chrono_literals;
 
 // Host, pass-through plugin and two virtual axes on the in-process bus, in simulated time.
-struct Bench {
-  std::shared_ptr<can_io::ManualClock> clock = std::make_shared<can_io::ManualClock>();
-  can_io::InProcessBus bus{can_io::BusOptions{clock, 4096, 1}};
-  can_io::InProcessEndpoint& host_end = bus.add_endpoint("host");
-  can_io::InProcessEndpoint& drive_end = bus.add_endpoint("drives");
-  LockstepChannel host_ch{host_end, *clock, kLockstepMarkerHost, kLockstepMarkerDrives};
-  LockstepChannel drive_ch{drive_end, *clock, kLockstepMarkerDrives, kLockstepMarkerHost};
+struct Bench : InProcessLockstep {
   explicit Bench(const std::string& host_settings = "{}", const char* plugin_path = FAKE_PLUGIN_PASSTHROUGH)
       : config(parse_host_config(R"({"host":)" + host_settings +
                                  R"(,"axes":[{"node_id":1,"counts_per_unit":1000},{"node_id":2,"counts_per_unit":1000}]})")),

@@ -24,13 +24,7 @@ namespace {
 using namespace std::chrono_literals;
 using can_io::Cia402State;
 
-struct RunBench {
-  std::shared_ptr<can_io::ManualClock> clock = std::make_shared<can_io::ManualClock>();
-  can_io::InProcessBus bus{can_io::BusOptions{clock, 4096, 1}};
-  can_io::InProcessEndpoint& host_end = bus.add_endpoint("host");
-  can_io::InProcessEndpoint& drive_end = bus.add_endpoint("drives");
-  LockstepChannel host_ch{host_end, *clock, kLockstepMarkerHost, kLockstepMarkerDrives};
-  LockstepChannel drive_ch{drive_end, *clock, kLockstepMarkerDrives, kLockstepMarkerHost};
+struct RunBench : InProcessLockstep {
   static constexpr const char* kTwoAxes =
       R"({"axes":[{"node_id":1,"counts_per_unit":1000},{"node_id":2,"counts_per_unit":1000}]})";
   HostConfig config;

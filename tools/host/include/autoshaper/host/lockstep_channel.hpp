@@ -7,6 +7,7 @@
 #pragma once
 
 #include <chrono>
+#include <memory>
 #include <cstdint>
 #include <system_error>
 
@@ -52,6 +53,17 @@ class LockstepChannel final : public can_io::CanChannel {
   std::uint32_t own_marker_, peer_marker_;
   can_io::detail::RingBuffer<can_io::ReceivedFrame> queue_;
   std::uint64_t dropped_ = 0;
+};
+
+// Both sides of a lockstep bus in one process, on simulated time: what tests and in-process
+// runs set up (the host takes host_ch, the drives drive_ch).
+struct InProcessLockstep {
+  std::shared_ptr<can_io::ManualClock> clock = std::make_shared<can_io::ManualClock>();
+  can_io::InProcessBus bus{can_io::BusOptions{clock, 4096, 1}};
+  can_io::InProcessEndpoint& host_end = bus.add_endpoint("host");
+  can_io::InProcessEndpoint& drive_end = bus.add_endpoint("drives");
+  LockstepChannel host_ch{host_end, *clock, kLockstepMarkerHost, kLockstepMarkerDrives};
+  LockstepChannel drive_ch{drive_end, *clock, kLockstepMarkerDrives, kLockstepMarkerHost};
 };
 
 }  // namespace autoshaper::host
