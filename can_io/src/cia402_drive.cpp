@@ -82,8 +82,20 @@ std::uint32_t lookup(std::uint16_t index, std::uint8_t sub, ObjectInfo& info) {
       return only_sub0(4, false);
     case kErrorRegister:
       return only_sub0(1, false);
+    case kDeviceName:
+    case kHardwareVersion:
+    case kSoftwareVersion:
+      return only_sub0(0, false);  // a string: served by on_sdo
+    case kIdentity:
+      if (sub > 4) return sdo_abort::kNoSubindex;
+      info = {static_cast<std::uint8_t>(sub == 0 ? 1 : 4), false, false};
+      return 0;
     case kProducerHeartbeat:
       return only_sub0(2, true);
+    case kConsumerHeartbeat:
+      if (sub > 1) return sdo_abort::kNoSubindex;
+      info = {static_cast<std::uint8_t>(sub == 0 ? 1 : 4), sub == 1, false};
+      return 0;
     case kErrorCode:
       return only_sub0(2, false);
     case kControlword:
@@ -153,6 +165,15 @@ Cia402Drive::Cia402Drive(Cia402DriveOptions options, Cia402Plant plant)
 void Cia402Drive::reset_communication() noexcept {
   heartbeat_ms_ = options_.default_heartbeat_ms;
   mapping_ = PdoMapping::default_for(options_.node);
+  if (options_.cia402_default_mapping) {
+    // CiA 402: RPDO1 controlword, TPDO1 statusword; TPDO2 not used here.
+    mapping_.rpdo1 = make_pdo(kRpdo1Base + options_.node, {{kControlword, 0, 16}});
+    mapping_.tpdo1 = make_pdo(kTpdo1Base + options_.node, {{kStatusword, 0, 16}});
+    mapping_.tpdo2.enabled = false;
+  }
+  sdo_delayed_count_ = 0;
+  consumer_ = 0;
+  consumer_armed_ = false;
   tpdo1_sync_count_ = tpdo2_sync_count_ = 0;
 }
 
@@ -211,6 +232,11 @@ void Cia402Drive::on_frame(const CanFrame& f, nanoseconds now, FrameSink& out) n
     on_nmt(f, now, out);
     return;
   }
+  const std::uint32_t watched = consumer_ >> 16 & 0x7F;
+  if (watched != 0 && (consumer_ & 0xFFFF) != 0 && f.id == kHeartbeatBase + watched && f.len == 1) {
+    consumer_armed_ = true;
+    consumer_seen_ = now;
+  }
   if (nmt_ == NmtState::stopped) return;  // only NMT (and heartbeat production) when stopped
   if (f.id == kSdoRequestBase + options_.node) {
     on_sdo(f, out);
@@ -257,6 +283,25 @@ void Cia402Drive::on_nmt(const CanFrame& f, nanoseconds now, FrameSink& out) noe
 
 void Cia402Drive::poll(nanoseconds now, FrameSink& out) noexcept {
   now_ = now;
+  // Slow SDO replies that are due, in order.
+  std::size_t sent = 0;
+  while (sent < sdo_delayed_count_ && sdo_delayed_[sent].due <= now) {
+    if (powered_) out.push(sdo_delayed_[sent].frame);
+    ++sent;
+  }
+  if (sent > 0) {
+    std::copy(sdo_delayed_.begin() + static_cast<std::ptrdiff_t>(sent),
+              sdo_delayed_.begin() + static_cast<std::ptrdiff_t>(sdo_delayed_count_),
+              sdo_delayed_.begin());
+    sdo_delayed_count_ -= sent;
+  }
+  finish_enable();
+  if (consumer_armed_ && powered_ &&
+      now - consumer_seen_ > std::chrono::milliseconds(consumer_ & 0xFFFF)) {
+    consumer_armed_ = false;  // re-armed by the next heartbeat
+    if (state_ == Cia402State::operation_enabled || state_ == Cia402State::quick_stop_active)
+      raise_fault(0x8130, now, out);  // heartbeat error: the host is gone
+  }
   if (state_ == Cia402State::fault_reaction_active) state_ = Cia402State::fault;
   if (fault_reset_emcy_ && powered_ && nmt_ != NmtState::stopped) {
     fault_reset_emcy_ = false;
@@ -331,13 +376,18 @@ void Cia402Drive::apply_controlword(std::uint16_t cw) noexcept {
     case S::ready_to_switch_on:
       if (c == Cia402Command::switch_on)
         state_ = S::switched_on;  // 3
+      else if (c == Cia402Command::enable_operation && options_.enable_delay.count() > 0)
+        state_ = S::switched_on;  // 3, then 4 after the delay
       else if (c == Cia402Command::enable_operation)
         state_ = S::operation_enabled;  // 3 + 4
       else if (c == Cia402Command::disable_voltage || c == Cia402Command::quick_stop)
         state_ = S::switch_on_disabled;  // 7
       break;
     case S::switched_on:
-      if (c == Cia402Command::enable_operation)
+      if (c == Cia402Command::enable_operation && options_.enable_delay.count() > 0) {
+        if (!enable_pending_) enable_asked_ = now_;  // 4 once the delay is over
+        enable_pending_ = true;
+      } else if (c == Cia402Command::enable_operation)
         state_ = S::operation_enabled;  // 4
       else if (c == Cia402Command::shutdown)
         state_ = S::ready_to_switch_on;  // 6
@@ -363,7 +413,16 @@ void Cia402Drive::apply_controlword(std::uint16_t cw) noexcept {
     default:
       break;
   }
+  if (c != Cia402Command::enable_operation || state_ != S::switched_on) enable_pending_ = false;
   if (state_ != S::operation_enabled && state_ != S::quick_stop_active) setpoint_ = position_;
+}
+
+void Cia402Drive::finish_enable() noexcept {
+  if (!enable_pending_ || state_ != Cia402State::switched_on) return;
+  if (now_ - enable_asked_ < options_.enable_delay) return;
+  enable_pending_ = false;
+  state_ = Cia402State::operation_enabled;
+  setpoint_ = target_ = position_;
 }
 
 void Cia402Drive::on_sync(nanoseconds now, FrameSink& out) noexcept {
@@ -372,6 +431,7 @@ void Cia402Drive::on_sync(nanoseconds now, FrameSink& out) noexcept {
     apply_controlword(pending_controlword_);
     rpdo_pending_ = false;
   }
+  finish_enable();
   if (fault_reset_emcy_) {
     fault_reset_emcy_ = false;
     send_emcy(0x0000, 0, out);
@@ -474,18 +534,29 @@ void Cia402Drive::on_sdo(const CanFrame& f, FrameSink& out) noexcept {
     // Not 8 bytes: answer with an abort naming whatever object the bytes name.
     const std::uint16_t index = f.len >= 3 ? get_le16(f.data.data() + 1) : 0;
     const std::uint8_t sub = f.len >= 4 ? f.data[3] : 0;
-    out.push(encode_sdo_abort(n, false, index, sub, sdo_abort::kInvalidCommand));
+    send_sdo(encode_sdo_abort(n, false, index, sub, sdo_abort::kInvalidCommand), out);
     ++stats_.sdo_aborts_sent;
     return;
   }
   std::uint32_t abort = 0;
+  if (m.kind != SdoKind::segment) upload_.active = false;  // a new request ends an upload
   switch (m.kind) {
     case SdoKind::upload_request: {
+      const std::string_view text = string_object(m.index);
+      if (m.subindex == 0 && text.size() > 4) {
+        // Initiate a segmented upload, size indicated (0x41).
+        CanFrame r = encode_sdo_upload_reply(n, m.index, m.subindex,
+                                             static_cast<std::uint32_t>(text.size()), 4);
+        r.data[0] = 0x41;
+        upload_ = Upload{true, m.index, text, 0, false};
+        send_sdo(r, out);
+        return;
+      }
       std::uint32_t value = 0;
       std::uint8_t size = 0;
       abort = read_object(m.index, m.subindex, value, size);
       if (abort == 0) {
-        out.push(encode_sdo_upload_reply(n, m.index, m.subindex, value, size));
+        send_sdo(encode_sdo_upload_reply(n, m.index, m.subindex, value, size), out);
         return;
       }
       break;
@@ -493,23 +564,80 @@ void Cia402Drive::on_sdo(const CanFrame& f, FrameSink& out) noexcept {
     case SdoKind::download_request:
       abort = write_object(m.index, m.subindex, m.value, m.size);
       if (abort == 0) {
-        out.push(encode_sdo_download_reply(n, m.index, m.subindex));
+        send_sdo(encode_sdo_download_reply(n, m.index, m.subindex), out);
         return;
       }
       break;
     case SdoKind::abort:
-      return;  // no transfer of ours to abort
+      upload_.active = false;
+      return;  // the client ended the transfer
+    case SdoKind::segment:
+      if (upload_.active && (m.command >> 5) == 3) {
+        on_upload_segment(m, out);
+        return;
+      }
+      abort = sdo_abort::kInvalidCommand;  // no segmented upload open (downloads: expedited only)
+      break;
     default:
       abort = sdo_abort::kInvalidCommand;  // segmented and block transfers are not served
       break;
   }
-  out.push(encode_sdo_abort(n, false, m.index, m.subindex, abort));
+  send_sdo(encode_sdo_abort(n, false, m.index, m.subindex, abort), out);
   ++stats_.sdo_aborts_sent;
+}
+
+void Cia402Drive::on_upload_segment(const SdoMessage& m, FrameSink& out) noexcept {
+  const std::uint8_t n = options_.node;
+  const bool t = (m.command & 0x10) != 0;
+  if (t != upload_.toggle) {
+    upload_.active = false;
+    send_sdo(encode_sdo_abort(n, false, upload_.index, 0, sdo_abort::kToggleBit), out);
+    ++stats_.sdo_aborts_sent;
+    return;
+  }
+  const std::size_t k = std::min<std::size_t>(7, upload_.bytes.size() - upload_.sent);
+  const bool last = upload_.sent + k == upload_.bytes.size();
+  CanFrame r;
+  r.id = kSdoReplyBase + n;
+  r.len = 8;
+  r.data = {};
+  r.data[0] = static_cast<std::uint8_t>((t ? 0x10 : 0x00) | (7 - k) << 1 | (last ? 1 : 0));
+  for (std::size_t j = 0; j < k; ++j)
+    r.data[1 + j] = static_cast<std::uint8_t>(upload_.bytes[upload_.sent + j]);
+  upload_.sent += k;
+  upload_.toggle = !upload_.toggle;
+  if (last) upload_.active = false;
+  send_sdo(r, out);
+}
+
+void Cia402Drive::send_sdo(const CanFrame& f, FrameSink& out) noexcept {
+  if (options_.sdo_latency.count() <= 0) {
+    out.push(f);
+    return;
+  }
+  if (sdo_delayed_count_ == sdo_delayed_.size()) return;  // a flooding client: lost, as on a busy drive
+  sdo_delayed_[sdo_delayed_count_++] = DelayedSdo{now_ + options_.sdo_latency, f};
+}
+
+std::string_view Cia402Drive::string_object(std::uint16_t index) const noexcept {
+  switch (index) {
+    case kDeviceName:
+      return options_.device_name;
+    case kHardwareVersion:
+      return options_.hardware_version;
+    case kSoftwareVersion:
+      return options_.software_version;
+    default:
+      return {};
+  }
 }
 
 std::uint32_t Cia402Drive::read_object(std::uint16_t index, std::uint8_t sub, std::uint32_t& value,
                                        std::uint8_t& size) const noexcept {
   ObjectInfo info;
+  if (index == kInterpolationPeriod && !options_.has_interpolation_period)
+    return sdo_abort::kNoObject;
+  if (index == kConsumerHeartbeat && !options_.has_heartbeat_consumer) return sdo_abort::kNoObject;
   if (const auto a = lookup(index, sub, info); a != 0) return a;
   size = info.size;
   auto pdo_comm = [&](const PdoConfig& p) -> std::uint32_t {
@@ -528,8 +656,28 @@ std::uint32_t Cia402Drive::read_object(std::uint16_t index, std::uint8_t sub, st
     case kErrorRegister:
       value = error_register_;
       break;
+    case kIdentity: {
+      const std::uint32_t identity[] = {4, options_.vendor_id, options_.product_code,
+                                        options_.revision, options_.serial};
+      value = identity[sub];
+      break;
+    }
+    case kDeviceName:
+    case kHardwareVersion:
+    case kSoftwareVersion: {
+      // Expedited access to a string: its first bytes (on_sdo serves the whole of it).
+      const std::string_view text = string_object(index);
+      value = 0;
+      size = static_cast<std::uint8_t>(std::min<std::size_t>(4, text.size()));
+      for (std::size_t k = 0; k < size; ++k)
+        value |= static_cast<std::uint32_t>(static_cast<std::uint8_t>(text[k])) << (8 * k);
+      break;
+    }
     case kProducerHeartbeat:
       value = heartbeat_ms_;
+      break;
+    case kConsumerHeartbeat:
+      value = sub == 0 ? 1 : consumer_;
       break;
     case kErrorCode:
       value = error_code_;
@@ -590,8 +738,17 @@ std::uint32_t Cia402Drive::read_object(std::uint16_t index, std::uint8_t sub, st
 std::uint32_t Cia402Drive::write_object(std::uint16_t index, std::uint8_t sub, std::uint32_t value,
                                         std::uint8_t size) noexcept {
   ObjectInfo info;
+  if (index == kInterpolationPeriod && !options_.has_interpolation_period)
+    return sdo_abort::kNoObject;
+  if (index == kConsumerHeartbeat && !options_.has_heartbeat_consumer) return sdo_abort::kNoObject;
   if (const auto a = lookup(index, sub, info); a != 0) return a;
   if (!info.writable) return sdo_abort::kReadOnly;
+  if (index == kConsumerHeartbeat) {
+    if (size != 0 && size != 4) return sdo_abort::kLengthMismatch;
+    consumer_ = value;
+    consumer_armed_ = false;
+    return 0;
+  }
   if (size == 0) size = info.size;
   if (size > info.size) return sdo_abort::kLengthTooHigh;
   if (size < info.size) return sdo_abort::kLengthTooLow;
@@ -671,7 +828,8 @@ std::uint32_t Cia402Drive::write_pdo_object(PdoConfig& pdo, bool receive, bool m
     unsigned bits = 0;
     for (std::size_t i = 0; i < value; ++i) {
       const PdoEntry& e = pdo.entries[i];
-      if (mappable_size(e.index, e.subindex, receive) * 8u != e.bits || e.bits == 0) {
+      if (mappable_size(e.index, e.subindex, receive) * 8u != e.bits || e.bits == 0 ||
+          (e.index == kFollowingError && !options_.following_error_mappable)) {
         return sdo_abort::kCannotMap;
       }
       bits += e.bits;
@@ -684,6 +842,7 @@ std::uint32_t Cia402Drive::write_pdo_object(PdoConfig& pdo, bool receive, bool m
   const PdoEntry e = PdoEntry::from_mapping_value(value);
   const std::uint8_t bytes = mappable_size(e.index, e.subindex, receive);
   if (bytes == 0 || bytes * 8u != e.bits) return sdo_abort::kCannotMap;
+  if (e.index == kFollowingError && !options_.following_error_mappable) return sdo_abort::kCannotMap;
   pdo.entries[sub - 1u] = e;
   return 0;
 }

@@ -191,6 +191,29 @@ TEST(Cia402MasterBringUp, FailsWithATimeoutOnADriveThatNeverAnswers) {
   EXPECT_TRUE(contains(e, "no boot-up message within 2000 ms")) << e;
 }
 
+// Issue 12: a drive that answers SDOs in 60 ms while the master resends after 50 ms. Each
+// request goes out twice and is answered twice (`605#2B1710...` x2, `585#601710...` x2); the
+// second answer arrives while the next transfer is pending. The master used to acknowledge()
+// between steps, which forgot the owed answer: "SDO read 0x6061:00 answered for another
+// object 0x1017:00" (or an earlier step), and the bring-up failed.
+TEST(Cia402MasterBringUp, ALateAnswerToAResentSdoRequestIsNotTakenForTheNextOne) {
+  Cia402MasterOptions o;
+  o.sdo = {50ms, 2};
+  Harness h(o, axes_for({5}));
+  h.sdo_reply_delay = 60ms;
+  h.record = true;
+  ASSERT_TRUE(h.bring_up()) << h.master.bring_up_error(0);
+  // The sequence of the issue's candump happened: the 0x1017 write twice, two answers.
+  int requests = 0, answers = 0;
+  for (const auto& f : h.bus_log) {
+    if (f.id == 0x605 && f.data[0] == 0x2B && f.data[1] == 0x17 && f.data[2] == 0x10) ++requests;
+    if (f.id == 0x585 && f.data[0] == 0x60 && f.data[1] == 0x17 && f.data[2] == 0x10) ++answers;
+  }
+  EXPECT_EQ(requests, 2);
+  EXPECT_EQ(answers, 2);
+  EXPECT_GE(h.master.sdo(0).stray_replies(), 4u);
+}
+
 TEST(Cia402MasterBringUp, CanStartWithEnterPreOperationalInsteadOfAReset) {
   Cia402MasterOptions o;
   o.reset_communication = false;
@@ -211,7 +234,7 @@ TEST(Cia402MasterBringUp, NamesTheSdoStepWhenTheDriveStaysSilent) {
   h.dead.insert(5);
   ASSERT_FALSE(h.bring_up());
   const std::string e = h.master.bring_up_error(0);
-  EXPECT_TRUE(contains(e, "node 5: step 'SDO write 0x6060:00")) << e;
+  EXPECT_TRUE(contains(e, "node 5: step 'SDO read 0x1000:00 (device type: profile 402)'")) << e;
   EXPECT_TRUE(contains(e, "timed out")) << e;
 }
 
@@ -253,7 +276,7 @@ TEST(Cia402MasterBringUp, FailsWhenTheDriveDoesNotSwitchOn) {
   ASSERT_FALSE(h.bring_up());
   const std::string e = h.master.bring_up_error(0);
   EXPECT_TRUE(contains(e, "controlword 0x06 (shutdown)")) << e;
-  EXPECT_TRUE(contains(e, "did not reach 'ready to switch on' within 500 ms")) << e;
+  EXPECT_TRUE(contains(e, "did not reach 'ready to switch on' within 1000 ms")) << e;
   EXPECT_TRUE(contains(e, "statusword 0x0240: switch on disabled")) << e;
 }
 
@@ -791,6 +814,221 @@ TEST(Cia402MasterHost, RunsTwoBusesIndependently) {
   a.master.on_bus_off(a.now);
   EXPECT_EQ(a.master.axis(0).phase, AxisPhase::stopped);
   EXPECT_TRUE(b.master.axis(0).enabled());
+}
+
+
+std::vector<std::uint16_t> controlwords(const std::vector<CanFrame>& log, std::uint32_t rpdo) {
+  std::vector<std::uint16_t> v;
+  for (const auto& f : log) {
+    if (f.id != rpdo) continue;
+    const auto cw = static_cast<std::uint16_t>(f.data[0] | f.data[1] << 8);
+    if (v.empty() || v.back() != cw) v.push_back(cw);
+  }
+  return v;
+}
+
+// Issue 12 item 4: the end of a run leaves the drive de-energized, not in quick stop active.
+TEST(Cia402MasterShutdown, TheOrderlyEndHaltsDisablesOperationAndShutsDown) {
+  Harness h({1, 2});
+  ASSERT_TRUE(h.bring_up());
+  h.events();
+  h.record = true;
+  for (std::size_t i = 0; i < 2; ++i) h.master.shut_down(i, h.now);
+  ASSERT_TRUE(h.run_until([&] { return h.master.all_off(); }));
+  for (std::size_t i = 0; i < 2; ++i) {
+    EXPECT_EQ(h.drive(i).state(), Cia402State::ready_to_switch_on);
+    EXPECT_EQ(h.master.axis(i).phase, AxisPhase::off);
+    EXPECT_FALSE(h.master.shutdown_incomplete(i));
+  }
+  EXPECT_EQ(controlwords(h.bus_log, 0x201), (std::vector<std::uint16_t>{0x010F, 0x0007, 0x0006}));
+  EXPECT_TRUE(h.events().empty());  // an orderly end is no event
+}
+
+TEST(Cia402MasterShutdown, AfterAFaultQuickStopThenDisableVoltage) {
+  Harness h({1, 2});
+  ASSERT_TRUE(h.bring_up());
+  h.record = true;
+  h.drive(1).raise_fault(0x2310, h.now, h.drive_out);
+  h.run(5);
+  EXPECT_EQ(h.master.axis(1).phase, AxisPhase::stopped);
+  for (std::size_t i = 0; i < 2; ++i) h.master.disable(i, h.now);
+  ASSERT_TRUE(h.run_until([&] { return h.master.all_off(); }));
+  EXPECT_EQ(h.drive(0).state(), Cia402State::switch_on_disabled);
+  EXPECT_EQ(h.drive(1).state(), Cia402State::fault);  // its power stage is off already
+  EXPECT_EQ(controlwords(h.bus_log, 0x201), (std::vector<std::uint16_t>{0x000F, 0x0002, 0x0000}));
+}
+
+TEST(Cia402MasterShutdown, ADriveThatIgnoresTheStepsEndsWithDisableVoltageAndIsReported) {
+  Harness h({1});
+  ASSERT_TRUE(h.bring_up());
+  h.to_drive_filter = [](CanFrame& f) { return f.id != 0x201; };  // RPDO1s lost from now on
+  h.master.shut_down(0, h.now);
+  ASSERT_TRUE(h.run_until([&] { return h.master.all_off(); }, 10000));
+  EXPECT_TRUE(h.master.shutdown_incomplete(0));
+  EXPECT_EQ(h.master.axis(0).phase, AxisPhase::off);
+}
+
+TEST(Cia402MasterShutdown, AnAxisThatNeverGotPastConfigurationIsOffAtOnce) {
+  Harness h({1, 5});
+  h.dead.insert(5);
+  h.power_on();
+  h.master.bring_up_all(h.now);
+  h.run(5);
+  h.master.disable(1, h.now);
+  EXPECT_EQ(h.master.axis(1).phase, AxisPhase::off);
+}
+
+TEST(Cia402MasterTimeouts, AnAxisCanWaitLongerForOperationEnabled) {
+  Cia402MasterOptions o;
+  auto axes = axes_for({1});
+  axes[0].timeouts = Cia402Timeouts{};
+  axes[0].timeouts->enable_operation = 5s;
+  Harness h(o, axes);
+  EXPECT_EQ(h.master.timeouts(0).enable_operation, 5s);
+  EXPECT_EQ(Cia402MasterOptions{}.timeouts.enable_operation, 2s);
+  std::string error;
+  axes[0].timeouts->halt = 0s;
+  EXPECT_FALSE(Cia402Master::validate(o, axes, &error));
+  EXPECT_EQ(error, "axis node 1: timeouts.halt must be positive, got 0 ns");
+}
+
+// ---- drives that are not the host's own (issue 12 item 5) ----
+
+std::vector<Cia402AxisConfig> mapped_axes(std::initializer_list<std::uint8_t> nodes) {
+  auto v = axes_for(nodes);
+  for (auto& a : v) a.mapping = PdoMapping::default_for(a.node);
+  return v;
+}
+
+TEST(Cia402MasterDrives, MapsTheDrivesPdosFromTheCia402DefaultMapping) {
+  Harness h(Cia402MasterOptions{}, mapped_axes({3}),
+            [](Cia402DriveOptions& d) { d.cia402_default_mapping = true; });
+  ASSERT_TRUE(h.bring_up()) << h.master.bring_up_error(0);
+  EXPECT_EQ(h.drive(0).mapping(), PdoMapping::default_for(3));
+  h.run(20);
+  EXPECT_TRUE(h.master.axis(0).enabled());
+  EXPECT_GT(h.master.axis(0).tpdo2_received, 0u);
+}
+
+TEST(Cia402MasterDrives, WithoutItsOwnMappingTheCia402DefaultIsAWrongLengthTpdo) {
+  // What the host did before it configured PDOs: "PDO COB-ID 0x183 with 2 bytes, mapping has 6".
+  Harness h({3}, [](Cia402DriveOptions& d) { d.cia402_default_mapping = true; });
+  EXPECT_FALSE(h.bring_up());
+}
+
+TEST(Cia402MasterDrives, SkipsAMissing60C2WithAWarning) {
+  Harness h(Cia402MasterOptions{}, mapped_axes({3}),
+            [](Cia402DriveOptions& d) { d.has_interpolation_period = false; });
+  ASSERT_TRUE(h.bring_up()) << h.master.bring_up_error(0);
+  int skipped = 0;
+  for (const auto& e : h.events()) {
+    if (e.kind != Cia402EventKind::configuration_skipped) continue;
+    ++skipped;
+    EXPECT_TRUE(contains(describe(e), "optional object 0x60C2:0")) << describe(e);
+    EXPECT_TRUE(contains(describe(e), "abort 0x06020000")) << describe(e);
+  }
+  EXPECT_EQ(skipped, 2);
+}
+
+TEST(Cia402MasterDrives, RunsWithoutTpdo2WhenTheFollowingErrorCannotBeMapped) {
+  Harness h(Cia402MasterOptions{}, mapped_axes({3}),
+            [](Cia402DriveOptions& d) { d.following_error_mappable = false; });
+  ASSERT_TRUE(h.bring_up()) << h.master.bring_up_error(0);
+  const auto events = h.events();
+  ASSERT_TRUE(Harness::has(events, Cia402EventKind::configuration_skipped));
+  h.run(20);
+  EXPECT_TRUE(h.master.axis(0).enabled());
+  EXPECT_EQ(h.master.axis(0).tpdo2_received, 0u);
+  EXPECT_FALSE(h.drive(0).mapping().tpdo2.enabled);
+  EXPECT_EQ(h.master.stats().unknown_cob_ids, 0u);
+}
+
+TEST(Cia402MasterDrives, WaitsForADriveThatNeeds800msToEnable) {
+  Harness h({3}, [](Cia402DriveOptions& d) { d.enable_delay = 800ms; });
+  const auto start = h.now;
+  ASSERT_TRUE(h.bring_up()) << h.master.bring_up_error(0);
+  EXPECT_GE(h.now - start, 800ms);
+}
+
+TEST(Cia402MasterDrives, GivesUpOnEnableAfterTheAxissTimeout) {
+  auto axes = axes_for({3});
+  axes[0].timeouts = Cia402Timeouts{};
+  axes[0].timeouts->enable_operation = 500ms;
+  Harness h(Cia402MasterOptions{}, axes, [](Cia402DriveOptions& d) { d.enable_delay = 800ms; });
+  ASSERT_FALSE(h.bring_up());
+  EXPECT_TRUE(contains(h.master.bring_up_error(0), "within 500 ms")) << h.master.bring_up_error(0);
+}
+
+TEST(Cia402MasterDrives, BringsUpADriveThatAnswersSdosIn150ms) {
+  Harness h(Cia402MasterOptions{}, mapped_axes({3}), [](Cia402DriveOptions& d) {
+    d.sdo_latency = 150ms;
+    d.cia402_default_mapping = true;
+  });
+  ASSERT_TRUE(h.bring_up()) << h.master.bring_up_error(0);
+  EXPECT_EQ(h.master.sdo(0).result().attempts, 1u);  // no resend at the 500 ms default
+}
+
+TEST(Cia402MasterDrives, RefusesADriveWithAnotherProfile) {
+  Harness h({3}, [](Cia402DriveOptions& d) { d.device_type = 0x00000191; });
+  ASSERT_FALSE(h.bring_up());
+  const std::string e = h.master.bring_up_error(0);
+  EXPECT_TRUE(contains(e, "SDO read 0x1000:00 (device type: profile 402)': the drive has 0x191, "
+                          "expected 0x192 (mask 0xFFFF): not a CiA 402 drive"))
+      << e;
+}
+
+TEST(Cia402MasterDrives, ChecksTheIdentityWhenConfigured) {
+  auto axes = axes_for({3});
+  axes[0].vendor_id = 0x1234;
+  Harness ok(Cia402MasterOptions{}, axes, [](Cia402DriveOptions& d) { d.vendor_id = 0x1234; });
+  EXPECT_TRUE(ok.bring_up()) << ok.master.bring_up_error(0);
+  Harness wrong(Cia402MasterOptions{}, axes, [](Cia402DriveOptions& d) { d.vendor_id = 0x99; });
+  EXPECT_FALSE(wrong.bring_up());
+  EXPECT_TRUE(contains(wrong.master.bring_up_error(0), "0x1018:01 (identity: vendor-ID)"));
+}
+
+// ---- the host's heartbeat (issue 12 item 2) ----
+
+TEST(Cia402MasterHeartbeat, ProducesTheHostsHeartbeatAndSetsTheDrivesConsumer) {
+  Cia402MasterOptions o;
+  o.host_node_id = 0x7F;
+  Harness h(o, axes_for({3}));
+  h.record = true;
+  ASSERT_TRUE(h.bring_up()) << h.master.bring_up_error(0);
+  EXPECT_EQ(h.drive(0).heartbeat_consumer(), 0x7F012Cu);  // node 0x7F, 300 ms
+  h.run(300);
+  int beats = 0;
+  for (const auto& f : h.bus_log)
+    if (f.id == 0x77F && f.len == 1 && f.data[0] == 0x05) ++beats;
+  EXPECT_GE(beats, 3);
+}
+
+TEST(Cia402MasterHeartbeat, ADriveWhoseHostFallsSilentFaults) {
+  Cia402MasterOptions o;
+  o.host_node_id = 0x7F;
+  Harness h(o, axes_for({3}));
+  ASSERT_TRUE(h.bring_up());
+  h.run(200);
+  h.to_drive_filter = [](CanFrame& f) { return f.id != 0x77F; };  // the host's heartbeat lost
+  h.run(400);
+  EXPECT_EQ(h.drive(0).state(), Cia402State::fault);
+  EXPECT_EQ(h.drive(0).error_code(), 0x8130);
+}
+
+TEST(Cia402MasterHeartbeat, SkipsTheConsumerOnADriveWithout1016) {
+  Cia402MasterOptions o;
+  o.host_node_id = 0x7F;
+  Harness h(o, axes_for({3}), [](Cia402DriveOptions& d) { d.has_heartbeat_consumer = false; });
+  ASSERT_TRUE(h.bring_up()) << h.master.bring_up_error(0);
+  EXPECT_TRUE(Harness::has(h.events(), Cia402EventKind::configuration_skipped));
+}
+
+TEST(Cia402MasterHeartbeat, RefusesAHostNodeIdThatADriveHas) {
+  Cia402MasterOptions o;
+  o.host_node_id = 3;
+  std::string error;
+  EXPECT_FALSE(Cia402Master::validate(o, axes_for({3}), &error));
+  EXPECT_NE(error.find("heartbeat COB-ID 0x703 is already used"), std::string::npos) << error;
 }
 
 }  // namespace

@@ -1,3 +1,6 @@
+#include <chrono>
+#include <filesystem>
+#include <fstream>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -37,6 +40,71 @@ TEST(HostConfig, TakesOutTheHostPartAndPassesTheRest) {
   EXPECT_DOUBLE_EQ(c.axes[0].counts_per_unit, 100.0);
   EXPECT_EQ(c.plugin_config_json.find("host"), std::string::npos);
   EXPECT_NE(c.plugin_config_json.find("ring_capacity"), std::string::npos);
+}
+
+TEST(HostConfig, TakesEachAxissDriveSettingsOutOfThePluginsPart) {
+  const HostConfig c = parse_host_config(
+      R"({"host":{"end_nmt":"pre_operational"},"axes":[{"node_id":3,"drive":{"sdo_timeout_s":0.3,"sdo_retries":1,)"
+      R"("timeouts_s":{"enable_operation":3.5}}},{"node_id":4}]})");
+  ASSERT_EQ(c.axes.size(), 2u);
+  ASSERT_TRUE(c.axes[0].sdo.has_value());
+  EXPECT_EQ(c.axes[0].sdo->timeout, std::chrono::milliseconds(300));
+  EXPECT_EQ(c.axes[0].sdo->retries, 1u);
+  ASSERT_TRUE(c.axes[0].timeouts.has_value());
+  EXPECT_EQ(c.axes[0].timeouts->enable_operation, std::chrono::milliseconds(3500));
+  EXPECT_EQ(c.axes[0].timeouts->boot, can_io::Cia402Timeouts{}.boot);
+  EXPECT_FALSE(c.axes[1].sdo.has_value());
+  EXPECT_FALSE(c.axes[1].timeouts.has_value());
+  EXPECT_EQ(c.end_nmt, EndNmt::pre_operational);
+  EXPECT_EQ(c.plugin_config_json.find("drive"), std::string::npos);
+}
+
+// Issue 12 item 1: "eds" relative to the configuration file.
+TEST(HostConfig, LoadsEachAxissEdsRelativeToTheConfigurationFile) {
+  const auto dir = std::filesystem::temp_directory_path() / "autoshaper_config_eds_test";
+  std::filesystem::create_directories(dir / "drives");
+  std::filesystem::copy_file(AUTOSHAPER_VIRTUAL_AXIS_EDS, dir / "drives" / "va.eds",
+                             std::filesystem::copy_options::overwrite_existing);
+  {
+    std::ofstream(dir / "host.json")
+        << R"({"axes":[{"node_id":2,"drive":{"eds":"drives/va.eds","vendor_id":0}}]})";
+    std::ofstream(dir / "bad.eds") << "[1000]\nParameterName=Device type\nDataType=0x0007\nAccessType=rx\n";
+    std::ofstream(dir / "bad.json") << R"({"axes":[{"node_id":2,"drive":{"eds":"bad.eds"}}]})";
+  }
+  const HostConfig c = load_host_config((dir / "host.json").string());
+  ASSERT_TRUE(c.axes[0].eds.has_value());
+  EXPECT_NE(c.axes[0].eds->find(0x1018, 2), nullptr);
+  EXPECT_TRUE(c.axes[0].eds->find(0x60F4, 0)->pdo_mappable);
+  EXPECT_EQ(c.axes[0].vendor_id, 0u);
+  try {
+    load_host_config((dir / "bad.json").string());
+    ADD_FAILURE() << "a bad EDS was accepted";
+  } catch (const HostError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("axes[0].drive.eds: "), std::string::npos) << m;
+    EXPECT_NE(m.find("bad.eds:4: [1000] AccessType: 'rx'"), std::string::npos) << m;
+  }
+  std::filesystem::remove_all(dir);
+}
+
+TEST(HostConfig, DefaultTimeoutsSuitRealDrives) {
+  const can_io::Cia402Timeouts t;
+  std::string error;
+  EXPECT_TRUE(t.is_valid(&error)) << error;
+  EXPECT_GE(t.enable_operation, std::chrono::seconds(2));
+  EXPECT_GE(can_io::SdoClientOptions{}.timeout, std::chrono::milliseconds(200));
+}
+
+TEST(HostConfig, BadDriveSettingsAreRefusedNamingTheField) {
+  EXPECT_EQ(config_error(R"({"axes":[{"node_id":1,"drive":{"sdo_timeout_s":-1}}]})"),
+            "config: axes[0].drive.sdo_timeout_s: must be > 0, got -1");
+  EXPECT_EQ(config_error(R"({"axes":[{"node_id":1,"drive":{"timeouts_s":{"enable":2}}}]})").rfind(
+                "config: axes[0].drive.timeouts_s.enable: unknown field", 0),
+            0u);
+  EXPECT_EQ(config_error(R"({"axes":[{"node_id":1,"drive":{"sdo_retries":11}}]})"),
+            "config: axes[0].drive.sdo_retries: must be in [0, 10], got 11");
+  EXPECT_EQ(config_error(R"({"host":{"end_nmt":"off"},"axes":[{"node_id":1}]})"),
+            "config: host.end_nmt: must be \"stop\", \"pre_operational\" or \"none\", got \"off\"");
 }
 
 TEST(HostConfig, CorruptOrHostileConfigurationsAreRefusedWithReasons) {

@@ -15,6 +15,21 @@ std::vector<can_io::Cia402AxisConfig> master_axes(const HostConfig& c) {
     can_io::Cia402AxisConfig ac;
     ac.node = a.node_id;
     ac.heartbeat_producer_ms = c.heartbeat_ms;
+    ac.sdo = a.sdo;
+    ac.timeouts = a.timeouts;
+    // Written by SDO in pre-operational, after NMT reset communication (which restores the
+    // drive's own defaults, e.g. the CiA 402 TPDO1 = statusword alone), before NMT start.
+    ac.mapping = can_io::PdoMapping::default_for(a.node_id);
+    ac.vendor_id = a.vendor_id;
+    ac.product_code = a.product_code;
+    if (a.eds) {
+      ac.interpolation_period = a.eds->find(0x60C2, 1) != nullptr;
+      const can_io::EdsEntry* fe = a.eds->find(0x60F4, 0);
+      if (!fe || !fe->pdo_mappable) {  // TPDO2 carries only the following error: off
+        ac.mapping->tpdo2.enabled = false;
+        ac.mapping->tpdo2.count = 0;
+      }
+    }
     axes.push_back(ac);
   }
   return axes;
@@ -27,6 +42,9 @@ can_io::Cia402MasterOptions master_options(const HostConfig& c) {
   o.sample_offset = std::chrono::nanoseconds(std::llround(c.sample_offset_s * 1e9));
   o.max_reply_latency = std::chrono::nanoseconds(std::llround(c.max_reply_latency_s * 1e9));
   o.position_queue_capacity = AUTOSHAPER_MAX_MEASUREMENTS_PER_CYCLE;
+  o.host_node_id = c.host_node_id;
+  o.host_heartbeat_ms = c.host_heartbeat_ms;
+  o.host_heartbeat_timeout_ms = c.host_heartbeat_timeout_ms;
   return o;
 }
 

@@ -11,6 +11,11 @@ namespace autoshaper::can_io {
 namespace cia402 {
 inline constexpr std::uint16_t kDeviceType = 0x1000;
 inline constexpr std::uint16_t kErrorRegister = 0x1001;
+inline constexpr std::uint16_t kDeviceName = 0x1008;       // VISIBLE_STRING, constant
+inline constexpr std::uint16_t kHardwareVersion = 0x1009;  // VISIBLE_STRING, constant
+inline constexpr std::uint16_t kSoftwareVersion = 0x100A;  // VISIBLE_STRING, constant
+inline constexpr std::uint16_t kIdentity = 0x1018;  // vendor, product, revision, serial (u32)
+inline constexpr std::uint16_t kConsumerHeartbeat = 0x1016;  // sub 1: node << 16 | ms
 inline constexpr std::uint16_t kProducerHeartbeat = 0x1017;
 inline constexpr std::uint16_t kRpdo1Communication = 0x1400;
 inline constexpr std::uint16_t kRpdo1Mapping = 0x1600;
@@ -38,6 +43,7 @@ inline constexpr std::uint16_t kCwShutdown = 0x0006;
 inline constexpr std::uint16_t kCwSwitchOn = 0x0007;
 inline constexpr std::uint16_t kCwEnableOperation = 0x000F;
 inline constexpr std::uint16_t kCwFaultReset = 0x0080;
+inline constexpr std::uint16_t kCwHalt = 0x0100;  // bit 8: halt (stop on the profile's halt option)
 
 // Statusword bits beyond the state pattern.
 inline constexpr std::uint16_t kSwFault = 0x0008;

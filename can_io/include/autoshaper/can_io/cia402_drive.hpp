@@ -9,9 +9,12 @@
 // drive is operation enabled (or quick-stopping).
 #pragma once
 
+#include <array>
 #include <chrono>
 #include <cstdint>
 #include <functional>
+#include <string>
+#include <string_view>
 
 #include "autoshaper/can_io/canopen.hpp"
 #include "autoshaper/can_io/cia402.hpp"
@@ -33,8 +36,32 @@ struct Cia402DriveOptions {
   std::uint16_t default_heartbeat_ms = 0;
   // 0x1000: profile 402, servo drive.
   std::uint32_t device_type = 0x00020192;
+  // 0x1018 (mandatory in CiA 301): vendor-ID, product code, revision, serial number.
+  std::uint32_t vendor_id = 0;
+  std::uint32_t product_code = 0;
+  std::uint32_t revision = 0;
+  std::uint32_t serial = 0;
+  // 0x1008, 0x1009, 0x100A (read by segmented upload when longer than 4 bytes; at most
+  // kSdoMaxBytes of the client, 256).
+  std::string device_name = "autoshaper virtual axis";
+  std::string hardware_version = "simulated";
+  std::string software_version = "autoshaper 0.1";
   // false: 0x6061 does not follow 0x6060, as a drive that refuses the mode (for tests).
   bool confirm_mode = true;
+  // Variants of real drives (issue 12):
+  // The CiA 402 default mapping after reset communication (RPDO1 = controlword, TPDO1 =
+  // statusword alone) instead of the host's layout (PdoMapping::default_for).
+  bool cia402_default_mapping = false;
+  // Every SDO reply goes out this long after the request (released by poll()).
+  std::chrono::nanoseconds sdo_latency{0};
+  // Switched on -> operation enabled takes this long (brake release, commutation).
+  std::chrono::nanoseconds enable_delay{0};
+  // false: 0x60C2 does not exist (abort 0x06020000).
+  bool has_interpolation_period = true;
+  // false: 0x60F4 cannot be mapped into a PDO (abort 0x06040041).
+  bool following_error_mappable = true;
+  // false: no 0x1016 (a drive that cannot watch the host's heartbeat).
+  bool has_heartbeat_consumer = true;
   // Following error window (0x6065): |set-point - actual| above it while enabled faults the
   // drive with EMCY 0x8611 (0: no monitoring).
   std::uint32_t following_error_window_counts = 0;
@@ -84,6 +111,8 @@ class Cia402Drive {
                                      static_cast<std::uint32_t>(position_));
   }
   std::uint16_t heartbeat_ms() const { return heartbeat_ms_; }
+  // 0x1016:01: the node watched (0: none) and its timeout.
+  std::uint32_t heartbeat_consumer() const { return consumer_; }
   InterpolationPeriod interpolation_period() const { return interpolation_; }
   const PdoMapping& mapping() const { return mapping_; }
   std::uint16_t error_code() const { return error_code_; }
@@ -92,6 +121,8 @@ class Cia402Drive {
   // Object dictionary access as the SDO server does it. Return 0 or an SDO abort code.
   std::uint32_t read_object(std::uint16_t index, std::uint8_t sub, std::uint32_t& value,
                             std::uint8_t& size) const noexcept;
+  // 0x1008 / 0x1009 / 0x100A, empty for other indices.
+  std::string_view string_object(std::uint16_t index) const noexcept;
   // `size` 0: not indicated (the object's size is taken).
   std::uint32_t write_object(std::uint16_t index, std::uint8_t sub, std::uint32_t value,
                              std::uint8_t size) noexcept;
@@ -102,6 +133,16 @@ class Cia402Drive {
   void boot(std::chrono::nanoseconds now, FrameSink& out) noexcept;
   void on_nmt(const CanFrame& f, std::chrono::nanoseconds now, FrameSink& out) noexcept;
   void on_sdo(const CanFrame& f, FrameSink& out) noexcept;
+  // A segmented upload in progress (one at a time, CiA 301 7.2.4.3.3).
+  void on_upload_segment(const SdoMessage& m, FrameSink& out) noexcept;
+  struct Upload {
+    bool active = false;
+    std::uint16_t index = 0;
+    std::string_view bytes;
+    std::size_t sent = 0;
+    bool toggle = false;
+  };
+  Upload upload_{};
   void on_sync(std::chrono::nanoseconds now, FrameSink& out) noexcept;
   void on_rpdo(const CanFrame& f, FrameSink& out) noexcept;
   void apply_controlword(std::uint16_t cw) noexcept;
@@ -110,6 +151,22 @@ class Cia402Drive {
   std::uint32_t write_pdo_object(PdoConfig& pdo, bool receive, bool mapping_object,
                                  std::uint8_t sub, std::uint32_t value) noexcept;
   void send_emcy(std::uint16_t code, std::uint8_t reg, FrameSink& out) noexcept;
+  void send_sdo(const CanFrame& f, FrameSink& out) noexcept;
+  void finish_enable() noexcept;
+  // Delayed SDO replies (sdo_latency): a small fixed queue, oldest first.
+  struct DelayedSdo {
+    std::chrono::nanoseconds due{0};
+    CanFrame frame{};
+  };
+  std::array<DelayedSdo, 8> sdo_delayed_{};
+  std::size_t sdo_delayed_count_ = 0;
+  // Heartbeat consumer (0x1016:01): armed by the first heartbeat of the watched node; a
+  // timeout is a fault (EMCY 0x8130), as CiA 301 / 402 have it.
+  std::uint32_t consumer_ = 0;
+  bool consumer_armed_ = false;
+  std::chrono::nanoseconds consumer_seen_{0};
+  bool enable_pending_ = false;  // enable operation asked for, enable_delay not over yet
+  std::chrono::nanoseconds enable_asked_{0};
 
   Cia402DriveOptions options_;
   Cia402Plant plant_;

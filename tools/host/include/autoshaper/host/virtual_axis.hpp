@@ -25,6 +25,9 @@ struct VirtualAxisOptions {
   sim::PlantOptions plant;            // in user units; the cycle is the plant's step
   sim::EncoderOptions encoder;        // counts_per_unit also converts the target
   std::vector<sim::FrequencyDrift> drifts;  // "at move" counts moves from the target stream
+  // The drive's own options (variants of real drives: CiA 402 default mapping, slow SDO,
+  // slow enable, no 0x60C2...); node and initial position are taken from the fields above.
+  can_io::Cia402DriveOptions drive;
   // Where each move's residual vibration is measured, in seconds after the move's start (the
   // first cycle its target changed): the same instants for a shaped and an unshaped run of one
   // program, so that two runs can be compared move by move (sim/residual.hpp).
@@ -69,6 +72,7 @@ class VirtualAxis {
 
  private:
   std::int32_t step(std::int32_t target_counts);
+  static can_io::Cia402DriveOptions drive_options(const VirtualAxisOptions& o);
   double advance(double target, std::chrono::nanoseconds since_previous_sync);
   void measure(double target, double response);
 
