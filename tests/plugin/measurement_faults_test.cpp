@@ -150,11 +150,15 @@ INSTANTIATE_TEST_SUITE_P(Cases, MeasurementFaults, ::testing::ValuesIn(fault_cas
 // In auto mode a fault on the first move (the one a shaper is designed from) must not lead to
 // a swap: the window is rejected, nothing is published from it, and the next clean move gives
 // the shaper the clean run had designed from its first move.
+// The ladder: the shortest search's time budget can cut design (c) in one run and not in the
+// other (a slow build, a busy machine), which would make the two runs' shapers differ for a
+// reason that is not the fault.
 TEST(MeasurementFaults, NoShaperIsEverPublishedFromAFaultyWindow) {
+  const char* ladder = R"({"axes": [{"node_id": 1, "redesign": {"search": "ladder"}}]})";
   for (const FaultCase& c : fault_cases()) {
     SCOPED_TRACE(c.name);
-    FaultRig clean(kAuto, kOneMode, kNoise);
-    FaultRig bad(kAuto, kOneMode, kNoise);
+    FaultRig clean(ladder, kOneMode, kNoise);
+    FaultRig bad(ladder, kOneMode, kNoise);
     clean.move(kDistance);
     bad.move(kDistance, c.fault);
     EXPECT_EQ(rejected_moves(bad, c.reason), std::set<int>{1});

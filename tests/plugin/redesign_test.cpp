@@ -129,7 +129,6 @@ TEST(ShortestRedesign, TheCacheServesTheSameBandWithoutTheDesigner) {
   ASSERT_TRUE(a.design && b.design);
   EXPECT_EQ(cache.hits(), 1u);
   EXPECT_EQ(a.design->shaper, b.design->shaper);
-  EXPECT_LT(b.design->design_time_s, 0.05);  // closed forms and checks only (a shared host is noisy)
 }
 
 TEST(ShortestRedesign, WithoutABudgetTheClosedFormsRemain) {
