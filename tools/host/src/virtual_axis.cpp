@@ -26,9 +26,8 @@ can_io::Cia402DriveOptions VirtualAxis::drive_options(const VirtualAxisOptions& 
 std::int32_t VirtualAxis::step(std::int32_t target_counts) {
   last_setpoint_ = target_counts;
   const double target = static_cast<double>(target_counts) / options_.encoder.counts_per_unit;
-  const auto period = std::chrono::nanoseconds(std::llround(options_.plant.cycle_period_s * 1e9));
   // The time since the previous SYNC, by bus time (one period when the times say nothing).
-  std::chrono::nanoseconds since = period;
+  std::chrono::nanoseconds since = period();
   if (stepped_ && sync_time_ > last_sync_time_)
     since = std::min<std::chrono::nanoseconds>(sync_time_ - last_sync_time_, std::chrono::seconds(10));
   if (!stepped_ || sync_time_ > last_sync_time_) last_sync_time_ = sync_time_;
@@ -49,7 +48,7 @@ double VirtualAxis::advance(double target, std::chrono::nanoseconds since) {
   // The drive interpolates to each set-point over one period from its SYNC (and holds it when
   // the next SYNC is late); the position it reports belongs to the end of that ramp. SYNCs one
   // period apart (to 1 µs) take the plant's fixed step.
-  const auto period = std::chrono::nanoseconds(std::llround(options_.plant.cycle_period_s * 1e9));
+  const std::chrono::nanoseconds period = this->period();
   const bool regular = std::chrono::abs(since - period) < std::chrono::microseconds(1);
   const double hold_s = std::chrono::duration<double>(std::max(since - period, std::chrono::nanoseconds::zero())).count();
   const double ramp_s = std::chrono::duration<double>(std::min(since, period)).count();
@@ -67,6 +66,10 @@ double VirtualAxis::advance(double target, std::chrono::nanoseconds since) {
   }
   previous_target_ = target;
   return position;
+}
+
+std::chrono::nanoseconds VirtualAxis::period() const {
+  return std::chrono::nanoseconds(std::llround(options_.plant.cycle_period_s * 1e9));
 }
 
 void VirtualAxis::measure(double target, double response) {

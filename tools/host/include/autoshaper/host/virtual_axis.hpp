@@ -75,6 +75,7 @@ class VirtualAxis {
   static can_io::Cia402DriveOptions drive_options(const VirtualAxisOptions& o);
   double advance(double target, std::chrono::nanoseconds since_previous_sync);
   void measure(double target, double response);
+  std::chrono::nanoseconds period() const;  // the plant's cycle
 
   VirtualAxisOptions options_;
   sim::FlexiblePlant plant_;
