@@ -272,6 +272,21 @@ void time_report() {
       if (pass == 0 && d.budget_exhausted) ++exhausted;
     }
   }
+  // The rate of design work on this machine, without a budget (kDesignWorkPerSecond is the
+  // median of it on the reference machine): how a time budget becomes a work budget.
+  std::vector<double> rate;
+  ShortestDesignOptions unlimited;
+  unlimited.time_budget_s = std::numeric_limits<double>::infinity();
+  for (const Case& c : grid()) {
+    const double c0 = thread_cpu_s();
+    const ShortestDesign d = design_shortest_shaper(modes_of(c), unlimited);
+    const double dt = thread_cpu_s() - c0;
+    if (d.work > 0 && dt > 0.0) rate.push_back(static_cast<double>(d.work) / dt);
+  }
+  std::printf("design work rate, no budget, %zu bands: median %.3g units/s (p10 %.3g, p90 %.3g); "
+              "the budget counts %.3g units/s\n",
+              rate.size(), percentile(rate, 0.5), percentile(rate, 0.1), percentile(rate, 0.9),
+              kDesignWorkPerSecond);
   for (int pass = 0; pass < 2; ++pass) {
     std::printf("redesign time (15 ms budget), %zu bands%s: wall p50 %.2f ms, p99 %.2f ms, worst %.2f ms; "
                 "CPU p50 %.2f ms, p99 %.2f ms, worst %.2f ms",

@@ -243,8 +243,12 @@ bool is_scan_peak(const std::vector<double>& v, std::size_t k) {
 // (12): V² = |Σ a_i e^{ωκ_i}|² has the ω-derivatives 2 Re(R̄ R') and 2 (|R'|² + Re(R̄ R''))
 // with R^(k) = Σ a_i κ_i^k e^{ωκ_i}, and on the uniform grid each e^{ωκ_i} is the last one
 // times e^{hκ_i}: no transcendental function per grid point.
+// Work units (NumericalDesignOptions::work_budget) of one transcendental term (exp, cos, sin)
+// beside a multiply-add.
+constexpr std::uint64_t kTranscendentalWork = 10;
+
 std::vector<Peak> find_peaks(const std::vector<double>& t, const std::vector<double>& a,
-                             const ModeConstraint& c) {
+                             const ModeConstraint& c, std::uint64_t* work = nullptr) {
   using Complex = std::complex<double>;
   std::vector<Peak> peaks;
   const double lo = c.frequency_lo_rad_s;
@@ -270,6 +274,7 @@ std::vector<Peak> find_peaks(const std::vector<double>& t, const std::vector<dou
       cr[i] = cur[i].real();
       ci[i] = cur[i].imag();
     }
+    if (work) *work += n * (2 * kTranscendentalWork + static_cast<std::uint64_t>(m));
     for (int j = 0; j < m; ++j) {
       double re = 0.0;
       double im = 0.0;
@@ -297,6 +302,7 @@ std::vector<Peak> find_peaks(const std::vector<double>& t, const std::vector<dou
       double x = lo + h * j;
       double best = 0.0;
       for (int it = 0; it < 40; ++it) {
+        if (work) *work += 3 * kTranscendentalWork * n;
         double r0r = 0.0;
         double r0i = 0.0;
         double r1r = 0.0;
@@ -341,17 +347,20 @@ std::vector<Peak> find_peaks(const std::vector<double>& t, const std::vector<dou
 // by golden-section search. Kept for them so that their results stay as they were (they
 // depend on rounding: a trajectory of hundreds of Ceres steps amplifies it).
 std::vector<Peak> find_peaks_golden(const std::vector<double>& t, const std::vector<double>& a,
-                             const ModeConstraint& c) {
+                             const ModeConstraint& c, std::uint64_t* work = nullptr) {
   std::vector<Peak> peaks;
   const double lo = c.frequency_lo_rad_s;
   const double hi = c.frequency_hi_rad_s;
   const int m = kFineFactor * (c.frequency_samples - 1) + 1;
   const double h = (hi - lo) / (m - 1);
   std::vector<double> v(static_cast<std::size_t>(m));
+  // Work of one direct evaluation of V.
+  const std::uint64_t per_vibration = 3 * kTranscendentalWork * t.size();
   for (double zeta : damping_grid(c)) {
     for (int j = 0; j < m; ++j) {
       v[static_cast<std::size_t>(j)] = vibration(t, a, lo + h * j, zeta);
     }
+    if (work) *work += per_vibration * static_cast<std::uint64_t>(m);
     for (int j = 0; j < m; ++j) {
       const auto k = static_cast<std::size_t>(j);
       if (!is_scan_peak(v, k)) continue;
@@ -368,6 +377,7 @@ std::vector<Peak> find_peaks_golden(const std::vector<double>& t, const std::vec
       double f1 = vibration(t, a, x1, zeta);
       double f2 = vibration(t, a, x2, zeta);
       for (int it = 0; it < 60 && (x3 - x0) > 1e-13 * hi; ++it) {
+        if (work) *work += per_vibration;
         if (f1 < f2) {
           x0 = x1;
           x1 = x2;
@@ -481,6 +491,7 @@ class Designer {
     if (!expired_ && o_.deadline && std::chrono::steady_clock::now() >= *o_.deadline) expired_ = true;
     if (!expired_ && o_.cpu_time_budget_s && thread_cpu_s() - cpu_start_s_ >= *o_.cpu_time_budget_s)
       expired_ = true;
+    if (!expired_ && o_.work_budget && work_ >= *o_.work_budget) expired_ = true;
     return expired_;
   }
 
@@ -550,7 +561,7 @@ class Designer {
     for (const ModeConstraint& c : o_.constraints) {
       if (c.type != ConstraintType::kSpecifiedInsensitivity) continue;
       const double tol = c.vibration_tolerance * (1.0 - kDesignMargin);
-      for (const Peak& p : find_peaks(t, a, c)) {
+      for (const Peak& p : find_peaks(t, a, c, &work_)) {
         out->push_back({p.omega, p.zeta, tol});
         worst = std::max(worst, excess(p.value, tol));
       }
@@ -612,6 +623,7 @@ class Designer {
       ++iterations_;
       gradients(x, peaks, &grad, &value);
       const Eigen::Index np = grad.rows();
+      work_ += static_cast<std::uint64_t>(np) * 3 * kTranscendentalWork * nn * 2;
       const bool upper = std::isfinite(o_.amplitude_upper_bound);
       const Eigen::Index rows = np + 2 + 2 * (n - 1) + (upper ? 2 : 1) * n + 1;
       Eigen::MatrixXd cm = Eigen::MatrixXd::Zero(rows, mv);
@@ -654,6 +666,7 @@ class Designer {
       Eigen::VectorXd c = Eigen::VectorXd::Zero(mv);
       c.head(n - 1).setOnes();
       c[m] = kElasticPenalty;
+      work_ += static_cast<std::uint64_t>(rows * mv * mv);  // the QP's active-set steps
       const internal::QpResult qp = internal::solve_small_qp(hess, c, cm, d);
       if (!qp.ok) break;
       const Eigen::VectorXd step = qp.p.head(m);
@@ -802,7 +815,7 @@ class Designer {
       for (const ModeConstraint& c : o_.constraints) {
         if (c.type != ConstraintType::kSpecifiedInsensitivity) continue;
         const double tol = c.vibration_tolerance * (1.0 - kDesignMargin);
-        for (const Peak& p : find_peaks_golden(t, x.amps, c)) {
+        for (const Peak& p : find_peaks_golden(t, x.amps, c, &work_)) {
           const double g = excess(p.value, tol);
           if (g < -1e-2) continue;  // far from active: no need to watch it
           const bool known = std::any_of(
@@ -836,9 +849,11 @@ class Designer {
     // A feasible problem drives the cost to zero, fast; an infeasible one stalls at a positive
     // cost. A loose relative function tolerance stops the latter early and not the former.
     so.function_tolerance = kFeasibilityFunctionTolerance;
+    limit_iterations(&so, spec, n);
     ceres::Solve(so, &problem, &summary);
     iterations_ += summary.num_successful_steps + summary.num_unsuccessful_steps;
     ++outer_iterations_;
+    count_ceres_work(summary, spec, n);
     const std::vector<double> t = times_from(x.delta, t_ref_s_);
     std::vector<double> eq(neq);
     std::vector<double> in(nin);
@@ -861,6 +876,31 @@ class Designer {
         problem->SetParameterUpperBound(x->amps.data(), i, o_.amplitude_upper_bound);
       }
     }
+  }
+
+  // Work of one evaluation of a residual block over `spec` with n impulses: 3 units a term, in
+  // Jets of dimension 2n - 1 for a Jacobian (measured with bench_shortest_design: at this weight
+  // the Ceres strategies and SQP do the same work per CPU second, within 30 %).
+  static std::uint64_t ceres_evaluation_work(const ConstraintSpec& spec, int n, bool jacobian) {
+    const auto terms = static_cast<std::uint64_t>(spec.equality_count() + spec.inequality_count()) *
+                       static_cast<std::uint64_t>(n);
+    return terms * 3 * (jacobian ? static_cast<std::uint64_t>(2 * n) : 1);
+  }
+  void count_ceres_work(const ceres::Solver::Summary& summary, const ConstraintSpec& spec, int n) {
+    work_ += static_cast<std::uint64_t>(std::max(summary.num_residual_evaluations, 0)) *
+                 ceres_evaluation_work(spec, n, false) +
+             static_cast<std::uint64_t>(std::max(summary.num_jacobian_evaluations, 0)) *
+                 ceres_evaluation_work(spec, n, true);
+  }
+  // Ceres' iteration limit within what is left of the work budget (an iteration costs about
+  // a Jacobian and a residual evaluation).
+  void limit_iterations(ceres::Solver::Options* so, const ConstraintSpec& spec, int n) const {
+    if (!o_.work_budget) return;
+    const std::uint64_t left = *o_.work_budget > work_ ? *o_.work_budget - work_ : 0;
+    const std::uint64_t per = ceres_evaluation_work(spec, n, true) + ceres_evaluation_work(spec, n, false);
+    so->max_num_iterations = static_cast<int>(
+        std::clamp<std::uint64_t>(left / std::max<std::uint64_t>(per, 1), 1,
+                                  static_cast<std::uint64_t>(o_.max_solver_iterations)));
   }
 
   ceres::Solver::Options solver_options() const {
@@ -966,9 +1006,11 @@ class Designer {
     for (int outer = 0; outer < o_.max_outer_iterations; ++outer) {
       if (outer > 0 && expired()) break;
       ceres::Solver::Summary summary;
+      limit_iterations(&so, spec, n);
       ceres::Solve(so, &problem, &summary);
       iterations_ += summary.num_successful_steps + summary.num_unsuccessful_steps;
       ++outer_iterations_;
+      count_ceres_work(summary, spec, n);
 
       const std::vector<double> t = times_from(x.delta, t_ref_s_);
       internal::evaluate_constraints(spec, t.data(), x.amps.data(), n, eq.data(), in.data());
@@ -1057,7 +1099,7 @@ class Designer {
     }
     for (const ModeConstraint& c : o_.constraints) {
       if (c.type != ConstraintType::kSpecifiedInsensitivity) continue;
-      for (const Peak& p : find_peaks(ts, as, c)) {
+      for (const Peak& p : find_peaks(ts, as, c, &work_)) {
         const double h = excess(p.value, c.vibration_tolerance);
         norm2 += std::max(0.0, h) * std::max(0.0, h);
         worst = std::max(worst, h);
@@ -1068,6 +1110,7 @@ class Designer {
     out->iterations = iterations_;
     out->outer_iterations = outer_iterations_;
     out->starts = starts_;
+    out->work = work_;
     const bool ok = best.feasible && worst <= 100.0 * o_.constraint_tolerance;
     out->termination = ok ? DesignTermination::kConverged : DesignTermination::kNoConvergence;
     out->message =
@@ -1088,6 +1131,7 @@ class Designer {
   int outer_iterations_ = 0;
   int starts_ = 0;
   mutable bool expired_ = false;
+  mutable std::uint64_t work_ = 0;
   double cpu_start_s_ = thread_cpu_s();
 };
 

@@ -87,6 +87,7 @@ class Search {
     if (std::isfinite(o.time_budget_s)) {
       deadline_ = start_ + std::chrono::duration_cast<Clock::duration>(
                                std::chrono::duration<double>(o.wall_limit_factor * o.time_budget_s));
+      work_left_ = static_cast<std::uint64_t>(o.time_budget_s * kDesignWorkPerSecond);
     }
   }
 
@@ -95,9 +96,13 @@ class Search {
     clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
     return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
   }
-  double cpu_left_s() const { return o_.time_budget_s - (thread_cpu_s() - cpu_start_s_); }
+  // The hard limit on the thread's CPU time (the budget itself is counted in work).
+  double cpu_left_s() const {
+    return o_.wall_limit_factor * o_.time_budget_s - (thread_cpu_s() - cpu_start_s_);
+  }
 
   bool budget_exhausted() const { return exhausted_; }
+  std::uint64_t work_done() const { return work_done_; }
   double elapsed_s() const { return std::chrono::duration<double>(Clock::now() - start_).count(); }
 
   DesignCandidate check(std::string family, std::optional<Shaper> shaper,
@@ -154,13 +159,17 @@ class Search {
         return check(family, e->shaper, bands, e->deadline_reached ? "cached, cut by the budget" : "cached");
       }
     }
-    if ((deadline_ && Clock::now() >= *deadline_) || cpu_left_s() <= 0.0) {
+    if ((deadline_ && Clock::now() >= *deadline_) || cpu_left_s() <= 0.0 ||
+        (work_left_ && *work_left_ == 0)) {
       exhausted_ = true;
       return check(family, std::nullopt, bands, "not run: time budget spent");
     }
     n.deadline = deadline_;
     if (std::isfinite(o_.time_budget_s)) n.cpu_time_budget_s = cpu_left_s();
+    n.work_budget = work_left_;
     const NumericalDesignSummary s = design_numerical(n);
+    if (work_left_) *work_left_ -= std::min(*work_left_, s.work);
+    work_done_ += s.work;
     exhausted_ = exhausted_ || s.deadline_reached;
     std::optional<Shaper> shaper;
     if (s.converged()) shaper = Shaper(family, {s.shaper.impulses().begin(), s.shaper.impulses().end()});
@@ -204,6 +213,8 @@ class Search {
   DesignCache* cache_;
   Clock::time_point start_;
   std::optional<Clock::time_point> deadline_;
+  std::optional<std::uint64_t> work_left_;  // of the budget; none: no limit
+  std::uint64_t work_done_ = 0;
   double cpu_start_s_;
   bool exhausted_ = false;
 };
@@ -344,6 +355,7 @@ ShortestDesign design_shortest_shaper(std::span<const UncertainMode> modes,
   out.candidates = std::move(all);
   out.bands = bands;
   out.budget_exhausted = search.budget_exhausted();
+  out.work = search.work_done();
   if (chosen) {
     const DesignCandidate& c = out.candidates.front();
     out.shaper = *c.shaper;

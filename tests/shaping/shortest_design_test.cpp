@@ -2,9 +2,11 @@
 
 #include <gtest/gtest.h>
 
-#include <chrono>
+#include <atomic>
 #include <cmath>
 #include <numbers>
+#include <thread>
+#include <vector>
 
 #include "autoshaper/shaping/sensitivity.hpp"
 
@@ -84,16 +86,56 @@ TEST(ShortestDesign, ClosedFormsOnlyWithoutABudget) {
   EXPECT_LE(d.shaper.duration_s(), d.ladder.shaper.duration_s());
 }
 
-TEST(ShortestDesign, ABudgetBoundsTheTimeAndTheLadderRemains) {
+// The budget is counted in work, not read from a clock: a small one stops design (c) early,
+// the closed forms still answer, and the work done stays within the budget plus one step.
+TEST(ShortestDesign, ABudgetBoundsTheWorkAndTheLadderRemains) {
   ShortestDesignOptions o;
   o.time_budget_s = 1e-4;
+  o.wall_limit_factor = 1e4;  // the hard stop (8 × 0.1 ms of CPU) would come first
   const UncertainMode m = uncertain(10.0, 0.05, 0.2 / 3.0, 0.01);
-  const auto t0 = std::chrono::steady_clock::now();
   const ShortestDesign d = design_shortest_shaper(std::span(&m, 1), o);
-  const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   EXPECT_TRUE(d.meets_tolerance);
-  EXPECT_LT(elapsed, 0.02);
+  EXPECT_TRUE(d.budget_exhausted);
+  const double budget = o.time_budget_s * kDesignWorkPerSecond;
+  EXPECT_GE(static_cast<double>(d.work), budget);
+  // Past the budget by at most the last step: a few starts' worth (0.25 ms of the reference).
+  EXPECT_LE(static_cast<double>(d.work), budget + 1e-4 * kDesignWorkPerSecond * 2.5);
   EXPECT_LE(d.shaper.duration_s(), d.ladder.shaper.duration_s() * (1 + 1e-9));
+  ShortestDesignOptions unlimited = o;
+  unlimited.time_budget_s = std::numeric_limits<double>::infinity();
+  EXPECT_GT(design_shortest_shaper(std::span(&m, 1), unlimited).work, 2 * d.work);
+}
+
+// Issue 14: with a budget of CPU time the choice depended on the machine's speed (a test
+// passed here and failed under ASan in CI). Counted in work it depends on the options alone:
+// the same shaper and the same work on every run, with the machine idle or busy.
+TEST(ShortestDesign, TheChoiceUnderABudgetDoesNotDependOnTheMachinesLoad) {
+  ShortestDesignOptions o;  // the plugin's default budget
+  // The hard limit on a starved thread is the documented exception: out of the way here
+  // (CI's machine is busy already).
+  o.wall_limit_factor = 1000.0;
+  const UncertainMode modes[] = {uncertain(4.0, 0.02, 0.05 / 3.0), uncertain(11.0, 0.05, 0.08 / 3.0)};
+  const ShortestDesign quiet = design_shortest_shaper(modes, o);
+  ASSERT_TRUE(quiet.budget_exhausted);  // else the test shows nothing about the budget
+  EXPECT_LE(static_cast<double>(quiet.work), 1.1 * o.time_budget_s * kDesignWorkPerSecond);
+  std::atomic<bool> stop{false};
+  std::vector<std::thread> load;
+  for (int i = 0; i < 2; ++i) {
+    load.emplace_back([&stop] {
+      volatile double x = 1.0;
+      while (!stop.load(std::memory_order_relaxed)) x = x * 1.0000001 + 1e-9;
+    });
+  }
+  std::vector<ShortestDesign> busy;
+  for (int i = 0; i < 3; ++i) busy.push_back(design_shortest_shaper(modes, o));
+  stop = true;
+  for (std::thread& t : load) t.join();
+  for (const ShortestDesign& d : busy) {
+    EXPECT_EQ(d.shaper, quiet.shaper);
+    EXPECT_EQ(d.family, quiet.family);
+    EXPECT_EQ(d.work, quiet.work);
+    EXPECT_EQ(d.budget_exhausted, quiet.budget_exhausted);
+  }
 }
 
 TEST(ShortestDesign, TheCacheReturnsTheSameDesignForTheSameBand) {

@@ -193,6 +193,7 @@ int run_robust(const DesignOptions& o, const CLI::App& cmd) {
     j["alternatives"] = alts;
     j["design_time_s"] = d.elapsed_s;
     j["budget_exhausted"] = d.budget_exhausted;
+    j["design_work"] = d.work;
     std::puts(j.dump(2).c_str());
   } else {
     std::printf("estimate %.6g Hz (σ %.3g Hz), ζ %.4g (σ %.3g), drift margin %.3g %%, tolerance %.3g %%\n",
@@ -212,7 +213,8 @@ int run_robust(const DesignOptions& o, const CLI::App& cmd) {
     }
     std::printf("ladder pick: %s, %.6g s (%.3f periods)\n", d.ladder.name().c_str(), d.ladder.shaper.duration_s(),
                 periods(d.ladder.shaper.duration_s()));
-    std::printf("design time: %.2f ms%s\n", 1e3 * d.elapsed_s, d.budget_exhausted ? " (time budget reached)" : "");
+    std::printf("design time: %.2f ms, work %.3g units%s\n", 1e3 * d.elapsed_s, static_cast<double>(d.work),
+                d.budget_exhausted ? " (budget reached: the same on every machine)" : "");
   }
   return d.meets_tolerance ? tools::kExitOk : tools::kExitBadInput;
 }
@@ -281,7 +283,7 @@ void add_design_command(CLI::App& app, Runner& run) {
                   "With --robust: relative widening of the band beyond ±3σ")
       ->capture_default_str();
   cmd->add_option("--time-budget-s", o->time_budget_s,
-                  "With --robust: budget of the numerical designs [s]; negative: unlimited")
+                  "With --robust: budget of the numerical designs [s of the reference machine, counted as work, as the plugin's redesign.time_budget_s]; negative: unlimited")
       ->capture_default_str();
   cmd->callback([&run, o, cmd] { run = [o, cmd] { return run_design(*o, *cmd); }; });
 }

@@ -56,7 +56,8 @@ struct RedesignSettings {
   // shortest: the shortest of every family (ZV-D^n, MZV, EI family, design (c) for the band)
   // that keeps V under the tolerance; ladder: the shortest of ZV, ZVD, ZVDD, ZVDDD only.
   RedesignSearch search = RedesignSearch::shortest;
-  // Wall-clock budget of one redesign's numerical designs; the closed forms are the fallback.
+  // Budget of one redesign's numerical designs in seconds of the reference machine, counted as
+  // work (shaping::ShortestDesignOptions::time_budget_s); the closed forms are the fallback.
   double time_budget_s = 0.015;
   // Allow design (c) amplitudes down to -0.5 (the command may overshoot); off: all >= 0.
   bool negative_amplitudes = false;

@@ -34,6 +34,7 @@
 #pragma once
 
 #include <chrono>
+#include <cstdint>
 #include <limits>
 #include <optional>
 #include <span>
@@ -119,6 +120,12 @@ struct NumericalDesignOptions {
   // The same as a budget of the calling thread's CPU time from the call on (s): unlike the
   // deadline, the same on a loaded host and an idle one.
   std::optional<double> cpu_time_budget_s;
+  // A budget of work, counted by the designer in units of one impulse's term of V at one
+  // sample (a complex multiply-add; a Ceres Jacobian term, a Newton step and a QP row count as
+  // many as they cost): once spent, it stops as at the deadline. Unlike a clock, the same
+  // count on every machine, under any load and under sanitizers: the result depends on the
+  // options alone. Unset: no limit.
+  std::optional<std::uint64_t> work_budget;
 
   // False, with a message naming the offending field, for a value the designer cannot use.
   bool is_valid(std::string* error) const;
@@ -154,6 +161,8 @@ struct NumericalDesignSummary {
   // The deadline of the options passed before the search finished: the result is the best
   // found in time (possibly not converged, possibly longer than the unhurried one).
   bool deadline_reached = false;
+  // The work done, in the units of NumericalDesignOptions::work_budget.
+  std::uint64_t work = 0;
 
   bool converged() const { return termination == DesignTermination::kConverged; }
   // One line: termination, N, duration, violation, iterations.

@@ -52,6 +52,11 @@ enum class Flatness {
   kOff,
 };
 
+// Design work (NumericalDesignOptions::work_budget) the reference machine does in a second of
+// one core's time: the conversion of ShortestDesignOptions::time_budget_s. Measured with
+// bench_shortest_design (README, "Benchmarks"): the median rate over its grid.
+inline constexpr double kDesignWorkPerSecond = 4.1e8;
+
 struct ShortestDesignOptions {
   // Tolerance, band (σ multiplier, drift margin), longest duration, and the ladder's grid.
   RobustDesignOptions band;
@@ -61,13 +66,15 @@ struct ShortestDesignOptions {
   Flatness flatness = Flatness::kAuto;
   // kAuto: flatness from this relative band width on (0.3 = ±15 %).
   double flatness_min_width = 0.3;
-  // Budget for the numerical designs of one call: CPU time of the calling thread, in seconds
-  // (the same on a loaded host and an idle one: the choice does not depend on the load). 0:
-  // closed forms only; infinity: no limit.
+  // Budget for the numerical designs of one call, in seconds of the reference machine: counted
+  // as work (kDesignWorkPerSecond units a second, NumericalDesignOptions::work_budget), so that
+  // the choice depends on the options alone, never on the machine, its load or a sanitizer.
+  // 0: closed forms only; infinity: no limit.
   double time_budget_s = 0.015;
-  // Hard wall-clock limit of the numerical designs, as a multiple of time_budget_s: bounds the
-  // latency where the thread is starved of CPU.
-  double wall_limit_factor = 4.0;
+  // Hard limit of the numerical designs on the calling thread's CPU time and on wall-clock
+  // time, as a multiple of time_budget_s: bounds the latency on a machine much slower than the
+  // reference or a thread starved of CPU (only then can the choice differ).
+  double wall_limit_factor = 8.0;
   // The check grid every candidate must pass on each of its bands.
   std::size_t check_frequency_points = 401;
   std::size_t check_damping_points = 9;
@@ -137,6 +144,7 @@ struct ShortestDesign {
   std::vector<DesignCandidate> candidates;
   std::vector<ModeBand> bands;  // as designed for
   bool budget_exhausted = false;  // a numerical design was cut by the time budget
+  std::uint64_t work = 0;         // of the numerical designs (NumericalDesignOptions::work_budget)
   double elapsed_s = 0.0;
 };
 
