@@ -130,3 +130,34 @@ autoshaper_cli_test(host_huge_number 2 "huge_number_config\\.json': config: not 
   host --iface vcan0 --config ${TOOLS_DATA}/huge_number_config.json --plugin /nonexistent.so)
 autoshaper_cli_test(host_huge_node_id 2 "axes\\[0\\]\\.node_id: must be in \\[1, 127\\], got 18446744073709551615"
   host --iface vcan0 --config ${TOOLS_DATA}/huge_node_config.json --plugin /nonexistent.so)
+
+# Issue 12: virtual-axis as a drive that is not the host's own. The drive line is printed
+# before the interface is opened, so a missing interface (exit 1) still shows what the flags
+# made of the drive.
+autoshaper_cli_test(virtual_axis_variant_flags 1
+  "drive: node 5, PDO defaults CiA 402 \\(RPDO1 = controlword, TPDO1 = statusword\\), SDO answers after 150 ms, operation enabled 800 ms after enable operation, 0x60C2 absent, 0x60F4 not mappable, 0x1016 present, vendor-ID 0x00001234, product code 0x00000011"
+  virtual-axis --iface nosuchcan0 --node 5 --mode 4,0.02 --pdo-defaults cia402 --sdo-latency-ms 150
+  --enable-delay-ms 800 --no-60c2 --no-60f4-mapping --vendor-id 0x1234 --product-code 17)
+autoshaper_cli_test(virtual_axis_default_drive 1
+  "drive: node 1, PDO defaults host layout .*SDO answers after 0 ms, operation enabled 0 ms after enable operation, 0x60C2 present, 0x60F4 mappable, 0x1016 present"
+  virtual-axis --iface nosuchcan0 --mode 4,0.02)
+autoshaper_cli_test(virtual_axis_no_heartbeat_consumer 1 "0x1016 absent"
+  virtual-axis --iface nosuchcan0 --mode 4,0.02 --no-1016)
+autoshaper_cli_test(virtual_axis_negative_sdo_latency 2
+  "^autoshaper virtual-axis: --sdo-latency-ms must be in \\[0, 10000\\] ms, got -5$"
+  virtual-axis --iface nosuchcan0 --mode 4,0.02 --sdo-latency-ms=-5)
+autoshaper_cli_test(virtual_axis_huge_sdo_latency 2 "--sdo-latency-ms must be in \\[0, 10000\\] ms, got 20000"
+  virtual-axis --iface nosuchcan0 --mode 4,0.02 --sdo-latency-ms 20000)
+autoshaper_cli_test(virtual_axis_nan_enable_delay 2 "--enable-delay-ms must be in \\[0, 60000\\] ms, got nan"
+  virtual-axis --iface nosuchcan0 --mode 4,0.02 --enable-delay-ms nan)
+autoshaper_cli_test(virtual_axis_text_enable_delay 2 "Could not convert: --enable-delay-ms = slow"
+  virtual-axis --iface nosuchcan0 --mode 4,0.02 --enable-delay-ms slow)
+autoshaper_cli_test(virtual_axis_unknown_pdo_defaults 2 "--pdo-defaults must be 'host' or 'cia402', got 'ds402'"
+  virtual-axis --iface nosuchcan0 --mode 4,0.02 --pdo-defaults ds402)
+autoshaper_cli_test(virtual_axis_wide_vendor_id 2
+  "--vendor-id must be an UNSIGNED32 \\(0\\.\\.4294967295, or 0x hexadecimal\\), got '0x100000000'"
+  virtual-axis --iface nosuchcan0 --mode 4,0.02 --vendor-id 0x100000000)
+autoshaper_cli_test(virtual_axis_text_product_code 2 "--product-code must be an UNSIGNED32 .*got '17x'"
+  virtual-axis --iface nosuchcan0 --mode 4,0.02 --product-code 17x)
+autoshaper_cli_test(virtual_axis_negative_product_code 2 "--product-code must be an UNSIGNED32 .*got '-1'"
+  virtual-axis --iface nosuchcan0 --mode 4,0.02 --product-code=-1)

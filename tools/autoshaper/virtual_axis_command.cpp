@@ -4,7 +4,9 @@
 
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <csignal>
+#include <cstdint>
 #include <iostream>
 #include <memory>
 
@@ -49,6 +51,65 @@ sim::ModeSpec parse_mode(const std::string& text) {
   return m;
 }
 
+// The flags of a drive variant (issue 12: drives that are not the host's own), as given.
+struct DriveFlags {
+  std::string pdo_defaults = "host";
+  double sdo_latency_ms = 0.0, enable_delay_ms = 0.0;
+  bool no_interpolation_period = false, no_following_error_mapping = false, no_heartbeat_consumer = false;
+  std::string vendor_id = "0", product_code = "0";
+};
+
+// A duration flag in milliseconds within [0, max_ms].
+std::chrono::nanoseconds milliseconds_flag(const std::string& flag, double ms, double max_ms) {
+  if (!(ms >= 0.0 && ms <= max_ms))
+    throw UsageError(fmt::format("{} must be in [0, {}] ms, got {}", flag, max_ms, ms));
+  return std::chrono::nanoseconds(static_cast<std::int64_t>(std::llround(ms * 1e6)));
+}
+
+// An UNSIGNED32 flag, decimal or 0x hexadecimal.
+std::uint32_t u32_flag(const std::string& flag, const std::string& text) {
+  std::size_t used = 0;
+  unsigned long long v = 0;
+  try {
+    if (text.empty() || text[0] == '-' || text[0] == '+') throw std::invalid_argument(text);
+    v = std::stoull(text, &used, 0);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used == 0 || used != text.size() || v > 0xFFFFFFFFull)
+    throw UsageError(fmt::format("{} must be an UNSIGNED32 (0..4294967295, or 0x hexadecimal), got '{}'", flag, text));
+  return static_cast<std::uint32_t>(v);
+}
+
+can_io::Cia402DriveOptions drive_options(const DriveFlags& f) {
+  can_io::Cia402DriveOptions d;
+  if (f.pdo_defaults == "cia402") d.cia402_default_mapping = true;
+  else if (f.pdo_defaults != "host")
+    throw UsageError(fmt::format("--pdo-defaults must be 'host' or 'cia402', got '{}'", f.pdo_defaults));
+  d.sdo_latency = milliseconds_flag("--sdo-latency-ms", f.sdo_latency_ms, 10000.0);
+  d.enable_delay = milliseconds_flag("--enable-delay-ms", f.enable_delay_ms, 60000.0);
+  d.has_interpolation_period = !f.no_interpolation_period;
+  d.following_error_mappable = !f.no_following_error_mapping;
+  d.has_heartbeat_consumer = !f.no_heartbeat_consumer;
+  d.vendor_id = u32_flag("--vendor-id", f.vendor_id);
+  d.product_code = u32_flag("--product-code", f.product_code);
+  return d;
+}
+
+// What the drive is, from its options: the line a script (and a user) can check.
+std::string drive_line(std::uint8_t node, const can_io::Cia402DriveOptions& d) {
+  const auto ms = [](std::chrono::nanoseconds t) { return std::chrono::duration<double, std::milli>(t).count(); };
+  return fmt::format(
+      "drive: node {}, PDO defaults {}, SDO answers after {:g} ms, operation enabled {:g} ms after "
+      "enable operation, 0x60C2 {}, 0x60F4 {}, 0x1016 {}, vendor-ID 0x{:08X}, product code 0x{:08X}",
+      node,
+      d.cia402_default_mapping ? "CiA 402 (RPDO1 = controlword, TPDO1 = statusword)"
+                               : "host layout (RPDO1 = controlword + target, TPDO1 = statusword + position, TPDO2 = following error)",
+      ms(d.sdo_latency), ms(d.enable_delay), d.has_interpolation_period ? "present" : "absent",
+      d.following_error_mappable ? "mappable" : "not mappable", d.has_heartbeat_consumer ? "present" : "absent",
+      d.vendor_id, d.product_code);
+}
+
 std::string truth_line(const host::VirtualAxis& a) {
   std::string s = fmt::format("node {}: move {}, t = {:.3f} s:", a.drive().node(), a.moves(), a.plant().time_s());
   for (std::size_t i = 0; i < a.plant().mode_count(); ++i) {
@@ -72,6 +133,7 @@ void add_virtual_axis_command(CLI::App& app, Runner& run) {
     double counts_per_unit = 1000.0, noise_counts = 0.0, cycle_period_s = 0.001, duration_s = 0.0;
     std::vector<double> residual_window{0.6, 1.0};
     std::uint64_t seed = 1;
+    DriveFlags drive;
   };
   auto o = std::make_shared<Opts>();
   cmd->add_option("--iface", o->iface, "SocketCAN interface, e.g. vcan0")->required();
@@ -90,11 +152,26 @@ void add_virtual_axis_command(CLI::App& app, Runner& run) {
       ->delimiter(',')
       ->expected(2);
   cmd->add_option("--duration", o->duration_s, "stop after this many seconds (default: until Ctrl-C)");
+  // Variants of real drives (issue 12), all off by default: the host's own layout, fast.
+  cmd->add_option("--pdo-defaults", o->drive.pdo_defaults,
+                  "the PDO mapping after reset communication: 'host' (the host's layout, default) or\n"
+                  "'cia402' (the CiA 402 default: RPDO1 = controlword, TPDO1 = statusword, no TPDO2)");
+  cmd->add_option("--sdo-latency-ms", o->drive.sdo_latency_ms, "every SDO reply goes out this late, ms (default 0)");
+  cmd->add_option("--enable-delay-ms", o->drive.enable_delay_ms,
+                  "switched on -> operation enabled takes this long, ms (brake, commutation; default 0)");
+  cmd->add_flag("--no-60c2", o->drive.no_interpolation_period,
+                "no interpolation period object 0x60C2 (SDO abort 0x06020000)");
+  cmd->add_flag("--no-60f4-mapping", o->drive.no_following_error_mapping,
+                "0x60F4 (following error) cannot be mapped into a PDO (SDO abort 0x06040041)");
+  cmd->add_flag("--no-1016", o->drive.no_heartbeat_consumer, "no heartbeat consumer object 0x1016");
+  cmd->add_option("--vendor-id", o->drive.vendor_id, "0x1018:01, decimal or 0x hexadecimal (default 0)");
+  cmd->add_option("--product-code", o->drive.product_code, "0x1018:02, decimal or 0x hexadecimal (default 0)");
   cmd->callback([o, &run] {
     run = [o] {
       if (o->node < 1 || o->node > 127) throw UsageError(fmt::format("--node must be in 1..127, got {}", o->node));
       host::VirtualAxisOptions vo;
       vo.node = static_cast<std::uint8_t>(o->node);
+      vo.drive = drive_options(o->drive);
       vo.plant.modes.clear();
       for (const auto& m : o->modes) vo.plant.modes.push_back(parse_mode(m));
       vo.plant.cycle_period_s = require_positive("--cycle-period", o->cycle_period_s);
@@ -106,6 +183,8 @@ void add_virtual_axis_command(CLI::App& app, Runner& run) {
         throw UsageError(fmt::format("--residual-window delay must be >= 0, got {}", vo.residual_window.delay_s));
       vo.residual_window.length_s = require_positive("--residual-window length", o->residual_window[1]);
       host::VirtualAxis axis(vo);  // validates (shaping::InvalidArgument -> exit 2)
+      // Before the interface is opened: what was asked for, even where the interface is wrong.
+      std::cout << drive_line(vo.node, vo.drive) << std::endl;
       can_io::SocketCanChannel channel(o->iface);
       host::VirtualAxisRunner runner(channel, {&axis});
       std::signal(SIGINT, on_stop_signal);
