@@ -166,9 +166,11 @@ void Cia402Drive::reset_communication() noexcept {
   heartbeat_ms_ = options_.default_heartbeat_ms;
   mapping_ = PdoMapping::default_for(options_.node);
   if (options_.cia402_default_mapping) {
-    // CiA 402: RPDO1 controlword, TPDO1 statusword; TPDO2 not used here.
+    // CiA 402: RPDO1 controlword, TPDO1 statusword; TPDO2 not used here: invalid and empty,
+    // as an EDS of such a drive describes it (tests/host/data/cia402-default-drive.eds).
     mapping_.rpdo1 = make_pdo(kRpdo1Base + options_.node, {{kControlword, 0, 16}});
     mapping_.tpdo1 = make_pdo(kTpdo1Base + options_.node, {{kStatusword, 0, 16}});
+    mapping_.tpdo2 = make_pdo(kTpdo2Base + options_.node, {});
     mapping_.tpdo2.enabled = false;
   }
   sdo_delayed_count_ = 0;

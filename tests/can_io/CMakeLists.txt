@@ -33,7 +33,8 @@ autoshaper_test(can_io_cia402_tests
   LIBS autoshaper::can_io
   LABELS can_io)
 target_compile_definitions(can_io_cia402_tests PRIVATE
-  AUTOSHAPER_VIRTUAL_AXIS_EDS="${PROJECT_SOURCE_DIR}/tools/host/data/autoshaper-virtual-axis.eds")
+  AUTOSHAPER_VIRTUAL_AXIS_EDS="${PROJECT_SOURCE_DIR}/tools/host/data/autoshaper-virtual-axis.eds"
+  AUTOSHAPER_CIA402_DEFAULT_DRIVE_EDS="${PROJECT_SOURCE_DIR}/tests/host/data/cia402-default-drive.eds")
 autoshaper_test(can_io_cia402_alloc_tests
   SOURCES
     cia402_alloc_test.cpp

@@ -98,18 +98,52 @@ TEST(Eds, BadFilesAreRefusedNamingTheLineAndTheField) {
   EXPECT_EQ(error_of("junk\n"), "x.eds:1: 'junk' is neither a [section] nor key=value");
 }
 
-// Issue 12 item 1: the EDS virtual-axis ships describes exactly what the drive serves.
-class ShippedEds : public ::testing::Test {
+// Issue 12 item 1: the EDS virtual-axis ships describes exactly what the drive serves; and so
+// does the vendor-like EDS of the variant drive that the VM test brings up from it
+// (tests/vcan/host-faults/vendor-eds: CiA 402 default mapping, no 0x60C2, 0x60F4 unmappable).
+struct EdsOfDrive {
+  const char* name;
+  const char* path;
+  Cia402DriveOptions drive;
+};
+
+class ShippedEds : public ::testing::TestWithParam<EdsOfDrive> {
  protected:
-  ShippedEds() : drive({.node = 4}, follow_target_plant()) {
+  ShippedEds() : drive(options(), follow_target_plant()) {
     FrameOutbox out{16};
     drive.power_on(std::chrono::seconds(1), out);
   }
-  EdsFile eds = load_eds(AUTOSHAPER_VIRTUAL_AXIS_EDS);
+  static Cia402DriveOptions options() {
+    Cia402DriveOptions d = GetParam().drive;
+    d.node = 4;
+    return d;
+  }
+  EdsFile eds = load_eds(GetParam().path);
   Cia402Drive drive;
 };
 
-TEST_F(ShippedEds, EveryObjectTheDriveServesIsDescribed) {
+INSTANTIATE_TEST_SUITE_P(
+    Drives, ShippedEds,
+    ::testing::Values(EdsOfDrive{"VirtualAxis", AUTOSHAPER_VIRTUAL_AXIS_EDS, {}},
+                      EdsOfDrive{"Cia402DefaultDrive", AUTOSHAPER_CIA402_DEFAULT_DRIVE_EDS,
+                                 {.vendor_id = 0x4D2,
+                                  .product_code = 0x11,
+                                  .cia402_default_mapping = true,
+                                  .has_interpolation_period = false,
+                                  .following_error_mappable = false}}),
+    [](const ::testing::TestParamInfo<EdsOfDrive>& p) { return std::string(p.param.name); });
+
+TEST(Eds, TheCia402DefaultDrivesEdsLacks60C2AndMapsNo60F4) {
+  const EdsFile eds = load_eds(AUTOSHAPER_CIA402_DEFAULT_DRIVE_EDS);
+  EXPECT_EQ(eds.find(0x60C2), nullptr);
+  ASSERT_NE(eds.find(0x60F4, 0), nullptr);
+  EXPECT_FALSE(eds.find(0x60F4, 0)->pdo_mappable);
+  EXPECT_EQ(eds.device.vendor_number, 0x4D2u);
+  EXPECT_EQ(eds.find(0x1A00, 0)->value(4), 1u);
+  EXPECT_EQ(eds.find(0x1A00, 1)->value(4), 0x60410010u);
+}
+
+TEST_P(ShippedEds, EveryObjectTheDriveServesIsDescribed) {
   int served = 0;
   for (unsigned index = 0x1000; index < 0x7000; ++index) {
     for (unsigned sub = 0; sub <= 8; ++sub) {
@@ -125,7 +159,7 @@ TEST_F(ShippedEds, EveryObjectTheDriveServesIsDescribed) {
   EXPECT_GT(served, 50);
 }
 
-TEST_F(ShippedEds, EveryDescribedEntryIsServedWithItsSizeAccessAndDefault) {
+TEST_P(ShippedEds, EveryDescribedEntryIsServedWithItsSizeAccessAndDefault) {
   for (const auto& [index, object] : eds.objects) {
     for (const auto& [sub, e] : object.entries) {
       std::uint32_t value = 0;
@@ -149,7 +183,7 @@ TEST_F(ShippedEds, EveryDescribedEntryIsServedWithItsSizeAccessAndDefault) {
   }
 }
 
-TEST_F(ShippedEds, PdoMappableFlagsMatchWhatTheDriveMaps) {
+TEST_P(ShippedEds, PdoMappableFlagsMatchWhatTheDriveMaps) {
   // PDOs may be remapped only while invalid (COB-ID bit 31).
   ASSERT_EQ(drive.write_object(cia402::kRpdo1Communication, 1, 0x80000204u, 4), 0u);
   ASSERT_EQ(drive.write_object(cia402::kTpdo2Communication, 1, 0x80000284u, 4), 0u);
