@@ -25,7 +25,8 @@ autoshaper_test(host_tests
   LIBS autoshaper::host autoshaper::test_allocation_counter
   LABELS host)
 target_compile_definitions(host_tests PRIVATE ${_fake_defs}
-  AUTOSHAPER_VIRTUAL_AXIS_EDS="${PROJECT_SOURCE_DIR}/tools/host/data/autoshaper-virtual-axis.eds")
+  AUTOSHAPER_VIRTUAL_AXIS_EDS="${PROJECT_SOURCE_DIR}/tools/host/data/autoshaper-virtual-axis.eds"
+  AUTOSHAPER_CIA402_DEFAULT_DRIVE_EDS="${PROJECT_SOURCE_DIR}/tests/host/data/cia402-default-drive.eds")
 if(TARGET autoshaper_plugin)
   target_compile_definitions(host_tests PRIVATE AUTOSHAPER_REAL_PLUGIN="$<TARGET_FILE:autoshaper_plugin>")
   add_dependencies(host_tests autoshaper_plugin)

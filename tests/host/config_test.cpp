@@ -87,6 +87,70 @@ TEST(HostConfig, LoadsEachAxissEdsRelativeToTheConfigurationFile) {
   std::filesystem::remove_all(dir);
 }
 
+// Issue 12 item 1: an explicit "pdo" mapping, each PDO on top of the host's default.
+TEST(HostConfig, ReadsAnExplicitPdoMapping) {
+  const HostConfig c = parse_host_config(
+      R"({"axes":[{"node_id":4,"drive":{"pdo":{"tpdo1":{"cob_id":420,"entries":["0x6041:00/16","6064/32"]},)"
+      R"("tpdo2":{"transmission_type":2,"entries":["0x60F4/32","0x606C/32"]}}}}]})");
+  ASSERT_TRUE(c.axes[0].pdo.has_value());
+  const can_io::PdoMapping& m = *c.axes[0].pdo;
+  EXPECT_EQ(m.rpdo1, can_io::PdoMapping::default_for(4).rpdo1);
+  EXPECT_EQ(m.tpdo1.cob_id, 420u);
+  ASSERT_EQ(m.tpdo1.count, 2u);
+  EXPECT_EQ(m.tpdo1.entries[0], (can_io::PdoEntry{0x6041, 0, 16}));
+  EXPECT_EQ(m.tpdo1.entries[1], (can_io::PdoEntry{0x6064, 0, 32}));
+  EXPECT_TRUE(m.tpdo2.enabled);
+  EXPECT_EQ(m.tpdo2.transmission_type, 2u);
+  ASSERT_EQ(m.tpdo2.count, 2u);
+  EXPECT_EQ(m.tpdo2.entries[1], (can_io::PdoEntry{0x606C, 0, 32}));
+  EXPECT_EQ(c.plugin_config_json.find("pdo"), std::string::npos);
+
+  const HostConfig off = parse_host_config(R"({"axes":[{"node_id":4,"drive":{"pdo":{"tpdo2":false}}}]})");
+  EXPECT_FALSE(off.axes[0].pdo->tpdo2.enabled);
+  EXPECT_EQ(off.axes[0].pdo->tpdo2.count, 0u);
+  EXPECT_FALSE(parse_host_config(R"({"axes":[{"node_id":4}]})").axes[0].pdo.has_value());
+}
+
+TEST(HostConfig, BadPdoMappingsAreRefusedNamingTheEntry) {
+  auto pdo = [](const std::string& body) {
+    return config_error(R"({"axes":[{"node_id":1,"drive":{"pdo":)" + body + "}}]}");
+  };
+  EXPECT_EQ(pdo(R"({"tpdo1":{"entries":["0x6041/16","0x6064"]}})"),
+            "config: axes[0].drive.pdo.tpdo1.entries[1]: must be \"INDEX[:SUB]/BITS\" in hexadecimal, e.g. "
+            "\"0x6064/32\", got \"0x6064\"");
+  EXPECT_EQ(pdo(R"({"tpdo1":{"entries":["0x6041/12"]}})"),
+            "config: axes[0].drive.pdo.tpdo1.entries[0]: 0x6041/12: an entry has 8, 16 or 32 bits, got 12");
+  EXPECT_NE(pdo(R"({"tpdo1":{"entries":["-0x6041/16"]}})").find("must be \"INDEX[:SUB]/BITS\""), std::string::npos);
+  EXPECT_NE(pdo(R"({"tpdo1":{"entries":["0x16041/16"]}})").find("must be \"INDEX[:SUB]/BITS\""), std::string::npos);
+  EXPECT_NE(pdo(R"({"tpdo1":{"entries":[]}})").find("tpdo1.entries: must be an array of 1 to 8 entries"),
+            std::string::npos);
+  EXPECT_NE(pdo(R"({"tpdo1":{"entries":["0x6041/32","0x6064/32","0x60F4/32"]}})").find("config: axes[0].drive.pdo.tpdo1: "),
+            std::string::npos);
+  EXPECT_EQ(pdo(R"({"tpdo1":{"cob_id":2048}})"), "config: axes[0].drive.pdo.tpdo1.cob_id: must be in [1, 2047], got 2048");
+  EXPECT_EQ(pdo(R"({"rpdo1":false})"), "config: axes[0].drive.pdo.rpdo1: must be an object");
+  EXPECT_EQ(pdo(R"({"tpdo3":{}})").rfind("config: axes[0].drive.pdo.tpdo3: unknown field", 0), 0u);
+  EXPECT_EQ(pdo(R"({"tpdo2":{"bits":8}})").rfind("config: axes[0].drive.pdo.tpdo2.bits: unknown field", 0), 0u);
+}
+
+TEST(HostConfig, AnExplicitPdoMappingIsCheckedAgainstTheEds) {
+  const std::string eds = AUTOSHAPER_CIA402_DEFAULT_DRIVE_EDS;
+  auto with_eds = [&](const std::string& pdo) {
+    return config_error(R"({"axes":[{"node_id":1,"drive":{"eds":")" + eds + R"(","pdo":)" + pdo + "}}]}");
+  };
+  EXPECT_NE(with_eds(R"({"tpdo2":{"entries":["0x606C/32","0x60F4/32"]}})")
+                .find("axes[0].drive.pdo.tpdo2.entries[1]: 0x60F4:00 (Following error actual value) cannot be "
+                      "mapped into a PDO, says "),
+            std::string::npos);
+  EXPECT_NE(with_eds(R"({"tpdo2":{"entries":["0x2000/32"]}})").find("tpdo2.entries[0]: 0x2000:00 is not in "),
+            std::string::npos);
+  EXPECT_NE(with_eds(R"({"tpdo1":{"entries":["0x6041/32","0x6064/32"]}})")
+                .find("tpdo1.entries[0]: 0x6041:00 (Statusword) has 16 bits in "),
+            std::string::npos);
+  // The velocity can go in TPDO2 instead; a TPDO2 left at the default is left off (0x60F4).
+  EXPECT_EQ(with_eds(R"({"tpdo2":{"entries":["0x606C/32"]}})"), "");
+  EXPECT_EQ(with_eds(R"({"tpdo1":{"cob_id":400}})"), "");
+}
+
 TEST(HostConfig, DefaultTimeoutsSuitRealDrives) {
   const can_io::Cia402Timeouts t;
   std::string error;

@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include "autoshaper/can_io/in_process_bus.hpp"
@@ -183,6 +184,40 @@ TEST(HostRun, CompletesAProgramWithTheShippedEds) {
   EXPECT_TRUE(r.stop.all_off);
   EXPECT_DOUBLE_EQ(b.host.axis(1).target_counts, -5000);
   EXPECT_GT(b.host.master().axis(0).tpdo2_received, 0u);
+}
+
+// Issue 12 item 1: an explicit "pdo" mapping against the vendor-like drive whose EDS cannot
+// map 0x60F4: the velocity goes in TPDO2 instead, on a COB-ID of the user's, and TPDO1 has an
+// 8-bit mode display beside the statusword and the position (what the EDS allows).
+TEST(HostRun, AnExplicitPdoMappingIsWhatTheDriveGetsAndTheRunCompletes) {
+  const std::string eds = AUTOSHAPER_CIA402_DEFAULT_DRIVE_EDS;
+  can_io::Cia402DriveOptions d;
+  d.cia402_default_mapping = true;
+  d.has_interpolation_period = false;
+  d.following_error_mappable = false;
+  auto axis = [&](int node) {
+    return fmt::format(R"({{"node_id":{},"counts_per_unit":1000,"drive":{{"eds":"{}","pdo":{{)"
+                       R"("tpdo1":{{"entries":["0x6041/16","0x6064/32","0x6061/8"]}},)"
+                       R"("tpdo2":{{"cob_id":{},"entries":["0x606C/32"]}}}}}}}})",
+                       node, eds, 0x480 + node);
+  };
+  RunBench b(d, R"({"axes":[)" + axis(1) + "," + axis(2) + "]}");
+  const RunOutcome r = b.run(short_program());
+  b.settle();
+  ASSERT_FALSE(r.bring_up_failed) << (r.bring_up_errors.empty() ? "" : r.bring_up_errors[0]);
+  EXPECT_FALSE(r.fault);
+  EXPECT_TRUE(r.stop.all_off);
+  const can_io::PdoMapping& m = b.a1.drive().mapping();
+  EXPECT_EQ(m.tpdo1.length_bytes(), 7u);
+  EXPECT_EQ(m.tpdo1.entries[2], (can_io::PdoEntry{0x6061, 0, 8}));
+  EXPECT_TRUE(m.tpdo2.enabled);
+  EXPECT_EQ(m.tpdo2.cob_id, 0x481u);
+  EXPECT_EQ(m.tpdo2.entries[0], (can_io::PdoEntry{0x606C, 0, 32}));
+  EXPECT_EQ(b.a2.drive().mapping().tpdo2.cob_id, 0x482u);
+  EXPECT_GT(b.host.master().axis(0).tpdo2_received, 0u);
+  EXPECT_EQ(b.host.master().stats().wrong_length_pdos, 0u);
+  EXPECT_EQ(b.host.master().stats().unknown_cob_ids, 0u);
+  EXPECT_DOUBLE_EQ(b.host.axis(0).target_counts, 5000);
 }
 
 TEST(HostRun, WithTheHostsHeartbeatTheDrivesWatchItAndTheRunCompletes) {

@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <utility>
 #include <fstream>
@@ -83,6 +84,102 @@ std::chrono::nanoseconds seconds_field(const json& j, const std::string& where,
   return std::chrono::nanoseconds(std::llround(v * 1e9));
 }
 
+// A PDO entry "0x6064/32" or "0x6041:00/16": the object (hexadecimal index, sub-index 0 when
+// left out) and its bits.
+can_io::PdoEntry pdo_entry(const json& j, const std::string& where, const std::string& path) {
+  const std::string text = j.is_string() ? j.get<std::string>() : "";
+  unsigned index = 0, sub = 0, bits = 0;
+  char tail = 0;
+  // sscanf's %x takes a sign and leading blanks: those are refused first.
+  const bool plain = !text.empty() && text.find_first_of("+- \t") == std::string::npos;
+  bool ok = false;
+  if (plain) {
+    ok = std::sscanf(text.c_str(), "%x:%x/%u%c", &index, &sub, &bits, &tail) == 3;
+    if (!ok) {
+      sub = 0;
+      ok = std::sscanf(text.c_str(), "%x/%u%c", &index, &bits, &tail) == 2;
+    }
+  }
+  if (!ok || index > 0xFFFF || sub > 0xFF)
+    fail(where, path, fmt::format("must be \"INDEX[:SUB]/BITS\" in hexadecimal, e.g. \"0x6064/32\", got {}", j.dump()));
+  if (bits != 8 && bits != 16 && bits != 32)
+    fail(where, path, fmt::format("{}: an entry has 8, 16 or 32 bits, got {}", text, bits));
+  return {static_cast<std::uint16_t>(index), static_cast<std::uint8_t>(sub), static_cast<std::uint8_t>(bits)};
+}
+
+// One PDO of an explicit "pdo" mapping: {"cob_id": 389, "transmission_type": 1, "entries":
+// [...]}; what is left out keeps `pdo`'s (the host's default for the node). false: the PDO is
+// not used (TPDO2 only).
+void parse_pdo(const json& j, const std::string& where, const std::string& path, can_io::PdoConfig& pdo,
+               bool may_be_off) {
+  if (may_be_off && j.is_boolean() && !j.get<bool>()) {
+    pdo.enabled = false;
+    pdo.count = 0;
+    return;
+  }
+  if (!j.is_object()) fail(where, path, may_be_off ? "must be an object or false" : "must be an object");
+  for (auto it = j.begin(); it != j.end(); ++it) {
+    const std::string p = path + "." + it.key();
+    if (it.key() == "cob_id") {
+      pdo.cob_id = static_cast<std::uint32_t>(integer(*it, where, p, 1, 0x7FF));
+    } else if (it.key() == "transmission_type") {
+      pdo.transmission_type = static_cast<std::uint8_t>(integer(*it, where, p, 0, 255));
+    } else if (it.key() == "entries") {
+      if (!it->is_array() || it->empty() || it->size() > can_io::kMaxPdoEntries)
+        fail(where, p, fmt::format("must be an array of 1 to {} entries", can_io::kMaxPdoEntries));
+      pdo.count = 0;
+      for (std::size_t k = 0; k < it->size(); ++k)
+        pdo.entries[pdo.count++] = pdo_entry((*it)[k], where, fmt::format("{}[{}]", p, k));
+    } else {
+      fail(where, p, "unknown field (expected cob_id, transmission_type, entries)");
+    }
+  }
+  pdo.enabled = true;
+  std::string error;
+  if (!pdo.is_valid(&error)) fail(where, path, error);
+}
+
+// An explicit "pdo" mapping: {"rpdo1": {...}, "tpdo1": {...}, "tpdo2": {...} or false}, each
+// on top of the host's default (PdoMapping::default_for). What the master needs in them
+// (0x6040 + 0x607A in RPDO1, 0x6041 + 0x6064 in TPDO1, every SYNC) it checks itself.
+can_io::PdoMapping parse_pdo_mapping(const json& j, const std::string& where, const std::string& path,
+                                     std::uint8_t node) {
+  if (!j.is_object()) fail(where, path, "must be an object");
+  can_io::PdoMapping m = can_io::PdoMapping::default_for(node);
+  for (auto it = j.begin(); it != j.end(); ++it) {
+    const std::string p = path + "." + it.key();
+    if (it.key() == "rpdo1") parse_pdo(*it, where, p, m.rpdo1, false);
+    else if (it.key() == "tpdo1") parse_pdo(*it, where, p, m.tpdo1, false);
+    else if (it.key() == "tpdo2") parse_pdo(*it, where, p, m.tpdo2, true);
+    else fail(where, p, "unknown field (expected rpdo1, tpdo1, tpdo2)");
+  }
+  return m;
+}
+
+// Each entry of an explicit mapping against the drive's EDS: the object exists, may be
+// mapped, and has the entry's size. A TPDO2 left at the host's default is not checked: it is
+// left off where the EDS cannot map 0x60F4 (host_cycle.cpp), as without "pdo".
+void check_pdo_against_eds(const can_io::PdoMapping& m, std::uint8_t node, const can_io::EdsFile& eds,
+                           const std::string& where, const std::string& path) {
+  const std::pair<const char*, const can_io::PdoConfig*> pdos[] = {
+      {"rpdo1", &m.rpdo1}, {"tpdo1", &m.tpdo1}, {"tpdo2", &m.tpdo2}};
+  for (const auto& [name, pdo] : pdos) {
+    if (pdo == &m.tpdo2 && m.tpdo2 == can_io::PdoMapping::default_for(node).tpdo2) continue;
+    for (std::size_t k = 0; k < pdo->count; ++k) {
+      const can_io::PdoEntry& e = pdo->entries[k];
+      const std::string p = fmt::format("{}.{}.entries[{}]", path, name, k);
+      const can_io::EdsEntry* d = eds.find(e.index, e.subindex);
+      if (!d) fail(where, p, fmt::format("0x{:04X}:{:02X} is not in {}", e.index, e.subindex, eds.name));
+      if (!d->pdo_mappable)
+        fail(where, p, fmt::format("0x{:04X}:{:02X} ({}) cannot be mapped into a PDO, says {}", e.index, e.subindex,
+                                   d->name, eds.name));
+      if (d->size_bytes() != 0 && d->size_bytes() * 8 != e.bits)
+        fail(where, p, fmt::format("0x{:04X}:{:02X} ({}) has {} bits in {}, the entry {}", e.index, e.subindex,
+                                   d->name, d->size_bytes() * 8, eds.name, e.bits));
+    }
+  }
+}
+
 // An axis's "drive" object (see config.hpp).
 void parse_drive(const json& d, const std::string& where, const std::string& path, HostAxis& a,
                  const std::string& base_dir) {
@@ -134,12 +231,15 @@ void parse_drive(const json& d, const std::string& where, const std::string& pat
                "enable_operation, halt, disable_operation, quick_stop)");
       }
       a.timeouts = t;
+    } else if (it.key() == "pdo") {
+      a.pdo = parse_pdo_mapping(*it, where, p, a.node_id);
     } else {
       fail(where, p,
            "unknown field (expected eds, dcf, vendor_id, product_code, sdo_timeout_s, sdo_retries, "
-           "timeouts_s)");
+           "timeouts_s, pdo)");
     }
   }
+  if (a.pdo && a.eds) check_pdo_against_eds(*a.pdo, a.node_id, *a.eds, where, path + ".pdo");
 }
 
 }  // namespace

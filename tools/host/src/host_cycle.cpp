@@ -19,15 +19,19 @@ std::vector<can_io::Cia402AxisConfig> master_axes(const HostConfig& c) {
     ac.timeouts = a.timeouts;
     // Written by SDO in pre-operational, after NMT reset communication (which restores the
     // drive's own defaults, e.g. the CiA 402 TPDO1 = statusword alone), before NMT start.
-    ac.mapping = can_io::PdoMapping::default_for(a.node_id);
+    ac.mapping = a.pdo.value_or(can_io::PdoMapping::default_for(a.node_id));
     ac.vendor_id = a.vendor_id;
     ac.product_code = a.product_code;
     if (a.eds) {
       ac.interpolation_period = a.eds->find(0x60C2, 1) != nullptr;
-      const can_io::EdsEntry* fe = a.eds->find(0x60F4, 0);
-      if (!fe || !fe->pdo_mappable) {  // TPDO2 carries only the following error: off
-        ac.mapping->tpdo2.enabled = false;
-        ac.mapping->tpdo2.count = 0;
+      // The default TPDO2 carries only the following error: off where the EDS cannot map it
+      // (an explicit one was checked against the EDS when the configuration was read).
+      if (ac.mapping->tpdo2 == can_io::PdoMapping::default_for(a.node_id).tpdo2) {
+        const can_io::EdsEntry* fe = a.eds->find(0x60F4, 0);
+        if (!fe || !fe->pdo_mappable) {
+          ac.mapping->tpdo2.enabled = false;
+          ac.mapping->tpdo2.count = 0;
+        }
       }
     }
     axes.push_back(ac);

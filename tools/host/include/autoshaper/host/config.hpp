@@ -14,7 +14,13 @@
 //              "sdo_timeout_s": 0.5, "sdo_retries": 2,
 //              "timeouts_s": { "boot": 2, "first_tpdo": 1, "fault_reset": 1, "shutdown": 1,
 //                              "switch_on": 1, "enable_operation": 2, "halt": 0.2,
-//                              "disable_operation": 1, "quick_stop": 2 } }
+//                              "disable_operation": 1, "quick_stop": 2 },
+//              "pdo": { "rpdo1": { "cob_id": 517, "transmission_type": 1,
+//                                  "entries": ["0x6040/16", "0x607A/32"] },
+//                       "tpdo1": { "entries": ["0x6041/16", "0x6064/32"] },
+//                       "tpdo2": { "entries": ["0x60F4/32", "0x606C/32"] } (or false: off) } }
+//              (each PDO on top of the host's default for the node, entries checked against
+//              the EDS)
 //
 // Everything else is the plugin's to validate. "host"."end_nmt" says what the host does to
 // the nodes after the drives are disabled at the end of a run: "stop" (default),
@@ -44,6 +50,10 @@ struct HostAxis {
   std::optional<can_io::EdsFile> eds;
   std::optional<std::uint32_t> vendor_id;
   std::optional<std::uint32_t> product_code;
+  // An explicit "pdo" mapping (on top of PdoMapping::default_for the node), checked against
+  // the EDS when there is one; empty: the host's default. Either way a TPDO2 left at the
+  // default (0x60F4) is off where the EDS says 0x60F4 cannot be mapped.
+  std::optional<can_io::PdoMapping> pdo;
 };
 
 // What the host does to the nodes at the end of a run, after the drives are disabled.
