@@ -130,6 +130,14 @@ TEST(HostConfig, BadPdoMappingsAreRefusedNamingTheEntry) {
   EXPECT_EQ(pdo(R"({"rpdo1":false})"), "config: axes[0].drive.pdo.rpdo1: must be an object");
   EXPECT_EQ(pdo(R"({"tpdo3":{}})").rfind("config: axes[0].drive.pdo.tpdo3: unknown field", 0), 0u);
   EXPECT_EQ(pdo(R"({"tpdo2":{"bits":8}})").rfind("config: axes[0].drive.pdo.tpdo2.bits: unknown field", 0), 0u);
+  // What the cycle needs, before anything goes on the bus.
+  EXPECT_EQ(pdo(R"({"tpdo1":{"entries":["0x6041/16","0x606C/32"]}})"),
+            "config: axes[0].drive.pdo.tpdo1: must map the statusword 0x6041 and the position 0x6064");
+  EXPECT_EQ(pdo(R"({"rpdo1":{"entries":["0x6040/16"]}})"),
+            "config: axes[0].drive.pdo.rpdo1: must map the controlword 0x6040 and the target 0x607A");
+  EXPECT_EQ(pdo(R"({"tpdo1":{"transmission_type":2}})"),
+            "config: axes[0].drive.pdo.tpdo1.transmission_type: must be 1 (every SYNC: the cyclic set-point "
+            "and its position), got 2");
 }
 
 TEST(HostConfig, AnExplicitPdoMappingIsCheckedAgainstTheEds) {

@@ -140,8 +140,8 @@ void parse_pdo(const json& j, const std::string& where, const std::string& path,
 }
 
 // An explicit "pdo" mapping: {"rpdo1": {...}, "tpdo1": {...}, "tpdo2": {...} or false}, each
-// on top of the host's default (PdoMapping::default_for). What the master needs in them
-// (0x6040 + 0x607A in RPDO1, 0x6041 + 0x6064 in TPDO1, every SYNC) it checks itself.
+// on top of the host's default (PdoMapping::default_for). What the cycle needs is checked here,
+// before anything is sent (the master checks it again, and the COB-IDs across axes).
 can_io::PdoMapping parse_pdo_mapping(const json& j, const std::string& where, const std::string& path,
                                      std::uint8_t node) {
   if (!j.is_object()) fail(where, path, "must be an object");
@@ -153,6 +153,14 @@ can_io::PdoMapping parse_pdo_mapping(const json& j, const std::string& where, co
     else if (it.key() == "tpdo2") parse_pdo(*it, where, p, m.tpdo2, true);
     else fail(where, p, "unknown field (expected rpdo1, tpdo1, tpdo2)");
   }
+  if (m.rpdo1.find(0x6040) < 0 || m.rpdo1.find(0x607A) < 0)
+    fail(where, path + ".rpdo1", "must map the controlword 0x6040 and the target 0x607A");
+  if (m.tpdo1.find(0x6041) < 0 || m.tpdo1.find(0x6064) < 0)
+    fail(where, path + ".tpdo1", "must map the statusword 0x6041 and the position 0x6064");
+  for (const auto& [name, pdo] : {std::pair{"rpdo1", &m.rpdo1}, std::pair{"tpdo1", &m.tpdo1}})
+    if (pdo->transmission_type != 1)
+      fail(where, fmt::format("{}.{}.transmission_type", path, name),
+           fmt::format("must be 1 (every SYNC: the cyclic set-point and its position), got {}", pdo->transmission_type));
   return m;
 }
 
