@@ -193,6 +193,11 @@ bool EncoderOptions::is_valid(std::string* error) const {
     if (error) *error = fmt::format("noise_counts must be finite and >= 0, got {}", noise_counts);
     return false;
   }
+  if (!(noise_ar1_coefficient >= 0.0 && noise_ar1_coefficient < 1.0)) {
+    if (error)
+      *error = fmt::format("noise_ar1_coefficient must be in [0, 1), got {}", noise_ar1_coefficient);
+    return false;
+  }
   return true;
 }
 
@@ -203,7 +208,19 @@ Encoder::Encoder(EncoderOptions options) : options_(options), rng_(options.seed)
 
 std::int32_t Encoder::counts(double position) noexcept {
   double c = position * options_.counts_per_unit;
-  if (options_.noise_counts > 0.0) c += options_.noise_counts * noise_(rng_);
+  if (options_.noise_counts > 0.0) {
+    const double phi = options_.noise_ar1_coefficient;
+    if (phi == 0.0) {
+      c += options_.noise_counts * noise_(rng_);
+    } else {
+      // The stationary start: the first sample has the full spread, as every later one.
+      const double innovation = noise_started_ ? std::sqrt(1.0 - phi * phi) : 1.0;
+      noise_started_ = true;
+      previous_noise_counts_ =
+          phi * previous_noise_counts_ + innovation * options_.noise_counts * noise_(rng_);
+      c += previous_noise_counts_;
+    }
+  }
   c = std::round(c);
   if (options_.wrap && std::isfinite(c) && std::abs(c) < 9e18) {
     const auto wide = static_cast<std::int64_t>(c);

@@ -165,6 +165,43 @@ TEST(Encoder, NoiseHasTheGivenSpreadAndIsReproducible) {
   EXPECT_NEAR(sd, std::sqrt(9.0 + 1.0 / 12.0), 0.1);  // noise plus quantization
 }
 
+TEST(Encoder, Ar1NoiseHasTheGivenSpreadAndLagOneCorrelation) {
+  EncoderOptions o{1.0, 3.0, 42};
+  o.noise_ar1_coefficient = 0.6;
+  Encoder a(o), b(o);
+  const int n = 40000;
+  std::vector<double> e(n);
+  for (int i = 0; i < n; ++i) {
+    const auto c = a.counts(100.0);
+    EXPECT_EQ(c, b.counts(100.0));
+    e[i] = c - 100.0;
+  }
+  double sum = 0.0, sum2 = 0.0, lag1 = 0.0;
+  for (int i = 0; i < n; ++i) sum += e[i];
+  const double mean = sum / n;
+  for (int i = 0; i < n; ++i) sum2 += (e[i] - mean) * (e[i] - mean);
+  for (int i = 1; i < n; ++i) lag1 += (e[i] - mean) * (e[i - 1] - mean);
+  const double var = sum2 / n;
+  EXPECT_NEAR(mean, 0.0, 0.15);
+  EXPECT_NEAR(std::sqrt(var), std::sqrt(9.0 + 1.0 / 12.0), 0.1);  // noise plus quantization
+  // Quantization adds white noise of 1/12 count²: the correlation is φ σ² / (σ² + 1/12).
+  EXPECT_NEAR(lag1 / n / var, 0.6 * 9.0 / (9.0 + 1.0 / 12.0), 0.02);
+}
+
+TEST(Encoder, Ar1CoefficientZeroIsTheWhiteNoiseAndOutOfRangeIsRefused) {
+  EncoderOptions o{1.0, 3.0, 42};
+  Encoder white(o);
+  o.noise_ar1_coefficient = 0.0;
+  Encoder same(o);
+  for (int i = 0; i < 100; ++i) EXPECT_EQ(white.counts(5.0), same.counts(5.0));
+  std::string error;
+  o.noise_ar1_coefficient = 1.0;
+  EXPECT_FALSE(o.is_valid(&error));
+  EXPECT_NE(error.find("noise_ar1_coefficient"), std::string::npos);
+  o.noise_ar1_coefficient = -0.1;
+  EXPECT_FALSE(o.is_valid(&error));
+}
+
 TEST(ResidualMeter, RmsAndPeakToPeakOfTheErrorAboutTheEnd) {
   ResidualMeter m;
   m.begin(10.0);

@@ -90,8 +90,10 @@ class FlexiblePlant {
   double extra_time_s_ = 0.0;  // advanced by step_for()
 };
 
-// An incremental encoder on the load: counts = round(y · counts_per_unit + N(0, σ²)), with a
-// seeded generator so that a run is reproducible.
+// An incremental encoder on the load: counts = round(y · counts_per_unit + n_k), with a seeded
+// generator so that a run is reproducible. The noise n_k is white N(0, σ²), or coloured:
+// AR(1) n_k = φ n_{k-1} + sqrt(1 − φ²) σ w_k (w_k white, unit variance), whose spread stays σ
+// and whose lag-1 autocorrelation is φ (a drive's filtered position, an interpolated encoder).
 struct EncoderOptions {
   double counts_per_unit = 10000.0;
   double noise_counts = 0.0;  // σ of Gaussian noise before quantization, in counts
@@ -99,6 +101,8 @@ struct EncoderOptions {
   // false: counts saturate at the int32 limits; true: they wrap modulo 2^32 (INT32_MAX + 1 is
   // INT32_MIN), as a drive's position counter does with its position range limit (0x607B).
   bool wrap = false;
+  // φ of the AR(1) noise, in [0, 1): 0 (the default) is white noise.
+  double noise_ar1_coefficient = 0.0;
   bool is_valid(std::string* error) const;
 };
 
@@ -113,6 +117,8 @@ class Encoder {
   EncoderOptions options_;
   std::mt19937_64 rng_;
   std::normal_distribution<double> noise_{0.0, 1.0};
+  double previous_noise_counts_ = 0.0;  // n_{k-1} of the AR(1) noise
+  bool noise_started_ = false;
 };
 
 }  // namespace autoshaper::sim
