@@ -1,6 +1,7 @@
 autoshaper_module(scenarios
   SOURCES
     src/servo_axis.cpp
+    src/servo_plant.cpp
     src/scenario.cpp
     src/truth.cpp
     src/library.cpp

@@ -8,5 +8,6 @@ autoshaper_test(sim_tests
 autoshaper_test(scenarios_tests
   SOURCES
     scenarios_test.cpp
+    servo_plant_test.cpp
   LIBS autoshaper::scenarios autoshaper::can_io
   LABELS sim)
