@@ -21,7 +21,7 @@ add_library(autoshaper_host STATIC
 add_library(autoshaper::host ALIAS autoshaper_host)
 target_include_directories(autoshaper_host PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/host/include
   ${PROJECT_SOURCE_DIR}/plugin/include)
-target_link_libraries(autoshaper_host PUBLIC autoshaper::sim autoshaper::can_io autoshaper::shaping
+target_link_libraries(autoshaper_host PUBLIC autoshaper::sim autoshaper::scenarios autoshaper::can_io autoshaper::shaping
   nlohmann_json::nlohmann_json fmt::fmt Threads::Threads ${CMAKE_DL_LIBS})
 autoshaper_defaults(autoshaper_host)
 

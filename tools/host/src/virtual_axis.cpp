@@ -4,17 +4,44 @@
 
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
 #include <utility>
+
+#include "autoshaper/shaping/shaper.hpp"
 
 namespace autoshaper::host {
 
 VirtualAxis::VirtualAxis(VirtualAxisOptions options)
     : options_(std::move(options)),
-      plant_(options_.plant),
+      machine_(make_machine(options_)),
       encoder_(options_.encoder),
-      drifts_(options_.drifts, plant_),
+      drifts_(machine_.flexible() ? sim::DriftSchedule(options_.drifts, *machine_.flexible())
+                                  : sim::DriftSchedule()),
       counter_(20, 0.5 / options_.encoder.counts_per_unit),
       drive_(drive_options(options_), [this](std::int32_t target) { return step(target); }) {}
+
+Machine VirtualAxis::make_machine(const VirtualAxisOptions& o) {
+  if (!o.servo) return Machine(sim::FlexiblePlant(o.plant));
+  if (!o.drifts.empty()) throw shaping::InvalidArgument("virtual axis: drifts need a FlexiblePlant, not a servo axis");
+  scenarios::ServoPlantOptions so = *o.servo;
+  so.cycle_period_s = o.plant.cycle_period_s;
+  so.initial_position = o.plant.initial_position;
+  try {
+    return Machine(scenarios::ServoPlant(so));
+  } catch (const std::invalid_argument& e) {
+    throw shaping::InvalidArgument(std::string("virtual axis: ") + e.what());
+  }
+}
+
+sim::FlexiblePlant& VirtualAxis::plant() {
+  if (!machine_.flexible()) throw std::logic_error("VirtualAxis::plant(): a servo axis has no FlexiblePlant");
+  return *machine_.flexible();
+}
+
+const sim::FlexiblePlant& VirtualAxis::plant() const {
+  if (!machine_.flexible()) throw std::logic_error("VirtualAxis::plant(): a servo axis has no FlexiblePlant");
+  return *machine_.flexible();
+}
 
 can_io::Cia402DriveOptions VirtualAxis::drive_options(const VirtualAxisOptions& o) {
   can_io::Cia402DriveOptions d = o.drive;
@@ -38,10 +65,10 @@ std::int32_t VirtualAxis::step(std::int32_t target_counts) {
 double VirtualAxis::advance(double target, std::chrono::nanoseconds since) {
   ++plant_steps_;
   const bool starts = counter_.update(target);
-  if (!options_.drifts.empty() && drifts_.update(plant_, plant_.time_s(), counter_.moves()))
+  if (!options_.drifts.empty() && drifts_.update(plant(), machine_.time_s(), counter_.moves()))
     truth_changed_ = true;
   if (starts) {  // after the drift, so that the copy rings at the move's own frequency
-    ringing_ = std::make_unique<sim::FlexiblePlant>(plant_);
+    ringing_ = std::make_unique<Machine>(machine_);
     held_target_ = previous_target_;
     time_in_move_ = std::chrono::nanoseconds::zero();
   }
@@ -52,12 +79,12 @@ double VirtualAxis::advance(double target, std::chrono::nanoseconds since) {
   const bool regular = std::chrono::abs(since - period) < std::chrono::microseconds(1);
   const double hold_s = std::chrono::duration<double>(std::max(since - period, std::chrono::nanoseconds::zero())).count();
   const double ramp_s = std::chrono::duration<double>(std::min(since, period)).count();
-  auto move = [&](sim::FlexiblePlant& p, double to) {
+  auto move = [&](Machine& p, double to) {
     if (regular) return p.step(to);
     if (hold_s > 0.0) p.step_for(p.target(), hold_s);
     return p.step_for(to, ramp_s);
   };
-  const double position = move(plant_, target);
+  const double position = move(machine_, target);
   if (ringing_) {
     // The copy keeps the target of before the move: how it rings is what the move inherited.
     const double inherited = move(*ringing_, held_target_) - held_target_;

@@ -14,6 +14,8 @@
 #include "autoshaper/can_io/channel.hpp"
 #include "autoshaper/can_io/cia402_channel.hpp"
 #include "autoshaper/can_io/cia402_drive.hpp"
+#include "autoshaper/host/machine.hpp"
+#include "autoshaper/scenarios/servo_plant.hpp"
 #include "autoshaper/sim/drift.hpp"
 #include "autoshaper/sim/plant.hpp"
 #include "autoshaper/sim/residual.hpp"
@@ -23,6 +25,9 @@ namespace autoshaper::host {
 struct VirtualAxisOptions {
   std::uint8_t node = 1;
   sim::PlantOptions plant;            // in user units; the cycle is the plant's step
+  // Set: the machine is this servo axis instead of a FlexiblePlant of plant.modes (its cycle
+  // and initial position are plant's); drifts need a FlexiblePlant.
+  std::optional<scenarios::ServoPlantOptions> servo;
   sim::EncoderOptions encoder;        // counts_per_unit also converts the target
   std::vector<sim::FrequencyDrift> drifts;  // "at move" counts moves from the target stream
   // The drive's own options (variants of real drives: CiA 402 default mapping, slow SDO,
@@ -44,13 +49,16 @@ struct MoveResidual {
 
 class VirtualAxis {
  public:
-  // Throws shaping::InvalidArgument for bad plant, encoder or drift options.
+  // Throws shaping::InvalidArgument for bad plant, servo, encoder or drift options.
   explicit VirtualAxis(VirtualAxisOptions options);
 
   can_io::Cia402Drive& drive() { return drive_; }
   const can_io::Cia402Drive& drive() const { return drive_; }
-  sim::FlexiblePlant& plant() { return plant_; }
-  const sim::FlexiblePlant& plant() const { return plant_; }
+  // The FlexiblePlant (throws std::logic_error for a servo axis: use machine()).
+  sim::FlexiblePlant& plant();
+  const sim::FlexiblePlant& plant() const;
+  Machine& machine() { return machine_; }
+  const Machine& machine() const { return machine_; }
   // Moves seen so far (by the drift schedule's move counter).
   int moves() const { return counter_.moves(); }
   double counts_per_unit() const { return options_.encoder.counts_per_unit; }
@@ -73,12 +81,13 @@ class VirtualAxis {
  private:
   std::int32_t step(std::int32_t target_counts);
   static can_io::Cia402DriveOptions drive_options(const VirtualAxisOptions& o);
+  static Machine make_machine(const VirtualAxisOptions& o);
   double advance(double target, std::chrono::nanoseconds since_previous_sync);
   void measure(double target, double response);
   std::chrono::nanoseconds period() const;  // the plant's cycle
 
   VirtualAxisOptions options_;
-  sim::FlexiblePlant plant_;
+  Machine machine_;
   sim::Encoder encoder_;
   sim::DriftSchedule drifts_;
   sim::MoveCounter counter_;
@@ -89,7 +98,7 @@ class VirtualAxis {
   bool stepped_ = false;
   // The move being measured: a freely ringing copy of the machine from its start, the meter,
   // and the time since the start.
-  std::unique_ptr<sim::FlexiblePlant> ringing_;
+  std::unique_ptr<Machine> ringing_;
   double previous_target_ = 0.0, held_target_ = 0.0, window_target_ = 0.0;
   sim::ResidualMeter meter_;
   std::chrono::nanoseconds time_in_move_{0};
