@@ -38,7 +38,7 @@ endforeach()
 
 # The acceptance scenario with the real plugin (fails where it is not built).
 autoshaper_test(demo_acceptance_tests
-  SOURCES demo_acceptance_test.cpp late_bus_test.cpp
+  SOURCES demo_acceptance_test.cpp late_bus_test.cpp realistic_demo_test.cpp
   LIBS autoshaper::host
   LABELS "host;acceptance")
 target_compile_definitions(demo_acceptance_tests PRIVATE ${_fake_defs})

@@ -25,10 +25,21 @@ void write_plot(const host::DemoResult& r, const host::DemoOptions& o, const std
   for (int a = 1; a <= axes; ++a) {
     tools::Panel p;
     std::string modes;
-    for (const auto& m : o.axes[static_cast<std::size_t>(a - 1)].modes)
+    const host::DemoAxis& axis = o.axes[static_cast<std::size_t>(a - 1)];
+    for (const auto& m : axis.modes)
       modes += fmt::format("{}{:g} Hz, ζ {:g}", modes.empty() ? "" : " + ", m.frequency_hz, m.damping_ratio);
+    modes = "mode " + modes;
+    if (axis.servo) {  // the closed loop's modes, as the first move's row has them
+      modes = "servo axis, closed-loop modes ";
+      for (const auto& m : r.moves) {
+        if (m.axis != a) continue;
+        for (std::size_t k = 0; k < m.true_frequencies_hz.size(); ++k)
+          modes += fmt::format("{}{:.2f} Hz", k == 0 ? "" : " + ", m.true_frequencies_hz[k]);
+        break;
+      }
+    }
     const bool changed = r.payload_change_move > 0 && static_cast<std::size_t>(a - 1) == o.payload_axis;
-    p.title = fmt::format("axis {} (node {}): mode {}{}", a, o.axes[static_cast<std::size_t>(a - 1)].node, modes,
+    p.title = fmt::format("axis {} (node {}): {}{}", a, o.axes[static_cast<std::size_t>(a - 1)].node, modes,
                           changed ? fmt::format(", mode {:+.0f} % at move {} (vertical line)",
                                                 100 * o.payload_change, r.payload_change_move)
                                   : "");
@@ -67,9 +78,12 @@ void add_demo_command(CLI::App& app, Runner& run) {
       "demo",
       "Host + plugin + virtual axes in one process (in-process bus, simulated time) or over --iface:\n"
       "2 axes at 1 kHz (axis 1: 4 Hz, zeta 0.02; axis 2: 11 Hz, zeta 0.05), no shaper at first,\n"
-      "the first mode -30 % at move 10; compares no shaper, a fixed ZVD and autoshaper.");
+      "the first mode -30 % at move 10; compares no shaper, a fixed ZVD and autoshaper.\n"
+      "--scenario realistic: axis 1 a servo axis (motor, PI velocity loop, position loop with partial\n"
+      "feedforward, friction with stiction) with two load modes (closed loop 5.46 and 13.85 Hz),\n"
+      "AR(1) encoder noise (phi 0.6), TPDO1s 0-0.2 ms late; no payload change.");
   struct Opts {
-    std::string iface, plot, plugin;
+    std::string iface, plot, plugin, scenario = "default";
     bool json = false;
     int moves = 20;
     int payload_move = 10;
@@ -78,20 +92,28 @@ void add_demo_command(CLI::App& app, Runner& run) {
     double tpdo_delay_ms = 0.0, tpdo_jitter_ms = 0.0;
   };
   auto o = std::make_shared<Opts>();
+  cmd->add_option("--scenario", o->scenario,
+                  "default (modes that are the identification's model) or realistic (see above)")
+      ->check(CLI::IsMember({"default", "realistic"}));
+  auto* payload_opt = cmd->add_option("--payload-move", o->payload_move,
+                                      "move at which the payload changes (0: never; default 10, realistic: 0)");
+  auto* noise_opt = cmd->add_option("--noise-counts", o->noise, "encoder noise sigma in counts (default 0.5)");
   cmd->add_option("--iface", o->iface, "run over this SocketCAN interface (e.g. vcan0) in lockstep");
   cmd->add_flag("--json", o->json, "print the per-move results as JSON");
   cmd->add_option("--plot", o->plot, "write the report plot (.png or .svg)");
   cmd->add_option("--moves", o->moves, "number of moves per axis (default 20)");
-  cmd->add_option("--payload-move", o->payload_move, "move at which the payload changes (0: never; default 10)");
   cmd->add_option("--payload-change", o->payload_change, "change of axis 1's first mode, % (default -30)");
-  cmd->add_option("--noise-counts", o->noise, "encoder noise sigma in counts (default 0.5)");
   cmd->add_option("--plugin", o->plugin, "the plugin library (default: the one built with this command)");
   cmd->add_option("--tpdo-delay-ms", o->tpdo_delay_ms,
                   "in-process bus: the drives' TPDO1s this late (in order, so they arrive bunched; default 0)");
-  cmd->add_option("--tpdo-jitter-ms", o->tpdo_jitter_ms, "... plus a uniform 0..this (default 0)");
-  cmd->callback([o, &run] {
-    run = [o] {
-      host::DemoOptions d;
+  cmd->add_option("--tpdo-jitter-ms", o->tpdo_jitter_ms, "... plus a uniform 0..this (default 0; realistic: 0.2)");
+  cmd->callback([o, &run, payload_opt, noise_opt] {
+    const bool payload_given = payload_opt->count() > 0, noise_given = noise_opt->count() > 0;
+    run = [o, payload_given, noise_given] {
+      const bool realistic = o->scenario == "realistic";
+      host::DemoOptions d = realistic ? host::realistic_demo_options() : host::DemoOptions{};
+      if (realistic && !payload_given) o->payload_move = 0;
+      if (realistic && !noise_given) o->noise = d.noise_counts;
       if (o->moves < 1 || o->moves > 1000) throw UsageError(fmt::format("--moves must be in [1, 1000], got {}", o->moves));
       d.moves = o->moves;
       if (o->payload_move < 0) throw UsageError("--payload-move must be >= 0");
@@ -101,12 +123,18 @@ void add_demo_command(CLI::App& app, Runner& run) {
       if (!(change >= -90.0 && change <= 300.0))
         throw UsageError(fmt::format("--payload-change must be in [-90, 300] %, got {}", change));
       d.payload_change = change / 100.0;
+      if (realistic && d.payload_change_move > 0)
+        throw UsageError("--scenario realistic: the payload change needs a FlexiblePlant axis (--payload-move 0)");
       if (d.payload_change <= -0.9) throw UsageError("--payload-change must be > -90 %");
       if (!std::isfinite(o->noise) || o->noise < 0) throw UsageError("--noise-counts must be >= 0");
       d.noise_counts = o->noise;
       if (!o->iface.empty()) d.iface = o->iface;
       if (!(o->tpdo_delay_ms >= 0 && o->tpdo_delay_ms <= 100) || !(o->tpdo_jitter_ms >= 0 && o->tpdo_jitter_ms <= 100))
         throw UsageError("--tpdo-delay-ms and --tpdo-jitter-ms must be in [0, 100]");
+      if (d.iface) {  // a real bus has its own timing
+        d.drive_faults.reset();
+        d.host_overrides.clear();
+      }
       if (o->tpdo_delay_ms + o->tpdo_jitter_ms > 0) {
         if (d.iface) throw UsageError("--tpdo-delay-ms needs the in-process bus (no --iface)");
         can_io::FaultPlan p;

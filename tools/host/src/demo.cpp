@@ -46,6 +46,40 @@ void validate(const DemoOptions& o) {
   if (!(o.shaper_duration_max_s <= o.window.delay_s))
     bad("shaper_duration_max_s must not exceed the residual window's delay");
   if (o.plugin_path.empty()) bad("no plugin path");
+  if (o.payload_change_move > 0 && o.axes[o.payload_axis].servo)
+    bad("the payload change acts on a FlexiblePlant's mode, not on a servo axis (payload_change_move 0)");
+  if (!(o.noise_ar1_coefficient >= 0.0 && o.noise_ar1_coefficient < 1.0))
+    bad(fmt::format("noise_ar1_coefficient must be in [0, 1), got {}", o.noise_ar1_coefficient));
+}
+
+// One copy of an axis' machine at rest at 0.
+Machine make_machine(const DemoAxis& a, double cycle_period_s) {
+  if (a.servo) {
+    scenarios::ServoPlantOptions so;
+    so.mechanics = *a.servo;
+    so.units_per_m = 1000.0;  // the demo's unit is the mm
+    so.cycle_period_s = cycle_period_s;
+    try {
+      return Machine(scenarios::ServoPlant(so));
+    } catch (const std::invalid_argument& e) {
+      throw shaping::InvalidArgument(std::string("demo: ") + e.what());
+    }
+  }
+  sim::PlantOptions po;
+  po.modes = a.modes;
+  po.cycle_period_s = cycle_period_s;
+  return Machine(sim::FlexiblePlant(po));
+}
+
+// The row's truth: a FlexiblePlant's first mode (as the demo always reported it), a servo
+// axis' closed-loop mode with the largest share.
+double dominant_truth_hz(const Machine& m) {
+  const std::vector<sim::ModeTruth> t = m.truth();
+  if (t.empty()) return kNaN;
+  if (!m.is_servo()) return t[0].frequency_hz;
+  return std::max_element(t.begin(), t.end(), [](const sim::ModeTruth& a, const sim::ModeTruth& b) {
+           return a.gain < b.gain;
+         })->frequency_hz;
 }
 
 json axis_status(const std::string& status, std::size_t axis) {
@@ -60,13 +94,13 @@ using detail::number_or;
 
 struct AxisRun {
   std::unique_ptr<VirtualAxis> bus_axis;
-  std::unique_ptr<sim::FlexiblePlant> unshaped, fixed;
+  std::unique_ptr<Machine> unshaped, fixed;
   std::unique_ptr<shaping::DiscreteShaper> zvd;
   std::unique_ptr<shaping::StreamingShaper> zvd_stream;
   sim::ResidualMeter m_auto, m_unshaped, m_fixed;
   // Each machine as it would go on without this move (target held at the move's start): the
   // ringing left by earlier moves, subtracted so that a move is judged by what it causes.
-  std::unique_ptr<sim::FlexiblePlant> free_auto, free_unshaped, free_fixed;
+  std::unique_ptr<Machine> free_auto, free_unshaped, free_fixed;
   double move_start = 0.0;
   int move = 0;  // in progress on the sims' timeline
   int waited_for = 0;
@@ -75,6 +109,42 @@ struct AxisRun {
 };
 
 }  // namespace
+
+DemoOptions realistic_demo_options() {
+  scenarios::AxisMechanics m;
+  m.motor_mass_kg = 2.0;
+  // Coulomb friction with a stiction peak: the motor sticks and breaks away at the end of a move.
+  m.friction = scenarios::FrictionModel{.coulomb_n = 1.0,
+                                        .static_n = 1.5,
+                                        .stribeck_velocity_m_s = 2e-3,
+                                        .smoothing_velocity_m_s = 1e-3,
+                                        .viscous_n_s_per_m = 5.0};
+  // Two load bodies, locked at 5.5 and 14 Hz; the closed loop has them at 5.46 Hz (ζ 0.018) and
+  // 13.85 Hz (ζ 0.028): that is the truth.
+  m.modes = {scenarios::FlexibleMode{.mass_kg = 6.0, .frequency_hz = 5.5, .damping_ratio = 0.02, .weight = 1.0},
+             scenarios::FlexibleMode{.mass_kg = 2.0, .frequency_hz = 14.0, .damping_ratio = 0.02, .weight = 0.6}};
+  // A soft servo for a heavy axis: 30 Hz velocity loop, 4 Hz position loop.
+  m.servo = scenarios::ServoGains::tuned(m.total_mass_kg(), 30.0, 4.0);
+  // Partial feedforward: the motor lags during the move and catches up after it with the
+  // closed loop's real poles (the servo tail: −29.9/s and −60.8/s, 38 % and 3 % of the load's
+  // response to an acceleration step, beside 56 % and 3.5 % for the two modes).
+  m.servo.velocity_feedforward = 0.6;
+  m.servo.acceleration_feedforward = 0.3;
+  DemoOptions o;
+  o.axes = {DemoAxis{1, {}, m}, DemoAxis{2, {{11.0, 0.05, 1.0}}, std::nullopt}};
+  o.payload_change_move = 0;
+  o.noise_ar1_coefficient = 0.6;
+  // TPDO1s 0-0.2 ms late, uniformly (an ordinary bus and adapter), kept in order.
+  can_io::FaultPlan p;
+  p.applies_to = can_io::standard_id_mask(0x180, 0x780);  // every node's TPDO1
+  p.jitter = std::chrono::microseconds(200);
+  p.keep_order = true;
+  o.drive_faults = p;
+  // As `--tpdo-jitter-ms 0.2` sets the host: replies matched up to 5 ms beyond the worst
+  // latency, the gaps the bunching leaves not taken for lost TPDOs.
+  o.host_overrides = R"({"max_reply_latency_s": 0.0052, "max_missing_cycles": 11})";
+  return o;
+}
 
 DemoResult run_demo(const DemoOptions& o, std::ostream* progress) {
   validate(o);
@@ -140,13 +210,20 @@ DemoResult run_demo(const DemoOptions& o, std::ostream* progress) {
     vo.node = o.axes[i].node;
     vo.plant = po;
     vo.encoder = sim::EncoderOptions{o.counts_per_unit, o.noise_counts, o.seed + i};
+    vo.encoder.noise_ar1_coefficient = o.noise_ar1_coefficient;
     AxisRun& r = runs[i];
+    r.unshaped = std::make_unique<Machine>(make_machine(o.axes[i], T));
+    r.fixed = std::make_unique<Machine>(*r.unshaped);
+    if (r.unshaped->is_servo()) {
+      vo.servo = scenarios::ServoPlantOptions{*o.axes[i].servo, 1000.0, T, 0.0};
+      vo.plant.modes = {sim::ModeSpec{}};  // not used
+    }
     r.bus_axis = std::make_unique<VirtualAxis>(vo);
-    r.unshaped = std::make_unique<sim::FlexiblePlant>(po);
-    r.fixed = std::make_unique<sim::FlexiblePlant>(po);
     std::vector<shaping::Shaper> zvds;
     shaping::DiscretizationOptions dopt;
-    for (const sim::ModeSpec& m : o.axes[i].modes) {
+    // The fixed ZVD: designed once for the machine's modes at the start (a servo axis': the
+    // closed loop's, as a commissioning measurement would give them).
+    for (const sim::ModeTruth& m : r.unshaped->truth()) {
       const auto mode = shaping::Mode::from_hz(m.frequency_hz, m.damping_ratio);
       zvds.push_back(shaping::zvd_shaper(mode));
       dopt.design_modes.push_back(mode);
@@ -261,15 +338,15 @@ DemoResult run_demo(const DemoOptions& o, std::ostream* progress) {
         close_row(r);
         r.move = m->number;
         if (o.payload_change_move > 0 && r.move == o.payload_change_move && i == o.payload_axis) {
-          const double f = r.unshaped->truth(0).frequency_hz * (1.0 + o.payload_change);
+          const double f = r.unshaped->flexible()->truth(0).frequency_hz * (1.0 + o.payload_change);
           r.bus_axis->plant().set_frequency_hz(0, f);
-          r.unshaped->set_frequency_hz(0, f);
-          r.fixed->set_frequency_hz(0, f);
+          r.unshaped->flexible()->set_frequency_hz(0, f);
+          r.fixed->flexible()->set_frequency_hz(0, f);
         }
         r.move_start = m->profile.start();
-        r.free_auto = std::make_unique<sim::FlexiblePlant>(r.bus_axis->plant());
-        r.free_unshaped = std::make_unique<sim::FlexiblePlant>(*r.unshaped);
-        r.free_fixed = std::make_unique<sim::FlexiblePlant>(*r.fixed);
+        r.free_auto = std::make_unique<Machine>(r.bus_axis->machine());
+        r.free_unshaped = std::make_unique<Machine>(*r.unshaped);
+        r.free_fixed = std::make_unique<Machine>(*r.fixed);
         result.events += plugin.take_events();
         // The plugin's status is a snapshot its worker refreshes: give it a moment to show the
         // shaper the real-time path adopted during the dwell.
@@ -278,13 +355,25 @@ DemoResult run_demo(const DemoOptions& o, std::ostream* progress) {
         DemoMove row;
         row.axis = static_cast<int>(i) + 1;
         row.move = r.move;
-        row.true_frequency_hz = r.bus_axis->plant().truth(0).frequency_hz;
+        row.true_frequency_hz = dominant_truth_hz(r.bus_axis->machine());
+        for (const sim::ModeTruth& mode : r.bus_axis->machine().truth())
+          row.true_frequencies_hz.push_back(mode.frequency_hz);
         row.estimated_frequency_hz = kNaN;
         if (a.contains("estimate")) {
           const detail::DominantMode d = detail::dominant_mode(a["estimate"]);
           if (d.found) {
             row.estimated_frequency_hz = d.frequency_hz;
             row.frequency_std_hz = d.frequency_std_hz;
+          }
+          if (a["estimate"].is_array()) {
+            std::vector<std::pair<double, double>> est;
+            for (const json& e : a["estimate"])
+              est.emplace_back(number_or(e, "frequency_hz", kNaN), number_or(e, "frequency_std_hz", kNaN));
+            std::sort(est.begin(), est.end());
+            for (const auto& [f, sd] : est) {
+              row.estimated_frequencies_hz.push_back(f);
+              row.estimated_frequency_std_hz.push_back(sd);
+            }
           }
         }
         if (a.contains("shaper") && a["shaper"].is_object()) {
@@ -313,7 +402,7 @@ DemoResult run_demo(const DemoOptions& o, std::ostream* progress) {
         // this SYNC and becomes its set-point at the next one (CSP). Its free copy was taken
         // at the same cycle and steps with it.
         const double fa = r.free_auto->position() - r.move_start;
-        if (o.window.contains(t - m->end_s - 2.0 * T)) r.m_auto.add(r.bus_axis->plant().position() - fa);
+        if (o.window.contains(t - m->end_s - 2.0 * T)) r.m_auto.add(r.bus_axis->machine().position() - fa);
         r.free_auto->step(r.move_start);
       }
     }
@@ -373,6 +462,8 @@ std::string demo_json(const DemoResult& r) {
                      {"move", m.move},
                      {"true_frequency_hz", num(m.true_frequency_hz)},
                      {"estimated_frequency_hz", num(m.estimated_frequency_hz)},
+                     {"true_frequencies_hz", m.true_frequencies_hz},
+                     {"estimated_frequencies_hz", m.estimated_frequencies_hz},
                      {"frequency_std_hz", num(m.frequency_std_hz)},
                      {"shaper", m.shaper},
                      {"shaper_duration_s", num(m.shaper_duration_s)},

@@ -7,6 +7,9 @@
 // so that each row of the report is about one mode and the payload change (the first mode
 // -30 % at move 10) shows on one axis while the other is the control. Moves alternate
 // between 0 and 40 mm with a trapezoid profile (200 mm/s, 3000 mm/s²) and 2.5 s dwell.
+//
+// realistic_demo_options(): a plant that is NOT the identification's model on axis 1 (a servo
+// axis with two load modes, friction and a servo tail), coloured encoder noise and TPDO jitter.
 #pragma once
 
 #include <iosfwd>
@@ -15,6 +18,7 @@
 #include <vector>
 
 #include "autoshaper/can_io/in_process_bus.hpp"
+#include "autoshaper/scenarios/servo_axis.hpp"
 #include "autoshaper/sim/plant.hpp"
 #include "autoshaper/sim/profile.hpp"
 #include "autoshaper/sim/residual.hpp"
@@ -23,7 +27,10 @@ namespace autoshaper::host {
 
 struct DemoAxis {
   std::uint8_t node = 1;
-  std::vector<sim::ModeSpec> modes;
+  std::vector<sim::ModeSpec> modes;  // a sim::FlexiblePlant of these (unless servo is set)
+  // Set: the machine is this servo axis (SI units; the demo's unit is the mm) and `modes` is
+  // not used; its truth and the fixed ZVD's design are the closed loop's modes.
+  std::optional<scenarios::AxisMechanics> servo = std::nullopt;
 };
 
 struct DemoOptions {
@@ -39,6 +46,7 @@ struct DemoOptions {
   double dwell_s = 2.5;
   double counts_per_unit = 1000.0;
   double noise_counts = 0.5;
+  double noise_ar1_coefficient = 0.0;  // φ of AR(1) encoder noise (0: white)
   std::uint64_t seed = 7;
   sim::ResidualWindow window{0.6, 1.0};
   double shaper_duration_max_s = 0.6;  // plugin bound; also <= window.delay_s
@@ -60,9 +68,15 @@ struct DemoOptions {
 struct DemoMove {
   int axis = 0;  // 1-based
   int move = 0;  // 1-based
+  // The dominant mode (a FlexiblePlant's first; a servo axis' closed-loop mode with the largest
+  // share), and the plugin's estimate with the largest contribution.
   double true_frequency_hz = 0.0;
   double estimated_frequency_hz = 0.0;  // NaN: no estimate yet
   double frequency_std_hz = 0.0;
+  // Every mode: the truth (sorted by frequency) and the plugin's estimate as its status has it.
+  std::vector<double> true_frequencies_hz;
+  std::vector<double> estimated_frequencies_hz;
+  std::vector<double> estimated_frequency_std_hz;
   std::string shaper = "none";
   double shaper_duration_s = 0.0;
   double residual_vibration_percent = 0.0;            // autoshaper, % of the unshaped move's
@@ -89,6 +103,14 @@ struct DemoResult {
   std::vector<double> missing_feedback_share;
   std::string final_status;                  // the plugin's status_json() at the end
 };
+
+// The realistic scenario (`autoshaper demo --scenario realistic`): axis 1 a servo axis (2 kg
+// motor, 30 Hz PI velocity loop, 4 Hz position loop with 60 % velocity and 30 % acceleration
+// feedforward: the following error decays with real poles; Coulomb friction with stiction) with
+// two load bodies (6 and 2 kg) locked at 5.5 and 14 Hz (closed loop: 5.46 and 13.85 Hz); axis 2 the default 11 Hz FlexiblePlant as the control;
+// AR(1) encoder noise (φ 0.6); TPDO1s on the in-process bus 0-0.2 ms late (uniform); no payload
+// change.
+DemoOptions realistic_demo_options();
 
 // Throws HostError (plugin, bring-up, bus) or shaping::InvalidArgument (options).
 DemoResult run_demo(const DemoOptions& options, std::ostream* progress = nullptr);

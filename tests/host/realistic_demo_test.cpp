@@ -1,0 +1,127 @@
+// Issue 11's demo item: the demo with a realistic plant over the bus (realistic_demo_options():
+// a servo axis with two load modes, friction and a servo tail, AR(1) encoder noise, TPDO
+// jitter). Fails (never skips) when the plugin is not part of the build.
+#include <cmath>
+#include <cstdio>
+#include <string>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "autoshaper/host/demo.hpp"
+
+namespace autoshaper::host {
+namespace {
+
+#ifdef AUTOSHAPER_REAL_PLUGIN
+const DemoResult& realistic_run() {
+  static const DemoResult r = [] {
+    DemoOptions o = realistic_demo_options();
+    o.plugin_path = AUTOSHAPER_REAL_PLUGIN;
+    return run_demo(o);
+  }();
+  return r;
+}
+
+std::vector<DemoMove> axis_moves(const DemoResult& r, int axis) {
+  std::vector<DemoMove> out;
+  for (const auto& m : r.moves)
+    if (m.axis == axis) out.push_back(m);
+  return out;
+}
+
+// The plugin's events about one axis (JSON lines), for the record of what it refused and why.
+std::vector<nlohmann::json> axis_events(const DemoResult& r, int axis) {
+  std::vector<nlohmann::json> out;
+  std::size_t start = 0;
+  for (std::size_t end = r.events.find('\n'); end != std::string::npos;
+       start = end + 1, end = r.events.find('\n', start)) {
+    auto e = nlohmann::json::parse(r.events.substr(start, end - start), nullptr, false);
+    if (e.is_discarded()) continue;
+    if (e.contains("axis") && e["axis"].is_number() && e["axis"].get<int>() != axis - 1) continue;
+    out.push_back(std::move(e));
+  }
+  return out;
+}
+
+// The estimate nearest to `truth_hz` among a row's estimates (NaN: none).
+double nearest_estimate(const DemoMove& m, double truth_hz) {
+  double best = std::nan("");
+  for (double f : m.estimated_frequencies_hz)
+    if (std::isnan(best) || std::abs(f - truth_hz) < std::abs(best - truth_hz)) best = f;
+  return best;
+}
+#endif
+
+// The plugin has data from move 1 on (its free decay), but refuses that first window ("residuals
+// are not white" even refitted with AR(4) noise: the servo tail and the friction are not in its
+// model), identifies move 2 confidently and adopts a shaper during move 2's dwell. So move 3, the
+// second move after the first data, is the first one shaped: <= 5 % from move 3 to move 20 (issue
+// 11 asks for it within 3 moves: by move 4). Measured (simulated time, reproducible): moves 1-2
+// 99.9 %, moves 3-20 0.99-1.03 %; the shaper covers the 5.46 Hz mode only (the 13.85 Hz mode
+// has 3.5 % of the response and the plugin's fit gives it under 2 % contribution).
+TEST(RealisticDemo, ServoAxisUnderFivePercentFromTheSecondMoveAfterTheFirstData) {
+#ifndef AUTOSHAPER_REAL_PLUGIN
+  FAIL() << "the plugin is not part of this build";
+#else
+  const DemoResult& r = realistic_run();
+  const auto moves = axis_moves(r, 1);
+  ASSERT_EQ(moves.size(), 20u);
+  EXPECT_GT(moves[0].residual_vibration_percent, 80.0) << "move 1 runs without a shaper";
+  for (std::size_t k = 2; k < moves.size(); ++k)  // moves 3..20
+    EXPECT_LE(moves[k].residual_vibration_percent, 5.0) << "move " << k + 1 << ": " << moves[k].shaper;
+  // The control axis (a FlexiblePlant with the same noise and bus) as in the default demo.
+  const auto control = axis_moves(r, 2);
+  ASSERT_EQ(control.size(), 20u);
+  for (std::size_t k = 2; k < control.size(); ++k)
+    EXPECT_LE(control[k].residual_vibration_percent, 5.0) << "axis 2 move " << k + 1;
+#endif
+}
+
+// The truth is the closed loop's (5.457 and 13.845 Hz; locked: 5.5 and 14 Hz), and both modes
+// are found within 0.5 % of it once the plugin has an estimate (measured: 5.4576 Hz, 13.832-13.840
+// Hz; the estimate also carries a spurious 7.07 ± 0.48 Hz term, the servo tail fitted as a mode).
+TEST(RealisticDemo, EstimatesMatchTheClosedLoopTruthNotTheLockedModes) {
+#ifndef AUTOSHAPER_REAL_PLUGIN
+  FAIL() << "the plugin is not part of this build";
+#else
+  const DemoResult& r = realistic_run();
+  const auto moves = axis_moves(r, 1);
+  ASSERT_EQ(moves.size(), 20u);
+  for (const DemoMove& m : moves) {
+    ASSERT_EQ(m.true_frequencies_hz.size(), 2u);
+    EXPECT_NEAR(m.true_frequencies_hz[0], 5.457, 0.001);
+    EXPECT_NEAR(m.true_frequencies_hz[1], 13.845, 0.001);
+    EXPECT_DOUBLE_EQ(m.true_frequency_hz, m.true_frequencies_hz[0]) << "the dominant mode";
+  }
+  for (std::size_t k = 2; k < moves.size(); ++k) {  // moves 3..20: the estimate of move 2 on
+    for (double truth : moves[k].true_frequencies_hz) {
+      const double est = nearest_estimate(moves[k], truth);
+      EXPECT_NEAR(est, truth, 0.005 * truth) << "move " << k + 1 << ", mode at " << truth << " Hz";
+    }
+  }
+#endif
+}
+
+// The bus really was late: replies matched to their SYNCs despite the jitter, none lost.
+TEST(RealisticDemo, EveryPositionArrivesDespiteTheJitter) {
+#ifndef AUTOSHAPER_REAL_PLUGIN
+  FAIL() << "the plugin is not part of this build";
+#else
+  const DemoResult& r = realistic_run();
+  ASSERT_EQ(r.missing_feedback_share.size(), 2u);
+  for (std::size_t i = 0; i < 2; ++i) {
+    EXPECT_LT(r.missing_feedback_share[i], 1e-3) << "axis " << i + 1;
+    EXPECT_GT(static_cast<double>(r.measurements[i]), 0.9 * r.simulated_s / 1e-3) << "axis " << i + 1;
+  }
+  // For the record: what the plugin said about axis 1's windows.
+  for (const auto& e : axis_events(r, 1)) {
+    if (e.value("event", "") != "identification" && e.value("event", "") != "rejected") continue;
+    std::printf("move %d: %s\n", e.value("move", 0),
+                e.value("confident", false) ? "confident" : e.value("reason", e.value("detail", "")).substr(0, 160).c_str());
+  }
+#endif
+}
+
+}  // namespace
+}  // namespace autoshaper::host
