@@ -69,7 +69,8 @@ TEST(RealisticDemo, ServoAxisUnderFivePercentFromTheSecondMoveAfterTheFirstData)
   ASSERT_EQ(moves.size(), 20u);
   EXPECT_GT(moves[0].residual_vibration_percent, 80.0) << "move 1 runs without a shaper";
   for (std::size_t k = 2; k < moves.size(); ++k)  // moves 3..20
-    EXPECT_LE(moves[k].residual_vibration_percent, 5.0) << "move " << k + 1 << ": " << moves[k].shaper;
+    EXPECT_LE(moves[k].residual_vibration_percent, 5.0)
+        << "move " << k + 1 << ": " << moves[k].shaper;
   // The control axis (a FlexiblePlant with the same noise and bus) as in the default demo.
   const auto control = axis_moves(r, 2);
   ASSERT_EQ(control.size(), 20u);
@@ -112,13 +113,16 @@ TEST(RealisticDemo, EveryPositionArrivesDespiteTheJitter) {
   ASSERT_EQ(r.missing_feedback_share.size(), 2u);
   for (std::size_t i = 0; i < 2; ++i) {
     EXPECT_LT(r.missing_feedback_share[i], 1e-3) << "axis " << i + 1;
-    EXPECT_GT(static_cast<double>(r.measurements[i]), 0.9 * r.simulated_s / 1e-3) << "axis " << i + 1;
+    EXPECT_GT(static_cast<double>(r.measurements[i]), 0.9 * r.simulated_s / 1e-3)
+        << "axis " << i + 1;
   }
   // For the record: what the plugin said about axis 1's windows.
   for (const auto& e : axis_events(r, 1)) {
     if (e.value("event", "") != "identification" && e.value("event", "") != "rejected") continue;
     std::printf("move %d: %s\n", e.value("move", 0),
-                e.value("confident", false) ? "confident" : e.value("reason", e.value("detail", "")).substr(0, 160).c_str());
+                e.value("confident", false)
+                    ? "confident"
+                    : e.value("reason", e.value("detail", "")).substr(0, 160).c_str());
   }
 #endif
 }

@@ -11,8 +11,9 @@ namespace {
 
 ServoPlantOptions two_mode_plant() {
   ServoPlantOptions o;
-  o.mechanics.modes = {FlexibleMode{.mass_kg = 6.0, .frequency_hz = 5.0, .damping_ratio = 0.02},
-                       FlexibleMode{.mass_kg = 2.0, .frequency_hz = 13.0, .damping_ratio = 0.02, .weight = 0.6}};
+  o.mechanics.modes = {
+      FlexibleMode{.mass_kg = 6.0, .frequency_hz = 5.0, .damping_ratio = 0.02},
+      FlexibleMode{.mass_kg = 2.0, .frequency_hz = 13.0, .damping_ratio = 0.02, .weight = 0.6}};
   o.mechanics.servo = ServoGains::tuned(o.mechanics.total_mass_kg(), 80.0, 8.0);
   o.units_per_m = 1000.0;
   o.initial_position = 2.0;

@@ -34,13 +34,15 @@ ServoPlantOptions checked(ServoPlantOptions o) {
 ServoPlant::ServoPlant(ServoPlantOptions options)
     : options_(checked(std::move(options))),
       axis_(options_.mechanics, options_.initial_position / options_.units_per_m),
-      poles_(closed_loop_poles(options_.mechanics, options_.initial_position / options_.units_per_m)) {
+      poles_(
+          closed_loop_poles(options_.mechanics, options_.initial_position / options_.units_per_m)) {
   double share = 0.0;
   for (const ClosedLoopPole& p : poles_)
     if (p.structural_mode >= 0) share += p.share;
   for (const ClosedLoopPole& p : poles_) {
     if (p.structural_mode < 0) continue;
-    truth_.push_back(sim::ModeTruth{p.frequency_hz, p.damping_ratio, share > 0.0 ? p.share / share : 0.0});
+    truth_.push_back(
+        sim::ModeTruth{p.frequency_hz, p.damping_ratio, share > 0.0 ? p.share / share : 0.0});
   }
   segment_.from = segment_.to = position_ = options_.initial_position;
   previous_ = segment_;

@@ -40,7 +40,9 @@ class Machine {
   bool is_servo() const noexcept { return std::holds_alternative<scenarios::ServoPlant>(plant_); }
   // nullptr for a servo axis: drifts and payload changes act on a FlexiblePlant's modes.
   sim::FlexiblePlant* flexible() noexcept { return std::get_if<sim::FlexiblePlant>(&plant_); }
-  const sim::FlexiblePlant* flexible() const noexcept { return std::get_if<sim::FlexiblePlant>(&plant_); }
+  const sim::FlexiblePlant* flexible() const noexcept {
+    return std::get_if<sim::FlexiblePlant>(&plant_);
+  }
 
  private:
   std::variant<sim::FlexiblePlant, scenarios::ServoPlant> plant_;
