@@ -2,6 +2,7 @@
 // a servo axis with two load modes, friction and a servo tail, AR(1) encoder noise, TPDO
 // jitter). Fails (never skips) when the plugin is not part of the build.
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <string>
 
@@ -99,6 +100,30 @@ TEST(RealisticDemo, EstimatesMatchTheClosedLoopTruthNotTheLockedModes) {
     for (double truth : moves[k].true_frequencies_hz) {
       const double est = nearest_estimate(moves[k], truth);
       EXPECT_NEAR(est, truth, 0.005 * truth) << "move " << k + 1 << ", mode at " << truth << " Hz";
+    }
+  }
+#endif
+}
+
+// Other encoder noise (the bus's jitter sequence is the same): issue 11's requirement as it is,
+// <= 5 % within 3 moves of the first data (moves 4..20), and the dominant mode's estimate within
+// 0.5 %. Measured (seeds 1-5): seeds 1, 2, 4, 5 accept move 1's window (0.5-1.0 % from move 2),
+// seed 3 refuses it as seed 7 does (1.0 % from move 3).
+TEST(RealisticDemo, OtherNoiseSeedsUnderFivePercentWithinThreeMoves) {
+#ifndef AUTOSHAPER_REAL_PLUGIN
+  FAIL() << "the plugin is not part of this build";
+#else
+  for (std::uint64_t seed : {1u, 3u}) {
+    DemoOptions o = realistic_demo_options();
+    o.plugin_path = AUTOSHAPER_REAL_PLUGIN;
+    o.seed = seed;
+    const auto moves = axis_moves(run_demo(o), 1);
+    ASSERT_EQ(moves.size(), 20u);
+    for (std::size_t k = 3; k < moves.size(); ++k) {  // moves 4..20
+      EXPECT_LE(moves[k].residual_vibration_percent, 5.0) << "seed " << seed << " move " << k + 1;
+      EXPECT_NEAR(nearest_estimate(moves[k], moves[k].true_frequency_hz),
+                  moves[k].true_frequency_hz, 0.005 * moves[k].true_frequency_hz)
+          << "seed " << seed << " move " << k + 1;
     }
   }
 #endif

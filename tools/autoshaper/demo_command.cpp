@@ -1,6 +1,7 @@
 // autoshaper demo: host + plugin + virtual axes, three variants side by side.
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -89,6 +90,7 @@ void add_demo_command(CLI::App& app, Runner& run) {
     int payload_move = 10;
     double payload_change = -30.0;
     double noise = 0.5;
+    std::uint64_t seed = 7;
     double tpdo_delay_ms = 0.0, tpdo_jitter_ms = 0.0;
   };
   auto o = std::make_shared<Opts>();
@@ -98,6 +100,7 @@ void add_demo_command(CLI::App& app, Runner& run) {
   auto* payload_opt = cmd->add_option("--payload-move", o->payload_move,
                                       "move at which the payload changes (0: never; default 10, realistic: 0)");
   auto* noise_opt = cmd->add_option("--noise-counts", o->noise, "encoder noise sigma in counts (default 0.5)");
+  cmd->add_option("--seed", o->seed, "seed of the encoder noise (default 7; axis i uses seed + i)");
   cmd->add_option("--iface", o->iface, "run over this SocketCAN interface (e.g. vcan0) in lockstep");
   cmd->add_flag("--json", o->json, "print the per-move results as JSON");
   cmd->add_option("--plot", o->plot, "write the report plot (.png or .svg)");
@@ -128,6 +131,7 @@ void add_demo_command(CLI::App& app, Runner& run) {
       if (d.payload_change <= -0.9) throw UsageError("--payload-change must be > -90 %");
       if (!std::isfinite(o->noise) || o->noise < 0) throw UsageError("--noise-counts must be >= 0");
       d.noise_counts = o->noise;
+      d.seed = o->seed;
       if (!o->iface.empty()) d.iface = o->iface;
       if (!(o->tpdo_delay_ms >= 0 && o->tpdo_delay_ms <= 100) || !(o->tpdo_jitter_ms >= 0 && o->tpdo_jitter_ms <= 100))
         throw UsageError("--tpdo-delay-ms and --tpdo-jitter-ms must be in [0, 100]");
