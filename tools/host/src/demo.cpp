@@ -214,10 +214,7 @@ DemoResult run_demo(const DemoOptions& o, std::ostream* progress) {
     AxisRun& r = runs[i];
     r.unshaped = std::make_unique<Machine>(make_machine(o.axes[i], T));
     r.fixed = std::make_unique<Machine>(*r.unshaped);
-    if (r.unshaped->is_servo()) {
-      vo.servo = scenarios::ServoPlantOptions{*o.axes[i].servo, 1000.0, T, 0.0};
-      vo.plant.modes = {sim::ModeSpec{}};  // not used
-    }
+    if (o.axes[i].servo) vo.servo = scenarios::ServoPlantOptions{*o.axes[i].servo, 1000.0, T, 0.0};
     r.bus_axis = std::make_unique<VirtualAxis>(vo);
     std::vector<shaping::Shaper> zvds;
     shaping::DiscretizationOptions dopt;
