@@ -91,7 +91,7 @@ TEST(ShortestDesign, ClosedFormsOnlyWithoutABudget) {
 TEST(ShortestDesign, ABudgetBoundsTheWorkAndTheLadderRemains) {
   ShortestDesignOptions o;
   o.time_budget_s = 1e-4;
-  o.wall_limit_factor = 1e4;  // the hard stop (8 × 0.1 ms of CPU) would come first
+  o.wall_limit_factor = 1e9;  // the hard stop (8 × 0.1 ms of CPU or wall time) would come first
   const UncertainMode m = uncertain(10.0, 0.05, 0.2 / 3.0, 0.01);
   const ShortestDesign d = design_shortest_shaper(std::span(&m, 1), o);
   EXPECT_TRUE(d.meets_tolerance);
@@ -113,7 +113,7 @@ TEST(ShortestDesign, TheChoiceUnderABudgetDoesNotDependOnTheMachinesLoad) {
   ShortestDesignOptions o;  // the plugin's default budget
   // The hard limit on a starved thread is the documented exception: out of the way here
   // (CI's machine is busy already).
-  o.wall_limit_factor = 1000.0;
+  o.wall_limit_factor = 1e9;
   const UncertainMode modes[] = {uncertain(4.0, 0.02, 0.05 / 3.0), uncertain(11.0, 0.05, 0.08 / 3.0)};
   const ShortestDesign quiet = design_shortest_shaper(modes, o);
   ASSERT_TRUE(quiet.budget_exhausted);  // else the test shows nothing about the budget
