@@ -895,7 +895,7 @@ std::optional<ModeEstimate> combine_windows(const std::vector<DecayEstimate>& es
 // Agreement across windows and the joint fit. `estimates` are confident window estimates;
 // those whose fit.decay holds samples may enter the joint fit.
 IdentificationResult combine(std::vector<DecayEstimate>& estimates,
-                             std::vector<RejectedWindow> rejected, std::size_t seen,
+                             RejectionLog rejected, std::size_t seen,
                              std::size_t moves, const IdentificationOptions& options) {
   IdentificationResult result;
   result.windows_seen = seen;
@@ -904,9 +904,17 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
     result.window_estimates.push_back({e.start_s, e.fit.decay.rest_position, e.modes, e.noise.order(), true});
   // The rejected windows into the result, in time order.
   auto keep_rejections = [&] {
-    result.windows_rejected = std::move(rejected);
-    std::sort(result.windows_rejected.begin(), result.windows_rejected.end(),
-              [](const RejectedWindow& a, const RejectedWindow& b) { return a.start_s < b.start_s; });
+    result.windows_rejected_total = rejected.total();
+    for (std::size_t k = 0; k < kRejectionReasonCount; ++k)
+      result.rejections_by_reason[k] = rejected.count(static_cast<RejectionReason>(k));
+    const std::size_t left_out = rejected.left_out();
+    result.windows_rejected = rejected.take_kept();
+    if (left_out > 0) {
+      result.notes.push_back(fmt::format(
+          "{} windows were rejected; the details of the first {} are kept "
+          "(max_rejected_windows_kept), {} left out",
+          rejected.total(), result.windows_rejected.size(), left_out));
+    }
   };
   // Without one joint model, the plots show each kept window with its own fit.
   auto own_fits = [&] {
@@ -926,11 +934,15 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
                                        : "no free decay after a move");
     }
     std::map<std::string_view, std::size_t> counts;
-    for (const auto& r : rejected) ++counts[to_string(r.reason)];
+    for (std::size_t k = 0; k < kRejectionReasonCount; ++k) {
+      const auto reason = static_cast<RejectionReason>(k);
+      if (rejected.count(reason) > 0) counts[to_string(reason)] = rejected.count(reason);
+    }
     std::string summary;
     for (const auto& [name, count] : counts)
       summary += fmt::format("{}{} {}", summary.empty() ? "" : ", ", count, name);
-    std::string first = rejected.empty() ? "" : fmt::format("; first: {}", rejected.front().detail);
+    const RejectedWindow* earliest = rejected.earliest();
+    std::string first = earliest ? fmt::format("; first: {}", earliest->detail) : "";
     return finish_without(fmt::format("no window holds a confident mode ({} windows: {}){}", seen,
                                       summary, first));
   }
@@ -993,7 +1005,7 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
       for (const Member& m : c) {
         if (m.mode == &estimates[m.window].modes.front() && consistent[m.window]) {
           consistent[m.window] = false;
-          rejected.push_back(RejectedWindow{
+          rejected.add(RejectedWindow{
               estimates[m.window].start_s, RejectionReason::inconsistent,
               fmt::format("dominant mode at {:.3f} Hz seen in only {} of {} windows",
                           m.mode->frequency_hz, support, estimates.size())});
@@ -1081,7 +1093,7 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
         break;
       }
       consistent[worst_m->window] = false;
-      rejected.push_back(RejectedWindow{
+      rejected.add(RejectedWindow{
           estimates[worst_m->window].start_s, RejectionReason::inconsistent,
           fmt::format("mode at {:.3f} Hz, ζ = {:.4f} disagrees with the other windows "
                       "({:.3f} Hz, ζ = {:.4f}; χ² {:.3g})",
@@ -1297,21 +1309,23 @@ void bound_memory(std::vector<DecayEstimate>& estimates, std::size_t keep) {
 IdentificationResult identify_decays(std::span<const FreeDecay> decays,
                                      const IdentificationOptions& options) {
   std::vector<DecayEstimate> estimates;
-  std::vector<RejectedWindow> rejected;
+  RejectionLog rejected(options.max_rejected_windows_kept);
   for (const FreeDecay& d : decays) {
     DecayEstimate e = estimate_decay(d, options);
     if (e.confident()) {
       estimates.push_back(std::move(e));
       bound_memory(estimates, options.max_windows_in_fit);
     } else {
-      rejected.push_back(*e.rejection);
+      rejected.add(std::move(*e.rejection));
     }
   }
   return combine(estimates, std::move(rejected), decays.size(), decays.size(), options);
 }
 
 StreamingIdentifier::StreamingIdentifier(IdentificationOptions options)
-    : options_(std::move(options)), segmenter_(options_.segmentation) {
+    : options_(std::move(options)),
+      segmenter_(options_.segmentation),
+      rejected_(options_.max_rejected_windows_kept) {
   std::string error;
   if (!options_.is_valid(&error)) throw shaping::InvalidArgument(error);
 }
@@ -1334,6 +1348,14 @@ void StreamingIdentifier::push_secondary(double time_s, double value) {
 }
 
 void StreamingIdentifier::drain() {
+  // The segmenter's own rejections (too_short) too, as they come: 100k short moves kept
+  // 100k of them until the end.
+  if (segmenter_.rejected_pending() > 0) {
+    for (RejectedWindow& r : segmenter_.take_rejected()) {
+      ++segmenter_rejected_;
+      rejected_.add(std::move(r));
+    }
+  }
   if (segmenter_.pending_windows() == 0) return;
   FreeDecay d;
   while (segmenter_.pop_window(d)) add(std::move(d));
@@ -1346,20 +1368,26 @@ void StreamingIdentifier::add(FreeDecay&& decay) {
     estimates_.push_back(std::move(e));
     bound_memory(estimates_, options_.max_windows_in_fit);
   } else {
-    rejected_.push_back(*e.rejection);
+    rejected_.add(std::move(*e.rejection));
   }
 }
 
 IdentificationResult StreamingIdentifier::finish() {
   segmenter_.finish();
   drain();
-  std::vector<RejectedWindow> rejected = segmenter_.take_rejected();
-  const std::size_t segmenter_rejected = rejected.size();
-  for (auto& r : rejected_) rejected.push_back(std::move(r));
-  rejected_.clear();
   // Windows the segmenter rejected (too short) were seen too.
-  const std::size_t seen = windows_seen_ + segmenter_rejected;
-  return combine(estimates_, std::move(rejected), seen, segmenter_.moves_seen(), options_);
+  const std::size_t seen = windows_seen_ + segmenter_rejected_;
+  IdentificationResult result =
+      combine(estimates_, std::move(rejected_), seen, segmenter_.moves_seen(), options_);
+  result.windows_cut = segmenter_.windows_cut();
+  if (result.windows_cut > 0) {
+    result.notes.push_back(fmt::format(
+        "{} windows held more than {} samples within max_window_s ({} s): each was cut to its "
+        "first {} samples (segmentation.max_window_samples)",
+        result.windows_cut, options_.segmentation.max_window_samples,
+        options_.segmentation.max_window_s, options_.segmentation.max_window_samples));
+  }
+  return result;
 }
 
 IdentificationResult identify(const Recording& recording, const IdentificationOptions& options) {

@@ -24,6 +24,36 @@ std::string_view to_string(RejectionReason reason) {
   return "unknown";
 }
 
+namespace {
+bool starts_before(const RejectedWindow& a, const RejectedWindow& b) { return a.start_s < b.start_s; }
+}  // namespace
+
+void RejectionLog::add(RejectedWindow window) {
+  ++total_;
+  ++by_reason_[static_cast<std::size_t>(window.reason)];
+  if (max_kept_ == 0) return;
+  if (kept_.size() < max_kept_) {
+    kept_.push_back(std::move(window));
+    std::push_heap(kept_.begin(), kept_.end(), starts_before);
+  } else if (window.start_s < kept_.front().start_s) {
+    std::pop_heap(kept_.begin(), kept_.end(), starts_before);
+    kept_.back() = std::move(window);
+    std::push_heap(kept_.begin(), kept_.end(), starts_before);
+  }
+}
+
+const RejectedWindow* RejectionLog::earliest() const {
+  if (kept_.empty()) return nullptr;
+  return &*std::min_element(kept_.begin(), kept_.end(), starts_before);
+}
+
+std::vector<RejectedWindow> RejectionLog::take_kept() {
+  std::sort_heap(kept_.begin(), kept_.end(), starts_before);
+  std::vector<RejectedWindow> out;
+  out.swap(kept_);
+  return out;
+}
+
 double ModeEstimate::natural_frequency_rad_s() const {
   return 2.0 * 3.14159265358979323846 * frequency_hz;
 }
@@ -50,6 +80,9 @@ bool SegmentationOptions::is_valid(std::string* error) const {
                             max_window_s, min_window_s));
   if (min_samples < 16)
     return fail(fmt::format("segmentation.min_samples must be >= 16, got {}", min_samples));
+  if (max_window_samples < min_samples)
+    return fail(fmt::format("segmentation.max_window_samples ({}) must be >= min_samples ({})",
+                            max_window_samples, min_samples));
   if (!(settle_delay_s >= 0.0) || settle_delay_s >= max_window_s)
     return fail(fmt::format("segmentation.settle_delay_s must be in [0, max_window_s), got {}",
                             settle_delay_s));
@@ -88,6 +121,7 @@ void DecaySegmenter::push_target(double time_s, double target) {
   moved_ = true;
   rest_start_s_ = time_s;
   current_ = FreeDecay{};
+  current_cut_ = false;
   current_.start_s = time_s;
   current_.rest_position = target;
 }
@@ -101,6 +135,13 @@ void DecaySegmenter::push_measured(double time_s, double value) {
   // pause inside the move). Comparing with 0 instead counted every sample of a move as a move
   // when the measurement comes a little after the target of the same cycle (as on a bus).
   if (tau >= options_.min_reported_rest_s) in_move_ = false;
+  if (current_.size() >= options_.max_window_samples) {
+    if (!current_cut_) {
+      current_cut_ = true;
+      ++windows_cut_;
+    }
+    return;
+  }
   current_.time_s.push_back(time_s);
   current_.value.push_back(value - current_.rest_position);
 }
@@ -108,6 +149,7 @@ void DecaySegmenter::push_measured(double time_s, double value) {
 void DecaySegmenter::close_rest(double end_s) {
   FreeDecay decay = std::move(current_);
   current_ = FreeDecay{};
+  current_cut_ = false;
   // Samples at or after the next move start belong to the move.
   std::size_t keep = decay.time_s.size();
   while (keep > 0 && decay.time_s[keep - 1] >= end_s) --keep;

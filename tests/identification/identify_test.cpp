@@ -277,6 +277,50 @@ TEST(Identify, DropsAWindowThatDisagreesWithTheOthers) {
   EXPECT_DOUBLE_EQ(r.windows_rejected[0].start_s, 6.0);
 }
 
+// Issue 15 row 9: 100k short moves kept 100k rejections (129 MB, 15 MB of JSON). Every one
+// is counted; the details of the earliest max_rejected_windows_kept are kept.
+TEST(Identify, CountsEveryRejectedWindowAndKeepsTheDetailsOfTheFirstOnes) {
+  IdentificationOptions options;
+  options.max_rejected_windows_kept = 25;
+  StreamingIdentifier id(options);
+  double t = 0.0;
+  for (int move = 0; move < 3000; ++move) {
+    // 50 ms rests: reported (>= 20 ms), too short (< 100 ms).
+    for (int k = 0; k < 50; ++k, t += 1e-3) {
+      id.push_target(t, static_cast<double>(move % 2));
+      id.push_measured(t, static_cast<double>(move % 2));
+    }
+  }
+  const IdentificationResult r = id.finish();
+  EXPECT_FALSE(r.confident());
+  EXPECT_EQ(r.windows_rejected_total, 2999u);
+  EXPECT_EQ(r.rejections_by_reason[static_cast<std::size_t>(RejectionReason::too_short)], 2999u);
+  ASSERT_EQ(r.windows_rejected.size(), 25u);
+  for (std::size_t i = 1; i < r.windows_rejected.size(); ++i)
+    EXPECT_LT(r.windows_rejected[i - 1].start_s, r.windows_rejected[i].start_s);
+  EXPECT_NEAR(r.windows_rejected.front().start_s, 0.05, 1e-9);  // the first ones, in time order
+  EXPECT_NE(r.no_confidence_reason.find("2999 windows: 2999 too_short"), std::string::npos)
+      << r.no_confidence_reason;
+  bool said = false;
+  for (const std::string& n : r.notes) said |= n.find("2974 left out") != std::string::npos;
+  EXPECT_TRUE(said);
+
+  // Later rejections earlier in time (inconsistent windows found at the end) replace later ones.
+  RejectionLog log(2);
+  log.add({3.0, RejectionReason::too_short, "c"});
+  log.add({2.0, RejectionReason::too_short, "b"});
+  log.add({5.0, RejectionReason::clipped, "e"});
+  log.add({1.0, RejectionReason::inconsistent, "a"});
+  EXPECT_EQ(log.total(), 4u);
+  EXPECT_EQ(log.left_out(), 2u);
+  EXPECT_EQ(log.count(RejectionReason::too_short), 2u);
+  EXPECT_EQ(log.earliest()->detail, "a");
+  const std::vector<RejectedWindow> kept = log.take_kept();
+  ASSERT_EQ(kept.size(), 2u);
+  EXPECT_EQ(kept[0].detail, "a");
+  EXPECT_EQ(kept[1].detail, "b");
+}
+
 TEST(IdentificationOptions, DefaultsAreValidAndErrorsNameTheField) {
   std::string error;
   EXPECT_TRUE(IdentificationOptions{}.is_valid(&error)) << error;

@@ -52,6 +52,33 @@ TEST(DecaySegmenter, KeepsOnlyMaxWindowOfALongRest) {
   EXPECT_NEAR(windows[0].end_s - windows[0].start_s, 2.0, 1e-9);
 }
 
+// Issue 15 row 9: a rest whose timestamps do not advance is never max_window_s long, so one
+// window held every sample of the log (52 MB for 66 MB). It is cut at max_window_samples.
+TEST(DecaySegmenter, CutsAWindowWhoseTimeStandsStillAtMaxWindowSamples) {
+  SegmentationOptions so;
+  so.max_window_samples = 5000;
+  DecaySegmenter seg(so);
+  seg.push_target(0.0, 0.0);
+  seg.push_target(0.001, 1.0);
+  for (int k = 0; k < 200'000; ++k) seg.push_measured(0.5, 1.0 + 1e-3 * (k % 7));
+  EXPECT_EQ(seg.windows_cut(), 1u);
+  seg.push_target(0.6, 2.0);  // a second move: a new window, not cut
+  for (int k = 0; k < 1000; ++k) seg.push_measured(0.6 + 1e-3 * k, 2.0);
+  seg.finish();
+  FreeDecay d;
+  ASSERT_TRUE(seg.pop_window(d));
+  EXPECT_EQ(d.size(), 5000u);
+  ASSERT_TRUE(seg.pop_window(d));
+  EXPECT_EQ(d.size(), 1000u);
+  EXPECT_EQ(seg.windows_cut(), 1u);
+
+  SegmentationOptions bad;
+  bad.max_window_samples = bad.min_samples - 1;
+  std::string error;
+  EXPECT_FALSE(bad.is_valid(&error));
+  EXPECT_NE(error.find("max_window_samples"), std::string::npos) << error;
+}
+
 TEST(DecaySegmenter, IgnoresTheRestBeforeTheFirstMove) {
   DecaySegmenter seg;
   for (int k = 0; k < 2000; ++k) {

@@ -523,4 +523,46 @@ TEST_F(IdentifyCommand, MessagesAreEscapedAndSayWhatIsWrong) {
   EXPECT_NE(r.err.find("--min-frequency-hz must be finite and > 0, got inf"), std::string::npos) << r.err;
 }
 
+// Issue 15 row 9: a rest whose timestamps stand still held every sample in one window (52 MB
+// for a 66 MB log); 100k short moves kept every rejection (15 MB of JSON). Now a window is cut
+// at 100,000 samples, and the details of the first 100 rejections are kept, all counted.
+TEST_F(IdentifyCommand, ALongRestIsCutAndOnlyTheFirstRejectionsAreListed) {
+  const fs::path still = dir_ / "still.csv";
+  {
+    std::ofstream out(still);
+    out << "time_s,target,measured\n0,0,0\n0.001,1,1\n";
+    for (int k = 0; k < 150'000; ++k) out << "0.5,1," << 1.0 + 1e-3 * (k % 5) << "\n";
+  }
+  CommandRun r = run_argv({"identify", still.string(), "--json"});
+  EXPECT_EQ(r.exit_code, 3) << r.err;
+  nlohmann::json j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["windows_cut"], 1) << r.out;
+  bool said = false;
+  for (const auto& note : j["notes"]) said |= note.get<std::string>().find("cut to its first 100000 samples") != std::string::npos;
+  EXPECT_TRUE(said) << j["notes"].dump();
+
+  // 3000 moves whose rests (50 ms) are too short to use.
+  const fs::path shorts = dir_ / "shorts.csv";
+  {
+    std::ofstream out(shorts);
+    out << "time_s,target,measured\n";
+    for (int k = 0; k < 3000 * 50; ++k) {
+      const int level = (k / 50) % 2;
+      out << fmt::format("{:.3f},{},{}\n", k * 1e-3, level, level);
+    }
+  }
+  r = run_argv({"identify", shorts.string(), "--json"});
+  EXPECT_EQ(r.exit_code, 3) << r.err;
+  j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["windows_rejected"].size(), 100u);
+  EXPECT_EQ(j["windows_rejected_count"], 2999);
+  EXPECT_EQ(j["windows_rejected_left_out"], 2899);
+  EXPECT_EQ(j["windows_rejected_by_reason"]["too_short"], 2999);
+  EXPECT_LT(r.out.size(), 40'000u);  // every rejection listed: 380 kB
+  r = run_argv({"identify", shorts.string()});
+  EXPECT_EQ(r.exit_code, 3) << r.err;
+  EXPECT_LE(std::count(r.out.begin(), r.out.end(), '\n'), 30) << r.out;
+  EXPECT_NE(r.out.find("and 2979 more rejected decays (2999 in all: 2999 too_short)"), std::string::npos) << r.out;
+}
+
 }  // namespace

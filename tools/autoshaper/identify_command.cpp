@@ -628,10 +628,19 @@ int run_identify(const IdentifyOptions& o, const CLI::App& cmd) {
     for (const auto& w : r.windows_rejected) {
       rejected.push_back({{"start_s", w.start_s}, {"reason", std::string(id::to_string(w.reason))}, {"detail", w.detail}});
     }
+    nlohmann::json by_reason = nlohmann::json::object();
+    for (std::size_t k = 0; k < id::kRejectionReasonCount; ++k) {
+      if (r.rejections_by_reason[k] > 0)
+        by_reason[std::string(id::to_string(static_cast<id::RejectionReason>(k)))] = r.rejections_by_reason[k];
+    }
     nlohmann::json j = {{"modes", modes},
                         {"windows_used", r.windows_used},
                         {"windows_seen", r.windows_seen},
                         {"windows_rejected", rejected},
+                        {"windows_rejected_count", r.windows_rejected_total},
+                        {"windows_rejected_left_out", r.windows_rejected_total - r.windows_rejected.size()},
+                        {"windows_rejected_by_reason", by_reason},
+                        {"windows_cut", r.windows_cut},
                         {"moves", r.moves},
                         {"noise_std", r.noise_std},
                         {"quantization_limited", r.quantization_limited},
@@ -666,8 +675,21 @@ int run_identify(const IdentifyOptions& o, const CLI::App& cmd) {
                     m.damping_ratio, m.damping_ratio_std, m.amplitude, 100 * m.contribution);
       }
     }
-    for (const auto& w : r.windows_rejected) {
+    // The first few; --json has the first max_rejected_windows_kept and the counts.
+    constexpr std::size_t kRejectedShown = 20;
+    for (std::size_t i = 0; i < std::min(r.windows_rejected.size(), kRejectedShown); ++i) {
+      const auto& w = r.windows_rejected[i];
       std::printf("  rejected decay at %.3f s: %s (%s)\n", w.start_s - n.first_time_s, std::string(id::to_string(w.reason)).c_str(), w.detail.c_str());
+    }
+    if (r.windows_rejected_total > kRejectedShown) {
+      std::string counts;
+      for (std::size_t k = 0; k < id::kRejectionReasonCount; ++k) {
+        if (r.rejections_by_reason[k] == 0) continue;
+        counts += fmt::format("{}{} {}", counts.empty() ? "" : ", ", r.rejections_by_reason[k],
+                              id::to_string(static_cast<id::RejectionReason>(k)));
+      }
+      std::printf("  ... and %zu more rejected decays (%zu in all: %s)\n", r.windows_rejected_total - kRejectedShown,
+                  r.windows_rejected_total, counts.c_str());
     }
     if (format == "candump") std::printf("  time base: %s\n", time_base_text(tb).c_str());
     if (!r.noise.white()) {

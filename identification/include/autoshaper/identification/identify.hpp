@@ -85,6 +85,9 @@ struct IdentificationOptions {
   Signal signal = Signal::measured;
   // Offline: the joint fit uses at most this many windows (the strongest); bounds memory.
   std::size_t max_windows_in_fit = 8;
+  // The details of at most this many rejected windows are kept (the earliest); every rejection
+  // is counted by reason (IdentificationResult::windows_rejected_total, rejections_by_reason).
+  std::size_t max_rejected_windows_kept = 100;
   // Coloured noise (noise_model.hpp): a fit whose only failure is its whiteness check is
   // refitted with an AR(p) model of its residuals, p <= max_noise_order chosen by BIC
   // (generalized least squares; the gates then test the innovations). 0: noise is white.
@@ -153,7 +156,11 @@ struct IdentificationResult {
   std::string no_confidence_reason;
   std::size_t windows_seen = 0;
   std::size_t windows_used = 0;
-  std::vector<RejectedWindow> windows_rejected;
+  std::vector<RejectedWindow> windows_rejected;  // the earliest max_rejected_windows_kept
+  std::size_t windows_rejected_total = 0;          // all of them, kept or not
+  std::array<std::size_t, kRejectionReasonCount> rejections_by_reason{};
+  // Windows cut at segmentation.max_window_samples (streaming; a note says so too).
+  std::size_t windows_cut = 0;
   std::size_t moves = 0;
   double noise_std = 0.0;  // σ̂ of the joint fit's residuals (innovations with coloured noise)
   ArNoise noise;           // the joint fit's noise model
@@ -175,8 +182,9 @@ IdentificationResult identify_decays(std::span<const FreeDecay> decays,
                                      const IdentificationOptions& options);
 
 // Streams a recording: push samples in time order (see DecaySegmenter), then finish().
-// Memory: the current window plus at most max_windows_in_fit windows and one small estimate
-// per window.
+// Memory: the current window (at most segmentation.max_window_samples), at most
+// max_windows_in_fit windows, one small estimate per confident window and the details of at
+// most max_rejected_windows_kept rejected ones.
 class StreamingIdentifier {
  public:
   // Throws shaping::InvalidArgument when the options are not valid.
@@ -200,7 +208,8 @@ class StreamingIdentifier {
   DecaySegmenter segmenter_;
   std::size_t windows_seen_ = 0;
   std::vector<DecayEstimate> estimates_;  // confident windows (fit.decay emptied unless kept)
-  std::vector<RejectedWindow> rejected_;
+  RejectionLog rejected_;
+  std::size_t segmenter_rejected_ = 0;
   double last_quantization_step_ = 0.0;
 };
 

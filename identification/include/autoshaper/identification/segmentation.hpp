@@ -30,6 +30,11 @@ struct SegmentationOptions {
   // Only the first max_window_s after the move end are kept (the decay is there; it also
   // bounds memory). Must be > min_window_s.
   double max_window_s = 4.0;
+  // And at most max_window_samples samples (16 bytes each): max_window_s alone does not bound a
+  // window whose timestamps do not advance (a log with one long rest at one time held every
+  // sample of 66 MB). 4 s at 25 kHz; a window cut here is counted (windows_cut()). Must be
+  // >= min_samples.
+  std::size_t max_window_samples = 100'000;
   // Windows with fewer samples than this are rejected as too_short; also the minimum length of
   // the uniform run the initializer needs (else too_many_gaps).
   std::size_t min_samples = 40;
@@ -82,6 +87,9 @@ class DecaySegmenter {
   std::vector<RejectedWindow> take_rejected();
 
   std::size_t moves_seen() const { return moves_; }
+  // Windows that reached max_window_samples (their later samples were dropped).
+  std::size_t windows_cut() const { return windows_cut_; }
+  std::size_t rejected_pending() const { return rejected_.size(); }
   const SegmentationOptions& options() const { return options_; }
 
  private:
@@ -95,6 +103,8 @@ class DecaySegmenter {
   double last_time_s_ = 0.0;
   std::size_t moves_ = 0;
   bool in_move_ = false;
+  bool current_cut_ = false;
+  std::size_t windows_cut_ = 0;
   FreeDecay current_;
   std::deque<FreeDecay> ready_;
   std::vector<RejectedWindow> rejected_;

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <array>
 #include <cstddef>
 #include <optional>
 #include <string>
@@ -71,6 +72,35 @@ struct RejectedWindow {
   double start_s = 0.0;
   RejectionReason reason = RejectionReason::too_short;
   std::string detail;  // human-readable: what was measured against which limit
+};
+
+inline constexpr std::size_t kRejectionReasonCount =
+    static_cast<std::size_t>(RejectionReason::invalid_samples) + 1;
+
+// The rejected windows of a recording in bounded memory: every one counted by reason, the
+// details of the earliest max_kept (in start time) kept. 100,000 short moves made 129 MB and
+// 15 MB of JSON when every rejection was kept.
+class RejectionLog {
+ public:
+  explicit RejectionLog(std::size_t max_kept = 100) : max_kept_(max_kept) {}
+
+  void add(RejectedWindow window);
+  std::size_t total() const { return total_; }
+  std::size_t kept() const { return kept_.size(); }
+  std::size_t left_out() const { return total_ - kept_.size(); }
+  std::size_t count(RejectionReason reason) const {
+    return by_reason_[static_cast<std::size_t>(reason)];
+  }
+  // The earliest kept window (nothing when none is kept).
+  const RejectedWindow* earliest() const;
+  // The kept windows in time order; the log keeps its counts.
+  std::vector<RejectedWindow> take_kept();
+
+ private:
+  std::size_t max_kept_;
+  std::size_t total_ = 0;
+  std::array<std::size_t, kRejectionReasonCount> by_reason_{};
+  std::vector<RejectedWindow> kept_;  // a max-heap by start_s: the latest on top
 };
 
 // One flexible mode identified with its uncertainty.
