@@ -36,8 +36,9 @@ add_executable(autoshaper
   autoshaper/virtual_axis_command.cpp
   autoshaper/soak_command.cpp
   autoshaper/scenario_command.cpp)
+# glog: Ceres logs through it to stderr; main keeps it quiet unless --verbose.
 target_link_libraries(autoshaper PRIVATE autoshaper::tools_support autoshaper::identification
-  autoshaper::can_io autoshaper::host autoshaper::scenarios CLI11::CLI11)
+  autoshaper::can_io autoshaper::host autoshaper::scenarios CLI11::CLI11 glog::glog)
 # Where the demo finds the plugin by default: the build tree's library.
 if(TARGET autoshaper_plugin)
   target_compile_definitions(autoshaper PRIVATE

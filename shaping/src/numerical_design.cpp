@@ -58,6 +58,8 @@ constexpr int kJetStride = 10;
 // (c) samples are enforced at V_tol (1 - kDesignMargin) so the result is strictly inside.
 constexpr double kDesignMargin = 1e-6;
 constexpr int kFineFactor = 16;
+// Larger amplitudes are a diverged solve, not a shaper (a 1-count step would command 1e6).
+constexpr double kMaxSaneAmplitude = 1e6;
 constexpr int kMaxExchanges = 8;
 // Starting guesses: these multiples of the expected duration.
 constexpr std::array<double, 4> kStartScales = {1.0, 0.85, 1.2, 0.7};
@@ -1009,6 +1011,28 @@ class Designer {
       }
     }
     std::erase_if(impulses, [](const Impulse& p) { return std::abs(p.amplitude) <= 1e-10; });
+    // A diverged solve (amplitudes of 1e19 whose sum no longer rounds to anything) is no
+    // shaper at all: the Shaper would refuse it with "amplitudes sum to -3.2e19".
+    double largest = 0.0;
+    for (const Impulse& p : impulses) {
+      largest = std::isfinite(p.amplitude) && std::isfinite(p.time_s)
+                    ? std::max(largest, std::abs(p.amplitude))
+                    : std::numeric_limits<double>::infinity();
+    }
+    if (!(largest <= kMaxSaneAmplitude)) {
+      out->shaper = Shaper(o_.name, {{0.0, 1.0}});
+      out->constraint_violation = std::numeric_limits<double>::infinity();
+      out->final_residual_norm = std::numeric_limits<double>::infinity();
+      out->iterations = iterations_;
+      out->outer_iterations = outer_iterations_;
+      out->starts = starts_;
+      out->termination = DesignTermination::kNoConvergence;
+      out->message = fmt::format(
+          "the solver diverged (an amplitude of {:.3g}, above {:g}): no shaper; try fewer "
+          "impulses or modes closer together",
+          largest, kMaxSaneAmplitude);
+      return;
+    }
     if (impulses.empty()) impulses.push_back({0.0, 1.0});
     const double shift = impulses.front().time_s;
     double sum = 0.0;
@@ -1224,9 +1248,35 @@ std::string NumericalDesignSummary::brief_report() const {
       iterations);
 }
 
+std::optional<std::string> numerical_design_refusal(const NumericalDesignOptions& options) {
+  if (options.constraints.empty()) return std::nullopt;
+  const ModeConstraint* lo = &options.constraints.front();
+  const ModeConstraint* hi = lo;
+  for (const ModeConstraint& c : options.constraints) {
+    if (c.mode.natural_frequency_rad_s < lo->mode.natural_frequency_rad_s) lo = &c;
+    if (c.mode.natural_frequency_rad_s > hi->mode.natural_frequency_rad_s) hi = &c;
+  }
+  const double spread = hi->mode.natural_frequency_rad_s / lo->mode.natural_frequency_rad_s;
+  if (!(spread > kMaxNumericalModeSpread)) return std::nullopt;
+  return fmt::format(
+      "the modes at {:.6g} Hz and {:.6g} Hz are {:.4g} times apart, more than the {:g} one "
+      "numerical design can resolve (the e^(ζωt) weights of the fast mode over the slow mode's "
+      "duration overflow): design a shaper for each and convolve them",
+      lo->mode.frequency_hz(), hi->mode.frequency_hz(), spread, kMaxNumericalModeSpread);
+}
+
 NumericalDesignSummary design_numerical(const NumericalDesignOptions& options) {
   std::string error;
   if (!options.is_valid(&error)) throw InvalidArgument("numerical design: " + error);
+  if (std::optional<std::string> refusal = numerical_design_refusal(options)) {
+    NumericalDesignSummary out;
+    out.shaper = Shaper(options.name, {{0.0, 1.0}});
+    out.termination = DesignTermination::kNoConvergence;
+    out.message = std::move(*refusal);
+    out.constraint_violation = std::numeric_limits<double>::infinity();
+    out.final_residual_norm = std::numeric_limits<double>::infinity();
+    return out;
+  }
   Designer designer(options);
   return designer.run();
 }

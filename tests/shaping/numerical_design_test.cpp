@@ -601,3 +601,28 @@ TEST(NumericalDesign, RejectsEveryBadInputNamingTheField) {
 
 }  // namespace
 }  // namespace autoshaper::shaping
+
+namespace autoshaper::shaping {
+namespace {
+
+// Issue 15 row 11: modes 10,000 times apart gave NaN residuals (a thousand lines of Ceres
+// warnings), 300 times apart amplitudes of ±12 against a bound of -1. Past
+// kMaxNumericalModeSpread the design is not run: not converged, with the reason, no throw
+// (the robust design then falls back to convolving per-mode shapers).
+TEST(NumericalDesign, RefusesModesTooFarApartWithTheReason) {
+  NumericalDesignOptions o;
+  o.constraints = {ModeConstraint::zero_vibration_derivatives(Mode::from_hz(1.0, 0.01), 2),
+                   ModeConstraint::zero_vibration_derivatives(Mode::from_hz(300.0, 0.01), 2)};
+  o.amplitude_lower_bound = -1.0;
+  ASSERT_TRUE(o.is_valid(nullptr));
+  ASSERT_TRUE(numerical_design_refusal(o).has_value());
+  const NumericalDesignSummary s = design_numerical(o);
+  EXPECT_FALSE(s.converged());
+  EXPECT_NE(s.message.find("300 times apart"), std::string::npos) << s.message;
+  for (const Impulse& p : s.shaper.impulses()) EXPECT_LE(std::abs(p.amplitude), 1.0);
+  o.constraints[1] = ModeConstraint::zero_vibration_derivatives(Mode::from_hz(90.0, 0.01), 2);
+  EXPECT_FALSE(numerical_design_refusal(o).has_value());
+}
+
+}  // namespace
+}  // namespace autoshaper::shaping

@@ -565,4 +565,44 @@ TEST_F(IdentifyCommand, ALongRestIsCutAndOnlyTheFirstRejectionsAreListed) {
   EXPECT_NE(r.out.find("and 2979 more rejected decays (2999 in all: 2999 too_short)"), std::string::npos) << r.out;
 }
 
+// Issue 15 row 11: `design --numeric` with modes far apart ran Ceres on overflowing residuals
+// (1046 lines of its log on stderr, absurd amplitudes); sensitivity --json printed null for C
+// and S with exit 0.
+TEST(DesignCommand, FarApartModesAreRefusedAndTheSolverIsQuietUnlessVerbose) {
+  CommandRun r = run_argv({"design", "--numeric", "--constraints", "zero-derivatives:1,0.05,1", "--constraints",
+                           "zero-derivatives:10000,0.05,1", "--json"});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_TRUE(r.out.empty()) << r.out;
+  EXPECT_EQ(r.err,
+            "autoshaper design: --numeric: the modes at 1 Hz and 10000 Hz are 1e+04 times apart, more than the "
+            "100 one numerical design can resolve (the e^(ζωt) weights of the fast mode over the slow mode's "
+            "duration overflow): design a shaper for each and convolve them\n");
+  // Within the spread but infeasible: Ceres gives up with warnings, shown only with --verbose.
+  const std::vector<std::string> hard{"design", "--numeric", "--constraints", "zero-derivatives:1,0.9,1",
+                                      "--constraints", "zero-derivatives:100,0.9,2"};
+  r = run_argv(hard);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  EXPECT_NE(r.err.find("the constraints could not be met"), std::string::npos) << r.err;
+  std::vector<std::string> verbose = hard;
+  verbose.insert(verbose.begin() + 1, "--verbose");
+  r = run_argv(verbose);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_GT(std::count(r.err.begin(), r.err.end(), '\n'), 5) << r.err;
+
+  r = run_argv({"sensitivity", "--frequency-hz", "1", "--damping", "0.5", "--plant-damping", "0.99", "--to-ratio",
+                "100", "--shaper", "zvd", "--json"});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_EQ(r.out.find("null"), std::string::npos);
+  EXPECT_NE(r.err.find("zvd: C and S (the e^(ζωt)-weighted sums of (3)-(4)) overflow at frequency ratio"),
+            std::string::npos) << r.err;
+  r = run_argv({"sensitivity", "--frequency-hz", "1", "--damping", "0.5", "--plant-damping", "0.99", "--to-ratio",
+                "100", "--shaper", "zvd"});
+  EXPECT_EQ(r.exit_code, 0) << r.err;  // the table shows V only, finite
+  r = run_argv({"sensitivity", "--frequency-hz", "1", "--damping", "0.5", "--plant-damping", "0.99", "--to-ratio",
+                "50", "--shaper", "zvd", "--json"});
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(r.out.find("null"), std::string::npos);
+}
+
 }  // namespace

@@ -105,6 +105,7 @@ int run_numeric(const DesignOptions& o, const CLI::App& cmd) {
   if (o.negative_amplitudes) n.amplitude_lower_bound = -1.0;
   std::string error;
   if (!n.is_valid(&error)) throw UsageError(error);
+  if (const auto refusal = shaping::numerical_design_refusal(n)) throw UsageError(fmt::format("--numeric: {}", *refusal));
   const shaping::NumericalDesignSummary summary = shaping::design_numerical(n);
   const shaping::Mode design = n.constraints.front().mode;
   shaping::Shaper shaper = summary.shaper;

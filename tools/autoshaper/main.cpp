@@ -3,6 +3,7 @@
 #include <exception>
 
 #include <fmt/format.h>
+#include <glog/logging.h>
 
 #include "autoshaper/host/plugin_library.hpp"
 #include "autoshaper/shaping/shaper.hpp"
@@ -52,6 +53,11 @@ int main(int argc, char** argv) {
       "3 no confident estimate (identify), 4 a fault stopped the axes (host)."};
   app.require_subcommand(1);
   app.set_version_flag("--version", "autoshaper 0.1.0");
+  // Ceres writes its warnings (a thousand lines for one hard design) through glog to stderr:
+  // shown only when asked for.
+  bool verbose = false;
+  app.add_flag("--verbose", verbose, "Show the numerical solver's (Ceres) log on stderr");
+  app.fallthrough();
   cli::Runner run;
   cli::add_design_command(app, run);
   cli::add_sensitivity_command(app, run);
@@ -74,6 +80,7 @@ int main(int argc, char** argv) {
                  tools::printable(e.what()).c_str());
     return tools::kExitBadInput;
   }
+  FLAGS_minloglevel = verbose ? google::GLOG_INFO : google::GLOG_FATAL;
   const std::string command = app.get_subcommands().empty() ? "" : app.get_subcommands().front()->get_name();
   try {
     return run();

@@ -160,8 +160,21 @@ struct NumericalDesignSummary {
   std::string brief_report() const;
 };
 
+// Modes further apart than this (highest over lowest natural frequency) are not designed
+// together: the residuals weigh impulses by e^{ζωt}, which over the slow mode's duration
+// overflows or swamps every other term for the fast one (1 and 10,000 Hz: NaN residuals, a
+// thousand lines of Ceres warnings; 1 and 300 Hz: amplitudes of ±12 against a bound of -1).
+// Design each mode apart and convolve the shapers (as the robust design does).
+inline constexpr double kMaxNumericalModeSpread = 100.0;
+
+// Why the constraints cannot be designed together (their modes are more than
+// kMaxNumericalModeSpread apart), or nothing.
+std::optional<std::string> numerical_design_refusal(const NumericalDesignOptions& options);
+
 // Designs the shortest shaper for `options`. Throws InvalidArgument (naming the field) when
-// options.is_valid() fails; otherwise always returns, with the outcome in the summary.
+// options.is_valid() fails; otherwise always returns, with the outcome in the summary (not
+// converged, with the reason, when numerical_design_refusal() gives one or the solver
+// diverges).
 NumericalDesignSummary design_numerical(const NumericalDesignOptions& options);
 
 // The k-th derivative of V (12) with respect to ω at the design point of a shaper for which
