@@ -91,6 +91,22 @@ int run_sensitivity(const SensitivityOptions& o, const CLI::App& cmd) {
     all.push_back(std::move(a));
   }
 
+  // C and S (3)-(4) weigh each impulse by e^{ζωt_i}: for a damped plant far above the design
+  // frequency they overflow a double while V (12), scaled by e^{-ζωt_N}, stays finite. JSON and
+  // CSV would carry null or inf for them (exit 0): refused, saying where.
+  if (o.json || !o.csv.empty()) {
+    for (const Analysed& a : all) {
+      for (const auto& p : a.curve) {
+        if (std::isfinite(p.c) && std::isfinite(p.s)) continue;
+        const double zwt = plant_zeta * p.frequency_ratio * design.natural_frequency_rad_s * a.report.shaper.duration_s();
+        throw UsageError(fmt::format(
+            "{}: C and S (the e^(ζωt)-weighted sums of (3)-(4)) overflow at frequency ratio {:.6g} with plant "
+            "damping {:g} (ζω·t_N = {:.4g}; V stays finite): lower --to-ratio or --plant-damping for --json and --csv",
+            a.report.kind, p.frequency_ratio, plant_zeta, zwt));
+      }
+    }
+  }
+
   auto v_at = [&](const Analysed& a, double ratio) {
     return shaping::residual_vibration(a.report.shaper, {ratio * design.natural_frequency_rad_s, plant_zeta});
   };
