@@ -25,6 +25,14 @@ target_link_libraries(autoshaper_host PUBLIC autoshaper::sim autoshaper::can_io 
   nlohmann_json::nlohmann_json fmt::fmt Threads::Threads ${CMAKE_DL_LIBS})
 autoshaper_defaults(autoshaper_host)
 
+# The flag values that are more than a number (--signal, --constraints) and the numeric
+# checks: apart so that the fuzz target fuzz_cli_values links them.
+add_library(autoshaper_cli_values STATIC autoshaper/values.cpp)
+add_library(autoshaper::cli_values ALIAS autoshaper_cli_values)
+target_include_directories(autoshaper_cli_values PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/autoshaper)
+target_link_libraries(autoshaper_cli_values PUBLIC autoshaper::shaping autoshaper::can_io fmt::fmt)
+autoshaper_defaults(autoshaper_cli_values)
+
 # The `autoshaper` command: one source file per subcommand.
 add_executable(autoshaper
   autoshaper/main.cpp
@@ -38,7 +46,7 @@ add_executable(autoshaper
   autoshaper/scenario_command.cpp)
 # glog: Ceres logs through it to stderr; main keeps it quiet unless --verbose.
 target_link_libraries(autoshaper PRIVATE autoshaper::tools_support autoshaper::identification
-  autoshaper::can_io autoshaper::host autoshaper::scenarios CLI11::CLI11 glog::glog)
+  autoshaper::can_io autoshaper::host autoshaper::scenarios autoshaper::cli_values CLI11::CLI11 glog::glog)
 # Where the demo finds the plugin by default: the build tree's library.
 if(TARGET autoshaper_plugin)
   target_compile_definitions(autoshaper PRIVATE

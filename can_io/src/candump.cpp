@@ -318,9 +318,7 @@ bool parse_candump_line(std::string_view line, CandumpRecord& out, std::string* 
                   i == n ? std::string("end of line") : "'" + printable(line[i]) + "'");
     }
     ++i;
-    constexpr std::uint64_t kMaxSeconds =
-        static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max()) / 1'000'000'000 - 1;
-    if (seconds > kMaxSeconds) return fail(error, "timestamp seconds {} out of range", seconds);
+    if (seconds > kMaxCandumpSeconds) return fail(error, "timestamp seconds {} out of range", seconds);
     out.precision =
         digits == 6 ? TimestampPrecision::microseconds : TimestampPrecision::nanoseconds;
     const std::uint64_t ns = seconds * 1'000'000'000 + (digits == 6 ? fraction * 1000 : fraction);
@@ -477,10 +475,18 @@ bool CandumpReader::next(CandumpRecord& out) {
 
 std::size_t format_candump_line(const CandumpRecord& record, std::span<char> out,
                                 bool timestamps) noexcept {
-  if (out.size() < kMaxCandumpLineLength || !valid_interface(record.interface)) return 0;
+  // A frame no bus carries (an FD error frame, an 11-bit id above 7FF, 9 classic bytes) was
+  // written as text the reader refuses, or masked into another frame: refused here (fuzz).
+  if (out.size() < kMaxCandumpLineLength || !valid_interface(record.interface) ||
+      frame_problem(record.frame) != nullptr)
+    return 0;
+  // Without a timestamp a line starting with '(' reads as one.
+  if (!timestamps && record.interface.front() == '(') return 0;
   char* p = out.data();
   if (timestamps) {
-    if (record.timestamp.count() < 0) return 0;
+    if (record.timestamp.count() < 0 ||
+        static_cast<std::uint64_t>(record.timestamp.count()) / 1'000'000'000 > kMaxCandumpSeconds)
+      return 0;
     const auto ns = static_cast<std::uint64_t>(record.timestamp.count());
     *p++ = '(';
     p = put_decimal(p, ns / 1'000'000'000, 10);
@@ -512,9 +518,17 @@ void CandumpWriter::write(const CandumpRecord& record) {
   char buf[kMaxCandumpLineLength];
   const std::size_t n = format_candump_line(record, buf, options_.timestamps);
   if (n == 0) {
+    if (const char* problem = frame_problem(record.frame)) {
+      throw std::invalid_argument(fmt::format("candump writer: frame {:X}: {}", record.frame.id, problem));
+    }
+    if (!options_.timestamps && !record.interface.empty() && record.interface.front() == '(') {
+      throw std::invalid_argument("candump writer: without timestamps an interface name cannot start with '('");
+    }
     throw std::invalid_argument(
-        record.timestamp.count() < 0 && options_.timestamps
-            ? fmt::format("candump writer: negative timestamp {} ns", record.timestamp.count())
+        options_.timestamps && (record.timestamp.count() < 0 ||
+                                static_cast<std::uint64_t>(record.timestamp.count()) / 1'000'000'000 > kMaxCandumpSeconds)
+            ? fmt::format("candump writer: timestamp {} ns is outside 0 .. {} s", record.timestamp.count(),
+                          kMaxCandumpSeconds)
             : fmt::format("candump writer: invalid interface name '{}' (1..15 characters, no "
                           "white space)",
                           record.interface));

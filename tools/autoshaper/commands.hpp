@@ -9,24 +9,11 @@
 #include <CLI/CLI.hpp>
 
 #include "autoshaper/shaping/shaper.hpp"
+#include "values.hpp"
 
 namespace autoshaper::cli {
 
 using Runner = std::function<int()>;
-
-// A flag or value the user got wrong; main prints "autoshaper <command>: <message>" and
-// exits with kExitBadInput.
-class UsageError : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
-
-// Checks that a flag's value is finite (and in range); the message names the flag.
-double require_finite(const std::string& flag, double value);
-double require_positive(const std::string& flag, double value);
-double require_damping(const std::string& flag, double value);
-// A sample period (> 0) shorter than half the period of `mode` (Nyquist), else UsageError.
-double require_sampled(const std::string& flag, double period_s, const shaping::Mode& mode);
 
 void add_design_command(CLI::App& app, Runner& run);
 void add_sensitivity_command(CLI::App& app, Runner& run);

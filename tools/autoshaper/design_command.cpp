@@ -36,64 +36,6 @@ struct DesignOptions {
   double time_budget_s = 0.015;
 };
 
-std::vector<double> numbers_of(const std::string& spec, const std::string& list) {
-  std::vector<double> out;
-  std::size_t start = 0;
-  while (start <= list.size()) {
-    const std::size_t comma = std::min(list.find(',', start), list.size());
-    const std::string field = list.substr(start, comma - start);
-    std::size_t used = 0;
-    double v = 0.0;
-    try {
-      v = std::stod(field, &used);
-    } catch (const std::logic_error&) {
-      used = 0;
-    }
-    if (used == 0 || used != field.size() || !std::isfinite(v)) {
-      throw UsageError(fmt::format("--constraints '{}': '{}' is not a finite number", spec, field));
-    }
-    out.push_back(v);
-    start = comma + 1;
-  }
-  return out;
-}
-
-// zero-derivatives:F,Z,P | zero-vibration-derivatives:F,Z,P |
-// insensitivity:F,Z,LO,HI,VTOL[,ZLO,ZHI]
-shaping::ModeConstraint parse_constraint(const std::string& spec) {
-  const std::size_t colon = spec.find(':');
-  const std::string kind = spec.substr(0, colon);
-  const std::vector<double> v =
-      colon == std::string::npos ? std::vector<double>{} : numbers_of(spec, spec.substr(colon + 1));
-  auto mode = [&] {
-    return shaping::Mode::from_hz(require_positive(fmt::format("--constraints '{}': frequency", spec), v[0]),
-                                  require_damping(fmt::format("--constraints '{}': damping", spec), v[1]));
-  };
-  auto order = [&] {
-    if (v[2] < 0 || v[2] > 8 || v[2] != std::floor(v[2])) {
-      throw UsageError(fmt::format("--constraints '{}': derivative order must be a whole number 0..8", spec));
-    }
-    return static_cast<int>(v[2]);
-  };
-  if (kind == "zero-derivatives" && v.size() == 3) {
-    return shaping::ModeConstraint::zero_derivatives(mode(), order());
-  }
-  if (kind == "zero-vibration-derivatives" && v.size() == 3) {
-    return shaping::ModeConstraint::zero_vibration_derivatives(mode(), order());
-  }
-  if (kind == "insensitivity" && (v.size() == 5 || v.size() == 7)) {
-    shaping::ModeConstraint c = shaping::ModeConstraint::specified_insensitivity(mode(), v[2], v[3], v[4]);
-    if (v.size() == 7) {
-      c.damping_lo = require_damping(fmt::format("--constraints '{}': lowest damping", spec), v[5]);
-      c.damping_hi = require_damping(fmt::format("--constraints '{}': highest damping", spec), v[6]);
-    }
-    return c;
-  }
-  throw UsageError(fmt::format(
-      "--constraints '{}': expected zero-derivatives:F_HZ,ZETA,P, zero-vibration-derivatives:F_HZ,ZETA,P "
-      "or insensitivity:F_HZ,ZETA,LO_RATIO,HI_RATIO,V_TOL[,ZETA_LO,ZETA_HI]", spec));
-}
-
 int run_numeric(const DesignOptions& o, const CLI::App& cmd) {
   if (o.constraints.empty()) throw UsageError("--numeric needs at least one --constraints block");
   shaping::NumericalDesignOptions n;

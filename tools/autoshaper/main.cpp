@@ -10,41 +10,6 @@
 #include "autoshaper/tools/report.hpp"
 #include "commands.hpp"
 
-namespace autoshaper::cli {
-
-double require_finite(const std::string& flag, double value) {
-  if (!std::isfinite(value)) throw UsageError(fmt::format("{} must be a finite number, got {}", flag, value));
-  return value;
-}
-
-double require_positive(const std::string& flag, double value) {
-  if (!std::isfinite(value) || value <= 0.0) {
-    throw UsageError(fmt::format("{} must be finite and > 0, got {}", flag, value));
-  }
-  return value;
-}
-
-// A sample period that can carry the mode: shorter than half its period (Nyquist). A longer
-// one put the whole shaper on one sample: a 1-impulse "shaper" with V = 100 %, exit 0.
-double require_sampled(const std::string& flag, double period_s, const shaping::Mode& mode) {
-  require_positive(flag, period_s);
-  const double half_period_s = 0.5 / mode.frequency_hz();
-  if (!(period_s < half_period_s)) {
-    throw UsageError(fmt::format("{} ({} s) must be shorter than half the period of the {} Hz mode ({} s)",
-                                 flag, period_s, mode.frequency_hz(), half_period_s));
-  }
-  return period_s;
-}
-
-double require_damping(const std::string& flag, double value) {
-  if (!std::isfinite(value) || value < 0.0 || value >= 1.0) {
-    throw UsageError(fmt::format("{} must be in [0, 1), got {}", flag, value));
-  }
-  return value;
-}
-
-}  // namespace autoshaper::cli
-
 int main(int argc, char** argv) {
   using namespace autoshaper;
   CLI::App app{

@@ -85,8 +85,7 @@ bool is_plot_path(const std::filesystem::path& output) {
   return output.extension() == ".png" || output.extension() == ".svg";
 }
 
-void render(const Figure& figure, const std::filesystem::path& output) {
-  const std::string ext = output.extension().string();
+std::string gnuplot_script(const Figure& figure, const std::string& ext) {
   std::string terminal;
   const int height = figure.height_px_per_panel * static_cast<int>(std::max<std::size_t>(1, figure.panels.size()));
   if (ext == ".png") {
@@ -95,8 +94,7 @@ void render(const Figure& figure, const std::filesystem::path& output) {
     terminal = fmt::format("svg size {},{} font \"sans,11\" noenhanced background \"white\"",
                            figure.width_px, height);
   } else {
-    throw std::runtime_error(
-        fmt::format("plot file '{}' must end in .png or .svg", output.string()));
+    throw std::runtime_error(fmt::format("a plot file must end in .png or .svg, not '{}'", ext));
   }
   // The script goes to gnuplot's standard input and the image comes back on its standard
   // output ("set output" without a name): no file name and no data path is ever written into
@@ -159,9 +157,17 @@ void render(const Figure& figure, const std::filesystem::path& output) {
   }
   if (figure.panels.size() > 1 || !figure.title.empty()) script << "unset multiplot\n";
   script << "unset output\n";
+  return script.str();
+}
 
+void render(const Figure& figure, const std::filesystem::path& output) {
+  if (!is_plot_path(output)) {
+    throw std::runtime_error(
+        fmt::format("plot file '{}' must end in .png or .svg", output.string()));
+  }
+  const std::string script = gnuplot_script(figure, output.extension().string());
   PendingFile image(output);
-  const ProcessRun run = run_process({"gnuplot"}, script.str(), image.fd());
+  const ProcessRun run = run_process({"gnuplot"}, script, image.fd());
   if (!run.started) {
     throw std::runtime_error("plot: gnuplot is not installed (Debian: apt-get install gnuplot-nox)");
   }

@@ -145,13 +145,18 @@ bool parse_candump_line(std::string_view line, CandumpRecord& out, std::string* 
 
 // ---------------------------------------------------------------------------- writer
 
+// The largest timestamp seconds a log line may hold (any fraction then fits int64 nanoseconds).
+inline constexpr std::uint64_t kMaxCandumpSeconds =
+    static_cast<std::uint64_t>(INT64_MAX) / 1'000'000'000 - 1;
+
 // The longest line format_candump_line() writes.
 inline constexpr std::size_t kMaxCandumpLineLength =
     2 + 20 + 1 + 9 + 2 + 16 + kMaxFrameTextLength + 3;
 
 // Writes a record as one canonical line with its newline into `out` (kMaxCandumpLineLength
-// characters); returns the length, or 0 for a negative timestamp or an interface name that is
-// empty, too long or contains white space. `timestamps` false omits the timestamp
+// characters); returns the length, or 0 for a frame no bus carries (frame_problem()), a
+// timestamp outside 0 .. kMaxCandumpSeconds or an interface name that is empty, too long, contains white space or
+// (without timestamps) starts with '('. `timestamps` false omits the timestamp
 // ("vcan0 123#11", not replayable by canplayer).
 std::size_t format_candump_line(const CandumpRecord& record, std::span<char> out,
                                 bool timestamps = true) noexcept;

@@ -43,6 +43,11 @@ struct Figure {
 // True when `output` names a file render can write (.png or .svg).
 bool is_plot_path(const std::filesystem::path& output);
 
+// The gnuplot script render() runs for an output of this extension (".png" or ".svg"; else
+// std::runtime_error): the data inline, every title, label and colour in a single-quoted
+// string (control characters dropped, quotes doubled), so no text of the figure is code.
+std::string gnuplot_script(const Figure& figure, const std::string& extension);
+
 // Throws std::runtime_error with a message that says what went wrong (no gnuplot, an
 // extension that is neither .png nor .svg, gnuplot's own error output).
 void render(const Figure& figure, const std::filesystem::path& output);
