@@ -97,6 +97,11 @@ std::unique_ptr<AxisRt> AxisTuner::make_rt(double cycle_period_s, std::size_t ri
                 std::max(8.0, std::ceil(config_.identification.min_run_s / cycle_period_s - 1e-9)))
           : static_cast<std::size_t>(config_.identification.min_run_samples);
   id_options_.segmentation.max_window_s = config_.identification.window_s + 1.0;
+  // The tuner's windows are its own, sized and reserved at activation (the reservation is
+  // bounded there): the segmenter's sample cap must not refuse a long window at a fast cycle.
+  id_options_.segmentation.max_window_samples = std::max(
+      {id_options_.segmentation.max_window_samples, id_options_.segmentation.min_samples,
+       static_cast<std::size_t>(std::ceil(id_options_.segmentation.max_window_s * fs)) + 1});
   id_options_.segmentation.target_rest_tolerance = config_.swap.rest_tolerance;
   std::string why;
   if (!id_options_.is_valid(&why)) throw shaping::InvalidArgument("identification: " + why);

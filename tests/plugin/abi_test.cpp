@@ -266,4 +266,15 @@ TEST(PluginAbi, ActivateRefusesAnAboveNyquistShaperAndAHugeReservationNamingTheF
       << error;
   EXPECT_NE(std::string(error).find("more than the 1024 MiB limit"), std::string::npos) << error;
   api->destroy(inst);
+
+  // One axis, a 6 s window at 10 µs (600,000 samples, 4.6 MB) with a 2 s minimum run: the
+  // identification's own cap on a streamed window (100,000 samples) does not apply to the
+  // tuner's windows, sized and bounded here.
+  inst = api->create(
+      R"({"axes": [{"node_id": 1, "identification": {"window_s": 6, "min_window_s": 2, "min_run_s": 2}}]})",
+      error, sizeof error);
+  ASSERT_NE(inst, nullptr) << error;
+  EXPECT_EQ(api->activate(inst, 1e-5, error, sizeof error), AUTOSHAPER_OK) << error;
+  EXPECT_EQ(api->deactivate(inst), AUTOSHAPER_OK);
+  api->destroy(inst);
 }
