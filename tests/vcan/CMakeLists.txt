@@ -8,7 +8,7 @@ autoshaper_vcan_test(vcan_smoke_tests SOURCES vcan_smoke_test.cpp)
 # (netem and flood were left out until a script bug was found: wait_for piped into grep -q
 # under pipefail and never matched a long candump log; see docs/vcan-vm.md.)
 if(TARGET autoshaper AND TARGET autoshaper_plugin)
-  foreach(case heartbeat-stop emcy netem flood late-bus)
+  foreach(case heartbeat-stop emcy netem flood late-bus every-stage)
     autoshaper_vcan_command(${CMAKE_CURRENT_SOURCE_DIR}/host-faults/${case} "'$<TARGET_FILE:autoshaper>'"
                             "'$<TARGET_FILE:autoshaper_plugin>'")
   endforeach()
