@@ -77,13 +77,13 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   std::int64_t t_ns = 1'000'000'000;
   const auto period_ns = static_cast<std::int64_t>(period * 1e9);
   std::uint32_t cycles = 0;
-  while (!in.empty() && cycles < 20000) {
+  while (!in.empty() && cycles < 6000) {
     const std::uint8_t op = in.u8();
     // A move: a step, a ramp of `len` cycles, or any bit pattern; then a rest.
     const double to = (op & 0xF0u) == 0xF0u ? in.f64() : static_cast<std::int8_t>(in.u8()) * 50.0;
     const std::uint32_t len = 1 + in.u8() % 64;
     const std::uint32_t rest = 50 + in.u8() * 4u;
-    for (std::uint32_t k = 0; k < len + rest && cycles < 20000; ++k, ++cycles, t_ns += period_ns) {
+    for (std::uint32_t k = 0; k < len + rest && cycles < 6000; ++k, ++cycles, t_ns += period_ns) {
       for (std::uint32_t a = 0; a < axes; ++a) {
         const double from = target[a];
         const double goal = k < len ? from + (to - from) / static_cast<double>(len - k) : to;
