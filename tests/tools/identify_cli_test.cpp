@@ -558,7 +558,7 @@ TEST_F(IdentifyCommand, ALongRestIsCutAndOnlyTheFirstRejectionsAreListed) {
   EXPECT_EQ(j["windows_rejected_count"], 2999);
   EXPECT_EQ(j["windows_rejected_left_out"], 2899);
   EXPECT_EQ(j["windows_rejected_by_reason"]["too_short"], 2999);
-  EXPECT_LT(r.out.size(), 40'000u);  // every rejection listed: 380 kB
+  EXPECT_LT(r.out.size(), 40'000u);  // every rejection listed: about 415 kB
   r = run_argv({"identify", shorts.string()});
   EXPECT_EQ(r.exit_code, 3) << r.err;
   EXPECT_LE(std::count(r.out.begin(), r.out.end(), '\n'), 30) << r.out;
