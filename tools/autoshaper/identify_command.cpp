@@ -52,89 +52,6 @@ struct IdentifyOptions {
   double sample_offset_s = 0.0;
 };
 
-// Where a signal sits in a CAN frame: COB-ID, byte offset, type, scale.
-struct SignalSpec {
-  std::uint32_t cob_id = 0;
-  std::size_t offset = 0;
-  std::string type = "i32";
-  double scale = 1.0;
-  std::size_t size() const { return type == "i8" || type == "u8" ? 1 : type == "i16" || type == "u16" ? 2 : 4; }
-};
-
-// A whole field of digits in `base`, at most `max`; nothing for a sign, a space or overflow.
-std::optional<std::uint64_t> parse_digits(const std::string& text, int base, std::uint64_t max) {
-  std::uint64_t v = 0;
-  const char* end = text.data() + text.size();
-  const auto [ptr, ec] = std::from_chars(text.data(), end, v, base);
-  if (text.empty() || ec != std::errc() || ptr != end || v > max) return std::nullopt;
-  return v;
-}
-
-SignalSpec parse_signal(const std::string& text, int node) {
-  if (text == "position") return {0x180u + static_cast<std::uint32_t>(node), 2, "i32", 1.0};
-  if (text == "following-error") return {0x280u + static_cast<std::uint32_t>(node), 0, "i32", 1.0};
-  // ID:OFFSET:TYPE[:SCALE]
-  std::vector<std::string> parts;
-  std::size_t start = 0;
-  for (std::size_t i = 0; i <= text.size(); ++i) {
-    if (i == text.size() || text[i] == ':') {
-      parts.push_back(text.substr(start, i - start));
-      start = i + 1;
-    }
-  }
-  const std::string usage = fmt::format(
-      "--signal '{}': expected position, following-error or ID:OFFSET:TYPE[:SCALE] "
-      "(e.g. 181:2:i32 or 381:0:i16:0.001; TYPE one of i8 u8 i16 u16 i32 u32 f32)", text);
-  if (parts.size() < 3 || parts.size() > 4) throw UsageError(usage);
-  SignalSpec s;
-  // Digits only: std::stoul took "-4" (wrapping to a huge offset that read before the frame's
-  // data) and "100000183" (truncated to 0x183 by the cast to 32 bits).
-  const auto cob_id = parse_digits(parts[0], 16, 0x7FF);
-  if (!cob_id) {
-    throw UsageError(fmt::format("--signal '{}': COB-ID '{}' must be hexadecimal digits 0 to 7FF",
-                                 text, parts[0]));
-  }
-  s.cob_id = static_cast<std::uint32_t>(*cob_id);
-  const auto offset = parse_digits(parts[1], 10, 7);
-  if (!offset) {
-    throw UsageError(
-        fmt::format("--signal '{}': byte offset '{}' must be a decimal number 0 to 7", text, parts[1]));
-  }
-  s.offset = static_cast<std::size_t>(*offset);
-  s.type = parts[2];
-  if (parts.size() == 4) {
-    const char* begin = parts[3].data();
-    const char* end = begin + parts[3].size();
-    const auto [ptr, ec] = std::from_chars(begin, end, s.scale);
-    if (parts[3].empty() || ec != std::errc() || ptr != end || !std::isfinite(s.scale) ||
-        s.scale == 0.0)
-      throw UsageError(usage);
-  }
-  static const std::set<std::string> kTypes{"i8", "u8", "i16", "u16", "i32", "u32", "f32"};
-  if (!kTypes.contains(s.type)) throw UsageError(usage);
-  if (s.offset + s.size() > 8) {
-    throw UsageError(fmt::format("--signal '{}': bytes {}..{} do not fit a classic frame", text,
-                                 s.offset, s.offset + s.size() - 1));
-  }
-  return s;
-}
-
-double extract(const can_io::CanFrame& f, const SignalSpec& s) {
-  std::uint32_t raw = 0;
-  for (std::size_t i = 0; i < s.size(); ++i) raw |= static_cast<std::uint32_t>(f.data[s.offset + i]) << (8 * i);
-  double v = 0.0;
-  if (s.type == "i8") v = static_cast<std::int8_t>(raw);
-  else if (s.type == "u8" || s.type == "u16" || s.type == "u32") v = raw;
-  else if (s.type == "i16") v = static_cast<std::int16_t>(raw);
-  else if (s.type == "i32") v = static_cast<std::int32_t>(raw);
-  else {
-    float x;
-    std::memcpy(&x, &raw, sizeof x);
-    v = x;
-  }
-  return v * s.scale;
-}
-
 // A progress line on stderr when it is a terminal, at most twice a second.
 class Progress {
  public:
@@ -628,10 +545,19 @@ int run_identify(const IdentifyOptions& o, const CLI::App& cmd) {
     for (const auto& w : r.windows_rejected) {
       rejected.push_back({{"start_s", w.start_s}, {"reason", std::string(id::to_string(w.reason))}, {"detail", w.detail}});
     }
+    nlohmann::json by_reason = nlohmann::json::object();
+    for (std::size_t k = 0; k < id::kRejectionReasonCount; ++k) {
+      if (r.rejections_by_reason[k] > 0)
+        by_reason[std::string(id::to_string(static_cast<id::RejectionReason>(k)))] = r.rejections_by_reason[k];
+    }
     nlohmann::json j = {{"modes", modes},
                         {"windows_used", r.windows_used},
                         {"windows_seen", r.windows_seen},
                         {"windows_rejected", rejected},
+                        {"windows_rejected_count", r.windows_rejected_total},
+                        {"windows_rejected_left_out", r.windows_rejected_total - r.windows_rejected.size()},
+                        {"windows_rejected_by_reason", by_reason},
+                        {"windows_cut", r.windows_cut},
                         {"moves", r.moves},
                         {"noise_std", r.noise_std},
                         {"quantization_limited", r.quantization_limited},
@@ -666,8 +592,21 @@ int run_identify(const IdentifyOptions& o, const CLI::App& cmd) {
                     m.damping_ratio, m.damping_ratio_std, m.amplitude, 100 * m.contribution);
       }
     }
-    for (const auto& w : r.windows_rejected) {
+    // The first few; --json has the first max_rejected_windows_kept and the counts.
+    constexpr std::size_t kRejectedShown = 20;
+    for (std::size_t i = 0; i < std::min(r.windows_rejected.size(), kRejectedShown); ++i) {
+      const auto& w = r.windows_rejected[i];
       std::printf("  rejected decay at %.3f s: %s (%s)\n", w.start_s - n.first_time_s, std::string(id::to_string(w.reason)).c_str(), w.detail.c_str());
+    }
+    if (r.windows_rejected_total > kRejectedShown) {
+      std::string counts;
+      for (std::size_t k = 0; k < id::kRejectionReasonCount; ++k) {
+        if (r.rejections_by_reason[k] == 0) continue;
+        counts += fmt::format("{}{} {}", counts.empty() ? "" : ", ", r.rejections_by_reason[k],
+                              id::to_string(static_cast<id::RejectionReason>(k)));
+      }
+      std::printf("  ... and %zu more rejected decays (%zu in all: %s)\n", r.windows_rejected_total - kRejectedShown,
+                  r.windows_rejected_total, counts.c_str());
     }
     if (format == "candump") std::printf("  time base: %s\n", time_base_text(tb).c_str());
     if (!r.noise.white()) {

@@ -3,46 +3,12 @@
 #include <exception>
 
 #include <fmt/format.h>
+#include <glog/logging.h>
 
 #include "autoshaper/host/plugin_library.hpp"
 #include "autoshaper/shaping/shaper.hpp"
 #include "autoshaper/tools/report.hpp"
 #include "commands.hpp"
-
-namespace autoshaper::cli {
-
-double require_finite(const std::string& flag, double value) {
-  if (!std::isfinite(value)) throw UsageError(fmt::format("{} must be a finite number, got {}", flag, value));
-  return value;
-}
-
-double require_positive(const std::string& flag, double value) {
-  if (!std::isfinite(value) || value <= 0.0) {
-    throw UsageError(fmt::format("{} must be finite and > 0, got {}", flag, value));
-  }
-  return value;
-}
-
-// A sample period that can carry the mode: shorter than half its period (Nyquist). A longer
-// one put the whole shaper on one sample: a 1-impulse "shaper" with V = 100 %, exit 0.
-double require_sampled(const std::string& flag, double period_s, const shaping::Mode& mode) {
-  require_positive(flag, period_s);
-  const double half_period_s = 0.5 / mode.frequency_hz();
-  if (!(period_s < half_period_s)) {
-    throw UsageError(fmt::format("{} ({} s) must be shorter than half the period of the {} Hz mode ({} s)",
-                                 flag, period_s, mode.frequency_hz(), half_period_s));
-  }
-  return period_s;
-}
-
-double require_damping(const std::string& flag, double value) {
-  if (!std::isfinite(value) || value < 0.0 || value >= 1.0) {
-    throw UsageError(fmt::format("{} must be in [0, 1), got {}", flag, value));
-  }
-  return value;
-}
-
-}  // namespace autoshaper::cli
 
 int main(int argc, char** argv) {
   using namespace autoshaper;
@@ -52,6 +18,11 @@ int main(int argc, char** argv) {
       "3 no confident estimate (identify), 4 a fault stopped the axes (host)."};
   app.require_subcommand(1);
   app.set_version_flag("--version", "autoshaper 0.1.0");
+  // Ceres writes its warnings (a thousand lines for one hard design) through glog to stderr:
+  // shown only when asked for.
+  bool verbose = false;
+  app.add_flag("--verbose", verbose, "Show the numerical solver's (Ceres) log on stderr");
+  app.fallthrough();
   cli::Runner run;
   cli::add_design_command(app, run);
   cli::add_sensitivity_command(app, run);
@@ -74,6 +45,7 @@ int main(int argc, char** argv) {
                  tools::printable(e.what()).c_str());
     return tools::kExitBadInput;
   }
+  FLAGS_minloglevel = verbose ? google::GLOG_INFO : google::GLOG_FATAL;
   const std::string command = app.get_subcommands().empty() ? "" : app.get_subcommands().front()->get_name();
   try {
     return run();
