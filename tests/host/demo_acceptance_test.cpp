@@ -21,15 +21,7 @@ const DemoResult& default_run() {
   }();
   return r;
 }
-
-std::vector<DemoMove> axis_moves(const DemoResult& r, int axis) {
-  std::vector<DemoMove> out;
-  for (const auto& m : r.moves)
-    if (m.axis == axis) out.push_back(m);
-  return out;
-}
 #endif
-
 
 TEST(DemoAcceptance, FromNoShaperUnderFivePercentWithinThreeMoves) {
 #ifndef AUTOSHAPER_REAL_PLUGIN

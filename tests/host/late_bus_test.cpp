@@ -44,12 +44,6 @@ const DemoResult& late_run() {
   return r;
 }
 
-std::vector<DemoMove> axis_moves(const DemoResult& r, int axis) {
-  std::vector<DemoMove> out;
-  for (const auto& m : r.moves)
-    if (m.axis == axis) out.push_back(m);
-  return out;
-}
 #define REQUIRE_PLUGIN()
 #else
 #define REQUIRE_PLUGIN() FAIL() << "the plugin (plugin/CMakeLists.txt) is not part of this build"

@@ -24,13 +24,6 @@ const DemoResult& realistic_run() {
   return r;
 }
 
-std::vector<DemoMove> axis_moves(const DemoResult& r, int axis) {
-  std::vector<DemoMove> out;
-  for (const auto& m : r.moves)
-    if (m.axis == axis) out.push_back(m);
-  return out;
-}
-
 // The plugin's events about one axis (JSON lines), for the record of what it refused and why.
 std::vector<nlohmann::json> axis_events(const DemoResult& r, int axis) {
   std::vector<nlohmann::json> out;

@@ -427,6 +427,13 @@ DemoResult run_demo(const DemoOptions& o, std::ostream* progress) {
   return result;
 }
 
+std::vector<DemoMove> axis_moves(const DemoResult& result, int axis) {
+  std::vector<DemoMove> out;
+  for (const DemoMove& m : result.moves)
+    if (m.axis == axis) out.push_back(m);
+  return out;
+}
+
 void print_demo_table(const DemoResult& r, std::ostream& out) {
   out << fmt::format("plugin {}, bus {}, {:.1f} s simulated in {:.1f} s\n", r.plugin, r.bus, r.simulated_s,
                      r.wall_s);

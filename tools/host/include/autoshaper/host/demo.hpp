@@ -115,6 +115,9 @@ DemoOptions realistic_demo_options();
 // Throws HostError (plugin, bring-up, bus) or shaping::InvalidArgument (options).
 DemoResult run_demo(const DemoOptions& options, std::ostream* progress = nullptr);
 
+// The rows of one axis (1-based), in move order.
+std::vector<DemoMove> axis_moves(const DemoResult& result, int axis);
+
 // The per-move table a person reads.
 void print_demo_table(const DemoResult& result, std::ostream& out);
 // {"moves": [...], "payload_change_move": N, ...}
