@@ -64,6 +64,32 @@ std::string describe(const std::string& family,
 
 }  // namespace
 
+std::vector<std::size_t> pair_with_previous(std::span<const identification::ModeEstimate> modes,
+                                            std::span<const shaping::Mode> previous) {
+  struct Pair {
+    double distance;
+    std::size_t mode, prev;
+  };
+  std::vector<Pair> pairs;
+  pairs.reserve(modes.size() * previous.size());
+  for (std::size_t i = 0; i < modes.size(); ++i)
+    for (std::size_t j = 0; j < previous.size(); ++j)
+      pairs.push_back({std::abs(std::log(modes[i].frequency_hz / previous[j].frequency_hz())), i, j});
+  // Closest first; ties by index, so the pairing does not depend on the sort's whims.
+  std::sort(pairs.begin(), pairs.end(), [](const Pair& a, const Pair& b) {
+    if (a.distance != b.distance) return a.distance < b.distance;
+    return a.mode != b.mode ? a.mode < b.mode : a.prev < b.prev;
+  });
+  std::vector<std::size_t> partner(modes.size(), kNoPartner);
+  std::vector<bool> taken(previous.size(), false);
+  for (const Pair& p : pairs) {
+    if (partner[p.mode] != kNoPartner || taken[p.prev] || !std::isfinite(p.distance)) continue;
+    partner[p.mode] = p.prev;
+    taken[p.prev] = true;
+  }
+  return partner;
+}
+
 double design_frequency_std_hz(const identification::ModeEstimate& e) {
   if (!e.amplitude_dependent) return e.frequency_std_hz;
   // The band is of damped frequencies; the design works in undamped ones.
@@ -127,19 +153,19 @@ DesignOutcome design_shaper(std::span<const identification::ModeEstimate> modes,
     if (out.detail.empty()) out.detail = "no mode to shape";
     return out;
   }
-  // Largest change at once, against the nearest previous design mode.
+  // Largest change at once: each estimate against the design mode of the shaper in use it
+  // pairs with. An estimate left without a partner is a mode the shaper did not know (one that
+  // the vibration of a stronger mode had hidden): new, not a change.
   if (!previous.empty()) {
-    for (const auto& m : shaped) {
-      double best = 0.0, best_dist = 1e300;
-      for (const auto& p : previous) {
-        const double d = std::abs(std::log(m.frequency_hz / p.frequency_hz()));
-        if (d < best_dist) best_dist = d, best = p.frequency_hz();
-      }
-      const double change = std::abs(m.frequency_hz / best - 1.0);
+    const std::vector<std::size_t> partner = pair_with_previous(shaped, previous);
+    for (std::size_t i = 0; i < shaped.size(); ++i) {
+      if (partner[i] == kNoPartner) continue;
+      const double before = previous[partner[i]].frequency_hz();
+      const double change = std::abs(shaped[i].frequency_hz / before - 1.0);
       if (change > bounds.max_change_ratio) {
         out.reason = "change_too_large";
         out.detail = fmt::format("{:.4g} Hz is {:.1f} % from the shaper's {:.4g} Hz, limit {:.1f} %",
-                                 m.frequency_hz, 100.0 * change, best,
+                                 shaped[i].frequency_hz, 100.0 * change, before,
                                  100.0 * bounds.max_change_ratio);
         return out;
       }

@@ -444,6 +444,12 @@ bool AxisTuner::analyse(MoveRecord& m) {
       modes.begin(), modes.end(),
       [](const auto& a, const auto& b) { return a.contribution < b.contribution; });
   if (dominant != modes.end() && std::isfinite(dominant->frequency_hz)) {
+    // Another mode dominates now (the one that did is shaped away, or a weaker one shows):
+    // the spread between two modes is not drift. The history follows one mode at a time.
+    if (!frequency_history_.empty() &&
+        std::abs(std::log(dominant->frequency_hz / frequency_history_.back().frequency_hz)) >
+            identification::TrackerOptions{}.max_association_log_distance)
+      frequency_history_.clear();
     frequency_history_.push_back({dominant->frequency_hz, dominant->frequency_std_hz});
     if (frequency_history_.size() > kDriftHistory) frequency_history_.pop_front();
   }
@@ -477,10 +483,23 @@ double AxisTuner::drift_margin() const {
 }
 
 void AxisTuner::redesign(bool force) {
-  const std::vector<identification::ModeEstimate> modes = shaped_modes();
+  std::vector<identification::ModeEstimate> modes = shaped_modes();
   if (modes.empty() || !rt_) return;
   if (verifying_id_ != 0 || published_id_ != seen_active_id_ || rt_->swap_pending()) return;
   const Record& current = records_.at(seen_active_id_);
+  // A mode the shaper in use was designed for and that no estimate is near any more: shaped
+  // away, not gone. It stays in the design (the tracker forgets a mode it has not seen for a
+  // few moves, and dropping its shaping would bring its vibration back).
+  std::vector<double> kept_hz;
+  for (const identification::ModeEstimate& e : current.design_estimates) {
+    const bool seen = std::any_of(modes.begin(), modes.end(), [&](const auto& m) {
+      return std::abs(m.frequency_hz / e.frequency_hz - 1.0) <= config_.bounds.max_change_ratio;
+    });
+    if (!seen) {
+      modes.push_back(e);
+      kept_hz.push_back(e.frequency_hz);
+    }
+  }
   const double drift = drift_margin();
   DesignOutcome outcome = design_shaper(modes, config_, cycle_period_s_, current.design_modes,
                                         RedesignContext{&design_cache_, drift});
@@ -521,10 +540,11 @@ void AxisTuner::redesign(bool force) {
   Record r;
   r.shaper = outcome.design->shaper;
   r.design_modes = outcome.design->design_modes;
+  r.design_estimates = modes;
   r.description = outcome.design->description;
   r.family = outcome.design->family;
   r.origin = "redesign";
-  publish(std::move(r), outcome.design->worst_vibration);
+  publish(std::move(r), outcome.design->worst_vibration, kept_hz);
 }
 
 std::uint32_t AxisTuner::publish_record(Record record) {
@@ -553,7 +573,7 @@ std::uint32_t AxisTuner::publish_record(Record record) {
   return published_id_;
 }
 
-bool AxisTuner::publish(Record record, double worst_v) {
+bool AxisTuner::publish(Record record, double worst_v, const std::vector<double>& kept_hz) {
   // Residual before: the last moves with the shaper in use.
   double sum = 0.0;
   std::size_t n = 0;
@@ -575,12 +595,14 @@ bool AxisTuner::publish(Record record, double worst_v) {
   verify_noise_ = 0.0;
   if (config_.verification.moves > 0) verifying_id_ = id;
   else last_good_id_ = id;
-  log("publish", {{"shaper_id", id},
-                  {"shaper", description},
-                  {"duration_s", duration},
-                  {"worst_vibration", worst_v},
-                  {"impulses", impulses},
-                  {"residual_vibration_ratio_before", verify_before_}});
+  nlohmann::json event = {{"shaper_id", id},
+                           {"shaper", description},
+                           {"duration_s", duration},
+                           {"worst_vibration", worst_v},
+                           {"impulses", impulses},
+                           {"residual_vibration_ratio_before", verify_before_}};
+  if (!kept_hz.empty()) event["kept_modes_hz"] = kept_hz;
+  log("publish", std::move(event));
   return true;
 }
 

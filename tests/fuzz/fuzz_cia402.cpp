@@ -441,9 +441,11 @@ void fuzz_sdo_client(FuzzInput& in) {
         FUZZ_CHECK(client.on_frame(f) == mine);
         if (mine && !was_pending) FUZZ_CHECK(client.stray_replies() == strays + 1);
         // Any reply ends the transfer, except a late answer to a resent request of the previous
-        // transfer, which is counted as stray.
+        // transfer, which is counted as stray, and a reply that opens or continues a segmented
+        // transfer (the server chose segments: the client asks for the next one).
         if (mine && was_pending)
-          FUZZ_CHECK(!client.busy() || client.stray_replies() == strays + 1);
+          FUZZ_CHECK(!client.busy() || client.stray_replies() == strays + 1 ||
+                     client.result().segmented);
         break;
       }
       case 3:

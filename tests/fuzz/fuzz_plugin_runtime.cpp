@@ -67,7 +67,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     const std::size_t count = (op >> 1) & 3u;
     for (std::size_t k = 0; k < count && k < 3; ++k) {
       m[k].position = (op & 0x20u) ? in.f64() : target + static_cast<std::int8_t>(in.u8());
-      m[k].timestamp_ns = t_ns - static_cast<std::int64_t>(in.u16());
+      // Wrapping arithmetic: the stamp may lie anywhere, the harness must not overflow.
+      m[k].timestamp_ns = static_cast<std::int64_t>(static_cast<std::uint64_t>(t_ns) -
+                                                    static_cast<std::uint64_t>(in.u16()));
       m[k].fresh = in.flag();
     }
     double shaped = std::numeric_limits<double>::quiet_NaN();

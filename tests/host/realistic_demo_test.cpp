@@ -52,8 +52,9 @@ double nearest_estimate(const DemoMove& m, double truth_hz) {
 // model), identifies move 2 confidently and adopts a shaper during move 2's dwell. So move 3, the
 // second move after the first data, is the first one shaped: <= 5 % from move 3 to move 20 (issue
 // 11 asks for it within 3 moves: by move 4). Measured (simulated time, reproducible): moves 1-2
-// 99.9 %, moves 3-20 0.99-1.03 %; the shaper covers the 5.46 Hz mode only (the 13.85 Hz mode
-// has 3.5 % of the response and the plugin's fit gives it under 2 % contribution).
+// 99.9 %, moves 3-15 0.99-1.03 % with the 5.46 Hz mode shaped. Move 15's window has the
+// 13.84 Hz mode dominant (the 5.46 Hz one is shaped away); it is a new mode beside the shaped
+// one (it used to be refused as a 154 % change of it), and from move 16 both are shaped: 0.3 %.
 TEST(RealisticDemo, ServoAxisUnderFivePercentFromTheSecondMoveAfterTheFirstData) {
 #ifndef AUTOSHAPER_REAL_PLUGIN
   FAIL() << "the plugin is not part of this build";
@@ -65,6 +66,11 @@ TEST(RealisticDemo, ServoAxisUnderFivePercentFromTheSecondMoveAfterTheFirstData)
   for (std::size_t k = 2; k < moves.size(); ++k)  // moves 3..20
     EXPECT_LE(moves[k].residual_vibration_percent, 5.0)
         << "move " << k + 1 << ": " << moves[k].shaper;
+  // Both modes shaped by the end, the 5.46 Hz one kept while only 13.84 Hz was measured.
+  const DemoMove& last = moves.back();
+  EXPECT_NE(last.shaper.find("@13.8"), std::string::npos) << last.shaper;
+  EXPECT_NE(last.shaper.find("@5.4"), std::string::npos) << last.shaper;
+  EXPECT_LE(last.residual_vibration_percent, 0.5) << last.shaper;
   // The control axis (a FlexiblePlant with the same noise and bus) as in the default demo.
   const auto control = axis_moves(r, 2);
   ASSERT_EQ(control.size(), 20u);
@@ -101,7 +107,8 @@ TEST(RealisticDemo, EstimatesMatchTheClosedLoopTruthNotTheLockedModes) {
 // Other encoder noise (the bus's jitter sequence is the same): issue 11's requirement as it is,
 // <= 5 % within 3 moves of the first data (moves 4..20), and the dominant mode's estimate within
 // 0.5 %. Measured (seeds 1-5): seeds 1, 2, 4, 5 accept move 1's window (0.5-1.0 % from move 2),
-// seed 3 refuses it as seed 7 does (1.0 % from move 3).
+// seed 3 refuses it as seed 7 does (1.0 % from move 3); every seed shapes both modes by move 7
+// (0.2-0.4 %).
 TEST(RealisticDemo, OtherNoiseSeedsUnderFivePercentWithinThreeMoves) {
 #ifndef AUTOSHAPER_REAL_PLUGIN
   FAIL() << "the plugin is not part of this build";
@@ -118,6 +125,9 @@ TEST(RealisticDemo, OtherNoiseSeedsUnderFivePercentWithinThreeMoves) {
                   moves[k].true_frequency_hz, 0.005 * moves[k].true_frequency_hz)
           << "seed " << seed << " move " << k + 1;
     }
+    EXPECT_NE(moves.back().shaper.find("@13.8"), std::string::npos)
+        << "seed " << seed << ": " << moves.back().shaper;
+    EXPECT_LE(moves.back().residual_vibration_percent, 0.5) << "seed " << seed;
   }
 #endif
 }

@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "autoshaper/shaping/sensitivity.hpp"
 #include "plant.hpp"
 
 namespace autoshaper::plugin::testing {
@@ -303,6 +304,45 @@ TEST(ClosedLoop, TwoComparableModesAreShapedByOneConvolvedShaper) {
   EXPECT_LE(first, 3);
   const std::string description = loop.tuner().status()["shaper"]["description"];
   EXPECT_NE(description.find('*'), std::string::npos) << description;
+}
+
+// Issue 11: a weak mode that the strong one's vibration hid shows up once the strong one is
+// shaped. It is a new mode, not a 225 % change of the shaped one (that was refused as
+// change_too_large), and the shaped-away mode stays shaped after the tracker has forgotten it.
+TEST(ClosedLoop, AModeThatAppearsAfterTuningIsAddedAndTheShapedOneIsKept) {
+  Loop loop(kOneAxis, {{4.0, 0.02, 1.0}, {13.0, 0.02, 0.005}});
+  double distance = 20000.0;
+  ASSERT_GT(moves_until_under(loop, "tune", 0.05, 3, 1, distance), 0);
+  const shaping::Mode strong = shaping::Mode::from_hz(4.0, 0.02);
+  identification::ModeEstimate hidden;
+  hidden.frequency_hz = 13.0;
+  hidden.damping_ratio = 0.02;
+  hidden.frequency_std_hz = 0.01;
+  hidden.damping_ratio_std = 0.002;
+  hidden.contribution = 1.0;  // alone in the window: the 4 Hz mode is shaped away
+  (void)events_of(loop.instance());
+  // Eleven moves in which only the weak mode is measured: the tracker drops the 4 Hz track
+  // after ten of them. Then the weak mode moves by 15 % (beyond its shaper), and the redesign
+  // that follows keeps the 4 Hz mode that no estimate shows any more.
+  std::string events;
+  for (int k = 1; k <= 13; ++k) {
+    if (k == 12) hidden.frequency_hz = 15.0;
+    loop.tuner().inject_estimates({hidden});
+    const MoveResult r = loop.move(distance);
+    distance = -distance;
+    print("hidden mode", k, r, loop.tuner());
+    events += events_of(loop.instance());
+  }
+  const auto status = loop.tuner().status();
+  EXPECT_EQ(status["rejection_reasons"].value("change_too_large", 0u), 0u) << status.dump();
+  EXPECT_EQ(status["rollbacks"], 0u) << events;
+  const shaping::Shaper& active = loop.tuner().active_shaper();
+  EXPECT_LE(shaping::residual_vibration(active, shaping::Mode::from_hz(15.0, 0.02)), 0.05)
+      << status.dump();
+  EXPECT_LE(shaping::residual_vibration(active, strong), 0.05) << status.dump();
+  EXPECT_NE(events.find("\"kept_modes_hz\":[4"), std::string::npos) << events;
+  const MoveResult last = loop.move(distance);
+  EXPECT_LE(last.ratio(), 0.05);
 }
 
 TEST(ClosedLoop, FreezeKeepsTheShaperAndReportsARecommendation) {

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <string>
+#include <vector>
 
 #include "autoshaper/plugin/redesign.hpp"
 
@@ -149,6 +150,41 @@ TEST(ShortestRedesign, AWiderDriftMarginInForceBuysALongerShaper) {
   ASSERT_TRUE(a.design && b.design);
   EXPECT_GT(b.design->shaper.duration_s(), a.design->shaper.duration_s());
   EXPECT_LE(worst_vibration(b.design->discrete.as_shaper(), std::span(&e, 1), 0.10), config.tolerance);
+}
+
+// Estimates pair one to one with the shaper's design modes, closest first: a second estimate
+// near the same design mode does not pair with it too.
+TEST(ModePairing, ClosestPairsFirstAndLeftoversHaveNoPartner) {
+  const std::vector<shaping::Mode> previous = {shaping::Mode::from_hz(5.0, 0.02),
+                                               shaping::Mode::from_hz(20.0, 0.02)};
+  const std::vector<identification::ModeEstimate> modes = {linear_estimate(14.0),
+                                                           linear_estimate(5.1),
+                                                           linear_estimate(21.0)};
+  const std::vector<std::size_t> partner = pair_with_previous(modes, previous);
+  ASSERT_EQ(partner.size(), 3u);
+  EXPECT_EQ(partner[1], 0u);           // 5.1 with 5
+  EXPECT_EQ(partner[2], 1u);           // 21 with 20 (closer than 14 is)
+  EXPECT_EQ(partner[0], kNoPartner);   // 14: a new mode
+  EXPECT_EQ(pair_with_previous(modes, {}), std::vector<std::size_t>(3, kNoPartner));
+}
+
+TEST(ModePairing, ANewModeBesideTheShapedOneIsDesignedAndAJumpIsStillRefused) {
+  AxisConfig config;
+  config.redesign.time_budget_s = 1.0;
+  const std::vector<shaping::Mode> previous = {shaping::Mode::from_hz(5.46, 0.03)};
+  const std::vector<identification::ModeEstimate> both = {linear_estimate(5.46),
+                                                          linear_estimate(13.84)};
+  const DesignOutcome added = design_shaper(both, config, kCycle, previous);
+  ASSERT_TRUE(added.design) << added.reason << ": " << added.detail;
+  EXPECT_EQ(added.design->design_modes.size(), 2u);
+  EXPECT_LE(worst_vibration(added.design->discrete.as_shaper(), both, config.drift_margin),
+            config.tolerance);
+  // The only estimate far from the only design mode: a change, bounded.
+  const identification::ModeEstimate jump = linear_estimate(13.84);
+  const DesignOutcome refused = design_shaper(std::span(&jump, 1), config, kCycle, previous);
+  EXPECT_FALSE(refused.design);
+  EXPECT_EQ(refused.reason, "change_too_large");
+  EXPECT_NE(refused.detail.find("5.46 Hz"), std::string::npos) << refused.detail;
 }
 
 }  // namespace

@@ -210,7 +210,6 @@ class StreamingIdentifier {
   std::vector<DecayEstimate> estimates_;  // confident windows (fit.decay emptied unless kept)
   RejectionLog rejected_;
   std::size_t segmenter_rejected_ = 0;
-  double last_quantization_step_ = 0.0;
 };
 
 // Whole in-memory recording (wraps StreamingIdentifier).

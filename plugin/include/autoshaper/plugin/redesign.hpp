@@ -2,6 +2,7 @@
 // uncertainty band of every shaped mode, placed on the cycle, within the configured bounds.
 #pragma once
 
+#include <cstddef>
 #include <optional>
 #include <span>
 #include <string>
@@ -69,8 +70,18 @@ struct DesignOutcome {
   std::string detail;  // what was measured against which limit
 };
 
+// One-to-one pairing of estimates with the design modes of the shaper in use, the closest
+// pairs in |ln(f / f_prev)| first: for each estimate the index of its partner in `previous`,
+// or kNoPartner when there are more estimates than previous modes and it is left over (a
+// mode the shaper in use did not know).
+inline constexpr std::size_t kNoPartner = static_cast<std::size_t>(-1);
+std::vector<std::size_t> pair_with_previous(std::span<const identification::ModeEstimate> modes,
+                                            std::span<const shaping::Mode> previous);
+
 // `modes`: the estimates to shape (already filtered by contribution). `previous`: the design
-// modes of the shaper in use (empty for none), for the largest-change bound.
+// modes of the shaper in use (empty for none), for the largest-change bound: an estimate paired
+// with a previous mode (pair_with_previous) may move at most bounds.max_change_ratio from it; an
+// estimate without a partner is a new mode and is shaped as it is.
 // config.redesign.search chooses among every family (shortest, the default) or the ZV-D^n
 // ladder; the shortest candidate whose discretized form keeps V under the tolerance wins, the
 // ladder's pick being the last resort.

@@ -75,6 +75,10 @@ class AxisTuner {
     std::uint32_t id = 0;
     shaping::Shaper shaper;
     std::vector<shaping::Mode> design_modes;
+    // Of a redesign: the estimates it was designed for. A mode it shapes away may leave no
+    // trace in later windows; the next redesign keeps it (with this estimate) until an
+    // estimate near it replaces it.
+    std::vector<identification::ModeEstimate> design_estimates;
     std::string description;
     std::string origin;  // initial, redesign, rollback, reset
     std::string family;  // of a redesign: "insensitivity", "zvd", ...
@@ -90,7 +94,8 @@ class AxisTuner {
   void reject_window(MoveRecord& move, const std::string& reason, const std::string& detail);
   void verify(const MoveRecord& move);
   void redesign(bool force);
-  bool publish(Record record, double worst_v);
+  // kept_hz: design modes carried over from the shaper in use (shaped away, not seen).
+  bool publish(Record record, double worst_v, const std::vector<double>& kept_hz = {});
   std::uint32_t publish_record(Record record);
   void prune_records();
   double time_s(std::int64_t ns) const;
