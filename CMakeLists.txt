@@ -39,6 +39,39 @@ foreach(module identification can_io sim plugin)
 endforeach()
 add_subdirectory(tools)
 
+# The LinuxCNC HAL module (linuxcnc/, docs/linuxcnc.md): on by default where LinuxCNC's
+# development files are (scripts/install-deps linuxcnc). Not in the sanitizer and fuzz
+# builds: rtapi_app (setuid, not instrumented) cannot dlopen an ASan/TSan-instrumented module
+# or plugin ("ASan runtime does not come first"), so there is nothing to test there.
+# AUTO (the default) decides at every configure, so that a build folder configured before
+# LinuxCNC was installed picks it up; ON insists, OFF never builds it.
+set(AUTOSHAPER_LINUXCNC AUTO CACHE STRING "Build the LinuxCNC HAL module autoshaper.so: AUTO, ON or OFF")
+set_property(CACHE AUTOSHAPER_LINUXCNC PROPERTY STRINGS AUTO ON OFF)
+find_program(AUTOSHAPER_HALCOMPILE halcompile)
+find_path(AUTOSHAPER_LINUXCNC_INCLUDE_DIR rtapi.h PATH_SUFFIXES linuxcnc)
+set(linuxcnc_why "")
+if(NOT AUTOSHAPER_HALCOMPILE OR NOT AUTOSHAPER_LINUXCNC_INCLUDE_DIR)
+  set(linuxcnc_why "halcompile and rtapi.h not found: scripts/install-deps linuxcnc")
+elseif(AUTOSHAPER_SANITIZE OR AUTOSHAPER_FUZZ OR CMAKE_CXX_FLAGS_DEBUG MATCHES "sanitize")
+  set(linuxcnc_why "a sanitizer build: rtapi_app cannot load instrumented code")
+endif()
+if(AUTOSHAPER_LINUXCNC STREQUAL "AUTO")
+  set(linuxcnc_build OFF)
+  if(linuxcnc_why STREQUAL "")
+    set(linuxcnc_build ON)
+  endif()
+else()
+  set(linuxcnc_build ${AUTOSHAPER_LINUXCNC})
+endif()
+if(linuxcnc_build)
+  if(NOT AUTOSHAPER_LINUXCNC_INCLUDE_DIR)
+    message(FATAL_ERROR "AUTOSHAPER_LINUXCNC=ON: rtapi.h not found (scripts/install-deps linuxcnc)")
+  endif()
+  add_subdirectory(linuxcnc)
+else()
+  message(STATUS "autoshaper: the LinuxCNC HAL module is not built (AUTOSHAPER_LINUXCNC=${AUTOSHAPER_LINUXCNC}; ${linuxcnc_why})")
+endif()
+
 if(AUTOSHAPER_FUZZ)
   add_subdirectory(tests/fuzz)
 elseif(AUTOSHAPER_BUILD_TESTS)
