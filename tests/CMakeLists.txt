@@ -39,7 +39,7 @@ endfunction()
 
 add_subdirectory(support)
 
-foreach(module shaping identification can_io sim plugin host tools reliability vcan fuzz)
+foreach(module shaping identification can_io sim plugin host tools reliability vcan fuzz linuxcnc)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
     add_subdirectory(${module})
   endif()
