@@ -1,13 +1,15 @@
-# The HAL module under LinuxCNC's halrun (halrun_test.py says what it checks). Registered
+# The HAL module under LinuxCNC's halrun (halrun_test.py says what each checks). Registered
 # where the module is built (AUTOSHAPER_LINUXCNC: not in the sanitizer builds, whose
-# instrumented module and plugin rtapi_app cannot load). It installs the module into
-# /usr/lib/linuxcnc/modules (the only place loadrt looks), so it needs root, as CI has; it
-# fails, not skips, without. RUN_SERIAL: one shared HAL and one installed autoshaper.so.
+# instrumented module and plugin rtapi_app cannot load). They install the module into
+# /usr/lib/linuxcnc/modules (the only place loadrt looks), so they need root, as CI has; they
+# fail, not skip, without. RUN_SERIAL: one shared HAL and one installed autoshaper.so.
 if(TARGET autoshaper_hal)
   find_package(Python3 REQUIRED COMPONENTS Interpreter)
-  add_test(NAME linuxcnc.halrun
-           COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/halrun_test.py
-                   $<TARGET_FILE:autoshaper_hal> $<TARGET_FILE:autoshaper_plugin>)
-  set_tests_properties(linuxcnc.halrun PROPERTIES LABELS linuxcnc RUN_SERIAL ON
-                       TIMEOUT 300)
+  foreach(check shaping adaptation)
+    add_test(NAME linuxcnc.halrun_${check}
+             COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/halrun_test.py ${check}
+                     $<TARGET_FILE:autoshaper_hal> $<TARGET_FILE:autoshaper_plugin>)
+    set_tests_properties(linuxcnc.halrun_${check} PROPERTIES LABELS linuxcnc RUN_SERIAL ON
+                         TIMEOUT 300)
+  endforeach()
 endif()

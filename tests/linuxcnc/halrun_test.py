@@ -1,11 +1,13 @@
 #!/usr/bin/env python3
 """The autoshaper HAL module inside LinuxCNC's halrun, checked cycle by cycle.
 
-    halrun_test.py MODULE_SO PLUGIN_SO
+    halrun_test.py shaping|adaptation MODULE_SO PLUGIN_SO
 
-Installs MODULE_SO as /usr/lib/linuxcnc/modules/autoshaper.so (the only place `loadrt` looks;
-needs root, as CI has: without it the test fails, it does not skip), then runs halrun with a
-1 ms servo thread: siggen's square wave into joint 0 (a typed ZVD shaper, ζ = 0.05, whose
+Both: install MODULE_SO as /usr/lib/linuxcnc/modules/autoshaper.so (the only place `loadrt` looks;
+needs root, as CI has: without it the test fails, it does not skip), then run halrun with a
+1 ms servo thread.
+
+shaping: siggen's square wave into joint 0 (a typed ZVD shaper, ζ = 0.05, whose
 impulses fall on the 1 ms grid), siggen's triangle into joint 1 (ZV, undamped, 12.5 Hz), and
 sampler/halsampler recording targets, shaped outputs and bypass every cycle. A helper script
 toggles joint 0's bypass and switches joint 1 to mode auto while it runs.
@@ -20,7 +22,16 @@ Checks, per sampled cycle (no timing: without an RT kernel cycles come late, non
   tuning-state 1 (fixed) for joint 0 and 3 (auto, tracking) for joint 1 after the mode command,
   no process() errors, no sampler overrun; the event log has the command;
 - a missing config= file makes loadrt fail with a message naming it.
+
+adaptation: siggen's square wave (±1e5 counts, a step every 1.667 s) through the module, mode
+auto and no initial shaper, into a flexible load built from HAL components (sum2, integ: a
+5 Hz, ζ = 0.05 mass-spring, semi-implicit Euler) whose position, rounded to whole counts
+(conv_float_s32 → conv_s32_float: the encoder), closes autoshaper.0.feedback. Checks that the
+frequency and damping pins read the load's mode (the exact discrete-time poles of that
+recurrence), that a new shaper was adopted, and that the peak residual vibration after a
+step, ~100 % of the step at first, is ≤ 5 % by the last step (issue 13).
 """
+import cmath
 import math
 import os
 import re
@@ -119,45 +130,58 @@ def pins_of(output):
     return pins
 
 
-def main():
-    if len(sys.argv) != 3:
-        print(__doc__)
-        sys.exit(2)
-    module_so, plugin_so = (os.path.abspath(a) for a in sys.argv[1:])
-    for path in (module_so, plugin_so):
-        if not os.path.isfile(path):
-            fail(f"{path} does not exist")
-    if shutil.which("halrun") is None:
-        fail("halrun not found: LinuxCNC is not installed (scripts/install-deps linuxcnc)")
-    install_module(module_so)
+def prepare(plugin_so):
+    """A work folder rtapi_app (running as RTAPI_UID) can use, the plugin in it, the env.
 
-    taps0, duration0 = zv_d_taps(F0_HZ, ZETA0, 1)
-    taps1, duration1 = zv_d_taps(F1_HZ, 0.0, 0)
-
-    # rtapi_app runs as RTAPI_UID: it reads the plugin and configuration and writes the
-    # events and its socket (RTAPI_FIFO_PATH is the socket's path) in a folder it can use,
-    # and the plugin is copied there because the build tree may not be readable to that uid.
+    rtapi_app reads the plugin and the configuration and writes the events and its socket
+    (RTAPI_FIFO_PATH is the socket's path) there; the plugin is copied because the build tree
+    may not be readable to that uid."""
     work = tempfile.mkdtemp(prefix="autoshaper-halrun-")
     os.chmod(work, 0o777)
     plugin = os.path.join(work, "libautoshaper_plugin.so")
     shutil.copyfile(plugin_so, plugin)
     os.chmod(plugin, 0o644)
+    env = dict(os.environ, RTAPI_UID=str(RTAPI_UID), RTAPI_FIFO_PATH=os.path.join(work, "rtapi_fifo"))
+    return work, plugin, env
+
+
+def write_config(work, text):
     config = os.path.join(work, "shaper.json")
     with open(config, "w") as f:
-        f.write(
-            '{"axes": [\n'
-            f'  {{"node_id": 1, "name": "x", "mode": "fixed", "initial_shaper": {{"type": "zvd", '
-            f'"frequency_hz": {F0_HZ!r}, "damping_ratio": {ZETA0!r}}}}},\n'
-            f'  {{"node_id": 2, "name": "y", "mode": "fixed", "initial_shaper": {{"type": "zv", '
-            f'"frequency_hz": {F1_HZ!r}, "damping_ratio": 0}}}}]}}\n')
+        f.write(text)
     os.chmod(config, 0o644)
+    return config
+
+
+def read_samples(path, count):
+    """halsampler -t lines: the sample number, then the values."""
+    rows = []
+    with open(path) as f:
+        for line in f:
+            rows.append(line.split())
+    if len(rows) != count:
+        fail(f"{len(rows)} samples, expected {count}")
+    if [int(r[0]) for r in rows] != list(range(count)):
+        fail("sample numbers are not 0..N-1: samples were lost")
+    return rows
+
+
+def shaping_test(plugin_so):
+    taps0, duration0 = zv_d_taps(F0_HZ, ZETA0, 1)
+    taps1, duration1 = zv_d_taps(F1_HZ, 0.0, 0)
+    work, plugin, env = prepare(plugin_so)
+    config = write_config(
+        work, '{"axes": [\n'
+        f'  {{"node_id": 1, "name": "x", "mode": "fixed", "initial_shaper": {{"type": "zvd", '
+        f'"frequency_hz": {F0_HZ!r}, "damping_ratio": {ZETA0!r}}}}},\n'
+        f'  {{"node_id": 2, "name": "y", "mode": "fixed", "initial_shaper": {{"type": "zv", '
+        f'"frequency_hz": {F1_HZ!r}, "damping_ratio": 0}}}}]}}\n')
     events = os.path.join(work, "events.jsonl")
     samples = os.path.join(work, "samples.txt")
     helper = os.path.join(work, "commands.sh")
     with open(helper, "w") as f:
         f.write("sleep 1.0\nhalcmd sets bypass0 1\nsleep 1.0\nhalcmd sets bypass0 0\n"
                 "halcmd setp autoshaper.1.mode 0\n")
-    env = dict(os.environ, RTAPI_UID=str(RTAPI_UID), RTAPI_FIFO_PATH=os.path.join(work, "rtapi_fifo"))
 
     rc, out = run_halrun(work, f"""
 loadrt threads name1=servo-thread period1={PERIOD_NS}
@@ -188,16 +212,8 @@ show pin sampler
         fail(f"halrun exited {rc} (work folder {work})")
     pins = pins_of(out)
 
-    rows = []
-    with open(samples) as f:
-        for line in f:
-            v = line.split()
-            rows.append((int(v[0]), float(v[1]), float(v[2]), float(v[3]), float(v[4]),
-                         v[5] == "1", float(v[6])))
-    if len(rows) != SAMPLES:
-        fail(f"{len(rows)} samples, expected {SAMPLES}")
-    if [r[0] for r in rows] != list(range(SAMPLES)):
-        fail("sample numbers are not 0..N-1: samples were lost")
+    rows = [(int(v[0]), float(v[1]), float(v[2]), float(v[3]), float(v[4]), v[5] == "1",
+             float(v[6])) for v in read_samples(samples, SAMPLES)]
     if pins.get("sampler.0.overruns", -1) != 0:
         fail(f"sampler.0.overruns = {pins.get('sampler.0.overruns')}")
 
@@ -290,6 +306,119 @@ show pin sampler
         fail(f"{len(failures)} check(s) failed (work folder {work})")
     shutil.rmtree(work, ignore_errors=True)
     print("PASS")
+
+
+def load_poles(f_hz, zeta):
+    """Frequency and damping of the HAL load's recurrence, per cycle in this order:
+    v' = v + T·(ω²(u − x) − 2ζω·v), x' = x + T·v' (sum2, sum2, integ, integ)."""
+    w = 2 * math.pi * f_hz
+    a, b = 1 - w * w * T * T, T * (1 - 2 * zeta * w * T)
+    c, d = -w * w * T, 1 - 2 * zeta * w * T
+    tr, det = a + d, a * d - b * c
+    lam = (tr + cmath.sqrt(tr * tr - 4 * det)) / 2
+    s = cmath.log(lam) / T
+    return abs(s) / (2 * math.pi), -s.real / abs(s)
+
+
+def adaptation_test(plugin_so):
+    f_hz, zeta, amplitude, samples_n = 5.0, 0.05, 1e5, 16000
+    want_f, want_zeta = load_poles(f_hz, zeta)
+    w = 2 * math.pi * f_hz
+    work, plugin, env = prepare(plugin_so)
+    config = write_config(work, '{"axes": [{"node_id": 1, "name": "x", "mode": "auto"}]}\n')
+    events = os.path.join(work, "events.jsonl")
+    samples = os.path.join(work, "samples.txt")
+    rc, out = run_halrun(work, f"""
+loadrt threads name1=servo-thread period1={PERIOD_NS}
+loadrt siggen
+loadrt autoshaper plugin={plugin} config={config} events={events} period_ns={PERIOD_NS}
+loadrt sum2 count=2
+loadrt integ count=2
+loadrt conv_float_s32
+loadrt conv_s32_float
+loadrt sampler depth={samples_n * 2} cfg=fff
+addf siggen.0.update servo-thread
+addf autoshaper.update servo-thread
+addf sum2.0 servo-thread
+addf sum2.1 servo-thread
+addf integ.0 servo-thread
+addf integ.1 servo-thread
+addf conv-float-s32.0 servo-thread
+addf conv-s32-float.0 servo-thread
+addf sampler.0 servo-thread
+setp siggen.0.amplitude {amplitude}
+setp siggen.0.frequency 0.3
+net target siggen.0.square autoshaper.0.target sampler.0.pin.0
+net shaped autoshaper.0.shaped sum2.0.in0 sampler.0.pin.1
+setp sum2.0.gain0 {w * w!r}
+setp sum2.0.gain1 {-w * w!r}
+net load-x integ.1.out sum2.0.in1 conv-float-s32.0.in
+net spring sum2.0.out sum2.1.in0
+net load-v integ.0.out sum2.1.in1 integ.1.in
+setp sum2.1.gain1 {-2 * zeta * w!r}
+net load-a sum2.1.out integ.0.in
+net encoder conv-float-s32.0.out conv-s32-float.0.in
+net feedback conv-s32-float.0.out autoshaper.0.feedback sampler.0.pin.2
+start
+loadusr -w halsampler -t -n {samples_n} {samples}
+loadusr -w sleep 0.2
+show pin autoshaper
+""", env)
+    if rc != 0:
+        print(out)
+        fail(f"halrun exited {rc} (work folder {work})")
+    pins = pins_of(out)
+    rows = [tuple(float(x) for x in v[1:]) for v in read_samples(samples, samples_n)]
+
+    # Peak |feedback − target| after each step, from the shaped command's last change to the
+    # next step, over the step.
+    steps = [k for k in range(1, samples_n) if rows[k][0] != rows[k - 1][0]] + [samples_n]
+    residuals = []
+    for a, b in zip(steps, steps[1:]):
+        last = max(k for k in range(a, b) if rows[k][1] != rows[k - 1][1])
+        peak = max(abs(rows[k][2] - rows[a][0]) for k in range(last + 1, b))
+        residuals.append(peak / abs(rows[a][0] - rows[a - 1][0]))
+    failures = []
+    f, f_std = pins.get("autoshaper.0.frequency-hz", 0), pins.get("autoshaper.0.frequency-std-hz", 0)
+    z, z_std = pins.get("autoshaper.0.damping-ratio", 0), pins.get("autoshaper.0.damping-ratio-std", 0)
+    if not abs(f - want_f) <= max(3 * f_std, 0.005 * want_f):
+        failures.append(f"frequency-hz {f} ± {f_std}, the load's is {want_f}")
+    if not abs(z - want_zeta) <= max(3 * z_std, 0.05 * want_zeta):
+        failures.append(f"damping-ratio {z} ± {z_std}, the load's is {want_zeta}")
+    if pins.get("autoshaper.0.shaper-id", 0) < 2 or pins.get("autoshaper.0.shaper-duration-s", 0) <= 0:
+        failures.append(f"no new shaper in use: shaper-id {pins.get('autoshaper.0.shaper-id')}")
+    if pins.get("autoshaper.0.tuning-state") not in (3, 5, 6):
+        failures.append(f"tuning-state {pins.get('autoshaper.0.tuning-state')}, expected auto (3, 5, 6)")
+    if len(residuals) < 6 or residuals[0] < 0.9 or residuals[-1] > 0.05:
+        failures.append(f"residual vibration per step {residuals}: expected ~1 at first, <= 0.05 last")
+    print(f"load: {want_f:.6f} Hz, zeta {want_zeta:.6f}; pins: frequency-hz {f} ± {f_std}, "
+          f"damping-ratio {z} ± {z_std}, shaper-id {pins.get('autoshaper.0.shaper-id')}, "
+          f"shaper-duration-s {pins.get('autoshaper.0.shaper-duration-s')}, tuning-state "
+          f"{pins.get('autoshaper.0.tuning-state')}, moves {pins.get('autoshaper.0.moves')}")
+    print("peak residual vibration per step (of the step): "
+          + ", ".join(f"{100 * r:.2f} %" for r in residuals))
+    if failures:
+        print("\n".join(failures))
+        fail(f"{len(failures)} check(s) failed (work folder {work})")
+    shutil.rmtree(work, ignore_errors=True)
+    print("PASS")
+
+
+def main():
+    if len(sys.argv) != 4 or sys.argv[1] not in ("shaping", "adaptation"):
+        print(__doc__)
+        sys.exit(2)
+    module_so, plugin_so = (os.path.abspath(a) for a in sys.argv[2:])
+    for path in (module_so, plugin_so):
+        if not os.path.isfile(path):
+            fail(f"{path} does not exist")
+    if shutil.which("halrun") is None:
+        fail("halrun not found: LinuxCNC is not installed (scripts/install-deps linuxcnc)")
+    install_module(module_so)
+    if sys.argv[1] == "shaping":
+        shaping_test(plugin_so)
+    else:
+        adaptation_test(plugin_so)
 
 
 if __name__ == "__main__":
