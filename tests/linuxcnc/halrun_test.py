@@ -21,7 +21,8 @@ Checks, per sampled cycle (no timing: without an RT kernel cycles come late, non
 - status pins: shaper-duration-s is the configured shapers' duration (0.2 s and 0.04 s),
   tuning-state 1 (fixed) for joint 0 and 3 (auto, tracking) for joint 1 after the mode command,
   no process() errors, no sampler overrun; the event log has the command;
-- a missing config= file makes loadrt fail with a message naming it.
+- a missing config= file makes loadrt fail with a message naming it; a period_ns that is not
+  the thread's sets autoshaper.period-error and passes the target through, saying so.
 
 adaptation: siggen's square wave (±1e5 counts, a step every 1.667 s) through the module, mode
 auto and no initial shaper, into a flexible load built from HAL components (sum2, integ: a
@@ -32,6 +33,7 @@ recurrence), that a new shaper was adopted, and that the peak residual vibration
 step, ~100 % of the step at first, is ≤ 5 % by the last step (issue 13).
 """
 import cmath
+import fcntl
 import math
 import os
 import re
@@ -292,6 +294,23 @@ show pin sampler
     if rc2 == 0 or f"config={missing}: cannot read" not in out2:
         failures.append(f"loadrt with a missing config: exit {rc2}, output:\n{out2}")
 
+    # A servo thread whose period is not period_ns: no shaping, the pin says so.
+    rc3, out3 = run_halrun(work, f"""
+loadrt threads name1=servo-thread period1={PERIOD_NS}
+loadrt autoshaper plugin={plugin} config={config} period_ns={PERIOD_NS // 2}
+addf autoshaper.update servo-thread
+setp autoshaper.0.target 5
+start
+loadusr -w sleep 0.3
+show pin autoshaper
+""", env, 60)
+    pins3 = pins_of(out3)
+    if (rc3 != 0 or pins3.get("autoshaper.period-error") is not True
+            or pins3.get("autoshaper.0.shaped") != 5.0 or "load with period_ns=1000000" not in out3):
+        failures.append(f"period_ns={PERIOD_NS // 2} in a {PERIOD_NS} ns thread: exit {rc3}, "
+                        f"period-error {pins3.get('autoshaper.period-error')}, shaped "
+                        f"{pins3.get('autoshaper.0.shaped')}, output:\n{out3[-2000:]}")
+
     print(f"joint 0 (ZVD {F0_HZ:.6f} Hz, zeta {ZETA0}, taps {taps0}): {SAMPLES} cycles, "
           f"max |shaped - expected| = {err0:.3g} (tolerance {tolerance:.3g}); "
           f"bypass fade from cycle {fade_in}, {fade_cycles} fading cycles, {bypass_cycles} cycles "
@@ -414,6 +433,9 @@ def main():
             fail(f"{path} does not exist")
     if shutil.which("halrun") is None:
         fail("halrun not found: LinuxCNC is not installed (scripts/install-deps linuxcnc)")
+    # One HAL per machine: halrun sessions of two test runs (two build folders) must not meet.
+    lock = open(os.path.join(tempfile.gettempdir(), "autoshaper-halrun.lock"), "w")
+    fcntl.flock(lock, fcntl.LOCK_EX)
     install_module(module_so)
     if sys.argv[1] == "shaping":
         shaping_test(plugin_so)
