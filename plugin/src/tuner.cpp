@@ -181,8 +181,13 @@ void AxisTuner::on_sample(const Sample& s) {
   // A move starts when the shaped target leaves the rest position by more than the axis's
   // resolution (a shaper swapped at rest moves the output by rounding, ~1e-12 counts: no
   // move); once moving, it ends at the first cycle the output stops changing (within
-  // rest_tolerance), as before.
+  // rest_tolerance) at the target. A step through a shaper is a staircase whose flat
+  // stretches between the impulses are still part of the move: the output is not at the
+  // target yet.
   const double step = std::abs(s.shaped - last_shaped_);
+  const bool at_target =
+      !std::isfinite(s.target) ||
+      std::abs(s.shaped - s.target) <= std::max(config_.target_resolution, config_.swap.rest_tolerance);
   const bool changed =
       in_move_ ? step > config_.swap.rest_tolerance
                : step > config_.swap.rest_tolerance &&
@@ -198,7 +203,7 @@ void AxisTuner::on_sample(const Sample& s) {
     } else if (s.shaper_id != move_shaper_id_ || (s.flags & Sample::kCrossfade)) {
       move_mixed_ = true;
     }
-  } else if (in_move_) {
+  } else if (in_move_ && at_target) {
     in_move_ = false;
     seen_move_ = true;
     ++move_count_;

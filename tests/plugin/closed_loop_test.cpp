@@ -258,6 +258,24 @@ TEST(ClosedLoop, FixedModeNeverIdentifies) {
   EXPECT_EQ(status["moves"], 3u);
 }
 
+// A step through a ZVD is a staircase: the shaped target stands still between the impulses
+// (125 ms at 4 Hz). Each flat stretch used to end a "move" of its own (seen under LinuxCNC with
+// step commands: 23 moves for 9 steps). A move ends when the output rests at the target.
+TEST(ClosedLoop, AStepThroughAShaperIsOneMoveNotOnePerImpulse) {
+  for (const char* mode : {"fixed", "auto"}) {
+    Loop loop(std::string(R"({"axes": [{"node_id": 1, "mode": ")") + mode +
+                  R"(", "initial_shaper": {"type": "zvd", "frequency_hz": 4.0, "damping_ratio": 0.02}}]})",
+              {{4.0, 0.02, 1.0}});
+    double distance = 20000.0;
+    for (int k = 0; k < 4; ++k) {
+      loop.move(distance, 3.0, 0.001, 0.0);  // one cycle of acceleration: a step
+      distance = -distance;
+    }
+    const auto status = loop.tuner().status();
+    EXPECT_EQ(status["moves"], 4u) << mode << ": " << status.dump();
+  }
+}
+
 TEST(ClosedLoop, ARedesignOutsideTheBoundsIsRejectedWithItsReasonAndTheOldShaperStays) {
   // 4 Hz is below the configured band: nothing may be shaped.
   Loop loop(R"({"axes": [{"node_id": 1, "bounds": {"frequency_min_hz": 6.0}}]})",
