@@ -408,12 +408,20 @@ show pin autoshaper
         failures.append(f"no new shaper in use: shaper-id {pins.get('autoshaper.0.shaper-id')}")
     if pins.get("autoshaper.0.tuning-state") not in (3, 5, 6):
         failures.append(f"tuning-state {pins.get('autoshaper.0.tuning-state')}, expected auto (3, 5, 6)")
+    # One move per step of the target: the flat stretches of a step through a shaper are not
+    # moves of their own (they were: 23 for 9 steps). The pins are read a little after the
+    # last sample, so one more step may have been counted.
+    edges = len(steps) - 1
+    moves = pins.get("autoshaper.0.moves", -1)
+    if not edges - 1 <= moves <= edges + 1:
+        failures.append(f"moves {moves} for {edges} steps of the target")
     if len(residuals) < 6 or residuals[0] < 0.9 or residuals[-1] > 0.05:
         failures.append(f"residual vibration per step {residuals}: expected ~1 at first, <= 0.05 last")
     print(f"load: {want_f:.6f} Hz, zeta {want_zeta:.6f}; pins: frequency-hz {f} ± {f_std}, "
           f"damping-ratio {z} ± {z_std}, shaper-id {pins.get('autoshaper.0.shaper-id')}, "
           f"shaper-duration-s {pins.get('autoshaper.0.shaper-duration-s')}, tuning-state "
-          f"{pins.get('autoshaper.0.tuning-state')}, moves {pins.get('autoshaper.0.moves')}")
+          f"{pins.get('autoshaper.0.tuning-state')}, moves {pins.get('autoshaper.0.moves')} "
+          f"for {len(steps) - 1} steps")
     print("peak residual vibration per step (of the step): "
           + ", ".join(f"{100 * r:.2f} %" for r in residuals))
     if failures:
