@@ -77,6 +77,9 @@ constexpr int kMaxSqpIterations = 200;
 constexpr double kSqpInitialCurvature = 30.0;
 constexpr double kSqpStepTolerance = 1e-8;
 constexpr int kSqpMaxShortSteps = 5;
+// An SQP result this close to feasible (in constraint violation) is polished by the
+// fixed-duration feasibility solve instead of being dropped.
+constexpr double kSqpPolishViolation = 1e-2;
 
 struct AlmState {
   std::vector<double> lambda_eq;
@@ -548,6 +551,24 @@ class Designer {
     for (int s = 0; s < o_.num_starts; ++s) {
       if (s > 0 && expired()) break;
       Candidate c = solve_band_sqp(n, starting_guess(n, s));
+      // (Not when it would not be the shortest even if it became feasible where it is.)
+      const bool could_win =
+          !best.feasible || c.duration < best.duration * (1.0 - 10.0 * kDurationResolution);
+      if (!c.feasible && could_win && c.violation < kSqpPolishViolation && !expired()) {
+        // The SQP stalled a hair outside the feasible set (its last steps too short to close
+        // the gap to constraint_tolerance): the fixed-duration feasibility solve from there,
+        // at its duration and then a little longer, is a few iterations where the bisection
+        // from scratch costs a hundred times more.
+        for (double stretch : {1.0, 1.0 + 10.0 * kDurationResolution}) {
+          ConstraintSpec spec = base_spec_;
+          Candidate p = feasible_at(&spec, n, c.duration * stretch, c);
+          if (p.feasible) {
+            c = std::move(p);
+            break;
+          }
+          if (expired()) break;
+        }
+      }
       ++starts_;
       if (better(c, best)) best = std::move(c);
     }
