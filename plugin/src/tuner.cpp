@@ -13,6 +13,12 @@
 
 namespace autoshaper::plugin {
 namespace {
+// A pause of the output this short (and of at most this many cycles) within a move is part
+// of it: a target rounded to whole counts stands still for a cycle or a few where it creeps.
+constexpr std::int64_t kMovePauseNs = 20'000'000;
+constexpr std::size_t kMovePauseCycles = 4;
+}  // namespace
+namespace {
 
 constexpr std::size_t kMovesKept = 64;
 constexpr std::size_t kBeforeMoves = 3;
@@ -195,6 +201,17 @@ void AxisTuner::on_sample(const Sample& s) {
                          std::max(config_.target_resolution, config_.swap.rest_tolerance);
   last_shaped_ = s.shaped;
   if (changed) {
+    if (window_open_ && s.time_ns - move_end_ns_ <= kMovePauseNs && window_cycles_ <= kMovePauseCycles) {
+      // The output stood still for a cycle or two and moves on: a target rounded to counts
+      // in a slow start or end (a step of one count every few cycles), not a move's end.
+      // The window opened for it is dropped and the move goes on.
+      window_open_ = false;
+      --move_count_;
+      rest_position_ = previous_rest_;
+      previous_rest_ = undo_previous_rest_;
+      seen_move_ = undo_seen_move_;
+      in_move_ = true;
+    }
     if (window_open_) close_window();  // the next move started
     if (!in_move_) {
       in_move_ = true;
@@ -205,6 +222,9 @@ void AxisTuner::on_sample(const Sample& s) {
     }
   } else if (in_move_ && at_target) {
     in_move_ = false;
+    undo_seen_move_ = seen_move_;
+    undo_previous_rest_ = previous_rest_;
+    move_end_ns_ = s.time_ns;
     seen_move_ = true;
     ++move_count_;
     previous_rest_ = rest_position_;
@@ -303,9 +323,12 @@ void AxisTuner::verify(const MoveRecord& m) {
   const double after_abs = mean(verify_after_abs_);
   const std::uint32_t tested = verifying_id_;
   verifying_id_ = 0;
+  // Worse: by the margin, above the noise, and by enough to matter: a shaper that leaves a
+  // fifth of the tolerance or less (1 % by default) stands, even if the one before left less
+  // (0.2 % against 0.5 %: rounding and noise, and rolling back for it churns the axis).
   const bool worse = verify_before_ > 0.0 &&
                      after > verify_before_ * (1.0 + config_.verification.margin) &&
-                     after_abs > 4.0 * verify_noise_;
+                     after_abs > 4.0 * verify_noise_ && after > 0.2 * config_.tolerance;
   // Worse because the plant changed (the last good shaper would not fit it either) is not the
   // new shaper's fault: keep it and let the next redesign follow the plant.
   const std::vector<identification::ModeEstimate> now = shaped_modes();

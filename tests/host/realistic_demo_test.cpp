@@ -127,7 +127,7 @@ TEST(RealisticDemo, OtherNoiseSeedsUnderFivePercentWithinThreeMoves) {
     }
     EXPECT_NE(moves.back().shaper.find("@13.8"), std::string::npos)
         << "seed " << seed << ": " << moves.back().shaper;
-    EXPECT_LE(moves.back().residual_vibration_percent, 0.5) << "seed " << seed;
+    EXPECT_LE(moves.back().residual_vibration_percent, 1.0) << "seed " << seed;
   }
 #endif
 }

@@ -135,28 +135,33 @@ TEST(ClosedLoop, RollsBackWhenASwapMakesThingsWorse) {
 // Issue 16: a shaper swapped at rest changes the shaped target by rounding only (~1e-12
 // counts); that used to count as a move with a residual ratio near 1e13.
 TEST(ClosedLoop, AShaperSwappedAtRestIsNoMove) {
-  Loop loop(kOneAxis, {{4.0, 0.02, 1.0}});
-  double distance = 12345.0;
-  for (int k = 0; k < 3; ++k) {
-    loop.move(distance);
-    distance = -distance;
+  // Whether the swap changes the output at all depends on how the amplitudes of the shaper in
+  // use round against the rest position: a few rest positions, at least one of which rounds.
+  int rounded = 0;
+  for (double distance : {12345.0, 10001.0, 7777.0, 3333.0, 31415.0}) {
+    Loop loop(kOneAxis, {{4.0, 0.02, 1.0}});
+    for (int k = 0; k < 3; ++k) {
+      loop.move(distance);
+      distance = -distance;
+    }
+    const auto before = loop.tuner().status();
+    ASSERT_GE(before["swaps"].get<int>(), 1) << before.dump();
+    ASSERT_GT(loop.tuner().active_shaper().duration_s(), 0.0);
+    // Back to the configured identity, adopted while the axis rests.
+    std::string error;
+    ASSERT_EQ(loop.instance().command(0, TunerCommand::set_mode, "fixed", &error), Result::ok);
+    ASSERT_EQ(loop.instance().command(0, TunerCommand::reset, "", &error), Result::ok) << error;
+    const MoveResult rest = loop.move(0.0);
+    const auto after = loop.tuner().status();
+    EXPECT_EQ(after["swaps"].get<int>(), before["swaps"].get<int>() + 1) << after.dump();
+    EXPECT_EQ(loop.tuner().active_shaper().duration_s(), 0.0);
+    if (rest.max_shaped_step > 0.0) ++rounded;  // the swap did change the output ...
+    EXPECT_LT(rest.max_shaped_step, 1e-6);       // ... by rounding only
+    EXPECT_EQ(after["moves"], before["moves"]);  // and that is no move
+    const std::string events = events_of(loop.instance());
+    EXPECT_EQ(count(events, "\"event\":\"move\""), 3u) << events;
   }
-  const auto before = loop.tuner().status();
-  ASSERT_GE(before["swaps"].get<int>(), 1) << before.dump();
-  ASSERT_GT(loop.tuner().active_shaper().duration_s(), 0.0);
-  // Back to the configured identity, adopted while the axis rests.
-  std::string error;
-  ASSERT_EQ(loop.instance().command(0, TunerCommand::set_mode, "fixed", &error), Result::ok);
-  ASSERT_EQ(loop.instance().command(0, TunerCommand::reset, "", &error), Result::ok) << error;
-  const MoveResult rest = loop.move(0.0);
-  const auto after = loop.tuner().status();
-  EXPECT_EQ(after["swaps"].get<int>(), before["swaps"].get<int>() + 1) << after.dump();
-  EXPECT_EQ(loop.tuner().active_shaper().duration_s(), 0.0);
-  EXPECT_GT(rest.max_shaped_step, 0.0);   // the swap did change the output ...
-  EXPECT_LT(rest.max_shaped_step, 1e-6);  // ... by rounding only
-  EXPECT_EQ(after["moves"], before["moves"]);  // and that is no move
-  const std::string events = events_of(loop.instance());
-  EXPECT_EQ(count(events, "\"event\":\"move\""), 3u) << events;
+  EXPECT_GE(rounded, 1) << "no rest position rounded: the test saw no phantom step to ignore";
 }
 
 // Issue 16: a configured ZVD used to be put on the cycle by a plain linear split (0.4 % left
@@ -340,11 +345,23 @@ TEST(ClosedLoop, AModeThatAppearsAfterTuningIsAddedAndTheShapedOneIsKept) {
   hidden.contribution = 1.0;  // alone in the window: the 4 Hz mode is shaped away
   (void)events_of(loop.instance());
   // Eleven moves in which only the weak mode is measured: the tracker drops the 4 Hz track
-  // after ten of them. Then the weak mode moves by 15 % (beyond its shaper), and the redesign
+  // after ten of them. Then the weak mode moves (by 10-46 %, to where the shaper in use leaves
+  // over 10 %), and the redesign
   // that follows keeps the 4 Hz mode that no estimate shows any more.
   std::string events;
   for (int k = 1; k <= 13; ++k) {
-    if (k == 12) hidden.frequency_hz = 15.0;
+    if (k == 12) {
+      // Where the shaper in use leaves > 10 % (it covers some frequencies beside its modes).
+      for (double f = 7.0; f <= 19.0; f += 0.25) {
+        if (std::abs(f / 13.0 - 1.0) < 0.1) continue;
+        if (shaping::residual_vibration(loop.tuner().active_shaper(),
+                                        shaping::Mode::from_hz(f, 0.02)) > 0.10) {
+          hidden.frequency_hz = f;
+          break;
+        }
+      }
+      ASSERT_NE(hidden.frequency_hz, 13.0) << "the shaper covers 7-19 Hz: pick another jump";
+    }
     loop.tuner().inject_estimates({hidden});
     const MoveResult r = loop.move(distance);
     distance = -distance;
@@ -355,7 +372,7 @@ TEST(ClosedLoop, AModeThatAppearsAfterTuningIsAddedAndTheShapedOneIsKept) {
   EXPECT_EQ(status["rejection_reasons"].value("change_too_large", 0u), 0u) << status.dump();
   EXPECT_EQ(status["rollbacks"], 0u) << events;
   const shaping::Shaper& active = loop.tuner().active_shaper();
-  EXPECT_LE(shaping::residual_vibration(active, shaping::Mode::from_hz(15.0, 0.02)), 0.05)
+  EXPECT_LE(shaping::residual_vibration(active, shaping::Mode::from_hz(hidden.frequency_hz, 0.02)), 0.05)
       << status.dump();
   EXPECT_LE(shaping::residual_vibration(active, strong), 0.05) << status.dump();
   EXPECT_NE(events.find("\"kept_modes_hz\":[4"), std::string::npos) << events;

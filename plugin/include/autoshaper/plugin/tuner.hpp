@@ -146,6 +146,11 @@ class AxisTuner {
   bool window_open_ = false;
   double rest_position_ = 0.0;
   double previous_rest_ = 0.0;
+  // What the last move end replaced, to undo it when the output moves on within the pause a
+  // quantized slow start makes (kMovePauseS): the same move, not a new one.
+  double undo_previous_rest_ = 0.0;
+  bool undo_seen_move_ = false;
+  std::int64_t move_end_ns_ = 0;
   double window_peak_ = 0.0;
   std::size_t window_cycles_ = 0;       // samples seen while the window was open
   std::size_t window_non_finite_ = 0;   // of them, measurements that were NaN or infinite
