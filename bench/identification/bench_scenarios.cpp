@@ -1,14 +1,16 @@
 // What `autoshaper identify` makes of the realistic scenario library today.
 //
 //   bench_scenarios [--seeds K] [--first-seed S] [--scenario NAME]... [--autoshaper PATH]
-//                   [--keep DIR] [--min-white-noise-um X]
+//                   [--keep DIR] [--min-white-noise-um X] [--resolution-nm X] [--per-estimate]
 //       For each scenario (all by default) and K seeds: writes the candump log to a temporary
 //       folder, runs `autoshaper identify LOG --node N --counts-per-unit C --json` for each
 //       node of the truth (with --interface when the command has it), compares the answer with
 //       the scenario's ground truth and prints a markdown table: confident or refused (and the
 //       reason), frequency and ζ error, share of z-scores within ±2. --min-white-noise-um raises
 //       every axis's white noise (the truth follows): with a few µm the servo's tail sinks under
-//       the noise and each scenario's own effect shows.
+//       the noise and each scenario's own effect shows. --per-estimate adds one line per
+//       matched estimate (f̂, ζ̂, their σ and z-scores against the truth). --resolution-nm
+//       sets every encoder's count (the truth's counts per unit follow): rounding out of the way.
 //   bench_scenarios --benchmark_filter=... (any --benchmark_ flag)
 //       Google Benchmark: how fast a scenario's log is generated (scripts/bench runs this).
 //
@@ -52,6 +54,8 @@ struct Options {
   std::string autoshaper;
   std::string keep;
   double min_white_noise_m = 0.0;  // raise every axis's white noise to at least this
+  double resolution_m = 0.0;       // > 0: every axis's encoder count (diagnosis: no rounding)
+  bool per_estimate = false;       // one line per matched estimate: errors, σ and z-scores
 };
 
 struct Command {
@@ -90,6 +94,8 @@ struct Match {
   double damping_error = 0.0;                   // relative
   double damping_error_abs = 0.0;
   double z_frequency = 0.0, z_damping = 0.0;
+  double truth_hz = 0.0, truth_damping = 0.0;
+  double damping = 0.0, frequency_std_hz = 0.0, damping_std = 0.0;
   bool reported_band = false;  // the estimate says the mode moves (band_hz in the JSON)
   bool design_covers = false;  // its frequency ± 3σ holds the truth's whole band
 };
@@ -209,6 +215,11 @@ Run judge(const Command& c, const sc::NodeTruth& truth, const std::string& stder
     m.damping_error_abs = z - t.damping_ratio;
     m.z_frequency = fs_ > 0.0 ? (f - ft) / fs_ : INFINITY;
     m.z_damping = zs > 0.0 ? (z - t.damping_ratio) / zs : INFINITY;
+    m.truth_hz = ft;
+    m.truth_damping = t.damping_ratio;
+    m.damping = z;
+    m.frequency_std_hz = fs_;
+    m.damping_std = zs;
     m.reported_band = e.contains("band_hz");
     m.design_covers = f - 3 * fs_ <= t.frequency_min_hz && f + 3 * fs_ >= t.frequency_max_hz;
     r.matches.push_back(m);
@@ -327,6 +338,32 @@ void print_table(const std::vector<Row>& rows, const Options& o, const std::stri
       "estimate.\n");
 }
 
+// One line per matched estimate: which component (frequency or ζ) is off, by how many σ and
+// with which sign, and the σ themselves; then per row the median σ_f/f and σ_ζ/ζ.
+void print_estimates(const std::vector<Row>& rows, const Options& o) {
+  std::printf("\n## Per estimate\n\n");
+  std::printf(
+      "| scenario | node | seed | f̂ Hz | f truth Hz | σ_f/f | z_f | ζ̂ | ζ truth | σ_ζ/ζ | z_ζ |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|---|\n");
+  for (const Row& row : rows) {
+    std::vector<double> sf, sz;
+    for (std::size_t k = 0; k < row.runs.size(); ++k) {
+      for (const Match& m : row.runs[k].matches) {
+        std::printf("| %s | %s | %llu | %.5f | %.5f | %.2e | %+.2f | %.5f | %.5f | %.2e | %+.2f |\n",
+                    row.scenario.c_str(), row.node.c_str(),
+                    static_cast<unsigned long long>(o.first_seed + k), m.estimate_hz, m.truth_hz,
+                    m.frequency_std_hz / m.estimate_hz, m.z_frequency, m.damping, m.truth_damping,
+                    m.damping_std / m.damping, m.z_damping);
+        sf.push_back(m.frequency_std_hz / m.estimate_hz);
+        sz.push_back(m.damping_std / m.damping);
+      }
+    }
+    if (!sf.empty())
+      std::printf("| %s | %s | median | | | %.2e | | | | %.2e | |\n", row.scenario.c_str(),
+                  row.node.c_str(), median(sf), median(sz));
+  }
+}
+
 int run_table(const Options& o) {
   const std::string binary = find_autoshaper(o);
   const Command help = run({binary, "identify", "--help"});
@@ -362,8 +399,10 @@ int run_table(const Options& o) {
         std::fprintf(stderr, "bench_scenarios: unknown scenario '%s'\n", name.c_str());
         return 2;
       }
-      for (sc::AxisScenario& a : s->axes)
+      for (sc::AxisScenario& a : s->axes) {
         a.measurement.white_noise_m = std::max(a.measurement.white_noise_m, o.min_white_noise_m);
+        if (o.resolution_m > 0.0) a.measurement.resolution_m = o.resolution_m;
+      }
       const sc::ScenarioTruth truth = sc::compute_truth(*s);
       const fs::path log = dir / fmt::format("{}-{}.log", name, seed);
       {
@@ -409,6 +448,7 @@ int run_table(const Options& o) {
   }
   if (o.keep.empty()) fs::remove_all(dir, ec);
   print_table(rows, o, binary);
+  if (o.per_estimate) print_estimates(rows, o);
   return 0;
 }
 
@@ -462,6 +502,10 @@ int main(int argc, char** argv) {
         o.keep = value(i, "--keep");
       else if (a == "--min-white-noise-um")
         o.min_white_noise_m = 1e-6 * std::stod(value(i, "--min-white-noise-um"));
+      else if (a == "--resolution-nm")
+        o.resolution_m = 1e-9 * std::stod(value(i, "--resolution-nm"));
+      else if (a == "--per-estimate")
+        o.per_estimate = true;
       else if (a == "--list") {
         for (const auto& s : sc::scenario_list())
           std::printf("%s  %s\n", std::string(s.name).c_str(), std::string(s.description).c_str());
@@ -470,7 +514,7 @@ int main(int argc, char** argv) {
         std::puts(
             "bench_scenarios [--seeds K] [--first-seed S] [--scenario NAME]... [--autoshaper PATH] "
             "[--keep DIR]\n"
-            "                [--min-white-noise-um X] | --list");
+            "                [--min-white-noise-um X] [--resolution-nm X] [--per-estimate] | --list");
         return 0;
       } else {
         std::fprintf(stderr, "bench_scenarios: unknown flag '%s' (see --help)\n", a.c_str());

@@ -2,6 +2,7 @@
 // effects against their specification, and its logs against can_io's reader.
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <map>
 #include <numbers>
 #include <set>
@@ -201,6 +202,125 @@ TEST(ServoAxisTruth, RingingPeriodMatchesTheTruth) {
       (crossings.back() - crossings.front()) / static_cast<double>(crossings.size() - 1);
   EXPECT_NEAR(1.0 / period, mode->imag_rad_s / kTwoPi, 1e-3 * mode->imag_rad_s / kTwoPi);
 }
+
+// A second way to the truth: the scenario's own noise-free decay after its first move (the
+// true load position at the drive's sampling instants, from generate()), once the servo's real
+// poles have died out, fitted by variable projection with one damped pair per truth mode and
+// an offset. The fitted (f, ζ) must be the closed loop's eigenvalues (compute_truth) to far
+// better than the identification's σ (σ_ζ/ζ ≈ 1e-3 on the clean baseline).
+struct DecayFit {
+  std::vector<double> frequency_hz, damping_ratio;
+};
+
+DecayFit fit_noise_free_decay(const std::vector<double>& t, const std::vector<double>& y,
+                              std::vector<std::pair<double, double>> start /* (α, ω_d) */) {
+  const auto n = static_cast<Eigen::Index>(t.size());
+  const auto k = static_cast<Eigen::Index>(start.size());
+  auto residual = [&](const Eigen::VectorXd& p) {
+    Eigen::MatrixXd basis(n, 1 + 2 * k);
+    for (Eigen::Index r = 0; r < n; ++r) {
+      const double tr = t[static_cast<std::size_t>(r)] - t.front();
+      basis(r, 0) = 1.0;
+      for (Eigen::Index j = 0; j < k; ++j) {
+        const double e = std::exp(-p(2 * j) * tr);
+        basis(r, 1 + 2 * j) = e * std::cos(p(2 * j + 1) * tr);
+        basis(r, 2 + 2 * j) = e * std::sin(p(2 * j + 1) * tr);
+      }
+    }
+    const Eigen::VectorXd obs = Eigen::Map<const Eigen::VectorXd>(y.data(), n);
+    const Eigen::VectorXd coef = basis.colPivHouseholderQr().solve(obs);
+    return Eigen::VectorXd(obs - basis * coef);
+  };
+  Eigen::VectorXd p(2 * k);
+  for (Eigen::Index j = 0; j < k; ++j) {
+    p(2 * j) = start[static_cast<std::size_t>(j)].first;
+    p(2 * j + 1) = start[static_cast<std::size_t>(j)].second;
+  }
+  for (int it = 0; it < 30; ++it) {
+    const Eigen::VectorXd r0 = residual(p);
+    Eigen::MatrixXd jac(n, 2 * k);
+    for (Eigen::Index c = 0; c < 2 * k; ++c) {
+      Eigen::VectorXd q = p;
+      const double h = 1e-7 * std::max(1.0, std::abs(p(c)));
+      q(c) += h;
+      jac.col(c) = (residual(q) - r0) / h;
+    }
+    const Eigen::VectorXd step = jac.colPivHouseholderQr().solve(-r0);
+    p += step;
+    if (step.norm() < 1e-12 * p.norm()) break;
+  }
+  DecayFit out;
+  for (Eigen::Index j = 0; j < k; ++j) {
+    const double wn = std::hypot(p(2 * j), p(2 * j + 1));
+    out.frequency_hz.push_back(wn / kTwoPi);
+    out.damping_ratio.push_back(p(2 * j) / wn);
+  }
+  return out;
+}
+
+// The first rest of the scenario's first axis: true load positions of the TPDO1s from
+// `after_s` past the move's end (the last sample more than 1 mm from the rest position) to
+// 0.1 s before the next move.
+void first_rest_decay(const Scenario& s, double after_s, std::vector<double>* t,
+                      std::vector<double>* y) {
+  std::vector<CapturedFrame> tpdo;
+  generate(s, [&](const CapturedFrame& f) {
+    if (f.kind == FrameKind::tpdo1 && f.node == s.axes[0].node) tpdo.push_back(f);
+  });
+  const double rest = s.axes[0].motion.targets_m.front();
+  std::size_t end = 0;
+  for (std::size_t i = 0; i < tpdo.size(); ++i) {
+    if (tpdo[i].sample_time_s > 0.3 && std::abs(tpdo[i].load_position_m - rest) > 1e-3) end = i;
+    if (end > 0 && tpdo[i].sample_time_s > tpdo[end].sample_time_s + 1.0) break;
+  }
+  const double t0 = tpdo[end].sample_time_s + after_s;
+  const double t1 = tpdo[end].sample_time_s + s.axes[0].motion.rest_s - 0.1;
+  for (const CapturedFrame& f : tpdo) {
+    if (f.sample_time_s >= t0 && f.sample_time_s <= t1) {
+      t->push_back(f.sample_time_s);
+      y->push_back(f.load_position_m);
+    }
+  }
+}
+
+class TruthFromTheSimulatedDecay : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(TruthFromTheSimulatedDecay, AgreesWithTheLinearizedClosedLoop) {
+  const auto s = make_scenario(GetParam(), 1);
+  ASSERT_TRUE(s);
+  const ScenarioTruth truth = compute_truth(*s);
+  std::vector<std::pair<double, double>> start;
+  std::vector<const ModeTruth*> modes;
+  for (const ModeTruth& m : truth.nodes[0].modes) {
+    if (m.structural_mode < 0 || m.damping_ratio > 0.3) continue;
+    const double wn = kTwoPi * m.frequency_hz;
+    // Started 0.5 % off the truth so that the fit has to find it.
+    start.push_back({1.005 * m.damping_ratio * wn,
+                     0.995 * wn * std::sqrt(1.0 - m.damping_ratio * m.damping_ratio)});
+    modes.push_back(&m);
+  }
+  ASSERT_FALSE(modes.empty());
+  std::vector<double> t, y;
+  // 0.3 s after the move the slowest real pole of the servo (90/s) is down by e^{-27}.
+  first_rest_decay(*s, 0.3, &t, &y);
+  ASSERT_GT(t.size(), 500u);
+  const DecayFit fit = fit_noise_free_decay(t, y, start);
+  for (std::size_t j = 0; j < modes.size(); ++j) {
+    std::ostringstream what;
+    what.precision(8);
+    what << GetParam() << ": mode " << j << " truth " << modes[j]->frequency_hz << " Hz ζ "
+         << modes[j]->damping_ratio << ", fit " << fit.frequency_hz[j] << " Hz ζ "
+         << fit.damping_ratio[j];
+    SCOPED_TRACE(what.str());
+    std::printf("%s\n", what.str().c_str());
+    EXPECT_NEAR(fit.frequency_hz[j] / modes[j]->frequency_hz, 1.0, 1e-7);
+    EXPECT_NEAR(fit.damping_ratio[j] / modes[j]->damping_ratio, 1.0, 1e-5);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(LinearScenarios, TruthFromTheSimulatedDecay,
+                         ::testing::Values("clean-baseline", "three-modes-4-15-60hz",
+                                           "close-modes-8pct", "ar1-noise-phi-0.6"));
 
 TEST(ServoAxisTruth, OverdampedCouplingHasNoIdentifiableMode) {
   const auto s = make_scenario("no-mode-overdamped", 1);
