@@ -195,6 +195,14 @@ ChirpBand chirp_band(const DampedMode& m, const Eigen::Matrix3d& c, double durat
   return out;
 }
 
+// The significance a servo tail (a transient component) needs, per coefficient: the BIC's
+// ln N for each of its k coefficients and its rate. Lower than a mode's 4 ln(N/2): a tail is
+// never shaped and a spurious one costs a little σ, while a missed one biases ζ.
+double tail_threshold(std::size_t samples, std::size_t coefficients) {
+  const double k = static_cast<double>(std::max<std::size_t>(coefficients, 1));
+  return std::log(static_cast<double>(std::max<std::size_t>(samples, 2))) * (k + 1.0) / k;
+}
+
 // One pass: refine, then drop modes that fail their own checks and refit, until every mode
 // passes or none is left. Overall checks (F, whiteness, residual balance) follow.
 // chirp: also fit the phase chirp β of init[0] (one window); that mode must pass its checks
@@ -263,7 +271,10 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
       // rest too) and a non-oscillating transient (damped beyond the gate: a servo loop's tail
       // without feedforward). No shaper acts on either; left out of the model, they would
       // refuse the window.
-      if (!(chirp && m == 0) && f_mode >= out.f_thr) {
+      // A transient (a servo tail) is never shaped: it stays in the model at the BIC's
+      // threshold (residual_transient), a mode needs the stricter one.
+      const bool transient_kept = zeta >= conf.max_damping_ratio && f_mode >= tail_threshold(n, 2 * views.size());
+      if (!(chirp && m == 0) && (f_mode >= out.f_thr || transient_kept)) {
         // Persistent: its envelope hardly falls over the window, or its damping is not told
         // apart from zero (a lightly damped mode seen this briefly could not be shaped either).
         const double decay = zeta * md.natural_frequency_rad_s * out.stats.max_duration_s;
@@ -497,6 +508,75 @@ std::vector<DampedMode> residual_modes(const DecayView& view, const Outcome& out
   return found;
 }
 
+// A real pole of the servo loop (its tail after the move) too weak for the pencil's singular
+// values but not for the whiteness test: a decaying exponential at the start of the residual.
+// The rate is searched on a geometric grid (from a few per window to a third of the sample
+// rate), with the residual's coefficients fitted at each; the best one enters the model as a
+// heavily damped pair (as the pencil's transients do) when it explains enough of the residual
+// to pass the significance gate. Without it the clean baseline's 35 Hz mode, whose decay
+// starts with a 3 µm tail of real poles at 90/s and 315/s, had ζ 0.3 % low (10σ) in every
+// window: an unmodelled tail is a bias, the same after every move, not noise.
+std::optional<DampedMode> residual_transient(std::span<const DecayView> views, const Outcome& out) {
+  constexpr double kTransientDamping = 0.99;
+  if (views.empty() || out.fit.windows.size() < views.size()) return std::nullopt;
+  // The residual of every window (the same machine has the same tail after every move; each
+  // window keeps its own coefficient, as in the joint fit). It is orthogonal to the fitted
+  // offset already, so one exponential column per window is regressed on it alone: for slow
+  // rates that under-counts what the exponential explains (it is conservative), for fast ones
+  // it is exact, and each rate costs only the samples where its exponential is not yet zero.
+  std::vector<std::vector<double>> residual(views.size());
+  std::vector<std::vector<double>> tau(views.size());
+  double mean_square = 0.0, duration = 1e300, dt = 0.0;
+  std::size_t samples = 0;
+  for (std::size_t w = 0; w < views.size(); ++w) {
+    const DecayView& v = views[w];
+    if (v.time_s.size() < 48) return std::nullopt;
+    residual[w].resize(v.time_s.size());
+    tau[w].resize(v.time_s.size());
+    for (std::size_t i = 0; i < v.time_s.size(); ++i) {
+      tau[w][i] = v.time_s[i] - v.start_s;
+      residual[w][i] = v.value[i] - decay_model(out.fit.modes, out.fit.windows[w], tau[w][i]);
+      mean_square += residual[w][i] * residual[w][i];
+    }
+    samples += v.time_s.size();
+    duration = std::min(duration, v.time_s.back() - v.start_s);
+    dt = std::max(dt, median_sample_period(v.time_s));
+  }
+  // The residual's own mean square, not the fit's innovation variance: with coloured noise the
+  // unwhitened residual is what is regressed here (the refit's gate then weighs the tail on
+  // whitened data).
+  mean_square /= static_cast<double>(samples);
+  if (!(duration > 0.0 && dt > 0.0 && mean_square > 0.0)) return std::nullopt;
+  double best_gain = 0.0, best_rate = 0.0;
+  for (double rate = 4.0 / duration; rate <= 0.34 / dt; rate *= 1.12) {
+    const bool known = std::any_of(out.fit.modes.begin(), out.fit.modes.end(), [&](const DampedMode& m) {
+      return m.damping_ratio > 0.9 && std::abs(std::log(m.damping_ratio * m.natural_frequency_rad_s / rate)) < 0.3;
+    });
+    if (known) continue;
+    const double horizon = 20.0 / rate;  // e^{-20}: nothing left
+    const double step = std::exp(-rate * dt);
+    double gain = 0.0;
+    for (std::size_t w = 0; w < views.size(); ++w) {
+      double re = 0.0, ee = 0.0, e = 1.0;
+      for (std::size_t i = 0; i < tau[w].size() && tau[w][i] < horizon; ++i) {
+        // On the sample grid by recurrence; across a gap or jitter exactly.
+        const double gap = i > 0 ? tau[w][i] - tau[w][i - 1] : -1.0;
+        e = std::abs(gap - dt) < 1e-6 * dt ? e * step : std::exp(-rate * tau[w][i]);
+        re += residual[w][i] * e;
+        ee += e * e;
+      }
+      if (ee > 0.0) gain += re * re / ee;
+    }
+    if (gain > best_gain) best_gain = gain, best_rate = rate;
+  }
+  // On pure white noise the best of the ~40 rates passes with probability about 40 e^{-ln N}
+  // (2 % at N = 2000, less with more windows); a false one is dropped again by the refit's
+  // gate, which weighs the heavily damped pair on whitened data.
+  const double f = best_gain / static_cast<double>(views.size()) / mean_square;
+  if (!(best_rate > 0.0 && f >= tail_threshold(samples, views.size()))) return std::nullopt;
+  return DampedMode{best_rate / kTransientDamping, kTransientDamping};
+}
+
 Outcome fit_with_search(std::span<const DecayView> views, std::vector<DampedMode> init,
                         const Context& ctx) {
   Outcome out = fit_and_gate(views, init, ctx);
@@ -513,6 +593,34 @@ Outcome fit_with_search(std::span<const DecayView> views, std::vector<DampedMode
         out = std::move(bigger);
       }
     }
+  }
+  // A servo tail at the start of a fit that passed, or failed only its whiteness check (every
+  // mode passed its own gates): at most two, beside max_modes (they are not modes). Kept when
+  // the refit passes, or, after a whiteness failure, is at least whiter. Also when the fit
+  // passed: with coloured noise or a persistent vibration in the model the tail no longer
+  // fails the whiteness test, but it still biases ζ (AR(1) φ 0.6: −0.5 % in 4 of 5 seeds).
+  for (int extra = 0; extra < 2 && (out.not_white || !out.reason) && out.fit.converged &&
+                      !out.fit.modes.empty();
+       ++extra) {
+    const std::optional<DampedMode> tail = residual_transient(views, out);
+    if (!tail) break;
+    std::vector<DampedMode> more = out.fit.modes;
+    more.push_back(*tail);
+    Outcome bigger = fit_and_gate(views, more, ctx);
+    if (!bigger.fit.converged || bigger.modes.size() < out.modes.size()) break;
+    if (bigger.reason && !(out.reason && bigger.not_white && bigger.stats.whiteness < out.stats.whiteness))
+      break;
+    // A tail does not oscillate (ζ ≥ 0.95: under a third of a radian over its life) and only
+    // corrects the modes: one that the refit turned into a damped oscillation, or that moved a
+    // mode by more than 1 %, explains something else (the start of an amplitude-dependent
+    // mode, which its own refit should see). Components keep their order unless one is dropped.
+    const std::vector<DampedMode>& was = out.fit.modes;
+    const std::vector<DampedMode>& now = bigger.fit.modes;
+    bool tail_only = now.size() == more.size() && now.back().damping_ratio >= 0.95;
+    for (std::size_t m = 0; tail_only && m < was.size(); ++m)
+      tail_only = std::abs(std::log(now[m].natural_frequency_rad_s / was[m].natural_frequency_rad_s)) < 0.01;
+    if (!tail_only) break;
+    out = std::move(bigger);
   }
   return out;
 }

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <numbers>
 #include <random>
 #include <vector>
@@ -222,6 +223,39 @@ TEST(EstimateDecay, KeepsAServoTailInTheModelAndIdentifiesTheModeBesideIt) {
   EXPECT_EQ(confident, 20);
   EXPECT_GE(covered, 19);
   EXPECT_GE(tail_found, confident);
+}
+
+// A weak servo tail (a real pole at 100/s, 3 % of the mode, as after a move with feedforward):
+// under the pencil's singular-value threshold, but 30σ at its start. Without the search in the
+// residual 17 of 40 windows were refused (not white); in the scenario library's clean baseline
+// such a tail (real poles at 90/s and 315/s, 3 µm) was absorbed by AR(1-3) noise instead and
+// put ζ 0.3 % low, z_ζ −8 to −13 on every seed. Found, it stays in the model as a transient.
+TEST(EstimateDecay, FindsAWeakServoTailThatThePencilMisses) {
+  constexpr int kTrials = 40;
+  int confident = 0, within2 = 0, tail_found = 0;
+  double z_sum = 0.0;
+  for (int seed = 0; seed < kTrials; ++seed) {
+    SynthOptions o;
+    o.duration_s = 2.0;
+    o.noise_std = 0.001;
+    o.tail_amplitude = 0.03;
+    o.tail_rate_per_s = 100.0;
+    o.seed = 700 + static_cast<std::uint64_t>(seed);
+    const DecayEstimate e = estimate_decay(synth_decay({{33.0, 0.03, 1.0, 0.7}}, o), IdentificationOptions{});
+    if (!e.confident()) continue;
+    ++confident;
+    ASSERT_EQ(e.modes.size(), 1u);
+    const double z = (e.modes[0].damping_ratio - 0.03) / e.modes[0].damping_ratio_std;
+    z_sum += z;
+    within2 += std::abs(z) < 2.0 && std::abs(e.modes[0].frequency_hz - 33.0) < 2.0 * e.modes[0].frequency_std_hz;
+    for (const Disturbance& d : e.disturbances) tail_found += d.kind == ComponentKind::transient;
+  }
+  std::printf("weak tail: %d/%d confident, %d within 2σ (f and ζ), mean z_ζ %.2f, tail found %d\n",
+              confident, kTrials, within2, z_sum / std::max(confident, 1), tail_found);
+  EXPECT_EQ(confident, kTrials);
+  EXPECT_GE(within2, kTrials * 85 / 100);
+  EXPECT_LT(std::abs(z_sum / std::max(confident, 1)), 0.6);
+  EXPECT_GE(tail_found, confident * 9 / 10);
 }
 
 TEST(EstimateDecay, IdentifiesThreeModesFourFifteenAndSixtyHertz) {
