@@ -954,8 +954,13 @@ std::optional<PositionFit> position_law(std::span<const double> position, std::s
 }
 
 // The windows' estimates of the mode near f_hz combined: the weighted mean, its σ widened by the
-// Birge ratio √(χ²/dof) when they scatter beyond chance (the 99.9 % quantile). nullopt when
-// fewer than `min_windows` windows hold it. *widening gets the two ratios.
+// Birge ratio √(χ²/dof) whenever it is above 1 (the Particle Data Group's scale factor). The
+// windows are repeated measurements of one mode: when they scatter more than their σ says,
+// those σ are too small. Widening only beyond the 99.9 % quantile of χ² left the clean
+// baseline of the scenario library (1 µm encoder, 0.2 µm noise: rounding correlated with the
+// signal) with ratios of 1.2-1.9 unwidened and z-scores spread 1.4× wider than σ (72-80 % within
+// ±2 over 20 seeds). nullopt when fewer than `min_windows` windows hold it. *widening gets the
+// two ratios.
 std::optional<ModeEstimate> combine_windows(const std::vector<DecayEstimate>& estimates,
                                             const std::vector<bool>& consistent, double f_hz,
                                             std::size_t min_windows,
@@ -981,7 +986,7 @@ std::optional<ModeEstimate> combine_windows(const std::vector<DecayEstimate>& es
     double chi2 = 0.0;
     for (const ModeEstimate* e : near) chi2 += std::pow((value(*e) - mean) / stdev(*e), 2);
     const double dof = static_cast<double>(near.size()) - 1.0;
-    const double ratio = dof >= 1.0 && chi2 > chi2_quantile_999(dof) ? std::sqrt(chi2 / dof) : 1.0;
+    const double ratio = dof >= 1.0 && chi2 > dof ? std::sqrt(chi2 / dof) : 1.0;
     return std::tuple(mean, std::sqrt(1.0 / sw), ratio);
   };
   const auto [f, fs, rf] = mean_and_std([](const ModeEstimate& e) { return e.frequency_hz; },
