@@ -921,16 +921,25 @@ std::optional<PositionFit> position_law(std::span<const double> position, std::s
     const double r = f[i] - ym - b * (position[i] - xm);
     chi_lin += r * r / (f_std[i] * f_std[i]);
   }
-  if (!(chi_const - chi_lin > 15.0) ||
-      !(chi_lin <= chi2_quantile_999(std::max(static_cast<double>(n) - 2.0, 1.0))))
-    return std::nullopt;
+  // The windows may scatter about the line more than their σ says (as about a constant in
+  // combine_windows): their σ are scaled by the Birge ratio S of the line's residuals when it is
+  // above 1, and the line must still beat the constant by Δχ² > 15 on that scale. Requiring
+  // the residuals to be consistent with the unscaled σ refused the law of position-15pct on
+  // 2 of 5 seeds once the servo tail was modelled (S ≈ 2.5: the far-end windows scatter 3× their
+  // σ), and a 33.21 Hz estimate was reported for a mode that moves over 33.21-37.73 Hz. Beyond
+  // S = 5 the frequencies do not follow a line.
+  const double scale2 = std::max(1.0, chi_lin / std::max(static_cast<double>(n) - 2.0, 1.0));
+  if (!((chi_const - chi_lin) / scale2 > 15.0) || !(scale2 <= 25.0)) return std::nullopt;
+  const double scale = std::sqrt(scale2);
   PositionFit law;
   law.slope_hz_per_unit = b;
-  law.slope_std = std::sqrt(1.0 / sxx);
+  law.slope_std = scale * std::sqrt(1.0 / sxx);
   law.position_lo = *std::min_element(position.begin(), position.end());
   law.position_hi = *std::max_element(position.begin(), position.end());
   // The line at the ends of the travel seen, with its standard deviation there.
-  auto at = [&](double x) { return std::pair(ym + b * (x - xm), std::sqrt(1.0 / sw + (x - xm) * (x - xm) / sxx)); };
+  auto at = [&](double x) {
+    return std::pair(ym + b * (x - xm), scale * std::sqrt(1.0 / sw + (x - xm) * (x - xm) / sxx));
+  };
   auto [f1, s1] = at(law.position_lo);
   auto [f2, s2] = at(law.position_hi);
   law.lo_hz = std::min(f1, f2);
@@ -940,8 +949,8 @@ std::optional<PositionFit> position_law(std::span<const double> position, std::s
   law.observed_lo_hz = 1e300;
   law.observed_hi_hz = 0.0;
   for (std::size_t i = 0; i < n; ++i) {
-    law.observed_lo_hz = std::min(law.observed_lo_hz, f[i] - 2.0 * f_std[i]);
-    law.observed_hi_hz = std::max(law.observed_hi_hz, f[i] + 2.0 * f_std[i]);
+    law.observed_lo_hz = std::min(law.observed_lo_hz, f[i] - 2.0 * scale * f_std[i]);
+    law.observed_hi_hz = std::max(law.observed_hi_hz, f[i] + 2.0 * scale * f_std[i]);
   }
   double wz = 0.0, szz = 0.0;
   for (std::size_t i = 0; i < n; ++i) {
@@ -949,7 +958,10 @@ std::optional<PositionFit> position_law(std::span<const double> position, std::s
     szz += z[i] / (z_std[i] * z_std[i]);
   }
   law.damping_ratio = szz / wz;
-  law.damping_ratio_std = std::sqrt(1.0 / wz);
+  // ζ's σ by its own Birge ratio about the mean, as in combine_windows.
+  double chi_z = 0.0;
+  for (std::size_t i = 0; i < n; ++i) chi_z += std::pow((z[i] - law.damping_ratio) / z_std[i], 2);
+  law.damping_ratio_std = std::sqrt(1.0 / wz) * std::sqrt(std::max(1.0, chi_z / static_cast<double>(n - 1)));
   return law;
 }
 
