@@ -2,6 +2,7 @@
 //
 //   bench_scenarios [--seeds K] [--first-seed S] [--scenario NAME]... [--autoshaper PATH]
 //                   [--keep DIR] [--min-white-noise-um X] [--resolution-nm X] [--per-estimate]
+//                   [--min-coverage F]
 //       For each scenario (all by default) and K seeds: writes the candump log to a temporary
 //       folder, runs `autoshaper identify LOG --node N --counts-per-unit C --json` for each
 //       node of the truth (with --interface when the command has it), compares the answer with
@@ -11,6 +12,7 @@
 //       the noise and each scenario's own effect shows. --per-estimate adds one line per
 //       matched estimate (f̂, ζ̂, their σ and z-scores against the truth). --resolution-nm
 //       sets every encoder's count (the truth's counts per unit follow): rounding out of the way.
+//       --min-coverage F exits 1 when a row has less than F of its z-scores within ±2 (ctest).
 //   bench_scenarios --benchmark_filter=... (any --benchmark_ flag)
 //       Google Benchmark: how fast a scenario's log is generated (scripts/bench runs this).
 //
@@ -56,6 +58,7 @@ struct Options {
   double min_white_noise_m = 0.0;  // raise every axis's white noise to at least this
   double resolution_m = 0.0;       // > 0: every axis's encoder count (diagnosis: no rounding)
   bool per_estimate = false;       // one line per matched estimate: errors, σ and z-scores
+  double min_coverage = 0.0;       // > 0: exit 1 when a row's |z| < 2 share is below it
 };
 
 struct Command {
@@ -233,7 +236,10 @@ double median(std::vector<double> v) {
   return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
 }
 
-void print_table(const std::vector<Row>& rows, const Options& o, const std::string& binary) {
+// Prints the table; returns the lowest share of z-scores within ±2 over the rows that have any
+// (1 when none has).
+double print_table(const std::vector<Row>& rows, const Options& o, const std::string& binary) {
+  double lowest_coverage = 1.0;
   std::printf("\n## Identification on the scenario library (%d seed%s from %llu; %s%s)\n\n",
               o.seeds, o.seeds == 1 ? "" : "s", static_cast<unsigned long long>(o.first_seed),
               binary.c_str(),
@@ -329,6 +335,7 @@ void print_table(const std::vector<Row>& rows, const Options& o, const std::stri
                 pair(ze).c_str(),
                 z_all ? fmt::format("{:.0f} %", 100.0 * z_in / z_all).c_str() : "-",
                 verdict.c_str());
+    if (z_all > 0) lowest_coverage = std::min(lowest_coverage, static_cast<double>(z_in) / z_all);
   }
   std::printf(
       "\nfreq/ζ errors are |estimate − truth| / truth over the estimates matched to an "
@@ -336,6 +343,7 @@ void print_table(const std::vector<Row>& rows, const Options& o, const std::stri
       "truth mode (within 20 %% in frequency; a mode that moves with position is compared with the "
       "middle of its band); |z|<2 counts both the frequency and the ζ z-score of each matched "
       "estimate.\n");
+  return lowest_coverage;
 }
 
 // One line per matched estimate: which component (frequency or ζ) is off, by how many σ and
@@ -447,8 +455,13 @@ int run_table(const Options& o) {
     std::fprintf(stderr, "bench_scenarios: %s done\n", name.c_str());
   }
   if (o.keep.empty()) fs::remove_all(dir, ec);
-  print_table(rows, o, binary);
+  const double coverage = print_table(rows, o, binary);
   if (o.per_estimate) print_estimates(rows, o);
+  if (o.min_coverage > 0.0 && coverage < o.min_coverage) {
+    std::fprintf(stderr, "bench_scenarios: a row has only %.0f %% of its z-scores within ±2 (--min-coverage %.0f %%)\n",
+                 100.0 * coverage, 100.0 * o.min_coverage);
+    return 1;
+  }
   return 0;
 }
 
@@ -504,6 +517,8 @@ int main(int argc, char** argv) {
         o.min_white_noise_m = 1e-6 * std::stod(value(i, "--min-white-noise-um"));
       else if (a == "--resolution-nm")
         o.resolution_m = 1e-9 * std::stod(value(i, "--resolution-nm"));
+      else if (a == "--min-coverage")
+        o.min_coverage = std::stod(value(i, "--min-coverage"));
       else if (a == "--per-estimate")
         o.per_estimate = true;
       else if (a == "--list") {
@@ -514,7 +529,7 @@ int main(int argc, char** argv) {
         std::puts(
             "bench_scenarios [--seeds K] [--first-seed S] [--scenario NAME]... [--autoshaper PATH] "
             "[--keep DIR]\n"
-            "                [--min-white-noise-um X] [--resolution-nm X] [--per-estimate] | --list");
+            "                [--min-white-noise-um X] [--resolution-nm X] [--per-estimate] [--min-coverage F] | --list");
         return 0;
       } else {
         std::fprintf(stderr, "bench_scenarios: unknown flag '%s' (see --help)\n", a.c_str());
