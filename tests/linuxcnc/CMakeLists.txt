@@ -13,3 +13,16 @@ if(TARGET autoshaper_hal)
                          TIMEOUT 300)
   endforeach()
 endif()
+
+# The CiA 402 driver autoshaper_cia402 (cia402_vcan_test.py says what it checks): installed on
+# the host, then under halrun in the VM of tests/vcan/run-in-vm against `autoshaper
+# virtual-axis` on vcan0. RUN_SERIAL: one installed module, and the VM takes both cores.
+if(TARGET autoshaper_cia402_hal AND TARGET autoshaper)
+  find_package(Python3 REQUIRED COMPONENTS Interpreter)
+  add_test(NAME linuxcnc.cia402_vcan
+           COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/cia402_vcan_test.py
+                   $<TARGET_FILE:autoshaper_cia402_hal> $<TARGET_FILE:autoshaper>
+                   ${PROJECT_SOURCE_DIR}/tests/vcan/run-in-vm)
+  set_tests_properties(linuxcnc.cia402_vcan PROPERTIES LABELS linuxcnc RUN_SERIAL ON
+                       TIMEOUT 900 PROCESSORS 2)
+endif()

@@ -1,0 +1,302 @@
+#!/usr/bin/env python3
+"""The autoshaper_cia402 HAL driver under halrun, driving `autoshaper virtual-axis` over vcan.
+
+    cia402_vcan_test.py MODULE_SO AUTOSHAPER RUN_IN_VM
+
+On the host: installs MODULE_SO as /usr/lib/linuxcnc/modules/autoshaper_cia402.so (loadrt
+loads only from there, and the VM sees the host's root read-only: it must be there before the
+VM starts; needs root, as CI has), checks that a load on an interface that does not exist fails
+with a message naming it (this host's kernel has no CAN at all), then runs itself in the VM
+(tests/vcan/run-in-vm, vcan0 up) as `... guest AUTOSHAPER`.
+
+In the VM: candump on vcan0; `autoshaper virtual-axis` as node 5 (one mode, 20 Hz, zeta 0.7,
+1000 counts per unit, stepping 4 ms per SYNC); halrun with a 4 ms thread: limit3 (maxv 20
+units/s, maxa 200 units/s^2) into autoshaper_cia402.0.position-cmd, sampler/halsampler
+recording position-cmd, position-fb, enabled, fault and the statusword every cycle. A helper
+raises autoshaper_cia402.enable, waits for autoshaper_cia402.0.enabled, turns the sampler on
+and commands 10 units, then -5 units 1.5 s later. Then autoshaper_cia402 is unloaded.
+
+Checks, per sampled cycle (no timing: without an RT kernel, in an emulated VM, cycles come
+late; none is lost):
+- every sample: enabled 1, fault 0, statusword operation enabled (0x6F bits = 0x27);
+- position-fb follows position-cmd: every fb[k] lies within the range of cmd[k - 25..k] +-
+  0.02 units (the TPDO's delay, some cycles, and the 20 Hz mode's lag under the limit3
+  profile); at the best delay d (0..25 cycles), the RMS of fb[k] - cmd[k - d] is <= 0.15
+  units (loose: which cycle reads a TPDO jitters here, 0.08 units a cycle at full speed); fb reaches 10 and -5, and at the end, at rest, equals cmd within 2 counts;
+- unload: on the bus after the last 0x000F to node 5, controlword 0x0007 then 0x0006, then
+  NMT stop of node 5; the virtual axis, stopped afterwards, was not operation enabled.
+"""
+import fcntl
+import os
+import re
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+MODULES_DIR = "/usr/lib/linuxcnc/modules"
+RTAPI_UID = 65534  # rtapi_app refuses plain root; any non-zero uid (nobody)
+PERIOD_NS = 4_000_000
+NODE = 5
+SCALE = 1000.0  # counts per unit, the virtual axis' --counts-per-unit
+SAMPLES = 1500  # 6 s at 4 ms
+MAX_DELAY = 25  # cycles
+TOLERANCE = 0.02  # units: 20 counts
+
+
+def fail(message):
+    print(f"FAIL: {message}")
+    sys.exit(1)
+
+
+def install_module(module_so):
+    target = os.path.join(MODULES_DIR, "autoshaper_cia402.so")
+    if not os.path.isdir(MODULES_DIR):
+        fail(f"{MODULES_DIR} missing: LinuxCNC is not installed (scripts/install-deps linuxcnc)")
+    try:
+        with open(module_so, "rb") as a:
+            new = a.read()
+        tmp = target + f".tmp{os.getpid()}"
+        with open(tmp, "wb") as out:
+            out.write(new)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, target)  # a rename: an rtapi_app that has the old one mapped keeps it
+    except OSError as e:
+        fail(f"cannot install {module_so} as {target} ({e}); loadrt only loads from there: "
+             "run as root (CI does)")
+
+
+def work_dir():
+    work = tempfile.mkdtemp(prefix="autoshaper-cia402-")
+    os.chmod(work, 0o777)
+    # RTAPI_FIFO_PATH is the path of rtapi_app's socket itself
+    env = dict(os.environ, RTAPI_UID=str(RTAPI_UID), RTAPI_FIFO_PATH=os.path.join(work, "rtapi_fifo"))
+    return work, env
+
+
+def run_halrun(work, hal_text, env, timeout_s):
+    hal = os.path.join(work, "test.hal")
+    with open(hal, "w") as f:
+        f.write(hal_text)
+    try:
+        p = subprocess.run(["halrun", "-f", hal], cwd=work, env=env, stdout=subprocess.PIPE,
+                           stderr=subprocess.STDOUT, text=True, timeout=timeout_s)
+    except subprocess.TimeoutExpired as e:
+        out = e.stdout.decode() if isinstance(e.stdout, bytes) else (e.stdout or "")
+        print(out)
+        subprocess.run(["halrun", "-U"], env=env)
+        fail(f"halrun did not finish in {timeout_s} s")
+    return p.returncode, p.stdout
+
+
+def host(module_so, autoshaper, run_in_vm):
+    with open(os.path.join(tempfile.gettempdir(), "autoshaper-halrun.lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # one HAL at a time on the host (halrun_test.py too)
+        install_module(module_so)
+        work, env = work_dir()
+        rc, out = run_halrun(work, "loadrt autoshaper_cia402 can=nosuchcan0 nodes=5\n", env, 60)
+        if rc == 0 or "autoshaper_cia402: can=nosuchcan0: cannot open the SocketCAN interface" not in out:
+            print(out)
+            fail(f"loadrt on a missing interface: exit {rc}, no message naming it")
+        print("ok: loadrt on a missing interface fails, naming it")
+        rc, out = run_halrun(work, "loadrt autoshaper_cia402 can=vcan0 nodes=5,200\n", env, 60)
+        if rc == 0 or "nodes=5,200: '200' is not a node id 1..127" not in out:
+            print(out)
+            fail(f"loadrt with node 200: exit {rc}, no message naming it")
+        print("ok: loadrt with a bad node id fails, naming it")
+    p = subprocess.run([run_in_vm, "--", sys.executable, os.path.abspath(__file__), "guest",
+                        autoshaper])
+    sys.exit(p.returncode)
+
+
+def wait_for(path, regex, seconds, what):
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if os.path.exists(path):
+            with open(path) as f:
+                if re.search(regex, f.read(), re.M):
+                    return
+        time.sleep(0.05)
+    fail(f"{what}: no line matching {regex!r} in {path} within {seconds} s")
+
+
+def guest(autoshaper):
+    work, env = work_dir()
+    candump_log = os.path.join(work, "candump.log")
+    va_log = os.path.join(work, "va.txt")
+    dump = subprocess.Popen(["candump", "-L", "vcan0"], stdout=open(candump_log, "w"))
+    va = subprocess.Popen([autoshaper, "virtual-axis", "--iface", "vcan0", "--node", str(NODE),
+                           "--mode", "20,0.7", "--counts-per-unit", str(SCALE), "--cycle-period",
+                           str(PERIOD_NS * 1e-9), "--duration", "300"],
+                          stdout=open(va_log, "w"), stderr=subprocess.STDOUT)
+
+    def stop_all():
+        for p in (va, dump):
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+                try:
+                    p.wait(10)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+
+    def show_logs():
+        for path in (va_log, candump_log):
+            with open(path) as f:
+                lines = f.read().splitlines()
+            print(f"--- {path} (last 30 lines)")
+            print("\n".join(lines[-30:]))
+
+    try:
+        wait_for(va_log, r"^virtual axis on", 60, "virtual-axis")
+        samples = os.path.join(work, "samples.txt")
+        helper = os.path.join(work, "helper.sh")
+        with open(helper, "w") as f:
+            f.write(f"""halcmd sets enable 1
+n=0
+until halcmd getp autoshaper_cia402.0.enabled | grep -q TRUE; do
+  n=$((n + 1)); [ $n -lt 600 ] || {{ echo "helper: the drive was not enabled within 60 s"; exit 1; }}
+  sleep 0.1
+done
+halcmd setp sampler.0.enable 1
+sleep 0.5
+halcmd sets goal 10
+sleep 1.5
+halcmd sets goal -5
+""")
+        rc, out = run_halrun(work, f"""
+loadrt threads name1=servo-thread period1={PERIOD_NS}
+loadrt autoshaper_cia402 can=vcan0 nodes={NODE} period_ns={PERIOD_NS} max_missing=50 heartbeat_ms=200
+loadrt limit3
+loadrt sampler depth={SAMPLES} cfg=ffbbu
+addf limit3.0 servo-thread
+addf autoshaper_cia402.update servo-thread
+addf sampler.0 servo-thread
+setp autoshaper_cia402.0.scale {SCALE}
+setp limit3.0.min -1e6
+setp limit3.0.max 1e6
+setp limit3.0.maxv 20
+setp limit3.0.maxa 200
+setp sampler.0.enable 0
+net goal limit3.0.in
+net enable autoshaper_cia402.enable
+net cmd limit3.0.out autoshaper_cia402.0.position-cmd sampler.0.pin.0
+net fb autoshaper_cia402.0.position-fb sampler.0.pin.1
+net enabled autoshaper_cia402.0.enabled sampler.0.pin.2
+net fault autoshaper_cia402.0.fault sampler.0.pin.3
+net sw autoshaper_cia402.0.statusword sampler.0.pin.4
+start
+loadusr /bin/sh {helper}
+loadusr -w halsampler -t -n {SAMPLES} {samples}
+show pin autoshaper_cia402
+show pin sampler
+unload autoshaper_cia402
+loadusr -w sleep 0.5
+""", env, 240)
+        time.sleep(0.5)
+        stop_all()
+        if rc != 0:
+            print(out)
+            show_logs()
+            fail(f"halrun exited {rc}")
+        check(out, samples, candump_log, va_log, show_logs)
+    finally:
+        stop_all()
+
+
+def check(out, samples, candump_log, va_log, show_logs):
+    failures = []
+    rows = []
+    with open(samples) as f:
+        for line in f:
+            v = line.split()
+            rows.append((int(v[0]), float(v[1]), float(v[2]), v[3] == "1", v[4] == "1", int(v[5])))
+    if len(rows) != SAMPLES or [r[0] - rows[0][0] for r in rows] != list(range(SAMPLES)):
+        fail(f"{len(rows)} samples, not {SAMPLES} consecutive ones: samples were lost")
+    if not re.search(r"s32\s+I/O\s+0\s+sampler\.0\.overruns", out):
+        failures.append("sampler.0.overruns is not 0")
+    cmd = [r[1] for r in rows]
+    fb = [r[2] for r in rows]
+    for k, r in enumerate(rows):
+        if not r[3] or r[4] or (r[5] & 0x6F) != 0x27:
+            failures.append(f"cycle {k}: enabled {r[3]}, fault {r[4]}, statusword 0x{r[5]:04X}")
+            break
+    best = None
+    for d in range(MAX_DELAY + 1):
+        errors = [fb[k] - cmd[k - d] for k in range(MAX_DELAY, len(rows))]
+        rms = (sum(e * e for e in errors) / len(errors)) ** 0.5
+        if best is None or rms < best[1]:
+            best = (d, rms, max(abs(e) for e in errors))
+    d, rms, worst = best
+    # Per cycle: fb within what cmd was over the last MAX_DELAY cycles, +- TOLERANCE.
+    band = []
+    for k in range(MAX_DELAY, len(rows)):
+        window = cmd[k - MAX_DELAY:k + 1]
+        band.append(max(min(window) - fb[k], fb[k] - max(window), 0.0))
+    outside = [k for k, e in enumerate(band, MAX_DELAY) if e > TOLERANCE]
+    print(f"measured: position-fb follows position-cmd {d} cycles late, RMS {rms:.4f} units "
+          f"(worst {worst:.4f}); beyond the last {MAX_DELAY} cycles' commands by up to "
+          f"{max(band):.4f} units; cmd range [{min(cmd):.3f}, {max(cmd):.3f}], "
+          f"fb range [{min(fb):.3f}, {max(fb):.3f}]")
+    if outside:
+        k = outside[0]
+        failures.append(f"{len(outside)} cycles where position-fb is more than {TOLERANCE} units "
+                        f"outside the last {MAX_DELAY} cycles' position-cmd, first cycle {k}: fb "
+                        f"{fb[k]}, cmd {cmd[k - MAX_DELAY]}..{cmd[k]}")
+    if rms > 0.15:  # the TPDO's delay jitters by cycles here: 0.08 units per cycle at 20 units/s
+        failures.append(f"position-fb does not follow position-cmd: best delay {d} cycles, RMS "
+                        f"{rms:.4f} units (limit 0.15)")
+    if max(fb) < 10 - 0.002 or min(fb) > -5 + 0.002:
+        failures.append(f"position-fb never reached 10 and -5: range [{min(fb)}, {max(fb)}]")
+    last = range(len(rows) - 50, len(rows))
+    tail = [abs(fb[k] - cmd[k]) for k in last]
+    if max(tail) > 2 / SCALE or max(cmd[k] for k in last) != min(cmd[k] for k in last):
+        failures.append(f"not at rest at the end: cmd {cmd[-50]}..{cmd[-1]}, |fb - cmd| up to "
+                        f"{max(tail)} (limit 2 counts)")
+
+    # The unload on the bus: after the last 0x000F to node 5, 0x0007, 0x0006, NMT stop.
+    events = []
+    with open(candump_log) as f:
+        for line in f:
+            m = re.match(r"\(\S+\)\s+\S+\s+([0-9A-F]{3})#([0-9A-F]*)", line)
+            if not m:
+                continue
+            cob, data = int(m.group(1), 16), m.group(2)
+            if cob == 0x200 + NODE and len(data) >= 4:
+                events.append(("cw", int(data[2:4] + data[0:2], 16)))
+            elif cob == 0 and data.upper() == f"02{NODE:02X}":
+                events.append(("nmt-stop", None))
+    last_enable = max((i for i, e in enumerate(events) if e == ("cw", 0x000F)), default=None)
+    if last_enable is None:
+        failures.append("the candump never shows controlword 0x000F to node 5")
+    else:
+        after = []
+        for e in events[last_enable + 1:]:
+            if not after or after[-1] != e:
+                after.append(e)
+        print(f"measured: on the bus after the last 0x000F: {after}")
+        want = [("cw", 0x0007), ("cw", 0x0006), ("nmt-stop", None)]
+        seq = [e for e in after if e in want]
+        if seq[:3] != want or after[-1] != ("nmt-stop", None):
+            failures.append(f"unload: after the last 0x000F the bus shows {after}, expected 0x0007, "
+                            "0x0006, then NMT stop")
+    with open(va_log) as f:
+        stopped = [l for l in f.read().splitlines() if l.startswith("stopped: ")]
+    print(f"measured: virtual axis: {stopped}")
+    if not stopped or "operation enabled" in stopped[-1]:
+        failures.append(f"the virtual axis' end state: {stopped}")
+    if failures:
+        print(out)
+        show_logs()
+        fail("; ".join(failures[:10]))
+    print("PASS: autoshaper_cia402 brought node 5 up, followed the command every sampled cycle, "
+          "and left it disabled and NMT stopped at unload")
+
+
+if __name__ == "__main__":
+    if len(sys.argv) == 3 and sys.argv[1] == "guest":
+        guest(sys.argv[2])
+    elif len(sys.argv) == 4:
+        host(*sys.argv[1:])
+    else:
+        fail(__doc__)
