@@ -25,6 +25,14 @@ late; none is lost):
   units (loose: which cycle reads a TPDO jitters here, 0.08 units a cycle at full speed); fb reaches 10 and -5, and at the end, at rest, equals cmd within 2 counts;
 - unload: on the bus after the last 0x000F to node 5, controlword 0x0007 then 0x0006, then
   NMT stop of node 5; the virtual axis, stopped afterwards, was not operation enabled.
+
+Then, with a fresh virtual axis (heartbeat 200 ms, so lost after 600 ms; max_missing=1000 so
+that the heartbeat, not the missing TPDOs, is what trips): enabled, SIGSTOP of the drive until
+autoshaper_cia402.0.fault, SIGCONT, 2 s, enable low and high again. Every cycle sampled
+(enable, enabled, fault, statusword): from the first fault to the next rising edge of enable,
+enabled is 0 and fault stays 1 while enable is high (the driver never re-enables by itself,
+though the drive is back); after the edge the drive is enabled again and fault is 0; the
+output says "heartbeat lost".
 """
 import fcntl
 import os
@@ -121,31 +129,46 @@ def wait_for(path, regex, seconds, what):
     fail(f"{what}: no line matching {regex!r} in {path} within {seconds} s")
 
 
+def start_virtual_axis(autoshaper, log):
+    return subprocess.Popen([autoshaper, "virtual-axis", "--iface", "vcan0", "--node", str(NODE),
+                             "--mode", "20,0.7", "--counts-per-unit", str(SCALE), "--cycle-period",
+                             str(PERIOD_NS * 1e-9), "--duration", "300"],
+                            stdout=open(log, "w"), stderr=subprocess.STDOUT)
+
+
+def stop_processes(*processes):
+    for p in processes:
+        if p.poll() is None:
+            p.send_signal(signal.SIGCONT)
+            p.send_signal(signal.SIGINT)
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+def show_logs(*paths):
+    for path in paths:
+        with open(path) as f:
+            lines = f.read().splitlines()
+        print(f"--- {path} (last 30 lines)")
+        print("\n".join(lines[-30:]))
+
+
 def guest(autoshaper):
+    follow(autoshaper)
+    heartbeat_fault(autoshaper)
+
+
+def follow(autoshaper):
     work, env = work_dir()
     candump_log = os.path.join(work, "candump.log")
     va_log = os.path.join(work, "va.txt")
     dump = subprocess.Popen(["candump", "-L", "vcan0"], stdout=open(candump_log, "w"))
-    va = subprocess.Popen([autoshaper, "virtual-axis", "--iface", "vcan0", "--node", str(NODE),
-                           "--mode", "20,0.7", "--counts-per-unit", str(SCALE), "--cycle-period",
-                           str(PERIOD_NS * 1e-9), "--duration", "300"],
-                          stdout=open(va_log, "w"), stderr=subprocess.STDOUT)
+    va = start_virtual_axis(autoshaper, va_log)
 
     def stop_all():
-        for p in (va, dump):
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-                try:
-                    p.wait(10)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-
-    def show_logs():
-        for path in (va_log, candump_log):
-            with open(path) as f:
-                lines = f.read().splitlines()
-            print(f"--- {path} (last 30 lines)")
-            print("\n".join(lines[-30:]))
+        stop_processes(va, dump)
 
     try:
         wait_for(va_log, r"^virtual axis on", 60, "virtual-axis")
@@ -197,9 +220,9 @@ loadusr -w sleep 0.5
         stop_all()
         if rc != 0:
             print(out)
-            show_logs()
+            show_logs(va_log, candump_log)
             fail(f"halrun exited {rc}")
-        check(out, samples, candump_log, va_log, show_logs)
+        check(out, samples, candump_log, va_log, lambda: show_logs(va_log, candump_log))
     finally:
         stop_all()
 
@@ -289,8 +312,111 @@ def check(out, samples, candump_log, va_log, show_logs):
         print(out)
         show_logs()
         fail("; ".join(failures[:10]))
-    print("PASS: autoshaper_cia402 brought node 5 up, followed the command every sampled cycle, "
+    print("ok: autoshaper_cia402 brought node 5 up, followed the command every sampled cycle, "
           "and left it disabled and NMT stopped at unload")
+
+
+def heartbeat_fault(autoshaper):
+    """A drive whose heartbeat stops (SIGSTOP of the virtual axis): fault latched, the axis
+    never enabled again by the driver, even after the drive is back (SIGCONT); enable low then
+    high again is a new bring-up that enables it, fault cleared."""
+    work, env = work_dir()
+    va_log = os.path.join(work, "va.txt")
+    va = start_virtual_axis(autoshaper, va_log)
+    try:
+        wait_for(va_log, r"^virtual axis on", 60, "virtual-axis")
+        samples = os.path.join(work, "samples.txt")
+        helper = os.path.join(work, "helper.sh")
+        with open(helper, "w") as f:
+            f.write(f"""set -e
+wait_pin() {{  # PIN VALUE SECONDS
+  n=0
+  until [ "$(halcmd getp $1)" = $2 ]; do
+    n=$((n + 1)); [ $n -lt $(($3 * 10)) ] || {{ echo "helper: $1 not $2 within $3 s"; exit 1; }}
+    sleep 0.1
+  done
+}}
+halcmd sets enable 1
+wait_pin autoshaper_cia402.0.enabled TRUE 60
+sleep 0.3
+kill -STOP {va.pid}
+wait_pin autoshaper_cia402.0.fault TRUE 30
+kill -CONT {va.pid}
+sleep 2
+halcmd sets enable 0
+sleep 0.3
+halcmd sets enable 1
+wait_pin autoshaper_cia402.0.enabled TRUE 60
+sleep 0.3
+halsampler -t -n $(halcmd getp sampler.0.curr-depth) {samples}
+echo helper: done
+""")
+        rc, out = run_halrun(work, f"""
+loadrt threads name1=servo-thread period1={PERIOD_NS}
+loadrt autoshaper_cia402 can=vcan0 nodes={NODE} period_ns={PERIOD_NS} max_missing=1000 heartbeat_ms=200
+loadrt sampler depth=12000 cfg=bbbu
+addf autoshaper_cia402.update servo-thread
+addf sampler.0 servo-thread
+setp autoshaper_cia402.0.scale {SCALE}
+net enable autoshaper_cia402.enable sampler.0.pin.0
+net enabled autoshaper_cia402.0.enabled sampler.0.pin.1
+net fault autoshaper_cia402.0.fault sampler.0.pin.2
+net sw autoshaper_cia402.0.statusword sampler.0.pin.3
+start
+loadusr -w /bin/sh {helper}
+show pin sampler
+""", env, 240)
+        stop_processes(va)
+        if rc != 0 or "helper: done" not in out:
+            print(out)
+            show_logs(va_log)
+            fail(f"heartbeat fault: halrun exited {rc}")
+        rows = []
+        with open(samples) as f:
+            for line in f:
+                v = line.split()
+                rows.append((int(v[0]), v[1] == "1", v[2] == "1", v[3] == "1", int(v[4])))
+        failures = []
+        if [r[0] - rows[0][0] for r in rows] != list(range(len(rows))):
+            failures.append("samples are not consecutive")
+        if not re.search(r"s32\s+I/O\s+0\s+sampler\.0\.overruns", out):
+            failures.append("sampler.0.overruns is not 0")
+        if "heartbeat lost" not in out:
+            failures.append("no 'heartbeat lost' message")
+        first_fault = next((k for k, r in enumerate(rows) if r[3]), None)
+        if first_fault is None:
+            failures.append("fault never set")
+        else:
+            # enable's next rising edge after the fault
+            edge = next((k for k in range(first_fault + 1, len(rows))
+                         if rows[k][1] and not rows[k - 1][1]), None)
+            if edge is None:
+                failures.append("no enable edge after the fault in the samples")
+            else:
+                latched = rows[first_fault:edge]
+                enabled_again = [k for k in range(first_fault, edge) if rows[k][2]]
+                if enabled_again:
+                    failures.append(f"enabled again at cycle {enabled_again[0]} with no new enable "
+                                    f"(fault at cycle {first_fault}, edge at {edge})")
+                unlatched = [k for k in range(first_fault, edge) if rows[k][1] and not rows[k][3]]
+                if unlatched:
+                    failures.append(f"fault cleared at cycle {unlatched[0]} while enable was high")
+                after = rows[edge:]
+                back = next((k for k, r in enumerate(after) if r[2]), None)
+                if back is None or any(r[3] for r in after):
+                    failures.append("after the enable edge: not enabled again, or fault set")
+                print(f"measured: heartbeat fault at sample {first_fault}, {len(latched)} cycles "
+                      f"latched with the drive back and enabled 0 "
+                      f"({sum(1 for r in latched if r[1])} of them with enable high), re-enabled "
+                      f"{back} cycles after the enable edge")
+        if failures:
+            print(out)
+            show_logs(va_log)
+            fail("heartbeat fault: " + "; ".join(failures))
+        print("ok: a lost heartbeat latches fault, the driver never re-enables by itself, a new "
+              "enable edge brings the drive up again")
+    finally:
+        stop_processes(va)
 
 
 if __name__ == "__main__":
