@@ -158,11 +158,12 @@ struct Module {
 
 Module* g_module = nullptr;
 
+// Saturates at the INTEGER32 range of 0x607A (a finite value: the caller checks).
 int32_t to_counts(double units, double scale) noexcept {
   constexpr double lo = std::numeric_limits<int32_t>::min();
   constexpr double hi = std::numeric_limits<int32_t>::max();
   const double r = std::round(units * scale);
-  if (!(r >= lo)) return std::numeric_limits<int32_t>::min();  // also NaN
+  if (r < lo) return std::numeric_limits<int32_t>::min();
   if (r > hi) return std::numeric_limits<int32_t>::max();
   return static_cast<int32_t>(r);
 }
@@ -200,7 +201,9 @@ void update(void* arg, long /*period*/) {
     }
     for (int i = 0; i < m.joint_count; ++i) {
       const auto ui = static_cast<std::size_t>(i);
-      if (master.axis(ui).enabled())
+      const double counts = *m.pins[i].position_cmd * *m.pins[i].scale;
+      // A command that is not a number keeps the last target (the drive holds its position).
+      if (master.axis(ui).enabled() && std::isfinite(counts))
         master.set_target(ui, to_counts(*m.pins[i].position_cmd, *m.pins[i].scale));
     }
     m.runner->cycle(now);  // receive, then SYNC and the RPDOs
@@ -291,7 +294,7 @@ bool bring_up(Module& m) {
   return false;
 }
 
-void work(Module& m) {
+void work_loop(Module& m) {
   uint32_t edges_seen = 0;
   const nanoseconds idle = nanoseconds(std::max(period_ns, 1000000));
   while (!m.stop.load(std::memory_order_relaxed)) {
@@ -314,6 +317,16 @@ void work(Module& m) {
     std::this_thread::sleep_for(idle);
   }
   print_events(m);
+}
+
+void work(Module& m) {
+  try {
+    work_loop(m);
+  } catch (const std::exception& e) {
+    // Only allocation can throw here. The cycle keeps the master if it has it (and shuts the
+    // drives down when enable falls); a master the worker had stays with it until unload.
+    rtapi_print_msg(RTAPI_MSG_ERR, "%s: worker stopped: %s\n", kName, e.what());
+  }
 }
 
 // ---- load and unload ----
