@@ -150,6 +150,9 @@ struct Module {
   std::atomic<bool> enable{false};          // the pin, as the cycle last read it
   std::atomic<uint32_t> enable_edges{0};    // rising edges of enable seen by the cycle
   std::atomic<bool> stop{false};            // the worker ends
+  // Unload: set before hal_exit, which does not wait for a call of update in progress.
+  std::atomic<bool> exiting{false};
+  std::atomic<int> in_update{0};
   std::thread worker;
   // cycle-only state
   bool last_enable = false;
@@ -181,8 +184,17 @@ void publish(Module& m) noexcept {
 }
 
 // ---- the cycle ----
+void update_cycle(Module& m) noexcept;
+
 void update(void* arg, long /*period*/) {
   Module& m = *static_cast<Module*>(arg);
+  // seq_cst on both sides (Dekker): either the unload sees this call, or this call sees it.
+  m.in_update.fetch_add(1);
+  if (!m.exiting.load()) update_cycle(m);
+  m.in_update.fetch_sub(1);
+}
+
+void update_cycle(Module& m) noexcept {
   const bool enable = *m.global->enable;
   if (enable && !m.last_enable) {
     for (int i = 0; i < m.joint_count; ++i) m.shared[i].fault.store(false, std::memory_order_relaxed);
@@ -516,7 +528,11 @@ extern "C" int rtapi_app_main(void) {
 
 extern "C" void rtapi_app_exit(void) {
   if (!g_module) return;
-  // hal_exit first: the cycle no longer runs; then the worker ends: the master is ours.
+  // The cycle first: no call of update runs or starts from here on (hal_exit alone does not
+  // wait for one in progress); then hal_exit; then the worker ends: the master is ours.
+  g_module->exiting.store(true);
+  for (int k = 0; g_module->in_update.load() != 0 && k < 1000; ++k)
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
   hal_exit(g_module->comp_id);
   stop_worker(*g_module);
   try {
