@@ -9,22 +9,24 @@ VM starts; needs root, as CI has), checks that a load on an interface that does 
 with a message naming it (this host's kernel has no CAN at all), then runs itself in the VM
 (tests/vcan/run-in-vm, vcan0 up) as `... guest AUTOSHAPER`.
 
-In the VM: candump on vcan0; `autoshaper virtual-axis` as node 5 (one mode, 20 Hz, zeta 0.7,
-1000 counts per unit, stepping 4 ms per SYNC); halrun with a 4 ms thread: limit3 (maxv 20
-units/s, maxa 200 units/s^2) into autoshaper_cia402.0.position-cmd, sampler/halsampler
-recording position-cmd, position-fb, enabled, fault and the statusword every cycle. A helper
-raises autoshaper_cia402.enable, waits for autoshaper_cia402.0.enabled, turns the sampler on
-and commands 10 units, then -5 units 1.5 s later. Then autoshaper_cia402 is unloaded.
+In the VM: candump on vcan0; two `autoshaper virtual-axis` drives, nodes 5 and 6 (one mode,
+20 Hz, zeta 0.7, 1000 counts per unit, stepping 4 ms per SYNC); halrun with a 4 ms thread and
+autoshaper_cia402 nodes=5,6: per joint a limit3 (maxv 20 units/s, maxa 200 units/s^2) into
+position-cmd, sampler/halsampler recording position-cmd, position-fb, enabled, fault and the
+statusword every cycle (2500 cycles). A helper raises autoshaper_cia402.enable, waits for
+autoshaper_cia402.ready, turns the sampler on and commands 10 then -5 units (joint 0), 3 then
+8 (joint 1), 1.5 s apart. Then autoshaper_cia402 is unloaded.
 
-Checks, per sampled cycle (no timing: without an RT kernel, in an emulated VM, cycles come
-late; none is lost):
+Checks, for each joint, per sampled cycle (no timing: without an RT kernel, in an emulated VM,
+cycles come late; none is lost):
 - every sample: enabled 1, fault 0, statusword operation enabled (0x6F bits = 0x27);
 - position-fb follows position-cmd: every fb[k] lies within the range of cmd[k - 25..k] +-
   0.02 units (the TPDO's delay, some cycles, and the 20 Hz mode's lag under the limit3
   profile); at the best delay d (0..25 cycles), the RMS of fb[k] - cmd[k - d] is <= 0.15
-  units (loose: which cycle reads a TPDO jitters here, 0.08 units a cycle at full speed); fb reaches 10 and -5, and at the end, at rest, equals cmd within 2 counts;
-- unload: on the bus after the last 0x000F to node 5, controlword 0x0007 then 0x0006, then
-  NMT stop of node 5; the virtual axis, stopped afterwards, was not operation enabled.
+  units (loose: which cycle reads a TPDO jitters here, 0.08 units a cycle at full speed);
+  fb reaches both goals, and at the end, at rest, equals cmd within 2 counts;
+- unload: on the bus after the last 0x000F to the node, controlword 0x0007 then 0x0006, then
+  NMT stop of the node; its virtual axis, stopped afterwards, was not operation enabled.
 
 Then, with a fresh virtual axis (heartbeat 200 ms, so lost after 600 ms; max_missing=1000 so
 that the heartbeat, not the missing TPDOs, is what trips): enabled, SIGSTOP of the drive until
@@ -48,7 +50,7 @@ RTAPI_UID = 65534  # rtapi_app refuses plain root; any non-zero uid (nobody)
 PERIOD_NS = 4_000_000
 NODE = 5
 SCALE = 1000.0  # counts per unit, the virtual axis' --counts-per-unit
-SAMPLES = 1500  # 6 s at 4 ms
+SAMPLES = 2500  # 10 s at 4 ms
 MAX_DELAY = 25  # cycles
 TOLERANCE = 0.02  # units: 20 counts
 
@@ -129,8 +131,8 @@ def wait_for(path, regex, seconds, what):
     fail(f"{what}: no line matching {regex!r} in {path} within {seconds} s")
 
 
-def start_virtual_axis(autoshaper, log):
-    return subprocess.Popen([autoshaper, "virtual-axis", "--iface", "vcan0", "--node", str(NODE),
+def start_virtual_axis(autoshaper, log, node=NODE):
+    return subprocess.Popen([autoshaper, "virtual-axis", "--iface", "vcan0", "--node", str(node),
                              "--mode", "20,0.7", "--counts-per-unit", str(SCALE), "--cycle-period",
                              str(PERIOD_NS * 1e-9), "--duration", "300"],
                             stdout=open(log, "w"), stderr=subprocess.STDOUT)
@@ -160,55 +162,68 @@ def guest(autoshaper):
     heartbeat_fault(autoshaper)
 
 
+# The follow phase: joint 0 is node 5 (goals 10, then -5 units), joint 1 node 6 (3, then 8).
+FOLLOW_NODES = (NODE, NODE + 1)
+GOALS = ((10.0, -5.0), (3.0, 8.0))
+
+
 def follow(autoshaper):
     work, env = work_dir()
     candump_log = os.path.join(work, "candump.log")
-    va_log = os.path.join(work, "va.txt")
+    va_logs = [os.path.join(work, f"va{node}.txt") for node in FOLLOW_NODES]
     dump = subprocess.Popen(["candump", "-L", "vcan0"], stdout=open(candump_log, "w"))
-    va = start_virtual_axis(autoshaper, va_log)
+    vas = [start_virtual_axis(autoshaper, log, node) for log, node in zip(va_logs, FOLLOW_NODES)]
 
     def stop_all():
-        stop_processes(va, dump)
+        stop_processes(*vas, dump)
 
     try:
-        wait_for(va_log, r"^virtual axis on", 60, "virtual-axis")
+        for log in va_logs:
+            wait_for(log, r"^virtual axis on", 60, "virtual-axis")
         samples = os.path.join(work, "samples.txt")
         helper = os.path.join(work, "helper.sh")
         with open(helper, "w") as f:
             f.write(f"""halcmd sets enable 1
 n=0
-until halcmd getp autoshaper_cia402.0.enabled | grep -q TRUE; do
-  n=$((n + 1)); [ $n -lt 600 ] || {{ echo "helper: the drive was not enabled within 60 s"; exit 1; }}
+until halcmd getp autoshaper_cia402.ready | grep -q TRUE; do
+  n=$((n + 1)); [ $n -lt 600 ] || {{ echo "helper: the drives were not enabled within 60 s"; exit 1; }}
   sleep 0.1
 done
 halcmd setp sampler.0.enable 1
 sleep 0.5
-halcmd sets goal 10
+halcmd sets goal0 {GOALS[0][0]}
+halcmd sets goal1 {GOALS[1][0]}
 sleep 1.5
-halcmd sets goal -5
+halcmd sets goal0 {GOALS[0][1]}
+halcmd sets goal1 {GOALS[1][1]}
 """)
+        joints = ""
+        for j in range(len(FOLLOW_NODES)):
+            c = 5 * j
+            joints += f"""addf limit3.{j} servo-thread
+setp autoshaper_cia402.{j}.scale {SCALE}
+setp limit3.{j}.min -1e6
+setp limit3.{j}.max 1e6
+setp limit3.{j}.maxv 20
+setp limit3.{j}.maxa 200
+net goal{j} limit3.{j}.in
+net cmd{j} limit3.{j}.out autoshaper_cia402.{j}.position-cmd sampler.0.pin.{c}
+net fb{j} autoshaper_cia402.{j}.position-fb sampler.0.pin.{c + 1}
+net enabled{j} autoshaper_cia402.{j}.enabled sampler.0.pin.{c + 2}
+net fault{j} autoshaper_cia402.{j}.fault sampler.0.pin.{c + 3}
+net sw{j} autoshaper_cia402.{j}.statusword sampler.0.pin.{c + 4}
+"""
+        nodes = ",".join(str(n) for n in FOLLOW_NODES)
         rc, out = run_halrun(work, f"""
 loadrt threads name1=servo-thread period1={PERIOD_NS}
-loadrt autoshaper_cia402 can=vcan0 nodes={NODE} period_ns={PERIOD_NS} max_missing=50 heartbeat_ms=200
-loadrt limit3
-loadrt sampler depth={SAMPLES} cfg=ffbbu
-addf limit3.0 servo-thread
+loadrt autoshaper_cia402 can=vcan0 nodes={nodes} period_ns={PERIOD_NS} max_missing=50 heartbeat_ms=200
+loadrt limit3 count={len(FOLLOW_NODES)}
+loadrt sampler depth={SAMPLES} cfg={"ffbbu" * len(FOLLOW_NODES)}
 addf autoshaper_cia402.update servo-thread
 addf sampler.0 servo-thread
-setp autoshaper_cia402.0.scale {SCALE}
-setp limit3.0.min -1e6
-setp limit3.0.max 1e6
-setp limit3.0.maxv 20
-setp limit3.0.maxa 200
 setp sampler.0.enable 0
-net goal limit3.0.in
 net enable autoshaper_cia402.enable
-net cmd limit3.0.out autoshaper_cia402.0.position-cmd sampler.0.pin.0
-net fb autoshaper_cia402.0.position-fb sampler.0.pin.1
-net enabled autoshaper_cia402.0.enabled sampler.0.pin.2
-net fault autoshaper_cia402.0.fault sampler.0.pin.3
-net sw autoshaper_cia402.0.statusword sampler.0.pin.4
-start
+{joints}start
 loadusr /bin/sh {helper}
 loadusr -w halsampler -t -n {SAMPLES} {samples}
 show pin autoshaper_cia402
@@ -218,31 +233,44 @@ loadusr -w sleep 0.5
 """, env, 240)
         time.sleep(0.5)
         stop_all()
+        logs = lambda: show_logs(*va_logs, candump_log)
         if rc != 0:
             print(out)
-            show_logs(va_log, candump_log)
+            logs()
             fail(f"halrun exited {rc}")
-        check(out, samples, candump_log, va_log, lambda: show_logs(va_log, candump_log))
+        rows = []
+        with open(samples) as f:
+            for line in f:
+                rows.append(line.split())
+        if len(rows) != SAMPLES or [int(r[0]) - int(rows[0][0]) for r in rows] != list(range(SAMPLES)):
+            fail(f"{len(rows)} samples, not {SAMPLES} consecutive ones: samples were lost")
+        failures = []
+        if not re.search(r"s32\s+I/O\s+0\s+sampler\.0\.overruns", out):
+            failures.append("sampler.0.overruns is not 0")
+        for j, node in enumerate(FOLLOW_NODES):
+            c = 1 + 5 * j
+            joint_rows = [(float(r[c]), float(r[c + 1]), r[c + 2] == "1", r[c + 3] == "1",
+                           int(r[c + 4])) for r in rows]
+            failures += [f"joint {j} (node {node}): {e}" for e in
+                         check_joint(joint_rows, node, GOALS[j], candump_log, va_logs[j])]
+        if failures:
+            print(out)
+            logs()
+            fail("; ".join(failures[:10]))
+        print(f"ok: autoshaper_cia402 brought nodes {nodes} up, each followed its command every "
+              "sampled cycle, and was left disabled and NMT stopped at unload")
     finally:
         stop_all()
 
 
-def check(out, samples, candump_log, va_log, show_logs):
+def check_joint(rows, node, goals, candump_log, va_log):
+    """rows: (cmd, fb, enabled, fault, statusword) per cycle; the failures, as text."""
     failures = []
-    rows = []
-    with open(samples) as f:
-        for line in f:
-            v = line.split()
-            rows.append((int(v[0]), float(v[1]), float(v[2]), v[3] == "1", v[4] == "1", int(v[5])))
-    if len(rows) != SAMPLES or [r[0] - rows[0][0] for r in rows] != list(range(SAMPLES)):
-        fail(f"{len(rows)} samples, not {SAMPLES} consecutive ones: samples were lost")
-    if not re.search(r"s32\s+I/O\s+0\s+sampler\.0\.overruns", out):
-        failures.append("sampler.0.overruns is not 0")
-    cmd = [r[1] for r in rows]
-    fb = [r[2] for r in rows]
+    cmd = [r[0] for r in rows]
+    fb = [r[1] for r in rows]
     for k, r in enumerate(rows):
-        if not r[3] or r[4] or (r[5] & 0x6F) != 0x27:
-            failures.append(f"cycle {k}: enabled {r[3]}, fault {r[4]}, statusword 0x{r[5]:04X}")
+        if not r[2] or r[3] or (r[4] & 0x6F) != 0x27:
+            failures.append(f"cycle {k}: enabled {r[2]}, fault {r[3]}, statusword 0x{r[4]:04X}")
             break
     best = None
     for d in range(MAX_DELAY + 1):
@@ -257,9 +285,9 @@ def check(out, samples, candump_log, va_log, show_logs):
         window = cmd[k - MAX_DELAY:k + 1]
         band.append(max(min(window) - fb[k], fb[k] - max(window), 0.0))
     outside = [k for k, e in enumerate(band, MAX_DELAY) if e > TOLERANCE]
-    print(f"measured: position-fb follows position-cmd {d} cycles late, RMS {rms:.4f} units "
-          f"(worst {worst:.4f}); beyond the last {MAX_DELAY} cycles' commands by up to "
-          f"{max(band):.4f} units; cmd range [{min(cmd):.3f}, {max(cmd):.3f}], "
+    print(f"measured: node {node}: position-fb follows position-cmd {d} cycles late, RMS "
+          f"{rms:.4f} units (worst {worst:.4f}); beyond the last {MAX_DELAY} cycles' commands by "
+          f"up to {max(band):.4f} units; cmd range [{min(cmd):.3f}, {max(cmd):.3f}], "
           f"fb range [{min(fb):.3f}, {max(fb):.3f}]")
     if outside:
         k = outside[0]
@@ -269,15 +297,16 @@ def check(out, samples, candump_log, va_log, show_logs):
     if rms > 0.15:  # the TPDO's delay jitters by cycles here: 0.08 units per cycle at 20 units/s
         failures.append(f"position-fb does not follow position-cmd: best delay {d} cycles, RMS "
                         f"{rms:.4f} units (limit 0.15)")
-    if max(fb) < 10 - 0.002 or min(fb) > -5 + 0.002:
-        failures.append(f"position-fb never reached 10 and -5: range [{min(fb)}, {max(fb)}]")
+    lo, hi = min(goals), max(goals)
+    if max(fb) < hi - 0.002 or min(fb) > lo + 0.002:
+        failures.append(f"position-fb never reached {hi} and {lo}: range [{min(fb)}, {max(fb)}]")
     last = range(len(rows) - 50, len(rows))
     tail = [abs(fb[k] - cmd[k]) for k in last]
     if max(tail) > 2 / SCALE or max(cmd[k] for k in last) != min(cmd[k] for k in last):
         failures.append(f"not at rest at the end: cmd {cmd[-50]}..{cmd[-1]}, |fb - cmd| up to "
                         f"{max(tail)} (limit 2 counts)")
 
-    # The unload on the bus: after the last 0x000F to node 5, 0x0007, 0x0006, NMT stop.
+    # The unload on the bus: after the last 0x000F to the node, 0x0007, 0x0006, NMT stop.
     events = []
     with open(candump_log) as f:
         for line in f:
@@ -285,19 +314,19 @@ def check(out, samples, candump_log, va_log, show_logs):
             if not m:
                 continue
             cob, data = int(m.group(1), 16), m.group(2)
-            if cob == 0x200 + NODE and len(data) >= 4:
+            if cob == 0x200 + node and len(data) >= 4:
                 events.append(("cw", int(data[2:4] + data[0:2], 16)))
-            elif cob == 0 and data.upper() == f"02{NODE:02X}":
+            elif cob == 0 and data.upper() == f"02{node:02X}":
                 events.append(("nmt-stop", None))
     last_enable = max((i for i, e in enumerate(events) if e == ("cw", 0x000F)), default=None)
     if last_enable is None:
-        failures.append("the candump never shows controlword 0x000F to node 5")
+        failures.append("the candump never shows controlword 0x000F")
     else:
         after = []
         for e in events[last_enable + 1:]:
             if not after or after[-1] != e:
                 after.append(e)
-        print(f"measured: on the bus after the last 0x000F: {after}")
+        print(f"measured: node {node}: on the bus after the last 0x000F: {after}")
         want = [("cw", 0x0007), ("cw", 0x0006), ("nmt-stop", None)]
         seq = [e for e in after if e in want]
         if seq[:3] != want or after[-1] != ("nmt-stop", None):
@@ -305,15 +334,10 @@ def check(out, samples, candump_log, va_log, show_logs):
                             "0x0006, then NMT stop")
     with open(va_log) as f:
         stopped = [l for l in f.read().splitlines() if l.startswith("stopped: ")]
-    print(f"measured: virtual axis: {stopped}")
+    print(f"measured: node {node}: virtual axis: {stopped}")
     if not stopped or "operation enabled" in stopped[-1]:
         failures.append(f"the virtual axis' end state: {stopped}")
-    if failures:
-        print(out)
-        show_logs()
-        fail("; ".join(failures[:10]))
-    print("ok: autoshaper_cia402 brought node 5 up, followed the command every sampled cycle, "
-          "and left it disabled and NMT stopped at unload")
+    return failures
 
 
 def heartbeat_fault(autoshaper):
