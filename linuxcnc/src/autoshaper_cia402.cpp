@@ -100,8 +100,9 @@ struct JointPins {
 };
 
 struct GlobalPins {
-  hal_bit_t* enable;  // in: rising edge brings the drives up, low shuts them down
-  hal_bit_t* ready;   // out: every drive operation enabled, the cycle drives them
+  hal_bit_t* enable;        // in: rising edge brings the drives up, low shuts them down
+  hal_bit_t* ready;         // out: every drive operation enabled, the cycle drives them
+  hal_bit_t* period_error;  // out: the thread's period is not period_ns: nothing is enabled
 };
 
 // What the owner of the master publishes for the other thread and the pins.
@@ -153,8 +154,11 @@ struct Module {
   // Unload: set before hal_exit, which does not wait for a call of update in progress.
   std::atomic<bool> exiting{false};
   std::atomic<int> in_update{0};
+  std::atomic<long> period_seen_ns{0};  // the first call's period, for the worker's message
   std::thread worker;
   // cycle-only state
+  bool first_cycle = true;
+  bool period_ok = true;
   bool last_enable = false;
   bool shutting_down = false;
 };
@@ -186,16 +190,26 @@ void publish(Module& m) noexcept {
 // ---- the cycle ----
 void update_cycle(Module& m) noexcept;
 
-void update(void* arg, long /*period*/) {
+void update(void* arg, long period) {
   Module& m = *static_cast<Module*>(arg);
   // seq_cst on both sides (Dekker): either the unload sees this call, or this call sees it.
   m.in_update.fetch_add(1);
-  if (!m.exiting.load()) update_cycle(m);
+  if (!m.exiting.load()) {
+    if (m.first_cycle) {
+      // SYNC goes out once per call and 0x60C2 says period_ns: they must agree (1 %).
+      m.first_cycle = false;
+      m.period_ok = std::abs(period - period_ns) <= period_ns / 100;
+      m.period_seen_ns.store(period, std::memory_order_relaxed);
+    }
+    *m.global->period_error = !m.period_ok;
+    update_cycle(m);
+  }
   m.in_update.fetch_sub(1);
 }
 
 void update_cycle(Module& m) noexcept {
-  const bool enable = *m.global->enable;
+  // A wrong period never lets enable through: the drives are never brought up.
+  const bool enable = *m.global->enable && m.period_ok;
   if (enable && !m.last_enable) {
     for (int i = 0; i < m.joint_count; ++i) m.shared[i].fault.store(false, std::memory_order_relaxed);
     m.enable_edges.fetch_add(1, std::memory_order_release);
@@ -308,9 +322,18 @@ bool bring_up(Module& m) {
 
 void work_loop(Module& m) {
   uint32_t edges_seen = 0;
+  bool period_reported = false;
   const nanoseconds idle = nanoseconds(std::max(period_ns, 1000000));
   while (!m.stop.load(std::memory_order_relaxed)) {
     print_events(m);
+    const long seen = m.period_seen_ns.load(std::memory_order_relaxed);
+    if (!period_reported && seen != 0 && std::abs(seen - period_ns) > period_ns / 100) {
+      period_reported = true;
+      rtapi_print_msg(RTAPI_MSG_ERR,
+                      "%s: the thread's period is %ld ns, not period_ns=%d: the drives are not "
+                      "enabled (load with period_ns=%ld)\n",
+                      kName, seen, period_ns, seen);
+    }
     if (m.owner.load(std::memory_order_acquire) == kWorker) {
       const uint32_t edges = m.enable_edges.load(std::memory_order_acquire);
       if (edges != edges_seen && m.enable.load(std::memory_order_acquire)) {
@@ -376,9 +399,11 @@ int make_pins(Module& m) {
   int r = 0;
   r |= hal_pin_bit_newf(HAL_IN, &m.global->enable, id, "%s.enable", kName);
   r |= hal_pin_bit_newf(HAL_OUT, &m.global->ready, id, "%s.ready", kName);
+  r |= hal_pin_bit_newf(HAL_OUT, &m.global->period_error, id, "%s.period-error", kName);
   if (r) return r;
   *m.global->enable = false;
   *m.global->ready = false;
+  *m.global->period_error = false;
   for (int n = 0; n < m.joint_count; ++n) {
     JointPins& p = m.pins[n];
     r |= hal_pin_float_newf(HAL_IN, &p.position_cmd, id, "%s.%d.position-cmd", kName, n);

@@ -35,6 +35,9 @@ autoshaper_cia402.0.fault, SIGCONT, 2 s, enable low and high again. Every cycle 
 enabled is 0 and fault stays 1 while enable is high (the driver never re-enables by itself,
 though the drive is back); after the edge the drive is enabled again and fault is 0; the
 output says "heartbeat lost".
+
+Last, period_ns=2 ms in the 4 ms thread: autoshaper_cia402.period-error, a message naming both
+periods, and enable brings nothing up (the drive got no SDO request).
 """
 import fcntl
 import os
@@ -160,6 +163,51 @@ def show_logs(*paths):
 def guest(autoshaper):
     follow(autoshaper)
     heartbeat_fault(autoshaper)
+    wrong_period(autoshaper)
+
+
+def wrong_period(autoshaper):
+    """period_ns=2 ms in a 4 ms thread: period-error, and enable brings nothing up (0x60C2 and
+    the SYNC period would disagree): no SDO reaches the drive."""
+    work, env = work_dir()
+    va_log = os.path.join(work, "va.txt")
+    va = start_virtual_axis(autoshaper, va_log)
+    try:
+        wait_for(va_log, r"^virtual axis on", 60, "virtual-axis")
+        rc, out = run_halrun(work, f"""
+loadrt threads name1=servo-thread period1={PERIOD_NS}
+loadrt autoshaper_cia402 can=vcan0 nodes={NODE} period_ns={PERIOD_NS // 2}
+addf autoshaper_cia402.update servo-thread
+start
+loadusr -w sleep 0.5
+setp autoshaper_cia402.enable 1
+loadusr -w sleep 2
+show pin autoshaper_cia402
+""", env, 120)
+        stop_processes(va)
+        with open(va_log) as f:
+            stopped = [l for l in f.read().splitlines() if l.startswith("stopped: ")]
+        pins = {m.group(2): m.group(1) for m in
+                re.finditer(r"bit\s+\S+\s+(TRUE|FALSE)\s+(autoshaper_cia402\.\S+)", out)}
+        failures = []
+        if rc != 0:
+            failures.append(f"halrun exited {rc}")
+        if pins.get("autoshaper_cia402.period-error") != "TRUE":
+            failures.append("period-error is not TRUE")
+        if pins.get("autoshaper_cia402.0.enabled") != "FALSE":
+            failures.append("the drive was enabled")
+        if f"period is {PERIOD_NS} ns, not period_ns={PERIOD_NS // 2}" not in out:
+            failures.append("no message naming the two periods")
+        if not stopped or " 0 SDO requests" not in stopped[-1]:
+            failures.append(f"the drive was configured: {stopped}")
+        if failures:
+            print(out)
+            show_logs(va_log)
+            fail("wrong period: " + "; ".join(failures))
+        print(f"ok: period_ns={PERIOD_NS // 2} in a {PERIOD_NS} ns thread: period-error, no "
+              f"bring-up ({stopped[-1]})")
+    finally:
+        stop_processes(va)
 
 
 # The follow phase: joint 0 is node 5 (goals 10, then -5 units), joint 1 node 6 (3, then 8).
