@@ -227,9 +227,11 @@ void update_cycle(Module& m) noexcept {
     }
     for (int i = 0; i < m.joint_count; ++i) {
       const auto ui = static_cast<std::size_t>(i);
-      const double counts = *m.pins[i].position_cmd * *m.pins[i].scale;
-      // A command that is not a number keeps the last target (the drive holds its position).
-      if (master.axis(ui).enabled() && std::isfinite(counts))
+      const double scale = *m.pins[i].scale;
+      const double counts = *m.pins[i].position_cmd * scale;
+      // A command that is not a number, or a scale of 0, keeps the last target (the drive
+      // holds its position) rather than sending it to 0 or INT32_MIN.
+      if (master.axis(ui).enabled() && std::isfinite(counts) && scale != 0.0)
         master.set_target(ui, to_counts(*m.pins[i].position_cmd, *m.pins[i].scale));
     }
     m.runner->cycle(now);  // receive, then SYNC and the RPDOs
