@@ -148,9 +148,9 @@ struct Module {
   std::unique_ptr<AxisShared[]> shared;
   EventRing events;
   std::atomic<int> owner{kWorker};
-  std::atomic<bool> enable{false};          // the pin, as the cycle last read it
-  std::atomic<uint32_t> enable_edges{0};    // rising edges of enable seen by the cycle
-  std::atomic<bool> stop{false};            // the worker ends
+  std::atomic<bool> enable{false};        // the pin, as the cycle last read it
+  std::atomic<uint32_t> enable_edges{0};  // rising edges of enable seen by the cycle
+  std::atomic<bool> stop{false};          // the worker ends
   // Unload: set before hal_exit, which does not wait for a call of update in progress.
   std::atomic<bool> exiting{false};
   std::atomic<int> in_update{0};
@@ -211,7 +211,8 @@ void update_cycle(Module& m) noexcept {
   // A wrong period never lets enable through: the drives are never brought up.
   const bool enable = *m.global->enable && m.period_ok;
   if (enable && !m.last_enable) {
-    for (int i = 0; i < m.joint_count; ++i) m.shared[i].fault.store(false, std::memory_order_relaxed);
+    for (int i = 0; i < m.joint_count; ++i)
+      m.shared[i].fault.store(false, std::memory_order_relaxed);
     m.enable_edges.fetch_add(1, std::memory_order_release);
   }
   m.last_enable = enable;
@@ -240,7 +241,8 @@ void update_cycle(Module& m) noexcept {
     for (int i = 0; i < m.joint_count; ++i) {
       const cio::Cia402AxisState& s = master.axis(static_cast<std::size_t>(i));
       // Stopped by the master's monitoring (fault, heartbeat, TPDOs, channel) while running.
-      if (!m.shutting_down && !s.enabled()) m.shared[i].fault.store(true, std::memory_order_relaxed);
+      if (!m.shutting_down && !s.enabled())
+        m.shared[i].fault.store(true, std::memory_order_relaxed);
       *m.pins[i].following_error =
           static_cast<double>(s.following_error_counts) * per_count(*m.pins[i].scale);
     }
@@ -257,8 +259,8 @@ void update_cycle(Module& m) noexcept {
     const auto phase = static_cast<cio::AxisPhase>(a.phase.load(std::memory_order_relaxed));
     const bool enabled = own && !m.shutting_down && phase == cio::AxisPhase::enabled;
     all = all && enabled;
-    *p.position_fb =
-        static_cast<double>(a.position_counts.load(std::memory_order_relaxed)) * per_count(*p.scale);
+    *p.position_fb = static_cast<double>(a.position_counts.load(std::memory_order_relaxed)) *
+                     per_count(*p.scale);
     *p.statusword = a.statusword.load(std::memory_order_relaxed);
     *p.phase = static_cast<int32_t>(phase);
     *p.enabled = enabled;
@@ -345,7 +347,7 @@ void work_loop(Module& m) {
           continue;
         }
       } else {
-        edges_seen = edges;  // an edge whose enable is gone again: nothing to do
+        edges_seen = edges;                  // an edge whose enable is gone again: nothing to do
         m.runner->service(monotonic_now());  // heartbeats, EMCY of drives that are not running
         drain_master_events(m);
         publish(m);
@@ -385,8 +387,9 @@ bool parse_nodes(const char* text, std::vector<uint8_t>* out) {
     pos = comma + 1;
   }
   if (out->empty() || out->size() > static_cast<std::size_t>(kMaxJoints)) {
-    rtapi_print_msg(RTAPI_MSG_ERR, "%s: nodes= must list 1..%d node ids, comma separated (got %s)\n",
-                    kName, kMaxJoints, text ? text : "nothing");
+    rtapi_print_msg(RTAPI_MSG_ERR,
+                    "%s: nodes= must list 1..%d node ids, comma separated (got %s)\n", kName,
+                    kMaxJoints, text ? text : "nothing");
     return false;
   }
   return true;
@@ -461,8 +464,9 @@ int load(Module& m) {
     return -EINVAL;
   }
   if (heartbeat_ms < 0 || heartbeat_ms > 10000 || max_missing < 0) {
-    rtapi_print_msg(RTAPI_MSG_ERR, "%s: heartbeat_ms=%d (0..10000) or max_missing=%d (>= 0) wrong\n",
-                    kName, heartbeat_ms, max_missing);
+    rtapi_print_msg(RTAPI_MSG_ERR,
+                    "%s: heartbeat_ms=%d (0..10000) or max_missing=%d (>= 0) wrong\n", kName,
+                    heartbeat_ms, max_missing);
     return -EINVAL;
   }
   std::optional<cio::EdsFile> eds_file;
