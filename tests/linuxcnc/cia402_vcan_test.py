@@ -17,6 +17,9 @@ statusword every cycle (2500 cycles). A helper raises autoshaper_cia402.enable, 
 autoshaper_cia402.ready, turns the sampler on and commands 10 then -5 units (joint 0), 3 then
 8 (joint 1), 1.5 s apart. Then autoshaper_cia402 is unloaded.
 
+Heartbeat 500 ms (lost after 1.5 s) and max_missing=250 (1 s): a drive starved longer than
+that by the emulated guest is stopped, rightly, and the phase is run once more, saying so.
+
 Checks, for each joint, per sampled cycle (no timing: without an RT kernel, in an emulated VM,
 cycles come late; none is lost):
 - every sample: enabled 1, fault 0, statusword operation enabled (0x6F bits = 0x27);
@@ -165,7 +168,8 @@ def show_logs(*paths):
 
 
 def guest(autoshaper):
-    follow(autoshaper)
+    if not follow(autoshaper, 0):
+        follow(autoshaper, 1)
     heartbeat_fault(autoshaper)
     wrong_period(autoshaper)
 
@@ -219,7 +223,7 @@ FOLLOW_NODES = (NODE, NODE + 1)
 GOALS = ((10.0, -5.0), (3.0, 8.0))
 
 
-def follow(autoshaper):
+def follow(autoshaper, attempt):
     work, env = work_dir()
     candump_log = os.path.join(work, "candump.log")
     va_logs = [os.path.join(work, f"va{node}.txt") for node in FOLLOW_NODES]
@@ -235,6 +239,7 @@ def follow(autoshaper):
         samples = os.path.join(work, "samples.txt")
         helper = os.path.join(work, "helper.sh")
         with open(helper, "w") as f:
+            # All in the helper, halsampler too: a helper that gives up ends the run.
             f.write(f"""halcmd sets enable 1
 n=0
 until halcmd getp autoshaper_cia402.ready | grep -q TRUE; do
@@ -242,12 +247,15 @@ until halcmd getp autoshaper_cia402.ready | grep -q TRUE; do
   sleep 0.1
 done
 halcmd setp sampler.0.enable 1
+halsampler -t -n {SAMPLES} {samples} &
 sleep 0.5
 halcmd sets goal0 {GOALS[0][0]}
 halcmd sets goal1 {GOALS[1][0]}
 sleep 1.5
 halcmd sets goal0 {GOALS[0][1]}
 halcmd sets goal1 {GOALS[1][1]}
+wait
+echo helper: done
 """)
         joints = ""
         for j in range(len(FOLLOW_NODES)):
@@ -268,7 +276,7 @@ net sw{j} autoshaper_cia402.{j}.statusword sampler.0.pin.{c + 4}
         nodes = ",".join(str(n) for n in FOLLOW_NODES)
         rc, out = run_halrun(work, f"""
 loadrt threads name1=servo-thread period1={PERIOD_NS}
-loadrt autoshaper_cia402 can=vcan0 nodes={nodes} period_ns={PERIOD_NS} max_missing=50 heartbeat_ms=200
+loadrt autoshaper_cia402 can=vcan0 nodes={nodes} period_ns={PERIOD_NS} max_missing=250 heartbeat_ms=500
 loadrt limit3 count={len(FOLLOW_NODES)}
 loadrt sampler depth={SAMPLES} cfg={"ffbbu" * len(FOLLOW_NODES)}
 addf autoshaper_cia402.update servo-thread
@@ -276,8 +284,7 @@ addf sampler.0 servo-thread
 setp sampler.0.enable 0
 net enable autoshaper_cia402.enable
 {joints}start
-loadusr /bin/sh {helper}
-loadusr -w halsampler -t -n {SAMPLES} {samples}
+loadusr -w /bin/sh {helper}
 show pin autoshaper_cia402
 show pin sampler
 unload autoshaper_cia402
@@ -286,10 +293,17 @@ loadusr -w sleep 0.5
         time.sleep(0.5)
         stop_all()
         logs = lambda: show_logs(*va_logs, candump_log)
-        if rc != 0:
+        # The guest is emulated and nothing in it is realtime: a drive starved for longer
+        # than its heartbeat timeout (1.5 s) is stopped, rightly. Once, that is retried.
+        starved = re.findall(r"autoshaper_cia402: (node \d+ \(axis \d\): (?:heartbeat lost|no "
+                             r"TPDO1 for \d+ cycles))", out)
+        if starved and attempt == 0:
+            print(f"retrying the follow phase once: the guest starved a drive ({starved[0]})")
+            return False
+        if rc != 0 or "helper: done" not in out:
             print(out)
             logs()
-            fail(f"halrun exited {rc}")
+            fail(f"halrun exited {rc}" + ("" if "helper: done" in out else ", the helper did not finish"))
         rows = []
         with open(samples) as f:
             for line in f:
@@ -311,6 +325,7 @@ loadusr -w sleep 0.5
             fail("; ".join(failures[:10]))
         print(f"ok: autoshaper_cia402 brought nodes {nodes} up, each followed its command every "
               "sampled cycle, and was left disabled and NMT stopped at unload")
+        return True
     finally:
         stop_all()
 
