@@ -54,7 +54,7 @@ double nearest_estimate(const DemoMove& m, double truth_hz) {
 // 11 asks for it within 3 moves: by move 4). Measured (simulated time, reproducible): moves 1-2
 // 99.9 %, moves 3-15 0.99-1.03 % with the 5.46 Hz mode shaped. Move 15's window has the
 // 13.84 Hz mode dominant (the 5.46 Hz one is shaped away); it is a new mode beside the shaped
-// one (it used to be refused as a 154 % change of it), and from move 16 both are shaped: 0.3 %.
+// one (it used to be refused as a 154 % change of it), and from move 16 both are shaped: 0.3-0.4 %.
 TEST(RealisticDemo, ServoAxisUnderFivePercentFromTheSecondMoveAfterTheFirstData) {
 #ifndef AUTOSHAPER_REAL_PLUGIN
   FAIL() << "the plugin is not part of this build";
@@ -108,7 +108,7 @@ TEST(RealisticDemo, EstimatesMatchTheClosedLoopTruthNotTheLockedModes) {
 // <= 5 % within 3 moves of the first data (moves 4..20), and the dominant mode's estimate within
 // 0.5 %. Measured (seeds 1-5): seeds 1, 2, 4, 5 accept move 1's window (0.5-1.0 % from move 2),
 // seed 3 refuses it as seed 7 does (1.0 % from move 3); every seed shapes both modes by move 7
-// (0.2-0.4 %).
+// (0.2-0.7 %).
 TEST(RealisticDemo, OtherNoiseSeedsUnderFivePercentWithinThreeMoves) {
 #ifndef AUTOSHAPER_REAL_PLUGIN
   FAIL() << "the plugin is not part of this build";
