@@ -201,7 +201,12 @@ void AxisTuner::on_sample(const Sample& s) {
                          std::max(config_.target_resolution, config_.swap.rest_tolerance);
   last_shaped_ = s.shaped;
   if (changed) {
-    if (window_open_ && s.time_ns - move_end_ns_ <= kMovePauseNs && window_cycles_ <= kMovePauseCycles) {
+    // (The stamps come from the host and may jump anywhere: compared without overflow.)
+    const bool soon_after_end =
+        s.time_ns >= move_end_ns_ &&
+        static_cast<std::uint64_t>(s.time_ns) - static_cast<std::uint64_t>(move_end_ns_) <=
+            static_cast<std::uint64_t>(kMovePauseNs);
+    if (window_open_ && soon_after_end && window_cycles_ <= kMovePauseCycles) {
       // The output stood still for a cycle or two and moves on: a target rounded to counts
       // in a slow start or end (a step of one count every few cycles), not a move's end.
       // The window opened for it is dropped and the move goes on.
