@@ -16,3 +16,7 @@ foreach(module identification can_io plugin)
     add_subdirectory(${module})
   endif()
 endforeach()
+
+# The TSC rate, for bench/linuxcnc/hal_bench.py (the HAL module's cost inside halrun).
+add_executable(bench_tsc_hz linuxcnc/tsc_hz.cpp)
+autoshaper_defaults(bench_tsc_hz)
