@@ -2,7 +2,8 @@
 // as a LinuxCNC 2.9 (uspace) realtime HAL driver, on can_io's Cia402Master.
 //
 //   loadrt autoshaper_cia402 can=can0 nodes=1,2,3 [period_ns=1000000] [heartbeat_ms=100]
-//          [max_missing=10] [eds=/abs/drive.eds]   (one line)
+//          [max_missing=10] [eds=/abs/drive.eds] [host_node=127 [host_heartbeat_ms=100]
+//          [host_timeout_ms=300]]   (one line)
 //   addf autoshaper_cia402.update servo-thread
 //   net enable  motion.motion-enabled => autoshaper_cia402.enable   (or an amp-enable-out)
 //   net x-cmd   joint.0.motor-pos-cmd => autoshaper_cia402.0.position-cmd
@@ -67,6 +68,12 @@ static int heartbeat_ms = 100;
 RTAPI_MP_INT(heartbeat_ms, "drives' heartbeat producer time (0x1017), ms; lost after 3 periods")
 static int max_missing = 10;
 RTAPI_MP_INT(max_missing, "consecutive cycles without a TPDO1 before the axis is stopped")
+static int host_node = 0;
+RTAPI_MP_INT(host_node, "node id of this host's own heartbeat, 1..127 (0: none); the drives watch it (0x1016)")
+static int host_heartbeat_ms = 100;
+RTAPI_MP_INT(host_heartbeat_ms, "period of the host's heartbeat, ms")
+static int host_timeout_ms = 300;
+RTAPI_MP_INT(host_timeout_ms, "the drives' consumer time for the host's heartbeat (0x1016:01), ms")
 static char* eds = nullptr;
 RTAPI_MP_STRING(eds, "EDS of the drives (all nodes): what it lacks is not configured")
 MODULE_DESCRIPTION("CiA 402 CSP drives over SocketCAN (autoshaper)");
@@ -472,9 +479,30 @@ int load(Module& m) {
   std::optional<cio::EdsFile> eds_file;
   if (eds && eds[0]) eds_file = cio::load_eds(eds);  // EdsError names the file and line
 
+  if (host_node < 0 || host_node > 127 || host_heartbeat_ms < 1 || host_heartbeat_ms > 65535 ||
+      host_timeout_ms < 1 || host_timeout_ms > 65535) {
+    rtapi_print_msg(RTAPI_MSG_ERR,
+                    "%s: host_node=%d (0..127), host_heartbeat_ms=%d or host_timeout_ms=%d "
+                    "(1..65535) wrong\n",
+                    kName, host_node, host_heartbeat_ms, host_timeout_ms);
+    return -EINVAL;
+  }
+  for (const uint8_t node : m.node_ids) {
+    if (host_node != 0 && node == host_node) {
+      rtapi_print_msg(RTAPI_MSG_ERR, "%s: host_node=%d is also a drive in nodes=%s\n", kName,
+                      host_node, nodes);
+      return -EINVAL;
+    }
+  }
+
   cio::Cia402MasterOptions o;
   o.cycle_period = nanoseconds(period_ns);
   o.max_missing_cycles = static_cast<unsigned>(max_missing);
+  // The host's heartbeat goes out from the cycle (the master's poll): when rtapi_app dies or
+  // the servo thread stops, the drives stop seeing it and react as their 0x6007 says.
+  o.host_node_id = static_cast<uint8_t>(host_node);
+  o.host_heartbeat_ms = static_cast<uint16_t>(host_heartbeat_ms);
+  o.host_heartbeat_timeout_ms = static_cast<uint16_t>(host_timeout_ms);
   std::string error;
   const auto axes = axis_configs(m, eds_file ? &*eds_file : nullptr);
   if (!cio::Cia402Master::validate(o, axes, &error)) {
