@@ -40,6 +40,12 @@ enabled is 0 and fault stays 1 while enable is high (the driver never re-enables
 though the drive is back); after the edge the drive is enabled again and fault is 0; the
 output says "heartbeat lost".
 
+Then host_node=127 (the driver's own heartbeat, 100 ms, watched by the drive with 1.5 s):
+the bus shows the drive's 0x1016:01 written (node 127, 1500 ms) and heartbeats 0x77F about every
+100 ms; rtapi_app stopped (SIGSTOP) for 3 s: a gap in those heartbeats, the drive's EMCY 0x8130
+(its own reaction to a host that is gone); rtapi_app resumed: fault 1, enabled 0, statusword
+fault.
+
 Last, period_ns=2 ms in the 4 ms thread: autoshaper_cia402.period-error, a message naming both
 periods, and enable brings nothing up (the drive got no SDO request).
 """
@@ -171,6 +177,7 @@ def guest(autoshaper):
     if not follow(autoshaper, 0):
         follow(autoshaper, 1)
     heartbeat_fault(autoshaper)
+    host_heartbeat(autoshaper)
     wrong_period(autoshaper)
 
 
@@ -508,6 +515,99 @@ show pin sampler
               "enable edge brings the drive up again")
     finally:
         stop_processes(va)
+
+
+HOST_NODE = 127
+HOST_TIMEOUT_MS = 1500  # the emulated guest stalls the servo thread for hundreds of ms at times
+
+
+def host_heartbeat(autoshaper):
+    """host_node=127: the driver's own heartbeat, watched by the drive. On the bus: the drive's
+    0x1016:01 written with node 127 and host_timeout_ms, heartbeats 0x77F (operational) from
+    the servo thread. rtapi_app stopped (SIGSTOP) for twice the timeout: the drive faults
+    (EMCY 0x8130, its own reaction); rtapi_app resumed: the driver latches fault and keeps the
+    joint disabled."""
+    work, env = work_dir()
+    va_log = os.path.join(work, "va.txt")
+    candump_log = os.path.join(work, "candump.log")
+    dump = subprocess.Popen(["candump", "-L", "vcan0"], stdout=open(candump_log, "w"))
+    va = start_virtual_axis(autoshaper, va_log)
+    try:
+        wait_for(va_log, r"^virtual axis on", 60, "virtual-axis")
+        helper = os.path.join(work, "helper.sh")
+        with open(helper, "w") as f:
+            f.write(f"""set -e
+wait_pin() {{  # PIN VALUE SECONDS
+  n=0
+  until [ "$(halcmd getp $1)" = $2 ]; do
+    n=$((n + 1)); [ $n -lt $(($3 * 10)) ] || {{ echo "helper: $1 not $2 within $3 s"; exit 1; }}
+    sleep 0.1
+  done
+}}
+halcmd sets enable 1
+wait_pin autoshaper_cia402.0.enabled TRUE 60
+sleep 1
+echo "helper: before the stop: fault $(halcmd getp autoshaper_cia402.0.fault)"
+kill -STOP $(pgrep -x rtapi_app)
+sleep {2 * HOST_TIMEOUT_MS / 1000}
+kill -CONT $(pgrep -x rtapi_app)
+wait_pin autoshaper_cia402.0.fault TRUE 30
+sleep 1
+echo "helper: after: enabled $(halcmd getp autoshaper_cia402.0.enabled) fault $(halcmd getp autoshaper_cia402.0.fault) statusword $(halcmd getp autoshaper_cia402.0.statusword)"
+echo helper: done
+""")
+        rc, out = run_halrun(work, f"""
+loadrt threads name1=servo-thread period1={PERIOD_NS}
+loadrt autoshaper_cia402 can=vcan0 nodes={NODE} period_ns={PERIOD_NS} max_missing=1000 heartbeat_ms=500 host_node={HOST_NODE} host_heartbeat_ms=100 host_timeout_ms={HOST_TIMEOUT_MS}
+addf autoshaper_cia402.update servo-thread
+setp autoshaper_cia402.0.scale {SCALE}
+net enable autoshaper_cia402.enable
+start
+loadusr -w /bin/sh {helper}
+""", env, 240)
+        time.sleep(0.3)
+        stop_processes(va, dump)
+        failures = []
+        if rc != 0 or "helper: done" not in out:
+            failures.append(f"halrun exited {rc}" + ("" if "helper: done" in out else
+                                                    ", the helper did not finish"))
+        if "helper: before the stop: fault FALSE" not in out:
+            failures.append("the joint was faulted before rtapi_app was stopped")
+        after = re.search(r"helper: after: enabled (\S+) fault (\S+) statusword (\S+)", out)
+        if not after or after.group(1) != "FALSE" or after.group(2) != "TRUE" or \
+                int(after.group(3), 0) & 0x4F != 0x08:
+            failures.append(f"after rtapi_app resumed: {after.group(0) if after else 'no report'}, "
+                            "expected enabled FALSE, fault TRUE, statusword fault (0x08)")
+        frames = []
+        with open(candump_log) as f:
+            for line in f:
+                m = re.match(r"\((\d+\.\d+)\)\s+\S+\s+([0-9A-F]{3})#([0-9A-F]*)", line)
+                if m:
+                    frames.append((float(m.group(1)), int(m.group(2), 16), m.group(3).upper()))
+        value = (HOST_NODE << 16) | HOST_TIMEOUT_MS
+        write = "23161001" + value.to_bytes(4, "little").hex().upper()
+        if not any(c == 0x600 + NODE and d == write for _, c, d in frames):
+            failures.append(f"no SDO write of 0x1016:01 = 0x{value:08X} to node {NODE} ({write})")
+        beats = [t for t, c, d in frames if c == 0x700 + HOST_NODE and d == "05"]
+        gaps = sorted(b - a for a, b in zip(beats, beats[1:]))
+        emcy = [t for t, c, d in frames if c == 0x80 + NODE and d.startswith("3081")]
+        print(f"measured: {len(beats)} host heartbeats 0x{0x700 + HOST_NODE:03X}, median gap "
+              f"{gaps[len(gaps) // 2] * 1e3 if gaps else float('nan'):.0f} ms, longest "
+              f"{gaps[-1] * 1e3 if gaps else float('nan'):.0f} ms; drive EMCY 0x8130: {len(emcy)}")
+        if len(beats) < 10 or not (0.05 <= gaps[len(gaps) // 2] <= 0.2):
+            failures.append(f"{len(beats)} host heartbeats, not one every ~100 ms")
+        elif gaps[-1] < HOST_TIMEOUT_MS / 1000:
+            failures.append("no gap in the host's heartbeat while rtapi_app was stopped")
+        if not emcy:
+            failures.append("the drive sent no EMCY 0x8130 (heartbeat consumer timeout)")
+        if failures:
+            print(out)
+            show_logs(va_log, candump_log)
+            fail("host heartbeat: " + "; ".join(failures))
+        print(f"ok: host_node={HOST_NODE}: the drive watches the driver's heartbeat and faults "
+              "when rtapi_app stops; the driver latches the fault")
+    finally:
+        stop_processes(va, dump)
 
 
 if __name__ == "__main__":
