@@ -12,6 +12,7 @@ std::string_view to_string(TimeBase base) {
     case TimeBase::receive: return "receive";
     case TimeBase::sync: return "sync";
     case TimeBase::sync_grid: return "sync-grid";
+    case TimeBase::pdo_grid: return "pdo-grid";
   }
   return "?";
 }
@@ -20,6 +21,7 @@ std::optional<TimeBase> time_base_from_string(std::string_view text) {
   if (text == "receive") return TimeBase::receive;
   if (text == "sync") return TimeBase::sync;
   if (text == "sync-grid" || text == "sync_grid") return TimeBase::sync_grid;
+  if (text == "pdo-grid" || text == "pdo_grid") return TimeBase::pdo_grid;
   return std::nullopt;
 }
 
@@ -31,6 +33,8 @@ bool SyncTimelineOptions::is_valid(std::string* error) const {
   if (!std::isfinite(sample_offset_s) || std::abs(sample_offset_s) > 1.0)
     return fail(fmt::format("sample offset must be finite and within ±1 s, got {}", sample_offset_s));
   if (grid_init_syncs < 8) return fail("grid_init_syncs must be >= 8");
+  if (!(period_hint_s >= 0.0) || !std::isfinite(period_hint_s))
+    return fail(fmt::format("period_hint_s must be finite and >= 0, got {}", period_hint_s));
   if (!(grid_phase_gain > 0.0 && grid_phase_gain < 1.0))
     return fail(fmt::format("grid_phase_gain must be in (0, 1), got {}", grid_phase_gain));
   if (!(grid_period_gain >= 0.0 && grid_period_gain < grid_phase_gain))
@@ -61,15 +65,26 @@ void SyncTimeline::on_sync(double time_s, std::optional<std::uint8_t> counter) {
       // The same value twice (a repeated frame) is counted by order, not as a whole wrap.
       if (d < 0) d += std::max<int>(max_counter_, *last_counter_);
       if (d > 0) steps = static_cast<std::uint64_t>(d);
-    } else if (locked_) {
+    } else if (!locked_ && options_.period_hint_s > 0.0) {
+      // The caller knows the period (the median interval) and that the timestamps scatter
+      // well under it: a gap is counted in periods from the first frames on.
+      const double ahead = gap / options_.period_hint_s;
+      if (ahead > 1.5) steps = static_cast<std::uint64_t>(std::llround(ahead));
+      if (stats_.period_s > 0.0)
+        scatter_s_ += 0.05 * (std::abs(gap / static_cast<double>(steps) - stats_.period_s) - scatter_s_);
+    } else if (stats_.period_s > 0.0) {
       // Without a counter, SYNCs are counted by their order, and a gap counts as missing SYNCs
-      // only where it is clear beyond the timestamps' scatter about the grid: a batch as long
-      // as a period or longer makes a single missing SYNC indistinguishable from a late batch.
-      const double ahead = (rel - phase_s_) / stats_.period_s;
-      if (ahead > 2.0 + 4.0 * scatter_s_ / stats_.period_s)
-        steps = static_cast<std::uint64_t>(std::llround(ahead));
-    } else if (stats_.period_s > 0.0 && gap > 2.5 * stats_.period_s) {
-      steps = static_cast<std::uint64_t>(std::llround(gap / stats_.period_s));  // a clear stall
+      // only where it is clear beyond the timestamps' scatter (about the grid once locked, of
+      // the gaps before): a batch as long as a period or longer makes a single missing SYNC
+      // indistinguishable from a late batch. With a scatter well under a period (jitter, not
+      // batches), 1.5 periods is clear.
+      const double period = stats_.period_s;
+      const double ahead = locked_ ? (rel - phase_s_) / period : gap / period;
+      const double clear = 4.0 * scatter_s_ / period;
+      const double limit = clear < 0.25 ? 1.5 : locked_ ? 2.0 + clear : 2.5;
+      if (ahead > limit) steps = static_cast<std::uint64_t>(std::llround(ahead));
+      // Before the lock the scatter is learnt from the gaps (from a conservative start).
+      if (!locked_) scatter_s_ += 0.05 * (std::abs(gap / static_cast<double>(steps) - period) - scatter_s_);
     }
     stats_.missing_syncs += steps - 1;
     latest_ += steps;
@@ -104,13 +119,16 @@ void SyncTimeline::record(std::uint64_t previous, double t) {
     const double n = static_cast<double>(init_count_);
     const double var = s_kk_ - s_k_ * s_k_ / n;
     if (var > 0.0) stats_.period_s = std::max((s_kt_ - s_k_ * s_t_ / n) / var, 0.0);
+    if (init_count_ == 2) scatter_s_ = 0.25 * stats_.period_s;  // conservative until learnt
     phase_s_ = t;
     if (init_count_ >= options_.grid_init_syncs) {
       if (stats_.period_s > 0.0) {
         // The line's value at the latest SYNC.
         const double intercept = (s_t_ - stats_.period_s * s_k_) / n;
         phase_s_ = init_first_t_ + intercept + stats_.period_s * x;
-        scatter_s_ = 0.25 * stats_.period_s;  // conservative until the scatter is learnt
+        // The gaps' scatter (about 4/3 of the timestamps' own for uniform jitter): an upper
+        // bound of the scatter about the grid, which the loop learns from here on.
+        scatter_s_ = std::min(scatter_s_, 0.25 * stats_.period_s);
         locked_ = true;
       } else {
         init_count_ = 0;  // no progress of time: start again
@@ -135,7 +153,9 @@ void SyncTimeline::record(std::uint64_t previous, double t) {
       stats_.period_s += options_.grid_period_gain * e / steps;
     }
   }
-  const bool grid = options_.time_base == TimeBase::sync_grid && locked_;
+  const bool grid =
+      (options_.time_base == TimeBase::sync_grid || options_.time_base == TimeBase::pdo_grid) &&
+      locked_;
   times_[k % kHistory] = origin_s_ + ((grid ? phase_s_ : t) + options_.sample_offset_s);
 }
 

@@ -10,9 +10,10 @@ namespace autoshaper::can_io {
 namespace {
 
 TEST(TimeBase, NamesRoundTrip) {
-  for (TimeBase b : {TimeBase::receive, TimeBase::sync, TimeBase::sync_grid})
+  for (TimeBase b : {TimeBase::receive, TimeBase::sync, TimeBase::sync_grid, TimeBase::pdo_grid})
     EXPECT_EQ(time_base_from_string(to_string(b)), b);
   EXPECT_EQ(time_base_from_string("sync_grid"), TimeBase::sync_grid);
+  EXPECT_EQ(time_base_from_string("pdo_grid"), TimeBase::pdo_grid);
   EXPECT_FALSE(time_base_from_string("grid"));
 }
 
@@ -182,6 +183,50 @@ TEST(SyncTimeline, TheGridRestartsAfterAStallAndStaysMonotonic) {
   }
   EXPECT_EQ(timeline.stats().missing_syncs, 200u);
   EXPECT_NEAR(*timeline.time_of(timeline.latest_index()), 0.0003 + 0.001 * 2999 + 0.2, 2e-3);
+}
+
+// pdo_grid: a PDO sampled every 1 ms (an unlogged SYNC) and received 60-200 µs later, with 1 %
+// of its frames lost. Each frame is the timeline's tick; on the grid the samples' times are off
+// by a constant (the mean latency) and little else, where the receive times scatter by 40 µs;
+// each lost frame is counted (a 2-period gap is clear against that jitter), so the grid keeps
+// its phase instead of restarting.
+TEST(SyncTimeline, APeriodicPdoWithoutSyncRebuildsItsOwnGrid) {
+  SyncTimelineOptions o;
+  o.time_base = TimeBase::pdo_grid;
+  SyncTimeline timeline(o);
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> latency(60e-6, 200e-6);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::vector<double> err_grid, err_raw;
+  std::uint64_t lost = 0;
+  for (int k = 0; k < 20000; ++k) {
+    const double sampled = 1765600000.0 + 1e-3 * (1.0 - 30e-6) * k;  // the drive's clock, 30 ppm slow
+    const double received = sampled + latency(rng);
+    if (k > 0 && u(rng) < 0.01) {
+      ++lost;
+      continue;
+    }
+    timeline.on_sync(received);
+    if (k >= 2000) {
+      err_grid.push_back(*timeline.time_of(timeline.latest_index()) - sampled);
+      err_raw.push_back(received - sampled);
+    }
+  }
+  auto spread = [](const std::vector<double>& e) {
+    double mean = 0.0, s2 = 0.0;
+    for (const double x : e) mean += x;
+    mean /= static_cast<double>(e.size());
+    for (const double x : e) s2 += (x - mean) * (x - mean);
+    return std::pair{mean, std::sqrt(s2 / static_cast<double>(e.size()))};
+  };
+  const auto [grid_mean, grid_std] = spread(err_grid);
+  const auto [raw_mean, raw_std] = spread(err_raw);
+  EXPECT_NEAR(raw_std, 40e-6, 3e-6);
+  EXPECT_LT(grid_std, 5e-6);
+  EXPECT_NEAR(grid_mean, 130e-6, 10e-6);  // the mean latency: a constant, which moves no mode
+  EXPECT_EQ(timeline.stats().missing_syncs, lost - 0);
+  EXPECT_EQ(timeline.stats().resyncs, 0u);
+  EXPECT_NEAR(timeline.period_s(), 1e-3 * (1.0 - 30e-6), 1e-9);
 }
 
 }  // namespace

@@ -91,6 +91,7 @@ struct Capture {
   double batch_phase_s = 0.37e-3;  // where the adapter's batches end relative to the SYNCs
   std::vector<std::string> interfaces = {"can0"};
   unsigned seed = 3;
+  bool sync = true;  // false: the SYNC frames are left out of the log (a filtering logger)
 };
 
 void write_candump(const fs::path& path, const std::vector<Sample>& samples, double cpu, int node = 1,
@@ -107,7 +108,7 @@ void write_candump(const fs::path& path, const std::vector<Sample>& samples, dou
     const auto pos = static_cast<std::int32_t>(std::lround(s.measured * cpu));
     const double reply = latency(rng);
     for (const std::string& iface : c.interfaces) {
-      out << fmt::format("({:.6f}) {} 080#\n", stamp(t0 + s.t), iface);
+      if (c.sync) out << fmt::format("({:.6f}) {} 080#\n", stamp(t0 + s.t), iface);
       out << fmt::format("({:.6f}) {} {:03X}#0F00{}\n", stamp(t0 + s.t + 50e-6), iface, 0x200 + node, le32(target));
       if (!s.dropped)
         out << fmt::format("({:.6f}) {} {:03X}#3700{}\n", stamp(t0 + s.t + reply), iface, 0x180 + node, le32(pos));
@@ -373,6 +374,64 @@ TEST_F(IdentifyCommand, BatchedTimestampsAreRebuiltFromTheSyncGrid) {
   identify_json(log, "--time-base receive", 3);
 }
 
+// The jittered log of JitteredRepliesAreSampledAtTheirSyncTime without its SYNC frames: the
+// TPDO still comes once a millisecond, so its own sequence rebuilds the grid.
+TEST_F(IdentifyCommand, WithoutSyncAPeriodicSignalIsPutOnAGridOfItsOwn) {
+  const Machine m = lively_machine();
+  const fs::path log = dir_ / "no-sync.log";
+  Capture c;
+  c.latency_lo_s = 60e-6;
+  c.latency_hi_s = 200e-6;
+  c.sync = false;
+  write_candump(log, simulate(m), m.counts_per_unit, 1, c);
+  const auto j = identify_json(log, "", 0);
+  ASSERT_GE(j["modes"].size(), 1u);
+  EXPECT_NEAR(j["modes"][0]["frequency_hz"].get<double>(), m.frequency_hz, 0.002 * m.frequency_hz);
+  EXPECT_NEAR(j["modes"][0]["damping_ratio"].get<double>(), m.damping, 0.1 * m.damping);
+  EXPECT_EQ(j["time_base"]["mode"], "pdo-grid");
+  EXPECT_NEAR(j["time_base"]["pdo_period_s"].get<double>(), 1e-3, 1e-7);
+  // Uniform 60-200 µs: σ 40 µs, which the grid took out (its phase follows the mean).
+  EXPECT_NEAR(j["time_base"]["receive_minus_grid_std_s"].get<double>(), 40e-6, 8e-6);
+  EXPECT_LT(std::abs(j["time_base"]["receive_minus_grid_mean_s"].get<double>()), 10e-6);
+  EXPECT_EQ(j["time_base"]["missing_pdos"], 0);
+  // On the receive times the same log is refused, as with SYNC.
+  const auto receive = identify_json(log, "--time-base receive", 3);
+  EXPECT_TRUE(receive["modes"].empty());
+  // Asked for explicitly, the same.
+  EXPECT_EQ(identify_json(log, "--time-base pdo-grid", 0)["time_base"]["mode"], "pdo-grid");
+  // 10 % of the frames lost: still periodic; each gap is counted in periods from the start.
+  const fs::path lossy = dir_ / "lossy.log";
+  const fs::path irregular = dir_ / "irregular.log";
+  {
+    std::ifstream in(log);
+    std::ofstream out_lossy(lossy), out_irregular(irregular);
+    std::mt19937 rng(5);
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    std::string line;
+    while (std::getline(in, line)) {
+      if (line.find(" 181#") == std::string::npos) {
+        out_lossy << line << '\n';
+        out_irregular << line << '\n';
+        continue;
+      }
+      if (u(rng) < 0.9) out_lossy << line << '\n';
+      // Sent at any instant of the 1 ms (a TPDO on change, an event timer on another clock).
+      const double t = std::stod(line.substr(1)) + 0.9e-3 * u(rng);
+      out_irregular << fmt::format("({:.6f})", t) << line.substr(line.find(')') + 1) << '\n';
+    }
+  }
+  const auto l = identify_json(lossy, "", 0);
+  EXPECT_EQ(l["time_base"]["mode"], "pdo-grid");
+  EXPECT_NEAR(l["time_base"]["pdo_period_s"].get<double>(), 1e-3, 1e-7);
+  EXPECT_EQ(l["time_base"]["grid_restarts"], 0);
+  ASSERT_GE(l["modes"].size(), 1u);
+  EXPECT_NEAR(l["modes"][0]["frequency_hz"].get<double>(), m.frequency_hz, 0.002 * m.frequency_hz);
+  // Where the signal is not periodic, receive times, and why.
+  const auto r = identify_json(irregular, "", 3);
+  EXPECT_EQ(r["time_base"]["mode"], "receive");
+  EXPECT_NE(r["time_base"]["why"].get<std::string>().find("not periodic"), std::string::npos) << r["time_base"];
+}
+
 TEST_F(IdentifyCommand, ALogOfTwoBusesNeedsTheInterface) {
   const Machine m;
   const fs::path log = dir_ / "two-buses.log";
@@ -406,7 +465,7 @@ TEST_F(IdentifyCommand, BadTimeBaseFlagsAreNamed) {
   write_candump(log, simulate(m), m.counts_per_unit);
   CommandRun r = run_command(fmt::format("identify {} --time-base grid", log.string()));
   EXPECT_EQ(r.exit_code, 2);
-  EXPECT_NE(r.err.find("--time-base must be auto, receive, sync or sync-grid, got 'grid'"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("--time-base must be auto, receive, sync, sync-grid or pdo-grid, got 'grid'"), std::string::npos) << r.err;
   r = run_command(fmt::format("identify {} --sample-offset-s 5", log.string()));
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("--sample-offset-s must be within"), std::string::npos) << r.err;

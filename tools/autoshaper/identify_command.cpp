@@ -48,7 +48,7 @@ struct IdentifyOptions {
   bool json = false;
   std::string plot;
   std::string interface;           // empty: the one the node is on
-  std::string time_base = "auto";  // auto | receive | sync | sync-grid
+  std::string time_base = "auto";  // auto | receive | sync | sync-grid | pdo-grid
   double sample_offset_s = 0.0;
 };
 
@@ -105,6 +105,24 @@ struct LogSurvey {
   bool signal_follows_sync() const {
     return syncs >= 10 && static_cast<double>(signal_frames) <= 1.3 * static_cast<double>(syncs);
   }
+  // The signal's receive intervals (first records), to tell a periodic PDO without SYNC.
+  std::vector<double> signal_gaps_s;
+  double last_signal_s = 0.0;
+  // Periodic: at least 100 intervals, 95 % of them within 0.3 periods of a whole number of
+  // periods (a lost frame is two), the period their median. 0 when not periodic.
+  double signal_period_s() const {
+    if (signal_gaps_s.size() < 100) return 0.0;
+    std::vector<double> g = signal_gaps_s;
+    std::nth_element(g.begin(), g.begin() + static_cast<std::ptrdiff_t>(g.size() / 2), g.end());
+    const double period = g[g.size() / 2];
+    if (!(period > 0.0)) return 0.0;
+    std::size_t regular = 0;
+    for (const double d : signal_gaps_s) {
+      const double n = d / period;
+      if (n > 0.5 && std::abs(n - std::round(n)) < 0.3) ++regular;
+    }
+    return static_cast<double>(regular) >= 0.95 * static_cast<double>(signal_gaps_s.size()) ? period : 0.0;
+  }
 };
 
 bool is_sync_frame(const can_io::CanFrame& f) {
@@ -118,6 +136,14 @@ struct TimeBaseState {
   bool batched = false;
   std::optional<can_io::SyncTimeline> timeline;
   std::optional<can_io::SynchronousStream> stream;
+  // pdo_grid: receive time − grid time of the signal's frames (the reply jitter it removed).
+  struct {
+    std::uint64_t n = 0;
+    double sum = 0.0, sum2 = 0.0;
+    void add(double d) { ++n, sum += d, sum2 += d * d; }
+    double mean() const { return n ? sum / static_cast<double>(n) : 0.0; }
+    double std() const { return n ? std::sqrt(std::max(sum2 / static_cast<double>(n) - mean() * mean(), 0.0)) : 0.0; }
+  } grid_scatter;
 };
 
 void read_candump(std::istream& in, const IdentifyOptions& o, const SignalSpec& signal,
@@ -151,7 +177,11 @@ void read_candump(std::istream& in, const IdentifyOptions& o, const SignalSpec& 
         if (ns % 1'000'000 == 0) ++survey.on_ms;
         last_ns = ns;
         if (is_sync_frame(f)) ++survey.syncs;
-        if (!f.extended && f.id == signal.cob_id) ++survey.signal_frames;
+        if (!f.extended && f.id == signal.cob_id && !f.remote && !f.error && !f.fd) {
+          const double t = static_cast<double>(ns) * 1e-9;
+          if (survey.signal_frames++ > 0) survey.signal_gaps_s.push_back(t - survey.last_signal_s);
+          survey.last_signal_s = t;
+        }
       }
       head.push_back(rec);
     }
@@ -190,9 +220,13 @@ void read_candump(std::istream& in, const IdentifyOptions& o, const SignalSpec& 
   // The time base.
   tb.batched = survey.batched();
   if (o.time_base == "auto") {
-    if (!survey.signal_follows_sync()) {
+    if (survey.syncs < 10 && !tb.batched && survey.signal_period_s() > 0.0) {
+      tb.base = can_io::TimeBase::pdo_grid;
+      tb.why = fmt::format("no SYNC in the log, the signal comes every {:.4g} ms: a grid rebuilt from its own sequence",
+                           1e3 * survey.signal_period_s());
+    } else if (!survey.signal_follows_sync()) {
       tb.base = can_io::TimeBase::receive;
-      tb.why = survey.syncs < 10 ? "no SYNC on the bus: receive times"
+      tb.why = survey.syncs < 10 ? "no SYNC on the bus and the signal is not periodic: receive times"
                                  : "the signal is not synchronous (more frames than SYNCs): receive times";
     } else if (tb.batched) {
       tb.base = can_io::TimeBase::sync_grid;
@@ -204,16 +238,20 @@ void read_candump(std::istream& in, const IdentifyOptions& o, const SignalSpec& 
   } else {
     tb.base = *can_io::time_base_from_string(o.time_base);
     tb.why = "as asked (--time-base)";
-    if (tb.base != can_io::TimeBase::receive && survey.syncs == 0 && !head.empty()) {
+    if (tb.base != can_io::TimeBase::receive && tb.base != can_io::TimeBase::pdo_grid && survey.syncs == 0 &&
+        !head.empty()) {
       throw UsageError(fmt::format("--time-base {}: no SYNC (0x080) frames in the first {} records of '{}'",
                                    o.time_base, head.size(), o.file));
     }
   }
-  const bool synced = tb.base != can_io::TimeBase::receive;
-  if (synced) {
+  // pdo_grid: the signal's frames are the timeline's ticks; targets keep their receive times.
+  const bool pdo_grid = tb.base == can_io::TimeBase::pdo_grid;
+  const bool synced = tb.base != can_io::TimeBase::receive && !pdo_grid;
+  if (synced || pdo_grid) {
     can_io::SyncTimelineOptions so;
     so.time_base = tb.base;
     so.sample_offset_s = o.sample_offset_s;
+    if (pdo_grid) so.period_hint_s = survey.signal_period_s();
     tb.timeline.emplace(so);
     tb.stream.emplace(*tb.timeline);
   }
@@ -283,6 +321,13 @@ void read_candump(std::istream& in, const IdentifyOptions& o, const SignalSpec& 
     } else if (f.id == signal.cob_id) {
       if (bad_length(signal.offset + signal.size())) return;
       const double value = extract(f, signal) * scale;
+      if (pdo_grid) {
+        tb.timeline->on_sync(t);
+        const double ts = *tb.timeline->time_of(tb.timeline->latest_index());
+        tb.grid_scatter.add(t - ts);
+        push_measured(ts, value);
+        return;
+      }
       if (!synced) {
         push_measured(t, value);
         return;
@@ -326,7 +371,15 @@ void read_csv(std::istream& in, const IdentifyOptions& o, id::StreamingIdentifie
 
 nlohmann::json time_base_json(const TimeBaseState& tb) {
   nlohmann::json j = {{"mode", std::string(can_io::to_string(tb.base))}, {"why", tb.why}, {"batched_timestamps", tb.batched}};
-  if (tb.timeline) {
+  if (tb.timeline && tb.base == can_io::TimeBase::pdo_grid) {
+    const auto& ts = tb.timeline->stats();
+    j["pdo_period_s"] = ts.period_s;
+    j["pdo_frames"] = ts.syncs;
+    j["missing_pdos"] = ts.missing_syncs;
+    j["grid_restarts"] = ts.resyncs;
+    j["receive_minus_grid_mean_s"] = tb.grid_scatter.mean();
+    j["receive_minus_grid_std_s"] = tb.grid_scatter.std();
+  } else if (tb.timeline) {
     const auto& ts = tb.timeline->stats();
     const auto& ss = tb.stream->stats();
     j["sync_period_s"] = ts.period_s;
@@ -353,7 +406,13 @@ nlohmann::json noise_json(const id::ArNoise& noise, double innovation_std) {
 
 std::string time_base_text(const TimeBaseState& tb) {
   std::string s = fmt::format("{} ({})", can_io::to_string(tb.base), tb.why);
-  if (tb.timeline) {
+  if (tb.timeline && tb.base == can_io::TimeBase::pdo_grid) {
+    const auto& ts = tb.timeline->stats();
+    s += fmt::format("; period {:.4g} ms, receive times {:.0f} ± {:.0f} µs off the grid", 1e3 * ts.period_s,
+                     1e6 * tb.grid_scatter.mean(), 1e6 * tb.grid_scatter.std());
+    if (ts.missing_syncs) s += fmt::format(", {} frames missing", ts.missing_syncs);
+    if (ts.resyncs) s += fmt::format(", grid restarted {} times", ts.resyncs);
+  } else if (tb.timeline) {
     const auto& ts = tb.timeline->stats();
     const auto& ss = tb.stream->stats();
     s += fmt::format("; SYNC period {:.4g} ms, replies {:.0f} µs after SYNC on average", 1e3 * ts.period_s,
@@ -425,7 +484,7 @@ int run_identify(const IdentifyOptions& o, const CLI::App& cmd) {
   }
   const SignalSpec signal = parse_signal(o.signal, o.node);
   if (o.time_base != "auto" && !can_io::time_base_from_string(o.time_base)) {
-    throw UsageError(fmt::format("--time-base must be auto, receive, sync or sync-grid, got '{}'", o.time_base));
+    throw UsageError(fmt::format("--time-base must be auto, receive, sync, sync-grid or pdo-grid, got '{}'", o.time_base));
   }
   if (!(std::isfinite(o.sample_offset_s) && std::abs(o.sample_offset_s) <= 1.0)) {
     throw UsageError(fmt::format("--sample-offset-s must be within ±1 s, got {}", o.sample_offset_s));
@@ -661,7 +720,9 @@ void add_identify_command(CLI::App& app, Runner& run) {
                   "The bus to read in a log of several (candump -L any); default: the one the node is on");
   cmd->add_option("--time-base", o->time_base,
                   "Sample times: auto (SYNC times when the signal is synchronous, the rebuilt SYNC grid "
-                  "when timestamps are batched, else receive times), receive, sync or sync-grid")
+                  "when timestamps are batched, a grid rebuilt from the signal's own frames when the log "
+                  "has no SYNC but the signal is periodic, else receive times), receive, sync, sync-grid "
+                  "or pdo-grid")
       ->capture_default_str();
   cmd->add_option("--sample-offset-s", o->sample_offset_s,
                   "Added to each SYNC time: the drive's latching delay after SYNC (moves no mode)")

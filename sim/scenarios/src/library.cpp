@@ -65,6 +65,13 @@ const std::vector<Entry>& entries() {
           s.bus.tpdo_latency_min_s = 60e-6;
           s.bus.tpdo_latency_max_s = 200e-6;
         });
+    add("tpdo-jitter-no-sync",
+        "the TPDO jitter of tpdo-jitter in a capture without the SYNC frames (a logger that filters on the node's PDOs)",
+        [](Scenario& s) {
+          s.bus.tpdo_latency_min_s = 60e-6;
+          s.bus.tpdo_latency_max_s = 200e-6;
+          s.bus.capture_sync = false;
+        });
     add("host-batching-1ms",
         "the baseline captured by an adapter that timestamps on the host in 1 ms batches",
         [](Scenario& s) { s.bus.host_batch_s = 1e-3; });

@@ -499,7 +499,7 @@ GenerationStats write_candump(const Scenario& scenario, std::ostream& out) {
   can_io::CandumpRecord rec;
   rec.precision = can_io::TimestampPrecision::microseconds;
   GenerationStats stats = generate(scenario, [&](const CapturedFrame& f) {
-    if (f.lost) return;
+    if (f.lost || (f.kind == FrameKind::sync && !scenario.bus.capture_sync)) return;
     rec.timestamp = std::chrono::nanoseconds(f.logged_ns);
     rec.interface.assign(f.interface);
     rec.frame = can_io::CanFrame{};

@@ -16,7 +16,15 @@
 //    timestamps); TimeBase::sync_grid rebuilds a uniform grid from the SYNC sequence and
 //    period (host-side batched timestamps), by a slow phase-locked loop initialized by a
 //    least-squares line through the first SYNCs: the batching delay becomes a constant offset,
-//    which moves no frequency or damping ratio.
+//    which moves no frequency or damping ratio;
+//  - TimeBase::pdo_grid is for a log without SYNC frames (a logger that filters on the node's
+//    PDOs) whose PDO still comes once per period (synchronous to an unlogged SYNC, or an event
+//    timer on the drive's clock): each PDO frame is given to SyncTimeline::on_sync as if it
+//    were the SYNC, and its sample is placed on the grid that loop rebuilds. The reply jitter
+//    (60-200 µs) becomes a constant offset, the mean latency, as with batches.
+// Once the grid is locked and its scatter is well under a period, a gap of 1.5 periods or
+// more counts as missing SYNCs (or PDOs), by rounding; with a scatter near a period (batches)
+// only a gap clearly beyond it does.
 // Sans-IO and allocation-free after construction: feed it frames in log order.
 #pragma once
 
@@ -33,10 +41,11 @@ enum class TimeBase {
   receive,    // the frames' receive times (no SYNC, or asked for)
   sync,       // the triggering SYNC's timestamp
   sync_grid,  // the triggering SYNC's place on a grid rebuilt from the SYNC sequence
+  pdo_grid,   // no SYNC in the log: a grid rebuilt from the PDO's own sequence (on_sync per PDO)
 };
 
 std::string_view to_string(TimeBase base);
-// "receive", "sync", "sync-grid" (also "sync_grid"); nothing for anything else.
+// "receive", "sync", "sync-grid", "pdo-grid" (also with '_'); nothing for anything else.
 std::optional<TimeBase> time_base_from_string(std::string_view text);
 
 struct SyncTimelineOptions {
@@ -56,6 +65,10 @@ struct SyncTimelineOptions {
   double grid_resync_s = 0.0;
   // sync_grid: the timestamp batch of the adapter, if known: a floor of the restart limit.
   double batch_s = 0.0;
+  // The period, when the caller measured it and the timestamps scatter well under it (0: not
+  // known): until the grid locks, gaps are counted in whole periods of it, so lost frames
+  // among the first ones do not bend the least-squares line.
+  double period_hint_s = 0.0;
 
   bool is_valid(std::string* error = nullptr) const;
 };

@@ -87,6 +87,9 @@ struct BusTiming {
   double host_batch_s = 0.0;              // > 0: receive stamps rounded up to multiples of this
   double capture_loss_probability = 0.0;  // each frame missing from the log, in [0, 0.5]
   int sync_counter_overflow = 0;          // 0: SYNC without data; 2..240: a counter byte 1..N
+  // false: the capture leaves the SYNC frames out (a logger filtering on the nodes' PDOs, an
+  // adapter that hides them); the drives still sample at each SYNC.
+  bool capture_sync = true;
   std::int64_t epoch_s = 1765000000;      // Unix time of the first SYNC (log timestamps)
 };
 
