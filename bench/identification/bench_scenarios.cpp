@@ -101,7 +101,27 @@ struct Match {
   double damping = 0.0, frequency_std_hz = 0.0, damping_std = 0.0;
   bool reported_band = false;  // the estimate says the mode moves (band_hz in the JSON)
   bool design_covers = false;  // its frequency ± 3σ holds the truth's whole band
+  // A mode that moves with position, reported as a law: this match is the whole band, judged
+  // only for the band note; its windows' estimates (at_position) carry the errors and z-scores.
+  bool band_only = false;
+  bool at_position = false;
+  double position = 0.0;  // of a window's estimate (at_position)
 };
+
+// The truth's law at a position: linear between its points, held beyond them.
+std::pair<double, double> truth_at(const sc::ModeTruth& t, double position_mm) {
+  const auto& law = t.position_law;
+  if (position_mm <= law.front().position_m * 1e3) return {law.front().frequency_hz, law.front().damping_ratio};
+  for (std::size_t i = 1; i < law.size(); ++i) {
+    const double x0 = law[i - 1].position_m * 1e3, x1 = law[i].position_m * 1e3;
+    if (position_mm <= x1) {
+      const double a = x1 > x0 ? (position_mm - x0) / (x1 - x0) : 1.0;
+      return {law[i - 1].frequency_hz + a * (law[i].frequency_hz - law[i - 1].frequency_hz),
+              law[i - 1].damping_ratio + a * (law[i].damping_ratio - law[i - 1].damping_ratio)};
+    }
+  }
+  return {law.back().frequency_hz, law.back().damping_ratio};
+}
 
 struct Run {
   int exit_code = 0;
@@ -225,6 +245,36 @@ Run judge(const Command& c, const sc::NodeTruth& truth, const std::string& stder
     m.damping_std = zs;
     m.reported_band = e.contains("band_hz");
     m.design_covers = f - 3 * fs_ <= t.frequency_min_hz && f + 3 * fs_ >= t.frequency_max_hz;
+    // A law over positions: each window's estimate against the truth where it was taken.
+    if (t.position_law.size() >= 2 && e.value("position_dependent", false) &&
+        j.contains("window_estimates")) {
+      m.band_only = true;
+      for (const auto& w : j["window_estimates"]) {
+        const double x = w.value("rest_position", 0.0);
+        const auto [fx, zx] = truth_at(t, x);
+        for (const auto& we : w["modes"]) {
+          const double wf = we.value("frequency_hz", 0.0), wfs = we.value("frequency_std_hz", 0.0);
+          const double wz = we.value("damping_ratio", 0.0), wzs = we.value("damping_ratio_std", 0.0);
+          if (std::abs(std::log(wf / fx)) > 0.05) continue;  // another mode of that window
+          Match p = m;
+          p.band_only = false;
+          p.at_position = true;
+          p.position = x;
+          p.estimate_hz = wf;
+          p.truth_hz = fx;
+          p.truth_damping = zx;
+          p.damping = wz;
+          p.frequency_std_hz = wfs;
+          p.damping_std = wzs;
+          p.frequency_error = (wf - fx) / fx;
+          p.damping_error = (wz - zx) / zx;
+          p.damping_error_abs = wz - zx;
+          p.z_frequency = wfs > 0.0 ? (wf - fx) / wfs : INFINITY;
+          p.z_damping = wzs > 0.0 ? (wz - zx) / wzs : INFINITY;
+          r.matches.push_back(p);
+        }
+      }
+    }
     r.matches.push_back(m);
   }
   return r;
@@ -280,6 +330,7 @@ double print_table(const std::vector<Row>& rows, const Options& o, const std::st
                                         "{:.2f}-{:.2f} Hz, no band",
                                         m.estimate_hz, m.band_min_hz, m.band_max_hz);
         }
+        if (m.band_only) continue;  // judged by its windows' estimates
         fe.push_back(100 * std::abs(m.frequency_error));
         ze.push_back(100 * std::abs(m.damping_error));
         for (double z : {m.z_frequency, m.z_damping}) {
@@ -341,8 +392,9 @@ double print_table(const std::vector<Row>& rows, const Options& o, const std::st
       "\nfreq/ζ errors are |estimate − truth| / truth over the estimates matched to an "
       "identifiable "
       "truth mode (within 20 %% in frequency; a mode that moves with position is compared with the "
-      "middle of its band); |z|<2 counts both the frequency and the ζ z-score of each matched "
-      "estimate.\n");
+      "middle of its band; when it is reported as a law over positions, each window's estimate "
+      "is compared with the truth at the window's rest position instead); |z|<2 counts both the "
+      "frequency and the ζ z-score of each matched estimate.\n");
   return lowest_coverage;
 }
 
@@ -357,9 +409,12 @@ void print_estimates(const std::vector<Row>& rows, const Options& o) {
     std::vector<double> sf, sz;
     for (std::size_t k = 0; k < row.runs.size(); ++k) {
       for (const Match& m : row.runs[k].matches) {
-        std::printf("| %s | %s | %llu | %.5f | %.5f | %.2e | %+.2f | %.5f | %.5f | %.2e | %+.2f |\n",
-                    row.scenario.c_str(), row.node.c_str(),
-                    static_cast<unsigned long long>(o.first_seed + k), m.estimate_hz, m.truth_hz,
+        if (m.band_only) continue;  // its windows' estimates are listed
+        const std::string seed =
+            m.at_position ? fmt::format("{} at {:g}", o.first_seed + k, m.position)
+                          : fmt::format("{}", o.first_seed + k);
+        std::printf("| %s | %s | %s | %.5f | %.5f | %.2e | %+.2f | %.5f | %.5f | %.2e | %+.2f |\n",
+                    row.scenario.c_str(), row.node.c_str(), seed.c_str(), m.estimate_hz, m.truth_hz,
                     m.frequency_std_hz / m.estimate_hz, m.z_frequency, m.damping, m.truth_damping,
                     m.damping_std / m.damping, m.z_damping);
         sf.push_back(m.frequency_std_hz / m.estimate_hz);
