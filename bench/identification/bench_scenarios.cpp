@@ -100,7 +100,7 @@ struct Match {
   double truth_hz = 0.0, truth_damping = 0.0;
   double damping = 0.0, frequency_std_hz = 0.0, damping_std = 0.0;
   bool reported_band = false;  // the estimate says the mode moves (band_hz in the JSON)
-  bool design_covers = false;  // its frequency ± 3σ holds the truth's whole band
+  bool design_covers = false;  // its frequency ± 3σ holds the truth's whole band (and ζ ± 3σ its ζ)
   // A mode that moves with position, reported as a law: this match is the whole band, judged
   // only for the band note; its windows' estimates (at_position) carry the errors and z-scores.
   bool band_only = false;
@@ -245,6 +245,8 @@ Run judge(const Command& c, const sc::NodeTruth& truth, const std::string& stder
     m.damping_std = zs;
     m.reported_band = e.contains("band_hz");
     m.design_covers = f - 3 * fs_ <= t.frequency_min_hz && f + 3 * fs_ >= t.frequency_max_hz;
+    for (const auto& p : t.position_law)  // ζ too, where it moves with the position
+      m.design_covers = m.design_covers && z - 3 * zs <= p.damping_ratio && z + 3 * zs >= p.damping_ratio;
     // A law over positions: each window's estimate against the truth where it was taken.
     if (t.position_law.size() >= 2 && e.value("position_dependent", false) &&
         j.contains("window_estimates")) {
@@ -310,6 +312,8 @@ double print_table(const std::vector<Row>& rows, const Options& o, const std::st
     std::size_t found = 0, expected = 0, spurious = 0, weak = 0;
     bool accuracy_ok = true;
     std::string band_note;
+    int moving = 0, banded = 0, covered = 0;  // estimates of a moving mode; with a band; covering it
+    double band_lo = 0.0, band_hi = 0.0;
     for (const Run& r : row.runs) {
       if (r.confident) {
         ++confident;
@@ -321,14 +325,12 @@ double print_table(const std::vector<Row>& rows, const Options& o, const std::st
         ++reasons[short_reason(r.reason)];
       }
       for (const Match& m : r.matches) {
-        if (m.band_max_hz > 1.0001 * m.band_min_hz && band_note.empty()) {
-          band_note = m.reported_band
-                          ? fmt::format("band reported; ±3σ {} the truth's {:.2f}-{:.2f} Hz",
-                                        m.design_covers ? "covers" : "does not cover", m.band_min_hz,
-                                        m.band_max_hz)
-                          : fmt::format("one estimate ({:.2f} Hz) for a mode that moves over "
-                                        "{:.2f}-{:.2f} Hz, no band",
-                                        m.estimate_hz, m.band_min_hz, m.band_max_hz);
+        if (m.band_max_hz > 1.0001 * m.band_min_hz && !m.at_position) {
+          ++moving;
+          if (m.reported_band) ++banded;
+          if (m.reported_band && m.design_covers) ++covered;
+          band_lo = m.band_min_hz;
+          band_hi = m.band_max_hz;
         }
         if (m.band_only) continue;  // judged by its windows' estimates
         fe.push_back(100 * std::abs(m.frequency_error));
@@ -344,6 +346,14 @@ double print_table(const std::vector<Row>& rows, const Options& o, const std::st
         }
       }
     }
+    if (moving > 0)
+      band_note = banded == moving
+                      ? fmt::format("band reported; ±3σ covers the truth's {:.2f}-{:.2f} Hz and its ζ "
+                                    "in {} of {}",
+                                    band_lo, band_hi, covered, moving)
+                      : fmt::format("{} of {} estimates of a mode that moves over {:.2f}-{:.2f} Hz "
+                                    "without a band",
+                                    moving - banded, moving, band_lo, band_hi);
     std::string reason = "-";
     if (!reasons.empty()) {
       const auto top = std::max_element(reasons.begin(), reasons.end(),

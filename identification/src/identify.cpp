@@ -892,35 +892,64 @@ struct PositionFit {
   double damping_ratio = 0.0, damping_ratio_std = 0.0;
   double amplitude = 0.0;  // mean over the windows
   double observed_lo_hz = 0.0, observed_hi_hz = 0.0;  // the windows' own extremes ∓ 2σ
+  // ζ's line over the same positions (whether or not its slope stands out).
+  double damping_slope = 0.0, damping_slope_std = 0.0;
+  double damping_lo = 0.0, damping_hi = 0.0, damping_lo_std = 0.0, damping_hi_std = 0.0;
+  double damping_observed_lo = 0.0, damping_observed_hi = 0.0;  // the windows' ζ ∓ 2σ
 };
+
+// A weighted line y = a + b·(x − x̄) through the windows' values, σ scaled by the Birge ratio
+// of its residuals when above 1 (as for the frequency), compared with the weighted constant.
+struct LineFit {
+  double mean = 0.0, mean_std = 0.0;  // the constant: weighted mean, σ by its Birge ratio
+  double xm = 0.0, ym = 0.0, slope = 0.0, sw = 0.0, sxx = 0.0;
+  double chi_const = 0.0, chi_line = 0.0, scale = 1.0;
+  bool line_ok = false;  // sxx > 0
+  std::pair<double, double> at(double x) const {
+    return {ym + slope * (x - xm), scale * std::sqrt(1.0 / sw + (x - xm) * (x - xm) / sxx)};
+  }
+};
+
+LineFit weighted_line(std::span<const double> x, std::span<const double> y, std::span<const double> y_std) {
+  const std::size_t n = y.size();
+  LineFit l;
+  double sx = 0.0, sy = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const double w = 1.0 / (y_std[i] * y_std[i]);
+    l.sw += w;
+    sx += w * x[i];
+    sy += w * y[i];
+  }
+  l.xm = sx / l.sw;
+  l.ym = sy / l.sw;
+  double sxy = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const double w = 1.0 / (y_std[i] * y_std[i]);
+    l.sxx += w * (x[i] - l.xm) * (x[i] - l.xm);
+    sxy += w * (x[i] - l.xm) * (y[i] - l.ym);
+    l.chi_const += w * (y[i] - l.ym) * (y[i] - l.ym);
+  }
+  l.mean = l.ym;
+  l.mean_std = std::sqrt(1.0 / l.sw) *
+               std::sqrt(std::max(1.0, l.chi_const / std::max(static_cast<double>(n) - 1.0, 1.0)));
+  l.line_ok = l.sxx > 0.0;
+  if (!l.line_ok) return l;
+  l.slope = sxy / l.sxx;
+  for (std::size_t i = 0; i < n; ++i) {
+    const double r = y[i] - l.ym - l.slope * (x[i] - l.xm);
+    l.chi_line += r * r / (y_std[i] * y_std[i]);
+  }
+  l.scale = std::sqrt(std::max(1.0, l.chi_line / std::max(static_cast<double>(n) - 2.0, 1.0)));
+  return l;
+}
 
 std::optional<PositionFit> position_law(std::span<const double> position, std::span<const double> f,
                                         std::span<const double> f_std, std::span<const double> z,
                                         std::span<const double> z_std) {
   const std::size_t n = f.size();
   if (n < 3) return std::nullopt;
-  double sw = 0.0, sx = 0.0, sy = 0.0;
-  for (std::size_t i = 0; i < n; ++i) {
-    const double w = 1.0 / (f_std[i] * f_std[i]);
-    sw += w;
-    sx += w * position[i];
-    sy += w * f[i];
-  }
-  const double xm = sx / sw, ym = sy / sw;
-  double sxx = 0.0, sxy = 0.0, chi_const = 0.0;
-  for (std::size_t i = 0; i < n; ++i) {
-    const double w = 1.0 / (f_std[i] * f_std[i]);
-    sxx += w * (position[i] - xm) * (position[i] - xm);
-    sxy += w * (position[i] - xm) * (f[i] - ym);
-    chi_const += w * (f[i] - ym) * (f[i] - ym);
-  }
-  if (!(sxx > 0.0)) return std::nullopt;
-  const double b = sxy / sxx;
-  double chi_lin = 0.0;
-  for (std::size_t i = 0; i < n; ++i) {
-    const double r = f[i] - ym - b * (position[i] - xm);
-    chi_lin += r * r / (f_std[i] * f_std[i]);
-  }
+  const LineFit fl = weighted_line(position, f, f_std);
+  if (!fl.line_ok) return std::nullopt;
   // The windows may scatter about the line more than their σ says (as about a constant in
   // combine_windows): their σ are scaled by the Birge ratio S of the line's residuals when it is
   // above 1, and the line must still beat the constant by Δχ² > 15 on that scale. Requiring
@@ -928,20 +957,16 @@ std::optional<PositionFit> position_law(std::span<const double> position, std::s
   // 2 of 5 seeds once the servo tail was modelled (S ≈ 2.5: the far-end windows scatter 3× their
   // σ), and a 33.21 Hz estimate was reported for a mode that moves over 33.21-37.73 Hz. Beyond
   // S = 5 the frequencies do not follow a line.
-  const double scale2 = std::max(1.0, chi_lin / std::max(static_cast<double>(n) - 2.0, 1.0));
-  if (!((chi_const - chi_lin) / scale2 > 15.0) || !(scale2 <= 25.0)) return std::nullopt;
-  const double scale = std::sqrt(scale2);
+  const double scale = fl.scale;
+  if (!((fl.chi_const - fl.chi_line) / (scale * scale) > 15.0) || !(scale <= 5.0)) return std::nullopt;
   PositionFit law;
-  law.slope_hz_per_unit = b;
-  law.slope_std = scale * std::sqrt(1.0 / sxx);
+  law.slope_hz_per_unit = fl.slope;
+  law.slope_std = scale * std::sqrt(1.0 / fl.sxx);
   law.position_lo = *std::min_element(position.begin(), position.end());
   law.position_hi = *std::max_element(position.begin(), position.end());
   // The line at the ends of the travel seen, with its standard deviation there.
-  auto at = [&](double x) {
-    return std::pair(ym + b * (x - xm), scale * std::sqrt(1.0 / sw + (x - xm) * (x - xm) / sxx));
-  };
-  auto [f1, s1] = at(law.position_lo);
-  auto [f2, s2] = at(law.position_hi);
+  auto [f1, s1] = fl.at(law.position_lo);
+  auto [f2, s2] = fl.at(law.position_hi);
   law.lo_hz = std::min(f1, f2);
   law.hi_hz = std::max(f1, f2);
   law.lo_std_hz = f1 <= f2 ? s1 : s2;
@@ -952,16 +977,30 @@ std::optional<PositionFit> position_law(std::span<const double> position, std::s
     law.observed_lo_hz = std::min(law.observed_lo_hz, f[i] - 2.0 * scale * f_std[i]);
     law.observed_hi_hz = std::max(law.observed_hi_hz, f[i] + 2.0 * scale * f_std[i]);
   }
-  double wz = 0.0, szz = 0.0;
-  for (std::size_t i = 0; i < n; ++i) {
-    wz += 1.0 / (z_std[i] * z_std[i]);
-    szz += z[i] / (z_std[i] * z_std[i]);
+  // ζ: a mode that moves with the position may change its damping too (a loaded carriage:
+  // position-15pct goes from 0.0313 to 0.0394), so ζ gets the same kind of line, whether or not
+  // its slope stands out: the mean's σ alone (0.035 % on position-0.2pct) says nothing of ζ at
+  // the ends of the travel, where the truth was 0.3 % off it. The weighted mean and its σ stay
+  // as damping_ratio(_std) of the law.
+  const LineFit zl = weighted_line(position, z, z_std);
+  law.damping_ratio = zl.mean;
+  law.damping_ratio_std = zl.mean_std;
+  if (zl.line_ok) {
+    law.damping_slope = zl.slope;
+    law.damping_slope_std = zl.scale * std::sqrt(1.0 / zl.sxx);
+    auto [z1, t1] = zl.at(law.position_lo);
+    auto [z2, t2] = zl.at(law.position_hi);
+    law.damping_lo = std::min(z1, z2);
+    law.damping_hi = std::max(z1, z2);
+    law.damping_lo_std = z1 <= z2 ? t1 : t2;
+    law.damping_hi_std = z1 <= z2 ? t2 : t1;
+    law.damping_observed_lo = 1e300;
+    law.damping_observed_hi = 0.0;
+    for (std::size_t i = 0; i < n; ++i) {
+      law.damping_observed_lo = std::min(law.damping_observed_lo, z[i] - 2.0 * zl.scale * z_std[i]);
+      law.damping_observed_hi = std::max(law.damping_observed_hi, z[i] + 2.0 * zl.scale * z_std[i]);
+    }
   }
-  law.damping_ratio = szz / wz;
-  // ζ's σ by its own Birge ratio about the mean, as in combine_windows.
-  double chi_z = 0.0;
-  for (std::size_t i = 0; i < n; ++i) chi_z += std::pow((z[i] - law.damping_ratio) / z_std[i], 2);
-  law.damping_ratio_std = std::sqrt(1.0 / wz) * std::sqrt(std::max(1.0, chi_z / static_cast<double>(n - 1)));
   return law;
 }
 
@@ -1257,6 +1296,19 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
       e.frequency_std_hz = std::max(hi - e.frequency_hz, e.frequency_hz - lo) / 3.0;
       e.damping_ratio = law.damping_ratio;
       e.damping_ratio_std = law.damping_ratio_std;
+      e.damping_band_lo = law.damping_lo;
+      e.damping_band_hi = law.damping_hi;
+      e.damping_band_lo_std = law.damping_lo_std;
+      e.damping_band_hi_std = law.damping_hi_std;
+      {
+        // As for the frequency, ζ ± 3σ covers the line's ends ± 2σ and every window's own ζ ± 2σ.
+        e.damping_slope_per_unit = law.damping_slope;
+        e.damping_slope_std_per_unit = law.damping_slope_std;
+        const double zlo = std::max(0.0, std::min(law.damping_lo - 2.0 * law.damping_lo_std, law.damping_observed_lo));
+        const double zhi = std::max(law.damping_hi + 2.0 * law.damping_hi_std, law.damping_observed_hi);
+        e.damping_ratio = 0.5 * (zlo + zhi);
+        e.damping_ratio_std = (zhi - zlo) / 6.0;
+      }
       e.amplitude = law.amplitude;
       const double w = kTwoPi * e.frequency_std_hz;
       e.covariance << w * w, 0.0, 0.0, e.damping_ratio_std * e.damping_ratio_std;
@@ -1266,6 +1318,10 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
           "the mode at {:.4g}-{:.4g} Hz moves with the axis position ({:+.4g} ± {:.2g} Hz per unit "
           "over positions {:.4g} to {:.4g}); its σ covers that band",
           law.lo_hz, law.hi_hz, law.slope_hz_per_unit, law.slope_std, law.position_lo, law.position_hi));
+      result.notes.push_back(fmt::format(
+          "its damping ratio over those positions: {:.4g} to {:.4g} ({:+.3g} ± {:.2g} per unit); "
+          "its σ covers that band",
+          law.damping_lo, law.damping_hi, law.damping_slope, law.damping_slope_std));
     }
     for (std::size_t i = 0; i < init.size(); ++i) {
       // The other modes: the weighted mean of their windows.

@@ -284,7 +284,8 @@ namespace {
 
 // Eight windows along 700 mm of travel; the mode's frequency rises linearly by `rise` towards
 // the far end (a stiffness that changes along the axis).
-std::vector<FreeDecay> windows_along_the_travel(double rise, std::uint64_t seed) {
+// ζ rises by `damping_rise` (relative) likewise.
+std::vector<FreeDecay> windows_along_the_travel(double rise, std::uint64_t seed, double damping_rise = 0.0) {
   std::vector<FreeDecay> d;
   for (int w = 0; w < 8; ++w) {
     SynthOptions o;
@@ -293,7 +294,7 @@ std::vector<FreeDecay> windows_along_the_travel(double rise, std::uint64_t seed)
     o.rest_position = 100.0 * w;
     o.start_s = 3.0 * w;
     o.seed = seed + static_cast<std::uint64_t>(w);
-    d.push_back(synth_decay({{20.0 * (1.0 + rise * w / 7.0), 0.02, 1.0, 0.3 * w}}, o));
+    d.push_back(synth_decay({{20.0 * (1.0 + rise * w / 7.0), 0.02 * (1.0 + damping_rise * w / 7.0), 1.0, 0.3 * w}}, o));
   }
   return d;
 }
@@ -313,8 +314,28 @@ TEST(Identify, AModeThatMovesWithThePositionIsReportedWithItsLawAndBand) {
     EXPECT_LE(m.frequency_hz - 3 * m.frequency_std_hz, 20.0);
     EXPECT_GE(m.frequency_hz + 3 * m.frequency_std_hz, 20.0 * (1 + rise));
     EXPECT_NEAR(m.damping_ratio, 0.02, 4 * m.damping_ratio_std);
+    // ζ does not move here: its line's slope is zero within its σ.
+    EXPECT_NEAR(m.damping_slope_per_unit, 0.0, 4 * m.damping_slope_std_per_unit);
     EXPECT_EQ(r.windows_used, 8u);
   }
+}
+
+// The carriage's load changes the damping along the travel too (ζ 0.020 → 0.026): ζ gets its
+// line, its band holds both ends, and the design's ζ ± 3σ covers the whole range, which the
+// windows' weighted mean with its own σ (what was reported before) did not.
+TEST(Identify, ADampingRatioThatMovesWithThePositionGetsItsLawToo) {
+  const IdentificationResult r =
+      identify_decays(windows_along_the_travel(0.15, 40, 0.3), IdentificationOptions{});
+  ASSERT_TRUE(r.confident()) << r.no_confidence_reason;
+  const ModeEstimate& m = r.modes[0];
+  ASSERT_TRUE(m.position_dependent);
+  EXPECT_NEAR(m.damping_slope_per_unit, 0.02 * 0.3 / 700.0, 4 * m.damping_slope_std_per_unit);
+  EXPECT_GT(m.damping_slope_per_unit, 5 * m.damping_slope_std_per_unit);
+  EXPECT_NEAR(m.damping_band_lo, 0.020, 4 * m.damping_band_lo_std);
+  EXPECT_NEAR(m.damping_band_hi, 0.026, 4 * m.damping_band_hi_std);
+  EXPECT_LE(m.damping_ratio - 3 * m.damping_ratio_std, 0.020);
+  EXPECT_GE(m.damping_ratio + 3 * m.damping_ratio_std, 0.026);
+  EXPECT_LT(m.damping_ratio_std, 0.003);  // not wider than the range needs
 }
 
 TEST(Identify, AModeThatStaysPutHasNoPositionLaw) {

@@ -588,6 +588,10 @@ int run_identify(const IdentifyOptions& o, const CLI::App& cmd) {
         j["position_slope_hz_per_unit"] = m.position_slope_hz_per_unit;
         j["position_slope_std_hz_per_unit"] = m.position_slope_std_hz_per_unit;
         j["positions"] = {m.position_lo, m.position_hi};
+        j["damping_band"] = {m.damping_band_lo, m.damping_band_hi};
+        j["damping_band_std"] = {m.damping_band_lo_std, m.damping_band_hi_std};
+        j["damping_slope_per_unit"] = m.damping_slope_per_unit;
+        j["damping_slope_std_per_unit"] = m.damping_slope_std_per_unit;
       }
       return j;
     };

@@ -131,12 +131,20 @@ struct ModeEstimate {
   // (the rest position of each window, measured units), linearly within the windows' σ. The band
   // is the line's frequency at the two ends of the travel seen; frequency_hz is the geometric
   // middle of the band widened by 2σ each side and frequency_std_hz a third of its half-width,
-  // so that ±3σ covers it (what the redesign needs); damping_ratio the windows' weighted mean.
+  // so that ±3σ covers it (what the redesign needs). ζ likewise (it may move with the position
+  // too): damping_ratio is the middle of its line's range at the two ends widened by 2σ, and
+  // damping_ratio_std a third of its half-width.
   bool position_dependent = false;
   double position_slope_hz_per_unit = 0.0;
   double position_slope_std_hz_per_unit = 0.0;
   double position_lo = 0.0;  // the travel the windows were taken over
   double position_hi = 0.0;
+  double damping_slope_per_unit = 0.0;  // dζ/dx of the line
+  double damping_slope_std_per_unit = 0.0;
+  double damping_band_lo = 0.0;  // the line's ζ at the two ends (the lower, the higher)
+  double damping_band_hi = 0.0;
+  double damping_band_lo_std = 0.0;
+  double damping_band_hi_std = 0.0;
 
   double natural_frequency_rad_s() const;
   shaping::Mode mode() const;
