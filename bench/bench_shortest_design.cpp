@@ -24,6 +24,7 @@
 #include <cmath>
 #include <complex>
 #include <cstdio>
+#include <cstdlib>
 #include <ctime>
 #include <limits>
 #include <numbers>
@@ -180,9 +181,12 @@ double percentile(std::vector<double> v, double p) {
   return v[std::min(i, v.size() - 1)];
 }
 
+int g_only_modes = 0;  // --modes N: that class alone (0: both)
+
 std::vector<Case> grid() {
   std::vector<Case> out;
   for (int modes : {1, 2})
+    if (g_only_modes == 0 || modes == g_only_modes)
     for (double half : {0.01, 0.02, 0.03, 0.05, 0.07, 0.10, 0.15, 0.20, 0.30})
       for (double zeta : {0.005, 0.02, 0.05, 0.1, 0.2}) out.push_back({half, zeta, modes});
   return out;
@@ -318,8 +322,14 @@ BENCHMARK(BM_ShortestRedesign_Cached)->Unit(benchmark::kMillisecond);
 int main(int argc, char** argv) {
   benchmark::Initialize(&argc, argv);
   setvbuf(stdout, nullptr, _IOLBF, 0);
-  time_report();
-  if (!(argc > 1 && std::string(argv[1]) == "--times-only")) quality_report();
+  // --times-only: the redesign's time alone; --quality-only: the table of ratios alone (both
+  // deterministic in everything but the times).
+  // --modes 1|2 (after them): one class of the grid alone.
+  const std::string mode = argc > 1 ? argv[1] : "";
+  for (int i = 1; i + 1 < argc; ++i)
+    if (std::string(argv[i]) == "--modes") g_only_modes = std::atoi(argv[i + 1]);
+  if (mode != "--quality-only") time_report();
+  if (mode != "--times-only") quality_report();
   benchmark::RunSpecifiedBenchmarks();
   benchmark::Shutdown();
   return 0;

@@ -80,6 +80,10 @@ constexpr int kSqpMaxShortSteps = 5;
 // An SQP result this close to feasible (in constraint violation) is polished by the
 // fixed-duration feasibility solve instead of being dropped.
 constexpr double kSqpPolishViolation = 1e-2;
+// An SQP result this close to feasible is first run through the SQP once more.
+constexpr double kSqpRestartViolation = 0.1;
+// Restoration steps per SQP run (each where the line search failed).
+constexpr int kSqpMaxRestorations = 20;
 
 struct AlmState {
   std::vector<double> lambda_eq;
@@ -466,20 +470,45 @@ class Designer {
 
     Candidate best;
     int best_n = counts.front();
+    // The impulse counts in turn, until one more impulse shortens the sweep's own best by less
+    // than 1 % (the given starts' result does not stop it).
     auto sweep = [&](auto&& solve) {
+      Candidate own;
       for (int n : counts) {
-        if (!best.delta.empty() && expired()) break;
+        if (!(best.delta.empty() && own.delta.empty()) && expired()) break;
         Candidate c = solve(n);
-        if (c.feasible && best.feasible && c.duration > 0.99 * best.duration) break;
+        if (c.feasible && own.feasible && c.duration > 0.99 * own.duration) break;
+        if (better(c, own)) own = c;
         if (better(c, best)) {
           best = std::move(c);
           best_n = n;
         }
       }
     };
-    // (c) blocks alone, positive amplitudes: SQP, fast and converged to the local optimum.
-    // Without a feasible result (or for other problems) the Ceres strategies below.
-    if (sqp_applies()) sweep([&](int n) { return solve_band_sqp_starts(n); });
+    // (c) blocks, positive amplitudes: SQP, fast and converged to the local optimum; first
+    // from the given starts. Without a feasible result (or for other problems) the Ceres
+    // strategies below.
+    if (sqp_applies()) {
+      for (const Shaper& g : o_.initial_guesses) {
+        if (!best.delta.empty() && expired()) break;
+        if (g.size() < 2 || g.size() > static_cast<std::size_t>(kMaxImpulses)) continue;
+        const int n = static_cast<int>(g.size());
+        Candidate start;
+        for (std::size_t i = 0; i < g.size(); ++i) {
+          start.amps.push_back(g.impulses()[i].amplitude);
+          if (i > 0) {
+            start.delta.push_back((g.impulses()[i].time_s - g.impulses()[i - 1].time_s) / t_ref_s_);
+          }
+        }
+        Candidate c = solve_band_sqp_from(n, std::move(start), best);
+        ++starts_;
+        if (better(c, best)) {
+          best = std::move(c);
+          best_n = n;
+        }
+      }
+      sweep([&](int n) { return solve_band_sqp_starts(n); });
+    }
     if (!best.feasible && !expired()) {
       sweep([&](int n) { return has_insensitivity() ? solve_band(n) : solve_count(n); });
     }
@@ -541,8 +570,54 @@ class Designer {
   // SQP (solve_band_sqp) covers designs of (c) blocks alone with positive amplitudes; from
   // the sign-alternating starts of negative-amplitude designs it tends to the positive
   // solution, longer than the bisection's.
-  bool sqp_applies() const {
-    return has_insensitivity() && base_spec_.blocks.empty() && o_.amplitude_lower_bound == 0.0;
+  // (a)/(b) blocks beside them (the seed's flatness (27) at an estimate) are linearised
+  // equalities of the same QPs.
+  bool sqp_applies() const { return has_insensitivity() && o_.amplitude_lower_bound == 0.0; }
+
+  // The (a)/(b) equalities at y (without the sum of amplitudes, which the SQP keeps apart) and,
+  // when rows is given, their Jacobian over (gaps, amplitudes) by central differences: the
+  // residuals are sums of n smooth terms, so the 4n - 2 evaluations cost little beside the
+  // peaks' gradients, and the differences' error (about h² of the terms' curvature, 1e-12)
+  // is far below the steps the SQP takes.
+  void block_equalities(const Candidate& y, Eigen::VectorXd* values, Eigen::MatrixXd* rows) const {
+    const std::size_t ne = base_spec_.equality_count() - 1;
+    values->resize(static_cast<Eigen::Index>(ne));
+    if (ne == 0) {
+      if (rows) rows->resize(0, static_cast<Eigen::Index>(y.delta.size() + y.amps.size()));
+      return;
+    }
+    ConstraintSpec spec;
+    spec.blocks = base_spec_.blocks;
+    const int n = static_cast<int>(y.amps.size());
+    std::vector<double> eq(ne + 1);
+    auto eval = [&](const std::vector<double>& delta, const std::vector<double>& amps) {
+      const std::vector<double> t = times_from(delta, t_ref_s_);
+      internal::evaluate_constraints<double>(spec, t.data(), amps.data(), n, eq.data(), nullptr, false);
+      work_ += static_cast<std::uint64_t>(n) * (ne + 1) * kTranscendentalWork;
+    };
+    eval(y.delta, y.amps);
+    for (std::size_t j = 0; j < ne; ++j) (*values)[static_cast<Eigen::Index>(j)] = eq[j + 1];
+    if (!rows) return;
+    const auto m = static_cast<Eigen::Index>(y.delta.size() + y.amps.size());
+    rows->resize(static_cast<Eigen::Index>(ne), m);
+    constexpr double kStep = 1e-6;
+    std::vector<double> plus(ne);
+    Candidate z = y;
+    for (Eigen::Index col = 0; col < m; ++col) {
+      const bool gap = col < static_cast<Eigen::Index>(y.delta.size());
+      double& v = gap ? z.delta[static_cast<std::size_t>(col)]
+                      : z.amps[static_cast<std::size_t>(col) - y.delta.size()];
+      const double v0 = v;
+      v = v0 + kStep;
+      eval(z.delta, z.amps);
+      for (std::size_t j = 0; j < ne; ++j) plus[j] = eq[j + 1];
+      v = v0 - kStep;
+      eval(z.delta, z.amps);
+      for (std::size_t j = 0; j < ne; ++j) {
+        (*rows)(static_cast<Eigen::Index>(j), col) = (plus[j] - eq[j + 1]) / (2.0 * kStep);
+      }
+      v = v0;
+    }
   }
 
   // The shortest of solve_band_sqp from each start.
@@ -550,29 +625,42 @@ class Designer {
     Candidate best;
     for (int s = 0; s < o_.num_starts; ++s) {
       if (s > 0 && expired()) break;
-      Candidate c = solve_band_sqp(n, starting_guess(n, s));
-      // (Not when it would not be the shortest even if it became feasible where it is.)
-      const bool could_win =
-          !best.feasible || c.duration < best.duration * (1.0 - 10.0 * kDurationResolution);
-      if (!c.feasible && could_win && c.violation < kSqpPolishViolation && !expired()) {
-        // The SQP stalled a hair outside the feasible set (its last steps too short to close
-        // the gap to constraint_tolerance): the fixed-duration feasibility solve from there,
-        // at its duration and then a little longer, is a few iterations where the bisection
-        // from scratch costs a hundred times more.
-        for (double stretch : {1.0, 1.0 + 10.0 * kDurationResolution}) {
-          ConstraintSpec spec = base_spec_;
-          Candidate p = feasible_at(&spec, n, c.duration * stretch, c);
-          if (p.feasible) {
-            c = std::move(p);
-            break;
-          }
-          if (expired()) break;
-        }
-      }
+      Candidate c = solve_band_sqp_from(n, starting_guess(n, s), best);
       ++starts_;
       if (better(c, best)) best = std::move(c);
     }
     return best;
+  }
+
+  // solve_band_sqp from x, and a result a hair outside the feasible set polished, unless even
+  // feasible it would not beat `best`.
+  Candidate solve_band_sqp_from(int n, Candidate x, const Candidate& best) {
+    Candidate c = solve_band_sqp(n, std::move(x));
+    // Stopped outside the feasible set: once more from there with a fresh curvature model
+    // (the BFGS model of the first run often no longer describes where it stopped).
+    if (!c.feasible && c.violation < kSqpRestartViolation && !expired()) {
+      Candidate r = solve_band_sqp(n, c);
+      if (better(r, c)) c = std::move(r);
+    }
+    // (Not when it would not be the shortest even if it became feasible where it is.)
+    const bool could_win =
+        !best.feasible || c.duration < best.duration * (1.0 - 10.0 * kDurationResolution);
+    if (!c.feasible && could_win && c.violation < kSqpPolishViolation && !expired()) {
+      // The SQP stalled a hair outside the feasible set (its last steps too short to close
+      // the gap to constraint_tolerance): the fixed-duration feasibility solve from there,
+      // at its duration and then a little longer, is a few iterations where the bisection
+      // from scratch costs a hundred times more.
+      for (double stretch : {1.0, 1.0 + 10.0 * kDurationResolution}) {
+        ConstraintSpec spec = base_spec_;
+        Candidate p = feasible_at(&spec, n, c.duration * stretch, c);
+        if (p.feasible) {
+          c = std::move(p);
+          break;
+        }
+        if (expired()) break;
+      }
+    }
+    return c;
   }
 
   // The peaks of V over every (c) band for impulses at t with amplitudes a, as samples at the
@@ -603,6 +691,7 @@ class Designer {
     const Eigen::Index mv = m + 1;      // and the elastic slack
     const double max_gap = 4.0 * std::max(1.0, expected_span_s(n) / t_ref_s_) + 1.0;
     constexpr double kElasticPenalty = 1e3;
+    const auto ne = static_cast<Eigen::Index>(base_spec_.equality_count() - 1);
     Eigen::MatrixXd hess = Eigen::MatrixXd::Identity(mv, mv);
     hess.topLeftCorner(m, m) *= kSqpInitialCurvature;
     double rho = 1.0;
@@ -617,6 +706,11 @@ class Designer {
     auto merit = [&](const Candidate& y, std::vector<InsensitivitySample>* pk, double* viol) {
       const std::vector<double> t = times_from(y.delta, t_ref_s_);
       *viol = std::max({0.0, band_peaks(t, y.amps, pk), std::abs(sum_error(y))});
+      if (ne > 0) {
+        Eigen::VectorXd e;
+        block_equalities(y, &e, nullptr);
+        *viol = std::max(*viol, e.lpNorm<Eigen::Infinity>());
+      }
       return t.back() / t_ref_s_ + rho * *viol;
     };
     // The gradient of every sample's excess at y, as rows (gaps, amplitudes).
@@ -641,14 +735,29 @@ class Designer {
     Eigen::MatrixXd grad;
     Eigen::VectorXd value;
     int short_steps = 0;
+    int restorations = 0;
+    // The shortest feasible iterate: what a run cut by the budget, or one that wanders out of
+    // the feasible set and stalls there, returns (from a feasible start, never worse than it).
+    std::optional<Candidate> best_feasible;
+    auto keep_if_feasible = [&](const Candidate& y, double y_viol) {
+      if (y_viol <= o_.constraint_tolerance && (!best_feasible || t_ref_span(y) < best_feasible->duration)) {
+        best_feasible = y;
+        best_feasible->duration = t_ref_span(y);
+        best_feasible->violation = y_viol;
+      }
+    };
+    keep_if_feasible(x, viol);
     for (int it = 0; it < kMaxSqpIterations; ++it) {
       if (it > 0 && expired()) break;
       ++iterations_;
       gradients(x, peaks, &grad, &value);
+      Eigen::VectorXd eq_value;
+      Eigen::MatrixXd eq_grad;
+      block_equalities(x, &eq_value, &eq_grad);
       const Eigen::Index np = grad.rows();
       work_ += static_cast<std::uint64_t>(np) * 3 * kTranscendentalWork * nn * 2;
       const bool upper = std::isfinite(o_.amplitude_upper_bound);
-      const Eigen::Index rows = np + 2 + 2 * (n - 1) + (upper ? 2 : 1) * n + 1;
+      const Eigen::Index rows = np + 2 * ne + 2 + 2 * (n - 1) + (upper ? 2 : 1) * n + 1;
       Eigen::MatrixXd cm = Eigen::MatrixXd::Zero(rows, mv);
       Eigen::VectorXd d = Eigen::VectorXd::Zero(rows);
       Eigen::Index r = 0;
@@ -660,6 +769,16 @@ class Designer {
         cm.row(r).head(m) = row_scale[j] * grad.row(j);
         cm(r, m) = -1.0;
         d[r] = -row_scale[j] * value[j];
+      }
+      // |e + ∇e p| <= σ for each (a)/(b) equality, as two scaled rows.
+      Eigen::VectorXd eq_scale(ne);
+      for (Eigen::Index j = 0; j < ne; ++j) {
+        eq_scale[j] = 1.0 / std::max(eq_grad.row(j).norm(), 1e-300);
+        for (double sign : {1.0, -1.0}) {
+          cm.row(r).head(m) = sign * eq_scale[j] * eq_grad.row(j);
+          cm(r, m) = -1.0;
+          d[r++] = -sign * eq_scale[j] * eq_value[j];
+        }
       }
       // sum - 1 + Σ p_A = 0 as two inequalities (no slack: the starts meet it and the steps
       // keep it).
@@ -696,7 +815,13 @@ class Designer {
       if (step.lpNorm<Eigen::Infinity>() <= 1e-13) break;
       // The multipliers of the unscaled constraints.
       Eigen::VectorXd lambda_peaks = qp.lambda.head(np).cwiseProduct(row_scale);
-      double multipliers = lambda_peaks.sum() + std::abs(qp.lambda[np] - qp.lambda[np + 1]);
+      Eigen::VectorXd lambda_eq(ne);
+      for (Eigen::Index j = 0; j < ne; ++j) {
+        lambda_eq[j] = (qp.lambda[np + 2 * j] - qp.lambda[np + 2 * j + 1]) * eq_scale[j];
+      }
+      const Eigen::Index sum_row = np + 2 * ne;
+      double multipliers = lambda_peaks.sum() + lambda_eq.lpNorm<1>() +
+                           std::abs(qp.lambda[sum_row] - qp.lambda[sum_row + 1]);
       // Powell's penalty update: above the multipliers, lowered when they fall (a penalty
       // stuck high after an infeasible start would make the line search crawl along the
       // constraints).
@@ -723,6 +848,41 @@ class Designer {
           break;
         }
       }
+      if (!accepted && viol > o_.constraint_tolerance) {
+        // The merit refuses every step along the QP's direction (near the boundary the
+        // duration's gain is undone by the curvature of V: Maratos' effect). A restoration
+        // step instead: the least change (in the model's metric) that meets the linearised
+        // constraints, kept when it at least halves the violation; then on from there.
+        Eigen::VectorXd c0 = Eigen::VectorXd::Zero(mv);
+        c0[m] = kElasticPenalty;
+        work_ += static_cast<std::uint64_t>(rows * mv * mv);
+        const internal::QpResult rq = internal::solve_small_qp(hess, c0, cm, d);
+        if (rq.ok) {
+          double beta = 1.0;
+          for (int ls = 0; ls < 4 && !accepted; ++ls, beta *= 0.5) {
+            y = x;
+            for (std::size_t k = 0; k + 1 < nn; ++k) {
+              y.delta[k] = std::clamp(x.delta[k] + beta * rq.p[static_cast<Eigen::Index>(k)], 0.0, max_gap);
+            }
+            for (std::size_t i = 0; i < nn; ++i) {
+              y.amps[i] = std::clamp(x.amps[i] + beta * rq.p[static_cast<Eigen::Index>(nn - 1 + i)],
+                                     o_.amplitude_lower_bound, o_.amplitude_upper_bound);
+            }
+            merit(y, &trial_peaks, &y_viol);
+            accepted = y_viol <= 0.5 * viol;
+          }
+        }
+        if (accepted) {
+          keep_if_feasible(y, y_viol);
+          x = std::move(y);
+          peaks.swap(trial_peaks);
+          viol = y_viol;
+          phi = t_ref_span(x) + rho * viol;
+          ++restorations;
+          if (restorations > kSqpMaxRestorations) break;
+          continue;
+        }
+      }
       if (!accepted) break;
       // Converged: feasible well inside the tolerance and the step at rounding level (the
       // line search then only chases rounding noise in the peaks).
@@ -745,6 +905,12 @@ class Designer {
         sv[static_cast<Eigen::Index>(nn - 1 + i)] = y.amps[i] - x.amps[i];
       }
       Eigen::VectorXd yv = (grad_y - grad).transpose() * lambda_peaks;
+      if (ne > 0) {
+        Eigen::VectorXd eq_value_y;
+        Eigen::MatrixXd eq_grad_y;
+        block_equalities(y, &eq_value_y, &eq_grad_y);
+        yv += (eq_grad_y - eq_grad).transpose() * lambda_eq;
+      }
       Eigen::MatrixXd bk = hess.topLeftCorner(m, m);
       const Eigen::VectorXd bs = bk * sv;
       const double sbs = sv.dot(bs);
@@ -758,6 +924,7 @@ class Designer {
         bk += yv * yv.transpose() / sy - bs * bs.transpose() / sbs;
         hess.topLeftCorner(m, m) = bk;
       }
+      keep_if_feasible(y, y_viol);
       x = std::move(y);
       peaks.swap(trial_peaks);
       viol = y_viol;
@@ -766,6 +933,10 @@ class Designer {
       if (short_steps >= kSqpMaxShortSteps) break;
     }
     ++outer_iterations_;
+    if (viol > o_.constraint_tolerance && best_feasible) {
+      x = *best_feasible;
+      viol = best_feasible->violation;
+    }
     x.duration = t_ref_span(x);
     x.violation = viol;
     x.feasible = viol <= o_.constraint_tolerance;

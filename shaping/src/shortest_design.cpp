@@ -119,8 +119,11 @@ class Search {
   }
 
   // Design (c) over `bands` (one block each), with (27) at each estimate where `flat`.
+  // `work_cap`: at most this much of the budget (none: all that is left).
   DesignCandidate insensitivity(std::string family, std::span<const ModeBand> bands,
-                                const std::vector<bool>& flat) {
+                                const std::vector<bool>& flat,
+                                std::optional<std::uint64_t> work_cap = std::nullopt,
+                                std::vector<Shaper> starts = {}) {
     const double tol = o_.band.vibration_tolerance;
     NumericalDesignOptions n;
     n.amplitude_lower_bound = o_.amplitude_lower_bound;
@@ -145,7 +148,9 @@ class Search {
         c.damping_hi = static_cast<double>(zhi) * kDampingStep;
       }
       n.constraints.push_back(c);
-      if (o_.estimate_tolerance_ratio < 1.0) {
+      // With (27) V is 0 at the estimate: the narrow band there would only add an impulse to
+      // the designer's count and samples to every step.
+      if (o_.estimate_tolerance_ratio < 1.0 && !flat[i]) {
         // V at the estimate: a narrow band around it at the smaller tolerance.
         ModeConstraint e = ModeConstraint::specified_insensitivity(
             est, 1.0 - 1e-3, 1.0 + 1e-3, (1.0 - o_.design_margin) * o_.estimate_tolerance_ratio * tol);
@@ -154,6 +159,7 @@ class Search {
       }
       if (flat[i]) n.constraints.push_back(ModeConstraint::zero_vibration_derivatives(est, 1));
     }
+    n.initial_guesses = std::move(starts);
     if (cache_) {
       if (const DesignCache::Entry* e = cache_->find(key)) {
         return check(family, e->shaper, bands, e->deadline_reached ? "cached, cut by the budget" : "cached");
@@ -167,6 +173,7 @@ class Search {
     n.deadline = deadline_;
     if (std::isfinite(o_.time_budget_s)) n.cpu_time_budget_s = cpu_left_s();
     n.work_budget = work_left_;
+    if (work_cap && n.work_budget) n.work_budget = std::min(*n.work_budget, *work_cap);
     const NumericalDesignSummary s = design_numerical(n);
     if (work_left_) *work_left_ -= std::min(*work_left_, s.work);
     work_done_ += s.work;
@@ -179,8 +186,15 @@ class Search {
     return check(family, std::move(shaper), bands, note);
   }
 
-  // Every single-mode candidate for one band.
-  std::vector<DesignCandidate> single(const ModeBand& b) {
+  // A share of the whole budget in work (none without a budget).
+  std::optional<std::uint64_t> share(double fraction) const {
+    if (!work_left_) return std::nullopt;
+    return static_cast<std::uint64_t>(fraction * o_.time_budget_s * kDesignWorkPerSecond);
+  }
+
+  // Every single-mode candidate for one band; design (c) within `work_cap`.
+  std::vector<DesignCandidate> single(const ModeBand& b,
+                                      std::optional<std::uint64_t> work_cap = std::nullopt) {
     std::vector<DesignCandidate> out;
     const std::span<const ModeBand> bands(&b, 1);
     const double tol = o_.band.vibration_tolerance;
@@ -191,7 +205,17 @@ class Search {
     out.push_back(check("mzv", mzv_shaper(b.estimate), bands));
     if (o_.time_budget_s > 0.0) {
       const bool flat = wants_flatness(b, o_);
-      out.push_back(insensitivity(flat ? "insensitivity+flat" : "insensitivity", bands, {flat}));
+      // The shortest closed form that already meets the band starts the design: its result
+      // is no longer. With (27) only ZV-Dⁿ from ZVD on meet the flatness as well.
+      const DesignCandidate* start = nullptr;
+      for (const DesignCandidate& c : out) {
+        const bool flat_ok = !flat || (c.family != "zv" && c.family != "mzv");
+        if (c.meets_tolerance && flat_ok && (!start || c.duration_s < start->duration_s)) start = &c;
+      }
+      std::vector<Shaper> starts;
+      if (start) starts.push_back(*start->shaper);
+      out.push_back(insensitivity(flat ? "insensitivity+flat" : "insensitivity", bands, {flat}, work_cap,
+                                  std::move(starts)));
     }
     // The EI family at a hair under the tolerance (its humps are exactly at the design value).
     // Each is solved by Newton's method (0.3-0.6 ms): skipped unless evaluate_all when a
@@ -218,6 +242,11 @@ class Search {
   double cpu_start_s_;
   bool exhausted_ = false;
 };
+
+// The part of the budget the per-mode designs of a multi-mode redesign get, together.
+constexpr double kPerModeBudgetShare = 0.4;
+// A longer convolution does not start the joint design: every SQP step costs its square.
+constexpr std::size_t kMaxJointStartImpulses = 9;
 
 DesignCandidate* shortest_meeting(std::vector<DesignCandidate>& cs) {
   DesignCandidate* best = nullptr;
@@ -314,8 +343,15 @@ ShortestDesign design_shortest_shaper(std::span<const UncertainMode> modes,
     // so each mode stays under its own factor's V (checked anyway).
     std::vector<Shaper> factors;
     std::string family;
+    // Each mode's design (c) within its share, so that the joint design, nearly always the
+    // shorter, is left the rest (it used to find the budget spent: two modes at ±1 %, 1.26
+    // times the reference). Not where a band wants the flatness (27): there the joint design
+    // hardly ever converges in the budget and the convolution of flat designs is the answer.
+    const bool any_flat = std::ranges::any_of(bands, [&](const ModeBand& b) { return wants_flatness(b, options); });
+    const std::optional<std::uint64_t> per_mode =
+        any_flat ? std::nullopt : search.share(kPerModeBudgetShare / static_cast<double>(bands.size()));
     for (const ModeBand& b : bands) {
-      std::vector<DesignCandidate> own = search.single(b);
+      std::vector<DesignCandidate> own = search.single(b, per_mode);
       DesignCandidate* best = nullptr;
       while ((best = shortest_meeting(own)) != nullptr && !best->checked) {
         check_candidate(*best, std::span(&b, 1), options);
@@ -324,13 +360,18 @@ ShortestDesign design_shortest_shaper(std::span<const UncertainMode> modes,
       factors.push_back(*best->shaper);
       family += (family.empty() ? "" : "*") + best->family;
     }
+    std::vector<Shaper> starts;
     if (factors.size() == bands.size()) {
       all.push_back(search.check(family, convolve_all(factors), bands, "per-mode shortest, convolved"));
+      starts.push_back(convolve_all(factors));
     }
     if (options.joint_design && options.time_budget_s > 0.0) {
       std::vector<bool> flat;
       for (const ModeBand& b : bands) flat.push_back(wants_flatness(b, options));
-      all.push_back(search.insensitivity("joint-insensitivity", bands, flat));
+      // From the convolution (feasible for every band; with flatness only when each factor
+      // is flat at its estimate, else the SQP's elastic start mends it).
+      if (!starts.empty() && starts.front().size() > kMaxJointStartImpulses) starts.clear();
+      all.push_back(search.insensitivity("joint-insensitivity", bands, flat, std::nullopt, std::move(starts)));
     }
   }
   std::stable_sort(all.begin(), all.end(), [](const DesignCandidate& a, const DesignCandidate& b) {

@@ -312,8 +312,9 @@ TEST(ClosedLoop, TheShapedTargetNeverStepsMoreThanTheMoveItself) {
 }
 
 // Two modes of similar weight, excited by a short acceleration: both must be shaped, by one
-// convolved shaper.
-TEST(ClosedLoop, TwoComparableModesAreShapedByOneConvolvedShaper) {
+// shaper for both (a convolution of per-mode shapers, or design (c) over both bands at once,
+// whichever is shorter: issue 14).
+TEST(ClosedLoop, TwoComparableModesAreShapedByOneShaperForBoth) {
   Loop loop(kOneAxis, {{4.0, 0.02, 0.5}, {9.0, 0.03, 0.5}});
   int first = 0;
   double distance = 20000.0;
@@ -326,7 +327,10 @@ TEST(ClosedLoop, TwoComparableModesAreShapedByOneConvolvedShaper) {
   EXPECT_GE(first, 1);
   EXPECT_LE(first, 3);
   const std::string description = loop.tuner().status()["shaper"]["description"];
-  EXPECT_NE(description.find('*'), std::string::npos) << description;
+  const bool convolved = description.find('*') != std::string::npos;
+  const bool joint = description.starts_with("joint-") && description.find("4Hz") != std::string::npos &&
+                     description.find("9Hz") != std::string::npos;
+  EXPECT_TRUE(convolved || joint) << description;
 }
 
 // Issue 11: a weak mode that the strong one's vibration hid shows up once the strong one is

@@ -496,6 +496,44 @@ void expect_rejected(const NumericalDesignOptions& o, const std::string& field) 
   }
 }
 
+TEST(NumericalDesign, AFeasibleStartingGuessIsKeptWhenTheBudgetIsCut) {
+  // ZVD meets V <= 5 % over ±5 % with room to spare. With a budget of one unit the designer
+  // stops after the first SQP step: the generic starts are nowhere near feasible by then,
+  // the given one was feasible from the start and is what comes back (or something shorter).
+  const Mode m = Mode::from_hz(10.0, 0.05);
+  NumericalDesignOptions o = single(ModeConstraint::specified_insensitivity(m, 0.95, 1.05, 0.05));
+  const Shaper zvd = zvd_shaper(m);
+  o.work_budget = 1;
+  const NumericalDesignSummary cold = design_numerical(o);
+  EXPECT_FALSE(cold.converged()) << cold.brief_report();  // what the guess is needed for
+  o.initial_guesses = {zvd};
+  const NumericalDesignSummary r = design_numerical(o);
+  ASSERT_TRUE(r.converged()) << r.brief_report();
+  EXPECT_TRUE(r.deadline_reached);
+  EXPECT_LE(r.shaper.duration_s(), zvd.duration_s() * (1 + 1e-12));
+  const double w = m.natural_frequency_rad_s;
+  EXPECT_LE(max_reference_vibration(r.shaper, 0.95 * w, 1.05 * w, 0.05), 0.05);
+}
+
+TEST(NumericalDesign, InsensitivityWithTheSeedsFlatnessBySqpMeetsBothAndBeatsZvdd) {
+  // (c) over ±20 % with (27) at the estimate: the SQP now takes the flatness as linearised
+  // equalities (it used to fall to the Ceres bisection, 3-10 times the work). From ZVDD, the
+  // shortest closed form that meets both, to a shaper shorter than it.
+  const Mode m = Mode::from_hz(10.0, 0.05);
+  NumericalDesignOptions o = single(ModeConstraint::specified_insensitivity(m, 0.8, 1.2, 0.05));
+  o.constraints.push_back(ModeConstraint::zero_vibration_derivatives(m, 1));
+  const Shaper zvdd = zv_dn_shaper(m, 2);
+  o.initial_guesses = {zvdd};
+  o.work_budget = 6'000'000;  // about the plugin's 15 ms
+  const NumericalDesignSummary r = design_numerical(o);
+  ASSERT_TRUE(r.converged()) << r.brief_report();
+  EXPECT_LT(r.shaper.duration_s(), 0.95 * zvdd.duration_s());
+  const double w = m.natural_frequency_rad_s;
+  EXPECT_LE(max_reference_vibration(r.shaper, 0.8 * w, 1.2 * w, 0.05), 0.05);
+  EXPECT_LE(reference_vibration(r.shaper, w, 0.05), 1e-6);
+  EXPECT_LE(std::abs(vibration_derivative_limit(r.shaper.impulses(), m, 1)) * w, 1e-5);
+}
+
 TEST(NumericalDesign, RejectsEveryBadInputNamingTheField) {
   const double nan = std::numeric_limits<double>::quiet_NaN();
   const double inf = std::numeric_limits<double>::infinity();

@@ -174,6 +174,33 @@ TEST(ShortestDesign, TwoModesJointlyOrConvolvedWhicheverIsShorter) {
   EXPECT_TRUE(convolved);
 }
 
+TEST(ShortestDesign, TwoModesAtTheBudgetLeaveTheJointDesignItsShare) {
+  // ±1 %, ζ 0.005, 10 and 27 Hz at the plugin's budget: the per-mode designs used to spend it
+  // all and the convolution (0.68 periods) won; the joint design (0.54) now gets its share.
+  const UncertainMode modes[] = {uncertain(10.0, 0.005, 0.01 / 3.0, 0.005 / 30.0),
+                                 uncertain(27.0, 0.005, 0.01 / 3.0, 0.005 / 30.0)};
+  const ShortestDesignOptions o;
+  const ShortestDesign d = design_shortest_shaper(modes, o);
+  ASSERT_TRUE(d.meets_tolerance) << d.reason;
+  EXPECT_EQ(d.family, "joint-insensitivity");
+  EXPECT_LE(periods(d.shaper, modes[0].estimate), 0.56);
+  for (const UncertainMode& m : modes)
+    EXPECT_LE(worst_by_curves(d.shaper, mode_band(m, o.band)), o.band.vibration_tolerance + 1e-9);
+}
+
+TEST(ShortestDesign, AWideBandWithFlatnessAtTheBudgetIsNearTheOptimum) {
+  // ±20 %, ζ 0.2 ± 10 %: design (c) with (27) used to end at 1.50 periods (a local optimum of
+  // the Ceres bisection, 1.39 times the reference of bench_shortest_design); the SQP from ZVDD
+  // reaches 1.10.
+  const UncertainMode modes[] = {uncertain(10.0, 0.2, 0.2 / 3.0, 0.2 / 30.0)};
+  const ShortestDesignOptions o;
+  const ShortestDesign d = design_shortest_shaper(modes, o);
+  ASSERT_TRUE(d.meets_tolerance) << d.reason;
+  EXPECT_EQ(d.family, "insensitivity+flat");
+  EXPECT_LE(periods(d.shaper, modes[0].estimate), 1.15);
+  EXPECT_LE(worst_by_curves(d.shaper, mode_band(modes[0], o.band)), o.band.vibration_tolerance + 1e-9);
+}
+
 TEST(ShortestDesign, NegativeAmplitudesOnlyWhenAllowed) {
   ShortestDesignOptions o;
   o.time_budget_s = std::numeric_limits<double>::infinity();

@@ -106,6 +106,12 @@ struct NumericalDesignOptions {
   // 1, 0.75 and 1.3 times the expected one, binomial then uniform amplitudes, then (with
   // negative amplitudes allowed) alternating signs.
   int num_starts = 3;
+  // Further starting guesses, tried first, each at its own impulse count (up to 32; shifted to
+  // t_1 = 0), by the SQP where it applies ((c) with (a)/(b) blocks, amplitudes >= 0) and ignored
+  // otherwise. Why: a known feasible shaper (a closed form that meets the band, the
+  // convolution of per-mode designs) leads the SQP to a local optimum no longer than itself,
+  // where the generic starts can end in a worse one or run out of budget first.
+  std::vector<Shaper> initial_guesses;
   // Augmented-Lagrangian outer iterations per start.
   int max_outer_iterations = 30;
   // Ceres iterations per inner solve.
