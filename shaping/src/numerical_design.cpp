@@ -15,7 +15,8 @@
 //    ½ μ |g + λ/μ|² (equalities) and ½ μ |max(0, h + ν/μ)|² (inequalities) are least-squares
 //    residuals; λ += μ g, ν = max(0, ν + μ h), μ raised tenfold when the violation does not
 //    fall by 4; a start is abandoned when the violation stalls at a large μ.
-//  - (c) alone, positive amplitudes: SQP (solve_band_sqp) from each start; the QPs are
+//  - (c), positive amplitudes (with (a)/(b) blocks as linearised equalities): SQP
+//    (solve_band_sqp) from the given starts, then each generic one; the QPs are
 //    solved exactly by small_qp.hpp, the gradients of V are written out
 //    (sample_excess_gradient), V's peaks are found on a recurrence grid and refined by
 //    Newton steps (find_peaks). The Ceres strategies below run only when it finds nothing

@@ -23,14 +23,16 @@
 //    unknowns, isolated solutions; each start is solved for feasibility.
 //  - (a), (b), (d) with more impulses: the duration is minimised subject to the constraints
 //    by an augmented Lagrangian method.
-//  - (c) blocks alone with positive amplitudes: sequential quadratic programming (SQP) from
-//    each start, min t_N subject to V <= V_tol at every local maximum of V over the bands,
-//    the maxima re-found after every step; it converges to a local optimum (to about 1e-12
-//    of the duration) in tens of steps, 1-2 ms at 3-5 impulses. Only when no start and no
-//    impulse count gives a feasible shaper this way, the strategy below.
-//  - other problems with (c) blocks (with (a)/(b) blocks or negative amplitudes): bisection
-//    on a duration bound t_N <= D, each D a feasibility problem, then an augmented-Lagrangian
-//    polish of the shortest feasible solution.
+//  - (c) blocks with positive amplitudes, with or without (a)/(b) blocks beside them (the
+//    seed's flatness (27) at an estimate): sequential quadratic programming (SQP) from the
+//    given initial_guesses and then each start, min t_N subject to V <= V_tol at every local
+//    maximum of V over the bands (the maxima re-found after every step) and the (a)/(b)
+//    equalities, linearised; it converges to a local optimum (to about 1e-12 of the duration)
+//    in tens of steps, 1-2 ms at 3-5 impulses. Only when no start and no impulse count gives
+//    a feasible shaper this way, the strategy below.
+//  - other problems with (c) blocks (negative amplitudes): bisection on a duration bound
+//    t_N <= D, each D a feasibility problem, then an augmented-Lagrangian polish of the
+//    shortest feasible solution.
 #pragma once
 
 #include <chrono>
