@@ -23,14 +23,16 @@
 //    unknowns, isolated solutions; each start is solved for feasibility.
 //  - (a), (b), (d) with more impulses: the duration is minimised subject to the constraints
 //    by an augmented Lagrangian method.
-//  - (c) blocks alone with positive amplitudes: sequential quadratic programming (SQP) from
-//    each start, min t_N subject to V <= V_tol at every local maximum of V over the bands,
-//    the maxima re-found after every step; it converges to a local optimum (to about 1e-12
-//    of the duration) in tens of steps, 1-2 ms at 3-5 impulses. Only when no start and no
-//    impulse count gives a feasible shaper this way, the strategy below.
-//  - other problems with (c) blocks (with (a)/(b) blocks or negative amplitudes): bisection
-//    on a duration bound t_N <= D, each D a feasibility problem, then an augmented-Lagrangian
-//    polish of the shortest feasible solution.
+//  - (c) blocks with positive amplitudes, with or without (a)/(b) blocks beside them (the
+//    seed's flatness (27) at an estimate): sequential quadratic programming (SQP) from the
+//    given initial_guesses and then each start, min t_N subject to V <= V_tol at every local
+//    maximum of V over the bands (the maxima re-found after every step) and the (a)/(b)
+//    equalities, linearised; it converges to a local optimum (to about 1e-12 of the duration)
+//    in tens of steps, 1-2 ms at 3-5 impulses. Only when no start and no impulse count gives
+//    a feasible shaper this way, the strategy below.
+//  - other problems with (c) blocks (negative amplitudes): bisection on a duration bound
+//    t_N <= D, each D a feasibility problem, then an augmented-Lagrangian polish of the
+//    shortest feasible solution.
 #pragma once
 
 #include <chrono>
@@ -106,6 +108,12 @@ struct NumericalDesignOptions {
   // 1, 0.75 and 1.3 times the expected one, binomial then uniform amplitudes, then (with
   // negative amplitudes allowed) alternating signs.
   int num_starts = 3;
+  // Further starting guesses, tried first, each at its own impulse count (up to 32; shifted to
+  // t_1 = 0), by the SQP where it applies ((c) with (a)/(b) blocks, amplitudes >= 0) and ignored
+  // otherwise. Why: a known feasible shaper (a closed form that meets the band, the
+  // convolution of per-mode designs) leads the SQP to a local optimum no longer than itself,
+  // where the generic starts can end in a worse one or run out of budget first.
+  std::vector<Shaper> initial_guesses;
   // Augmented-Lagrangian outer iterations per start.
   int max_outer_iterations = 30;
   // Ceres iterations per inner solve.
