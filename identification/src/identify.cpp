@@ -916,6 +916,9 @@ struct PositionFit {
   double damping_ratio = 0.0, damping_ratio_std = 0.0;
   double amplitude = 0.0;  // mean over the windows
   double observed_lo_hz = 0.0, observed_hi_hz = 0.0;  // the windows' own extremes ∓ 2σ
+  // The Birge ratios the law's σ were scaled by (frequency, ζ): the windows' own σ are short
+  // by as much.
+  double frequency_scale = 1.0, damping_scale = 1.0;
   // ζ's line over the same positions (whether or not its slope stands out).
   double damping_slope = 0.0, damping_slope_std = 0.0;
   double damping_lo = 0.0, damping_hi = 0.0, damping_lo_std = 0.0, damping_hi_std = 0.0;
@@ -984,6 +987,7 @@ std::optional<PositionFit> position_law(std::span<const double> position, std::s
   const double scale = fl.scale;
   if (!((fl.chi_const - fl.chi_line) / (scale * scale) > 15.0) || !(scale <= 5.0)) return std::nullopt;
   PositionFit law;
+  law.frequency_scale = scale;
   law.slope_hz_per_unit = fl.slope;
   law.slope_std = scale * std::sqrt(1.0 / fl.sxx);
   law.position_lo = *std::min_element(position.begin(), position.end());
@@ -1010,6 +1014,7 @@ std::optional<PositionFit> position_law(std::span<const double> position, std::s
   law.damping_ratio = zl.mean;
   law.damping_ratio_std = zl.mean_std;
   if (zl.line_ok) {
+    law.damping_scale = zl.scale;
     law.damping_slope = zl.slope;
     law.damping_slope_std = zl.scale * std::sqrt(1.0 / zl.sxx);
     auto [z1, t1] = zl.at(law.position_lo);
@@ -1026,6 +1031,34 @@ std::optional<PositionFit> position_law(std::span<const double> position, std::s
     }
   }
   return law;
+}
+
+// The windows scatter more than their σ says by these Birge ratios (frequency, ζ): each
+// window's own estimate of the mode in [lo_hz, hi_hz] (within 10 %) gets its σ widened by as
+// much, as the combined estimate's are, so that a window's z-score is as honest as the mode's.
+// That takes the excess scatter for the windows' own error (encoder rounding, an unmodelled
+// trace of friction: 1.2-2.5× on the scenario library, where the truth at a position does not
+// change). Beyond kMaxWindowWidening it is the mode that changes from move to move (a window
+// resolving 0.002 % while the moves differ by 0.05 %: 25×), each window's σ is honest about its
+// own move, and only the combined estimate is widened.
+constexpr double kMaxWindowWidening = 3.0;
+
+void widen_window_estimates(std::vector<WindowEstimate>& windows, double lo_hz, double hi_hz, double rf,
+                            double rz) {
+  rf = rf > 1.0 && rf <= kMaxWindowWidening ? rf : 1.0;
+  rz = rz > 1.0 && rz <= kMaxWindowWidening ? rz : 1.0;
+  if (rf == 1.0 && rz == 1.0) return;
+  for (WindowEstimate& w : windows) {
+    for (ModeEstimate& m : w.modes) {
+      if (!(m.frequency_hz > lo_hz / 1.1 && m.frequency_hz < hi_hz * 1.1)) continue;
+      m.frequency_std_hz *= rf;
+      m.damping_ratio_std *= rz;
+      m.covariance(0, 0) *= rf * rf;
+      m.covariance(1, 1) *= rz * rz;
+      m.covariance(0, 1) *= rf * rz;
+      m.covariance(1, 0) *= rf * rz;
+    }
+  }
 }
 
 // The windows' estimates of the mode near f_hz combined: the weighted mean, its σ widened by the
@@ -1337,6 +1370,7 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
       const double w = kTwoPi * e.frequency_std_hz;
       e.covariance << w * w, 0.0, 0.0, e.damping_ratio_std * e.damping_ratio_std;
       e.contribution = total > 0.0 ? weight / total : 0.0;
+      widen_window_estimates(result.window_estimates, law.lo_hz, law.hi_hz, law.frequency_scale, law.damping_scale);
       result.modes.push_back(e);
       result.notes.push_back(fmt::format(
           "the mode at {:.4g}-{:.4g} Hz moves with the axis position ({:+.4g} ± {:.2g} Hz per unit "
@@ -1423,6 +1457,7 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
       const double f0 = joint_init[i].natural_frequency_rad_s / kTwoPi;
       std::pair<double, double> r{1.0, 1.0};
       if (auto e = combine_windows(estimates, consistent, f0, 3, &r)) {
+        widen_window_estimates(result.window_estimates, e->frequency_hz, e->frequency_hz, r.first, r.second);
         result.modes.push_back(*e);
         if (r.first > 1.0 || r.second > 1.0)
           result.notes.push_back(fmt::format(
@@ -1461,6 +1496,7 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
     std::pair<double, double> r{1.0, 1.0};
     if (!combine_windows(estimates, consistent, m.frequency_hz, 3, &r) || (r.first <= 1.0 && r.second <= 1.0))
       continue;
+    widen_window_estimates(result.window_estimates, m.frequency_hz, m.frequency_hz, r.first, r.second);
     m.frequency_std_hz *= r.first;
     m.damping_ratio_std *= r.second;
     m.covariance(0, 0) *= r.first * r.first;

@@ -394,6 +394,41 @@ TEST(Identify, ADampingRatioThatMovesWithThePositionGetsItsLawToo) {
   EXPECT_LT(m.damping_ratio_std, 0.003);  // not wider than the range needs
 }
 
+// Windows whose modes differ from move to move (each 0.05 % off, at random) far more than one
+// window resolves (0.002 %): the mode's σ is widened by the windows' Birge ratio (about 25),
+// which covers where the mode may be after the next move, but each window's own σ, honest
+// about its own move, is not (a ratio of 1.2-2.5, on the scenario library, is the windows' own
+// error and widens them too: bench_scenarios, position rows).
+TEST(Identify, WindowsOfAModeThatChangesBetweenMovesKeepTheirOwnSigma) {
+  std::mt19937_64 rng(8);
+  std::normal_distribution<double> offset(0.0, 5e-4);
+  std::vector<FreeDecay> d;
+  std::vector<double> truth;
+  for (int w = 0; w < 8; ++w) {
+    SynthOptions o;
+    o.duration_s = 1.5;
+    o.noise_std = 0.005;
+    o.start_s = 3.0 * w;
+    o.seed = 70 + static_cast<std::uint64_t>(w);
+    truth.push_back(20.0 * (1.0 + offset(rng)));
+    d.push_back(synth_decay({{truth.back(), 0.02, 1.0, 0.3 * w}}, o));
+  }
+  const IdentificationResult r = identify_decays(d, IdentificationOptions{});
+  ASSERT_TRUE(r.confident()) << r.no_confidence_reason;
+  ASSERT_EQ(r.window_estimates.size(), 8u);
+  double mean = 0.0;
+  for (const double f : truth) mean += f / 8.0;
+  EXPECT_NEAR(r.modes[0].frequency_hz, mean, 3 * r.modes[0].frequency_std_hz);
+  int within = 0;
+  for (std::size_t w = 0; w < 8; ++w) {
+    ASSERT_EQ(r.window_estimates[w].modes.size(), 1u);
+    const ModeEstimate& m = r.window_estimates[w].modes[0];
+    if (std::abs(m.frequency_hz - truth[w]) < 3 * m.frequency_std_hz) ++within;
+    EXPECT_LT(m.frequency_std_hz, r.modes[0].frequency_std_hz / 5) << "window " << w;
+  }
+  EXPECT_GE(within, 7);
+}
+
 TEST(Identify, AModeThatStaysPutHasNoPositionLaw) {
   const IdentificationResult r = identify_decays(windows_along_the_travel(0.0, 60), IdentificationOptions{});
   ASSERT_TRUE(r.confident()) << r.no_confidence_reason;
