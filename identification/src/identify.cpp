@@ -909,26 +909,28 @@ namespace {
 // travel): weighted least squares of the window frequencies against the rest position, kept
 // when the slope explains the spread that a constant cannot (Δχ² > 15, 1 dof) and what is
 // left is consistent with the windows' own uncertainty.
+// A quantity's line over the travel at its two ends (the lower, the higher, with their σ), and
+// the windows' own extremes ∓ 2σ (σ scaled by the line's Birge ratio).
+struct EndRange {
+  double lo = 0.0, hi = 0.0, lo_std = 0.0, hi_std = 0.0;
+  double observed_lo = 0.0, observed_hi = 0.0;
+  double scale = 1.0;  // the Birge ratio the σ were scaled by: the windows' own σ are short by it
+  double slope = 0.0, slope_std = 0.0;
+  // The design's range: both ends ± 2σ and every window's value ± 2σ.
+  double design_lo() const { return std::min(lo - 2.0 * lo_std, observed_lo); }
+  double design_hi() const { return std::max(hi + 2.0 * hi_std, observed_hi); }
+};
+
 struct PositionFit {
-  double slope_hz_per_unit = 0.0, slope_std = 0.0;
-  double lo_hz = 0.0, hi_hz = 0.0, lo_std_hz = 0.0, hi_std_hz = 0.0;
+  EndRange frequency;  // Hz
+  EndRange damping;    // ζ's line over the same positions (whether or not its slope stands out)
   double position_lo = 0.0, position_hi = 0.0;
-  double damping_ratio = 0.0, damping_ratio_std = 0.0;
   double amplitude = 0.0;  // mean over the windows
-  double observed_lo_hz = 0.0, observed_hi_hz = 0.0;  // the windows' own extremes ∓ 2σ
-  // The Birge ratios the law's σ were scaled by (frequency, ζ): the windows' own σ are short
-  // by as much.
-  double frequency_scale = 1.0, damping_scale = 1.0;
-  // ζ's line over the same positions (whether or not its slope stands out).
-  double damping_slope = 0.0, damping_slope_std = 0.0;
-  double damping_lo = 0.0, damping_hi = 0.0, damping_lo_std = 0.0, damping_hi_std = 0.0;
-  double damping_observed_lo = 0.0, damping_observed_hi = 0.0;  // the windows' ζ ∓ 2σ
 };
 
 // A weighted line y = a + b·(x − x̄) through the windows' values, σ scaled by the Birge ratio
 // of its residuals when above 1 (as for the frequency), compared with the weighted constant.
 struct LineFit {
-  double mean = 0.0, mean_std = 0.0;  // the constant: weighted mean, σ by its Birge ratio
   double xm = 0.0, ym = 0.0, slope = 0.0, sw = 0.0, sxx = 0.0;
   double chi_const = 0.0, chi_line = 0.0, scale = 1.0;
   bool line_ok = false;  // sxx > 0
@@ -956,9 +958,6 @@ LineFit weighted_line(std::span<const double> x, std::span<const double> y, std:
     sxy += w * (x[i] - l.xm) * (y[i] - l.ym);
     l.chi_const += w * (y[i] - l.ym) * (y[i] - l.ym);
   }
-  l.mean = l.ym;
-  l.mean_std = std::sqrt(1.0 / l.sw) *
-               std::sqrt(std::max(1.0, l.chi_const / std::max(static_cast<double>(n) - 1.0, 1.0)));
   l.line_ok = l.sxx > 0.0;
   if (!l.line_ok) return l;
   l.slope = sxy / l.sxx;
@@ -968,6 +967,27 @@ LineFit weighted_line(std::span<const double> x, std::span<const double> y, std:
   }
   l.scale = std::sqrt(std::max(1.0, l.chi_line / std::max(static_cast<double>(n) - 2.0, 1.0)));
   return l;
+}
+
+EndRange ends_of(const LineFit& l, double x_lo, double x_hi, std::span<const double> y,
+                 std::span<const double> y_std) {
+  EndRange r;
+  r.scale = l.scale;
+  r.slope = l.slope;
+  r.slope_std = l.scale * std::sqrt(1.0 / l.sxx);
+  auto [y1, s1] = l.at(x_lo);
+  auto [y2, s2] = l.at(x_hi);
+  r.lo = std::min(y1, y2);
+  r.hi = std::max(y1, y2);
+  r.lo_std = y1 <= y2 ? s1 : s2;
+  r.hi_std = y1 <= y2 ? s2 : s1;
+  r.observed_lo = 1e300;
+  r.observed_hi = -1e300;
+  for (std::size_t i = 0; i < y.size(); ++i) {
+    r.observed_lo = std::min(r.observed_lo, y[i] - 2.0 * l.scale * y_std[i]);
+    r.observed_hi = std::max(r.observed_hi, y[i] + 2.0 * l.scale * y_std[i]);
+  }
+  return r;
 }
 
 std::optional<PositionFit> position_law(std::span<const double> position, std::span<const double> f,
@@ -987,49 +1007,15 @@ std::optional<PositionFit> position_law(std::span<const double> position, std::s
   const double scale = fl.scale;
   if (!((fl.chi_const - fl.chi_line) / (scale * scale) > 15.0) || !(scale <= 5.0)) return std::nullopt;
   PositionFit law;
-  law.frequency_scale = scale;
-  law.slope_hz_per_unit = fl.slope;
-  law.slope_std = scale * std::sqrt(1.0 / fl.sxx);
   law.position_lo = *std::min_element(position.begin(), position.end());
   law.position_hi = *std::max_element(position.begin(), position.end());
-  // The line at the ends of the travel seen, with its standard deviation there.
-  auto [f1, s1] = fl.at(law.position_lo);
-  auto [f2, s2] = fl.at(law.position_hi);
-  law.lo_hz = std::min(f1, f2);
-  law.hi_hz = std::max(f1, f2);
-  law.lo_std_hz = f1 <= f2 ? s1 : s2;
-  law.hi_std_hz = f1 <= f2 ? s2 : s1;
-  law.observed_lo_hz = 1e300;
-  law.observed_hi_hz = 0.0;
-  for (std::size_t i = 0; i < n; ++i) {
-    law.observed_lo_hz = std::min(law.observed_lo_hz, f[i] - 2.0 * scale * f_std[i]);
-    law.observed_hi_hz = std::max(law.observed_hi_hz, f[i] + 2.0 * scale * f_std[i]);
-  }
+  law.frequency = ends_of(fl, law.position_lo, law.position_hi, f, f_std);
   // ζ: a mode that moves with the position may change its damping too (a loaded carriage:
   // position-15pct goes from 0.0313 to 0.0394), so ζ gets the same kind of line, whether or not
   // its slope stands out: the mean's σ alone (0.035 % on position-0.2pct) says nothing of ζ at
-  // the ends of the travel, where the truth was 0.3 % off it. The weighted mean and its σ stay
-  // as damping_ratio(_std) of the law.
+  // the ends of the travel, where the truth was 0.3 % off it.
   const LineFit zl = weighted_line(position, z, z_std);
-  law.damping_ratio = zl.mean;
-  law.damping_ratio_std = zl.mean_std;
-  if (zl.line_ok) {
-    law.damping_scale = zl.scale;
-    law.damping_slope = zl.slope;
-    law.damping_slope_std = zl.scale * std::sqrt(1.0 / zl.sxx);
-    auto [z1, t1] = zl.at(law.position_lo);
-    auto [z2, t2] = zl.at(law.position_hi);
-    law.damping_lo = std::min(z1, z2);
-    law.damping_hi = std::max(z1, z2);
-    law.damping_lo_std = z1 <= z2 ? t1 : t2;
-    law.damping_hi_std = z1 <= z2 ? t2 : t1;
-    law.damping_observed_lo = 1e300;
-    law.damping_observed_hi = 0.0;
-    for (std::size_t i = 0; i < n; ++i) {
-      law.damping_observed_lo = std::min(law.damping_observed_lo, z[i] - 2.0 * zl.scale * z_std[i]);
-      law.damping_observed_hi = std::max(law.damping_observed_hi, z[i] + 2.0 * zl.scale * z_std[i]);
-    }
-  }
+  law.damping = ends_of(zl, law.position_lo, law.position_hi, z, z_std);  // the same positions: a line
   return law;
 }
 
@@ -1337,49 +1323,47 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
     for (const auto& [law, weight] : laws) {
       ModeEstimate e;
       e.position_dependent = true;
-      e.position_slope_hz_per_unit = law.slope_hz_per_unit;
-      e.position_slope_std_hz_per_unit = law.slope_std;
+      e.position_slope_hz_per_unit = law.frequency.slope;
+      e.position_slope_std_hz_per_unit = law.frequency.slope_std;
       e.position_lo = law.position_lo;
       e.position_hi = law.position_hi;
-      e.band_lo_hz = law.lo_hz;
-      e.band_hi_hz = law.hi_hz;
-      e.band_lo_std_hz = law.lo_std_hz;
-      e.band_hi_std_hz = law.hi_std_hz;
+      e.band_lo_hz = law.frequency.lo;
+      e.band_hi_hz = law.frequency.hi;
+      e.band_lo_std_hz = law.frequency.lo_std;
+      e.band_hi_std_hz = law.frequency.hi_std;
       // The design band holds the line's ends and every window's own estimate (a frequency
       // that is not quite linear in position), each widened by 2σ.
-      const double lo = std::min(law.lo_hz - 2.0 * law.lo_std_hz, law.observed_lo_hz);
-      const double hi = std::max(law.hi_hz + 2.0 * law.hi_std_hz, law.observed_hi_hz);
+      const double lo = law.frequency.design_lo();
+      const double hi = law.frequency.design_hi();
       e.frequency_hz = std::sqrt(std::max(lo, 1e-9) * hi);
       e.frequency_std_hz = std::max(hi - e.frequency_hz, e.frequency_hz - lo) / 3.0;
-      e.damping_ratio = law.damping_ratio;
-      e.damping_ratio_std = law.damping_ratio_std;
-      e.damping_band_lo = law.damping_lo;
-      e.damping_band_hi = law.damping_hi;
-      e.damping_band_lo_std = law.damping_lo_std;
-      e.damping_band_hi_std = law.damping_hi_std;
-      {
-        // As for the frequency, ζ ± 3σ covers the line's ends ± 2σ and every window's own ζ ± 2σ.
-        e.damping_slope_per_unit = law.damping_slope;
-        e.damping_slope_std_per_unit = law.damping_slope_std;
-        const double zlo = std::max(0.0, std::min(law.damping_lo - 2.0 * law.damping_lo_std, law.damping_observed_lo));
-        const double zhi = std::max(law.damping_hi + 2.0 * law.damping_hi_std, law.damping_observed_hi);
-        e.damping_ratio = 0.5 * (zlo + zhi);
-        e.damping_ratio_std = (zhi - zlo) / 6.0;
-      }
+      // As for the frequency, ζ ± 3σ covers the line's ends ± 2σ and every window's own ζ ± 2σ.
+      e.damping_band_lo = law.damping.lo;
+      e.damping_band_hi = law.damping.hi;
+      e.damping_band_lo_std = law.damping.lo_std;
+      e.damping_band_hi_std = law.damping.hi_std;
+      e.damping_slope_per_unit = law.damping.slope;
+      e.damping_slope_std_per_unit = law.damping.slope_std;
+      const double zlo = std::max(0.0, law.damping.design_lo());
+      const double zhi = law.damping.design_hi();
+      e.damping_ratio = 0.5 * (zlo + zhi);
+      e.damping_ratio_std = (zhi - zlo) / 6.0;
       e.amplitude = law.amplitude;
       const double w = kTwoPi * e.frequency_std_hz;
       e.covariance << w * w, 0.0, 0.0, e.damping_ratio_std * e.damping_ratio_std;
       e.contribution = total > 0.0 ? weight / total : 0.0;
-      widen_window_estimates(result.window_estimates, law.lo_hz, law.hi_hz, law.frequency_scale, law.damping_scale);
+      widen_window_estimates(result.window_estimates, law.frequency.lo, law.frequency.hi, law.frequency.scale,
+                             law.damping.scale);
       result.modes.push_back(e);
       result.notes.push_back(fmt::format(
           "the mode at {:.4g}-{:.4g} Hz moves with the axis position ({:+.4g} ± {:.2g} Hz per unit "
           "over positions {:.4g} to {:.4g}); its σ covers that band",
-          law.lo_hz, law.hi_hz, law.slope_hz_per_unit, law.slope_std, law.position_lo, law.position_hi));
+          law.frequency.lo, law.frequency.hi, law.frequency.slope, law.frequency.slope_std, law.position_lo,
+          law.position_hi));
       result.notes.push_back(fmt::format(
           "its damping ratio over those positions: {:.4g} to {:.4g} ({:+.3g} ± {:.2g} per unit); "
           "its σ covers that band",
-          law.damping_lo, law.damping_hi, law.damping_slope, law.damping_slope_std));
+          law.damping.lo, law.damping.hi, law.damping.slope, law.damping.slope_std));
     }
     for (std::size_t i = 0; i < init.size(); ++i) {
       // The other modes: the weighted mean of their windows.
