@@ -26,3 +26,18 @@ if(TARGET autoshaper_cia402_hal AND TARGET autoshaper)
   set_tests_properties(linuxcnc.cia402_vcan PROPERTIES LABELS linuxcnc RUN_SERIAL ON
                        TIMEOUT 900 PROCESSORS 2)
 endif()
+
+# The sample machine linuxcnc/config/xyz-cia402 under a headless `linuxcnc` in the vcan VM
+# (machine_vcan_test.py says what it checks): motion, autoshaper and autoshaper_cia402 against
+# three `autoshaper virtual-axis` drives. RUN_SERIAL and PROCESSORS 2: as cia402_vcan.
+if(TARGET autoshaper_hal AND TARGET autoshaper_cia402_hal AND TARGET autoshaper)
+  find_package(Python3 REQUIRED COMPONENTS Interpreter)
+  add_test(NAME linuxcnc.machine_vcan
+           COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/machine_vcan_test.py
+                   $<TARGET_FILE:autoshaper_hal> $<TARGET_FILE:autoshaper_cia402_hal>
+                   $<TARGET_FILE:autoshaper_plugin> $<TARGET_FILE:autoshaper>
+                   ${PROJECT_SOURCE_DIR}/tests/vcan/run-in-vm
+                   ${PROJECT_SOURCE_DIR}/linuxcnc/config/xyz-cia402)
+  set_tests_properties(linuxcnc.machine_vcan PROPERTIES LABELS linuxcnc RUN_SERIAL ON
+                       TIMEOUT 900 PROCESSORS 2)
+endif()
