@@ -91,6 +91,7 @@ nanoseconds monotonic_now() noexcept {
 struct JointPins {
   hal_float_t* position_cmd;     // in, machine units
   hal_float_t* position_fb;      // out, machine units (0x6064 / scale)
+  hal_float_t* position_fb_time_s;  // out, CLOCK_MONOTONIC time (s) of the SYNC it answers
   hal_float_t* following_error;  // out, machine units (0x60F4 / scale, where mapped)
   hal_float_t* scale;            // in, counts per machine unit
   hal_u32_t* statusword;         // out, 0x6041
@@ -108,6 +109,7 @@ struct GlobalPins {
 // What the owner of the master publishes for the other thread and the pins.
 struct AxisShared {
   std::atomic<int32_t> position_counts{0};
+  std::atomic<int64_t> position_time_ns{0};  // its SYNC's time, CLOCK_MONOTONIC
   std::atomic<uint32_t> statusword{0};
   std::atomic<int32_t> phase{0};
   std::atomic<bool> fault{false};
@@ -181,7 +183,10 @@ void publish(Module& m) noexcept {
   for (int i = 0; i < m.joint_count; ++i) {
     const cio::Cia402AxisState& s = m.master->axis(static_cast<std::size_t>(i));
     AxisShared& a = m.shared[i];
-    if (s.have_position) a.position_counts.store(s.position_counts, std::memory_order_relaxed);
+    if (s.have_position) {
+      a.position_counts.store(s.position_counts, std::memory_order_relaxed);
+      a.position_time_ns.store(s.position_sample_time.count(), std::memory_order_relaxed);
+    }
     a.statusword.store(s.statusword, std::memory_order_relaxed);
     a.phase.store(static_cast<int32_t>(s.phase), std::memory_order_relaxed);
   }
@@ -261,6 +266,8 @@ void update_cycle(Module& m) noexcept {
     all = all && enabled;
     *p.position_fb = static_cast<double>(a.position_counts.load(std::memory_order_relaxed)) *
                      per_count(*p.scale);
+    *p.position_fb_time_s =
+        static_cast<double>(a.position_time_ns.load(std::memory_order_relaxed)) * 1e-9;
     *p.statusword = a.statusword.load(std::memory_order_relaxed);
     *p.phase = static_cast<int32_t>(phase);
     *p.enabled = enabled;
@@ -413,6 +420,7 @@ int make_pins(Module& m) {
     JointPins& p = m.pins[n];
     r |= hal_pin_float_newf(HAL_IN, &p.position_cmd, id, "%s.%d.position-cmd", kName, n);
     r |= hal_pin_float_newf(HAL_OUT, &p.position_fb, id, "%s.%d.position-fb", kName, n);
+    r |= hal_pin_float_newf(HAL_OUT, &p.position_fb_time_s, id, "%s.%d.position-fb-time-s", kName, n);
     r |= hal_pin_float_newf(HAL_OUT, &p.following_error, id, "%s.%d.following-error", kName, n);
     r |= hal_pin_float_newf(HAL_IN, &p.scale, id, "%s.%d.scale", kName, n);
     r |= hal_pin_u32_newf(HAL_OUT, &p.statusword, id, "%s.%d.statusword", kName, n);
@@ -421,6 +429,7 @@ int make_pins(Module& m) {
     r |= hal_pin_bit_newf(HAL_OUT, &p.fault, id, "%s.%d.fault", kName, n);
     if (r) return r;
     *p.scale = 1.0;
+    *p.position_fb_time_s = 0.0;
     *p.enabled = false;
     *p.fault = false;
   }

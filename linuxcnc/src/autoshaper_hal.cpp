@@ -56,6 +56,9 @@ static int period_ns = 1000000;
 RTAPI_MP_INT(period_ns, "period of the thread autoshaper.update runs in, ns (default 1 ms)")
 static char* events = nullptr;
 RTAPI_MP_STRING(events, "file the plugin's events are appended to, JSON lines (default: none)")
+static int monotonic = 0;
+RTAPI_MP_INT(monotonic, "1: the cycle's time is CLOCK_MONOTONIC read each cycle, the feedback's "
+                        "N.feedback-time-s when set; 0 (default): load time plus the periods")
 MODULE_DESCRIPTION("autoshaper adaptive input shaper");
 
 namespace {
@@ -156,6 +159,9 @@ struct JointPins {
   hal_s32_t* shaper_id;
   hal_u32_t* moves;
   hal_u32_t* process_errors;
+  // in: CLOCK_MONOTONIC time (s) the feedback was sampled at, e.g. its SYNC's; 0: unknown.
+  // The same as the previous cycle's: no new sample. With monotonic=1 also its timestamp.
+  hal_float_t* feedback_time_s;
   // commands (in): a rising edge of a bit sends the command; mode and freeze act on change
   hal_bit_t* reidentify;
   hal_bit_t* roll_back;
@@ -181,6 +187,7 @@ struct JointRt {
   std::atomic<bool> freeze{false};
   std::atomic<int32_t> mode{-1};
   uint32_t status_seen = 0;
+  int64_t last_feedback_time_ns = 0;
   StatusBox status;
 };
 
@@ -222,7 +229,13 @@ void update(void* arg, long period) {
     m.period_ok = period == period_ns;
     m.period_seen_ns.store(period, std::memory_order_relaxed);
   }
-  m.now_ns += period;
+  if (monotonic) {
+    timespec ts{};
+    clock_gettime(CLOCK_MONOTONIC, &ts);  // vDSO: no system call
+    m.now_ns = std::max(m.now_ns + 1, static_cast<int64_t>(ts.tv_sec) * 1000000000 + ts.tv_nsec);
+  } else {
+    m.now_ns += period;
+  }
   *m.global->period_error = !m.period_ok;
   const double fade_s = *m.global->bypass_fade_s;
   const double fade_step = fade_s > 0.0 ? static_cast<double>(period) * 1e-9 / fade_s : 1.0;
@@ -233,8 +246,17 @@ void update(void* arg, long period) {
     const double target = *p.target;
     double shaped = j.last_shaped;
     if (m.period_ok) {
-      const autoshaper_measurement measurement{*p.feedback, m.now_ns, AUTOSHAPER_MEASUREMENT_FRESH,
-                                               0};
+      // With the real clock, a feedback stamped with its SYNC's time: a late cycle or TPDO
+      // does not misplace it; one stamped as the previous cycle's is no new sample.
+      int64_t time_ns = m.now_ns;
+      uint32_t flags = AUTOSHAPER_MEASUREMENT_FRESH;
+      if (*p.feedback_time_s > 0.0) {
+        const auto sampled_ns = static_cast<int64_t>(std::llround(*p.feedback_time_s * 1e9));
+        if (sampled_ns == j.last_feedback_time_ns) flags = 0;  // no TPDO came: no new sample
+        j.last_feedback_time_ns = sampled_ns;
+        if (monotonic) time_ns = std::min(m.now_ns, sampled_ns);
+      }
+      const autoshaper_measurement measurement{*p.feedback, time_ns, flags, 0};
       const int rc = m.api->process(m.instance, static_cast<uint32_t>(i), m.now_ns, target,
                                     &measurement, &shaped);
       // A bad target before the first good one leaves shaped unwritten (nothing to hold).
@@ -457,6 +479,7 @@ int make_pins(Module& m) {
     JointPins& p = m.pins[n];
     r |= hal_pin_float_newf(HAL_IN, &p.target, id, "%s.%d.target", kName, n);
     r |= hal_pin_float_newf(HAL_IN, &p.feedback, id, "%s.%d.feedback", kName, n);
+    r |= hal_pin_float_newf(HAL_IN, &p.feedback_time_s, id, "%s.%d.feedback-time-s", kName, n);
     r |= hal_pin_float_newf(HAL_OUT, &p.shaped, id, "%s.%d.shaped", kName, n);
     r |= hal_pin_bit_newf(HAL_IN, &p.bypass, id, "%s.%d.bypass", kName, n);
     r |= hal_pin_float_newf(HAL_OUT, &p.bypass_mix, id, "%s.%d.bypass-mix", kName, n);
@@ -478,6 +501,7 @@ int make_pins(Module& m) {
     r |= hal_pin_s32_newf(HAL_IN, &p.mode, id, "%s.%d.mode", kName, n);
     if (r) return r;
     *p.shaped = 0.0;
+    *p.feedback_time_s = 0.0;
     *p.mode = -1;  // -1: as configured; set 0 auto, 1 recommend, 2 fixed
     *p.process_errors = 0;
   }

@@ -253,7 +253,11 @@ def guest(plugin_so, autoshaper, config_dir):
     work, env = work_dir("autoshaper-machine-")
     test_config(config_dir, work, plugin_so)
     va_logs = [os.path.join(work, f"va{n}.txt") for n in NODES]
-    vas = [subprocess.Popen([autoshaper, "virtual-axis", "--iface", "vcan0", "--node", str(n),
+    # --sync-steps-one-cycle: the servo thread's cycles come late here (no RT kernel, QEMU
+    # TCG on a loaded host: stalls every ~0.1 s); a load moving in real time would then not be
+    # where the shaper's clock, one period per cycle, puts it (the tuning refused every window
+    # for "spikes"; stamped with the SYNCs' real times, for uneven sampling).
+    vas = [subprocess.Popen([autoshaper, "virtual-axis", "--sync-steps-one-cycle", "--iface", "vcan0", "--node", str(n),
                              "--mode", f"{MODE_HZ},{ZETA}", f"--drift=-30%@move{DRIFT_MOVE}",
                              "--counts-per-unit", "1000", "--cycle-period", str(PERIOD_NS * 1e-9),
                              "--residual-window", "0.8", "1.0", "--duration", "700"],

@@ -133,6 +133,7 @@ void add_virtual_axis_command(CLI::App& app, Runner& run) {
     double counts_per_unit = 1000.0, noise_counts = 0.0, cycle_period_s = 0.001, duration_s = 0.0;
     std::vector<double> residual_window{0.6, 1.0};
     std::uint64_t seed = 1;
+    bool sync_steps_one_cycle = false;
     DriveFlags drive;
   };
   auto o = std::make_shared<Opts>();
@@ -145,6 +146,10 @@ void add_virtual_axis_command(CLI::App& app, Runner& run) {
   cmd->add_option("--noise-counts", o->noise_counts, "Gaussian encoder noise sigma, counts (default 0)");
   cmd->add_option("--cycle-period", o->cycle_period_s, "SYNC period the plant steps by, s (default 0.001)");
   cmd->add_option("--seed", o->seed, "noise generator seed");
+  cmd->add_flag("--sync-steps-one-cycle", o->sync_steps_one_cycle,
+                "every SYNC steps the plant by exactly --cycle-period, whatever the time between SYNCs\n"
+                "(default: the plant runs in real time, by the SYNCs' receive times); for a master\n"
+                "whose cycles come late and whose clock is one period per cycle");
   cmd->add_option("--residual-window", o->residual_window,
                   "DELAY_S,LENGTH_S: where each move's residual vibration is measured (from the\n"
                   "simulated truth, what earlier moves still ring taken out), in seconds after the\n"
@@ -182,6 +187,7 @@ void add_virtual_axis_command(CLI::App& app, Runner& run) {
       if (vo.residual_window.delay_s < 0.0)
         throw UsageError(fmt::format("--residual-window delay must be >= 0, got {}", vo.residual_window.delay_s));
       vo.residual_window.length_s = require_positive("--residual-window length", o->residual_window[1]);
+      vo.sync_steps_one_cycle = o->sync_steps_one_cycle;
       host::VirtualAxis axis(vo);  // validates (shaping::InvalidArgument -> exit 2)
       // Before the interface is opened: what was asked for, even where the interface is wrong.
       std::cout << drive_line(vo.node, vo.drive) << std::endl;

@@ -55,7 +55,7 @@ std::int32_t VirtualAxis::step(std::int32_t target_counts) {
   const double target = static_cast<double>(target_counts) / options_.encoder.counts_per_unit;
   // The time since the previous SYNC, by bus time (one period when the times say nothing).
   std::chrono::nanoseconds since = period();
-  if (stepped_ && sync_time_ > last_sync_time_)
+  if (stepped_ && sync_time_ > last_sync_time_ && !options_.sync_steps_one_cycle)
     since = std::min<std::chrono::nanoseconds>(sync_time_ - last_sync_time_, std::chrono::seconds(10));
   if (!stepped_ || sync_time_ > last_sync_time_) last_sync_time_ = sync_time_;
   stepped_ = true;

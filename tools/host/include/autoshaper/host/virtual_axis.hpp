@@ -37,6 +37,10 @@ struct VirtualAxisOptions {
   // first cycle its target changed): the same instants for a shaped and an unshaped run of one
   // program, so that two runs can be compared move by move (sim/residual.hpp).
   sim::ResidualWindow residual_window;
+  // True: every SYNC steps the plant by exactly one cycle, whatever the SYNCs' bus times (as
+  // if the master ran on an RT kernel). For a master whose cycles come late, e.g. LinuxCNC's
+  // servo thread in an emulated VM, whose own clock is one period per cycle.
+  bool sync_steps_one_cycle = false;
 };
 
 // The residual vibration one move caused at the load, from the simulated truth (no encoder
