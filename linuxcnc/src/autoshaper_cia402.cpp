@@ -28,6 +28,7 @@
 // master's monitoring) and latch `N.fault`; nothing re-enables by itself: only the next
 // rising edge of `enable` starts a new bring-up (and clears the latched faults).
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <cerrno>
 #include <chrono>
@@ -89,15 +90,16 @@ nanoseconds monotonic_now() noexcept {
 }
 
 struct JointPins {
-  hal_float_t* position_cmd;     // in, machine units
-  hal_float_t* position_fb;      // out, machine units (0x6064 / scale)
+  hal_float_t* position_cmd;        // in, machine units
+  hal_float_t* position_fb;         // out, machine units (0x6064 / scale)
   hal_float_t* position_fb_time_s;  // out, CLOCK_MONOTONIC time (s) of the SYNC it answers
-  hal_float_t* following_error;  // out, machine units (0x60F4 / scale, where mapped)
-  hal_float_t* scale;            // in, counts per machine unit
-  hal_u32_t* statusword;         // out, 0x6041
-  hal_s32_t* phase;              // out, can_io::AxisPhase (diagnostics)
-  hal_bit_t* enabled;            // out, operation enabled and following position-cmd
-  hal_bit_t* fault;              // out, latched until the next rising edge of enable
+  hal_s32_t* position_fb_age;       // out, cycles from that SYNC to the next cycle; -1 unknown
+  hal_float_t* following_error;     // out, machine units (0x60F4 / scale, where mapped)
+  hal_float_t* scale;               // in, counts per machine unit
+  hal_u32_t* statusword;            // out, 0x6041
+  hal_s32_t* phase;                 // out, can_io::AxisPhase (diagnostics)
+  hal_bit_t* enabled;               // out, operation enabled and following position-cmd
+  hal_bit_t* fault;                 // out, latched until the next rising edge of enable
 };
 
 struct GlobalPins {
@@ -161,6 +163,10 @@ struct Module {
   // cycle-only state
   bool first_cycle = true;
   bool period_ok = true;
+  // The cycle's: the times of the last SYNCs it sent, to tell how old each position is.
+  std::array<int64_t, 64> sync_times_ns{};
+  uint64_t syncs = 0;
+  std::array<int32_t, kMaxJoints> fb_age{};
   bool last_enable = false;
   bool shutting_down = false;
 };
@@ -241,6 +247,21 @@ void update_cycle(Module& m) noexcept {
         master.set_target(ui, to_counts(*m.pins[i].position_cmd, *m.pins[i].scale));
     }
     m.runner->cycle(now);  // receive, then SYNC and the RPDOs
+    m.sync_times_ns[m.syncs % m.sync_times_ns.size()] = now.count();
+    ++m.syncs;
+    // A position's SYNC was queued at the `now` of some earlier cycle: its age in cycles, as
+    // a function that runs before this one in the next cycle sees it (usually 2: replies to
+    // the previous SYNC, received in this cycle; more when a TPDO came late).
+    for (int i = 0; i < m.joint_count; ++i) {
+      const int64_t t = master.axis(static_cast<std::size_t>(i)).position_sample_time.count();
+      m.fb_age[i] = -1;
+      for (uint64_t back = 0; back < m.sync_times_ns.size() && back < m.syncs; ++back) {
+        if (m.sync_times_ns[(m.syncs - 1 - back) % m.sync_times_ns.size()] == t) {
+          m.fb_age[i] = static_cast<int32_t>(back + 1);
+          break;
+        }
+      }
+    }
     cio::Cia402Event e;
     while (master.pop_event(e)) m.events.push(e);
     for (int i = 0; i < m.joint_count; ++i) {
@@ -266,6 +287,7 @@ void update_cycle(Module& m) noexcept {
     all = all && enabled;
     *p.position_fb = static_cast<double>(a.position_counts.load(std::memory_order_relaxed)) *
                      per_count(*p.scale);
+    *p.position_fb_age = own ? m.fb_age[i] : -1;
     *p.position_fb_time_s =
         static_cast<double>(a.position_time_ns.load(std::memory_order_relaxed)) * 1e-9;
     *p.statusword = a.statusword.load(std::memory_order_relaxed);
@@ -420,7 +442,9 @@ int make_pins(Module& m) {
     JointPins& p = m.pins[n];
     r |= hal_pin_float_newf(HAL_IN, &p.position_cmd, id, "%s.%d.position-cmd", kName, n);
     r |= hal_pin_float_newf(HAL_OUT, &p.position_fb, id, "%s.%d.position-fb", kName, n);
-    r |= hal_pin_float_newf(HAL_OUT, &p.position_fb_time_s, id, "%s.%d.position-fb-time-s", kName, n);
+    r |= hal_pin_float_newf(HAL_OUT, &p.position_fb_time_s, id, "%s.%d.position-fb-time-s", kName,
+                            n);
+    r |= hal_pin_s32_newf(HAL_OUT, &p.position_fb_age, id, "%s.%d.position-fb-age", kName, n);
     r |= hal_pin_float_newf(HAL_OUT, &p.following_error, id, "%s.%d.following-error", kName, n);
     r |= hal_pin_float_newf(HAL_IN, &p.scale, id, "%s.%d.scale", kName, n);
     r |= hal_pin_u32_newf(HAL_OUT, &p.statusword, id, "%s.%d.statusword", kName, n);
@@ -430,6 +454,7 @@ int make_pins(Module& m) {
     if (r) return r;
     *p.scale = 1.0;
     *p.position_fb_time_s = 0.0;
+    *p.position_fb_age = -1;
     *p.enabled = false;
     *p.fault = false;
   }

@@ -57,8 +57,9 @@ RTAPI_MP_INT(period_ns, "period of the thread autoshaper.update runs in, ns (def
 static char* events = nullptr;
 RTAPI_MP_STRING(events, "file the plugin's events are appended to, JSON lines (default: none)")
 static int monotonic = 0;
-RTAPI_MP_INT(monotonic, "1: the cycle's time is CLOCK_MONOTONIC read each cycle, the feedback's "
-                        "N.feedback-time-s when set; 0 (default): load time plus the periods")
+RTAPI_MP_INT(monotonic,
+             "1: the cycle's time is CLOCK_MONOTONIC read each cycle, the feedback's "
+             "N.feedback-time-s when set; 0 (default): load time plus the periods")
 MODULE_DESCRIPTION("autoshaper adaptive input shaper");
 
 namespace {
@@ -162,6 +163,9 @@ struct JointPins {
   // in: CLOCK_MONOTONIC time (s) the feedback was sampled at, e.g. its SYNC's; 0: unknown.
   // The same as the previous cycle's: no new sample. With monotonic=1 also its timestamp.
   hal_float_t* feedback_time_s;
+  // in: cycles between the feedback's sampling and this cycle (-1: unknown, this cycle's
+  // time); with the cycle clock (monotonic=0) its time is that many periods back.
+  hal_s32_t* feedback_age;
   // commands (in): a rising edge of a bit sends the command; mode and freeze act on change
   hal_bit_t* reidentify;
   hal_bit_t* roll_back;
@@ -256,6 +260,7 @@ void update(void* arg, long period) {
         j.last_feedback_time_ns = sampled_ns;
         if (monotonic) time_ns = std::min(m.now_ns, sampled_ns);
       }
+      if (!monotonic && *p.feedback_age > 0) time_ns = m.now_ns - int64_t{*p.feedback_age} * period;
       const autoshaper_measurement measurement{*p.feedback, time_ns, flags, 0};
       const int rc = m.api->process(m.instance, static_cast<uint32_t>(i), m.now_ns, target,
                                     &measurement, &shaped);
@@ -480,6 +485,7 @@ int make_pins(Module& m) {
     r |= hal_pin_float_newf(HAL_IN, &p.target, id, "%s.%d.target", kName, n);
     r |= hal_pin_float_newf(HAL_IN, &p.feedback, id, "%s.%d.feedback", kName, n);
     r |= hal_pin_float_newf(HAL_IN, &p.feedback_time_s, id, "%s.%d.feedback-time-s", kName, n);
+    r |= hal_pin_s32_newf(HAL_IN, &p.feedback_age, id, "%s.%d.feedback-age", kName, n);
     r |= hal_pin_float_newf(HAL_OUT, &p.shaped, id, "%s.%d.shaped", kName, n);
     r |= hal_pin_bit_newf(HAL_IN, &p.bypass, id, "%s.%d.bypass", kName, n);
     r |= hal_pin_float_newf(HAL_OUT, &p.bypass_mix, id, "%s.%d.bypass-mix", kName, n);
@@ -502,6 +508,7 @@ int make_pins(Module& m) {
     if (r) return r;
     *p.shaped = 0.0;
     *p.feedback_time_s = 0.0;
+    *p.feedback_age = -1;
     *p.mode = -1;  // -1: as configured; set 0 auto, 1 recommend, 2 fixed
     *p.process_errors = 0;
   }

@@ -15,7 +15,9 @@ sample's autoshaper.json) from the work folder, CAN = vcan0, HEARTBEAT_MS 500 an
 250 (1 s: the guest starves processes at times, see cia402_vcan_test.py), and a second HAL
 file: autoshaper.2.bypass 1 (Z is the unshaped reference) and a sampler of enable, each
 joint's enabled and joint 0's fault. Three `autoshaper virtual-axis` drives, nodes 1-3, each
-one mode 5 Hz, zeta 0.03, 1000 counts/mm, stepping 4 ms per SYNC, that mode dropping 30 % at
+one mode 5 Hz, zeta 0.03, 1000 counts/mm, stepping exactly 4 ms per SYNC
+(--sync-steps-one-cycle: the servo thread's cycles come late here, and the shaper's clock is
+one period per cycle), that mode dropping 30 % at
 move 4 (--drift -30%@move4, a payload change), residual vibration measured 0.8-1.8 s after
 each move's start. Then `linuxcnc -r machine.ini`; the script: E-stop reset, machine on,
 waits for autoshaper_cia402.ready, homes all joints (HOME_SEARCH_VEL 0: where they stand),
@@ -35,6 +37,11 @@ Checks (per move and per cycle, never timing: no RT kernel, an emulated VM):
   error channel); per sampled cycle, from the first with joint 0's fault: fault stays 1,
   joint 0 is never enabled again (the drive is back after SIGCONT), enable never rises again
   (nobody turned the machine on), and all three joints end disabled.
+
+Status (22 Dec 2026): the fault checks pass; the adaptation checks FAIL in the TCG VM: the
+plugin refuses every window ("spikes in the measurement", 28-88 samples a window), so X and Y
+stay unshaped (100 % of Z's residual). docs/linuxcnc.md, "The sample machine", says what was
+tried.
 
 A run that cannot do this (linuxcnc does not start, a move or the drives' bring-up does not
 finish) fails, saying where; nothing is skipped.
