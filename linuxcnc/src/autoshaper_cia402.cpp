@@ -83,11 +83,16 @@ constexpr int kWorker = 0;      // Module::owner
 constexpr int kCycle = 1;
 constexpr std::size_t kEventRing = 64;  // events from the cycle to the worker (power of two)
 
-nanoseconds monotonic_now() noexcept {
+nanoseconds clock_now(clockid_t clock) noexcept {
   timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);  // vDSO: no system call
+  clock_gettime(clock, &ts);  // vDSO: no system call
   return nanoseconds(static_cast<int64_t>(ts.tv_sec) * 1000000000 + ts.tv_nsec);
 }
+
+// The master's clock: the one SocketCAN stamps received frames with (CLOCK_REALTIME), so that
+// it can match each TPDO to the SYNC it answers (a monotonic `now` matched none: every
+// position's SYNC time stayed 0).
+nanoseconds bus_now() noexcept { return clock_now(CLOCK_REALTIME); }
 
 struct JointPins {
   hal_float_t* position_cmd;        // in, machine units
@@ -169,6 +174,9 @@ struct Module {
   std::array<int32_t, kMaxJoints> fb_age{};
   bool last_enable = false;
   bool shutting_down = false;
+  // CLOCK_REALTIME − CLOCK_MONOTONIC, taken once at load: position-fb-time-s of one sample
+  // stays the same number from cycle to cycle (its repeats say "no new TPDO").
+  int64_t realtime_minus_monotonic_ns = 0;
 };
 
 Module* g_module = nullptr;
@@ -232,7 +240,7 @@ void update_cycle(Module& m) noexcept {
   const bool own = m.owner.load(std::memory_order_acquire) == kCycle;
   if (own) {
     cio::Cia402Master& master = *m.master;
-    const nanoseconds now = monotonic_now();
+    const nanoseconds now = bus_now();
     if (!enable && !m.shutting_down) {
       for (int i = 0; i < m.joint_count; ++i) master.shut_down(static_cast<std::size_t>(i), now);
       m.shutting_down = true;
@@ -288,8 +296,11 @@ void update_cycle(Module& m) noexcept {
     *p.position_fb = static_cast<double>(a.position_counts.load(std::memory_order_relaxed)) *
                      per_count(*p.scale);
     *p.position_fb_age = own ? m.fb_age[i] : -1;
+    // On the bus clock (CLOCK_REALTIME) in the master; the pin is CLOCK_MONOTONIC.
+    const int64_t sampled_ns = a.position_time_ns.load(std::memory_order_relaxed);
     *p.position_fb_time_s =
-        static_cast<double>(a.position_time_ns.load(std::memory_order_relaxed)) * 1e-9;
+        sampled_ns == 0 ? 0.0
+                        : static_cast<double>(sampled_ns - m.realtime_minus_monotonic_ns) * 1e-9;
     *p.statusword = a.statusword.load(std::memory_order_relaxed);
     *p.phase = static_cast<int32_t>(phase);
     *p.enabled = enabled;
@@ -316,11 +327,11 @@ void drain_master_events(Module& m) {
 bool bring_up(Module& m) {
   cio::Cia402Master& master = *m.master;
   const nanoseconds step = nanoseconds(std::max(period_ns / 4, 250000));
-  master.bring_up_all(monotonic_now());
+  master.bring_up_all(bus_now());
   rtapi_print_msg(RTAPI_MSG_INFO, "%s: bringing up %d drive(s) on %s\n", kName, m.joint_count, can);
   bool failed = false;
   while (!m.stop.load(std::memory_order_relaxed)) {
-    const nanoseconds now = monotonic_now();
+    const nanoseconds now = bus_now();
     m.runner->service(now);
     drain_master_events(m);
     publish(m);
@@ -340,14 +351,14 @@ bool bring_up(Module& m) {
     std::this_thread::sleep_for(step);
   }
   // Not all enabled: power off what got that far, as the cycle's shutdown would.
-  nanoseconds now = monotonic_now();
+  nanoseconds now = bus_now();
   for (int i = 0; i < m.joint_count; ++i) master.disable(static_cast<std::size_t>(i), now);
   const nanoseconds limit = now + std::chrono::seconds(5);
   while (!master.all_off() && now < limit) {
     m.runner->service(now);
     drain_master_events(m);
     std::this_thread::sleep_for(step);
-    now = monotonic_now();
+    now = bus_now();
   }
   publish(m);
   return false;
@@ -376,8 +387,8 @@ void work_loop(Module& m) {
           continue;
         }
       } else {
-        edges_seen = edges;                  // an edge whose enable is gone again: nothing to do
-        m.runner->service(monotonic_now());  // heartbeats, EMCY of drives that are not running
+        edges_seen = edges;            // an edge whose enable is gone again: nothing to do
+        m.runner->service(bus_now());  // heartbeats, EMCY of drives that are not running
         drain_master_events(m);
         publish(m);
       }
@@ -550,13 +561,13 @@ void shut_down(Module& m) {
   if (!m.master) return;
   cio::Cia402Master& master = *m.master;
   const nanoseconds period(period_ns);
-  nanoseconds now = monotonic_now();
+  nanoseconds now = bus_now();
   for (int i = 0; i < m.joint_count; ++i) master.shut_down(static_cast<std::size_t>(i), now);
   const nanoseconds limit = now + std::chrono::seconds(5);
   while (!master.all_off() && now < limit) {
     m.runner->cycle(now);
     std::this_thread::sleep_for(period);
-    now = monotonic_now();
+    now = bus_now();
   }
   m.runner->cycle(now);  // the final controlword once more
   drain_master_events(m);
@@ -572,6 +583,7 @@ void shut_down(Module& m) {
 
 extern "C" int rtapi_app_main(void) {
   auto m = std::make_unique<Module>();
+  m->realtime_minus_monotonic_ns = bus_now().count() - clock_now(CLOCK_MONOTONIC).count();
   m->comp_id = hal_init(kName);
   if (m->comp_id < 0) return m->comp_id;
   int r = -EINVAL;
