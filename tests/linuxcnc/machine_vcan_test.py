@@ -38,11 +38,6 @@ Checks (per move and per cycle, never timing: no RT kernel, an emulated VM):
   joint 0 is never enabled again (the drive is back after SIGCONT), enable never rises again
   (nobody turned the machine on), and all three joints end disabled.
 
-Status (22 Dec 2026): the fault checks pass; the adaptation checks FAIL in the TCG VM: the
-plugin refuses every window ("spikes in the measurement", 28-88 samples a window), so X and Y
-stay unshaped (100 % of Z's residual). docs/linuxcnc.md, "The sample machine", says what was
-tried.
-
 A run that cannot do this (linuxcnc does not start, a move or the drives' bring-up does not
 finish) fails, saying where; nothing is skipped.
 """
