@@ -520,6 +520,10 @@ int load(Module& m) {
   cio::Cia402MasterOptions o;
   o.cycle_period = nanoseconds(period_ns);
   o.max_missing_cycles = static_cast<unsigned>(max_missing);
+  // Replies come in order; without an RT kernel the drives (and this thread) run late at
+  // times, and a reply later than one period would be taken for the next SYNC's: a position
+  // placed one cycle off. 50 ms (or 4 periods) before a SYNC counts as unanswered.
+  o.max_reply_latency = std::max(4 * o.cycle_period, nanoseconds(50'000'000));
   std::string error;
   const auto axes = axis_configs(m, eds_file ? &*eds_file : nullptr);
   if (!cio::Cia402Master::validate(o, axes, &error)) {
