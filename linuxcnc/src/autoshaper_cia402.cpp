@@ -29,6 +29,7 @@
 // master's monitoring) and latch `N.fault`; nothing re-enables by itself: only the next
 // rising edge of `enable` starts a new bring-up (and clears the latched faults).
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <cerrno>
 #include <chrono>
@@ -89,21 +90,28 @@ constexpr int kWorker = 0;      // Module::owner
 constexpr int kCycle = 1;
 constexpr std::size_t kEventRing = 64;  // events from the cycle to the worker (power of two)
 
-nanoseconds monotonic_now() noexcept {
+nanoseconds clock_now(clockid_t clock) noexcept {
   timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);  // vDSO: no system call
+  clock_gettime(clock, &ts);  // vDSO: no system call
   return nanoseconds(static_cast<int64_t>(ts.tv_sec) * 1000000000 + ts.tv_nsec);
 }
 
+// The master's clock: the one SocketCAN stamps received frames with (CLOCK_REALTIME), so that
+// it can match each TPDO to the SYNC it answers (a monotonic `now` matched none: every
+// position's SYNC time stayed 0).
+nanoseconds bus_now() noexcept { return clock_now(CLOCK_REALTIME); }
+
 struct JointPins {
-  hal_float_t* position_cmd;     // in, machine units
-  hal_float_t* position_fb;      // out, machine units (0x6064 / scale)
-  hal_float_t* following_error;  // out, machine units (0x60F4 / scale, where mapped)
-  hal_float_t* scale;            // in, counts per machine unit
-  hal_u32_t* statusword;         // out, 0x6041
-  hal_s32_t* phase;              // out, can_io::AxisPhase (diagnostics)
-  hal_bit_t* enabled;            // out, operation enabled and following position-cmd
-  hal_bit_t* fault;              // out, latched until the next rising edge of enable
+  hal_float_t* position_cmd;        // in, machine units
+  hal_float_t* position_fb;         // out, machine units (0x6064 / scale)
+  hal_float_t* position_fb_time_s;  // out, CLOCK_MONOTONIC time (s) of the SYNC it answers
+  hal_s32_t* position_fb_age;       // out, cycles from that SYNC to the next cycle; -1 unknown
+  hal_float_t* following_error;     // out, machine units (0x60F4 / scale, where mapped)
+  hal_float_t* scale;               // in, counts per machine unit
+  hal_u32_t* statusword;            // out, 0x6041
+  hal_s32_t* phase;                 // out, can_io::AxisPhase (diagnostics)
+  hal_bit_t* enabled;               // out, operation enabled and following position-cmd
+  hal_bit_t* fault;                 // out, latched until the next rising edge of enable
 };
 
 struct GlobalPins {
@@ -115,6 +123,7 @@ struct GlobalPins {
 // What the owner of the master publishes for the other thread and the pins.
 struct AxisShared {
   std::atomic<int32_t> position_counts{0};
+  std::atomic<int64_t> position_time_ns{0};  // its SYNC's time, CLOCK_MONOTONIC
   std::atomic<uint32_t> statusword{0};
   std::atomic<int32_t> phase{0};
   std::atomic<bool> fault{false};
@@ -166,8 +175,15 @@ struct Module {
   // cycle-only state
   bool first_cycle = true;
   bool period_ok = true;
+  // The cycle's: the times of the last SYNCs it sent, to tell how old each position is.
+  std::array<int64_t, 64> sync_times_ns{};
+  uint64_t syncs = 0;
+  std::array<int32_t, kMaxJoints> fb_age{};
   bool last_enable = false;
   bool shutting_down = false;
+  // CLOCK_REALTIME − CLOCK_MONOTONIC, taken once at load: position-fb-time-s of one sample
+  // stays the same number from cycle to cycle (its repeats say "no new TPDO").
+  int64_t realtime_minus_monotonic_ns = 0;
 };
 
 Module* g_module = nullptr;
@@ -188,7 +204,10 @@ void publish(Module& m) noexcept {
   for (int i = 0; i < m.joint_count; ++i) {
     const cio::Cia402AxisState& s = m.master->axis(static_cast<std::size_t>(i));
     AxisShared& a = m.shared[i];
-    if (s.have_position) a.position_counts.store(s.position_counts, std::memory_order_relaxed);
+    if (s.have_position) {
+      a.position_counts.store(s.position_counts, std::memory_order_relaxed);
+      a.position_time_ns.store(s.position_sample_time.count(), std::memory_order_relaxed);
+    }
     a.statusword.store(s.statusword, std::memory_order_relaxed);
     a.phase.store(static_cast<int32_t>(s.phase), std::memory_order_relaxed);
   }
@@ -228,7 +247,7 @@ void update_cycle(Module& m) noexcept {
   const bool own = m.owner.load(std::memory_order_acquire) == kCycle;
   if (own) {
     cio::Cia402Master& master = *m.master;
-    const nanoseconds now = monotonic_now();
+    const nanoseconds now = bus_now();
     if (!enable && !m.shutting_down) {
       for (int i = 0; i < m.joint_count; ++i) master.shut_down(static_cast<std::size_t>(i), now);
       m.shutting_down = true;
@@ -243,6 +262,21 @@ void update_cycle(Module& m) noexcept {
         master.set_target(ui, to_counts(*m.pins[i].position_cmd, *m.pins[i].scale));
     }
     m.runner->cycle(now);  // receive, then SYNC and the RPDOs
+    m.sync_times_ns[m.syncs % m.sync_times_ns.size()] = now.count();
+    ++m.syncs;
+    // A position's SYNC was queued at the `now` of some earlier cycle: its age in cycles, as
+    // a function that runs before this one in the next cycle sees it (usually 2: replies to
+    // the previous SYNC, received in this cycle; more when a TPDO came late).
+    for (int i = 0; i < m.joint_count; ++i) {
+      const int64_t t = master.axis(static_cast<std::size_t>(i)).position_sample_time.count();
+      m.fb_age[i] = -1;
+      for (uint64_t back = 0; back < m.sync_times_ns.size() && back < m.syncs; ++back) {
+        if (m.sync_times_ns[(m.syncs - 1 - back) % m.sync_times_ns.size()] == t) {
+          m.fb_age[i] = static_cast<int32_t>(back + 1);
+          break;
+        }
+      }
+    }
     cio::Cia402Event e;
     while (master.pop_event(e)) m.events.push(e);
     for (int i = 0; i < m.joint_count; ++i) {
@@ -268,6 +302,12 @@ void update_cycle(Module& m) noexcept {
     all = all && enabled;
     *p.position_fb = static_cast<double>(a.position_counts.load(std::memory_order_relaxed)) *
                      per_count(*p.scale);
+    *p.position_fb_age = own ? m.fb_age[i] : -1;
+    // On the bus clock (CLOCK_REALTIME) in the master; the pin is CLOCK_MONOTONIC.
+    const int64_t sampled_ns = a.position_time_ns.load(std::memory_order_relaxed);
+    *p.position_fb_time_s =
+        sampled_ns == 0 ? 0.0
+                        : static_cast<double>(sampled_ns - m.realtime_minus_monotonic_ns) * 1e-9;
     *p.statusword = a.statusword.load(std::memory_order_relaxed);
     *p.phase = static_cast<int32_t>(phase);
     *p.enabled = enabled;
@@ -294,11 +334,11 @@ void drain_master_events(Module& m) {
 bool bring_up(Module& m) {
   cio::Cia402Master& master = *m.master;
   const nanoseconds step = nanoseconds(std::max(period_ns / 4, 250000));
-  master.bring_up_all(monotonic_now());
+  master.bring_up_all(bus_now());
   rtapi_print_msg(RTAPI_MSG_INFO, "%s: bringing up %d drive(s) on %s\n", kName, m.joint_count, can);
   bool failed = false;
   while (!m.stop.load(std::memory_order_relaxed)) {
-    const nanoseconds now = monotonic_now();
+    const nanoseconds now = bus_now();
     m.runner->service(now);
     drain_master_events(m);
     publish(m);
@@ -318,14 +358,14 @@ bool bring_up(Module& m) {
     std::this_thread::sleep_for(step);
   }
   // Not all enabled: power off what got that far, as the cycle's shutdown would.
-  nanoseconds now = monotonic_now();
+  nanoseconds now = bus_now();
   for (int i = 0; i < m.joint_count; ++i) master.disable(static_cast<std::size_t>(i), now);
   const nanoseconds limit = now + std::chrono::seconds(5);
   while (!master.all_off() && now < limit) {
     m.runner->service(now);
     drain_master_events(m);
     std::this_thread::sleep_for(step);
-    now = monotonic_now();
+    now = bus_now();
   }
   publish(m);
   return false;
@@ -354,8 +394,8 @@ void work_loop(Module& m) {
           continue;
         }
       } else {
-        edges_seen = edges;                  // an edge whose enable is gone again: nothing to do
-        m.runner->service(monotonic_now());  // heartbeats, EMCY of drives that are not running
+        edges_seen = edges;            // an edge whose enable is gone again: nothing to do
+        m.runner->service(bus_now());  // heartbeats, EMCY of drives that are not running
         drain_master_events(m);
         publish(m);
       }
@@ -420,6 +460,9 @@ int make_pins(Module& m) {
     JointPins& p = m.pins[n];
     r |= hal_pin_float_newf(HAL_IN, &p.position_cmd, id, "%s.%d.position-cmd", kName, n);
     r |= hal_pin_float_newf(HAL_OUT, &p.position_fb, id, "%s.%d.position-fb", kName, n);
+    r |= hal_pin_float_newf(HAL_OUT, &p.position_fb_time_s, id, "%s.%d.position-fb-time-s", kName,
+                            n);
+    r |= hal_pin_s32_newf(HAL_OUT, &p.position_fb_age, id, "%s.%d.position-fb-age", kName, n);
     r |= hal_pin_float_newf(HAL_OUT, &p.following_error, id, "%s.%d.following-error", kName, n);
     r |= hal_pin_float_newf(HAL_IN, &p.scale, id, "%s.%d.scale", kName, n);
     r |= hal_pin_u32_newf(HAL_OUT, &p.statusword, id, "%s.%d.statusword", kName, n);
@@ -428,6 +471,8 @@ int make_pins(Module& m) {
     r |= hal_pin_bit_newf(HAL_OUT, &p.fault, id, "%s.%d.fault", kName, n);
     if (r) return r;
     *p.scale = 1.0;
+    *p.position_fb_time_s = 0.0;
+    *p.position_fb_age = -1;
     *p.enabled = false;
     *p.fault = false;
   }
@@ -503,6 +548,10 @@ int load(Module& m) {
   o.host_node_id = static_cast<uint8_t>(host_node);
   o.host_heartbeat_ms = static_cast<uint16_t>(host_heartbeat_ms);
   o.host_heartbeat_timeout_ms = static_cast<uint16_t>(host_timeout_ms);
+  // Replies come in order; without an RT kernel the drives (and this thread) run late at
+  // times, and a reply later than one period would be taken for the next SYNC's: a position
+  // placed one cycle off. 50 ms (or 4 periods) before a SYNC counts as unanswered.
+  o.max_reply_latency = std::max(4 * o.cycle_period, nanoseconds(50'000'000));
   std::string error;
   const auto axes = axis_configs(m, eds_file ? &*eds_file : nullptr);
   if (!cio::Cia402Master::validate(o, axes, &error)) {
@@ -544,13 +593,13 @@ void shut_down(Module& m) {
   if (!m.master) return;
   cio::Cia402Master& master = *m.master;
   const nanoseconds period(period_ns);
-  nanoseconds now = monotonic_now();
+  nanoseconds now = bus_now();
   for (int i = 0; i < m.joint_count; ++i) master.shut_down(static_cast<std::size_t>(i), now);
   const nanoseconds limit = now + std::chrono::seconds(5);
   while (!master.all_off() && now < limit) {
     m.runner->cycle(now);
     std::this_thread::sleep_for(period);
-    now = monotonic_now();
+    now = bus_now();
   }
   m.runner->cycle(now);  // the final controlword once more
   drain_master_events(m);
@@ -566,6 +615,7 @@ void shut_down(Module& m) {
 
 extern "C" int rtapi_app_main(void) {
   auto m = std::make_unique<Module>();
+  m->realtime_minus_monotonic_ns = bus_now().count() - clock_now(CLOCK_MONOTONIC).count();
   m->comp_id = hal_init(kName);
   if (m->comp_id < 0) return m->comp_id;
   int r = -EINVAL;
