@@ -71,6 +71,18 @@ MAX_DELAY = 100  # cycles
 TOLERANCE = 0.1  # units: 100 counts, 1 % of the 10-unit move
 
 
+# The helpers' shell prologue: wait_pin PIN VALUE SECONDS, or fail saying which pin.
+WAIT_PIN_SH = """set -e
+wait_pin() {  # PIN VALUE SECONDS
+  n=0
+  until [ "$(halcmd getp $1)" = $2 ]; do
+    n=$((n + 1)); [ $n -lt $(($3 * 10)) ] || { echo "helper: $1 not $2 within $3 s"; exit 1; }
+    sleep 0.1
+  done
+}
+"""
+
+
 def fail(message):
     print(f"FAIL: {message}")
     sys.exit(1)
@@ -426,15 +438,7 @@ def heartbeat_fault(autoshaper):
         samples = os.path.join(work, "samples.txt")
         helper = os.path.join(work, "helper.sh")
         with open(helper, "w") as f:
-            f.write(f"""set -e
-wait_pin() {{  # PIN VALUE SECONDS
-  n=0
-  until [ "$(halcmd getp $1)" = $2 ]; do
-    n=$((n + 1)); [ $n -lt $(($3 * 10)) ] || {{ echo "helper: $1 not $2 within $3 s"; exit 1; }}
-    sleep 0.1
-  done
-}}
-halcmd sets enable 1
+            f.write(WAIT_PIN_SH + f"""halcmd sets enable 1
 wait_pin autoshaper_cia402.0.enabled TRUE 60
 sleep 0.3
 kill -STOP {va.pid}
@@ -536,15 +540,7 @@ def host_heartbeat(autoshaper):
         wait_for(va_log, r"^virtual axis on", 60, "virtual-axis")
         helper = os.path.join(work, "helper.sh")
         with open(helper, "w") as f:
-            f.write(f"""set -e
-wait_pin() {{  # PIN VALUE SECONDS
-  n=0
-  until [ "$(halcmd getp $1)" = $2 ]; do
-    n=$((n + 1)); [ $n -lt $(($3 * 10)) ] || {{ echo "helper: $1 not $2 within $3 s"; exit 1; }}
-    sleep 0.1
-  done
-}}
-halcmd sets enable 1
+            f.write(WAIT_PIN_SH + f"""halcmd sets enable 1
 wait_pin autoshaper_cia402.0.enabled TRUE 60
 sleep 1
 echo "helper: before the stop: fault $(halcmd getp autoshaper_cia402.0.fault)"

@@ -11,7 +11,7 @@ vcan0 up) as `... guest ...`.
 In the VM: a copy of CONFIG_DIR's machine.ini in a work folder, changed only where the test
 must: [DISPLAY]DISPLAY = a script (below, run by /usr/bin/python3: the `linuxcnc` module is
 only there), SERVO_PERIOD 4 ms (the emulated guest), the plugin and its configuration (the
-sample's autoshaper.json) from the work folder, CAN = vcan0, HEARTBEAT_MS 500 and MAX_MISSING
+sample's autoshaper.json) from the work folder, CAN = vcan0, HOST_TIMEOUT_MS 2000, HEARTBEAT_MS 500 and MAX_MISSING
 250 (1 s: the guest starves processes at times, see cia402_vcan_test.py), and a second HAL
 file: autoshaper.2.bypass 1 (Z is the unshaped reference) and a sampler of enable, each
 joint's enabled and joint 0's fault. Three `autoshaper virtual-axis` drives, nodes 1-3, each
@@ -227,6 +227,7 @@ def test_config(config_dir, work, plugin_so):
                                 ("CIA402", "NODES", ",".join(map(str, NODES))),
                                 ("CIA402", "HEARTBEAT_MS", "500"),
                                 ("CIA402", "MAX_MISSING", "250"),
+                                ("CIA402", "HOST_TIMEOUT_MS", "2000"),
                                 ("HAL", "HALFILE", "machine.hal\nHALFILE = test.hal")):
         ini = set_ini(ini, section, key, value)
     with open(os.path.join(work, "machine.ini"), "w") as f:
