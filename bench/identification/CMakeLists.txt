@@ -14,13 +14,11 @@ target_compile_definitions(bench_scenarios PRIVATE AUTOSHAPER_BINARY="$<TARGET_F
 add_dependencies(bench_scenarios autoshaper)
 
 # Issue 11's "|z| < 2 for 95 ± 3 %" on the cheapest scenario that showed it failing, 20 seeds
-# (about 10 s): exits 1 when less than 80 % of the 40 z-scores are within ±2 (20 % before the
-# servo tail was modelled and the windows' scatter widened σ; 92 % after; 85 % since the tail's
-# two real poles are one over-damped pair, 22 Dec 2026: mean z_ζ −0.7, docs/scenarios.md).
-# 80 % (32 of 40) is below the issue's goal, a guard against regressions with two z-scores of
-# room for the sanitizer build's different rounding, where a window can flip.
+# (about 10 s): exits 1 when less than 85 % of the 40 z-scores are within ±2 (20 % before the
+# servo tail was modelled and the windows' scatter widened σ; 92 % after). 85 % leaves room for
+# chance (2σ below 95 % for 40 z-scores is 88 %).
 if(AUTOSHAPER_BUILD_TESTS)
   add_test(NAME ScenarioCoverage.CleanBaseline
-           COMMAND bench_scenarios --seeds 20 --scenario clean-baseline --min-coverage 0.80)
+           COMMAND bench_scenarios --seeds 20 --scenario clean-baseline --min-coverage 0.85)
   set_tests_properties(ScenarioCoverage.CleanBaseline PROPERTIES LABELS "identification;sim")
 endif()

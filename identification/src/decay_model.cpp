@@ -2,7 +2,6 @@
 #include <cmath>
 
 #include "autoshaper/identification/refiner.hpp"
-#include "component_basis.hpp"
 
 namespace autoshaper::identification {
 
@@ -13,11 +12,6 @@ double WindowCoefficients::amplitude(std::size_t mode) const {
 double mode_component(const DampedMode& mode, double cos_coeff, double sin_coeff, double tau) {
   const double wn = mode.natural_frequency_rad_s;
   const double z = mode.damping_ratio;
-  if (z >= 1.0) {
-    // Critically or over-damped: two real poles (a servo tail), see component_basis.
-    const detail::ComponentBasis b = detail::component_basis(wn, z, tau);
-    return cos_coeff * b.p + sin_coeff * b.q;
-  }
   const double wd = wn * std::sqrt(1.0 - z * z);
   if (mode.chirp_rad != 0.0 || mode.amplitude_correction != 0.0) {
     const double e = std::exp(-z * wn * tau);
@@ -66,13 +60,6 @@ WindowCoefficients fit_coefficients(const DecayView& window, std::span<const Dam
     const double tau = window.time_s[static_cast<std::size_t>(i)] - window.start_s;
     for (Eigen::Index m = 0; m < nm; ++m) {
       const DampedMode& md = modes[static_cast<std::size_t>(m)];
-      if (md.damping_ratio >= 1.0) {
-        const detail::ComponentBasis b =
-            detail::component_basis(md.natural_frequency_rad_s, md.damping_ratio, tau);
-        a(i, 2 * m) = b.p;
-        a(i, 2 * m + 1) = b.q;
-        continue;
-      }
       const double wd = md.natural_frequency_rad_s * std::sqrt(1.0 - md.damping_ratio * md.damping_ratio);
       const double e = std::exp(-md.damping_ratio * md.natural_frequency_rad_s * tau);
       double theta = wd * tau;

@@ -32,30 +32,8 @@ double f_threshold(const ConfidenceOptions& c, std::size_t samples) {
   return c.f_per_log_samples * std::log(std::max(static_cast<double>(samples) / 2.0, 2.0));
 }
 
-// 0 for a critically or over-damped pair (two real poles: it does not oscillate).
 double damped_hz(const DampedMode& m) {
-  const double z = m.damping_ratio;
-  return z < 1.0 ? m.natural_frequency_rad_s * std::sqrt(1.0 - z * z) / kTwoPi : 0.0;
-}
-
-// The decay rates of a component: ζω_n twice below ζ = 1, the two real poles above.
-std::pair<double, double> decay_rates(const DampedMode& m) {
-  const double wn = m.natural_frequency_rad_s, z = m.damping_ratio;
-  const double split = z > 1.0 ? wn * std::sqrt(z * z - 1.0) : 0.0;
-  return {z * wn - split, z * wn + split};
-}
-
-// One pair for up to two real poles (the servo tail the pencil saw): ω_n = √(r₁r₂) and
-// ζ = (r₁ + r₂) / 2ω_n > 1. One pole alone (r₁ = r₂) starts just below critical damping, at
-// ζ = 0.99 with the rate ζω_n = r₁: there the pair is e^{-r₁τ} times a slow cosine, and the fit
-// splits it into two real poles when the data ask for it. Started at ζ = 1 exactly the
-// second rate is not determined by a tail of one pole, and in 1 of 40 weak-tail trials the fit
-// moved it where the tail no longer passed its significance test.
-DampedMode real_pole_pair(double r1, double r2) {
-  constexpr double kOnePoleDamping = 0.99;
-  if (!(std::max(r1, r2) > 1.2 * std::min(r1, r2))) return DampedMode{r1 / kOnePoleDamping, kOnePoleDamping};
-  const double wn = std::sqrt(r1 * r2);
-  return DampedMode{wn, 0.5 * (r1 + r2) / wn};
+  return m.natural_frequency_rad_s * std::sqrt(1.0 - m.damping_ratio * m.damping_ratio) / kTwoPi;
 }
 
 struct Band {
@@ -539,6 +517,7 @@ std::vector<DampedMode> residual_modes(const DecayView& view, const Outcome& out
 // starts with a 3 µm tail of real poles at 90/s and 315/s, had ζ 0.3 % low (10σ) in every
 // window: an unmodelled tail is a bias, the same after every move, not noise.
 std::optional<DampedMode> residual_transient(std::span<const DecayView> views, const Outcome& out) {
+  constexpr double kTransientDamping = 0.99;
   if (views.empty() || out.fit.windows.size() < views.size()) return std::nullopt;
   // The residual of every window (the same machine has the same tail after every move; each
   // window keeps its own coefficient, as in the joint fit). It is orthogonal to the fitted
@@ -571,9 +550,7 @@ std::optional<DampedMode> residual_transient(std::span<const DecayView> views, c
   double best_gain = 0.0, best_rate = 0.0;
   for (double rate = 4.0 / duration; rate <= 0.34 / dt; rate *= 1.12) {
     const bool known = std::any_of(out.fit.modes.begin(), out.fit.modes.end(), [&](const DampedMode& m) {
-      const auto [slow, fast] = decay_rates(m);
-      return m.damping_ratio > 0.9 && (std::abs(std::log(slow / rate)) < 0.3 ||
-                                       std::abs(std::log(fast / rate)) < 0.3);
+      return m.damping_ratio > 0.9 && std::abs(std::log(m.damping_ratio * m.natural_frequency_rad_s / rate)) < 0.3;
     });
     if (known) continue;
     const double horizon = 20.0 / rate;  // e^{-20}: nothing left
@@ -597,7 +574,7 @@ std::optional<DampedMode> residual_transient(std::span<const DecayView> views, c
   // gate, which weighs the heavily damped pair on whitened data.
   const double f = best_gain / static_cast<double>(views.size()) / mean_square;
   if (!(best_rate > 0.0 && f >= tail_threshold(samples, views.size()))) return std::nullopt;
-  return real_pole_pair(best_rate, best_rate);
+  return DampedMode{best_rate / kTransientDamping, kTransientDamping};
 }
 
 Outcome fit_with_search(std::span<const DecayView> views, std::vector<DampedMode> init,
@@ -863,12 +840,11 @@ DecayEstimate estimate_decay(const FreeDecay& decay, const IdentificationOptions
   }
   std::vector<DampedMode> init;
   for (const PencilMode& m : pencil.modes) init.push_back({m.natural_frequency_rad_s, m.damping_ratio});
-  // Real poles (a servo loop's tail) enter the model as one critically or over-damped pair
-  // (two real exponentials, continuous through ζ = 1); the gate reports it as a transient.
-  if (pencil.transient_rates.size() >= 2)
-    init.push_back(real_pole_pair(pencil.transient_rates[0], pencil.transient_rates[1]));
-  else if (pencil.transient_rates.size() == 1)
-    init.push_back(real_pole_pair(pencil.transient_rates[0], pencil.transient_rates[0]));
+  // A real pole (a servo loop's tail) enters the model as a heavily damped pair: over its short
+  // life that is a sum of decaying exponentials, and the gate reports it as a transient.
+  constexpr double kTransientDamping = 0.99;
+  for (std::size_t i = 0; i < pencil.transient_rates.size() && i < 2; ++i)
+    init.push_back({pencil.transient_rates[i] / kTransientDamping, kTransientDamping});
   const Context ctx{&options, band, est.quantization_step};
   const DecayView view = view_of(decay);
   Outcome out = fit_with_noise(std::span<const DecayView>(&view, 1), init, ctx);

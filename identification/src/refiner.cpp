@@ -11,8 +11,6 @@
 #include <fmt/format.h>
 #include <memory>
 
-#include "component_basis.hpp"
-
 namespace autoshaper::identification {
 
 bool RefinerOptions::is_valid(std::string* error) const {
@@ -24,9 +22,9 @@ bool RefinerOptions::is_valid(std::string* error) const {
     return fail(fmt::format("refiner.max_iterations must be >= 1, got {}", max_iterations));
   if (!(function_tolerance > 0.0) || !(parameter_tolerance > 0.0))
     return fail("refiner tolerances must be > 0");
-  if (!(max_damping_ratio > 0.0 && std::isfinite(max_damping_ratio)))
+  if (!(max_damping_ratio > 0.0 && max_damping_ratio < 1.0))
     return fail(
-        fmt::format("refiner.max_damping_ratio must be finite and > 0, got {}", max_damping_ratio));
+        fmt::format("refiner.max_damping_ratio must be in (0, 1), got {}", max_damping_ratio));
   return true;
 }
 
@@ -68,7 +66,7 @@ class WindowCost final : public ceres::CostFunction {
     // cheaper than bounds, which make Ceres add a projected line search.
     for (std::size_t m = 0; m < modes_; ++m) {
       if (!(parameters[m][0] > 0.0) || !(parameters[m][1] > 0.0) ||
-          !(parameters[m][1] < max_zeta_) || (m == chirp_mode_ && !(parameters[m][1] < 1.0)))
+          !(parameters[m][1] < max_zeta_))
         return false;
     }
     for (std::size_t i = 0; i < n; ++i) {
@@ -77,32 +75,29 @@ class WindowCost final : public ceres::CostFunction {
       for (std::size_t m = 0; m < modes_; ++m) {
         const double wn = parameters[m][0];
         const double z = parameters[m][1];
+        const double beta = std::sqrt(std::max(1.0 - z * z, 1e-12));
+        const double wd = wn * beta;
+        const double e = std::exp(-z * wn * tau);
         const double a = lin[2 * m];
         const double b = lin[2 * m + 1];
         if (m == chirp_mode_) {
           s += chirped_mode(parameters, jacobians, i, tau, wn, z, a, b, lin);
           continue;
         }
-        // b multiplies Q here (continuous through ζ = 1); refine_decays converts to the stored
-        // convention (detail::sine_scale).
-        const detail::ComponentBasis u = detail::component_basis(wn, z, tau);
-        s += a * u.p + b * u.q;
+        const double c = std::cos(wd * tau);
+        const double sn = std::sin(wd * tau);
+        const double u = e * (a * c + b * sn);
+        s += u;
         if (jacobians) {
+          const double du_dalpha = -tau * u;
+          const double du_dwd = tau * e * (-a * sn + b * c);
           if (jacobians[m]) {
-            // With u = (1 - ζ²)ω_n²τ², dC/du = -S/2 (E·S = Q / ω_nτ) and R = E dS/du:
-            //   ∂P/∂ω_n = -ζτP - (1 - ζ²)τQ,      ∂P/∂ζ = -ω_nτP + ζω_nτQ,
-            //   ∂Q/∂ω_n = Q/ω_n - ζτQ + 2(1 - ζ²)ω_n²τ³R,  ∂Q/∂ζ = -ω_nτQ - 2ζω_n³τ³R.
-            const double t3r = tau * tau * tau * u.r;
-            const double dp_dwn = -z * tau * u.p - (1.0 - z * z) * tau * u.q;
-            const double dp_dz = -wn * tau * u.p + z * wn * tau * u.q;
-            const double dq_dwn = u.q / wn - z * tau * u.q + 2.0 * (1.0 - z * z) * wn * wn * t3r;
-            const double dq_dz = -wn * tau * u.q - 2.0 * z * wn * wn * wn * t3r;
-            jacobians[m][2 * i] = a * dp_dwn + b * dq_dwn;
-            jacobians[m][2 * i + 1] = a * dp_dz + b * dq_dz;
+            jacobians[m][2 * i] = z * du_dalpha + beta * du_dwd;
+            jacobians[m][2 * i + 1] = wn * du_dalpha - (wn * z / beta) * du_dwd;
           }
           if (jacobians[modes_]) {
-            jacobians[modes_][nl * i + 2 * m] = u.p;
-            jacobians[modes_][nl * i + 2 * m + 1] = u.q;
+            jacobians[modes_][nl * i + 2 * m] = e * c;
+            jacobians[modes_][nl * i + 2 * m + 1] = e * sn;
           }
         }
       }
@@ -203,8 +198,7 @@ RefinerResult refine_decays(std::span<const DecayView> windows,
   std::vector<std::array<double, 2>> mode_params(nm);
   for (std::size_t m = 0; m < nm; ++m) {
     mode_params[m] = {initial[m].natural_frequency_rad_s,
-                      std::clamp(initial[m].damping_ratio, 1e-4,
-                                 (m == chirp_index ? 0.999 : 0.99 * options.max_damping_ratio))};
+                      std::clamp(initial[m].damping_ratio, 1e-4, 0.99 * options.max_damping_ratio)};
   }
   const std::size_t nl = 2 * nm + 1 + (options.fit_drift ? 1 : 0) + (chirped ? 2 : 0);
   std::vector<std::vector<double>> linear(windows.size(), std::vector<double>(nl, 0.0));
@@ -219,10 +213,7 @@ RefinerResult refine_decays(std::span<const DecayView> windows,
         fit_coefficients(windows[w], initial, options.fit_drift, nullptr, &options.noise);
     for (std::size_t m = 0; m < nm; ++m) {
       linear[w][2 * m] = c0.cos_coeff[m];
-      // WindowCost's sine coefficient multiplies Q (continuous through ζ = 1), the chirped
-      // mode's the stored convention.
-      const double scale = m == chirp_index ? 1.0 : detail::sine_scale(initial[m].damping_ratio);
-      linear[w][2 * m + 1] = c0.sin_coeff[m] * scale;
+      linear[w][2 * m + 1] = c0.sin_coeff[m];
     }
     linear[w][2 * nm] = c0.offset;
     if (options.fit_drift) linear[w][2 * nm + 1] = c0.drift;
@@ -269,8 +260,7 @@ RefinerResult refine_decays(std::span<const DecayView> windows,
     WindowCoefficients c;
     for (std::size_t m = 0; m < nm; ++m) {
       c.cos_coeff.push_back(linear[w][2 * m]);
-      const double scale = m == chirp_index ? 1.0 : detail::sine_scale(mode_params[m][1]);
-      c.sin_coeff.push_back(linear[w][2 * m + 1] / scale);
+      c.sin_coeff.push_back(linear[w][2 * m + 1]);
     }
     c.offset = linear[w][2 * nm];
     c.drift = options.fit_drift ? linear[w][2 * nm + 1] : 0.0;

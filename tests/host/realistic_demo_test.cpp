@@ -66,9 +66,10 @@ TEST(RealisticDemo, ServoAxisUnderFivePercentFromTheSecondMoveAfterTheFirstData)
   for (std::size_t k = 2; k < moves.size(); ++k)  // moves 3..20
     EXPECT_LE(moves[k].residual_vibration_percent, 5.0)
         << "move " << k + 1 << ": " << moves[k].shaper;
-  // Both modes shaped by the end, the 5.46 Hz one kept while only 13.84 Hz was measured.
+  // Both modes shaped by the end, the 5.46 Hz one kept while only 13.84 Hz was measured: by the
+  // convolution of two designs or by one joint design ("joint-insensitivity@5.458Hz+13.84Hz").
   const DemoMove& last = moves.back();
-  EXPECT_NE(last.shaper.find("@13.8"), std::string::npos) << last.shaper;
+  EXPECT_NE(last.shaper.find("13.8"), std::string::npos) << last.shaper;
   EXPECT_NE(last.shaper.find("@5.4"), std::string::npos) << last.shaper;
   EXPECT_LE(last.residual_vibration_percent, 0.5) << last.shaper;
   // The control axis (a FlexiblePlant with the same noise and bus) as in the default demo.
@@ -125,7 +126,7 @@ TEST(RealisticDemo, OtherNoiseSeedsUnderFivePercentWithinThreeMoves) {
                   moves[k].true_frequency_hz, 0.005 * moves[k].true_frequency_hz)
           << "seed " << seed << " move " << k + 1;
     }
-    EXPECT_NE(moves.back().shaper.find("@13.8"), std::string::npos)
+    EXPECT_NE(moves.back().shaper.find("13.8"), std::string::npos)
         << "seed " << seed << ": " << moves.back().shaper;
     EXPECT_LE(moves.back().residual_vibration_percent, 1.0) << "seed " << seed;
   }

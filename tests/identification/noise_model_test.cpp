@@ -4,7 +4,6 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
-#include <array>
 #include <cmath>
 #include <cstdio>
 #include <numbers>
@@ -243,10 +242,7 @@ TEST(EstimateDecay, FindsAWeakServoTailThatThePencilMisses) {
     o.tail_rate_per_s = 100.0;
     o.seed = 700 + static_cast<std::uint64_t>(seed);
     const DecayEstimate e = estimate_decay(synth_decay({{33.0, 0.03, 1.0, 0.7}}, o), IdentificationOptions{});
-    if (!e.confident()) {
-      std::printf("weak tail, seed %d refused: %s\n", seed, e.rejection->detail.c_str());
-      continue;
-    }
+    if (!e.confident()) continue;
     ++confident;
     ASSERT_EQ(e.modes.size(), 1u);
     const double z = (e.modes[0].damping_ratio - 0.03) / e.modes[0].damping_ratio_std;
@@ -260,58 +256,6 @@ TEST(EstimateDecay, FindsAWeakServoTailThatThePencilMisses) {
   EXPECT_GE(within2, kTrials * 85 / 100);
   EXPECT_LT(std::abs(z_sum / std::max(confident, 1)), 0.6);
   EXPECT_GE(tail_found, confident * 9 / 10);
-}
-
-// A servo loop's tail of two real poles, far larger than the mode beside it (as in the scenario
-// library's servo-no-feedforward, where 99.9 % of the decay is the tail). The pair that models it
-// must be free to cross ζ = 1: pinned just below it (ζ ≤ 0.999, two close complex poles), the
-// 90/s + 315/s tail was refused on 6 of 6 seeds (its misfit at the decay start taken for
-// spikes). The tail is now one over-damped pair, reported as a transient, never as a mode.
-TEST(EstimateDecay, FitsATailOfTwoRealPolesAsAnOverdampedPairBesideTheMode) {
-  struct Tail {
-    double slow_rate, slow_amplitude, fast_rate, fast_amplitude;
-  };
-  // Real poles at 90/s and 315/s (the clean baseline's servo, here 30× stronger than the mode),
-  // and 18.8/s with 295/s (servo-no-feedforward's).
-  const std::array<Tail, 2> tails = {Tail{90.0, 30.0, 315.0, -12.0}, Tail{18.8, 60.0, 295.0, -0.5}};
-  constexpr int kSeeds = 6;
-  for (const Tail& t : tails) {
-    int confident = 0, within2 = 0, tail_found = 0;
-    for (int seed = 0; seed < kSeeds; ++seed) {
-      SynthOptions o;
-      o.duration_s = 2.0;
-      o.noise_std = 0.002;
-      o.tail_amplitude = t.slow_amplitude;
-      o.tail_rate_per_s = t.slow_rate;
-      o.second_tail_amplitude = t.fast_amplitude;
-      o.second_tail_rate_per_s = t.fast_rate;
-      o.seed = 900 + static_cast<std::uint64_t>(seed);
-      const DecayEstimate e =
-          estimate_decay(synth_decay({{35.0, 0.03, 1.0, 0.4}}, o), IdentificationOptions{});
-      if (!e.confident()) {
-        ADD_FAILURE() << "tail " << t.slow_rate << "/s + " << t.fast_rate << "/s, seed " << seed
-                      << ": " << e.rejection->detail;
-        continue;
-      }
-      ++confident;
-      ASSERT_EQ(e.modes.size(), 1u) << e.modes[1].frequency_hz << " Hz, ζ " << e.modes[1].damping_ratio;
-      const ModeEstimate& m = e.modes[0];
-      EXPECT_NEAR(m.frequency_hz, 35.0, 0.01 * 35.0);
-      EXPECT_NEAR(m.damping_ratio, 0.03, 0.2 * 0.03);
-      const double zf = (m.frequency_hz - 35.0) / m.frequency_std_hz;
-      const double zz = (m.damping_ratio - 0.03) / m.damping_ratio_std;
-      EXPECT_LT(std::max(std::abs(zf), std::abs(zz)), 4.0) << "seed " << seed;
-      within2 += std::abs(zf) < 2.0 && std::abs(zz) < 2.0;
-      for (const Disturbance& d : e.disturbances)
-        if (d.kind == ComponentKind::transient) {
-          ++tail_found;
-          EXPECT_GE(d.mode.damping_ratio, 0.95);  // a tail, not an oscillation
-        }
-    }
-    EXPECT_EQ(confident, kSeeds) << "tail " << t.slow_rate << "/s + " << t.fast_rate << "/s";
-    EXPECT_GE(within2, kSeeds - 2);
-    EXPECT_GE(tail_found, confident);
-  }
 }
 
 TEST(EstimateDecay, IdentifiesThreeModesFourFifteenAndSixtyHertz) {

@@ -21,8 +21,6 @@ double signal(const std::vector<SynthMode>& modes, const SynthOptions& o, double
   if (o.hum_amplitude != 0.0)
     s += o.hum_amplitude * std::sin(2.0 * std::numbers::pi * o.hum_hz * (o.start_s + tau) + 0.7);
   if (o.tail_amplitude != 0.0) s += o.tail_amplitude * std::exp(-o.tail_rate_per_s * tau);
-  if (o.second_tail_amplitude != 0.0)
-    s += o.second_tail_amplitude * std::exp(-o.second_tail_rate_per_s * tau);
   return s;
 }
 

@@ -33,9 +33,6 @@ struct SynthOptions {
   // A servo loop's tail: tail_amplitude · e^{-tail_rate_per_s · τ} (a real pole, no oscillation).
   double tail_amplitude = 0.0;
   double tail_rate_per_s = 0.0;
-  // A second real pole of the same loop (added like the first).
-  double second_tail_amplitude = 0.0;
-  double second_tail_rate_per_s = 0.0;
   double start_s = 0.0;
   double rest_position = 0.0;  // added to the raw signal (subtracted again in FreeDecay)
   std::uint64_t seed = 1;

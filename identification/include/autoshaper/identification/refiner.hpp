@@ -39,10 +39,7 @@ struct DampedMode {
 // Linear coefficients of one window's model.
 struct WindowCoefficients {
   std::vector<double> cos_coeff;  // a_m, one per mode
-  // b_m. For ζ < 1 the coefficient of e^{-ατ} sin ω_d τ; for ζ ≥ 1 (a critically or
-  // over-damped pair: a servo loop's tail of two real poles) that of ω_n τ e^{-ατ} sinh(ντ)/(ντ),
-  // ν = ω_n √(ζ² - 1) (ω_n τ e^{-ατ} at ζ = 1), the pair's basis being e^{-ατ} cosh ντ and that.
-  std::vector<double> sin_coeff;
+  std::vector<double> sin_coeff;  // b_m
   double offset = 0.0;            // c
   double drift = 0.0;             // d (units/s); 0 when drift is not fitted
   // Third harmonic of a chirped mode (fitted with it), which a hardening or softening restoring
@@ -90,10 +87,9 @@ struct RefinerOptions {
   int max_iterations = 60;        // Levenberg-Marquardt iterations
   double function_tolerance = 1e-10;  // relative; far below any statistical error
   double parameter_tolerance = 1e-10;
-  // ζ is kept inside (0, max_damping_ratio) during the fit. Beyond 1 a pair is two real poles
-  // at ω_n (ζ ∓ √(ζ² - 1)) (the basis is continuous through ζ = 1): that is how a servo loop's
-  // tail (a transient, see ComponentKind) is fitted. 20: rates up to about 1600 apart.
-  double max_damping_ratio = 20.0;
+  // ζ is kept inside (0, max_damping_ratio) during the fit. Near 1 a pair is two close real
+  // poles: that is how a servo loop's tail (a transient, see ComponentKind) is fitted.
+  double max_damping_ratio = 0.999;
   bool compute_covariance = true;
   CovarianceAlgorithm covariance_algorithm = CovarianceAlgorithm::normal_equations;
   // Coloured noise (noise_model.hpp): residuals and Jacobians are whitened by it, so the fit is
