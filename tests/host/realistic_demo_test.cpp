@@ -67,10 +67,10 @@ TEST(RealisticDemo, ServoAxisUnderFivePercentFromTheSecondMoveAfterTheFirstData)
     EXPECT_LE(moves[k].residual_vibration_percent, 5.0)
         << "move " << k + 1 << ": " << moves[k].shaper;
   // Both modes shaped by the end, the 5.46 Hz one kept while only 13.84 Hz was measured: by the
-  // convolution of two designs or by one joint design ("joint-insensitivity@5.458Hz+13.84Hz").
+  // convolution of two designs or by one joint design ("joint-insensitivity@13.84Hz+5.458Hz").
   const DemoMove& last = moves.back();
   EXPECT_NE(last.shaper.find("13.8"), std::string::npos) << last.shaper;
-  EXPECT_NE(last.shaper.find("@5.4"), std::string::npos) << last.shaper;
+  EXPECT_NE(last.shaper.find("5.4"), std::string::npos) << last.shaper;
   EXPECT_LE(last.residual_vibration_percent, 0.5) << last.shaper;
   // The control axis (a FlexiblePlant with the same noise and bus) as in the default demo.
   const auto control = axis_moves(r, 2);
