@@ -120,15 +120,21 @@ Trace run(double start_counts) {
   const AxisCycleData& d = b.host.axis(0);
   EXPECT_EQ(d.plugin_errors, 0u);
   EXPECT_LE(d.max_shaped_step_counts, d.max_target_step_counts + 1e-6);
-  const std::string events = b.plugin.take_events();
+  // The worker logs in its own time (slower under the sanitizers): the events of the last
+  // moves may come after the program; wait for them, up to 5 s, until a swap is among them.
+  std::string events = b.plugin.take_events();
+  for (int k = 0; k < 100 && events.find("adopted") == std::string::npos; ++k) {
+    std::this_thread::sleep_for(50ms);
+    events += b.plugin.take_events();
+  }
   std::size_t s = 0;
   for (std::size_t e = events.find('\n'); e != std::string::npos; s = e + 1, e = events.find('\n', s)) {
     auto j = nlohmann::json::parse(events.substr(s, e - s));
     if (std::getenv("AUTOSHAPER_TEST_EVENTS")) std::printf("%s\n", j.dump().c_str());
     if (j["event"] == "window_rejected") ++t.rejected_windows;
+    if (j["event"] == "adopted") ++t.swaps;  // (the status's count is a snapshot, maybe older)
     if (j["event"] == "identification") t.identifications.push_back(std::move(j));
   }
-  t.swaps = nlohmann::json::parse(b.plugin.status_json())["axes"][0]["swaps"].get<std::uint64_t>();
   b.plugin.deactivate();
   return t;
 }
