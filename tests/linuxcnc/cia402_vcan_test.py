@@ -58,8 +58,9 @@ import sys
 import tempfile
 import time
 
-MODULES_DIR = "/usr/lib/linuxcnc/modules"
-RTAPI_UID = 65534  # rtapi_app refuses plain root; any non-zero uid (nobody)
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from halrun_lib import fail, install_module, stop_processes, wait_for, work_dir  # noqa: E402
+
 PERIOD_NS = 4_000_000
 NODE = 5
 SCALE = 1000.0  # counts per unit, the virtual axis' --counts-per-unit
@@ -83,36 +84,6 @@ wait_pin() {  # PIN VALUE SECONDS
 """
 
 
-def fail(message):
-    print(f"FAIL: {message}")
-    sys.exit(1)
-
-
-def install_module(module_so):
-    target = os.path.join(MODULES_DIR, "autoshaper_cia402.so")
-    if not os.path.isdir(MODULES_DIR):
-        fail(f"{MODULES_DIR} missing: LinuxCNC is not installed (scripts/install-deps linuxcnc)")
-    try:
-        with open(module_so, "rb") as a:
-            new = a.read()
-        tmp = target + f".tmp{os.getpid()}"
-        with open(tmp, "wb") as out:
-            out.write(new)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, target)  # a rename: an rtapi_app that has the old one mapped keeps it
-    except OSError as e:
-        fail(f"cannot install {module_so} as {target} ({e}); loadrt only loads from there: "
-             "run as root (CI does)")
-
-
-def work_dir():
-    work = tempfile.mkdtemp(prefix="autoshaper-cia402-")
-    os.chmod(work, 0o777)
-    # RTAPI_FIFO_PATH is the path of rtapi_app's socket itself
-    env = dict(os.environ, RTAPI_UID=str(RTAPI_UID), RTAPI_FIFO_PATH=os.path.join(work, "rtapi_fifo"))
-    return work, env
-
-
 def run_halrun(work, hal_text, env, timeout_s):
     hal = os.path.join(work, "test.hal")
     with open(hal, "w") as f:
@@ -131,8 +102,8 @@ def run_halrun(work, hal_text, env, timeout_s):
 def host(module_so, autoshaper, run_in_vm):
     with open(os.path.join(tempfile.gettempdir(), "autoshaper-halrun.lock"), "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)  # one HAL at a time on the host (halrun_test.py too)
-        install_module(module_so)
-        work, env = work_dir()
+        install_module(module_so, "autoshaper_cia402")
+        work, env = work_dir("autoshaper-cia402-")
         rc, out = run_halrun(work, "loadrt autoshaper_cia402 can=nosuchcan0 nodes=5\n", env, 60)
         if rc == 0 or "autoshaper_cia402: can=nosuchcan0: cannot open the SocketCAN interface" not in out:
             print(out)
@@ -148,33 +119,11 @@ def host(module_so, autoshaper, run_in_vm):
     sys.exit(p.returncode)
 
 
-def wait_for(path, regex, seconds, what):
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        if os.path.exists(path):
-            with open(path) as f:
-                if re.search(regex, f.read(), re.M):
-                    return
-        time.sleep(0.05)
-    fail(f"{what}: no line matching {regex!r} in {path} within {seconds} s")
-
-
 def start_virtual_axis(autoshaper, log, node=NODE):
     return subprocess.Popen([autoshaper, "virtual-axis", "--iface", "vcan0", "--node", str(node),
                              "--mode", "20,0.7", "--counts-per-unit", str(SCALE), "--cycle-period",
                              str(PERIOD_NS * 1e-9), "--duration", "300"],
                             stdout=open(log, "w"), stderr=subprocess.STDOUT)
-
-
-def stop_processes(*processes):
-    for p in processes:
-        if p.poll() is None:
-            p.send_signal(signal.SIGCONT)
-            p.send_signal(signal.SIGINT)
-            try:
-                p.wait(10)
-            except subprocess.TimeoutExpired:
-                p.kill()
 
 
 def show_logs(*paths):
@@ -196,7 +145,7 @@ def guest(autoshaper):
 def wrong_period(autoshaper):
     """period_ns=2 ms in a 4 ms thread: period-error, and enable brings nothing up (0x60C2 and
     the SYNC period would disagree): no SDO reaches the drive."""
-    work, env = work_dir()
+    work, env = work_dir("autoshaper-cia402-")
     va_log = os.path.join(work, "va.txt")
     va = start_virtual_axis(autoshaper, va_log)
     try:
@@ -243,7 +192,7 @@ GOALS = ((10.0, -5.0), (3.0, 8.0))
 
 
 def follow(autoshaper, attempt):
-    work, env = work_dir()
+    work, env = work_dir("autoshaper-cia402-")
     candump_log = os.path.join(work, "candump.log")
     va_logs = [os.path.join(work, f"va{node}.txt") for node in FOLLOW_NODES]
     dump = subprocess.Popen(["candump", "-L", "vcan0"], stdout=open(candump_log, "w"))
@@ -430,7 +379,7 @@ def heartbeat_fault(autoshaper):
     """A drive whose heartbeat stops (SIGSTOP of the virtual axis): fault latched, the axis
     never enabled again by the driver, even after the drive is back (SIGCONT); enable low then
     high again is a new bring-up that enables it, fault cleared."""
-    work, env = work_dir()
+    work, env = work_dir("autoshaper-cia402-")
     va_log = os.path.join(work, "va.txt")
     va = start_virtual_axis(autoshaper, va_log)
     try:
@@ -531,7 +480,7 @@ def host_heartbeat(autoshaper):
     the servo thread. rtapi_app stopped (SIGSTOP) for twice the timeout: the drive faults
     (EMCY 0x8130, its own reaction); rtapi_app resumed: the driver latches fault and keeps the
     joint disabled."""
-    work, env = work_dir()
+    work, env = work_dir("autoshaper-cia402-")
     va_log = os.path.join(work, "va.txt")
     candump_log = os.path.join(work, "candump.log")
     dump = subprocess.Popen(["candump", "-L", "vcan0"], stdout=open(candump_log, "w"))

@@ -1,8 +1,13 @@
 """Helpers the LinuxCNC tests share: failing loudly, installing a HAL module where loadrt
-looks, and the environment rtapi_app needs when the test runs as root."""
+looks, the environment rtapi_app needs when the test runs as root, waiting for a line of a
+log, and stopping the drives a test started."""
 import os
+import re
+import signal
+import subprocess
 import sys
 import tempfile
+import time
 
 MODULES_DIR = "/usr/lib/linuxcnc/modules"
 RTAPI_UID = 65534  # rtapi_app refuses plain root; any non-zero uid (nobody)
@@ -41,3 +46,27 @@ def work_dir(prefix):
     env = dict(os.environ, RTAPI_UID=str(RTAPI_UID),
                RTAPI_FIFO_PATH=os.path.join(work, "rtapi_fifo"))
     return work, env
+
+
+def wait_for(path, regex, seconds, what):
+    """Until a line of PATH matches REGEX (the file may not exist yet), or fail naming WHAT."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if os.path.exists(path):
+            with open(path) as f:
+                if re.search(regex, f.read(), re.M):
+                    return
+        time.sleep(0.05)
+    fail(f"{what}: no line matching {regex!r} in {path} within {seconds} s")
+
+
+def stop_processes(*processes):
+    """SIGCONT (a test may have stopped one), SIGINT, 10 s, then SIGKILL."""
+    for p in processes:
+        if p.poll() is None:
+            p.send_signal(signal.SIGCONT)
+            p.send_signal(signal.SIGINT)
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                p.kill()

@@ -45,13 +45,11 @@ import json
 import os
 import re
 import shutil
-import signal
 import subprocess
 import sys
-import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from halrun_lib import fail, install_module, work_dir  # noqa: E402
+from halrun_lib import fail, install_module, stop_processes, wait_for, work_dir  # noqa: E402
 
 PERIOD_NS = 4_000_000
 NODES = (1, 2, 3)
@@ -234,16 +232,6 @@ def test_config(config_dir, work, plugin_so):
         f.write(ini)
 
 
-def wait_for(path, regex, seconds, what):
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        with open(path) as f:
-            if re.search(regex, f.read(), re.M):
-                return
-        time.sleep(0.05)
-    fail(f"{what}: no line matching {regex!r} in {path} within {seconds} s")
-
-
 def tail(path, n=40):
     if os.path.exists(path):
         with open(path, errors="replace") as f:
@@ -283,14 +271,7 @@ def guest(plugin_so, autoshaper, config_dir):
             except subprocess.TimeoutExpired:
                 rc = "timeout (600 s)"
     finally:
-        for p in vas:
-            if p.poll() is None:
-                p.send_signal(signal.SIGCONT)
-                p.send_signal(signal.SIGINT)
-                try:
-                    p.wait(10)
-                except subprocess.TimeoutExpired:
-                    p.kill()
+        stop_processes(*vas)
     logs = [out_path, os.path.join(work, "display.log"), *va_logs]
     result_path = os.path.join(work, "result.json")
     if not os.path.exists(result_path):
