@@ -254,7 +254,8 @@ void update(void* arg, long period) {
       // does not misplace it; one stamped as the previous cycle's is no new sample.
       int64_t time_ns = m.now_ns;
       uint32_t flags = AUTOSHAPER_MEASUREMENT_FRESH;
-      if (*p.feedback_time_s > 0.0) {
+      // (Beyond 9e9 s, year 2255, or not a number: not a time; llround would overflow.)
+      if (*p.feedback_time_s > 0.0 && *p.feedback_time_s < 9.0e9) {
         const auto sampled_ns = static_cast<int64_t>(std::llround(*p.feedback_time_s * 1e9));
         if (sampled_ns == j.last_feedback_time_ns) flags = 0;  // no TPDO came: no new sample
         j.last_feedback_time_ns = sampled_ns;
