@@ -70,8 +70,6 @@ void SyncTimeline::on_sync(double time_s, std::optional<std::uint8_t> counter) {
       // well under it: a gap is counted in periods from the first frames on.
       const double ahead = gap / options_.period_hint_s;
       if (ahead > 1.5) steps = static_cast<std::uint64_t>(std::llround(ahead));
-      if (stats_.period_s > 0.0)
-        scatter_s_ += 0.05 * (std::abs(gap / static_cast<double>(steps) - stats_.period_s) - scatter_s_);
     } else if (stats_.period_s > 0.0) {
       // Without a counter, SYNCs are counted by their order, and a gap counts as missing SYNCs
       // only where it is clear beyond the timestamps' scatter (about the grid once locked, of
@@ -83,9 +81,10 @@ void SyncTimeline::on_sync(double time_s, std::optional<std::uint8_t> counter) {
       const double clear = 4.0 * scatter_s_ / period;
       const double limit = clear < 0.25 ? 1.5 : locked_ ? 2.0 + clear : 2.5;
       if (ahead > limit) steps = static_cast<std::uint64_t>(std::llround(ahead));
-      // Before the lock the scatter is learnt from the gaps (from a conservative start).
-      if (!locked_) scatter_s_ += 0.05 * (std::abs(gap / static_cast<double>(steps) - period) - scatter_s_);
     }
+    // Before the lock the scatter is learnt from the gaps (from a conservative start).
+    if (!locked_ && stats_.period_s > 0.0)
+      scatter_s_ += 0.05 * (std::abs(gap / static_cast<double>(steps) - stats_.period_s) - scatter_s_);
     stats_.missing_syncs += steps - 1;
     latest_ += steps;
   }
