@@ -224,7 +224,7 @@ TEST(SyncTimeline, APeriodicPdoWithoutSyncRebuildsItsOwnGrid) {
   EXPECT_NEAR(raw_std, 40e-6, 3e-6);
   EXPECT_LT(grid_std, 5e-6);
   EXPECT_NEAR(grid_mean, 130e-6, 10e-6);  // the mean latency: a constant, which moves no mode
-  EXPECT_EQ(timeline.stats().missing_syncs, lost - 0);
+  EXPECT_EQ(timeline.stats().missing_syncs, lost);
   EXPECT_EQ(timeline.stats().resyncs, 0u);
   EXPECT_NEAR(timeline.period_s(), 1e-3 * (1.0 - 30e-6), 1e-9);
 }
