@@ -98,6 +98,16 @@ void SyncTimeline::on_sync(double time_s, std::optional<std::uint8_t> counter) {
   const std::uint64_t previous = latest_ - (stats_.syncs > 1 ? steps : 0);
   last_raw_s_ = time_s;
   record(previous, rel);
+  // The SYNCs counted as missing (not in the log, though the drive may have answered them) get
+  // their instants between the two logged ones, so that a reply to one of them has a time.
+  if (steps > 1 && stats_.syncs > 1) {
+    const double t0 = times_[previous % kHistory];
+    const double t1 = times_[latest_ % kHistory];
+    const std::uint64_t first = latest_ - std::min<std::uint64_t>(steps - 1, kHistory - 1);
+    for (std::uint64_t j = std::max(first, previous + 1); j < latest_; ++j)
+      times_[j % kHistory] = t0 + (t1 - t0) * static_cast<double>(j - previous) /
+                                      static_cast<double>(steps);
+  }
 }
 
 void SyncTimeline::record(std::uint64_t previous, double t) {
@@ -169,24 +179,30 @@ bool SynchronousStream::push(double receive_s, double value, TimedSample& out) {
     return false;
   }
   const std::uint64_t k = timeline_->latest_index();
+  std::uint64_t index = k;
   bool ready = false;
   if (pending_) {
-    if (held_.sync_index == k) {
-      // Two replies after one SYNC: the held one was late and belongs to the SYNC before.
-      const std::optional<double> before = k > 0 ? timeline_->time_of(k - 1) : std::nullopt;
-      if (before && (!emitted_any_ || k - 1 > last_emitted_)) {
-        held_.sync_index = k - 1;
-        held_.time_s = *before;
-        ++stats_.bunched;
-        ready = emit(out);
-      } else {
-        ++stats_.duplicates;
-      }
-    } else {
+    const double period = timeline_->period_s();
+    if (held_.sync_index < k) {
       ready = emit(out);
+    } else if (period > 0.0 && receive_s - held_.receive_s > 0.5 * period) {
+      // Two replies a period apart after one logged SYNC: the SYNC between them is missing from
+      // the log (the capture lost it; the drive did not), and the new reply is its.
+      ready = emit(out);
+      index = held_.sync_index + 1;
+      ++stats_.unlogged_sync;
+    } else if (held_.sync_index == k && k > 0 && (!emitted_any_ || k - 1 > last_emitted_) &&
+               timeline_->time_of(k - 1)) {
+      // Two replies together after one SYNC: the held one was late and belongs to the SYNC
+      // before.
+      held_.sync_index = k - 1;
+      ++stats_.bunched;
+      ready = emit(out);
+    } else {
+      ++stats_.duplicates;
     }
   }
-  held_ = TimedSample{k, *timeline_->time_of(k), receive_s, value};
+  held_ = TimedSample{index, 0.0, receive_s, value};
   pending_ = true;
   return ready;
 }
@@ -202,6 +218,19 @@ bool SynchronousStream::emit(TimedSample& out) {
     ++stats_.duplicates;
     return false;
   }
+  // The instant is looked up now, not when the sample came: a SYNC missing from the log has
+  // its instant only once the next logged one shows the gap, and one not yet shown by any is
+  // placed a period after the latest.
+  const std::uint64_t latest = timeline_->latest_index();
+  const std::optional<double> t = held_.sync_index <= latest ? timeline_->time_of(held_.sync_index)
+                                                             : timeline_->time_of(latest);
+  if (!t) {
+    ++stats_.duplicates;  // too far back for the timeline's history
+    return false;
+  }
+  held_.time_s = held_.sync_index <= latest
+                     ? *t
+                     : *t + static_cast<double>(held_.sync_index - latest) * timeline_->period_s();
   out = held_;
   emitted_any_ = true;
   last_emitted_ = held_.sync_index;

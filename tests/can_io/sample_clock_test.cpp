@@ -77,6 +77,50 @@ TEST(SynchronousStream, GivesBunchedRepliesTheirOwnSyncs) {
   EXPECT_EQ(stream.stats().bunched, 10u);
 }
 
+// The capture lost SYNC frames (2 % here, and twice two in a row) that the drive received and
+// answered: the replies to them follow the SYNC before in the log, a period after its reply.
+// Each is put on the lost SYNC's instant, with and without the SYNC counter; before, the
+// SYNC's own reply was dropped and the lost SYNC's put on its instant, one period early.
+TEST(SynchronousStream, PutsTheReplyToASyncTheCaptureLostOnThatSyncsInstant) {
+  for (const bool with_counter : {true, false}) {
+    SCOPED_TRACE(with_counter ? "SYNC counter" : "no counter");
+    SyncTimeline timeline;
+    SynchronousStream stream(timeline);
+    std::mt19937_64 rng(7);
+    std::uniform_real_distribution<double> latency(50e-6, 250e-6);
+    std::uniform_real_distribution<double> jitter(-20e-6, 20e-6);
+    std::bernoulli_distribution lost(0.02);
+    std::vector<TimedSample> got;
+    std::vector<double> sync_time(2000);
+    std::size_t lost_count = 0;
+    TimedSample s;
+    for (int k = 0; k < 2000; ++k) {
+      sync_time[k] = 5.0 + 2e-3 * k + jitter(rng);
+      const bool drop = k > 10 && (lost(rng) || k == 500 || k == 501 || k == 1200 || k == 1201);
+      if (drop) {
+        ++lost_count;
+      } else if (with_counter) {
+        timeline.on_sync(sync_time[k], static_cast<std::uint8_t>(1 + k % 240));
+      } else {
+        timeline.on_sync(sync_time[k]);
+      }
+      if (stream.push(sync_time[k] + latency(rng), k, s)) got.push_back(s);
+    }
+    if (stream.flush(s)) got.push_back(s);
+    ASSERT_EQ(got.size(), 2000u);
+    EXPECT_EQ(timeline.stats().missing_syncs, lost_count);
+    EXPECT_EQ(stream.stats().unlogged_sync, lost_count);
+    EXPECT_EQ(stream.stats().duplicates, 0u);
+    for (int k = 0; k < 2000; ++k) {
+      ASSERT_EQ(got[k].value, k);
+      EXPECT_EQ(got[k].sync_index, static_cast<std::uint64_t>(k));
+      // A lost SYNC's instant is interpolated between its logged neighbours: within their
+      // jitter of the true one.
+      EXPECT_NEAR(got[k].time_s, sync_time[k], 41e-6) << "sample " << k;
+    }
+  }
+}
+
 TEST(SynchronousStream, DropsAThirdReplyAfterOneSyncAndSamplesBeforeTheFirstSync) {
   SyncTimeline timeline;
   SynchronousStream stream(timeline);

@@ -389,6 +389,7 @@ nlohmann::json time_base_json(const TimeBaseState& tb) {
     j["missing_syncs"] = ts.missing_syncs;
     j["grid_restarts"] = ts.resyncs;
     j["bunched_replies"] = ss.bunched;
+    j["replies_to_unlogged_syncs"] = ss.unlogged_sync;
     j["dropped_before_first_sync"] = ss.before_sync;
     j["dropped_extra_replies"] = ss.duplicates;
   }
@@ -419,6 +420,8 @@ std::string time_base_text(const TimeBaseState& tb) {
                      1e6 * tb.stream->mean_latency_s());
     if (ss.bunched) s += fmt::format(", {} late replies put on their own SYNC", ss.bunched);
     if (ts.missing_syncs) s += fmt::format(", {} SYNCs missing", ts.missing_syncs);
+    if (ss.unlogged_sync)
+      s += fmt::format(" ({} of them answered: the replies put on their instants)", ss.unlogged_sync);
     if (ts.resyncs) s += fmt::format(", grid restarted {} times", ts.resyncs);
     if (ss.duplicates) s += fmt::format(", {} extra replies dropped", ss.duplicates);
   }

@@ -11,7 +11,9 @@
 // each sample of one synchronous PDO the number and the time of the SYNC it belongs to:
 //  - a reply is the latest SYNC's; when two replies of one stream follow the same SYNC (a late
 //    reply and the next one bunched together), the earlier belongs to the SYNC before, so no
-//    sample is dropped or put on another's instant;
+//    sample is dropped or put on another's instant; when the two come a period apart, the
+//    capture lost the SYNC between them (the drive did not), and the later reply is that SYNC's,
+//    whose instant lies between the logged SYNCs either side;
 //  - TimeBase::sync uses the SYNC frames' own timestamps (a logger with kernel or hardware
 //    timestamps); TimeBase::sync_grid rebuilds a uniform grid from the SYNC sequence and
 //    period (host-side batched timestamps), by a slow phase-locked loop initialized by a
@@ -132,6 +134,7 @@ struct SynchronousStreamStats {
   std::uint64_t before_sync = 0; // received before any SYNC: no instant, dropped
   std::uint64_t bunched = 0;     // moved to the SYNC before (two replies after one SYNC)
   std::uint64_t duplicates = 0;  // a third reply after one SYNC, or no earlier SYNC free: dropped
+  std::uint64_t unlogged_sync = 0;  // a reply a period after another with no SYNC logged between
   double latency_sum_s = 0.0;    // receive time - SYNC time, summed (mean latency)
 };
 
