@@ -176,6 +176,19 @@ void BM_OneWindowOneMode(benchmark::State& state) {
 }
 BENCHMARK(BM_OneWindowOneMode)->Unit(benchmark::kMillisecond);
 
+// The same without the two-part refit of ConfidenceOptions::check_amplitude_spread: its cost.
+void BM_OneWindowOneModeNoSpreadCheck(benchmark::State& state) {
+  const ai::FreeDecay d = decay_for_speed({{20.37, 0.03, 1.0, 0.3}}, 2.0, 1);
+  ai::IdentificationOptions options;
+  options.confidence.check_amplitude_spread = false;
+  for (auto _ : state) {
+    ai::DecayEstimate e = ai::estimate_decay(d, options);
+    if (!e.confident()) state.SkipWithError("no confident estimate");
+    benchmark::DoNotOptimize(e);
+  }
+}
+BENCHMARK(BM_OneWindowOneModeNoSpreadCheck)->Unit(benchmark::kMillisecond);
+
 void BM_ThreeWindowsTwoModes(benchmark::State& state) {
   std::vector<ai::FreeDecay> decays;
   for (int k = 0; k < 3; ++k)

@@ -803,6 +803,85 @@ double FittedWindow::model(double time_s) const {
   return decay.rest_position + decay_model(modes, coefficients, time_s - decay.start_s);
 }
 
+namespace {
+
+// A linear mode has one frequency and one damping ratio at every amplitude; friction, backlash
+// or a hardening coupling give the ring at large amplitude another than at small, which the
+// linear fit averages with a σ that knows nothing of it (everything-together's servo axes,
+// Coulomb friction 15 N: frequency 0.02-0.1 % off on every seed, z up to 10; without the
+// friction within ±4). So the decay's large-amplitude part, until the dominant mode's envelope
+// has fallen to a third (at most the first half of the window), is fitted again; where it
+// differs from the whole by more than 3σ of their difference, half the difference between the
+// two parts is the spread the nonlinearity puts on the estimate: each mode's amplitude_spread,
+// added to its σ in quadrature (here, and to the combined estimate's without the 1/√N of
+// repeated windows: it is a bias, not noise). One more fit a window, of its short loud part
+// (a sixth of a 2 s window at 20 Hz, ζ 0.03).
+void amplitude_spread(const FreeDecay& decay, const Outcome& out, const Context& base,
+                      std::vector<ModeEstimate>& modes) {
+  if (modes.empty() || decay.time_s.size() < 2) return;
+  std::size_t dominant = 0;
+  for (std::size_t m = 0; m < modes.size(); ++m) {
+    if (modes[m].amplitude_dependent) return;
+    if (modes[m].amplitude > modes[dominant].amplitude) dominant = m;
+  }
+  const ModeEstimate& d = modes[dominant];
+  const double sigma = kTwoPi * d.frequency_hz * d.damping_ratio;
+  const double duration = decay.time_s.back() - decay.start_s;
+  const double split_tau = std::min(0.5 * duration, sigma > 0.0 ? std::log(3.0) / sigma : duration);
+  // Both parts at least three cycles of the dominant mode and the segmenter's minimum length.
+  const double cycle = 1.0 / d.frequency_hz;
+  const std::size_t min_samples = base.options->segmentation.min_samples;
+  const auto split = static_cast<std::size_t>(
+      std::lower_bound(decay.time_s.begin(), decay.time_s.end(), decay.start_s + split_tau) -
+      decay.time_s.begin());
+  if (split_tau < 3.0 * cycle || duration - split_tau < 3.0 * cycle || split < min_samples ||
+      decay.time_s.size() - split < min_samples)
+    return;
+  RefinerOptions refiner = base.options->refiner;
+  refiner.noise = out.noise;
+  const std::span<const double> t(decay.time_s), v(decay.value);
+  const DecayView head{decay.start_s, t.first(split), v.first(split)};
+  const RefinerResult large = refine_decays(std::span<const DecayView>(&head, 1), out.fit.modes, refiner);
+  if (!large.converged || !large.covariance_ok) return;
+  for (ModeEstimate& m : modes) {
+    std::optional<ModeEstimate> b;
+    for (std::size_t k = 0; k < large.modes.size(); ++k) {
+      const double f = large.modes[k].natural_frequency_rad_s / kTwoPi;
+      if (std::abs(std::log(f / m.frequency_hz)) < 0.05 && large.modes[k].damping_ratio < 0.9) {
+        b = ModeEstimate{};
+        b->frequency_hz = f;
+        b->damping_ratio = large.modes[k].damping_ratio;
+        b->frequency_std_hz = std::sqrt(std::max(large.covariance[k](0, 0), 0.0)) / kTwoPi;
+        b->damping_ratio_std = std::sqrt(std::max(large.covariance[k](1, 1), 0.0));
+      }
+    }
+    if (!b) continue;
+    // The whole decay's estimate is the efficient mean of its two parts' (weights 1/σ²), so
+    // with the large-amplitude part's b: Var(whole − b) = σ_b² − σ², and the small-amplitude
+    // part's estimate lies (whole − b) / (1 − σ²/σ_b²) from b; half that is the spread.
+    auto spread = [](double x, double sx, double y, double sy) {
+      const double var = sy * sy - sx * sx;
+      if (!(var > 0.0)) return 0.0;
+      const double diff = std::abs(x - y);
+      return diff > 3.0 * std::sqrt(var) ? 0.5 * diff / (var / (sy * sy)) : 0.0;
+    };
+    m.amplitude_spread_hz = spread(m.frequency_hz, m.frequency_std_hz, b->frequency_hz, b->frequency_std_hz);
+    m.amplitude_spread_damping =
+        spread(m.damping_ratio, m.damping_ratio_std, b->damping_ratio, b->damping_ratio_std);
+    if (m.amplitude_spread_hz == 0.0 && m.amplitude_spread_damping == 0.0) continue;
+    const double rf = std::hypot(m.frequency_std_hz, m.amplitude_spread_hz) / m.frequency_std_hz;
+    const double rz = std::hypot(m.damping_ratio_std, m.amplitude_spread_damping) / m.damping_ratio_std;
+    m.frequency_std_hz *= rf;
+    m.damping_ratio_std *= rz;
+    m.covariance(0, 0) *= rf * rf;
+    m.covariance(1, 1) *= rz * rz;
+    m.covariance(0, 1) *= rf * rz;
+    m.covariance(1, 0) *= rf * rz;
+  }
+}
+
+}  // namespace
+
 DecayEstimate estimate_decay(const FreeDecay& decay, const IdentificationOptions& options) {
   assert(options.is_valid(nullptr));
   DecayEstimate est;
@@ -876,6 +955,7 @@ DecayEstimate estimate_decay(const FreeDecay& decay, const IdentificationOptions
     return est;
   }
   est.modes = std::move(out.modes);
+  if (ctx.options->confidence.check_amplitude_spread) amplitude_spread(decay, out, ctx, est.modes);
   return est;
 }
 
@@ -1097,6 +1177,41 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
           "{} windows were rejected; the details of the first {} are kept "
           "(max_rejected_windows_kept), {} left out",
           rejected.total(), result.windows_rejected.size(), left_out));
+    }
+  };
+  // A nonlinearity's spread (amplitude_spread) is the same bias in every window of a mode: the
+  // combined σ gets the windows' RMS spread in quadrature, not reduced by their number.
+  auto add_amplitude_spread = [&] {
+    for (ModeEstimate& m : result.modes) {
+      if (m.amplitude_dependent) continue;
+      double sf = 0.0, sz = 0.0;
+      std::size_t n = 0;
+      for (const WindowEstimate& w : result.window_estimates) {
+        if (!w.consistent) continue;
+        for (const ModeEstimate& e : w.modes)
+          if (std::abs(std::log(e.frequency_hz / m.frequency_hz)) < 0.1) {
+            sf += e.amplitude_spread_hz * e.amplitude_spread_hz;
+            sz += e.amplitude_spread_damping * e.amplitude_spread_damping;
+            ++n;
+            break;
+          }
+      }
+      if (n == 0 || (sf == 0.0 && sz == 0.0)) continue;
+      m.amplitude_spread_hz = std::sqrt(sf / static_cast<double>(n));
+      m.amplitude_spread_damping = std::sqrt(sz / static_cast<double>(n));
+      const double rf = std::hypot(m.frequency_std_hz, m.amplitude_spread_hz) / m.frequency_std_hz;
+      const double rz = std::hypot(m.damping_ratio_std, m.amplitude_spread_damping) / m.damping_ratio_std;
+      m.frequency_std_hz *= rf;
+      m.damping_ratio_std *= rz;
+      m.covariance(0, 0) *= rf * rf;
+      m.covariance(1, 1) *= rz * rz;
+      m.covariance(0, 1) *= rf * rz;
+      m.covariance(1, 0) *= rf * rz;
+      result.notes.push_back(fmt::format(
+          "the mode at {:.4g} Hz rings at another frequency or damping at large amplitude than at "
+          "small (friction, backlash or a nonlinear coupling): σ widened ×{:.2f} (frequency) and "
+          "×{:.2f} (damping) by the spread between the decays' two parts",
+          m.frequency_hz, rf, rz));
     }
   };
   // Without one joint model, the plots show each kept window with its own fit.
@@ -1354,6 +1469,7 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
       result.modes.resize(static_cast<std::size_t>(options.max_modes));
     result.windows_used = n_consistent;
     own_fits();
+    add_amplitude_spread();
     keep_rejections();
     return result;
   }
@@ -1438,6 +1554,7 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
           "one joint fit of {} windows was refused ({}): the modes are the windows' weighted "
           "means, σ from their scatter",
           sorted_views.size(), out.detail));
+      add_amplitude_spread();
       keep_rejections();
       return result;
     }
@@ -1479,6 +1596,7 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
         "a count (step {:.4g}); uncertainty widened ×{:.2f}",
         q, out.widening));
   }
+  add_amplitude_spread();
   keep_rejections();
   return result;
 }

@@ -150,5 +150,56 @@ TEST(AmplitudeDependentMode, BandRatioBelowOneIsInvalid) {
   EXPECT_NE(error.find("max_band_ratio"), std::string::npos) << error;
 }
 
+// A mildly hardening mode (β = 0.05: 0.15 % higher at the start of a 2 s window of 20 Hz, ζ 0.03)
+// passes the linear model's every gate, but its estimate averages the amplitudes: against the
+// small-amplitude (linear) frequency, ±3σ of the linear σ covered 0 of 40 trials. The window's
+// loud part fitted again (ConfidenceOptions::check_amplitude_spread) differs beyond its σ, and
+// σ widened by the spread covers 39 of 40. A linear decay is not touched (0 of 40 widened:
+// every estimate equal to the one without the check). Measured 22 Dec 2026; at β = 0.02 the
+// spread is seen in 5 of 40 and ±3σ covers 11 (without: 6): a nonlinearity under the
+// detection limit still biases a little.
+TEST(AmplitudeSpread, WidensAMildlyNonlinearDecayAndLeavesALinearOneAlone) {
+  for (const double beta : {0.0, 0.05}) {
+    SCOPED_TRACE(beta);
+    int widened = 0, covered_on = 0, covered_off = 0;
+    for (std::uint64_t seed = 1; seed <= 40; ++seed) {
+      SynthOptions o;
+      o.duration_s = 2.0;
+      o.noise_std = 0.01;
+      o.seed = seed;
+      SynthMode m{20.37, 0.03, 1.0, 0.5};
+      m.chirp_rad = beta;
+      const FreeDecay d = synth_decay({m}, o);
+      IdentificationOptions off;
+      off.confidence.check_amplitude_spread = false;
+      const DecayEstimate a = estimate_decay(d, IdentificationOptions{});
+      const DecayEstimate b = estimate_decay(d, off);
+      ASSERT_TRUE(a.confident() && b.confident()) << "seed " << seed;
+      ASSERT_FALSE(a.modes[0].amplitude_dependent) << "seed " << seed << ": the linear model holds";
+      const bool spread = a.modes[0].amplitude_spread_hz > 0.0 || a.modes[0].amplitude_spread_damping > 0.0;
+      widened += spread;
+      EXPECT_EQ(a.modes[0].frequency_hz, b.modes[0].frequency_hz) << "the estimate itself is the same";
+      if (spread) {
+        EXPECT_GT(a.modes[0].frequency_std_hz, b.modes[0].frequency_std_hz);
+      } else {
+        EXPECT_EQ(a.modes[0].frequency_std_hz, b.modes[0].frequency_std_hz);
+      }
+      auto covers = [&](const ModeEstimate& e) {
+        return std::abs(e.frequency_hz - m.frequency_hz) < 3.0 * e.frequency_std_hz;
+      };
+      covered_on += covers(a.modes[0]);
+      covered_off += covers(b.modes[0]);
+    }
+    if (beta == 0.0) {
+      EXPECT_LE(widened, 1);
+      EXPECT_GE(covered_on, 38);
+    } else {
+      EXPECT_GE(widened, 36);
+      EXPECT_GE(covered_on, 36);
+      EXPECT_LE(covered_off, 4) << "without the check the linear σ misses the bias";
+    }
+  }
+}
+
 }  // namespace
 }  // namespace autoshaper::identification

@@ -586,6 +586,10 @@ int run_identify(const IdentifyOptions& o, const CLI::App& cmd) {
         j["band_std_hz"] = {m.band_lo_std_hz, m.band_hi_std_hz};
       }
       if (m.amplitude_dependent) j["amplitude_dependent"] = true;
+      // The loud and the quiet part of the decays disagree (friction, backlash): in σ already.
+      if (m.amplitude_spread_hz > 0.0 || m.amplitude_spread_damping > 0.0)
+        j["amplitude_spread"] = {{"frequency_hz", m.amplitude_spread_hz},
+                                 {"damping_ratio", m.amplitude_spread_damping}};
       if (m.position_dependent) {
         j["position_dependent"] = true;
         j["position_slope_hz_per_unit"] = m.position_slope_hz_per_unit;

@@ -69,6 +69,10 @@ struct ConfidenceOptions {
   // (beyond it the mode is not mildly nonlinear; a frequency doubling is refused).
   bool fit_amplitude_dependence = true;
   double max_band_ratio = 1.3;
+  // A confident window is fitted again in two parts (large and small amplitude); where they
+  // disagree beyond their σ, half the difference is added to σ in quadrature (friction,
+  // backlash, a nonlinear coupling: a bias the linear σ does not see). Two more fits a window.
+  bool check_amplitude_spread = true;
 
   bool is_valid(std::string* error) const;
 };

@@ -134,6 +134,11 @@ struct ModeEstimate {
   // so that ±3σ covers it (what the redesign needs). ζ likewise (it may move with the position
   // too): damping_ratio is the middle of its line's range at the two ends widened by 2σ, and
   // damping_ratio_std a third of its half-width.
+  // The window's two parts (large and small amplitude, see identify.cpp's amplitude_spread)
+  // disagree beyond their σ by twice these: a nonlinearity (friction, backlash, a hardening
+  // coupling) the linear σ does not cover, and added to it in quadrature. 0: they agree.
+  double amplitude_spread_hz = 0.0;
+  double amplitude_spread_damping = 0.0;
   bool position_dependent = false;
   double position_slope_hz_per_unit = 0.0;
   double position_slope_std_hz_per_unit = 0.0;
