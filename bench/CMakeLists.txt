@@ -20,3 +20,8 @@ endforeach()
 # The TSC rate, for bench/linuxcnc/hal_bench.py (the HAL module's cost inside halrun).
 add_executable(bench_tsc_hz linuxcnc/tsc_hz.cpp)
 autoshaper_defaults(bench_tsc_hz)
+
+# Writes shaping/src/design_table.inc (the redesign's warm starts): run by hand, offline.
+add_executable(gen_design_table gen_design_table.cpp)
+target_link_libraries(gen_design_table PRIVATE autoshaper::shaping)
+autoshaper_defaults(gen_design_table)

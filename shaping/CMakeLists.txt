@@ -8,5 +8,6 @@ autoshaper_module(shaping
     src/robust_design.cpp
     src/shortest_design.cpp
     src/numerical_design.cpp
+    src/design_table.cpp
   DEPS Eigen3::Eigen fmt::fmt
   PRIVATE_DEPS Ceres::ceres)

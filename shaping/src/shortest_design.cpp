@@ -11,6 +11,7 @@
 #include "autoshaper/shaping/designs.hpp"
 #include "autoshaper/shaping/numerical_design.hpp"
 #include "autoshaper/shaping/sensitivity.hpp"
+#include "design_table.hpp"
 
 namespace autoshaper::shaping {
 namespace {
@@ -128,8 +129,9 @@ class Search {
     NumericalDesignOptions n;
     n.amplitude_lower_bound = o_.amplitude_lower_bound;
     n.name = family;
-    std::string key = fmt::format("{}|{:.9g}|{:.9g}|{:.9g}|{:.9g}", bands.size(), tol,
-                                  o_.amplitude_lower_bound, o_.estimate_tolerance_ratio, o_.design_margin);
+    std::string key = fmt::format("{}|{:.9g}|{:.9g}|{:.9g}|{:.9g}|{}", bands.size(), tol,
+                                  o_.amplitude_lower_bound, o_.estimate_tolerance_ratio, o_.design_margin,
+                                  o_.use_design_table ? 1 : 0);
     for (std::size_t i = 0; i < bands.size(); ++i) {
       const ModeBand& b = bands[i];
       const long ilo = frequency_index(b.omega_lo_rad_s, false);
@@ -213,6 +215,13 @@ class Search {
         if (c.meets_tolerance && flat_ok && (!start || c.duration_s < start->duration_s)) start = &c;
       }
       std::vector<Shaper> starts;
+      // First the table's solution for the nearest band, then the closed form.
+      if (o_.use_design_table) {
+        if (const internal::DesignTableEntry* e = internal::design_table_start(
+                b, flat, o_.band.vibration_tolerance, o_.estimate_tolerance_ratio)) {
+          starts.push_back(internal::scaled_design(*e, b.estimate));
+        }
+      }
       if (start) starts.push_back(*start->shaper);
       out.push_back(insensitivity(flat ? "insensitivity+flat" : "insensitivity", bands, {flat}, work_cap,
                                   std::move(starts)));

@@ -5,6 +5,7 @@ autoshaper_test(shaping_tests
     discretization_test.cpp
     robust_design_test.cpp
     shortest_design_test.cpp
+    design_table_test.cpp
     numerical_design_test.cpp
   LIBS autoshaper::shaping
   LABELS shaping)

@@ -90,6 +90,12 @@ struct ShortestDesignOptions {
   // Design (c) and the EI family aim at tolerance × (1 - design_margin): room for the check
   // grid (finer in ζ than the designer's samples) and for placing the impulses on a cycle.
   double design_margin = 0.005;
+  // Start design (c) of each mode also from the nearest entry of a table of normalised
+  // design-(c) solutions computed offline (shaping/src/design_table.inc), scaled to the
+  // estimate, before the shortest closed form that meets the band: from a neighbouring band's
+  // solution the SQP converges within the budget and to a shorter local optimum where a closed
+  // form's start runs out of budget or ends in a worse one.
+  bool use_design_table = true;
 
   bool is_valid(std::string* error) const;
 };
