@@ -114,6 +114,58 @@ const DesignTableEntry* design_table_start(const ModeBand& band, bool flat, doub
   return best;
 }
 
+std::optional<DesignTableEntry> design_table_interpolated(const ModeBand& band, bool flat, double tolerance,
+                                                          double estimate_ratio) {
+  const double w0 = band.estimate.natural_frequency_rad_s;
+  const double half = std::max(w0 - band.omega_lo_rad_s, band.omega_hi_rad_s - w0) / w0;
+  const double zeta = std::max(band.estimate.damping_ratio, 1e-4);
+  auto matches = [&](const DesignTableEntry& e) {
+    return e.flat == flat && same(e.tolerance, tolerance) && same(e.estimate_ratio, estimate_ratio);
+  };
+  // The grid values around x (both the nearest one outside the grid's range).
+  auto around = [&](auto value, double x) {
+    double lo = -1.0, hi = -1.0, min = -1.0, max = -1.0;
+    for (const DesignTableEntry& e : design_table()) {
+      if (!matches(e)) continue;
+      const double v = value(e);
+      if (min < 0.0 || v < min) min = v;
+      if (v > max) max = v;
+      if (v <= x && v > lo) lo = v;
+      if (v >= x && (hi < 0.0 || v < hi)) hi = v;
+    }
+    if (lo < 0.0) lo = hi = min;
+    if (hi < 0.0) lo = hi = max;
+    return std::pair(lo, hi);
+  };
+  const auto [w_lo, w_hi] = around([](const DesignTableEntry& e) { return e.half_width; }, half);
+  const auto [z_lo, z_hi] = around([](const DesignTableEntry& e) { return e.zeta; }, zeta);
+  if (w_lo < 0.0 || z_lo < 0.0) return std::nullopt;
+  const DesignTableEntry* corner[2][2] = {};
+  for (const DesignTableEntry& e : design_table()) {
+    if (!matches(e) || e.impulses == 0) continue;
+    for (int i = 0; i < 2; ++i)
+      for (int j = 0; j < 2; ++j)
+        if (e.half_width == (i ? w_hi : w_lo) && e.zeta == (j ? z_hi : z_lo)) corner[i][j] = &e;
+  }
+  for (int i = 0; i < 2; ++i)
+    for (int j = 0; j < 2; ++j)
+      if (!corner[i][j] || corner[i][j]->impulses != corner[0][0]->impulses) return std::nullopt;
+  const double u = w_hi > w_lo ? (std::clamp(half, w_lo, w_hi) - w_lo) / (w_hi - w_lo) : 0.0;
+  const double v = z_hi > z_lo ? (std::log(std::clamp(zeta, z_lo, z_hi) / z_lo) / std::log(z_hi / z_lo)) : 0.0;
+  DesignTableEntry out = *corner[0][0];
+  out.half_width = half;
+  out.zeta = zeta;
+  for (std::size_t k = 0; k < static_cast<std::size_t>(out.impulses); ++k) {
+    auto mix = [&](auto field) {
+      return (1 - u) * (1 - v) * field(*corner[0][0]) + u * (1 - v) * field(*corner[1][0]) +
+             (1 - u) * v * field(*corner[0][1]) + u * v * field(*corner[1][1]);
+    };
+    out.times_periods[k] = mix([&](const DesignTableEntry& e) { return e.times_periods[k]; });
+    out.amplitudes[k] = mix([&](const DesignTableEntry& e) { return e.amplitudes[k]; });
+  }
+  return out;
+}
+
 Shaper scaled_design(const DesignTableEntry& entry, const Mode& estimate) {
   const double period = 2.0 * std::numbers::pi / estimate.damped_frequency_rad_s();
   std::vector<Impulse> impulses;

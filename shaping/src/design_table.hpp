@@ -11,6 +11,7 @@
 #pragma once
 
 #include <array>
+#include <optional>
 #include <span>
 #include <vector>
 
@@ -50,6 +51,12 @@ DesignTableEntry compute_design_table_entry(double half_width, double zeta, bool
 // (on a log scale). Null when the table has none.
 const DesignTableEntry* design_table_start(const ModeBand& band, bool flat, double tolerance,
                                            double estimate_ratio);
+
+// The entries around `band` (half-width and ζ̂ on a log scale, each clamped to the grid)
+// interpolated bilinearly, where the four have the same impulse count: a start nearer the
+// band's own local optimum than either neighbour. None otherwise.
+std::optional<DesignTableEntry> design_table_interpolated(const ModeBand& band, bool flat, double tolerance,
+                                                          double estimate_ratio);
 
 // The entry's impulses at `estimate` (times scaled by its damped period).
 Shaper scaled_design(const DesignTableEntry& entry, const Mode& estimate);

@@ -508,7 +508,7 @@ class Designer {
           best_n = n;
         }
       }
-      sweep([&](int n) { return solve_band_sqp_starts(n); });
+      if (!(o_.initial_guesses_suffice && best.feasible)) sweep([&](int n) { return solve_band_sqp_starts(n); });
     }
     if (!best.feasible && !expired()) {
       sweep([&](int n) { return has_insensitivity() ? solve_band(n) : solve_count(n); });

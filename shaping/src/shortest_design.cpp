@@ -124,14 +124,14 @@ class Search {
   DesignCandidate insensitivity(std::string family, std::span<const ModeBand> bands,
                                 const std::vector<bool>& flat,
                                 std::optional<std::uint64_t> work_cap = std::nullopt,
-                                std::vector<Shaper> starts = {}) {
+                                std::vector<Shaper> starts = {}, bool starts_suffice = false) {
     const double tol = o_.band.vibration_tolerance;
     NumericalDesignOptions n;
     n.amplitude_lower_bound = o_.amplitude_lower_bound;
     n.name = family;
     std::string key = fmt::format("{}|{:.9g}|{:.9g}|{:.9g}|{:.9g}|{}", bands.size(), tol,
                                   o_.amplitude_lower_bound, o_.estimate_tolerance_ratio, o_.design_margin,
-                                  o_.use_design_table ? 1 : 0);
+                                  starts_suffice ? 1 : 0);
     for (std::size_t i = 0; i < bands.size(); ++i) {
       const ModeBand& b = bands[i];
       const long ilo = frequency_index(b.omega_lo_rad_s, false);
@@ -162,6 +162,7 @@ class Search {
       if (flat[i]) n.constraints.push_back(ModeConstraint::zero_vibration_derivatives(est, 1));
     }
     n.initial_guesses = std::move(starts);
+    n.initial_guesses_suffice = starts_suffice;
     if (cache_) {
       if (const DesignCache::Entry* e = cache_->find(key)) {
         return check(family, e->shaper, bands, e->deadline_reached ? "cached, cut by the budget" : "cached");
@@ -215,16 +216,23 @@ class Search {
         if (c.meets_tolerance && flat_ok && (!start || c.duration_s < start->duration_s)) start = &c;
       }
       std::vector<Shaper> starts;
-      // First the table's solution for the nearest band, then the closed form.
+      // First the table's solutions interpolated to the band and for the narrowest band of
+      // the table covering it, then the closed form; from the table's, the generic starts are
+      // left out where the SQP ends feasible.
+      bool from_table = false;
       if (o_.use_design_table) {
-        if (const internal::DesignTableEntry* e = internal::design_table_start(
-                b, flat, o_.band.vibration_tolerance, o_.estimate_tolerance_ratio)) {
+        if (const auto e = internal::design_table_interpolated(b, flat, tol, o_.estimate_tolerance_ratio)) {
           starts.push_back(internal::scaled_design(*e, b.estimate));
+        }
+        if (const internal::DesignTableEntry* e =
+                internal::design_table_start(b, flat, tol, o_.estimate_tolerance_ratio)) {
+          starts.push_back(internal::scaled_design(*e, b.estimate));
+          from_table = true;
         }
       }
       if (start) starts.push_back(*start->shaper);
       out.push_back(insensitivity(flat ? "insensitivity+flat" : "insensitivity", bands, {flat}, work_cap,
-                                  std::move(starts)));
+                                  std::move(starts), from_table));
     }
     // The EI family at a hair under the tolerance (its humps are exactly at the design value).
     // Each is solved by Newton's method (0.3-0.6 ms): skipped unless evaluate_all when a

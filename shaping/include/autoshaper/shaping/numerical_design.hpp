@@ -114,6 +114,10 @@ struct NumericalDesignOptions {
   // convolution of per-mode designs) leads the SQP to a local optimum no longer than itself,
   // where the generic starts can end in a worse one or run out of budget first.
   std::vector<Shaper> initial_guesses;
+  // Where the SQP from initial_guesses ends feasible, skip the generic starts and impulse
+  // counts. Why: from a guess that is the solution for a neighbouring problem (the offline
+  // table's) they rarely find a shorter local optimum and cost most of a budget.
+  bool initial_guesses_suffice = false;
   // Augmented-Lagrangian outer iterations per start.
   int max_outer_iterations = 30;
   // Ceres iterations per inner solve.
