@@ -28,7 +28,7 @@ std::span<const DesignTableEntry> design_table() {
 std::vector<DesignTableEntry> design_table_grid() {
   // Half-widths up to ±15 % without the flatness and from ±15 % with it (the default
   // flatness_min_width), ζ over the range the redesign sees; V <= 5 % and 1 % at the estimate.
-  constexpr double kFree[] = {0.01, 0.015, 0.02, 0.03, 0.04, 0.05, 0.06, 0.07,
+  constexpr double kFree[] = {0.01, 0.015, 0.02, 0.03, 0.04, 0.05,  0.06, 0.07,
                               0.08, 0.09,  0.10, 0.11, 0.12, 0.135, 0.15};
   constexpr double kFlat[] = {0.15, 0.17, 0.20, 0.225, 0.25, 0.275, 0.30, 0.35, 0.40};
   constexpr double kZeta[] = {0.005, 0.01, 0.02, 0.035, 0.05, 0.075, 0.1, 0.15, 0.2, 0.3};
@@ -49,8 +49,8 @@ std::vector<DesignTableEntry> design_table_grid() {
   return out;
 }
 
-DesignTableEntry compute_design_table_entry(double half_width, double zeta, bool flat, double tolerance,
-                                            double estimate_ratio) {
+DesignTableEntry compute_design_table_entry(double half_width, double zeta, bool flat,
+                                            double tolerance, double estimate_ratio) {
   DesignTableEntry e;
   e.half_width = half_width;
   e.zeta = zeta;
@@ -114,8 +114,8 @@ const DesignTableEntry* design_table_start(const ModeBand& band, bool flat, doub
   return best;
 }
 
-std::optional<DesignTableEntry> design_table_interpolated(const ModeBand& band, bool flat, double tolerance,
-                                                          double estimate_ratio) {
+std::optional<DesignTableEntry> design_table_interpolated(const ModeBand& band, bool flat,
+                                                          double tolerance, double estimate_ratio) {
   const double w0 = band.estimate.natural_frequency_rad_s;
   const double half = std::max(w0 - band.omega_lo_rad_s, band.omega_hi_rad_s - w0) / w0;
   const double zeta = std::max(band.estimate.damping_ratio, 1e-4);
@@ -151,7 +151,8 @@ std::optional<DesignTableEntry> design_table_interpolated(const ModeBand& band, 
     for (int j = 0; j < 2; ++j)
       if (!corner[i][j] || corner[i][j]->impulses != corner[0][0]->impulses) return std::nullopt;
   const double u = w_hi > w_lo ? (std::clamp(half, w_lo, w_hi) - w_lo) / (w_hi - w_lo) : 0.0;
-  const double v = z_hi > z_lo ? (std::log(std::clamp(zeta, z_lo, z_hi) / z_lo) / std::log(z_hi / z_lo)) : 0.0;
+  const double v =
+      z_hi > z_lo ? (std::log(std::clamp(zeta, z_lo, z_hi) / z_lo) / std::log(z_hi / z_lo)) : 0.0;
   DesignTableEntry out = *corner[0][0];
   out.half_width = half;
   out.zeta = zeta;

@@ -15,8 +15,8 @@
 #include <span>
 #include <vector>
 
-#include "autoshaper/shaping/shortest_design.hpp"
 #include "autoshaper/shaping/shaper.hpp"
+#include "autoshaper/shaping/shortest_design.hpp"
 
 namespace autoshaper::shaping::internal {
 
@@ -42,8 +42,8 @@ std::span<const DesignTableEntry> design_table();
 std::vector<DesignTableEntry> design_table_grid();
 
 // Computes an entry (the generator's work; 1-500 ms each).
-DesignTableEntry compute_design_table_entry(double half_width, double zeta, bool flat, double tolerance,
-                                            double estimate_ratio);
+DesignTableEntry compute_design_table_entry(double half_width, double zeta, bool flat,
+                                            double tolerance, double estimate_ratio);
 
 // The entry to start the design of `band` from: of those with the same flatness, tolerance
 // and estimate ratio, the narrowest whose half-width covers the band's (a design for a wider
@@ -55,8 +55,8 @@ const DesignTableEntry* design_table_start(const ModeBand& band, bool flat, doub
 // The entries around `band` (half-width and ζ̂ on a log scale, each clamped to the grid)
 // interpolated bilinearly, where the four have the same impulse count: a start nearer the
 // band's own local optimum than either neighbour. None otherwise.
-std::optional<DesignTableEntry> design_table_interpolated(const ModeBand& band, bool flat, double tolerance,
-                                                          double estimate_ratio);
+std::optional<DesignTableEntry> design_table_interpolated(const ModeBand& band, bool flat,
+                                                          double tolerance, double estimate_ratio);
 
 // The entry's impulses at `estimate` (times scaled by its damped period).
 Shaper scaled_design(const DesignTableEntry& entry, const Mode& estimate);

@@ -28,7 +28,8 @@ double worst_by_curves(const Shaper& s, const ModeBand& b) {
   const double w = b.estimate.natural_frequency_rad_s;
   for (int k = 0; k <= 8; ++k) {
     const double z = b.zeta_lo + (b.zeta_hi - b.zeta_lo) * k / 8.0;
-    for (const SensitivityPoint& p : sensitivity_curve(s, w, z, b.omega_lo_rad_s / w, b.omega_hi_rad_s / w, 2001))
+    for (const SensitivityPoint& p :
+         sensitivity_curve(s, w, z, b.omega_lo_rad_s / w, b.omega_hi_rad_s / w, 2001))
       worst = std::max(worst, p.v);
   }
   return worst;
@@ -36,10 +37,12 @@ double worst_by_curves(const Shaper& s, const ModeBand& b) {
 
 TEST(DesignTable, CoversItsGridWithAFeasibleDesignAtEveryPoint) {
   const std::vector<DesignTableEntry> grid = design_table_grid();
-  ASSERT_EQ(design_table().size(), grid.size()) << "regenerate design_table.inc with gen_design_table";
+  ASSERT_EQ(design_table().size(), grid.size())
+      << "regenerate design_table.inc with gen_design_table";
   for (std::size_t i = 0; i < grid.size(); ++i) {
     const DesignTableEntry& e = design_table()[i];
-    SCOPED_TRACE(::testing::Message() << "±" << e.half_width << " ζ " << e.zeta << (e.flat ? " flat" : ""));
+    SCOPED_TRACE(::testing::Message()
+                 << "±" << e.half_width << " ζ " << e.zeta << (e.flat ? " flat" : ""));
     EXPECT_EQ(e.half_width, grid[i].half_width);
     EXPECT_EQ(e.zeta, grid[i].zeta);
     EXPECT_EQ(e.flat, grid[i].flat);
@@ -59,7 +62,8 @@ TEST(DesignTable, IsWhatTheGeneratorProduces) {
   };
   for (const Point p : {Point{0.05, 0.02, false}, Point{0.10, 0.1, false}, Point{0.015, 0.3, false},
                         Point{0.20, 0.05, true}, Point{0.30, 0.1, true}}) {
-    SCOPED_TRACE(::testing::Message() << "±" << p.half << " ζ " << p.zeta << (p.flat ? " flat" : ""));
+    SCOPED_TRACE(::testing::Message()
+                 << "±" << p.half << " ζ " << p.zeta << (p.flat ? " flat" : ""));
     const DesignTableEntry* stored = entry_at(p.half, p.zeta, p.flat);
     ASSERT_NE(stored, nullptr);
     const DesignTableEntry fresh = compute_design_table_entry(p.half, p.zeta, p.flat, 0.05, 0.2);
@@ -91,8 +95,9 @@ TEST(DesignTable, WarmStartsGiveFeasibleDesignsNoLongerThanWithout) {
   struct Band {
     double half, zeta;
   };
-  for (const Band band : {Band{0.10, 0.1}, Band{0.20, 0.05}, Band{0.30, 0.1}, Band{0.043, 0.013},
-                          Band{0.127, 0.06}, Band{0.26, 0.13}, Band{0.33, 0.007}, Band{0.185, 0.24}}) {
+  for (const Band band :
+       {Band{0.10, 0.1}, Band{0.20, 0.05}, Band{0.30, 0.1}, Band{0.043, 0.013}, Band{0.127, 0.06},
+        Band{0.26, 0.13}, Band{0.33, 0.007}, Band{0.185, 0.24}}) {
     SCOPED_TRACE(::testing::Message() << "±" << band.half << " ζ " << band.zeta);
     const UncertainMode u = uncertain(7.3, band.zeta, band.half);
     ShortestDesignOptions with;
@@ -102,7 +107,8 @@ TEST(DesignTable, WarmStartsGiveFeasibleDesignsNoLongerThanWithout) {
     const ShortestDesign b = design_shortest_shaper(std::span(&u, 1), without);
     ASSERT_TRUE(a.meets_tolerance);
     EXPECT_LE(worst_by_curves(a.shaper, a.bands.front()), with.band.vibration_tolerance + 1e-9);
-    EXPECT_LE(a.shaper.duration_s(), b.shaper.duration_s() * (1 + 1e-9)) << a.family << " vs " << b.family;
+    EXPECT_LE(a.shaper.duration_s(), b.shaper.duration_s() * (1 + 1e-9))
+        << a.family << " vs " << b.family;
     if (a.ladder.meets_tolerance) {
       EXPECT_LE(a.shaper.duration_s(), a.ladder.shaper.duration_s() * (1 + 1e-9));
     }
