@@ -195,12 +195,17 @@ ChirpBand chirp_band(const DampedMode& m, const Eigen::Matrix3d& c, double durat
   return out;
 }
 
-// The significance a servo tail (a transient component) needs, per coefficient: the BIC's
-// ln N for each of its k coefficients and its rate. Lower than a mode's 4 ln(N/2): a tail is
-// never shaped and a spurious one costs a little σ, while a missed one biases ζ.
-double tail_threshold(std::size_t samples, std::size_t coefficients) {
+// The significance a servo tail (a transient component) needs, per coefficient: the AIC's 2
+// for each of its k coefficients and its rate, far lower than a mode's 4 ln(N/2). A tail is
+// never shaped: a spurious one costs a little σ (the covariance holds its parameters), while a
+// missed one biases ζ the same way after every move, which no σ covers. With the BIC's ln N
+// (15.2 for one 2 s window) the 3 µm tail of floor-vibration-50hz scored 12-14 in most windows
+// (a 0.7 µm floor vibration on a 1 µm encoder: the rest no longer sits on one count and the
+// residual's mean square doubles, 0.08 → 0.15-0.19 count²), was left out, and ζ came out 0.3 %
+// low on every seed (the same −0.3 % as the clean baseline's with 1 µm white noise added).
+double tail_threshold(std::size_t coefficients) {
   const double k = static_cast<double>(std::max<std::size_t>(coefficients, 1));
-  return std::log(static_cast<double>(std::max<std::size_t>(samples, 2))) * (k + 1.0) / k;
+  return 2.0 * (k + 1.0) / k;
 }
 
 // One pass: refine, then drop modes that fail their own checks and refit, until every mode
@@ -273,7 +278,7 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
       // refuse the window.
       // A transient (a servo tail) is never shaped: it stays in the model at the BIC's
       // threshold (residual_transient), a mode needs the stricter one.
-      const bool transient_kept = zeta >= conf.max_damping_ratio && f_mode >= tail_threshold(n, 2 * views.size());
+      const bool transient_kept = zeta >= conf.max_damping_ratio && f_mode >= tail_threshold(2 * views.size());
       if (!(chirp && m == 0) && (f_mode >= out.f_thr || transient_kept)) {
         // Persistent: its envelope hardly falls over the window, or its damping is not told
         // apart from zero (a lightly damped mode seen this briefly could not be shaped either).
@@ -569,11 +574,11 @@ std::optional<DampedMode> residual_transient(std::span<const DecayView> views, c
     }
     if (gain > best_gain) best_gain = gain, best_rate = rate;
   }
-  // On pure white noise the best of the ~40 rates passes with probability about 40 e^{-ln N}
-  // (2 % at N = 2000, less with more windows); a false one is dropped again by the refit's
-  // gate, which weighs the heavily damped pair on whitened data.
+  // On pure white noise the best of the ~40 rates often passes this low threshold; a false one
+  // is dropped again by the refit's gate (which weighs the heavily damped pair on whitened
+  // data) or stays as a few parameters more, which widen σ but do not bias the modes.
   const double f = best_gain / static_cast<double>(views.size()) / mean_square;
-  if (!(best_rate > 0.0 && f >= tail_threshold(samples, views.size()))) return std::nullopt;
+  if (!(best_rate > 0.0 && f >= tail_threshold(views.size()))) return std::nullopt;
   return DampedMode{best_rate / kTransientDamping, kTransientDamping};
 }
 
