@@ -588,8 +588,16 @@ Outcome fit_with_search(std::span<const DecayView> views, std::vector<DampedMode
       for (const DampedMode& m : extra)
         if (more.size() < max_modes) more.push_back(m);
       Outcome bigger = fit_and_gate(views, more, ctx);
+      // Also when both fail only their whiteness check and the bigger one, every component of
+      // it passing its own gates, is whiter: a weak mode beside a servo tail (the remnant of a
+      // shaped mode, 2-3 counts beside a 400-count tail in the realistic demo) leaves the
+      // residuals coloured, and left out here the refit with coloured noise starts without
+      // it, and its AR model absorbs the mode's line instead.
+      const bool whiter = out.not_white && bigger.not_white && bigger.model_mismatch &&
+                          bigger.fit.modes.size() == more.size() &&
+                          bigger.stats.whiteness < out.stats.whiteness;
       if (bigger.fit.converged && (bigger.modes.size() > out.modes.size() ||
-                                   (out.modes.empty() && !bigger.modes.empty()))) {
+                                   (out.modes.empty() && !bigger.modes.empty()) || whiter)) {
         out = std::move(bigger);
       }
     }

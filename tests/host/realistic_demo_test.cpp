@@ -52,9 +52,12 @@ double nearest_estimate(const DemoMove& m, double truth_hz) {
 // model), identifies move 2 confidently and adopts a shaper during move 2's dwell. So move 3, the
 // second move after the first data, is the first one shaped: <= 5 % from move 3 to move 20 (issue
 // 11 asks for it within 3 moves: by move 4). Measured (simulated time, reproducible): moves 1-2
-// 99.9 %, moves 3-15 0.99-1.03 % with the 5.46 Hz mode shaped. Move 15's window has the
-// 13.84 Hz mode dominant (the 5.46 Hz one is shaped away); it is a new mode beside the shaped
-// one (it used to be refused as a 154 % change of it), and from move 16 both are shaped: 0.3-0.4 %.
+// 99.9 %, then about 1.0 % with the 5.46 Hz mode shaped. The shaped windows have the 13.84 Hz
+// mode dominant beside the 400-count servo tail and the 5.46 Hz mode's 2-3 count remnant; it is
+// a new mode beside the shaped one (it used to be refused as a 154 % change of it). Since
+// 22 Dec 2026 a weak mode that makes the residuals whiter is kept before the coloured-noise
+// refit (it had been left out and its line absorbed by the AR(4) noise model, and the window
+// refused as not white): both are shaped from move 8 (0.2 %), was from move 16 (0.4 %).
 TEST(RealisticDemo, ServoAxisUnderFivePercentFromTheSecondMoveAfterTheFirstData) {
 #ifndef AUTOSHAPER_REAL_PLUGIN
   FAIL() << "the plugin is not part of this build";
@@ -72,6 +75,9 @@ TEST(RealisticDemo, ServoAxisUnderFivePercentFromTheSecondMoveAfterTheFirstData)
   EXPECT_NE(last.shaper.find("13.8"), std::string::npos) << last.shaper;
   EXPECT_NE(last.shaper.find("5.4"), std::string::npos) << last.shaper;
   EXPECT_LE(last.residual_vibration_percent, 0.5) << last.shaper;
+  for (std::size_t k = 9; k < moves.size(); ++k)  // moves 10..20: both modes shaped
+    EXPECT_NE(moves[k].shaper.find("13.8"), std::string::npos)
+        << "move " << k + 1 << ": " << moves[k].shaper;
   // The control axis (a FlexiblePlant with the same noise and bus) as in the default demo.
   const auto control = axis_moves(r, 2);
   ASSERT_EQ(control.size(), 20u);
