@@ -829,27 +829,36 @@ namespace {
 // added to its σ in quadrature (here, and to the combined estimate's without the 1/√N of
 // repeated windows: it is a bias, not noise). One more fit a window, of its short loud part
 // (a sixth of a 2 s window at 20 Hz, ζ 0.03).
+// The number of samples of a decay's loud part: until the envelope of the dominant mode (ω_n,
+// ζ) has fallen to a third, at most half the window; 0 when either part would be shorter than
+// three cycles or the segmenter's minimum length.
+std::size_t loud_part(const FreeDecay& decay, const DampedMode& dominant, std::size_t min_samples) {
+  if (decay.time_s.size() < 2) return 0;
+  const double sigma = dominant.natural_frequency_rad_s * dominant.damping_ratio;
+  const double duration = decay.time_s.back() - decay.start_s;
+  const double split_tau = std::min(0.5 * duration, sigma > 0.0 ? std::log(3.0) / sigma : duration);
+  const double cycle = kTwoPi / dominant.natural_frequency_rad_s;
+  const auto split = static_cast<std::size_t>(
+      std::lower_bound(decay.time_s.begin(), decay.time_s.end(), decay.start_s + split_tau) -
+      decay.time_s.begin());
+  if (split_tau < 3.0 * cycle || duration - split_tau < 3.0 * cycle || split < min_samples ||
+      decay.time_s.size() - split < min_samples)
+    return 0;
+  return split;
+}
+
 void amplitude_spread(const FreeDecay& decay, const Outcome& out, const Context& base,
                       std::vector<ModeEstimate>& modes) {
-  if (modes.empty() || decay.time_s.size() < 2) return;
+  if (modes.empty()) return;
   std::size_t dominant = 0;
   for (std::size_t m = 0; m < modes.size(); ++m) {
     if (modes[m].amplitude_dependent) return;
     if (modes[m].amplitude > modes[dominant].amplitude) dominant = m;
   }
   const ModeEstimate& d = modes[dominant];
-  const double sigma = kTwoPi * d.frequency_hz * d.damping_ratio;
-  const double duration = decay.time_s.back() - decay.start_s;
-  const double split_tau = std::min(0.5 * duration, sigma > 0.0 ? std::log(3.0) / sigma : duration);
-  // Both parts at least three cycles of the dominant mode and the segmenter's minimum length.
-  const double cycle = 1.0 / d.frequency_hz;
-  const std::size_t min_samples = base.options->segmentation.min_samples;
-  const auto split = static_cast<std::size_t>(
-      std::lower_bound(decay.time_s.begin(), decay.time_s.end(), decay.start_s + split_tau) -
-      decay.time_s.begin());
-  if (split_tau < 3.0 * cycle || duration - split_tau < 3.0 * cycle || split < min_samples ||
-      decay.time_s.size() - split < min_samples)
-    return;
+  const std::size_t split = loud_part(decay, {kTwoPi * d.frequency_hz, d.damping_ratio},
+                                      base.options->segmentation.min_samples);
+  if (split == 0) return;
   RefinerOptions refiner = base.options->refiner;
   refiner.noise = out.noise;
   const std::span<const double> t(decay.time_s), v(decay.value);
@@ -949,6 +958,39 @@ DecayEstimate estimate_decay(const FreeDecay& decay, const IdentificationOptions
       out.detail += fmt::format("; amplitude-dependent refit: {}", chirped.detail);
     }
   }
+  // Still refused for the residuals' structure: if the loud part alone passes as a linear
+  // decay, the ringing changes as it fades (backlash, friction) or something slow under it is
+  // not modelled (over the short loud part a servo tail passes for drift): causes the user can
+  // act on, where "not white" would send them looking for noise. Still refused: no one
+  // frequency holds over the decay (backlash 10 µm: the loud part 4 % below the linear mode).
+  std::optional<std::string> nonlinear;
+  if (out.reason && out.model_mismatch && !out.fit.modes.empty() &&
+      ctx.options->confidence.check_amplitude_spread) {
+    const DampedMode* dominant = nullptr;
+    double energy = -1.0;
+    for (std::size_t m = 0; m < out.fit.modes.size() && m < out.stats.mode_energy.size(); ++m)
+      if (out.fit.modes[m].damping_ratio < 0.9 && out.stats.mode_energy[m] > energy) {
+        energy = out.stats.mode_energy[m];
+        dominant = &out.fit.modes[m];
+      }
+    const std::size_t split =
+        dominant ? loud_part(decay, *dominant, ctx.options->segmentation.min_samples) : 0;
+    if (split > 0) {
+      const std::span<const double> t(decay.time_s), v(decay.value);
+      const DecayView head{decay.start_s, t.first(split), v.first(split)};
+      const Outcome loud = fit_with_noise(std::span<const DecayView>(&head, 1), out.fit.modes, ctx);
+      if (!loud.reason && !loud.modes.empty()) {
+        const ModeEstimate& m = loud.modes.front();
+        nonlinear = fmt::format(
+            "the decay's loud part ({:.3g} s, until the ring falls to a third) is a linear mode "
+            "at {:.4g} ± {:.2g} Hz, ζ {:.3g}, but the whole decay is not ({}): the ringing "
+            "changes as it fades (backlash, friction or a nonlinear coupling), or a slow "
+            "motion under it is not modelled (a servo loop's tail without feedforward)",
+            decay.time_s[split - 1] - decay.start_s, m.frequency_hz, m.frequency_std_hz,
+            m.damping_ratio, out.detail.substr(0, out.detail.find(';')));
+      }
+    }
+  }
   est.noise_std = std::sqrt(out.fit.noise_variance);
   est.noise = out.noise;
   est.disturbances = out.disturbances;
@@ -961,6 +1003,10 @@ DecayEstimate estimate_decay(const FreeDecay& decay, const IdentificationOptions
   // Bad data first: a spike also spoils whiteness or the F test, and the reason should say so.
   if (auto spikes = check_outliers(decay, out, est.quantization_step)) {
     est.rejection = std::move(spikes);
+    return est;
+  }
+  if (nonlinear) {
+    est.rejection = RejectedWindow{decay.start_s, RejectionReason::nonlinear, std::move(*nonlinear)};
     return est;
   }
   if (out.reason) {

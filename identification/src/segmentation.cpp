@@ -20,6 +20,7 @@ std::string_view to_string(RejectionReason reason) {
     case RejectionReason::frozen: return "frozen";
     case RejectionReason::outlier: return "outlier";
     case RejectionReason::invalid_samples: return "invalid_samples";
+    case RejectionReason::nonlinear: return "nonlinear";
   }
   return "unknown";
 }

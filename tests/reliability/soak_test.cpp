@@ -113,7 +113,13 @@ TEST(Soak, DemoWithRandomBusFaultsStaysSafeAndFlat) {
   EXPECT_EQ(rollbacks, r.plugin_count("rollback"));
   EXPECT_LE(adopted, published + rollbacks);
   EXPECT_GE(published, 2u);
-  EXPECT_EQ(r.publishes_uncovered, 0u) << why.str();
+  std::ostringstream uncovered;
+  for (const auto& w : r.swaps)
+    if (!w.rollback && !w.covered)
+      uncovered << "  " << w.time_s << " s axis " << w.axis << " " << w.shaper << ": estimate "
+                << w.estimate_hz << " ± " << w.estimate_std_hz << " Hz, truth " << w.true_hz
+                << " Hz, allowed " << w.allowed_error_hz << " Hz\n";
+  EXPECT_EQ(r.publishes_uncovered, 0u) << uncovered.str() << why.str();
   EXPECT_EQ(r.plugin_count("error"), 0u);
 
   // Safety.

@@ -106,6 +106,15 @@ autoshaper_cli_test(scenario_writes 0 "clean-baseline \\(seed 4\\): 24\\.5 s, 24
   --truth-json ${CMAKE_CURRENT_BINARY_DIR}/clean4.json)
 autoshaper_cli_test(scenario_negative_seed 2 "--seed"
   scenario clean-baseline --seed -3 --out ${CMAKE_CURRENT_BINARY_DIR}/x.log)
+# Backlash: refused, and the refusal names the cause (the loud part is a linear mode, the
+# whole decay is not), not "residuals are not white" (issue 11, 22 Dec 2026).
+autoshaper_cli_test(scenario_backlash_log 0 "backlash-10um \\(seed 1\\)"
+  scenario backlash-10um --seed 1 --out ${CMAKE_CURRENT_BINARY_DIR}/backlash1.log)
+set_tests_properties(cli.scenario_backlash_log PROPERTIES FIXTURES_SETUP backlash_log)
+autoshaper_cli_test(identify_backlash_names_the_cause 3
+  "no window holds a confident mode \\(10 windows: ([0-9]+ low_confidence, )?[1-9][0-9]* nonlinear\\).*the ringing changes as it fades \\(backlash"
+  identify ${CMAKE_CURRENT_BINARY_DIR}/backlash1.log)
+set_tests_properties(cli.identify_backlash_names_the_cause PROPERTIES FIXTURES_REQUIRED backlash_log)
 
 # Issue 15 row 11: design and sensitivity inputs that overflowed, or passed with a useless shaper.
 autoshaper_cli_test(design_tiny_frequency 2 "--sample-period-s \\(0\\.001 s\\) must be shorter than half the period"

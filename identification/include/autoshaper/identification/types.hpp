@@ -63,6 +63,9 @@ enum class RejectionReason {
   frozen,          // the measurement never changes: a frozen sensor or a stale value
   outlier,         // isolated samples far off the fitted decay (spikes): bad data
   invalid_samples, // a time or value is not finite, or the times go back
+  nonlinear,       // the loud part fits a linear mode, the whole decay does not: the ringing
+                   // changes with the amplitude (backlash, friction, a nonlinear coupling) or
+                   // a slow motion under it is not modelled (a servo tail)
 };
 
 // snake_case name of a reason, as printed in --json output.
@@ -75,7 +78,7 @@ struct RejectedWindow {
 };
 
 inline constexpr std::size_t kRejectionReasonCount =
-    static_cast<std::size_t>(RejectionReason::invalid_samples) + 1;
+    static_cast<std::size_t>(RejectionReason::nonlinear) + 1;
 
 // The rejected windows of a recording in bounded memory: every one counted by reason, the
 // details of the earliest max_kept (in start time) kept. 100,000 short moves made 129 MB and
