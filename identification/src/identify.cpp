@@ -829,6 +829,16 @@ namespace {
 // added to its σ in quadrature (here, and to the combined estimate's without the 1/√N of
 // repeated windows: it is a bias, not noise). One more fit a window, of its short loud part
 // (a sixth of a 2 s window at 20 Hz, ζ 0.03).
+// σ of the frequency and of ζ scaled by rf and rz (the covariance with them).
+void scale_sigma(ModeEstimate& m, double rf, double rz) {
+  m.frequency_std_hz *= rf;
+  m.damping_ratio_std *= rz;
+  m.covariance(0, 0) *= rf * rf;
+  m.covariance(1, 1) *= rz * rz;
+  m.covariance(0, 1) *= rf * rz;
+  m.covariance(1, 0) *= rf * rz;
+}
+
 // The number of samples of a decay's loud part: until the envelope of the dominant mode (ω_n,
 // ζ) has fallen to a third, at most half the window; 0 when either part would be shorter than
 // three cycles or the segmenter's minimum length.
@@ -893,12 +903,7 @@ void amplitude_spread(const FreeDecay& decay, const Outcome& out, const Context&
     if (m.amplitude_spread_hz == 0.0 && m.amplitude_spread_damping == 0.0) continue;
     const double rf = std::hypot(m.frequency_std_hz, m.amplitude_spread_hz) / m.frequency_std_hz;
     const double rz = std::hypot(m.damping_ratio_std, m.amplitude_spread_damping) / m.damping_ratio_std;
-    m.frequency_std_hz *= rf;
-    m.damping_ratio_std *= rz;
-    m.covariance(0, 0) *= rf * rf;
-    m.covariance(1, 1) *= rz * rz;
-    m.covariance(0, 1) *= rf * rz;
-    m.covariance(1, 0) *= rf * rz;
+    scale_sigma(m, rf, rz);
   }
 }
 
@@ -1152,12 +1157,7 @@ void widen_window_estimates(std::vector<WindowEstimate>& windows, double lo_hz, 
   for (WindowEstimate& w : windows) {
     for (ModeEstimate& m : w.modes) {
       if (!(m.frequency_hz > lo_hz / 1.1 && m.frequency_hz < hi_hz * 1.1)) continue;
-      m.frequency_std_hz *= rf;
-      m.damping_ratio_std *= rz;
-      m.covariance(0, 0) *= rf * rf;
-      m.covariance(1, 1) *= rz * rz;
-      m.covariance(0, 1) *= rf * rz;
-      m.covariance(1, 0) *= rf * rz;
+      scale_sigma(m, rf, rz);
     }
   }
 }
@@ -1260,12 +1260,7 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
       m.amplitude_spread_damping = std::sqrt(sz / static_cast<double>(n));
       const double rf = std::hypot(m.frequency_std_hz, m.amplitude_spread_hz) / m.frequency_std_hz;
       const double rz = std::hypot(m.damping_ratio_std, m.amplitude_spread_damping) / m.damping_ratio_std;
-      m.frequency_std_hz *= rf;
-      m.damping_ratio_std *= rz;
-      m.covariance(0, 0) *= rf * rf;
-      m.covariance(1, 1) *= rz * rz;
-      m.covariance(0, 1) *= rf * rz;
-      m.covariance(1, 0) *= rf * rz;
+      scale_sigma(m, rf, rz);
       result.notes.push_back(fmt::format(
           "the mode at {:.4g} Hz rings at another frequency or damping at large amplitude than at "
           "small (friction, backlash or a nonlinear coupling): σ widened ×{:.2f} (frequency) and "
@@ -1633,12 +1628,7 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
     if (!combine_windows(estimates, consistent, m.frequency_hz, 3, &r) || (r.first <= 1.0 && r.second <= 1.0))
       continue;
     widen_window_estimates(result.window_estimates, m.frequency_hz, m.frequency_hz, r.first, r.second);
-    m.frequency_std_hz *= r.first;
-    m.damping_ratio_std *= r.second;
-    m.covariance(0, 0) *= r.first * r.first;
-    m.covariance(1, 1) *= r.second * r.second;
-    m.covariance(0, 1) *= r.first * r.second;
-    m.covariance(1, 0) *= r.first * r.second;
+    scale_sigma(m, r.first, r.second);
     result.notes.push_back(fmt::format(
         "the mode at {:.4g} Hz changes between moves more than each window's σ: its σ widened "
         "×{:.2f} (frequency) and ×{:.2f} (damping) by the windows' scatter",
