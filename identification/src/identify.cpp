@@ -909,17 +909,17 @@ void amplitude_spread(const FreeDecay& decay, const Outcome& out, const Context&
 
 }  // namespace
 
-DecayEstimate estimate_decay(const FreeDecay& decay, const IdentificationOptions& options) {
+DecayEstimate estimate_decay(const FreeDecay& whole, const IdentificationOptions& options) {
   assert(options.is_valid(nullptr));
   DecayEstimate est;
-  est.start_s = decay.start_s;
-  est.fit.decay = decay;
-  est.quantization_step = quantization_for(options, decay.value);
-  if (auto rejected = check_free_decay(decay, options.segmentation, est.quantization_step)) {
+  est.start_s = whole.start_s;
+  est.fit.decay = whole;
+  est.quantization_step = quantization_for(options, whole.value);
+  if (auto rejected = check_free_decay(whole, options.segmentation, est.quantization_step)) {
     est.rejection = std::move(rejected);
     return est;
   }
-  const UniformRun run = strongest_uniform_run(decay.time_s, decay.value,
+  const UniformRun run = strongest_uniform_run(whole.time_s, whole.value,
                                                options.segmentation.max_filled_gap,
                                                options.segmentation.min_samples);
   const Band band = band_for(options, run.sample_period_s);
@@ -927,7 +927,7 @@ DecayEstimate estimate_decay(const FreeDecay& decay, const IdentificationOptions
   po.max_modes = options.max_modes;
   po.min_frequency_hz = band.lo_hz;
   po.max_frequency_hz = band.hi_hz;
-  const std::vector<double> uniform = uniform_run_values(decay.time_s, decay.value, run);
+  const std::vector<double> uniform = uniform_run_values(whole.time_s, whole.value, run);
   PencilResult pencil = matrix_pencil(uniform, run.sample_period_s, po);
   // A strongly damped mode fills only the start of a long window: the noise of the rest hides
   // it from the singular values. Look again at the first half, quarter, eighth (the run starts
@@ -938,12 +938,40 @@ DecayEstimate estimate_decay(const FreeDecay& decay, const IdentificationOptions
   est.noise_std = pencil.noise_std;
   if (pencil.modes.empty()) {
     est.rejection = RejectedWindow{
-        decay.start_s, RejectionReason::no_oscillation,
+        whole.start_s, RejectionReason::no_oscillation,
         fmt::format("no damped oscillation in [{:.3g}, {:.3g}] Hz above the noise (model order "
                     "{} from the singular values)",
                     band.lo_hz, band.hi_hz, pencil.model_order)};
     return est;
   }
+  // Across a gap longer than a quarter period of the fastest mode found (and longer than the
+  // gaps the run bridges) the number of cycles is open, and a fit through it can slip one: only the stretch without such a gap that holds
+  // the initializer's run is fitted. The plugin's soak test: 13 samples after the move end,
+  // 0.53 s lost while the worker fell behind, then the rest; fitted whole, 12.54 ± 0.05 Hz
+  // from an 11 Hz mode.
+  double fastest_hz = 0.0;
+  for (const PencilMode& m : pencil.modes) fastest_hz = std::max(fastest_hz, m.natural_frequency_rad_s / kTwoPi);
+  FreeDecay cut;
+  if (fastest_hz > 0.0 && !whole.time_s.empty()) {
+    // Never shorter than the gaps the initializer's run bridges itself (max_filled_gap frames).
+    const double max_gap =
+        std::max(0.25 / fastest_hz,
+                 (static_cast<double>(options.segmentation.max_filled_gap) + 1.5) * run.sample_period_s);
+    std::size_t lo = run.first, hi = std::min(run.first + std::max<std::size_t>(run.count, 1), whole.size());
+    while (lo > 0 && whole.time_s[lo] - whole.time_s[lo - 1] <= max_gap) --lo;
+    while (hi < whole.size() && whole.time_s[hi] - whole.time_s[hi - 1] <= max_gap) ++hi;
+    if (lo > 0 || hi < whole.size()) {
+      cut.start_s = whole.start_s;
+      cut.end_s = whole.end_s;
+      cut.rest_position = whole.rest_position;
+      cut.time_s.assign(whole.time_s.begin() + static_cast<std::ptrdiff_t>(lo),
+                        whole.time_s.begin() + static_cast<std::ptrdiff_t>(hi));
+      cut.value.assign(whole.value.begin() + static_cast<std::ptrdiff_t>(lo),
+                       whole.value.begin() + static_cast<std::ptrdiff_t>(hi));
+      est.fit.decay = cut;
+    }
+  }
+  const FreeDecay& decay = cut.time_s.empty() ? whole : cut;
   std::vector<DampedMode> init;
   for (const PencilMode& m : pencil.modes) init.push_back({m.natural_frequency_rad_s, m.damping_ratio});
   // A real pole (a servo loop's tail) enters the model as a heavily damped pair: over its short

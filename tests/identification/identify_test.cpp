@@ -37,6 +37,32 @@ TEST(EstimateDecay, RecoversOneModeWithJitterAndDroppedFrames) {
   EXPECT_NEAR(e.modes[0].amplitude, 1.0, 0.05);
 }
 
+// A window whose first samples are followed by a long hole (the plugin's worker fell behind
+// and the ring lost 0.53 s): only the stretch after it is fitted, not a fit through the hole
+// that is free to slip cycles there. Here a fit through it happens to hold (z < 4 on all 10
+// seeds without the cut); the soak test's window did not (12.54 ± 0.05 Hz from an 11 Hz mode,
+// in 1-2 of 4 runs under load; 0 of 4 with the cut): the regression check is that test.
+TEST(EstimateDecay, FitsNoModeThroughALongHoleAfterTheFirstSamples) {
+  int confident = 0;
+  for (std::uint64_t seed = 1; seed <= 10; ++seed) {
+    SynthOptions o;
+    o.noise_std = 0.02;
+    o.duration_s = 1.31;
+    o.seed = seed;
+    FreeDecay d = synth_decay({{11.0, 0.05, 4.0, 0.5}}, o);
+    d.time_s.erase(d.time_s.begin() + 13, d.time_s.begin() + 539);
+    d.value.erase(d.value.begin() + 13, d.value.begin() + 539);
+    const DecayEstimate e = estimate_decay(d, IdentificationOptions{});
+    if (!e.confident()) continue;  // refusing is safe; a wrong confident estimate is not
+    ++confident;
+    ASSERT_FALSE(e.modes.empty());
+    EXPECT_LT(z_score(e.modes[0].frequency_hz, 11.0, e.modes[0].frequency_std_hz), 4.0)
+        << "seed " << seed << ": " << e.modes[0].frequency_hz << " ± " << e.modes[0].frequency_std_hz;
+    EXPECT_GT(e.fit.decay.time_s.front(), d.time_s[12]) << "the head before the hole is left out";
+  }
+  EXPECT_GE(confident, 8) << "the stretch after the hole holds the mode";
+}
+
 TEST(EstimateDecay, RecoversTwoModesOrderedByContribution) {
   SynthOptions o;
   o.noise_std = 0.01;
