@@ -6,6 +6,7 @@
 #include <numbers>
 
 #include "autoshaper/shaping/sensitivity.hpp"
+#include "band_check.hpp"
 #include "autoshaper/shaping/shortest_design.hpp"
 
 namespace autoshaper::shaping::internal {
@@ -22,18 +23,7 @@ const DesignTableEntry* entry_at(double half, double zeta, bool flat) {
   return nullptr;
 }
 
-// The worst V over a band from sensitivity curves: 2001 frequencies at each of 9 damping ratios.
-double worst_by_curves(const Shaper& s, const ModeBand& b) {
-  double worst = 0.0;
-  const double w = b.estimate.natural_frequency_rad_s;
-  for (int k = 0; k <= 8; ++k) {
-    const double z = b.zeta_lo + (b.zeta_hi - b.zeta_lo) * k / 8.0;
-    for (const SensitivityPoint& p :
-         sensitivity_curve(s, w, z, b.omega_lo_rad_s / w, b.omega_hi_rad_s / w, 2001))
-      worst = std::max(worst, p.v);
-  }
-  return worst;
-}
+using testing::worst_by_curves;
 
 TEST(DesignTable, CoversItsGridWithAFeasibleDesignAtEveryPoint) {
   const std::vector<DesignTableEntry> grid = design_table_grid();

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "autoshaper/shaping/sensitivity.hpp"
+#include "band_check.hpp"
 
 namespace autoshaper::shaping {
 namespace {
@@ -18,19 +19,7 @@ UncertainMode uncertain(double f_hz, double zeta, double f_std_rel, double zeta_
   return {m, f_std_rel * m.natural_frequency_rad_s, zeta_std};
 }
 
-// The worst V over a band from sensitivity curves (not the designer's check): 2001 frequencies
-// at each of 11 damping ratios.
-double worst_by_curves(const Shaper& s, const ModeBand& b) {
-  double worst = 0.0;
-  const double w = b.estimate.natural_frequency_rad_s;
-  for (int k = 0; k <= 10; ++k) {
-    const double z = b.zeta_lo + (b.zeta_hi - b.zeta_lo) * k / 10.0;
-    for (const SensitivityPoint& p :
-         sensitivity_curve(s, w, z, b.omega_lo_rad_s / w, b.omega_hi_rad_s / w, 2001))
-      worst = std::max(worst, p.v);
-  }
-  return worst;
-}
+using testing::worst_by_curves;
 
 double periods(const Shaper& s, const Mode& m) {
   return s.duration_s() * m.damped_frequency_rad_s() / (2 * std::numbers::pi);
