@@ -9,5 +9,6 @@ autoshaper_module(shaping
     src/shortest_design.cpp
     src/numerical_design.cpp
     src/design_table.cpp
+    src/grid_design.cpp
   DEPS Eigen3::Eigen fmt::fmt
   PRIVATE_DEPS Ceres::ceres)

@@ -12,6 +12,7 @@
 #include "autoshaper/shaping/numerical_design.hpp"
 #include "autoshaper/shaping/sensitivity.hpp"
 #include "design_table.hpp"
+#include "grid_design.hpp"
 
 namespace autoshaper::shaping {
 namespace {
@@ -33,6 +34,19 @@ long damping_index(double zeta, bool up) {
   const double x = zeta / kDampingStep;
   return static_cast<long>(up ? std::ceil(x - 1e-9) : std::floor(x + 1e-9));
 }
+
+// A band rounded outwards onto those grids (its estimate to the nearest point inside).
+struct RoundedBand {
+  long ilo, ihi, iest, zlo, zhi, zest;
+  explicit RoundedBand(const ModeBand& b)
+      : ilo(frequency_index(b.omega_lo_rad_s, false)),
+        ihi(frequency_index(b.omega_hi_rad_s, true)),
+        iest(std::lround(std::log(b.estimate.natural_frequency_rad_s) / std::log1p(kFrequencyStep))),
+        zlo(std::max(0L, damping_index(b.zeta_lo, false))),
+        zhi(std::min(990L, std::max(zlo, damping_index(b.zeta_hi, true)))),
+        zest(std::clamp(std::lround(b.estimate.damping_ratio / kDampingStep), zlo, zhi)) {}
+  Mode estimate() const { return {frequency_at(iest), static_cast<double>(zest) * kDampingStep}; }
+};
 
 double worst_over(const Shaper& s, std::span<const ModeBand> bands, std::size_t frequency_points,
                   std::size_t damping_points) {
@@ -81,6 +95,21 @@ bool wants_flatness(const ModeBand& b, const ShortestDesignOptions& o) {
   return false;
 }
 
+// The time grid of several modes' design (Search::grid): K, the polygon's sides (inscribed:
+// 0.924 of the tolerance at the samples), the frequency samples per band and damping bound
+// (at least, and at most this far apart relative to ω̂), the bisection's resolution
+// (relative), and a bound on each QP's active-set steps (a feasible QP takes about K, an
+// infeasible one up to a step per row). K = 24 puts a grid time every twelfth of the fast
+// mode's period at 10 and 27 Hz: the grid's solution is within a few per cent of the
+// continuous optimum and its merged impulses start the SQP near it; the bisection costs
+// 2-4 ms (1-2 M units of work).
+constexpr int kGridIntervals = 24;
+constexpr int kGridPolygonSides = 8;
+constexpr int kGridFrequencySamples = 16;
+constexpr double kGridSampleSpacing = 0.025;
+constexpr double kGridResolution = 0.01;
+constexpr int kGridQpSolves = 3 * (kGridIntervals + 1);
+
 class Search {
  public:
   Search(const ShortestDesignOptions& o, DesignCache* cache)
@@ -119,6 +148,17 @@ class Search {
     return c;
   }
 
+  // What a cached design of `bands` depends on: the options and the rounded bands.
+  std::string cache_key(std::span<const ModeBand> bands, const std::vector<bool>& flat) const {
+    std::string key = fmt::format("{}|{:.9g}|{:.9g}|{:.9g}|{:.9g}", bands.size(), o_.band.vibration_tolerance,
+                                  o_.amplitude_lower_bound, o_.estimate_tolerance_ratio, o_.design_margin);
+    for (std::size_t i = 0; i < bands.size(); ++i) {
+      const RoundedBand r(bands[i]);
+      key += fmt::format("|{},{},{},{},{},{},{}", r.ilo, r.ihi, r.zlo, r.zhi, r.iest, r.zest, flat[i] ? 1 : 0);
+    }
+    return key;
+  }
+
   // Design (c) over `bands` (one block each), with (27) at each estimate where `flat`.
   // `work_cap`: at most this much of the budget (none: all that is left).
   DesignCandidate insensitivity(std::string family, std::span<const ModeBand> bands,
@@ -129,25 +169,16 @@ class Search {
     NumericalDesignOptions n;
     n.amplitude_lower_bound = o_.amplitude_lower_bound;
     n.name = family;
-    std::string key = fmt::format("{}|{:.9g}|{:.9g}|{:.9g}|{:.9g}|{}", bands.size(), tol,
-                                  o_.amplitude_lower_bound, o_.estimate_tolerance_ratio, o_.design_margin,
-                                  starts_suffice ? 1 : 0);
+    const std::string key = fmt::format("{}|{}", cache_key(bands, flat), starts_suffice ? 1 : 0);
     for (std::size_t i = 0; i < bands.size(); ++i) {
-      const ModeBand& b = bands[i];
-      const long ilo = frequency_index(b.omega_lo_rad_s, false);
-      const long ihi = frequency_index(b.omega_hi_rad_s, true);
-      const long iest = std::lround(std::log(b.estimate.natural_frequency_rad_s) / std::log1p(kFrequencyStep));
-      const long zlo = std::max(0L, damping_index(b.zeta_lo, false));
-      const long zhi = std::min(990L, std::max(zlo, damping_index(b.zeta_hi, true)));
-      const long zest = std::clamp(std::lround(b.estimate.damping_ratio / kDampingStep), zlo, zhi);
-      key += fmt::format("|{},{},{},{},{},{},{}", ilo, ihi, zlo, zhi, iest, zest, flat[i] ? 1 : 0);
-      const Mode est{frequency_at(iest), static_cast<double>(zest) * kDampingStep};
+      const RoundedBand r(bands[i]);
+      const Mode est = r.estimate();
       ModeConstraint c = ModeConstraint::specified_insensitivity(
-          est, frequency_at(ilo) / est.natural_frequency_rad_s,
-          frequency_at(ihi) / est.natural_frequency_rad_s, (1.0 - o_.design_margin) * tol);
-      if (zhi > zlo) {
-        c.damping_lo = static_cast<double>(zlo) * kDampingStep;
-        c.damping_hi = static_cast<double>(zhi) * kDampingStep;
+          est, frequency_at(r.ilo) / est.natural_frequency_rad_s,
+          frequency_at(r.ihi) / est.natural_frequency_rad_s, (1.0 - o_.design_margin) * tol);
+      if (r.zhi > r.zlo) {
+        c.damping_lo = static_cast<double>(r.zlo) * kDampingStep;
+        c.damping_hi = static_cast<double>(r.zhi) * kDampingStep;
       }
       n.constraints.push_back(c);
       // With (27) V is 0 at the estimate: the narrow band there would only add an impulse to
@@ -168,8 +199,7 @@ class Search {
         return check(family, e->shaper, bands, e->deadline_reached ? "cached, cut by the budget" : "cached");
       }
     }
-    if ((deadline_ && Clock::now() >= *deadline_) || cpu_left_s() <= 0.0 ||
-        (work_left_ && *work_left_ == 0)) {
+    if (spent()) {
       exhausted_ = true;
       return check(family, std::nullopt, bands, "not run: time budget spent");
     }
@@ -178,15 +208,80 @@ class Search {
     n.work_budget = work_left_;
     if (work_cap && n.work_budget) n.work_budget = std::min(*n.work_budget, *work_cap);
     const NumericalDesignSummary s = design_numerical(n);
-    if (work_left_) *work_left_ -= std::min(*work_left_, s.work);
-    work_done_ += s.work;
+    charge(s.work);
     exhausted_ = exhausted_ || s.deadline_reached;
     std::optional<Shaper> shaper;
-    if (s.converged()) shaper = Shaper(family, {s.shaper.impulses().begin(), s.shaper.impulses().end()});
+    // Also a result cut a hair outside the design's tolerance (its violation, about V's relative
+    // excess, within half the design margin): the check grid has the last word at the
+    // tolerance itself. Why: two modes' SQP can crawl there for the rest of the budget.
+    const bool nearly = s.constraint_violation <= 0.5 * o_.design_margin;
+    if (s.converged() || nearly) shaper = Shaper(family, {s.shaper.impulses().begin(), s.shaper.impulses().end()});
     if (cache_) cache_->insert(key, {shaper, s.deadline_reached});
     std::string note = s.deadline_reached ? "cut by the time budget" : "";
     if (!shaper) note = s.deadline_reached ? "out of time" : "design (c) found no feasible shaper";
     return check(family, std::move(shaper), bands, note);
+  }
+
+  // The shortest shaper on the time grid (grid_design.hpp) meeting every band's samples (or
+  // its flatness (27)), over a duration in [lo, hi] bisected to kGridResolution; none when hi
+  // fails or the budget is spent first. With the grid's step; cached like design (c).
+  DesignCache::Entry grid(std::span<const ModeBand> bands, const std::vector<bool>& flat, double lo, double hi) {
+    const std::string key = "grid|" + cache_key(bands, flat);
+    if (cache_) {
+      if (const DesignCache::Entry* e = cache_->find(key)) return *e;
+    }
+    const double tol = (1.0 - o_.design_margin) * o_.band.vibration_tolerance;
+    std::vector<internal::GridSample> samples;
+    internal::GridDesignOptions g;
+    g.intervals = kGridIntervals;
+    g.polygon_sides = kGridPolygonSides;
+    g.max_qp_solves = kGridQpSolves;
+    for (std::size_t i = 0; i < bands.size(); ++i) {
+      const ModeBand& b = bands[i];
+      // Samples kGridSampleSpacing of ω̂ apart at most (V between them stays near theirs).
+      const int count = std::max(kGridFrequencySamples,
+                                 static_cast<int>(std::ceil(b.relative_width() / kGridSampleSpacing)) + 1);
+      for (double z : {b.zeta_lo, b.zeta_hi}) {
+        for (int j = 0; j < count; ++j) {
+          samples.push_back({b.omega_lo_rad_s + (b.omega_hi_rad_s - b.omega_lo_rad_s) * j / (count - 1), z, tol});
+        }
+        if (b.zeta_hi == b.zeta_lo) break;
+      }
+      if (flat[i]) {
+        g.flat.push_back(b.estimate);
+      } else {
+        samples.push_back({b.estimate.natural_frequency_rad_s, b.estimate.damping_ratio,
+                           o_.estimate_tolerance_ratio * tol});
+      }
+    }
+    std::optional<Eigen::VectorXd> best;
+    double best_d = hi;
+    auto feasible = [&](double d) {
+      std::uint64_t work = 0;
+      std::optional<Eigen::VectorXd> a = internal::grid_amplitudes(samples, d, g, &work);
+      charge(work);
+      if (!a) return false;
+      best = std::move(a);
+      best_d = d;
+      return true;
+    };
+    DesignCache::Entry out;
+    if (spent()) {
+      exhausted_ = true;
+      return out;
+    }
+    if (feasible(hi)) {
+      while (best_d - lo > kGridResolution * best_d && !spent()) {
+        const double mid = 0.5 * (lo + best_d);
+        if (!feasible(mid)) lo = mid;
+      }
+      out.shaper = internal::grid_shaper(*best, best_d, "joint-grid");
+      out.grid_step_s = best_d / kGridIntervals;
+    }
+    out.deadline_reached = spent();
+    exhausted_ = exhausted_ || out.deadline_reached;
+    if (cache_) cache_->insert(key, out);
+    return out;
   }
 
   // A share of the whole budget in work (none without a budget).
@@ -250,6 +345,14 @@ class Search {
   }
 
  private:
+  bool spent() const {
+    return (deadline_ && Clock::now() >= *deadline_) || cpu_left_s() <= 0.0 || (work_left_ && *work_left_ == 0);
+  }
+  void charge(std::uint64_t work) {
+    if (work_left_) *work_left_ -= std::min(*work_left_, work);
+    work_done_ += work;
+  }
+
   const ShortestDesignOptions& o_;
   DesignCache* cache_;
   Clock::time_point start_;
@@ -264,6 +367,9 @@ class Search {
 constexpr double kPerModeBudgetShare = 0.4;
 // A longer convolution does not start the joint design: every SQP step costs its square.
 constexpr std::size_t kMaxJointStartImpulses = 9;
+// The grid's bisection starts this far under the longest per-mode design: those are local
+// optima, not lower bounds.
+constexpr double kGridLowerBound = 0.98;
 
 DesignCandidate* shortest_meeting(std::vector<DesignCandidate>& cs) {
   DesignCandidate* best = nullptr;
@@ -360,13 +466,12 @@ ShortestDesign design_shortest_shaper(std::span<const UncertainMode> modes,
     // so each mode stays under its own factor's V (checked anyway).
     std::vector<Shaper> factors;
     std::string family;
-    // Each mode's design (c) within its share, so that the joint design, nearly always the
-    // shorter, is left the rest (it used to find the budget spent: two modes at ±1 %, 1.26
-    // times the reference). Not where a band wants the flatness (27): there the joint design
-    // hardly ever converges in the budget and the convolution of flat designs is the answer.
-    const bool any_flat = std::ranges::any_of(bands, [&](const ModeBand& b) { return wants_flatness(b, options); });
-    const std::optional<std::uint64_t> per_mode =
-        any_flat ? std::nullopt : search.share(kPerModeBudgetShare / static_cast<double>(bands.size()));
+    // Each mode's design (c) within its share, so that the grid and the joint design, nearly
+    // always the shorter, are left the rest (the joint design used to find the budget spent:
+    // two modes at ±1 %, 1.26 times the reference). Also where a band wants the flatness (27):
+    // the joint design hardly ever converges there in the budget, but the grid's design is
+    // 0.8 times the convolution of flat per-mode designs.
+    const std::optional<std::uint64_t> per_mode = search.share(kPerModeBudgetShare / static_cast<double>(bands.size()));
     for (const ModeBand& b : bands) {
       std::vector<DesignCandidate> own = search.single(b, per_mode);
       DesignCandidate* best = nullptr;
@@ -388,6 +493,18 @@ ShortestDesign design_shortest_shaper(std::span<const UncertainMode> modes,
       // From the convolution (feasible for every band; with flatness only when each factor
       // is flat at its estimate, else the SQP's elastic start mends it).
       if (!starts.empty() && starts.front().size() > kMaxJointStartImpulses) starts.clear();
+      // The grid's shortest (a candidate itself, near the optimum with any number of
+      // impulses, flat or not) and its merged impulses, the first start: between the longest
+      // factor (every band includes its mode's) and the convolution (feasible).
+      if (factors.size() == bands.size()) {
+        double lo = 0.0;
+        for (const Shaper& f : factors) lo = std::max(lo, kGridLowerBound * f.duration_s());
+        DesignCache::Entry g = search.grid(bands, flat, lo, convolve_all(factors).duration_s());
+        if (g.shaper) {
+          starts.insert(starts.begin(), internal::merged_grid_shaper(*g.shaper, g.grid_step_s));
+          all.push_back(search.check("joint-grid", std::move(g.shaper), bands));
+        }
+      }
       all.push_back(search.insensitivity("joint-insensitivity", bands, flat, std::nullopt, std::move(starts)));
     }
   }

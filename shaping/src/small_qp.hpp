@@ -15,13 +15,16 @@
 
 namespace autoshaper::shaping::internal {
 
-// Lawson-Hanson NNLS: min |E u - f| over u >= 0. False when it did not converge.
-inline bool nnls(const Eigen::MatrixXd& e, const Eigen::VectorXd& f, Eigen::VectorXd* u_out) {
+// Lawson-Hanson NNLS: min |E u - f| over u >= 0. False when it did not converge (within
+// max_solves least-squares solves, when given). `solves` counts them.
+inline bool nnls(const Eigen::MatrixXd& e, const Eigen::VectorXd& f, Eigen::VectorXd* u_out,
+                 int max_solves = -1, int* solves = nullptr) {
   const Eigen::Index n = e.cols();
   Eigen::VectorXd u = Eigen::VectorXd::Zero(n);
   std::vector<bool> passive(static_cast<std::size_t>(n), false);
   const double tol = 1e-12 * std::max(1.0, e.cwiseAbs().maxCoeff()) * std::max(1.0, f.norm());
   const int max_iterations = 3 * static_cast<int>(n) + 30;
+  int done = 0;
   for (int iteration = 0; iteration < max_iterations; ++iteration) {
     const Eigen::VectorXd w = e.transpose() * (f - e * u);
     Eigen::Index t = -1;
@@ -38,6 +41,7 @@ inline bool nnls(const Eigen::MatrixXd& e, const Eigen::VectorXd& f, Eigen::Vect
     }
     passive[static_cast<std::size_t>(t)] = true;
     for (int inner = 0; inner < 3 * static_cast<int>(n) + 30; ++inner) {
+      if (max_solves >= 0 && done == max_solves) return false;
       std::vector<Eigen::Index> cols;
       for (Eigen::Index j = 0; j < n; ++j) {
         if (passive[static_cast<std::size_t>(j)]) cols.push_back(j);
@@ -47,6 +51,8 @@ inline bool nnls(const Eigen::MatrixXd& e, const Eigen::VectorXd& f, Eigen::Vect
         ep.col(static_cast<Eigen::Index>(k)) = e.col(cols[k]);
       }
       const Eigen::VectorXd zp = ep.colPivHouseholderQr().solve(f);
+      ++done;
+      if (solves) *solves = done;
       Eigen::VectorXd z = Eigen::VectorXd::Zero(n);
       bool positive = true;
       for (std::size_t k = 0; k < cols.size(); ++k) {
@@ -78,11 +84,14 @@ struct QpResult {
   bool ok = false;
   Eigen::VectorXd p;       // the step
   Eigen::VectorXd lambda;  // multipliers of C p <= d, >= 0
+  int iterations = 0;      // NNLS least-squares solves
 };
 
-// min ½ pᵀ B p + cᵀ p s.t. C p <= d, B symmetric positive definite.
+// min ½ pᵀ B p + cᵀ p s.t. C p <= d, B symmetric positive definite. max_iterations (when >= 0)
+// bounds the NNLS's active-set changes: past it the result is not ok.
 inline QpResult solve_small_qp(const Eigen::MatrixXd& b, const Eigen::VectorXd& c,
-                               const Eigen::MatrixXd& cm, const Eigen::VectorXd& d) {
+                               const Eigen::MatrixXd& cm, const Eigen::VectorXd& d,
+                               int max_iterations = -1) {
   QpResult out;
   const Eigen::LLT<Eigen::MatrixXd> llt(b);
   if (llt.info() != Eigen::Success) return out;
@@ -98,7 +107,7 @@ inline QpResult solve_small_qp(const Eigen::MatrixXd& b, const Eigen::VectorXd& 
   Eigen::VectorXd f = Eigen::VectorXd::Zero(m + 1);
   f[m] = 1.0;
   Eigen::VectorXd u;
-  if (!nnls(e, f, &u)) return out;
+  if (!nnls(e, f, &u, max_iterations, &out.iterations)) return out;
   const Eigen::VectorXd r = e * u - f;
   if (!(std::abs(r[m]) > 1e-12)) return out;  // |r| = 0: the constraints are inconsistent
   const Eigen::VectorXd z = -r.head(m) / r[m];

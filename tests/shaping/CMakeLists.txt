@@ -7,6 +7,7 @@ autoshaper_test(shaping_tests
     shortest_design_test.cpp
     design_table_test.cpp
     numerical_design_test.cpp
+    grid_design_test.cpp
   LIBS autoshaper::shaping
   LABELS shaping)
 

@@ -165,18 +165,47 @@ TEST(ShortestDesign, TwoModesJointlyOrConvolvedWhicheverIsShorter) {
 
 TEST(ShortestDesign, TwoModesAtTheBudgetLeaveTheJointDesignItsShare) {
   // ±1 %, ζ 0.005, 10 and 27 Hz at the plugin's budget: the per-mode designs used to spend it
-  // all and the convolution (0.68 periods) won; the joint design now gets its share: 0.54 in
-  // the release build, 0.59 in the sanitizer build (whose rounding takes the SQP another way
-  // within the same budget of work). Either is well under the convolution.
+  // all and the convolution (0.68 periods) won; the joint designs now get their share: 0.54
+  // (the grid's or the SQP's, whichever is shorter in the build's rounding). Either is well
+  // under the convolution.
   const UncertainMode modes[] = {uncertain(10.0, 0.005, 0.01 / 3.0, 0.005 / 30.0),
                                  uncertain(27.0, 0.005, 0.01 / 3.0, 0.005 / 30.0)};
   const ShortestDesignOptions o;
   const ShortestDesign d = design_shortest_shaper(modes, o);
   ASSERT_TRUE(d.meets_tolerance) << d.reason;
-  EXPECT_EQ(d.family, "joint-insensitivity");
+  EXPECT_TRUE(d.family == "joint-insensitivity" || d.family == "joint-grid") << d.family;
   EXPECT_LE(periods(d.shaper, modes[0].estimate), 0.62);
   for (const UncertainMode& m : modes)
     EXPECT_LE(worst_by_curves(d.shaper, mode_band(m, o.band)), o.band.vibration_tolerance + 1e-9);
+}
+
+TEST(ShortestDesign, TwoModesAtTheBudgetComeNearTheUnlimitedDesign) {
+  // 10 and 27 Hz, the same relative band, at the plugin's budget. Before the time grid's
+  // design (a candidate and the joint SQP's start) the SQP from the 9-impulse convolution ran
+  // out of budget (±5 % ζ 0.1: 0.87 periods, unlimited 0.73), and with the flatness (27) the
+  // convolution of flat per-mode designs won (±20 % ζ 0.1: 1.76, the grid's 1.44). Bounds
+  // with a margin for the sanitizer build's rounding; each well under the convolution.
+  struct Row {
+    double half, zeta, at_most_periods;
+  };
+  const ShortestDesignOptions o;
+  for (const Row row : {Row{0.02, 0.1, 0.59}, Row{0.05, 0.1, 0.77}, Row{0.05, 0.2, 0.64}, Row{0.2, 0.1, 1.5},
+                        Row{0.3, 0.1, 1.87}}) {
+    const UncertainMode modes[] = {uncertain(10.0, row.zeta, row.half / 3.0, row.zeta / 30.0),
+                                   uncertain(27.0, row.zeta, row.half / 3.0, row.zeta / 30.0)};
+    const ShortestDesign d = design_shortest_shaper(modes, o);
+    SCOPED_TRACE(::testing::Message() << "±" << row.half << " ζ " << row.zeta << ": " << d.family);
+    ASSERT_TRUE(d.meets_tolerance) << d.reason;
+    EXPECT_LE(periods(d.shaper, modes[0].estimate), row.at_most_periods);
+    for (const DesignCandidate& c : d.candidates) {
+      if (c.note == "per-mode shortest, convolved") {
+        EXPECT_LE(d.shaper.duration_s(), 0.9 * c.duration_s);
+      }
+    }
+    for (const UncertainMode& m : modes)
+      EXPECT_LE(worst_by_curves(d.shaper, mode_band(m, o.band)), o.band.vibration_tolerance + 1e-9);
+    EXPECT_LE(d.shaper.duration_s(), d.ladder.shaper.duration_s() * (1 + 1e-9));
+  }
 }
 
 TEST(ShortestDesign, AWideBandWithFlatnessAtTheBudgetIsNearTheOptimum) {

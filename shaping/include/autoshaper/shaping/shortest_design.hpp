@@ -5,8 +5,10 @@
 //  - specified insensitivity, design (c), for the band itself (rounded outwards onto a grid so
 //    that a cached design is exact for every band it is reused for), with the seed's flatness
 //    at the estimate (V = 0, dV/dω = 0 there, (27)) added when the band is wide,
-//  - with several modes: the convolution of each mode's shortest shaper, and one design (c)
-//    over all the modes' bands jointly.
+//  - with several modes: the convolution of each mode's shortest shaper, the shortest shaper
+//    with impulses on a time grid (a QP per duration, bisected: near the optimum with any
+//    number of impulses, with the flatness too), and one design (c) over all the modes'
+//    bands jointly, started from the grid's design with its neighbouring impulses merged.
 // Every candidate is checked on a dense grid of its bands with sensitivity.cpp's V (12), not
 // with the designer's own samples; the shortest that passes wins. Non-negative amplitudes by
 // default. The numerical designs share a wall-clock budget per call; the closed forms need no
@@ -102,7 +104,7 @@ struct ShortestDesignOptions {
 
 struct DesignCandidate {
   // "zvd", "mzv", "ei", "2hei", "3hei", "insensitivity", "insensitivity+flat",
-  // "joint-insensitivity", per-mode families joined by '*' for a convolution.
+  // "joint-insensitivity", "joint-grid", per-mode families joined by '*' for a convolution.
   std::string family;
   std::optional<Shaper> shaper;  // none when the design did not produce one
   double duration_s = std::numeric_limits<double>::infinity();
@@ -122,6 +124,7 @@ class DesignCache {
   struct Entry {
     std::optional<Shaper> shaper;  // none: the design found nothing feasible
     bool deadline_reached = false;
+    double grid_step_s = 0.0;  // of a time-grid design (its impulses' times are multiples)
   };
   const Entry* find(const std::string& key);
   void insert(const std::string& key, Entry entry);
