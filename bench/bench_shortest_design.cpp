@@ -11,7 +11,9 @@
 // that keep V under the tolerance at the band's samples form a convex set (each V <= tol is
 // |linear| <= tol; the circle is replaced by the 16-gon around it, which allows up to 2 % more,
 // and only the samples are constrained: both make the reference, if anything, shorter), whose
-// emptiness a small QP decides. Where the design imposes the seed's flatness at the estimate
+// emptiness a small QP decides (shaping/src/grid_design.hpp, at K = 48 and 40 frequency
+// samples per damping bound; the redesign's own grid design, a coarser one with the inscribed
+// polygon, is a candidate). Where the design imposes the seed's flatness at the estimate
 // (bands of ±15 % and wider) the reference does too ((9)-(10) for p = 0, 1 as equalities); its
 // cost is shown against the reference without it. D is bisected to 0.2 %.
 //
@@ -22,7 +24,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <complex>
 #include <cstdio>
 #include <cstdlib>
 #include <ctime>
@@ -31,7 +32,7 @@
 #include <string>
 #include <vector>
 
-#include "../shaping/src/small_qp.hpp"  // the bench's reference solver (offline only)
+#include "../shaping/src/grid_design.hpp"  // the bench's reference solver
 #include "autoshaper/shaping/sensitivity.hpp"
 #include "autoshaper/shaping/shortest_design.hpp"
 
@@ -56,64 +57,22 @@ std::vector<UncertainMode> modes_of(const Case& c) {
   return out;
 }
 
-struct Sample {
-  double omega, zeta, tol;
-};
-// The seed's flatness at an estimate, (9)-(10) for p = 0, 1: when the design imposes it (a wide
-// band), the reference must too.
-struct Flat {
-  double omega, zeta;
-};
+using autoshaper::shaping::internal::GridSample;
 
-// Is there a non-negative shaper on the grid of K + 1 times over [0, d] meeting every sample?
-bool feasible_on_grid(const std::vector<Sample>& samples, const std::vector<Flat>& flat, double d, int k) {
-  constexpr int kAngles = 16;
-  const int n = k + 1;
-  const auto rows = static_cast<Eigen::Index>(samples.size() * kAngles + n + 2 + flat.size() * 8);
-  Eigen::MatrixXd cm = Eigen::MatrixXd::Zero(rows, n);
-  Eigen::VectorXd dv = Eigen::VectorXd::Zero(rows);
-  Eigen::Index r = 0;
-  for (const Sample& s : samples) {
-    const double wd = s.omega * std::sqrt(1 - s.zeta * s.zeta);
-    std::vector<std::complex<double>> terms(static_cast<std::size_t>(n));
-    for (int j = 0; j < n; ++j) {
-      const double t = d * j / k;
-      terms[static_cast<std::size_t>(j)] =
-          std::exp(s.zeta * s.omega * (t - d)) * std::complex<double>(std::cos(wd * t), std::sin(wd * t));
-    }
-    for (int a = 0; a < kAngles; ++a, ++r) {
-      const std::complex<double> rot = std::polar(1.0, -2.0 * std::numbers::pi * a / kAngles);
-      for (int j = 0; j < n; ++j) cm(r, j) = (rot * terms[static_cast<std::size_t>(j)]).real();
-      dv[r] = s.tol;
-    }
-  }
-  for (const Flat& f : flat) {
-    const double wd = f.omega * std::sqrt(1 - f.zeta * f.zeta);
-    for (int p = 0; p <= 1; ++p) {
-      for (int part = 0; part < 2; ++part) {
-        for (double sign : {1.0, -1.0}) {
-          for (int j = 0; j < n; ++j) {
-            const double t = d * j / k;
-            const double g = std::pow(t / d, p) * std::exp(f.zeta * f.omega * (t - d));
-            cm(r, j) = sign * g * (part == 0 ? std::cos(wd * t) : std::sin(wd * t));
-          }
-          dv[r] = 1e-9;
-          ++r;
-        }
-      }
-    }
-  }
-  for (int j = 0; j < n; ++j, ++r) cm(r, j) = -1.0;  // A >= 0
-  cm.row(r).setOnes(), dv[r] = 1.0, ++r;             // ΣA <= 1
-  cm.row(r).setConstant(-1.0), dv[r] = -1.0, ++r;    // ΣA >= 1
-  const Eigen::MatrixXd b = Eigen::MatrixXd::Identity(n, n);
-  const auto qp = autoshaper::shaping::internal::solve_small_qp(b, Eigen::VectorXd::Zero(n), cm, dv);
-  if (!qp.ok) return false;
-  return ((cm * qp.p - dv).maxCoeff() <= 1e-7);
+// Is there a non-negative shaper on the grid of K + 1 times over [0, d] meeting every sample
+// (the circle replaced by the 16-gon around it) and, when the design imposes it (a wide band),
+// the seed's flatness at `flat` ((9)-(10) for p = 0, 1)?
+bool feasible_on_grid(const std::vector<GridSample>& samples, const std::vector<Mode>& flat, double d, int k) {
+  autoshaper::shaping::internal::GridDesignOptions o;
+  o.intervals = k;
+  o.polygon_sides = 16;
+  o.inscribed = false;
+  o.flat = flat;
+  return autoshaper::shaping::internal::grid_amplitudes(samples, d, o).has_value();
 }
 
-std::vector<Sample> samples_of(const std::vector<UncertainMode>& modes) {
-  std::vector<Sample> out;
+std::vector<GridSample> samples_of(const std::vector<UncertainMode>& modes) {
+  std::vector<GridSample> out;
   RobustDesignOptions ro;
   for (const UncertainMode& m : modes) {
     const ModeBand b = mode_band(m, ro);
@@ -127,21 +86,21 @@ std::vector<Sample> samples_of(const std::vector<UncertainMode>& modes) {
   return out;
 }
 
-std::vector<Flat> flat_of(const std::vector<UncertainMode>& modes, bool with_flatness) {
-  std::vector<Flat> out;
+std::vector<Mode> flat_of(const std::vector<UncertainMode>& modes, bool with_flatness) {
+  std::vector<Mode> out;
   if (!with_flatness) return out;
   RobustDesignOptions ro;
   for (const UncertainMode& m : modes) {
     if (mode_band(m, ro).relative_width() >= ShortestDesignOptions{}.flatness_min_width)
-      out.push_back({m.estimate.natural_frequency_rad_s, m.estimate.damping_ratio});
+      out.push_back(m.estimate);
   }
   return out;
 }
 
 // The reference minimum duration (s), or infinity when none up to `upper` × 2.
 double reference_duration(const std::vector<UncertainMode>& modes, double upper, bool with_flatness) {
-  const std::vector<Sample> samples = samples_of(modes);
-  const std::vector<Flat> flat = flat_of(modes, with_flatness);
+  const std::vector<GridSample> samples = samples_of(modes);
+  const std::vector<Mode> flat = flat_of(modes, with_flatness);
   constexpr int kGrid = 48;
   double hi = upper;
   int grow = 0;
