@@ -365,7 +365,9 @@ class Search {
 
 // The part of the budget the per-mode designs of a multi-mode redesign get, together.
 constexpr double kPerModeBudgetShare = 0.4;
-// A longer convolution does not start the joint design: every SQP step costs its square.
+// A longer convolution or merged grid design does not start the joint design: every SQP
+// step costs its square (and the budget is checked between steps: a step at 20 impulses
+// and its line search can cost the whole budget).
 constexpr std::size_t kMaxJointStartImpulses = 9;
 // The grid's bisection starts this far under the longest per-mode design: those are local
 // optima, not lower bounds.
@@ -492,10 +494,10 @@ ShortestDesign design_shortest_shaper(std::span<const UncertainMode> modes,
       for (const ModeBand& b : bands) flat.push_back(wants_flatness(b, options));
       // From the convolution (feasible for every band; with flatness only when each factor
       // is flat at its estimate, else the SQP's elastic start mends it).
-      if (!starts.empty() && starts.front().size() > kMaxJointStartImpulses) starts.clear();
       // The grid's shortest (a candidate itself, near the optimum with any number of
       // impulses, flat or not) and its merged impulses, the first start: between the longest
       // factor (every band includes its mode's) and the convolution (feasible).
+      bool grid_met = false;
       if (factors.size() == bands.size()) {
         double lo = 0.0;
         for (const Shaper& f : factors) lo = std::max(lo, kGridLowerBound * f.duration_s());
@@ -503,9 +505,18 @@ ShortestDesign design_shortest_shaper(std::span<const UncertainMode> modes,
         if (g.shaper) {
           starts.insert(starts.begin(), internal::merged_grid_shaper(*g.shaper, g.grid_step_s));
           all.push_back(search.check("joint-grid", std::move(g.shaper), bands));
+          grid_met = all.back().meets_tolerance;
         }
       }
-      all.push_back(search.insensitivity("joint-insensitivity", bands, flat, std::nullopt, std::move(starts)));
+      std::erase_if(starts, [](const Shaper& s) { return s.size() > kMaxJointStartImpulses; });
+      // Not with the flatness under a budget once the grid's design meets the bands: there the
+      // joint SQP hardly ever converges in the budget and the Ceres strategies after it
+      // overrun what is left (±30 %, ζ 0.05: 8 M units of work against 1 M); the grid's
+      // design is within 1-4 % of the reference.
+      const bool any_flat = std::ranges::find(flat, true) != flat.end();
+      if (!(any_flat && grid_met && std::isfinite(options.time_budget_s))) {
+        all.push_back(search.insensitivity("joint-insensitivity", bands, flat, std::nullopt, std::move(starts)));
+      }
     }
   }
   std::stable_sort(all.begin(), all.end(), [](const DesignCandidate& a, const DesignCandidate& b) {
