@@ -285,6 +285,12 @@ class Search {
   }
 
   // A share of the whole budget in work (none without a budget).
+  // A fraction of the budget left (none without a budget).
+  std::optional<std::uint64_t> remaining(double fraction) const {
+    if (!work_left_) return std::nullopt;
+    return static_cast<std::uint64_t>(fraction * static_cast<double>(*work_left_));
+  }
+
   std::optional<std::uint64_t> share(double fraction) const {
     if (!work_left_) return std::nullopt;
     return static_cast<std::uint64_t>(fraction * o_.time_budget_s * kDesignWorkPerSecond);
@@ -369,6 +375,10 @@ constexpr double kPerModeBudgetShare = 0.4;
 // step costs its square (and the budget is checked between steps: a step at 20 impulses
 // and its line search can cost the whole budget).
 constexpr std::size_t kMaxJointStartImpulses = 9;
+// The joint design gets this much of the budget the others left: its SQP checks the budget
+// between steps, and where it crawls outside the feasible set from the grid's start a step's
+// line search costs up to 0.5 M units (two modes at ±2 %: 1.7 M over a cap of 4 M).
+constexpr double kJointShareOfTheRest = 0.7;
 // The grid's bisection starts this far under the longest per-mode design: those are local
 // optima, not lower bounds.
 constexpr double kGridLowerBound = 0.98;
@@ -515,7 +525,8 @@ ShortestDesign design_shortest_shaper(std::span<const UncertainMode> modes,
       // design is within 1-4 % of the reference.
       const bool any_flat = std::ranges::find(flat, true) != flat.end();
       if (!(any_flat && grid_met && std::isfinite(options.time_budget_s))) {
-        all.push_back(search.insensitivity("joint-insensitivity", bands, flat, std::nullopt, std::move(starts)));
+        all.push_back(search.insensitivity("joint-insensitivity", bands, flat, search.remaining(kJointShareOfTheRest),
+                                           std::move(starts)));
       }
     }
   }

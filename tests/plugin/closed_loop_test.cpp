@@ -328,8 +328,9 @@ TEST(ClosedLoop, TwoComparableModesAreShapedByOneShaperForBoth) {
   EXPECT_LE(first, 3);
   const std::string description = loop.tuner().status()["shaper"]["description"];
   const bool convolved = description.find('*') != std::string::npos;
-  const bool joint = description.starts_with("joint-") && description.find("4Hz") != std::string::npos &&
-                     description.find("9Hz") != std::string::npos;
+  // "joint-grid@4Hz+9.002Hz": the estimates as identified, not the truth's round figures.
+  const bool joint = description.starts_with("joint-") && description.find("@4") != std::string::npos &&
+                     description.find("+9") != std::string::npos;
   EXPECT_TRUE(convolved || joint) << description;
 }
 
