@@ -206,7 +206,11 @@ Run judge(const Command& c, const sc::NodeTruth& truth, const std::string& stder
   }
   std::vector<bool> used(want.size(), false);
   for (const auto& e : j["modes"]) {
-    const double f = e.value("frequency_hz", 0.0), fs_ = e.value("frequency_std_hz", 0.0);
+    // An amplitude-dependent mode's frequency_hz is the middle of the band it rings over; the
+    // truth's is the small-amplitude (linear) one, which the estimate's backbone is.
+    const bool chirped = e.value("amplitude_dependent", false);
+    const double f = chirped ? e.value("small_amplitude_frequency_hz", 0.0) : e.value("frequency_hz", 0.0);
+    const double fs_ = chirped ? e.value("small_amplitude_frequency_std_hz", 0.0) : e.value("frequency_std_hz", 0.0);
     const double z = e.value("damping_ratio", 0.0), zs = e.value("damping_ratio_std", 0.0);
     std::size_t best = want.size();
     double best_d = 0.2;  // within 20 % in frequency, or it is spurious
@@ -244,7 +248,8 @@ Run judge(const Command& c, const sc::NodeTruth& truth, const std::string& stder
     m.frequency_std_hz = fs_;
     m.damping_std = zs;
     m.reported_band = e.contains("band_hz");
-    m.design_covers = f - 3 * fs_ <= t.frequency_min_hz && f + 3 * fs_ >= t.frequency_max_hz;
+    const double fd = e.value("frequency_hz", 0.0), fds = e.value("frequency_std_hz", 0.0);  // designed for
+    m.design_covers = fd - 3 * fds <= t.frequency_min_hz && fd + 3 * fds >= t.frequency_max_hz;
     for (const auto& p : t.position_law)  // ζ too, where it moves with the position
       m.design_covers = m.design_covers && z - 3 * zs <= p.damping_ratio && z + 3 * zs >= p.damping_ratio;
     // A law over positions: each window's estimate against the truth where it was taken.

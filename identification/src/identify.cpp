@@ -6,6 +6,8 @@
 #include <fmt/format.h>
 #include <map>
 #include <numbers>
+#include <span>
+#include <tuple>
 
 namespace autoshaper::identification {
 
@@ -348,6 +350,7 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
           e.chirp_rad = md.chirp_rad;
           e.chirp_std_rad = std::sqrt(std::max(out.fit.chirp_covariance(2, 2), 0.0)) * widening;
           e.small_amplitude_frequency_hz = f;
+          e.small_amplitude_frequency_std_hz = e.frequency_std_hz;
           const bool rising = nonlinear->start_hz > nonlinear->end_hz;
           e.band_lo_hz = rising ? nonlinear->end_hz : nonlinear->start_hz;
           e.band_hi_hz = rising ? nonlinear->start_hz : nonlinear->end_hz;
@@ -684,16 +687,32 @@ Outcome fit_with_noise(std::span<const DecayView> views, const std::vector<Dampe
 // envelope's correction γ and the third harmonic such a restoring force adds. Confident only if
 // the refit passes every gate and the extra terms are significant: their F statistic,
 // (RSS_linear - RSS_chirp) / 4 / σ̂², above the same threshold as a mode's.
-Outcome fit_chirped(const DecayView& view, const Outcome& linear, const Context& base) {
+Outcome fit_chirped(const DecayView& view, const Outcome& linear, const Context& base,
+                    std::optional<std::size_t> instead_of = std::nullopt) {
   Context ctx = base;
   ctx.noise = linear.noise;  // the noise model the linear fit ended with
   std::vector<DampedMode> init = linear.fit.modes;
   std::size_t strongest = 0;
   for (std::size_t m = 0; m < init.size(); ++m)
     if (linear.stats.mode_energy[m] > linear.stats.mode_energy[strongest]) strongest = m;
-  std::swap(init[0], init[strongest]);
+  const DampedMode chirped = init[strongest];
+  if (instead_of) init.erase(init.begin() + static_cast<std::ptrdiff_t>(*instead_of));
+  init.erase(std::find_if(init.begin(), init.end(), [&](const DampedMode& m) {
+    return m.natural_frequency_rad_s == chirped.natural_frequency_rad_s && m.damping_ratio == chirped.damping_ratio;
+  }));
+  init.insert(init.begin(), chirped);
   Outcome out = fit_and_gate(std::span<const DecayView>(&view, 1), init, ctx, true);
   if (out.reason || !out.fit.converged) return out;
+  if (instead_of) {
+    // In place of a mode: as many parameters (its ω, ζ and two coefficients against β, γ and
+    // the harmonic's two), so the better fit is the smaller residual.
+    if (!(out.fit.rss < linear.fit.rss)) {
+      out.modes.clear();
+      out.reason = RejectionReason::low_confidence;
+      out.detail = "the amplitude-dependent mode fits no better than the pair";
+    }
+    return out;
+  }
   // Four extra parameters: β, γ and the third harmonic's two coefficients.
   const double f_chirp = out.fit.noise_variance > 0.0
                              ? (linear.fit.rss - out.fit.rss) / 4.0 / out.fit.noise_variance
@@ -875,25 +894,30 @@ void amplitude_spread(const FreeDecay& decay, const Outcome& out, const Context&
   const DecayView head{decay.start_s, t.first(split), v.first(split)};
   const RefinerResult large = refine_decays(std::span<const DecayView>(&head, 1), out.fit.modes, refiner);
   if (!large.converged || !large.covariance_ok) return;
-  for (ModeEstimate& m : modes) {
-    std::optional<ModeEstimate> b;
-    for (std::size_t k = 0; k < large.modes.size(); ++k) {
-      const double f = large.modes[k].natural_frequency_rad_s / kTwoPi;
-      if (std::abs(std::log(f / m.frequency_hz)) < 0.05 && large.modes[k].damping_ratio < 0.9) {
-        b = ModeEstimate{};
-        b->frequency_hz = f;
-        b->damping_ratio = large.modes[k].damping_ratio;
-        b->frequency_std_hz = std::sqrt(std::max(large.covariance[k](0, 0), 0.0)) / kTwoPi;
-        b->damping_ratio_std = std::sqrt(std::max(large.covariance[k](1, 1), 0.0));
-      }
-    }
-    if (!b) continue;
+  for (std::size_t i = 0; i < modes.size() && i < out.mode_index.size(); ++i) {
+    ModeEstimate& m = modes[i];
+    // The loud part's refit starts from the whole's components in their order: the same
+    // component, where it stayed a mode near the same frequency (not another component that
+    // wandered there: clean-baseline seed 5, a servo tail turned into a 33 Hz ζ 0.88 "mode").
+    const std::size_t k = out.mode_index[i];
+    if (k >= large.modes.size()) continue;
+    const double f = large.modes[k].natural_frequency_rad_s / kTwoPi;
+    if (!(std::abs(std::log(f / m.frequency_hz)) < 0.05 && large.modes[k].damping_ratio < 0.9)) continue;
+    std::optional<ModeEstimate> b = ModeEstimate{};
+    b->frequency_hz = f;
+    b->damping_ratio = large.modes[k].damping_ratio;
+    b->frequency_std_hz = std::sqrt(std::max(large.covariance[k](0, 0), 0.0)) / kTwoPi;
+    b->damping_ratio_std = std::sqrt(std::max(large.covariance[k](1, 1), 0.0));
     // The whole decay's estimate is the efficient mean of its two parts' (weights 1/σ²), so
     // with the large-amplitude part's b: Var(whole − b) = σ_b² − σ², and the small-amplitude
     // part's estimate lies (whole − b) / (1 − σ²/σ_b²) from b; half that is the spread.
+    // Only where the small-amplitude part holds at least a quarter of the information
+    // (σ²/σ_b² <= 3/4): with less its estimate is too loose to set a spread by, and the
+    // extrapolation blows up (clean-baseline seed 5: σ_b of ζ equal to the whole's to 1e-8
+    // relative, and σ_ζ widened ×12000).
     auto spread = [](double x, double sx, double y, double sy) {
       const double var = sy * sy - sx * sx;
-      if (!(var > 0.0)) return 0.0;
+      if (!(var >= 0.25 * sy * sy)) return 0.0;
       const double diff = std::abs(x - y);
       return diff > 3.0 * std::sqrt(var) ? 0.5 * diff / (var / (sy * sy)) : 0.0;
     };
@@ -1046,8 +1070,50 @@ DecayEstimate estimate_decay(const FreeDecay& whole, const IdentificationOptions
     est.rejection = RejectedWindow{decay.start_s, *out.reason, out.detail};
     return est;
   }
-  est.modes = std::move(out.modes);
+  est.modes = out.modes;
   if (ctx.options->confidence.check_amplitude_spread) amplitude_spread(decay, out, ctx, est.modes);
+  // Two modes a few per cent apart, the weaker damped faster: the pair may be one mode of a
+  // hardening or softening coupling, whose ring at large amplitude the linear model takes for a
+  // second, quickly fading mode (hardening-2pct: 33.21 Hz ζ 0.031 and 33.95 Hz ζ 0.091 on every
+  // seed). The amplitude-dependent fit of the stronger in place of the weaker has as many
+  // parameters: the smaller residual decides (Δχ² 11-67 in hardening-2pct's windows). A real
+  // neighbour that fades within a few cycles fits the chirp about as well (Δχ² 1-11 for it):
+  // in one decay the two look alike, and the band that the amplitude-dependent mode reports
+  // holds both, so the shaper designed for it covers both.
+  const ModeEstimate& a = est.modes.front();
+  if (!ctx.options->confidence.fit_amplitude_dependence || est.modes.size() < 2) return est;
+  for (std::size_t k = 1; k < out.modes.size(); ++k) {
+    const ModeEstimate& b = out.modes[k];
+    if (!(std::abs(std::log(b.frequency_hz / a.frequency_hz)) < 0.05 && b.damping_ratio > 2.0 * a.damping_ratio))
+      continue;
+    Outcome chirped = fit_chirped(view, out, ctx, out.mode_index[k]);
+    if (chirped.reason) break;
+    // The two models tell the backbone and ζ apart by more than their σ (hardening-2pct: ζ
+    // 0.0316 ± 0.0001 against the pair's 0.0310; the simulator's coupling is not the chirp's
+    // law exactly): half the difference is the models' spread, kept as amplitude_spread and
+    // added to σ in quadrature, here and again, not reduced, over the windows.
+    const ModeEstimate linear = out.modes.front();
+    // The band holds the weaker's frequency too: where the pair is one mode it is where the
+    // ring starts, where it is a real neighbour the shaper must cover it (the chirp's own band
+    // stopped short of it: 33.5 against 33.76 Hz).
+    const double b_damped = b.frequency_hz * std::sqrt(1.0 - b.damping_ratio * b.damping_ratio);
+    const double b_damped_std = b.frequency_std_hz * std::sqrt(1.0 - b.damping_ratio * b.damping_ratio);
+    for (ModeEstimate& m : chirped.modes) {
+      if (!m.amplitude_dependent) continue;
+      if (b_damped > m.band_hi_hz) m.band_hi_hz = b_damped, m.band_hi_std_hz = std::max(m.band_hi_std_hz, b_damped_std);
+      if (b_damped < m.band_lo_hz) m.band_lo_hz = b_damped, m.band_lo_std_hz = std::max(m.band_lo_std_hz, b_damped_std);
+      m.frequency_hz = std::sqrt(m.band_lo_hz * m.band_hi_hz) / std::sqrt(1.0 - m.damping_ratio * m.damping_ratio);
+      m.amplitude_spread_hz = 0.5 * std::abs(m.small_amplitude_frequency_hz - linear.frequency_hz);
+      m.amplitude_spread_damping = 0.5 * std::abs(m.damping_ratio - linear.damping_ratio);
+      m.small_amplitude_frequency_std_hz = std::hypot(m.small_amplitude_frequency_std_hz, m.amplitude_spread_hz);
+      const double rz = std::hypot(m.damping_ratio_std, m.amplitude_spread_damping) / m.damping_ratio_std;
+      scale_sigma(m, 1.0, rz);
+    }
+    est.modes = std::move(chirped.modes);
+    est.fit.modes = chirped.fit.modes;
+    if (!chirped.fit.windows.empty()) est.fit.coefficients = chirped.fit.windows[0];
+    break;
+  }
   return est;
 }
 
@@ -1198,6 +1264,76 @@ void widen_window_estimates(std::vector<WindowEstimate>& windows, double lo_hz, 
 // signal) with ratios of 1.2-1.9 unwidened and z-scores spread 1.4× wider than σ (72-80 % within
 // ±2 over 20 seeds). nullopt when fewer than `min_windows` windows hold it. *widening gets the
 // two ratios.
+// The weighted mean (weights 1/σ²) of a quantity over window estimates, its σ, and the Birge
+// ratio of their scatter (1 when they agree within their σ).
+template <typename Value, typename Std>
+std::tuple<double, double, double> weighted_mean(std::span<const ModeEstimate* const> near, Value value,
+                                                 Std stdev) {
+  double sw = 0.0, sx = 0.0;
+  for (const ModeEstimate* e : near) {
+    const double w = 1.0 / (stdev(*e) * stdev(*e));
+    sw += w;
+    sx += w * value(*e);
+  }
+  const double mean = sx / sw;
+  double chi2 = 0.0;
+  for (const ModeEstimate* e : near) chi2 += std::pow((value(*e) - mean) / stdev(*e), 2);
+  const double dof = static_cast<double>(near.size()) - 1.0;
+  const double ratio = dof >= 1.0 && chi2 > dof ? std::sqrt(chi2 / dof) : 1.0;
+  return {mean, std::sqrt(1.0 / sw), ratio};
+}
+
+// The windows of a mode whose frequency moves with the amplitude, each with its own backbone
+// (small-amplitude) frequency, ζ and band over its decay; the bands differ with each move's
+// amplitude, so no joint fit of one (ω, ζ) explains them. The backbone and ζ are the windows'
+// weighted means (σ scaled by the Birge ratio); the band reaches from the lowest window's
+// frequency to the highest's; and, as for a law in position, frequency_hz is the geometric
+// middle of the band widened by 2σ on each side (as an undamped frequency) and its σ a third of
+// the half-width, so that ±3σ covers the band for every design.
+ModeEstimate combine_amplitude_dependent(std::span<const ModeEstimate* const> windows) {
+  const auto [f0, f0s, rf] = weighted_mean(windows, [](const ModeEstimate& e) { return e.small_amplitude_frequency_hz; },
+                                           [](const ModeEstimate& e) { return e.small_amplitude_frequency_std_hz; });
+  const auto [z, zs, rz] = weighted_mean(windows, [](const ModeEstimate& e) { return e.damping_ratio; },
+                                         [](const ModeEstimate& e) { return e.damping_ratio_std; });
+  const auto [b, bs, rb] = weighted_mean(windows, [](const ModeEstimate& e) { return e.chirp_rad; },
+                                         [](const ModeEstimate& e) { return e.chirp_std_rad; });
+  // The windows' spread between models is a bias: their RMS, not reduced by their number.
+  double sf = 0.0, sz = 0.0;
+  for (const ModeEstimate* e : windows) {
+    sf += e->amplitude_spread_hz * e->amplitude_spread_hz / static_cast<double>(windows.size());
+    sz += e->amplitude_spread_damping * e->amplitude_spread_damping / static_cast<double>(windows.size());
+  }
+  ModeEstimate m;
+  m.amplitude_dependent = true;
+  m.amplitude_spread_hz = std::sqrt(sf);
+  m.amplitude_spread_damping = std::sqrt(sz);
+  m.small_amplitude_frequency_hz = f0;
+  m.small_amplitude_frequency_std_hz = std::hypot(f0s * rf, m.amplitude_spread_hz);
+  m.damping_ratio = z;
+  m.damping_ratio_std = std::hypot(zs * rz, m.amplitude_spread_damping);
+  m.chirp_rad = b;
+  m.chirp_std_rad = bs * rb;
+  const ModeEstimate* lo = windows.front();
+  const ModeEstimate* hi = windows.front();
+  for (const ModeEstimate* e : windows) {
+    if (e->band_lo_hz < lo->band_lo_hz) lo = e;
+    if (e->band_hi_hz > hi->band_hi_hz) hi = e;
+    m.amplitude += e->amplitude / static_cast<double>(windows.size());
+  }
+  m.band_lo_hz = lo->band_lo_hz;
+  m.band_lo_std_hz = lo->band_lo_std_hz;
+  m.band_hi_hz = hi->band_hi_hz;
+  m.band_hi_std_hz = hi->band_hi_std_hz;
+  const double bz = std::sqrt(std::max(1.0 - z * z, 1e-12));
+  const double design_lo = (m.band_lo_hz - 2.0 * m.band_lo_std_hz) / bz;
+  const double design_hi = (m.band_hi_hz + 2.0 * m.band_hi_std_hz) / bz;
+  m.frequency_hz = std::sqrt(std::max(design_lo, 1e-9) * design_hi);
+  m.frequency_std_hz = std::max(design_hi - m.frequency_hz, m.frequency_hz - design_lo) / 3.0;
+  const double w = kTwoPi * m.frequency_std_hz;
+  m.covariance << w * w, 0.0, 0.0, m.damping_ratio_std * m.damping_ratio_std;
+  return m;
+}
+
 std::optional<ModeEstimate> combine_windows(const std::vector<DecayEstimate>& estimates,
                                             const std::vector<bool>& consistent, double f_hz,
                                             std::size_t min_windows,
@@ -1212,24 +1348,10 @@ std::optional<ModeEstimate> combine_windows(const std::vector<DecayEstimate>& es
       }
   }
   if (near.size() < std::max<std::size_t>(min_windows, 1)) return std::nullopt;
-  auto mean_and_std = [&](auto value, auto stdev) {
-    double sw = 0.0, sx = 0.0;
-    for (const ModeEstimate* e : near) {
-      const double w = 1.0 / (stdev(*e) * stdev(*e));
-      sw += w;
-      sx += w * value(*e);
-    }
-    const double mean = sx / sw;
-    double chi2 = 0.0;
-    for (const ModeEstimate* e : near) chi2 += std::pow((value(*e) - mean) / stdev(*e), 2);
-    const double dof = static_cast<double>(near.size()) - 1.0;
-    const double ratio = dof >= 1.0 && chi2 > dof ? std::sqrt(chi2 / dof) : 1.0;
-    return std::tuple(mean, std::sqrt(1.0 / sw), ratio);
-  };
-  const auto [f, fs, rf] = mean_and_std([](const ModeEstimate& e) { return e.frequency_hz; },
-                                        [](const ModeEstimate& e) { return e.frequency_std_hz; });
-  const auto [z, zs, rz] = mean_and_std([](const ModeEstimate& e) { return e.damping_ratio; },
-                                        [](const ModeEstimate& e) { return e.damping_ratio_std; });
+  const auto [f, fs, rf] = weighted_mean(near, [](const ModeEstimate& e) { return e.frequency_hz; },
+                                         [](const ModeEstimate& e) { return e.frequency_std_hz; });
+  const auto [z, zs, rz] = weighted_mean(near, [](const ModeEstimate& e) { return e.damping_ratio; },
+                                         [](const ModeEstimate& e) { return e.damping_ratio_std; });
   ModeEstimate m;
   m.frequency_hz = f;
   m.frequency_std_hz = fs * rf;
@@ -1399,7 +1521,27 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
   std::vector<double> init_weight;
   // Clusters whose frequency follows the position: reported from the law, not jointly fitted.
   std::vector<std::pair<PositionFit, double>> laws;  // with the cluster's contribution
+  // Clusters most of whose windows ring at an amplitude-dependent frequency: reported from
+  // those windows, not jointly fitted.
+  std::vector<std::pair<ModeEstimate, double>> amplitude_modes;  // with the cluster's contribution
   for (auto& c : clusters) {
+    {
+      std::vector<const ModeEstimate*> chirped;
+      std::size_t live = 0;
+      double weight = 0.0;
+      for (const Member& m : c) {
+        if (!consistent[m.window]) continue;
+        ++live;
+        if (m.mode->amplitude_dependent) {
+          chirped.push_back(m.mode);
+          weight += m.mode->contribution;
+        }
+      }
+      if (chirped.size() >= 2 && chirped.size() * 2 > live) {
+        amplitude_modes.emplace_back(combine_amplitude_dependent(chirped), weight);
+        continue;
+      }
+    }
     {
       std::vector<double> x, f, fs, z, zs;
       double weight = 0.0, amplitude = 0.0;
@@ -1482,17 +1624,29 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
   }
   const std::size_t n_consistent = static_cast<std::size_t>(std::count(consistent.begin(), consistent.end(), true));
   for (std::size_t w = 0; w < estimates.size(); ++w) result.window_estimates[w].consistent = consistent[w];
-  if (n_consistent * 2 < estimates.size() || (init.empty() && laws.empty())) {
+  if (n_consistent * 2 < estimates.size() || (init.empty() && laws.empty() && amplitude_modes.empty())) {
     return finish_without(fmt::format(
         "the windows disagree: only {} of {} confident windows are consistent with each other",
         n_consistent, estimates.size()));
   }
-  if (!laws.empty()) {
-    // A mode moves along the travel: one joint fit would refuse windows that disagree by design.
-    // Each mode is reported from its windows; a moving one covers its band by ±3σ.
+  if (!laws.empty() || !amplitude_modes.empty()) {
+    // A mode moves along the travel or with the amplitude: one joint fit would refuse windows
+    // that disagree by design. Each mode is reported from its windows; a moving one covers its
+    // band by ±3σ.
     double total = 0.0;
     for (const auto& [law, weight] : laws) total += weight;
+    for (const auto& [mode, weight] : amplitude_modes) total += weight;
     for (const double w : init_weight) total += w;
+    for (auto& [e, weight] : amplitude_modes) {
+      e.contribution = total > 0.0 ? weight / total : 0.0;
+      result.notes.push_back(fmt::format(
+          "the mode at {:.4g} Hz (small amplitude) rings {} as its amplitude grows: from {:.4g} to "
+          "{:.4g} Hz over the decays seen (a {} coupling, or a weak neighbour that fades within a "
+          "few cycles: in one decay the two look alike); its σ covers that band",
+          e.small_amplitude_frequency_hz, e.chirp_rad > 0.0 ? "faster" : "slower", e.band_lo_hz,
+          e.band_hi_hz, e.chirp_rad > 0.0 ? "hardening" : "softening"));
+      result.modes.push_back(std::move(e));
+    }
     for (const auto& [law, weight] : laws) {
       ModeEstimate e;
       e.position_dependent = true;

@@ -203,3 +203,41 @@ TEST(AmplitudeSpread, WidensAMildlyNonlinearDecayAndLeavesALinearOneAlone) {
 
 }  // namespace
 }  // namespace autoshaper::identification
+
+namespace autoshaper::identification {
+namespace {
+
+// The phase chirp of a hardening mode (β = 0.5 at 33.2 Hz, ζ 0.03: 1.8 % higher at the start of
+// the window) that the linear model takes for a pair, 33.20 Hz ζ 0.030 and a weak 33.8 Hz
+// ζ 0.088, passing every gate (as the scenario library's hardening-2pct did on every seed).
+// Expected: one amplitude-dependent mode, its backbone on the small-amplitude frequency within
+// 3σ, its band holding the true instantaneous frequencies at both ends of the decay.
+TEST(AmplitudeDependentMode, APairThatIsOneHardeningModeIsReportedAsThatMode) {
+  const SynthMode truth{33.2, 0.03, 1.0, 0.5, 0.5};
+  for (std::uint64_t seed = 1; seed <= 5; ++seed) {
+    SCOPED_TRACE(seed);
+    SynthOptions o;
+    o.duration_s = 2.0;
+    o.noise_std = 0.005;
+    o.seed = seed;
+    const FreeDecay d = synth_decay({truth}, o);
+    IdentificationOptions off = linear_only();
+    const DecayEstimate lin = estimate_decay(d, off);
+    ASSERT_TRUE(lin.confident()) << lin.rejection->detail;
+    ASSERT_EQ(lin.modes.size(), 2u) << "the linear model's pair (what this test is about)";
+    const DecayEstimate e = estimate_decay(d, IdentificationOptions{});
+    ASSERT_TRUE(e.confident()) << e.rejection->detail;
+    ASSERT_EQ(e.modes.size(), 1u);
+    const ModeEstimate& m = e.modes[0];
+    ASSERT_TRUE(m.amplitude_dependent);
+    EXPECT_GT(m.chirp_rad, 0.0) << "hardening";
+    EXPECT_NEAR(m.small_amplitude_frequency_hz, truth.frequency_hz, 3.0 * m.small_amplitude_frequency_std_hz);
+    EXPECT_NEAR(m.damping_ratio, truth.damping_ratio, 3.0 * m.damping_ratio_std);
+    const double t_end = d.time_s.back() - d.start_s;
+    EXPECT_LE(m.band_lo_hz - 3.0 * m.band_lo_std_hz, instantaneous_hz(truth, t_end));
+    EXPECT_GE(m.band_hi_hz + 3.0 * m.band_hi_std_hz, instantaneous_hz(truth, 0.0));
+  }
+}
+
+}  // namespace
+}  // namespace autoshaper::identification

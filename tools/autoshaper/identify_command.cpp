@@ -585,7 +585,11 @@ int run_identify(const IdentifyOptions& o, const CLI::App& cmd) {
         j["band_hz"] = {m.band_lo_hz, m.band_hi_hz};
         j["band_std_hz"] = {m.band_lo_std_hz, m.band_hi_std_hz};
       }
-      if (m.amplitude_dependent) j["amplitude_dependent"] = true;
+      if (m.amplitude_dependent) {
+        j["amplitude_dependent"] = true;
+        j["small_amplitude_frequency_hz"] = m.small_amplitude_frequency_hz;
+        j["small_amplitude_frequency_std_hz"] = m.small_amplitude_frequency_std_hz;
+      }
       // The loud and the quiet part of the decays disagree (friction, backlash): in σ already.
       if (m.amplitude_spread_hz > 0.0 || m.amplitude_spread_damping > 0.0)
         j["amplitude_spread"] = {{"frequency_hz", m.amplitude_spread_hz},

@@ -130,6 +130,7 @@ struct ModeEstimate {
   double band_lo_std_hz = 0.0;
   double band_hi_std_hz = 0.0;
   double small_amplitude_frequency_hz = 0.0;  // ω_0 / 2π of the backbone (the fit's ω_n)
+  double small_amplitude_frequency_std_hz = 0.0;
   // Position-dependent mode (offline, several windows): its frequency follows the axis position
   // (the rest position of each window, measured units), linearly within the windows' σ. The band
   // is the line's frequency at the two ends of the travel seen; frequency_hz is the geometric
