@@ -478,6 +478,11 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
 
 // Modes in the residual of the fitted model that the first pencil missed (a weak mode hidden
 // by a strong one): pencil on the residual's longest gap-free run.
+// A residual pencil mode this close to a fitted one (relative) is that mode's own misfit, not
+// another mode. The fit of a close pair's stronger member alone leaves its neighbour in the
+// residual only 2 % away (33.9 beside 33.2 Hz).
+constexpr double kKnownModeWidth = 0.015;
+
 std::vector<DampedMode> residual_modes(const DecayView& view, const Outcome& out,
                                        const Context& ctx) {
   std::vector<DampedMode> found;
@@ -501,17 +506,28 @@ std::vector<DampedMode> residual_modes(const DecayView& view, const Outcome& out
   for (const PencilMode& pm : p.modes) {
     const bool known = std::any_of(out.fit.modes.begin(), out.fit.modes.end(), [&](const DampedMode& m) {
       return std::abs(m.natural_frequency_rad_s - pm.natural_frequency_rad_s) <
-             0.05 * pm.natural_frequency_rad_s;
+             kKnownModeWidth * pm.natural_frequency_rad_s;
     });
     if (known) continue;
-    // Worth a refit only if the candidate, at its pencil (ω, ζ), already explains enough of the
-    // residual to pass the significance gate.
-    const DampedMode candidate{pm.natural_frequency_rad_s, pm.damping_ratio};
-    double rss_with = 0.0;
-    fit_coefficients(rv, std::span(&candidate, 1), ctx.options->refiner.fit_drift, &rss_with,
-                     &ctx.noise);
-    const double f = (rss_without - rss_with) / 4.0 / out.fit.noise_variance;
-    if (f >= out.f_thr) found.push_back(candidate);
+    // Worth a refit only if the candidate already explains enough of the residual to pass the
+    // significance gate: at its pencil (ω, ζ), and within 5 % of a fitted mode at the ζ, of its
+    // pencil's and a few times more, that explains most. Beside a strong mode the residual's
+    // pencil gets ζ of a weak, quickly fading neighbour far too low (33.9 Hz ζ 0.09 beside
+    // 33.2 Hz ζ 0.03: 0.012-0.021), at which it explains too little to be tried.
+    const bool beside = std::any_of(out.fit.modes.begin(), out.fit.modes.end(), [&](const DampedMode& m) {
+      return std::abs(m.natural_frequency_rad_s - pm.natural_frequency_rad_s) < 0.05 * pm.natural_frequency_rad_s;
+    });
+    std::optional<DampedMode> best;
+    double best_rss = rss_without;
+    for (const double scale : {1.0, 2.0, 4.0, 8.0}) {
+      if (scale > 1.0 && !beside) break;
+      const DampedMode candidate{pm.natural_frequency_rad_s, std::min(pm.damping_ratio * scale, 0.5)};
+      double rss_with = 0.0;
+      fit_coefficients(rv, std::span(&candidate, 1), ctx.options->refiner.fit_drift, &rss_with, &ctx.noise);
+      if (rss_with < best_rss) best_rss = rss_with, best = candidate;
+    }
+    const double f = (rss_without - best_rss) / 4.0 / out.fit.noise_variance;
+    if (best && f >= out.f_thr) found.push_back(*best);
   }
   return found;
 }
@@ -682,6 +698,27 @@ Outcome fit_with_noise(std::span<const DecayView> views, const std::vector<Dampe
   return out;
 }
 
+// The weaker member (its fit.modes index) of two modes a few per cent apart whose weaker one is
+// damped more than twice as fast, the strongest component being the other: the pair may be one
+// mode of a hardening or softening coupling, whose ring at large amplitude the linear model
+// takes for a second, quickly fading mode (hardening-2pct: 33.21 Hz ζ 0.031 and 33.95 Hz
+// ζ 0.091 on every seed).
+std::optional<std::size_t> fading_partner(const Outcome& out) {
+  const std::vector<DampedMode>& m = out.fit.modes;
+  if (m.size() < 2 || out.stats.mode_energy.size() < m.size()) return std::nullopt;
+  std::size_t strongest = 0;
+  for (std::size_t k = 0; k < m.size(); ++k)
+    if (out.stats.mode_energy[k] > out.stats.mode_energy[strongest]) strongest = k;
+  const DampedMode& a = m[strongest];
+  for (std::size_t k = 0; k < m.size(); ++k) {
+    if (k == strongest || m[k].damping_ratio >= 0.9) continue;  // a servo tail is not a partner
+    if (std::abs(std::log(m[k].natural_frequency_rad_s / a.natural_frequency_rad_s)) < 0.05 &&
+        m[k].damping_ratio > 2.0 * a.damping_ratio)
+      return k;
+  }
+  return std::nullopt;
+}
+
 // A window whose linear fit failed only the residual-structure checks: refit its strongest mode
 // with the phase chirp β (an amplitude-dependent frequency, DampedMode::chirp_rad), the
 // envelope's correction γ and the third harmonic such a restoring force adds. Confident only if
@@ -705,8 +742,10 @@ Outcome fit_chirped(const DecayView& view, const Outcome& linear, const Context&
   if (out.reason || !out.fit.converged) return out;
   if (instead_of) {
     // In place of a mode: as many parameters (its ω, ζ and two coefficients against β, γ and
-    // the harmonic's two), so the better fit is the smaller residual.
-    if (!(out.fit.rss < linear.fit.rss)) {
+    // the harmonic's two), so the better fit is the smaller residual; within Δχ² = 2 of each
+    // other the data cannot tell them apart (a chirp at 5 Hz, β = -0.75: 3 of 20 trials), and
+    // the one mode with its band is the shorter shaper for the same plants.
+    if (!(out.fit.rss < linear.fit.rss + 2.0 * out.fit.noise_variance)) {
       out.modes.clear();
       out.reason = RejectionReason::low_confidence;
       out.detail = "the amplitude-dependent mode fits no better than the pair";
@@ -1009,6 +1048,11 @@ DecayEstimate estimate_decay(const FreeDecay& whole, const IdentificationOptions
   // Only windows the linear model fails pay for the second fit.
   if (out.reason && out.model_mismatch && ctx.options->confidence.fit_amplitude_dependence) {
     Outcome chirped = fit_chirped(view, out, ctx);
+    // Where the failed fit holds a fading partner (see fading_partner), the chirp in its place.
+    if (const auto k = chirped.reason ? fading_partner(out) : std::nullopt) {
+      Outcome instead = fit_chirped(view, out, ctx, *k);
+      if (!instead.reason) chirped = std::move(instead);
+    }
     if (!chirped.reason) {
       out = std::move(chirped);
     } else {
@@ -1072,48 +1116,43 @@ DecayEstimate estimate_decay(const FreeDecay& whole, const IdentificationOptions
   }
   est.modes = out.modes;
   if (ctx.options->confidence.check_amplitude_spread) amplitude_spread(decay, out, ctx, est.modes);
-  // Two modes a few per cent apart, the weaker damped faster: the pair may be one mode of a
-  // hardening or softening coupling, whose ring at large amplitude the linear model takes for a
-  // second, quickly fading mode (hardening-2pct: 33.21 Hz ζ 0.031 and 33.95 Hz ζ 0.091 on every
-  // seed). The amplitude-dependent fit of the stronger in place of the weaker has as many
-  // parameters: the smaller residual decides (Δχ² 11-67 in hardening-2pct's windows). A real
-  // neighbour that fades within a few cycles fits the chirp about as well (Δχ² 1-11 for it):
-  // in one decay the two look alike, and the band that the amplitude-dependent mode reports
-  // holds both, so the shaper designed for it covers both.
-  const ModeEstimate& a = est.modes.front();
-  if (!ctx.options->confidence.fit_amplitude_dependence || est.modes.size() < 2) return est;
-  for (std::size_t k = 1; k < out.modes.size(); ++k) {
-    const ModeEstimate& b = out.modes[k];
-    if (!(std::abs(std::log(b.frequency_hz / a.frequency_hz)) < 0.05 && b.damping_ratio > 2.0 * a.damping_ratio))
-      continue;
-    Outcome chirped = fit_chirped(view, out, ctx, out.mode_index[k]);
-    if (chirped.reason) break;
-    // The two models tell the backbone and ζ apart by more than their σ (hardening-2pct: ζ
-    // 0.0316 ± 0.0001 against the pair's 0.0310; the simulator's coupling is not the chirp's
-    // law exactly): half the difference is the models' spread, kept as amplitude_spread and
-    // added to σ in quadrature, here and again, not reduced, over the windows.
-    const ModeEstimate linear = out.modes.front();
-    // The band holds the weaker's frequency too: where the pair is one mode it is where the
-    // ring starts, where it is a real neighbour the shaper must cover it (the chirp's own band
-    // stopped short of it: 33.5 against 33.76 Hz).
-    const double b_damped = b.frequency_hz * std::sqrt(1.0 - b.damping_ratio * b.damping_ratio);
-    const double b_damped_std = b.frequency_std_hz * std::sqrt(1.0 - b.damping_ratio * b.damping_ratio);
-    for (ModeEstimate& m : chirped.modes) {
-      if (!m.amplitude_dependent) continue;
-      if (b_damped > m.band_hi_hz) m.band_hi_hz = b_damped, m.band_hi_std_hz = std::max(m.band_hi_std_hz, b_damped_std);
-      if (b_damped < m.band_lo_hz) m.band_lo_hz = b_damped, m.band_lo_std_hz = std::max(m.band_lo_std_hz, b_damped_std);
-      m.frequency_hz = std::sqrt(m.band_lo_hz * m.band_hi_hz) / std::sqrt(1.0 - m.damping_ratio * m.damping_ratio);
-      m.amplitude_spread_hz = 0.5 * std::abs(m.small_amplitude_frequency_hz - linear.frequency_hz);
-      m.amplitude_spread_damping = 0.5 * std::abs(m.damping_ratio - linear.damping_ratio);
-      m.small_amplitude_frequency_std_hz = std::hypot(m.small_amplitude_frequency_std_hz, m.amplitude_spread_hz);
-      const double rz = std::hypot(m.damping_ratio_std, m.amplitude_spread_damping) / m.damping_ratio_std;
-      scale_sigma(m, 1.0, rz);
-    }
-    est.modes = std::move(chirped.modes);
-    est.fit.modes = chirped.fit.modes;
-    if (!chirped.fit.windows.empty()) est.fit.coefficients = chirped.fit.windows[0];
-    break;
+  // A fading partner (see fading_partner) beside the strongest mode: the amplitude-dependent fit
+  // of the stronger in place of the weaker has as many parameters, so the smaller residual
+  // decides (Δχ² 11-67 in hardening-2pct's windows). A real neighbour that fades within a few
+  // cycles fits the chirp about as well (Δχ² 1-11 for it): in one decay the two look alike, and
+  // the band that the amplitude-dependent mode reports holds both, so the shaper designed for it
+  // covers both.
+  const std::optional<std::size_t> k = fading_partner(out);
+  if (!ctx.options->confidence.fit_amplitude_dependence || !k) return est;
+  Outcome chirped = fit_chirped(view, out, ctx, *k);
+  if (chirped.reason) return est;
+  // The two models tell the backbone and ζ apart by more than their σ (hardening-2pct: ζ
+  // 0.0316 ± 0.0001 against the pair's 0.0310; the simulator's coupling is not the chirp's law
+  // exactly): half the difference is the models' spread, kept as amplitude_spread and added to
+  // σ in quadrature, here and again, not reduced, over the windows.
+  const ModeEstimate linear = est.modes.front();
+  // The band holds the weaker's frequency too: where the pair is one mode it is where the ring
+  // starts, where it is a real neighbour the shaper must cover it (the chirp's own band stopped
+  // short of it: 33.5 against 33.76 Hz).
+  const DampedMode& b = out.fit.modes[*k];
+  const double bz = std::sqrt(1.0 - b.damping_ratio * b.damping_ratio);
+  const double b_damped = b.natural_frequency_rad_s * bz / kTwoPi;
+  const double b_damped_std =
+      *k < out.fit.covariance.size() ? std::sqrt(std::max(out.fit.covariance[*k](0, 0), 0.0)) * bz / kTwoPi : 0.0;
+  for (ModeEstimate& m : chirped.modes) {
+    if (!m.amplitude_dependent) continue;
+    if (b_damped > m.band_hi_hz) m.band_hi_hz = b_damped, m.band_hi_std_hz = std::max(m.band_hi_std_hz, b_damped_std);
+    if (b_damped < m.band_lo_hz) m.band_lo_hz = b_damped, m.band_lo_std_hz = std::max(m.band_lo_std_hz, b_damped_std);
+    m.frequency_hz = std::sqrt(m.band_lo_hz * m.band_hi_hz) / std::sqrt(1.0 - m.damping_ratio * m.damping_ratio);
+    m.amplitude_spread_hz = 0.5 * std::abs(m.small_amplitude_frequency_hz - linear.frequency_hz);
+    m.amplitude_spread_damping = 0.5 * std::abs(m.damping_ratio - linear.damping_ratio);
+    m.small_amplitude_frequency_std_hz = std::hypot(m.small_amplitude_frequency_std_hz, m.amplitude_spread_hz);
+    const double rz = std::hypot(m.damping_ratio_std, m.amplitude_spread_damping) / m.damping_ratio_std;
+    scale_sigma(m, 1.0, rz);
   }
+  est.modes = std::move(chirped.modes);
+  est.fit.modes = chirped.fit.modes;
+  if (!chirped.fit.windows.empty()) est.fit.coefficients = chirped.fit.windows[0];
   return est;
 }
 

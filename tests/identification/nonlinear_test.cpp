@@ -34,15 +34,16 @@ IdentificationOptions linear_only() {
 
 // Hardening (β > 0) and softening (β < 0) of ±3 % and ±6 % at the start of a 2 s window of a
 // 5 Hz mode (ζ = 0.02: the chirp spreads over the window, as on the plant of
-// tests/plugin/measurement_faults_test.cpp) at the noise of the other tests: the linear model is refused (not white), the chirped refit is
-// confident, β lies within ±3σ of the truth in nearly all trials, the band holds the true
+// tests/plugin/measurement_faults_test.cpp) at the noise of the other tests: the linear model is
+// refused (not white) or takes the ring for a close pair, the chirped refit is confident (in all
+// but at most 2 of 20 trials, where the pair fits as well), β lies within ±3σ of the truth in nearly all trials, the band holds the true
 // instantaneous frequency at both ends of the window (±3σ), and the design frequency lies in
 // the band.
 TEST(AmplitudeDependentMode, RecoversTheChirpAndABandThatHoldsTheTrueFrequencies) {
   // 2σβ = x ω_d: β = x √(1-ζ²) / (2ζ) ≈ 25x.
   for (const double beta : {0.75, -0.75, 1.5, -1.5}) {
     SCOPED_TRACE(beta);
-    int beta_covered = 0, band_covered = 0;
+    int beta_covered = 0, band_covered = 0, pairs = 0;
     constexpr int kTrials = 20;
     for (int seed = 1; seed <= kTrials; ++seed) {
       SynthOptions o;
@@ -51,13 +52,26 @@ TEST(AmplitudeDependentMode, RecoversTheChirpAndABandThatHoldsTheTrueFrequencies
       o.seed = static_cast<std::uint64_t>(seed);
       const SynthMode truth{5.0, 0.02, 1.0, 0.4, beta};
       const FreeDecay d = synth_decay({truth}, o);
+      // The linear model is refused, or needs a second, quickly fading mode beside the first
+      // (the pair that APairThatIsOneHardeningModeIsReportedAsThatMode is about).
       const DecayEstimate lin = estimate_decay(d, linear_only());
-      ASSERT_FALSE(lin.confident()) << "seed " << seed;
-      EXPECT_NE(lin.rejection->detail.find("not white"), std::string::npos)
-          << lin.rejection->detail;
+      if (lin.confident()) {
+        ASSERT_EQ(lin.modes.size(), 2u) << "seed " << seed;
+        EXPECT_GT(lin.modes[1].damping_ratio, 2.0 * lin.modes[0].damping_ratio) << "seed " << seed;
+      } else {
+        EXPECT_NE(lin.rejection->detail.find("not white"), std::string::npos) << lin.rejection->detail;
+      }
       const DecayEstimate e = estimate_decay(d, IdentificationOptions{});
       ASSERT_TRUE(e.confident()) << "seed " << seed << ": " << e.rejection->detail;
-      ASSERT_EQ(e.modes.size(), 1u);
+      if (e.modes.size() == 2 && !e.modes[0].amplitude_dependent) {
+        // The pair fitted as well as the chirp in its place (seed 15 at β = 0.75: residual
+        // 0.19883 against 0.19894): the data cannot tell them apart. The pair is close and
+        // covers the ring's band too.
+        ++pairs;
+        EXPECT_LT(std::abs(std::log(e.modes[1].frequency_hz / e.modes[0].frequency_hz)), 0.05) << "seed " << seed;
+        continue;
+      }
+      ASSERT_EQ(e.modes.size(), 1u) << "seed " << seed;
       const ModeEstimate& m = e.modes[0];
       ASSERT_TRUE(m.amplitude_dependent);
       ASSERT_GT(m.chirp_std_rad, 0.0);
@@ -82,8 +96,9 @@ TEST(AmplitudeDependentMode, RecoversTheChirpAndABandThatHoldsTheTrueFrequencies
                     m.band_lo_std_hz, m.band_hi_std_hz, lo, hi, m.frequency_hz);
     }
     // ±3σ covers 99.7 %: at most one miss in 20 trials (P(2+ misses) < 2e-3).
-    EXPECT_GE(beta_covered, kTrials - 1);
-    EXPECT_GE(band_covered, kTrials - 2);  // two ends, each at 99.7 %
+    EXPECT_LE(pairs, 2);
+    EXPECT_GE(beta_covered, kTrials - pairs - 1);
+    EXPECT_GE(band_covered, kTrials - pairs - 2);  // two ends, each at 99.7 %
   }
 }
 
@@ -236,6 +251,37 @@ TEST(AmplitudeDependentMode, APairThatIsOneHardeningModeIsReportedAsThatMode) {
     const double t_end = d.time_s.back() - d.start_s;
     EXPECT_LE(m.band_lo_hz - 3.0 * m.band_lo_std_hz, instantaneous_hz(truth, t_end));
     EXPECT_GE(m.band_hi_hz + 3.0 * m.band_hi_std_hz, instantaneous_hz(truth, 0.0));
+  }
+}
+
+// A real weak neighbour 2 % above the mode that fades three times faster (33.2 Hz ζ 0.03 and a
+// third as strong 33.9 Hz ζ 0.09) looks in one decay much like a hardening ring, and may be
+// reported as one. Expected either way: what the shaper is designed for (each linear mode's
+// frequency ± 3σ, an amplitude-dependent one's band ± 3σ) holds both damped frequencies.
+TEST(AmplitudeDependentMode, AFastFadingNeighbourIsCoveredEitherWay) {
+  const SynthMode strong{33.2, 0.03, 1.0, 0.5}, weak{33.9, 0.09, 0.3, 1.0};
+  auto damped = [](double f, double z) { return f * std::sqrt(1.0 - z * z); };
+  for (std::uint64_t seed = 1; seed <= 5; ++seed) {
+    SCOPED_TRACE(seed);
+    SynthOptions o;
+    o.duration_s = 2.0;
+    o.noise_std = 0.005;
+    o.seed = seed;
+    const DecayEstimate e = estimate_decay(synth_decay({strong, weak}, o), IdentificationOptions{});
+    ASSERT_TRUE(e.confident()) << e.rejection->detail;
+    for (const SynthMode& t : {strong, weak}) {
+      const double ft = damped(t.frequency_hz, t.damping_ratio);
+      bool covered = false;
+      for (const ModeEstimate& m : e.modes) {
+        const double lo = m.amplitude_dependent ? m.band_lo_hz - 3.0 * m.band_lo_std_hz
+                                                : damped(m.frequency_hz - 3.0 * m.frequency_std_hz, m.damping_ratio);
+        const double hi = m.amplitude_dependent ? m.band_hi_hz + 3.0 * m.band_hi_std_hz
+                                                : damped(m.frequency_hz + 3.0 * m.frequency_std_hz, m.damping_ratio);
+        covered = covered || (lo <= ft && hi >= ft);
+      }
+      EXPECT_TRUE(covered) << "the mode at " << t.frequency_hz << " Hz: " << e.modes.size() << " estimates, the first "
+                           << e.modes[0].frequency_hz << " Hz" << (e.modes[0].amplitude_dependent ? " amplitude-dependent" : "");
+    }
   }
 }
 
