@@ -69,6 +69,7 @@ class WindowCost final : public ceres::CostFunction {
           !(parameters[m][1] < max_zeta_))
         return false;
     }
+    const bool reuse = same_modes(parameters);
     for (std::size_t i = 0; i < n; ++i) {
       const double tau = window_.time_s[i] - window_.start_s;
       double s = lin[2 * modes_] + (drift_ ? lin[2 * modes_ + 1] * tau : 0.0);
@@ -76,16 +77,20 @@ class WindowCost final : public ceres::CostFunction {
         const double wn = parameters[m][0];
         const double z = parameters[m][1];
         const double beta = std::sqrt(std::max(1.0 - z * z, 1e-12));
-        const double wd = wn * beta;
-        const double e = std::exp(-z * wn * tau);
         const double a = lin[2 * m];
         const double b = lin[2 * m + 1];
         if (m == chirp_mode_) {
           s += chirped_mode(parameters, jacobians, i, tau, wn, z, a, b, lin);
           continue;
         }
-        const double c = std::cos(wd * tau);
-        const double sn = std::sin(wd * tau);
+        double* basis = &basis_[3 * (modes_ * i + m)];
+        if (!reuse) {
+          const double wd = wn * beta;
+          basis[0] = std::exp(-z * wn * tau);
+          basis[1] = std::cos(wd * tau);
+          basis[2] = std::sin(wd * tau);
+        }
+        const double e = basis[0], c = basis[1], sn = basis[2];
         const double u = e * (a * c + b * sn);
         s += u;
         if (jacobians) {
@@ -124,6 +129,28 @@ class WindowCost final : public ceres::CostFunction {
   }
 
  private:
+  // Whether the modes' (ω_n, ζ) are those basis_ holds (the envelope e^{-ζω_n τ}, cos ω_d τ and
+  // sin ω_d τ of every sample and linear mode); if not, basis_ is to be filled for them. Ceres
+  // evaluates each accepted step twice at the same point (the cost alone, then residuals and
+  // Jacobian), and the covariance evaluates the solution once more: the exp and sincos of the
+  // repeated evaluations, most of their cost, are not computed again (and the values are the
+  // same, bit for bit). The cache makes Evaluate unsafe to call concurrently; the refiner
+  // solves on one thread and each window has its own cost.
+  bool same_modes(double const* const* parameters) const {
+    bool same = !key_.empty();
+    if (key_.empty()) {
+      key_.resize(2 * modes_);
+      basis_.resize(3 * modes_ * window_.time_s.size());
+    }
+    for (std::size_t m = 0; m < modes_; ++m) {
+      for (std::size_t k = 0; k < 2; ++k) {
+        same = same && key_[2 * m + k] == parameters[m][k];
+        key_[2 * m + k] = parameters[m][k];
+      }
+    }
+    return same;
+  }
+
   // The chirped mode at sample i (parameter block modes_ + 1 = [β, γ]):
   //   u = e^{-ατ} (1 + γ e^{-2ατ}) (a cos θ + b sin θ) + e^{-3ατ} (p cos 3θ + q sin 3θ),
   //   θ = ω_d τ + β (1 - e^{-2ατ}), α = ζω_n:
@@ -177,6 +204,8 @@ class WindowCost final : public ceres::CostFunction {
   std::size_t chirp_mode_;  // >= modes_: none
   ArNoise noise_;
   std::vector<std::uint8_t> history_;  // run history of the samples (coloured noise only)
+  mutable std::vector<double> key_;    // the (ω_n, ζ) of every mode basis_ was computed for
+  mutable std::vector<double> basis_;  // see same_modes
 };
 
 }  // namespace
