@@ -376,6 +376,10 @@ std::vector<double> uniform_run_values(std::span<const double> time_s,
                                        std::span<const double> values, const UniformRun& run) {
   std::vector<double> out;
   if (run.count == 0) return out;
+  // Nothing filled: every step in the run is one frame, and the grid indices (a phase-tracking
+  // pass over every sample, a tenth of a one-window identification) are not needed.
+  const auto first = values.begin() + static_cast<std::ptrdiff_t>(run.first);
+  if (run.filled == 0) return std::vector<double>(first, first + static_cast<std::ptrdiff_t>(run.count));
   double period = 0.0;
   const std::vector<long long> k = grid_indices(time_s, &period);
   out.reserve(run.grid_length);
