@@ -61,6 +61,9 @@ struct FitStats {
   double whiteness_dof = 0.0;
   double imbalance = 0.0;  // max over windows
   double max_duration_s = 0.0;
+  // Each window's residual, data minus model, before any whitening: the residual-mode and tail
+  // searches, the noise model and the spike check look at it too (see residual_of).
+  std::vector<std::vector<double>> residual;
 };
 
 FitStats fit_stats(std::span<const DecayView> views, const RefinerResult& fit, bool drift,
@@ -95,6 +98,7 @@ FitStats fit_stats(std::span<const DecayView> views, const RefinerResult& fit, b
         model += harmonic_component(fit.modes[c.harmonic_mode], c, tau);
       r[i] = v.value[i] - model;
     }
+    s.residual.push_back(r);
     if (!noise.white()) {
       // The checks below look at the innovations: what the noise model leaves unexplained.
       const std::vector<std::uint8_t> h = run_history(v.time_s);
@@ -155,6 +159,17 @@ struct Outcome {
   bool not_white = false;  // the mismatch was the whiteness check
   ArNoise noise;           // the noise model of the fit
 };
+
+// Window w's residual, data minus the fitted model: fit_stats' when it has looked at the fit
+// (each pass over a window costs an exp and a sincos a sample and mode), else computed (the
+// same sums in the same order: the same values).
+std::vector<double> residual_of(const DecayView& v, const Outcome& out, std::size_t w) {
+  if (w < out.stats.residual.size()) return out.stats.residual[w];
+  std::vector<double> r(v.time_s.size());
+  for (std::size_t i = 0; i < r.size(); ++i)
+    r[i] = v.value[i] - decay_model(out.fit.modes, out.fit.windows[w], v.time_s[i] - v.start_s);
+  return r;
+}
 
 // Frequency band of an amplitude-dependent mode (DampedMode::chirp_rad) over a window of
 // duration_s: the instantaneous damped frequency ω_d + 2σβ e^{-2στ} at τ = 0 and at the end,
@@ -478,10 +493,7 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
 std::vector<DampedMode> residual_modes(const DecayView& view, const Outcome& out,
                                        const Context& ctx) {
   std::vector<DampedMode> found;
-  std::vector<double> residual(view.time_s.size());
-  for (std::size_t i = 0; i < residual.size(); ++i) {
-    residual[i] = view.value[i] - decay_model(out.fit.modes, out.fit.windows[0], view.time_s[i] - view.start_s);
-  }
+  const std::vector<double> residual = residual_of(view, out, 0);
   const UniformRun run =
       strongest_uniform_run(view.time_s, residual, ctx.options->segmentation.max_filled_gap,
                             ctx.options->segmentation.min_samples);
@@ -536,11 +548,10 @@ std::optional<DampedMode> residual_transient(std::span<const DecayView> views, c
   for (std::size_t w = 0; w < views.size(); ++w) {
     const DecayView& v = views[w];
     if (v.time_s.size() < 48) return std::nullopt;
-    residual[w].resize(v.time_s.size());
+    residual[w] = residual_of(v, out, w);
     tau[w].resize(v.time_s.size());
     for (std::size_t i = 0; i < v.time_s.size(); ++i) {
       tau[w][i] = v.time_s[i] - v.start_s;
-      residual[w][i] = v.value[i] - decay_model(out.fit.modes, out.fit.windows[w], tau[w][i]);
       mean_square += residual[w][i] * residual[w][i];
     }
     samples += v.time_s.size();
@@ -639,17 +650,15 @@ Outcome fit_with_search(std::span<const DecayView> views, std::vector<DampedMode
 }
 
 // The noise model of a fit's residuals (pooled over its windows, runs broken at gaps).
-ArNoise residual_noise(std::span<const DecayView> views, const RefinerResult& fit,
+ArNoise residual_noise(std::span<const DecayView> views, const Outcome& out,
                        std::size_t max_order) {
   std::vector<std::vector<double>> r(views.size());
   std::vector<std::vector<std::uint8_t>> h(views.size());
   std::vector<std::span<const double>> rs;
   std::vector<std::span<const std::uint8_t>> hs;
-  for (std::size_t w = 0; w < views.size() && w < fit.windows.size(); ++w) {
+  for (std::size_t w = 0; w < views.size() && w < out.fit.windows.size(); ++w) {
     const DecayView& v = views[w];
-    r[w].resize(v.time_s.size());
-    for (std::size_t i = 0; i < v.time_s.size(); ++i)
-      r[w][i] = v.value[i] - decay_model(fit.modes, fit.windows[w], v.time_s[i] - v.start_s);
+    r[w] = residual_of(v, out, w);
     h[w] = run_history(v.time_s);
     rs.emplace_back(r[w]);
     hs.emplace_back(h[w]);
@@ -668,7 +677,7 @@ Outcome fit_with_noise(std::span<const DecayView> views, const std::vector<Dampe
   if (!(out.reason && out.not_white && opt.max_noise_order > 0 && out.fit.converged &&
         !out.fit.modes.empty()))
     return out;
-  ArNoise noise = residual_noise(views, out.fit, opt.max_noise_order);
+  ArNoise noise = residual_noise(views, out, opt.max_noise_order);
   if (noise.white()) return out;
   Context coloured = ctx;
   coloured.noise = std::move(noise);
@@ -731,10 +740,7 @@ std::optional<RejectedWindow> check_outliers(const FreeDecay& decay, const Outco
   if (out.fit.modes.empty() || out.fit.windows.empty()) return std::nullopt;
   const std::size_t n = decay.size();
   if (n < 16) return std::nullopt;
-  std::vector<double> r(n);
-  for (std::size_t i = 0; i < n; ++i)
-    r[i] = decay.value[i] - decay_model(out.fit.modes, out.fit.windows[0],
-                                        decay.time_s[i] - decay.start_s);
+  const std::vector<double> r = residual_of(view_of(decay), out, 0);
   std::vector<double> d(n, 0.0);
   for (std::size_t i = 1; i + 1 < n; ++i) d[i] = r[i] - 0.5 * (r[i - 1] + r[i + 1]);
   std::vector<double> a(d.begin() + 1, d.end() - 1);
