@@ -46,6 +46,7 @@ class WindowCost final : public ceres::CostFunction {
         chirp_mode_(chirp_mode),
         noise_(noise) {
     if (!noise_.white()) history_ = run_history(window.time_s);
+    terms_.resize(modes);
     set_num_residuals(static_cast<int>(window.time_s.size()));
     for (std::size_t m = 0; m < modes; ++m) mutable_parameter_block_sizes()->push_back(2);
     mutable_parameter_block_sizes()->push_back(static_cast<int>(linear_size()));
@@ -70,25 +71,34 @@ class WindowCost final : public ceres::CostFunction {
         return false;
     }
     const bool reuse = same_modes(parameters);
+    // What does not depend on the sample, once (the Jacobian's stores could alias the
+    // parameters as far as the compiler knows: it would load and recompute them every sample).
+    for (std::size_t m = 0; m < modes_; ++m) {
+      ModeTerms& t = terms_[m];
+      t.wn = parameters[m][0];
+      t.z = parameters[m][1];
+      t.beta = std::sqrt(std::max(1.0 - t.z * t.z, 1e-12));
+      t.wd = t.wn * t.beta;
+      t.rate = -t.z * t.wn;
+      t.wz_beta = t.wn * t.z / t.beta;
+      t.a = lin[2 * m];
+      t.b = lin[2 * m + 1];
+    }
     for (std::size_t i = 0; i < n; ++i) {
       const double tau = window_.time_s[i] - window_.start_s;
       double s = lin[2 * modes_] + (drift_ ? lin[2 * modes_ + 1] * tau : 0.0);
       for (std::size_t m = 0; m < modes_; ++m) {
-        const double wn = parameters[m][0];
-        const double z = parameters[m][1];
-        const double beta = std::sqrt(std::max(1.0 - z * z, 1e-12));
-        const double a = lin[2 * m];
-        const double b = lin[2 * m + 1];
+        const ModeTerms& t = terms_[m];
+        const double a = t.a, b = t.b;
         if (m == chirp_mode_) {
-          s += chirped_mode(parameters, jacobians, i, tau, wn, z, a, b, lin);
+          s += chirped_mode(parameters, jacobians, i, tau, t.wn, t.z, a, b, lin);
           continue;
         }
         double* basis = &basis_[3 * (modes_ * i + m)];
         if (!reuse) {
-          const double wd = wn * beta;
-          basis[0] = std::exp(-z * wn * tau);
-          basis[1] = std::cos(wd * tau);
-          basis[2] = std::sin(wd * tau);
+          basis[0] = std::exp(t.rate * tau);
+          basis[1] = std::cos(t.wd * tau);
+          basis[2] = std::sin(t.wd * tau);
         }
         const double e = basis[0], c = basis[1], sn = basis[2];
         const double u = e * (a * c + b * sn);
@@ -97,8 +107,8 @@ class WindowCost final : public ceres::CostFunction {
           const double du_dalpha = -tau * u;
           const double du_dwd = tau * e * (-a * sn + b * c);
           if (jacobians[m]) {
-            jacobians[m][2 * i] = z * du_dalpha + beta * du_dwd;
-            jacobians[m][2 * i + 1] = wn * du_dalpha - (wn * z / beta) * du_dwd;
+            jacobians[m][2 * i] = t.z * du_dalpha + t.beta * du_dwd;
+            jacobians[m][2 * i + 1] = t.wn * du_dalpha - t.wz_beta * du_dwd;
           }
           if (jacobians[modes_]) {
             jacobians[modes_][nl * i + 2 * m] = e * c;
@@ -206,6 +216,11 @@ class WindowCost final : public ceres::CostFunction {
   std::vector<std::uint8_t> history_;  // run history of the samples (coloured noise only)
   mutable std::vector<double> key_;    // the (ω_n, ζ) of every mode basis_ was computed for
   mutable std::vector<double> basis_;  // see same_modes
+  // One mode's parameters and what follows from them: rate = -ζω_n, wz_beta = ω_nζ/β = -∂ω_d/∂ζ.
+  struct ModeTerms {
+    double wn, z, beta, wd, rate, wz_beta, a, b;
+  };
+  mutable std::vector<ModeTerms> terms_;  // scratch of Evaluate, one per mode
 };
 
 }  // namespace
