@@ -47,6 +47,10 @@ struct Context {
   Band band;
   double quantization_step;  // 0 unknown
   ArNoise noise = {};        // the noise model the fit is whitened with (white: none)
+  // The uniform runs (see uniform_runs) of the samples at runs_of, when known: residual_modes
+  // on those very samples chooses among them without a grid pass of its own.
+  std::span<const double> runs_of = {};
+  std::span<const UniformRun> runs = {};
 };
 
 struct FitStats {
@@ -494,9 +498,12 @@ std::vector<DampedMode> residual_modes(const DecayView& view, const Outcome& out
                                        const Context& ctx) {
   std::vector<DampedMode> found;
   const std::vector<double> residual = residual_of(view, out, 0);
+  const SegmentationOptions& seg = ctx.options->segmentation;
+  const bool same_samples =
+      view.time_s.data() == ctx.runs_of.data() && view.time_s.size() == ctx.runs_of.size();
   const UniformRun run =
-      strongest_uniform_run(view.time_s, residual, ctx.options->segmentation.max_filled_gap,
-                            ctx.options->segmentation.min_samples);
+      same_samples ? strongest_uniform_run(ctx.runs, residual, seg.min_samples)
+                   : strongest_uniform_run(view.time_s, residual, seg.max_filled_gap, seg.min_samples);
   if (run.grid_length < 48) return found;
   const std::vector<double> r = uniform_run_values(view.time_s, residual, run);
   PencilOptions po = ctx.options->pencil;
@@ -921,13 +928,14 @@ DecayEstimate estimate_decay(const FreeDecay& whole, const IdentificationOptions
   est.start_s = whole.start_s;
   est.fit.decay = whole;
   est.quantization_step = quantization_for(options, whole.value);
-  if (auto rejected = check_free_decay(whole, options.segmentation, est.quantization_step)) {
+  // One grid pass over the samples for the content checks, the initializer's run and the
+  // residual-mode search.
+  std::vector<UniformRun> runs;
+  if (auto rejected = check_free_decay(whole, options.segmentation, est.quantization_step, &runs)) {
     est.rejection = std::move(rejected);
     return est;
   }
-  const UniformRun run = strongest_uniform_run(whole.time_s, whole.value,
-                                               options.segmentation.max_filled_gap,
-                                               options.segmentation.min_samples);
+  const UniformRun run = strongest_uniform_run(runs, whole.value, options.segmentation.min_samples);
   const Band band = band_for(options, run.sample_period_s);
   PencilOptions po = options.pencil;
   po.max_modes = options.max_modes;
@@ -985,7 +993,7 @@ DecayEstimate estimate_decay(const FreeDecay& whole, const IdentificationOptions
   constexpr double kTransientDamping = 0.99;
   for (std::size_t i = 0; i < pencil.transient_rates.size() && i < 2; ++i)
     init.push_back({pencil.transient_rates[i] / kTransientDamping, kTransientDamping});
-  const Context ctx{&options, band, est.quantization_step};
+  const Context ctx{&options, band, est.quantization_step, {}, whole.time_s, runs};
   const DecayView view = view_of(decay);
   Outcome out = fit_with_noise(std::span<const DecayView>(&view, 1), init, ctx);
   // Only windows the linear model fails pay for the second fit.

@@ -339,18 +339,34 @@ void for_each_run(std::span<const double> time_s, std::size_t max_filled_gap, Fn
 
 }  // namespace
 
-UniformRun longest_uniform_run(std::span<const double> time_s, std::size_t max_filled_gap) {
+std::vector<UniformRun> uniform_runs(std::span<const double> time_s, std::size_t max_filled_gap) {
+  std::vector<UniformRun> runs;
+  if (time_s.empty()) return runs;
+  for_each_run(time_s, max_filled_gap, [&](const UniformRun& r) { runs.push_back(r); });
+  return runs;
+}
+
+UniformRun longest_uniform_run(std::span<const UniformRun> runs) {
   UniformRun best;
-  if (time_s.empty()) return best;
-  for_each_run(time_s, max_filled_gap, [&](const UniformRun& r) {
+  for (const UniformRun& r : runs)
     if (r.grid_length > best.grid_length) best = r;
-  });
   return best;
+}
+
+UniformRun longest_uniform_run(std::span<const double> time_s, std::size_t max_filled_gap) {
+  if (time_s.empty()) return UniformRun{};
+  return longest_uniform_run(uniform_runs(time_s, max_filled_gap));
 }
 
 UniformRun strongest_uniform_run(std::span<const double> time_s, std::span<const double> values,
                                  std::size_t max_filled_gap, std::size_t min_length) {
   if (time_s.empty()) return UniformRun{};
+  return strongest_uniform_run(uniform_runs(time_s, max_filled_gap), values, min_length);
+}
+
+UniformRun strongest_uniform_run(std::span<const UniformRun> runs, std::span<const double> values,
+                                 std::size_t min_length) {
+  if (values.empty()) return UniformRun{};
   const std::size_t n = values.size();
   const std::size_t tail = std::max<std::size_t>(n / 4, 1);
   double rest = 0.0;
@@ -359,16 +375,16 @@ UniformRun strongest_uniform_run(std::span<const double> time_s, std::span<const
   UniformRun best;
   UniformRun longest;
   double best_energy = -1.0;
-  for_each_run(time_s, max_filled_gap, [&](const UniformRun& r) {
+  for (const UniformRun& r : runs) {
     if (r.grid_length > longest.grid_length) longest = r;
-    if (r.grid_length < min_length) return;
+    if (r.grid_length < min_length) continue;
     double e = 0.0;
     for (std::size_t i = r.first; i < r.first + r.count; ++i) e += (values[i] - rest) * (values[i] - rest);
     if (e > best_energy) {
       best_energy = e;
       best = r;
     }
-  });
+  }
   return best_energy >= 0.0 ? best : longest;
 }
 
@@ -443,7 +459,8 @@ std::size_t runs_at(std::span<const double> v, double extreme, std::size_t min_r
 
 std::optional<RejectedWindow> check_free_decay(const FreeDecay& decay,
                                                const SegmentationOptions& options,
-                                               double quantization_step) {
+                                               double quantization_step,
+                                               std::vector<UniformRun>* runs) {
   const std::span<const double> v(decay.value);
   if (decay.size() < options.min_samples) {
     return RejectedWindow{decay.start_s, RejectionReason::too_short,
@@ -554,7 +571,10 @@ std::optional<RejectedWindow> check_free_decay(const FreeDecay& decay,
       prev_rms = rms;
     }
   }
-  const UniformRun run = longest_uniform_run(decay.time_s, options.max_filled_gap);
+  std::vector<UniformRun> own;
+  std::vector<UniformRun>& all = runs ? *runs : own;
+  all = uniform_runs(decay.time_s, options.max_filled_gap);
+  const UniformRun run = longest_uniform_run(all);
   if (run.grid_length < options.min_samples ||
       static_cast<double>(run.filled) > options.max_filled_fraction * static_cast<double>(run.grid_length)) {
     return RejectedWindow{

@@ -120,9 +120,13 @@ std::vector<FreeDecay> segment_free_decays(const Recording& recording,
 
 // Content checks of a window: clipped, disturbed, too_many_gaps. `quantization_step` 0 when
 // unknown. Returns the rejection, or nothing when the window is fit to use.
+// `runs`, when not null, receives uniform_runs(decay.time_s, options.max_filled_gap) once the
+// samples have passed the checks that make them a series (finite, times in order).
+struct UniformRun;
 std::optional<RejectedWindow> check_free_decay(const FreeDecay& decay,
                                                const SegmentationOptions& options,
-                                               double quantization_step = 0.0);
+                                               double quantization_step = 0.0,
+                                               std::vector<UniformRun>* runs = nullptr);
 
 // Samples on a uniform grid for the subspace initializer. Every sample gets an integer grid
 // index by a phase-tracking loop (period = median spacing, refined by a least-squares fit of
@@ -140,12 +144,19 @@ struct UniformRun {
 };
 UniformRun longest_uniform_run(std::span<const double> time_s, std::size_t max_filled_gap = 0);
 
+// Every maximal run of a series, in order (none without samples). The grid pass behind them
+// is a tenth of a one-window identification: computed once, they serve every choice of a run.
+std::vector<UniformRun> uniform_runs(std::span<const double> time_s, std::size_t max_filled_gap);
+UniformRun longest_uniform_run(std::span<const UniformRun> runs);
+
 // Among the runs at least min_length long, the one holding the most signal energy about the
 // window's rest level (the last quarter's mean): a decay's information is at its start, so a
 // long run late in the window may show nothing of a faster-decaying mode. Falls back to the
 // longest run when none is long enough.
 UniformRun strongest_uniform_run(std::span<const double> time_s, std::span<const double> values,
                                  std::size_t max_filled_gap, std::size_t min_length);
+UniformRun strongest_uniform_run(std::span<const UniformRun> runs, std::span<const double> values,
+                                 std::size_t min_length);
 
 // The run's values on its uniform grid (grid_length values; missing frames interpolated).
 std::vector<double> uniform_run_values(std::span<const double> time_s,
