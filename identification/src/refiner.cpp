@@ -142,10 +142,11 @@ class WindowCost final : public ceres::CostFunction {
   // Whether the modes' (ω_n, ζ) are those basis_ holds (the envelope e^{-ζω_n τ}, cos ω_d τ and
   // sin ω_d τ of every sample and linear mode); if not, basis_ is to be filled for them. Ceres
   // evaluates each accepted step twice at the same point (the cost alone, then residuals and
-  // Jacobian), and the covariance evaluates the solution once more: the exp and sincos of the
-  // repeated evaluations, most of their cost, are not computed again (and the values are the
-  // same, bit for bit). The cache makes Evaluate unsafe to call concurrently; the refiner
-  // solves on one thread and each window has its own cost.
+  // Jacobian): the exp and sincos of the second evaluation, most of its cost, are not computed
+  // again (and the values are the same, bit for bit). (The covariance's evaluation at the
+  // solution comes after the last, refused or final, candidate's: it computes them.) The cache
+  // makes Evaluate unsafe to call concurrently; the refiner solves on one thread and each
+  // window has its own cost.
   bool same_modes(double const* const* parameters) const {
     bool same = !key_.empty();
     if (key_.empty()) {
