@@ -96,9 +96,12 @@ class WindowCost final : public ceres::CostFunction {
         }
         double* basis = &basis_[3 * (modes_ * i + m)];
         if (!reuse) {
+          // One argument for both, so that they stay one sincos call (after the store to
+          // basis[0], t.wd * tau would be computed again: the store could alias t).
+          const double phase = t.wd * tau;
           basis[0] = std::exp(t.rate * tau);
-          basis[1] = std::cos(t.wd * tau);
-          basis[2] = std::sin(t.wd * tau);
+          basis[1] = std::cos(phase);
+          basis[2] = std::sin(phase);
         }
         const double e = basis[0], c = basis[1], sn = basis[2];
         const double u = e * (a * c + b * sn);
