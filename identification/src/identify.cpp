@@ -49,6 +49,10 @@ struct Context {
   Band band;
   double quantization_step;  // 0 unknown
   ArNoise noise = {};        // the noise model the fit is whitened with (white: none)
+  // The uniform runs (see uniform_runs) of the samples at runs_of, when known: residual_modes
+  // on those very samples chooses among them without a grid pass of its own.
+  std::span<const double> runs_of = {};
+  std::span<const UniformRun> runs = {};
 };
 
 struct FitStats {
@@ -63,6 +67,9 @@ struct FitStats {
   double whiteness_dof = 0.0;
   double imbalance = 0.0;  // max over windows
   double max_duration_s = 0.0;
+  // Each window's residual, data minus model, before any whitening: the residual-mode and tail
+  // searches, the noise model and the spike check look at it too (see residual_of).
+  std::vector<std::vector<double>> residual;
 };
 
 FitStats fit_stats(std::span<const DecayView> views, const RefinerResult& fit, bool drift,
@@ -97,6 +104,7 @@ FitStats fit_stats(std::span<const DecayView> views, const RefinerResult& fit, b
         model += harmonic_component(fit.modes[c.harmonic_mode], c, tau);
       r[i] = v.value[i] - model;
     }
+    s.residual.push_back(r);
     if (!noise.white()) {
       // The checks below look at the innovations: what the noise model leaves unexplained.
       const std::vector<std::uint8_t> h = run_history(v.time_s);
@@ -157,6 +165,17 @@ struct Outcome {
   bool not_white = false;  // the mismatch was the whiteness check
   ArNoise noise;           // the noise model of the fit
 };
+
+// Window w's residual, data minus the fitted model: fit_stats' when it has looked at the fit
+// (each pass over a window costs an exp and a sincos a sample and mode), else computed (the
+// same sums in the same order: the same values).
+std::vector<double> residual_of(const DecayView& v, const Outcome& out, std::size_t w) {
+  if (w < out.stats.residual.size()) return out.stats.residual[w];
+  std::vector<double> r(v.time_s.size());
+  for (std::size_t i = 0; i < r.size(); ++i)
+    r[i] = v.value[i] - decay_model(out.fit.modes, out.fit.windows[w], v.time_s[i] - v.start_s);
+  return r;
+}
 
 // Frequency band of an amplitude-dependent mode (DampedMode::chirp_rad) over a window of
 // duration_s: the instantaneous damped frequency ω_d + 2σβ e^{-2στ} at τ = 0 and at the end,
@@ -486,13 +505,13 @@ constexpr double kKnownModeWidth = 0.015;
 std::vector<DampedMode> residual_modes(const DecayView& view, const Outcome& out,
                                        const Context& ctx) {
   std::vector<DampedMode> found;
-  std::vector<double> residual(view.time_s.size());
-  for (std::size_t i = 0; i < residual.size(); ++i) {
-    residual[i] = view.value[i] - decay_model(out.fit.modes, out.fit.windows[0], view.time_s[i] - view.start_s);
-  }
+  const std::vector<double> residual = residual_of(view, out, 0);
+  const SegmentationOptions& seg = ctx.options->segmentation;
+  const bool same_samples =
+      view.time_s.data() == ctx.runs_of.data() && view.time_s.size() == ctx.runs_of.size();
   const UniformRun run =
-      strongest_uniform_run(view.time_s, residual, ctx.options->segmentation.max_filled_gap,
-                            ctx.options->segmentation.min_samples);
+      same_samples ? strongest_uniform_run(ctx.runs, residual, seg.min_samples)
+                   : strongest_uniform_run(view.time_s, residual, seg.max_filled_gap, seg.min_samples);
   if (run.grid_length < 48) return found;
   const std::vector<double> r = uniform_run_values(view.time_s, residual, run);
   PencilOptions po = ctx.options->pencil;
@@ -555,11 +574,10 @@ std::optional<DampedMode> residual_transient(std::span<const DecayView> views, c
   for (std::size_t w = 0; w < views.size(); ++w) {
     const DecayView& v = views[w];
     if (v.time_s.size() < 48) return std::nullopt;
-    residual[w].resize(v.time_s.size());
+    residual[w] = residual_of(v, out, w);
     tau[w].resize(v.time_s.size());
     for (std::size_t i = 0; i < v.time_s.size(); ++i) {
       tau[w][i] = v.time_s[i] - v.start_s;
-      residual[w][i] = v.value[i] - decay_model(out.fit.modes, out.fit.windows[w], tau[w][i]);
       mean_square += residual[w][i] * residual[w][i];
     }
     samples += v.time_s.size();
@@ -658,17 +676,15 @@ Outcome fit_with_search(std::span<const DecayView> views, std::vector<DampedMode
 }
 
 // The noise model of a fit's residuals (pooled over its windows, runs broken at gaps).
-ArNoise residual_noise(std::span<const DecayView> views, const RefinerResult& fit,
+ArNoise residual_noise(std::span<const DecayView> views, const Outcome& out,
                        std::size_t max_order) {
   std::vector<std::vector<double>> r(views.size());
   std::vector<std::vector<std::uint8_t>> h(views.size());
   std::vector<std::span<const double>> rs;
   std::vector<std::span<const std::uint8_t>> hs;
-  for (std::size_t w = 0; w < views.size() && w < fit.windows.size(); ++w) {
+  for (std::size_t w = 0; w < views.size() && w < out.fit.windows.size(); ++w) {
     const DecayView& v = views[w];
-    r[w].resize(v.time_s.size());
-    for (std::size_t i = 0; i < v.time_s.size(); ++i)
-      r[w][i] = v.value[i] - decay_model(fit.modes, fit.windows[w], v.time_s[i] - v.start_s);
+    r[w] = residual_of(v, out, w);
     h[w] = run_history(v.time_s);
     rs.emplace_back(r[w]);
     hs.emplace_back(h[w]);
@@ -687,7 +703,7 @@ Outcome fit_with_noise(std::span<const DecayView> views, const std::vector<Dampe
   if (!(out.reason && out.not_white && opt.max_noise_order > 0 && out.fit.converged &&
         !out.fit.modes.empty()))
     return out;
-  ArNoise noise = residual_noise(views, out.fit, opt.max_noise_order);
+  ArNoise noise = residual_noise(views, out, opt.max_noise_order);
   if (noise.white()) return out;
   Context coloured = ctx;
   coloured.noise = std::move(noise);
@@ -789,10 +805,7 @@ std::optional<RejectedWindow> check_outliers(const FreeDecay& decay, const Outco
   if (out.fit.modes.empty() || out.fit.windows.empty()) return std::nullopt;
   const std::size_t n = decay.size();
   if (n < 16) return std::nullopt;
-  std::vector<double> r(n);
-  for (std::size_t i = 0; i < n; ++i)
-    r[i] = decay.value[i] - decay_model(out.fit.modes, out.fit.windows[0],
-                                        decay.time_s[i] - decay.start_s);
+  const std::vector<double> r = residual_of(view_of(decay), out, 0);
   std::vector<double> d(n, 0.0);
   for (std::size_t i = 1; i + 1 < n; ++i) d[i] = r[i] - 0.5 * (r[i - 1] + r[i + 1]);
   std::vector<double> a(d.begin() + 1, d.end() - 1);
@@ -978,13 +991,14 @@ DecayEstimate estimate_decay(const FreeDecay& whole, const IdentificationOptions
   est.start_s = whole.start_s;
   est.fit.decay = whole;
   est.quantization_step = quantization_for(options, whole.value);
-  if (auto rejected = check_free_decay(whole, options.segmentation, est.quantization_step)) {
+  // One grid pass over the samples for the content checks, the initializer's run and the
+  // residual-mode search.
+  std::vector<UniformRun> runs;
+  if (auto rejected = check_free_decay(whole, options.segmentation, est.quantization_step, &runs)) {
     est.rejection = std::move(rejected);
     return est;
   }
-  const UniformRun run = strongest_uniform_run(whole.time_s, whole.value,
-                                               options.segmentation.max_filled_gap,
-                                               options.segmentation.min_samples);
+  const UniformRun run = strongest_uniform_run(runs, whole.value, options.segmentation.min_samples);
   const Band band = band_for(options, run.sample_period_s);
   PencilOptions po = options.pencil;
   po.max_modes = options.max_modes;
@@ -1042,7 +1056,7 @@ DecayEstimate estimate_decay(const FreeDecay& whole, const IdentificationOptions
   constexpr double kTransientDamping = 0.99;
   for (std::size_t i = 0; i < pencil.transient_rates.size() && i < 2; ++i)
     init.push_back({pencil.transient_rates[i] / kTransientDamping, kTransientDamping});
-  const Context ctx{&options, band, est.quantization_step};
+  const Context ctx{&options, band, est.quantization_step, {}, whole.time_s, runs};
   const DecayView view = view_of(decay);
   Outcome out = fit_with_noise(std::span<const DecayView>(&view, 1), init, ctx);
   // Only windows the linear model fails pay for the second fit.
