@@ -495,13 +495,13 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
   return out;
 }
 
-// Modes in the residual of the fitted model that the first pencil missed (a weak mode hidden
-// by a strong one): pencil on the residual's longest gap-free run.
 // A residual pencil mode this close to a fitted one (relative) is that mode's own misfit, not
 // another mode. The fit of a close pair's stronger member alone leaves its neighbour in the
 // residual only 2 % away (33.9 beside 33.2 Hz).
 constexpr double kKnownModeWidth = 0.015;
 
+// Modes in the residual of the fitted model that the first pencil missed (a weak mode hidden
+// by a strong one): pencil on the residual's longest gap-free run.
 std::vector<DampedMode> residual_modes(const DecayView& view, const Outcome& out,
                                        const Context& ctx) {
   std::vector<DampedMode> found;
@@ -910,6 +910,37 @@ void scale_sigma(ModeEstimate& m, double rf, double rz) {
   m.covariance(1, 0) *= rf * rz;
 }
 
+// After the chirp took the place of a fading partner k of `pair` (see fading_partner): the band
+// of the amplitude-dependent mode also holds the partner's frequency (where the pair is one
+// mode it is where the ring starts; where it is a real neighbour the shaper must cover it: the
+// chirp's own band stopped short of it, 33.5 against 33.76 Hz). And the two models tell the
+// backbone and ζ apart by more than their σ (hardening-2pct: ζ 0.0316 ± 0.0001 against the
+// pair's 0.0310; the simulator's coupling is not the chirp's law exactly): half the difference
+// from the pair's stronger mode is the models' spread, kept as amplitude_spread and added to σ
+// in quadrature, here and again, not reduced, over the windows.
+void absorb_partner(std::vector<ModeEstimate>& chirped, const Outcome& pair, std::size_t k) {
+  std::size_t strongest = 0;
+  for (std::size_t m = 0; m < pair.fit.modes.size(); ++m)
+    if (pair.stats.mode_energy[m] > pair.stats.mode_energy[strongest]) strongest = m;
+  const DampedMode& a = pair.fit.modes[strongest];
+  const DampedMode& b = pair.fit.modes[k];
+  const double bz = std::sqrt(1.0 - b.damping_ratio * b.damping_ratio);
+  const double b_damped = b.natural_frequency_rad_s * bz / kTwoPi;
+  const double b_damped_std =
+      k < pair.fit.covariance.size() ? std::sqrt(std::max(pair.fit.covariance[k](0, 0), 0.0)) * bz / kTwoPi : 0.0;
+  for (ModeEstimate& m : chirped) {
+    if (!m.amplitude_dependent) continue;
+    if (b_damped > m.band_hi_hz) m.band_hi_hz = b_damped, m.band_hi_std_hz = std::max(m.band_hi_std_hz, b_damped_std);
+    if (b_damped < m.band_lo_hz) m.band_lo_hz = b_damped, m.band_lo_std_hz = std::max(m.band_lo_std_hz, b_damped_std);
+    m.frequency_hz = std::sqrt(m.band_lo_hz * m.band_hi_hz) / std::sqrt(1.0 - m.damping_ratio * m.damping_ratio);
+    m.amplitude_spread_hz = 0.5 * std::abs(m.small_amplitude_frequency_hz - a.natural_frequency_rad_s / kTwoPi);
+    m.amplitude_spread_damping = 0.5 * std::abs(m.damping_ratio - a.damping_ratio);
+    m.small_amplitude_frequency_std_hz = std::hypot(m.small_amplitude_frequency_std_hz, m.amplitude_spread_hz);
+    const double rz = std::hypot(m.damping_ratio_std, m.amplitude_spread_damping) / m.damping_ratio_std;
+    scale_sigma(m, 1.0, rz);
+  }
+}
+
 // The number of samples of a decay's loud part: until the envelope of the dominant mode (ω_n,
 // ζ) has fallen to a third, at most half the window; 0 when either part would be shorter than
 // three cycles or the segmenter's minimum length.
@@ -1065,7 +1096,10 @@ DecayEstimate estimate_decay(const FreeDecay& whole, const IdentificationOptions
     // Where the failed fit holds a fading partner (see fading_partner), the chirp in its place.
     if (const auto k = chirped.reason ? fading_partner(out) : std::nullopt) {
       Outcome instead = fit_chirped(view, out, ctx, *k);
-      if (!instead.reason) chirped = std::move(instead);
+      if (!instead.reason) {
+        absorb_partner(instead.modes, out, *k);
+        chirped = std::move(instead);
+      }
     }
     if (!chirped.reason) {
       out = std::move(chirped);
@@ -1140,30 +1174,7 @@ DecayEstimate estimate_decay(const FreeDecay& whole, const IdentificationOptions
   if (!ctx.options->confidence.fit_amplitude_dependence || !k) return est;
   Outcome chirped = fit_chirped(view, out, ctx, *k);
   if (chirped.reason) return est;
-  // The two models tell the backbone and ζ apart by more than their σ (hardening-2pct: ζ
-  // 0.0316 ± 0.0001 against the pair's 0.0310; the simulator's coupling is not the chirp's law
-  // exactly): half the difference is the models' spread, kept as amplitude_spread and added to
-  // σ in quadrature, here and again, not reduced, over the windows.
-  const ModeEstimate linear = est.modes.front();
-  // The band holds the weaker's frequency too: where the pair is one mode it is where the ring
-  // starts, where it is a real neighbour the shaper must cover it (the chirp's own band stopped
-  // short of it: 33.5 against 33.76 Hz).
-  const DampedMode& b = out.fit.modes[*k];
-  const double bz = std::sqrt(1.0 - b.damping_ratio * b.damping_ratio);
-  const double b_damped = b.natural_frequency_rad_s * bz / kTwoPi;
-  const double b_damped_std =
-      *k < out.fit.covariance.size() ? std::sqrt(std::max(out.fit.covariance[*k](0, 0), 0.0)) * bz / kTwoPi : 0.0;
-  for (ModeEstimate& m : chirped.modes) {
-    if (!m.amplitude_dependent) continue;
-    if (b_damped > m.band_hi_hz) m.band_hi_hz = b_damped, m.band_hi_std_hz = std::max(m.band_hi_std_hz, b_damped_std);
-    if (b_damped < m.band_lo_hz) m.band_lo_hz = b_damped, m.band_lo_std_hz = std::max(m.band_lo_std_hz, b_damped_std);
-    m.frequency_hz = std::sqrt(m.band_lo_hz * m.band_hi_hz) / std::sqrt(1.0 - m.damping_ratio * m.damping_ratio);
-    m.amplitude_spread_hz = 0.5 * std::abs(m.small_amplitude_frequency_hz - linear.frequency_hz);
-    m.amplitude_spread_damping = 0.5 * std::abs(m.damping_ratio - linear.damping_ratio);
-    m.small_amplitude_frequency_std_hz = std::hypot(m.small_amplitude_frequency_std_hz, m.amplitude_spread_hz);
-    const double rz = std::hypot(m.damping_ratio_std, m.amplitude_spread_damping) / m.damping_ratio_std;
-    scale_sigma(m, 1.0, rz);
-  }
+  absorb_partner(chirped.modes, out, *k);
   est.modes = std::move(chirped.modes);
   est.fit.modes = chirped.fit.modes;
   if (!chirped.fit.windows.empty()) est.fit.coefficients = chirped.fit.windows[0];
