@@ -227,17 +227,21 @@ namespace {
 // ζ 0.088, passing every gate (as the scenario library's hardening-2pct did on every seed).
 // Expected: one amplitude-dependent mode, its backbone on the small-amplitude frequency within
 // 3σ, its band holding the true instantaneous frequencies at both ends of the decay.
+// A 2 s window at a low noise (0.5 % of the amplitude), for the close pairs below.
+SynthOptions quiet_window(std::uint64_t seed) {
+  SynthOptions o;
+  o.duration_s = 2.0;
+  o.noise_std = 0.005;
+  o.seed = seed;
+  return o;
+}
+
 TEST(AmplitudeDependentMode, APairThatIsOneHardeningModeIsReportedAsThatMode) {
   const SynthMode truth{33.2, 0.03, 1.0, 0.5, 0.5};
   for (std::uint64_t seed = 1; seed <= 5; ++seed) {
     SCOPED_TRACE(seed);
-    SynthOptions o;
-    o.duration_s = 2.0;
-    o.noise_std = 0.005;
-    o.seed = seed;
-    const FreeDecay d = synth_decay({truth}, o);
-    IdentificationOptions off = linear_only();
-    const DecayEstimate lin = estimate_decay(d, off);
+    const FreeDecay d = synth_decay({truth}, quiet_window(seed));
+    const DecayEstimate lin = estimate_decay(d, linear_only());
     ASSERT_TRUE(lin.confident()) << lin.rejection->detail;
     ASSERT_EQ(lin.modes.size(), 2u) << "the linear model's pair (what this test is about)";
     const DecayEstimate e = estimate_decay(d, IdentificationOptions{});
@@ -263,11 +267,7 @@ TEST(AmplitudeDependentMode, AFastFadingNeighbourIsCoveredEitherWay) {
   auto damped = [](double f, double z) { return f * std::sqrt(1.0 - z * z); };
   for (std::uint64_t seed = 1; seed <= 5; ++seed) {
     SCOPED_TRACE(seed);
-    SynthOptions o;
-    o.duration_s = 2.0;
-    o.noise_std = 0.005;
-    o.seed = seed;
-    const DecayEstimate e = estimate_decay(synth_decay({strong, weak}, o), IdentificationOptions{});
+    const DecayEstimate e = estimate_decay(synth_decay({strong, weak}, quiet_window(seed)), IdentificationOptions{});
     ASSERT_TRUE(e.confident()) << e.rejection->detail;
     for (const SynthMode& t : {strong, weak}) {
       const double ft = damped(t.frequency_hz, t.damping_ratio);
