@@ -4,6 +4,7 @@
 #include <cassert>
 #include <cmath>
 #include <fmt/format.h>
+#include <limits>
 #include <map>
 #include <numbers>
 #include <span>
@@ -229,6 +230,14 @@ double tail_threshold(std::size_t coefficients) {
   return 2.0 * (k + 1.0) / k;
 }
 
+// The fit component (fit.modes index) holding the most energy.
+std::size_t strongest_component(const Outcome& out) {
+  std::size_t strongest = 0;
+  for (std::size_t m = 0; m < out.fit.modes.size() && m < out.stats.mode_energy.size(); ++m)
+    if (out.stats.mode_energy[m] > out.stats.mode_energy[strongest]) strongest = m;
+  return strongest;
+}
+
 // One pass: refine, then drop modes that fail their own checks and refit, until every mode
 // passes or none is left. Overall checks (F, whiteness, residual balance) follow.
 // chirp: also fit the phase chirp β of init[0] (one window); that mode must pass its checks
@@ -273,9 +282,7 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
     std::vector<std::size_t> failing;
     std::string first_failure;
     std::optional<RejectionReason> first_reason;
-    std::size_t strongest = 0;
-    for (std::size_t m = 0; m < out.fit.modes.size(); ++m)
-      if (out.stats.mode_energy[m] > out.stats.mode_energy[strongest]) strongest = m;
+    const std::size_t strongest = strongest_component(out);
     for (std::size_t m = 0; m < out.fit.modes.size(); ++m) {
       const DampedMode& md = out.fit.modes[m];
       const double f = md.natural_frequency_rad_s / kTwoPi;
@@ -523,19 +530,18 @@ std::vector<DampedMode> residual_modes(const DecayView& view, const Outcome& out
   double rss_without = 0.0;
   fit_coefficients(rv, {}, ctx.options->refiner.fit_drift, &rss_without, &ctx.noise);
   for (const PencilMode& pm : p.modes) {
-    const bool known = std::any_of(out.fit.modes.begin(), out.fit.modes.end(), [&](const DampedMode& m) {
-      return std::abs(m.natural_frequency_rad_s - pm.natural_frequency_rad_s) <
-             kKnownModeWidth * pm.natural_frequency_rad_s;
-    });
-    if (known) continue;
+    // Relative distance to the nearest fitted mode.
+    double nearest = std::numeric_limits<double>::infinity();
+    for (const DampedMode& m : out.fit.modes)
+      nearest = std::min(nearest, std::abs(m.natural_frequency_rad_s - pm.natural_frequency_rad_s) /
+                                      pm.natural_frequency_rad_s);
+    if (nearest < kKnownModeWidth) continue;
     // Worth a refit only if the candidate already explains enough of the residual to pass the
     // significance gate: at its pencil (ω, ζ), and within 5 % of a fitted mode at the ζ, of its
     // pencil's and a few times more, that explains most. Beside a strong mode the residual's
     // pencil gets ζ of a weak, quickly fading neighbour far too low (33.9 Hz ζ 0.09 beside
     // 33.2 Hz ζ 0.03: 0.012-0.021), at which it explains too little to be tried.
-    const bool beside = std::any_of(out.fit.modes.begin(), out.fit.modes.end(), [&](const DampedMode& m) {
-      return std::abs(m.natural_frequency_rad_s - pm.natural_frequency_rad_s) < 0.05 * pm.natural_frequency_rad_s;
-    });
+    const bool beside = nearest < 0.05;
     std::optional<DampedMode> best;
     double best_rss = rss_without;
     for (const double scale : {1.0, 2.0, 4.0, 8.0}) {
@@ -722,9 +728,7 @@ Outcome fit_with_noise(std::span<const DecayView> views, const std::vector<Dampe
 std::optional<std::size_t> fading_partner(const Outcome& out) {
   const std::vector<DampedMode>& m = out.fit.modes;
   if (m.size() < 2 || out.stats.mode_energy.size() < m.size()) return std::nullopt;
-  std::size_t strongest = 0;
-  for (std::size_t k = 0; k < m.size(); ++k)
-    if (out.stats.mode_energy[k] > out.stats.mode_energy[strongest]) strongest = k;
+  const std::size_t strongest = strongest_component(out);
   const DampedMode& a = m[strongest];
   for (std::size_t k = 0; k < m.size(); ++k) {
     if (k == strongest || m[k].damping_ratio >= 0.9) continue;  // a servo tail is not a partner
@@ -744,16 +748,11 @@ Outcome fit_chirped(const DecayView& view, const Outcome& linear, const Context&
                     std::optional<std::size_t> instead_of = std::nullopt) {
   Context ctx = base;
   ctx.noise = linear.noise;  // the noise model the linear fit ended with
+  // The chirped mode first (swapped with the first), without the one it replaces.
+  const std::size_t strongest = strongest_component(linear);
   std::vector<DampedMode> init = linear.fit.modes;
-  std::size_t strongest = 0;
-  for (std::size_t m = 0; m < init.size(); ++m)
-    if (linear.stats.mode_energy[m] > linear.stats.mode_energy[strongest]) strongest = m;
-  const DampedMode chirped = init[strongest];
-  if (instead_of) init.erase(init.begin() + static_cast<std::ptrdiff_t>(*instead_of));
-  init.erase(std::find_if(init.begin(), init.end(), [&](const DampedMode& m) {
-    return m.natural_frequency_rad_s == chirped.natural_frequency_rad_s && m.damping_ratio == chirped.damping_ratio;
-  }));
-  init.insert(init.begin(), chirped);
+  std::swap(init[0], init[strongest]);
+  if (instead_of) init.erase(init.begin() + static_cast<std::ptrdiff_t>(*instead_of == 0 ? strongest : *instead_of));
   Outcome out = fit_and_gate(std::span<const DecayView>(&view, 1), init, ctx, true);
   if (out.reason || !out.fit.converged) return out;
   if (instead_of) {
@@ -919,10 +918,7 @@ void scale_sigma(ModeEstimate& m, double rf, double rz) {
 // from the pair's stronger mode is the models' spread, kept as amplitude_spread and added to σ
 // in quadrature, here and again, not reduced, over the windows.
 void absorb_partner(std::vector<ModeEstimate>& chirped, const Outcome& pair, std::size_t k) {
-  std::size_t strongest = 0;
-  for (std::size_t m = 0; m < pair.fit.modes.size(); ++m)
-    if (pair.stats.mode_energy[m] > pair.stats.mode_energy[strongest]) strongest = m;
-  const DampedMode& a = pair.fit.modes[strongest];
+  const DampedMode& a = pair.fit.modes[strongest_component(pair)];
   const DampedMode& b = pair.fit.modes[k];
   const double bz = std::sqrt(1.0 - b.damping_ratio * b.damping_ratio);
   const double b_damped = b.natural_frequency_rad_s * bz / kTwoPi;
@@ -1328,6 +1324,13 @@ void widen_window_estimates(std::vector<WindowEstimate>& windows, double lo_hz, 
 // signal) with ratios of 1.2-1.9 unwidened and z-scores spread 1.4× wider than σ (72-80 % within
 // ±2 over 20 seeds). nullopt when fewer than `min_windows` windows hold it. *widening gets the
 // two ratios.
+// A mode reported over a band of (undamped) frequencies [lo, hi]: frequency_hz its geometric
+// middle and σ a third of the wider half, so that ±3σ covers the band for every design.
+void design_for_band(ModeEstimate& e, double lo_hz, double hi_hz) {
+  e.frequency_hz = std::sqrt(std::max(lo_hz, 1e-9) * hi_hz);
+  e.frequency_std_hz = std::max(hi_hz - e.frequency_hz, e.frequency_hz - lo_hz) / 3.0;
+}
+
 // The weighted mean (weights 1/σ²) of a quantity over window estimates, its σ, and the Birge
 // ratio of their scatter (1 when they agree within their σ).
 template <typename Value, typename Std>
@@ -1389,10 +1392,7 @@ ModeEstimate combine_amplitude_dependent(std::span<const ModeEstimate* const> wi
   m.band_hi_hz = hi->band_hi_hz;
   m.band_hi_std_hz = hi->band_hi_std_hz;
   const double bz = std::sqrt(std::max(1.0 - z * z, 1e-12));
-  const double design_lo = (m.band_lo_hz - 2.0 * m.band_lo_std_hz) / bz;
-  const double design_hi = (m.band_hi_hz + 2.0 * m.band_hi_std_hz) / bz;
-  m.frequency_hz = std::sqrt(std::max(design_lo, 1e-9) * design_hi);
-  m.frequency_std_hz = std::max(design_hi - m.frequency_hz, m.frequency_hz - design_lo) / 3.0;
+  design_for_band(m, (m.band_lo_hz - 2.0 * m.band_lo_std_hz) / bz, (m.band_hi_hz + 2.0 * m.band_hi_std_hz) / bz);
   const double w = kTwoPi * m.frequency_std_hz;
   m.covariance << w * w, 0.0, 0.0, m.damping_ratio_std * m.damping_ratio_std;
   return m;
@@ -1724,10 +1724,7 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
       e.band_hi_std_hz = law.frequency.hi_std;
       // The design band holds the line's ends and every window's own estimate (a frequency
       // that is not quite linear in position), each widened by 2σ.
-      const double lo = law.frequency.design_lo();
-      const double hi = law.frequency.design_hi();
-      e.frequency_hz = std::sqrt(std::max(lo, 1e-9) * hi);
-      e.frequency_std_hz = std::max(hi - e.frequency_hz, e.frequency_hz - lo) / 3.0;
+      design_for_band(e, law.frequency.design_lo(), law.frequency.design_hi());
       // As for the frequency, ζ ± 3σ covers the line's ends ± 2σ and every window's own ζ ± 2σ.
       e.damping_band_lo = law.damping.lo;
       e.damping_band_hi = law.damping.hi;
