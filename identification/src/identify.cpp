@@ -4,8 +4,11 @@
 #include <cassert>
 #include <cmath>
 #include <fmt/format.h>
+#include <limits>
 #include <map>
 #include <numbers>
+#include <span>
+#include <tuple>
 
 namespace autoshaper::identification {
 
@@ -47,6 +50,10 @@ struct Context {
   Band band;
   double quantization_step;  // 0 unknown
   ArNoise noise = {};        // the noise model the fit is whitened with (white: none)
+  // The uniform runs (see uniform_runs) of the samples at runs_of, when known: residual_modes
+  // on those very samples chooses among them without a grid pass of its own.
+  std::span<const double> runs_of = {};
+  std::span<const UniformRun> runs = {};
 };
 
 struct FitStats {
@@ -61,6 +68,9 @@ struct FitStats {
   double whiteness_dof = 0.0;
   double imbalance = 0.0;  // max over windows
   double max_duration_s = 0.0;
+  // Each window's residual, data minus model, before any whitening: the residual-mode and tail
+  // searches, the noise model and the spike check look at it too (see residual_of).
+  std::vector<std::vector<double>> residual;
 };
 
 FitStats fit_stats(std::span<const DecayView> views, const RefinerResult& fit, bool drift,
@@ -95,6 +105,7 @@ FitStats fit_stats(std::span<const DecayView> views, const RefinerResult& fit, b
         model += harmonic_component(fit.modes[c.harmonic_mode], c, tau);
       r[i] = v.value[i] - model;
     }
+    s.residual.push_back(r);
     if (!noise.white()) {
       // The checks below look at the innovations: what the noise model leaves unexplained.
       const std::vector<std::uint8_t> h = run_history(v.time_s);
@@ -156,6 +167,17 @@ struct Outcome {
   ArNoise noise;           // the noise model of the fit
 };
 
+// Window w's residual, data minus the fitted model: fit_stats' when it has looked at the fit
+// (each pass over a window costs an exp and a sincos a sample and mode), else computed (the
+// same sums in the same order: the same values).
+std::vector<double> residual_of(const DecayView& v, const Outcome& out, std::size_t w) {
+  if (w < out.stats.residual.size()) return out.stats.residual[w];
+  std::vector<double> r(v.time_s.size());
+  for (std::size_t i = 0; i < r.size(); ++i)
+    r[i] = v.value[i] - decay_model(out.fit.modes, out.fit.windows[w], v.time_s[i] - v.start_s);
+  return r;
+}
+
 // Frequency band of an amplitude-dependent mode (DampedMode::chirp_rad) over a window of
 // duration_s: the instantaneous damped frequency ω_d + 2σβ e^{-2στ} at τ = 0 and at the end,
 // with their standard deviations (first order, from the covariance of (ω_n, ζ, β)); and the
@@ -208,6 +230,14 @@ double tail_threshold(std::size_t coefficients) {
   return 2.0 * (k + 1.0) / k;
 }
 
+// The fit component (fit.modes index) holding the most energy.
+std::size_t strongest_component(const Outcome& out) {
+  std::size_t strongest = 0;
+  for (std::size_t m = 0; m < out.fit.modes.size() && m < out.stats.mode_energy.size(); ++m)
+    if (out.stats.mode_energy[m] > out.stats.mode_energy[strongest]) strongest = m;
+  return strongest;
+}
+
 // One pass: refine, then drop modes that fail their own checks and refit, until every mode
 // passes or none is left. Overall checks (F, whiteness, residual balance) follow.
 // chirp: also fit the phase chirp β of init[0] (one window); that mode must pass its checks
@@ -252,9 +282,7 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
     std::vector<std::size_t> failing;
     std::string first_failure;
     std::optional<RejectionReason> first_reason;
-    std::size_t strongest = 0;
-    for (std::size_t m = 0; m < out.fit.modes.size(); ++m)
-      if (out.stats.mode_energy[m] > out.stats.mode_energy[strongest]) strongest = m;
+    const std::size_t strongest = strongest_component(out);
     for (std::size_t m = 0; m < out.fit.modes.size(); ++m) {
       const DampedMode& md = out.fit.modes[m];
       const double f = md.natural_frequency_rad_s / kTwoPi;
@@ -348,6 +376,7 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
           e.chirp_rad = md.chirp_rad;
           e.chirp_std_rad = std::sqrt(std::max(out.fit.chirp_covariance(2, 2), 0.0)) * widening;
           e.small_amplitude_frequency_hz = f;
+          e.small_amplitude_frequency_std_hz = e.frequency_std_hz;
           const bool rising = nonlinear->start_hz > nonlinear->end_hz;
           e.band_lo_hz = rising ? nonlinear->end_hz : nonlinear->start_hz;
           e.band_hi_hz = rising ? nonlinear->start_hz : nonlinear->end_hz;
@@ -473,18 +502,23 @@ Outcome fit_and_gate(std::span<const DecayView> views, std::vector<DampedMode> i
   return out;
 }
 
+// A residual pencil mode this close to a fitted one (relative) is that mode's own misfit, not
+// another mode. The fit of a close pair's stronger member alone leaves its neighbour in the
+// residual only 2 % away (33.9 beside 33.2 Hz).
+constexpr double kKnownModeWidth = 0.015;
+
 // Modes in the residual of the fitted model that the first pencil missed (a weak mode hidden
 // by a strong one): pencil on the residual's longest gap-free run.
 std::vector<DampedMode> residual_modes(const DecayView& view, const Outcome& out,
                                        const Context& ctx) {
   std::vector<DampedMode> found;
-  std::vector<double> residual(view.time_s.size());
-  for (std::size_t i = 0; i < residual.size(); ++i) {
-    residual[i] = view.value[i] - decay_model(out.fit.modes, out.fit.windows[0], view.time_s[i] - view.start_s);
-  }
+  const std::vector<double> residual = residual_of(view, out, 0);
+  const SegmentationOptions& seg = ctx.options->segmentation;
+  const bool same_samples =
+      view.time_s.data() == ctx.runs_of.data() && view.time_s.size() == ctx.runs_of.size();
   const UniformRun run =
-      strongest_uniform_run(view.time_s, residual, ctx.options->segmentation.max_filled_gap,
-                            ctx.options->segmentation.min_samples);
+      same_samples ? strongest_uniform_run(ctx.runs, residual, seg.min_samples)
+                   : strongest_uniform_run(view.time_s, residual, seg.max_filled_gap, seg.min_samples);
   if (run.grid_length < 48) return found;
   const std::vector<double> r = uniform_run_values(view.time_s, residual, run);
   PencilOptions po = ctx.options->pencil;
@@ -496,19 +530,29 @@ std::vector<DampedMode> residual_modes(const DecayView& view, const Outcome& out
   double rss_without = 0.0;
   fit_coefficients(rv, {}, ctx.options->refiner.fit_drift, &rss_without, &ctx.noise);
   for (const PencilMode& pm : p.modes) {
-    const bool known = std::any_of(out.fit.modes.begin(), out.fit.modes.end(), [&](const DampedMode& m) {
-      return std::abs(m.natural_frequency_rad_s - pm.natural_frequency_rad_s) <
-             0.05 * pm.natural_frequency_rad_s;
-    });
-    if (known) continue;
-    // Worth a refit only if the candidate, at its pencil (ω, ζ), already explains enough of the
-    // residual to pass the significance gate.
-    const DampedMode candidate{pm.natural_frequency_rad_s, pm.damping_ratio};
-    double rss_with = 0.0;
-    fit_coefficients(rv, std::span(&candidate, 1), ctx.options->refiner.fit_drift, &rss_with,
-                     &ctx.noise);
-    const double f = (rss_without - rss_with) / 4.0 / out.fit.noise_variance;
-    if (f >= out.f_thr) found.push_back(candidate);
+    // Relative distance to the nearest fitted mode.
+    double nearest = std::numeric_limits<double>::infinity();
+    for (const DampedMode& m : out.fit.modes)
+      nearest = std::min(nearest, std::abs(m.natural_frequency_rad_s - pm.natural_frequency_rad_s) /
+                                      pm.natural_frequency_rad_s);
+    if (nearest < kKnownModeWidth) continue;
+    // Worth a refit only if the candidate already explains enough of the residual to pass the
+    // significance gate: at its pencil (ω, ζ), and within 5 % of a fitted mode at the ζ, of its
+    // pencil's and a few times more, that explains most. Beside a strong mode the residual's
+    // pencil gets ζ of a weak, quickly fading neighbour far too low (33.9 Hz ζ 0.09 beside
+    // 33.2 Hz ζ 0.03: 0.012-0.021), at which it explains too little to be tried.
+    const bool beside = nearest < 0.05;
+    std::optional<DampedMode> best;
+    double best_rss = rss_without;
+    for (const double scale : {1.0, 2.0, 4.0, 8.0}) {
+      if (scale > 1.0 && !beside) break;
+      const DampedMode candidate{pm.natural_frequency_rad_s, std::min(pm.damping_ratio * scale, 0.5)};
+      double rss_with = 0.0;
+      fit_coefficients(rv, std::span(&candidate, 1), ctx.options->refiner.fit_drift, &rss_with, &ctx.noise);
+      if (rss_with < best_rss) best_rss = rss_with, best = candidate;
+    }
+    const double f = (rss_without - best_rss) / 4.0 / out.fit.noise_variance;
+    if (best && f >= out.f_thr) found.push_back(*best);
   }
   return found;
 }
@@ -536,11 +580,10 @@ std::optional<DampedMode> residual_transient(std::span<const DecayView> views, c
   for (std::size_t w = 0; w < views.size(); ++w) {
     const DecayView& v = views[w];
     if (v.time_s.size() < 48) return std::nullopt;
-    residual[w].resize(v.time_s.size());
+    residual[w] = residual_of(v, out, w);
     tau[w].resize(v.time_s.size());
     for (std::size_t i = 0; i < v.time_s.size(); ++i) {
       tau[w][i] = v.time_s[i] - v.start_s;
-      residual[w][i] = v.value[i] - decay_model(out.fit.modes, out.fit.windows[w], tau[w][i]);
       mean_square += residual[w][i] * residual[w][i];
     }
     samples += v.time_s.size();
@@ -639,17 +682,15 @@ Outcome fit_with_search(std::span<const DecayView> views, std::vector<DampedMode
 }
 
 // The noise model of a fit's residuals (pooled over its windows, runs broken at gaps).
-ArNoise residual_noise(std::span<const DecayView> views, const RefinerResult& fit,
+ArNoise residual_noise(std::span<const DecayView> views, const Outcome& out,
                        std::size_t max_order) {
   std::vector<std::vector<double>> r(views.size());
   std::vector<std::vector<std::uint8_t>> h(views.size());
   std::vector<std::span<const double>> rs;
   std::vector<std::span<const std::uint8_t>> hs;
-  for (std::size_t w = 0; w < views.size() && w < fit.windows.size(); ++w) {
+  for (std::size_t w = 0; w < views.size() && w < out.fit.windows.size(); ++w) {
     const DecayView& v = views[w];
-    r[w].resize(v.time_s.size());
-    for (std::size_t i = 0; i < v.time_s.size(); ++i)
-      r[w][i] = v.value[i] - decay_model(fit.modes, fit.windows[w], v.time_s[i] - v.start_s);
+    r[w] = residual_of(v, out, w);
     h[w] = run_history(v.time_s);
     rs.emplace_back(r[w]);
     hs.emplace_back(h[w]);
@@ -668,7 +709,7 @@ Outcome fit_with_noise(std::span<const DecayView> views, const std::vector<Dampe
   if (!(out.reason && out.not_white && opt.max_noise_order > 0 && out.fit.converged &&
         !out.fit.modes.empty()))
     return out;
-  ArNoise noise = residual_noise(views, out.fit, opt.max_noise_order);
+  ArNoise noise = residual_noise(views, out, opt.max_noise_order);
   if (noise.white()) return out;
   Context coloured = ctx;
   coloured.noise = std::move(noise);
@@ -679,21 +720,53 @@ Outcome fit_with_noise(std::span<const DecayView> views, const std::vector<Dampe
   return out;
 }
 
+// The weaker member (its fit.modes index) of two modes a few per cent apart whose weaker one is
+// damped more than twice as fast, the strongest component being the other: the pair may be one
+// mode of a hardening or softening coupling, whose ring at large amplitude the linear model
+// takes for a second, quickly fading mode (hardening-2pct: 33.21 Hz ζ 0.031 and 33.95 Hz
+// ζ 0.091 on every seed).
+std::optional<std::size_t> fading_partner(const Outcome& out) {
+  const std::vector<DampedMode>& m = out.fit.modes;
+  if (m.size() < 2 || out.stats.mode_energy.size() < m.size()) return std::nullopt;
+  const std::size_t strongest = strongest_component(out);
+  const DampedMode& a = m[strongest];
+  for (std::size_t k = 0; k < m.size(); ++k) {
+    if (k == strongest || m[k].damping_ratio >= 0.9) continue;  // a servo tail is not a partner
+    if (std::abs(std::log(m[k].natural_frequency_rad_s / a.natural_frequency_rad_s)) < 0.05 &&
+        m[k].damping_ratio > 2.0 * a.damping_ratio)
+      return k;
+  }
+  return std::nullopt;
+}
+
 // A window whose linear fit failed only the residual-structure checks: refit its strongest mode
 // with the phase chirp β (an amplitude-dependent frequency, DampedMode::chirp_rad), the
 // envelope's correction γ and the third harmonic such a restoring force adds. Confident only if
 // the refit passes every gate and the extra terms are significant: their F statistic,
 // (RSS_linear - RSS_chirp) / 4 / σ̂², above the same threshold as a mode's.
-Outcome fit_chirped(const DecayView& view, const Outcome& linear, const Context& base) {
+Outcome fit_chirped(const DecayView& view, const Outcome& linear, const Context& base,
+                    std::optional<std::size_t> instead_of = std::nullopt) {
   Context ctx = base;
   ctx.noise = linear.noise;  // the noise model the linear fit ended with
+  // The chirped mode first (swapped with the first), without the one it replaces.
+  const std::size_t strongest = strongest_component(linear);
   std::vector<DampedMode> init = linear.fit.modes;
-  std::size_t strongest = 0;
-  for (std::size_t m = 0; m < init.size(); ++m)
-    if (linear.stats.mode_energy[m] > linear.stats.mode_energy[strongest]) strongest = m;
   std::swap(init[0], init[strongest]);
+  if (instead_of) init.erase(init.begin() + static_cast<std::ptrdiff_t>(*instead_of == 0 ? strongest : *instead_of));
   Outcome out = fit_and_gate(std::span<const DecayView>(&view, 1), init, ctx, true);
   if (out.reason || !out.fit.converged) return out;
+  if (instead_of) {
+    // In place of a mode: as many parameters (its ω, ζ and two coefficients against β, γ and
+    // the harmonic's two), so the better fit is the smaller residual; within Δχ² = 2 of each
+    // other the data cannot tell them apart (a chirp at 5 Hz, β = -0.75: 3 of 20 trials), and
+    // the one mode with its band is the shorter shaper for the same plants.
+    if (!(out.fit.rss < linear.fit.rss + 2.0 * out.fit.noise_variance)) {
+      out.modes.clear();
+      out.reason = RejectionReason::low_confidence;
+      out.detail = "the amplitude-dependent mode fits no better than the pair";
+    }
+    return out;
+  }
   // Four extra parameters: β, γ and the third harmonic's two coefficients.
   const double f_chirp = out.fit.noise_variance > 0.0
                              ? (linear.fit.rss - out.fit.rss) / 4.0 / out.fit.noise_variance
@@ -731,10 +804,7 @@ std::optional<RejectedWindow> check_outliers(const FreeDecay& decay, const Outco
   if (out.fit.modes.empty() || out.fit.windows.empty()) return std::nullopt;
   const std::size_t n = decay.size();
   if (n < 16) return std::nullopt;
-  std::vector<double> r(n);
-  for (std::size_t i = 0; i < n; ++i)
-    r[i] = decay.value[i] - decay_model(out.fit.modes, out.fit.windows[0],
-                                        decay.time_s[i] - decay.start_s);
+  const std::vector<double> r = residual_of(view_of(decay), out, 0);
   std::vector<double> d(n, 0.0);
   for (std::size_t i = 1; i + 1 < n; ++i) d[i] = r[i] - 0.5 * (r[i - 1] + r[i + 1]);
   std::vector<double> a(d.begin() + 1, d.end() - 1);
@@ -839,6 +909,34 @@ void scale_sigma(ModeEstimate& m, double rf, double rz) {
   m.covariance(1, 0) *= rf * rz;
 }
 
+// After the chirp took the place of a fading partner k of `pair` (see fading_partner): the band
+// of the amplitude-dependent mode also holds the partner's frequency (where the pair is one
+// mode it is where the ring starts; where it is a real neighbour the shaper must cover it: the
+// chirp's own band stopped short of it, 33.5 against 33.76 Hz). And the two models tell the
+// backbone and ζ apart by more than their σ (hardening-2pct: ζ 0.0316 ± 0.0001 against the
+// pair's 0.0310; the simulator's coupling is not the chirp's law exactly): half the difference
+// from the pair's stronger mode is the models' spread, kept as amplitude_spread and added to σ
+// in quadrature, here and again, not reduced, over the windows.
+void absorb_partner(std::vector<ModeEstimate>& chirped, const Outcome& pair, std::size_t k) {
+  const DampedMode& a = pair.fit.modes[strongest_component(pair)];
+  const DampedMode& b = pair.fit.modes[k];
+  const double bz = std::sqrt(1.0 - b.damping_ratio * b.damping_ratio);
+  const double b_damped = b.natural_frequency_rad_s * bz / kTwoPi;
+  const double b_damped_std =
+      k < pair.fit.covariance.size() ? std::sqrt(std::max(pair.fit.covariance[k](0, 0), 0.0)) * bz / kTwoPi : 0.0;
+  for (ModeEstimate& m : chirped) {
+    if (!m.amplitude_dependent) continue;
+    if (b_damped > m.band_hi_hz) m.band_hi_hz = b_damped, m.band_hi_std_hz = std::max(m.band_hi_std_hz, b_damped_std);
+    if (b_damped < m.band_lo_hz) m.band_lo_hz = b_damped, m.band_lo_std_hz = std::max(m.band_lo_std_hz, b_damped_std);
+    m.frequency_hz = std::sqrt(m.band_lo_hz * m.band_hi_hz) / std::sqrt(1.0 - m.damping_ratio * m.damping_ratio);
+    m.amplitude_spread_hz = 0.5 * std::abs(m.small_amplitude_frequency_hz - a.natural_frequency_rad_s / kTwoPi);
+    m.amplitude_spread_damping = 0.5 * std::abs(m.damping_ratio - a.damping_ratio);
+    m.small_amplitude_frequency_std_hz = std::hypot(m.small_amplitude_frequency_std_hz, m.amplitude_spread_hz);
+    const double rz = std::hypot(m.damping_ratio_std, m.amplitude_spread_damping) / m.damping_ratio_std;
+    scale_sigma(m, 1.0, rz);
+  }
+}
+
 // The number of samples of a decay's loud part: until the envelope of the dominant mode (ω_n,
 // ζ) has fallen to a third, at most half the window; 0 when either part would be shorter than
 // three cycles or the segmenter's minimum length.
@@ -875,25 +973,30 @@ void amplitude_spread(const FreeDecay& decay, const Outcome& out, const Context&
   const DecayView head{decay.start_s, t.first(split), v.first(split)};
   const RefinerResult large = refine_decays(std::span<const DecayView>(&head, 1), out.fit.modes, refiner);
   if (!large.converged || !large.covariance_ok) return;
-  for (ModeEstimate& m : modes) {
-    std::optional<ModeEstimate> b;
-    for (std::size_t k = 0; k < large.modes.size(); ++k) {
-      const double f = large.modes[k].natural_frequency_rad_s / kTwoPi;
-      if (std::abs(std::log(f / m.frequency_hz)) < 0.05 && large.modes[k].damping_ratio < 0.9) {
-        b = ModeEstimate{};
-        b->frequency_hz = f;
-        b->damping_ratio = large.modes[k].damping_ratio;
-        b->frequency_std_hz = std::sqrt(std::max(large.covariance[k](0, 0), 0.0)) / kTwoPi;
-        b->damping_ratio_std = std::sqrt(std::max(large.covariance[k](1, 1), 0.0));
-      }
-    }
-    if (!b) continue;
+  for (std::size_t i = 0; i < modes.size() && i < out.mode_index.size(); ++i) {
+    ModeEstimate& m = modes[i];
+    // The loud part's refit starts from the whole's components in their order: the same
+    // component, where it stayed a mode near the same frequency (not another component that
+    // wandered there: clean-baseline seed 5, a servo tail turned into a 33 Hz ζ 0.88 "mode").
+    const std::size_t k = out.mode_index[i];
+    if (k >= large.modes.size()) continue;
+    const double f = large.modes[k].natural_frequency_rad_s / kTwoPi;
+    if (!(std::abs(std::log(f / m.frequency_hz)) < 0.05 && large.modes[k].damping_ratio < 0.9)) continue;
+    std::optional<ModeEstimate> b = ModeEstimate{};
+    b->frequency_hz = f;
+    b->damping_ratio = large.modes[k].damping_ratio;
+    b->frequency_std_hz = std::sqrt(std::max(large.covariance[k](0, 0), 0.0)) / kTwoPi;
+    b->damping_ratio_std = std::sqrt(std::max(large.covariance[k](1, 1), 0.0));
     // The whole decay's estimate is the efficient mean of its two parts' (weights 1/σ²), so
     // with the large-amplitude part's b: Var(whole − b) = σ_b² − σ², and the small-amplitude
     // part's estimate lies (whole − b) / (1 − σ²/σ_b²) from b; half that is the spread.
+    // Only where the small-amplitude part holds at least a quarter of the information
+    // (σ²/σ_b² <= 3/4): with less its estimate is too loose to set a spread by, and the
+    // extrapolation blows up (clean-baseline seed 5: σ_b of ζ equal to the whole's to 1e-8
+    // relative, and σ_ζ widened ×12000).
     auto spread = [](double x, double sx, double y, double sy) {
       const double var = sy * sy - sx * sx;
-      if (!(var > 0.0)) return 0.0;
+      if (!(var >= 0.25 * sy * sy)) return 0.0;
       const double diff = std::abs(x - y);
       return diff > 3.0 * std::sqrt(var) ? 0.5 * diff / (var / (sy * sy)) : 0.0;
     };
@@ -915,13 +1018,14 @@ DecayEstimate estimate_decay(const FreeDecay& whole, const IdentificationOptions
   est.start_s = whole.start_s;
   est.fit.decay = whole;
   est.quantization_step = quantization_for(options, whole.value);
-  if (auto rejected = check_free_decay(whole, options.segmentation, est.quantization_step)) {
+  // One grid pass over the samples for the content checks, the initializer's run and the
+  // residual-mode search.
+  std::vector<UniformRun> runs;
+  if (auto rejected = check_free_decay(whole, options.segmentation, est.quantization_step, &runs)) {
     est.rejection = std::move(rejected);
     return est;
   }
-  const UniformRun run = strongest_uniform_run(whole.time_s, whole.value,
-                                               options.segmentation.max_filled_gap,
-                                               options.segmentation.min_samples);
+  const UniformRun run = strongest_uniform_run(runs, whole.value, options.segmentation.min_samples);
   const Band band = band_for(options, run.sample_period_s);
   PencilOptions po = options.pencil;
   po.max_modes = options.max_modes;
@@ -979,12 +1083,20 @@ DecayEstimate estimate_decay(const FreeDecay& whole, const IdentificationOptions
   constexpr double kTransientDamping = 0.99;
   for (std::size_t i = 0; i < pencil.transient_rates.size() && i < 2; ++i)
     init.push_back({pencil.transient_rates[i] / kTransientDamping, kTransientDamping});
-  const Context ctx{&options, band, est.quantization_step};
+  const Context ctx{&options, band, est.quantization_step, {}, whole.time_s, runs};
   const DecayView view = view_of(decay);
   Outcome out = fit_with_noise(std::span<const DecayView>(&view, 1), init, ctx);
   // Only windows the linear model fails pay for the second fit.
   if (out.reason && out.model_mismatch && ctx.options->confidence.fit_amplitude_dependence) {
     Outcome chirped = fit_chirped(view, out, ctx);
+    // Where the failed fit holds a fading partner (see fading_partner), the chirp in its place.
+    if (const auto k = chirped.reason ? fading_partner(out) : std::nullopt) {
+      Outcome instead = fit_chirped(view, out, ctx, *k);
+      if (!instead.reason) {
+        absorb_partner(instead.modes, out, *k);
+        chirped = std::move(instead);
+      }
+    }
     if (!chirped.reason) {
       out = std::move(chirped);
     } else {
@@ -1046,8 +1158,22 @@ DecayEstimate estimate_decay(const FreeDecay& whole, const IdentificationOptions
     est.rejection = RejectedWindow{decay.start_s, *out.reason, out.detail};
     return est;
   }
-  est.modes = std::move(out.modes);
+  est.modes = out.modes;
   if (ctx.options->confidence.check_amplitude_spread) amplitude_spread(decay, out, ctx, est.modes);
+  // A fading partner (see fading_partner) beside the strongest mode: the amplitude-dependent fit
+  // of the stronger in place of the weaker has as many parameters, so the smaller residual
+  // decides (Δχ² 11-67 in hardening-2pct's windows). A real neighbour that fades within a few
+  // cycles fits the chirp about as well (Δχ² 1-11 for it): in one decay the two look alike, and
+  // the band that the amplitude-dependent mode reports holds both, so the shaper designed for it
+  // covers both.
+  const std::optional<std::size_t> k = fading_partner(out);
+  if (!ctx.options->confidence.fit_amplitude_dependence || !k) return est;
+  Outcome chirped = fit_chirped(view, out, ctx, *k);
+  if (chirped.reason) return est;
+  absorb_partner(chirped.modes, out, *k);
+  est.modes = std::move(chirped.modes);
+  est.fit.modes = chirped.fit.modes;
+  if (!chirped.fit.windows.empty()) est.fit.coefficients = chirped.fit.windows[0];
   return est;
 }
 
@@ -1198,6 +1324,80 @@ void widen_window_estimates(std::vector<WindowEstimate>& windows, double lo_hz, 
 // signal) with ratios of 1.2-1.9 unwidened and z-scores spread 1.4× wider than σ (72-80 % within
 // ±2 over 20 seeds). nullopt when fewer than `min_windows` windows hold it. *widening gets the
 // two ratios.
+// A mode reported over a band of (undamped) frequencies [lo, hi]: frequency_hz its geometric
+// middle and σ a third of the wider half, so that ±3σ covers the band for every design.
+void design_for_band(ModeEstimate& e, double lo_hz, double hi_hz) {
+  e.frequency_hz = std::sqrt(std::max(lo_hz, 1e-9) * hi_hz);
+  e.frequency_std_hz = std::max(hi_hz - e.frequency_hz, e.frequency_hz - lo_hz) / 3.0;
+}
+
+// The weighted mean (weights 1/σ²) of a quantity over window estimates, its σ, and the Birge
+// ratio of their scatter (1 when they agree within their σ).
+template <typename Value, typename Std>
+std::tuple<double, double, double> weighted_mean(std::span<const ModeEstimate* const> near, Value value,
+                                                 Std stdev) {
+  double sw = 0.0, sx = 0.0;
+  for (const ModeEstimate* e : near) {
+    const double w = 1.0 / (stdev(*e) * stdev(*e));
+    sw += w;
+    sx += w * value(*e);
+  }
+  const double mean = sx / sw;
+  double chi2 = 0.0;
+  for (const ModeEstimate* e : near) chi2 += std::pow((value(*e) - mean) / stdev(*e), 2);
+  const double dof = static_cast<double>(near.size()) - 1.0;
+  const double ratio = dof >= 1.0 && chi2 > dof ? std::sqrt(chi2 / dof) : 1.0;
+  return {mean, std::sqrt(1.0 / sw), ratio};
+}
+
+// The windows of a mode whose frequency moves with the amplitude, each with its own backbone
+// (small-amplitude) frequency, ζ and band over its decay; the bands differ with each move's
+// amplitude, so no joint fit of one (ω, ζ) explains them. The backbone and ζ are the windows'
+// weighted means (σ scaled by the Birge ratio); the band reaches from the lowest window's
+// frequency to the highest's; and, as for a law in position, frequency_hz is the geometric
+// middle of the band widened by 2σ on each side (as an undamped frequency) and its σ a third of
+// the half-width, so that ±3σ covers the band for every design.
+ModeEstimate combine_amplitude_dependent(std::span<const ModeEstimate* const> windows) {
+  const auto [f0, f0s, rf] = weighted_mean(windows, [](const ModeEstimate& e) { return e.small_amplitude_frequency_hz; },
+                                           [](const ModeEstimate& e) { return e.small_amplitude_frequency_std_hz; });
+  const auto [z, zs, rz] = weighted_mean(windows, [](const ModeEstimate& e) { return e.damping_ratio; },
+                                         [](const ModeEstimate& e) { return e.damping_ratio_std; });
+  const auto [b, bs, rb] = weighted_mean(windows, [](const ModeEstimate& e) { return e.chirp_rad; },
+                                         [](const ModeEstimate& e) { return e.chirp_std_rad; });
+  // The windows' spread between models is a bias: their RMS, not reduced by their number.
+  double sf = 0.0, sz = 0.0;
+  for (const ModeEstimate* e : windows) {
+    sf += e->amplitude_spread_hz * e->amplitude_spread_hz / static_cast<double>(windows.size());
+    sz += e->amplitude_spread_damping * e->amplitude_spread_damping / static_cast<double>(windows.size());
+  }
+  ModeEstimate m;
+  m.amplitude_dependent = true;
+  m.amplitude_spread_hz = std::sqrt(sf);
+  m.amplitude_spread_damping = std::sqrt(sz);
+  m.small_amplitude_frequency_hz = f0;
+  m.small_amplitude_frequency_std_hz = std::hypot(f0s * rf, m.amplitude_spread_hz);
+  m.damping_ratio = z;
+  m.damping_ratio_std = std::hypot(zs * rz, m.amplitude_spread_damping);
+  m.chirp_rad = b;
+  m.chirp_std_rad = bs * rb;
+  const ModeEstimate* lo = windows.front();
+  const ModeEstimate* hi = windows.front();
+  for (const ModeEstimate* e : windows) {
+    if (e->band_lo_hz < lo->band_lo_hz) lo = e;
+    if (e->band_hi_hz > hi->band_hi_hz) hi = e;
+    m.amplitude += e->amplitude / static_cast<double>(windows.size());
+  }
+  m.band_lo_hz = lo->band_lo_hz;
+  m.band_lo_std_hz = lo->band_lo_std_hz;
+  m.band_hi_hz = hi->band_hi_hz;
+  m.band_hi_std_hz = hi->band_hi_std_hz;
+  const double bz = std::sqrt(std::max(1.0 - z * z, 1e-12));
+  design_for_band(m, (m.band_lo_hz - 2.0 * m.band_lo_std_hz) / bz, (m.band_hi_hz + 2.0 * m.band_hi_std_hz) / bz);
+  const double w = kTwoPi * m.frequency_std_hz;
+  m.covariance << w * w, 0.0, 0.0, m.damping_ratio_std * m.damping_ratio_std;
+  return m;
+}
+
 std::optional<ModeEstimate> combine_windows(const std::vector<DecayEstimate>& estimates,
                                             const std::vector<bool>& consistent, double f_hz,
                                             std::size_t min_windows,
@@ -1212,24 +1412,10 @@ std::optional<ModeEstimate> combine_windows(const std::vector<DecayEstimate>& es
       }
   }
   if (near.size() < std::max<std::size_t>(min_windows, 1)) return std::nullopt;
-  auto mean_and_std = [&](auto value, auto stdev) {
-    double sw = 0.0, sx = 0.0;
-    for (const ModeEstimate* e : near) {
-      const double w = 1.0 / (stdev(*e) * stdev(*e));
-      sw += w;
-      sx += w * value(*e);
-    }
-    const double mean = sx / sw;
-    double chi2 = 0.0;
-    for (const ModeEstimate* e : near) chi2 += std::pow((value(*e) - mean) / stdev(*e), 2);
-    const double dof = static_cast<double>(near.size()) - 1.0;
-    const double ratio = dof >= 1.0 && chi2 > dof ? std::sqrt(chi2 / dof) : 1.0;
-    return std::tuple(mean, std::sqrt(1.0 / sw), ratio);
-  };
-  const auto [f, fs, rf] = mean_and_std([](const ModeEstimate& e) { return e.frequency_hz; },
-                                        [](const ModeEstimate& e) { return e.frequency_std_hz; });
-  const auto [z, zs, rz] = mean_and_std([](const ModeEstimate& e) { return e.damping_ratio; },
-                                        [](const ModeEstimate& e) { return e.damping_ratio_std; });
+  const auto [f, fs, rf] = weighted_mean(near, [](const ModeEstimate& e) { return e.frequency_hz; },
+                                         [](const ModeEstimate& e) { return e.frequency_std_hz; });
+  const auto [z, zs, rz] = weighted_mean(near, [](const ModeEstimate& e) { return e.damping_ratio; },
+                                         [](const ModeEstimate& e) { return e.damping_ratio_std; });
   ModeEstimate m;
   m.frequency_hz = f;
   m.frequency_std_hz = fs * rf;
@@ -1399,7 +1585,27 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
   std::vector<double> init_weight;
   // Clusters whose frequency follows the position: reported from the law, not jointly fitted.
   std::vector<std::pair<PositionFit, double>> laws;  // with the cluster's contribution
+  // Clusters most of whose windows ring at an amplitude-dependent frequency: reported from
+  // those windows, not jointly fitted.
+  std::vector<std::pair<ModeEstimate, double>> amplitude_modes;  // with the cluster's contribution
   for (auto& c : clusters) {
+    {
+      std::vector<const ModeEstimate*> chirped;
+      std::size_t live = 0;
+      double weight = 0.0;
+      for (const Member& m : c) {
+        if (!consistent[m.window]) continue;
+        ++live;
+        if (m.mode->amplitude_dependent) {
+          chirped.push_back(m.mode);
+          weight += m.mode->contribution;
+        }
+      }
+      if (chirped.size() >= 2 && chirped.size() * 2 > live) {
+        amplitude_modes.emplace_back(combine_amplitude_dependent(chirped), weight);
+        continue;
+      }
+    }
     {
       std::vector<double> x, f, fs, z, zs;
       double weight = 0.0, amplitude = 0.0;
@@ -1482,17 +1688,29 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
   }
   const std::size_t n_consistent = static_cast<std::size_t>(std::count(consistent.begin(), consistent.end(), true));
   for (std::size_t w = 0; w < estimates.size(); ++w) result.window_estimates[w].consistent = consistent[w];
-  if (n_consistent * 2 < estimates.size() || (init.empty() && laws.empty())) {
+  if (n_consistent * 2 < estimates.size() || (init.empty() && laws.empty() && amplitude_modes.empty())) {
     return finish_without(fmt::format(
         "the windows disagree: only {} of {} confident windows are consistent with each other",
         n_consistent, estimates.size()));
   }
-  if (!laws.empty()) {
-    // A mode moves along the travel: one joint fit would refuse windows that disagree by design.
-    // Each mode is reported from its windows; a moving one covers its band by ±3σ.
+  if (!laws.empty() || !amplitude_modes.empty()) {
+    // A mode moves along the travel or with the amplitude: one joint fit would refuse windows
+    // that disagree by design. Each mode is reported from its windows; a moving one covers its
+    // band by ±3σ.
     double total = 0.0;
     for (const auto& [law, weight] : laws) total += weight;
+    for (const auto& [mode, weight] : amplitude_modes) total += weight;
     for (const double w : init_weight) total += w;
+    for (auto& [e, weight] : amplitude_modes) {
+      e.contribution = total > 0.0 ? weight / total : 0.0;
+      result.notes.push_back(fmt::format(
+          "the mode at {:.4g} Hz (small amplitude) rings {} as its amplitude grows: from {:.4g} to "
+          "{:.4g} Hz over the decays seen (a {} coupling, or a weak neighbour that fades within a "
+          "few cycles: in one decay the two look alike); its σ covers that band",
+          e.small_amplitude_frequency_hz, e.chirp_rad > 0.0 ? "faster" : "slower", e.band_lo_hz,
+          e.band_hi_hz, e.chirp_rad > 0.0 ? "hardening" : "softening"));
+      result.modes.push_back(std::move(e));
+    }
     for (const auto& [law, weight] : laws) {
       ModeEstimate e;
       e.position_dependent = true;
@@ -1506,10 +1724,7 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
       e.band_hi_std_hz = law.frequency.hi_std;
       // The design band holds the line's ends and every window's own estimate (a frequency
       // that is not quite linear in position), each widened by 2σ.
-      const double lo = law.frequency.design_lo();
-      const double hi = law.frequency.design_hi();
-      e.frequency_hz = std::sqrt(std::max(lo, 1e-9) * hi);
-      e.frequency_std_hz = std::max(hi - e.frequency_hz, e.frequency_hz - lo) / 3.0;
+      design_for_band(e, law.frequency.design_lo(), law.frequency.design_hi());
       // As for the frequency, ζ ± 3σ covers the line's ends ± 2σ and every window's own ζ ± 2σ.
       e.damping_band_lo = law.damping.lo;
       e.damping_band_hi = law.damping.hi;

@@ -46,6 +46,7 @@ class WindowCost final : public ceres::CostFunction {
         chirp_mode_(chirp_mode),
         noise_(noise) {
     if (!noise_.white()) history_ = run_history(window.time_s);
+    terms_.resize(modes);
     set_num_residuals(static_cast<int>(window.time_s.size()));
     for (std::size_t m = 0; m < modes; ++m) mutable_parameter_block_sizes()->push_back(2);
     mutable_parameter_block_sizes()->push_back(static_cast<int>(linear_size()));
@@ -69,31 +70,48 @@ class WindowCost final : public ceres::CostFunction {
           !(parameters[m][1] < max_zeta_))
         return false;
     }
+    const bool reuse = same_modes(parameters);
+    // What does not depend on the sample, once (the Jacobian's stores could alias the
+    // parameters as far as the compiler knows: it would load and recompute them every sample).
+    for (std::size_t m = 0; m < modes_; ++m) {
+      ModeTerms& t = terms_[m];
+      t.wn = parameters[m][0];
+      t.z = parameters[m][1];
+      t.beta = std::sqrt(std::max(1.0 - t.z * t.z, 1e-12));
+      t.wd = t.wn * t.beta;
+      t.rate = -t.z * t.wn;
+      t.wz_beta = t.wn * t.z / t.beta;
+      t.a = lin[2 * m];
+      t.b = lin[2 * m + 1];
+    }
     for (std::size_t i = 0; i < n; ++i) {
       const double tau = window_.time_s[i] - window_.start_s;
       double s = lin[2 * modes_] + (drift_ ? lin[2 * modes_ + 1] * tau : 0.0);
       for (std::size_t m = 0; m < modes_; ++m) {
-        const double wn = parameters[m][0];
-        const double z = parameters[m][1];
-        const double beta = std::sqrt(std::max(1.0 - z * z, 1e-12));
-        const double wd = wn * beta;
-        const double e = std::exp(-z * wn * tau);
-        const double a = lin[2 * m];
-        const double b = lin[2 * m + 1];
+        const ModeTerms& t = terms_[m];
+        const double a = t.a, b = t.b;
         if (m == chirp_mode_) {
-          s += chirped_mode(parameters, jacobians, i, tau, wn, z, a, b, lin);
+          s += chirped_mode(parameters, jacobians, i, tau, t.wn, t.z, a, b, lin);
           continue;
         }
-        const double c = std::cos(wd * tau);
-        const double sn = std::sin(wd * tau);
+        double* basis = &basis_[3 * (modes_ * i + m)];
+        if (!reuse) {
+          // One argument for both, so that they stay one sincos call (after the store to
+          // basis[0], t.wd * tau would be computed again: the store could alias t).
+          const double phase = t.wd * tau;
+          basis[0] = std::exp(t.rate * tau);
+          basis[1] = std::cos(phase);
+          basis[2] = std::sin(phase);
+        }
+        const double e = basis[0], c = basis[1], sn = basis[2];
         const double u = e * (a * c + b * sn);
         s += u;
         if (jacobians) {
           const double du_dalpha = -tau * u;
           const double du_dwd = tau * e * (-a * sn + b * c);
           if (jacobians[m]) {
-            jacobians[m][2 * i] = z * du_dalpha + beta * du_dwd;
-            jacobians[m][2 * i + 1] = wn * du_dalpha - (wn * z / beta) * du_dwd;
+            jacobians[m][2 * i] = t.z * du_dalpha + t.beta * du_dwd;
+            jacobians[m][2 * i + 1] = t.wn * du_dalpha - t.wz_beta * du_dwd;
           }
           if (jacobians[modes_]) {
             jacobians[modes_][nl * i + 2 * m] = e * c;
@@ -124,6 +142,29 @@ class WindowCost final : public ceres::CostFunction {
   }
 
  private:
+  // Whether the modes' (ω_n, ζ) are those basis_ holds (the envelope e^{-ζω_n τ}, cos ω_d τ and
+  // sin ω_d τ of every sample and linear mode); if not, basis_ is to be filled for them. Ceres
+  // evaluates each accepted step twice at the same point (the cost alone, then residuals and
+  // Jacobian): the exp and sincos of the second evaluation, most of its cost, are not computed
+  // again (and the values are the same, bit for bit). (The covariance's evaluation at the
+  // solution comes after the last, refused or final, candidate's: it computes them.) The cache
+  // makes Evaluate unsafe to call concurrently; the refiner solves on one thread and each
+  // window has its own cost.
+  bool same_modes(double const* const* parameters) const {
+    bool same = !key_.empty();
+    if (key_.empty()) {
+      key_.resize(2 * modes_);
+      basis_.resize(3 * modes_ * window_.time_s.size());
+    }
+    for (std::size_t m = 0; m < modes_; ++m) {
+      for (std::size_t k = 0; k < 2; ++k) {
+        same = same && key_[2 * m + k] == parameters[m][k];
+        key_[2 * m + k] = parameters[m][k];
+      }
+    }
+    return same;
+  }
+
   // The chirped mode at sample i (parameter block modes_ + 1 = [β, γ]):
   //   u = e^{-ατ} (1 + γ e^{-2ατ}) (a cos θ + b sin θ) + e^{-3ατ} (p cos 3θ + q sin 3θ),
   //   θ = ω_d τ + β (1 - e^{-2ατ}), α = ζω_n:
@@ -177,6 +218,13 @@ class WindowCost final : public ceres::CostFunction {
   std::size_t chirp_mode_;  // >= modes_: none
   ArNoise noise_;
   std::vector<std::uint8_t> history_;  // run history of the samples (coloured noise only)
+  mutable std::vector<double> key_;    // the (ω_n, ζ) of every mode basis_ was computed for
+  mutable std::vector<double> basis_;  // see same_modes
+  // One mode's parameters and what follows from them: rate = -ζω_n, wz_beta = ω_nζ/β = -∂ω_d/∂ζ.
+  struct ModeTerms {
+    double wn, z, beta, wd, rate, wz_beta, a, b;
+  };
+  mutable std::vector<ModeTerms> terms_;  // scratch of Evaluate, one per mode
 };
 
 }  // namespace
