@@ -19,7 +19,8 @@ std::optional<Eigen::VectorXd> grid_amplitudes(std::span<const GridSample> sampl
   // The inscribed polygon's edges are cos(π / sides) from the centre.
   const double edge = o.inscribed ? std::cos(std::numbers::pi / sides) : 1.0;
   const auto rows = static_cast<Eigen::Index>(samples.size() * static_cast<std::size_t>(sides) +
-                                              static_cast<std::size_t>(n) + 2 + o.flat.size() * 8);
+                                              static_cast<std::size_t>(n) + 2 + o.flat.size() * 8 +
+                                              o.zero.size() * 4);
   Eigen::MatrixXd cm = Eigen::MatrixXd::Zero(rows, n);
   Eigen::VectorXd dv = Eigen::VectorXd::Zero(rows);
   Eigen::Index r = 0;
@@ -37,10 +38,11 @@ std::optional<Eigen::VectorXd> grid_amplitudes(std::span<const GridSample> sampl
       dv[r] = edge * s.tolerance;
     }
   }
-  for (const Mode& f : o.flat) {
+  // (9)-(10) up to p = `order` at `f`, each as two inequalities.
+  auto equalities = [&](const Mode& f, int order) {
     const double w = f.natural_frequency_rad_s;
     const double wd = f.damped_frequency_rad_s();
-    for (int p = 0; p <= 1; ++p) {
+    for (int p = 0; p <= order; ++p) {
       for (int part = 0; part < 2; ++part) {
         for (double sign : {1.0, -1.0}) {
           for (int j = 0; j < n; ++j) {
@@ -52,7 +54,9 @@ std::optional<Eigen::VectorXd> grid_amplitudes(std::span<const GridSample> sampl
         }
       }
     }
-  }
+  };
+  for (const Mode& f : o.flat) equalities(f, 1);
+  for (const Mode& f : o.zero) equalities(f, 0);
   for (int j = 0; j < n; ++j, ++r) cm(r, j) = -1.0;  // A >= 0
   cm.row(r).setOnes(), dv[r] = 1.0, ++r;             // ΣA <= 1
   cm.row(r).setConstant(-1.0), dv[r] = -1.0, ++r;    // ΣA >= 1

@@ -42,6 +42,8 @@ struct GridDesignOptions {
   int max_qp_solves = -1;
   // The seed's flatness (27) at these modes, (9)-(10) for p = 0, 1 as equalities.
   std::vector<Mode> flat;
+  // V = 0 at these modes: (9) for p = 0 alone, as equalities.
+  std::vector<Mode> zero;
 };
 
 // The least-norm amplitudes on the grid over [0, d] meeting every sample, or none (also when

@@ -183,7 +183,11 @@ class Search {
       n.constraints.push_back(c);
       // With (27) V is 0 at the estimate: the narrow band there would only add an impulse to
       // the designer's count and samples to every step.
-      if (o_.estimate_tolerance_ratio < 1.0 && !flat[i]) {
+      if (bands.size() > 1 && !flat[i]) {
+        // Several modes: V = 0 at each estimate (as the convolution of per-mode designs nearly
+        // has it), the tolerance for the band around it.
+        n.constraints.push_back(ModeConstraint::zero_vibration_derivatives(est, 0));
+      } else if (o_.estimate_tolerance_ratio < 1.0 && !flat[i]) {
         // V at the estimate: a narrow band around it at the smaller tolerance.
         ModeConstraint e = ModeConstraint::specified_insensitivity(
             est, 1.0 - 1e-3, 1.0 + 1e-3, (1.0 - o_.design_margin) * o_.estimate_tolerance_ratio * tol);
@@ -247,12 +251,9 @@ class Search {
         }
         if (b.zeta_hi == b.zeta_lo) break;
       }
-      if (flat[i]) {
-        g.flat.push_back(b.estimate);
-      } else {
-        samples.push_back({b.estimate.natural_frequency_rad_s, b.estimate.damping_ratio,
-                           o_.estimate_tolerance_ratio * tol});
-      }
+      // V = 0 at the estimate (with the flatness, its derivative too), at the estimate
+      // design (c) and the cache key round it to.
+      (flat[i] ? g.flat : g.zero).push_back(RoundedBand(b).estimate());
     }
     std::optional<Eigen::VectorXd> best;
     double best_d = hi;

@@ -87,7 +87,11 @@ struct ShortestDesignOptions {
   bool evaluate_all = false;
   // V at the estimate itself (ω̂, ζ̂), as a fraction of the tolerance: the plant is most
   // likely there, and a design that is at the tolerance there (EI has its hump at ω̂) leaves
-  // that much on every move. 0.2 of 5 % is 1 %. 1 disables it.
+  // that much on every move. 0.2 of 5 % is 1 %. 1 disables it. The joint designs of several
+  // modes (the time grid's and design (c) over every band at once) have V = 0 at each
+  // estimate instead: each mode's remnant there adds to the others' on every move, and a
+  // joint design at 1 % at an estimate left 0.9 % in the realistic demo's last move (the
+  // convolution of per-mode designs, about 0.3 %, multiplies its factors' V).
   double estimate_tolerance_ratio = 0.2;
   // Design (c) and the EI family aim at tolerance × (1 - design_margin): room for the check
   // grid (finer in ζ than the designer's samples) and for placing the impulses on a cycle.
