@@ -38,6 +38,7 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <complex>
 #include <ctime>
 #include <memory>
@@ -257,8 +258,14 @@ bool is_scan_peak(const std::vector<double>& v, std::size_t k) {
 // beside a multiply-add.
 constexpr std::uint64_t kTranscendentalWork = 10;
 
+// With `work_limit`: stops (the peaks found so far, *cut set) once *work passes it. Why: a
+// line search's trial point far outside the feasible set can have hundreds of peaks, each
+// refined by Newton's method (a single trial cost twice the whole budget: two modes ±3 %,
+// ζ 0.2, 11.8 M units).
 std::vector<Peak> find_peaks(const std::vector<double>& t, const std::vector<double>& a,
-                             const ModeConstraint& c, std::uint64_t* work = nullptr) {
+                             const ModeConstraint& c, std::uint64_t* work = nullptr,
+                             std::uint64_t work_limit = std::numeric_limits<std::uint64_t>::max(),
+                             bool* cut = nullptr) {
   using Complex = std::complex<double>;
   std::vector<Peak> peaks;
   const double lo = c.frequency_lo_rad_s;
@@ -300,6 +307,10 @@ std::vector<Peak> find_peaks(const std::vector<double>& t, const std::vector<dou
     for (int j = 0; j < m; ++j) {
       const auto k = static_cast<std::size_t>(j);
       if (!is_scan_peak(v, k)) continue;
+      if (work && *work > work_limit) {
+        if (cut) *cut = true;
+        return peaks;
+      }
       if (j == 0 || j == m - 1) {
         // The end value exactly, not the recurrence's.
         peaks.push_back({lo + h * j, zeta, vibration(t, a, j == 0 ? lo : hi, zeta)});
@@ -673,9 +684,16 @@ class Designer {
     for (const ModeConstraint& c : o_.constraints) {
       if (c.type != ConstraintType::kSpecifiedInsensitivity) continue;
       const double tol = c.vibration_tolerance * (1.0 - kDesignMargin);
-      for (const Peak& p : find_peaks(t, a, c, &work_)) {
+      bool cut = false;
+      const std::uint64_t limit = o_.work_budget ? *o_.work_budget : std::numeric_limits<std::uint64_t>::max();
+      for (const Peak& p : find_peaks(t, a, c, &work_, limit, &cut)) {
         out->push_back({p.omega, p.zeta, tol});
         worst = std::max(worst, excess(p.value, tol));
+      }
+      // Past the budget: the point counts as infeasible (a trial refused, a run stopped).
+      if (cut) {
+        expired_ = true;
+        return std::numeric_limits<double>::infinity();
       }
     }
     return worst;
@@ -749,7 +767,7 @@ class Designer {
     };
     keep_if_feasible(x, viol);
     for (int it = 0; it < kMaxSqpIterations; ++it) {
-      if (it > 0 && expired()) break;
+      if ((it > 0 || !std::isfinite(viol)) && expired()) break;
       ++iterations_;
       gradients(x, peaks, &grad, &value);
       Eigen::VectorXd eq_value;
@@ -833,7 +851,10 @@ class Designer {
       double alpha = 1.0;
       double y_viol = 0.0;
       bool accepted = false;
-      for (int ls = 0; ls < 30; ++ls, alpha *= 0.5) {
+      // The budget is checked at each trial point too (where the SQP crawls outside the
+      // feasible set a line search of many impulses cost up to 0.5 M units past it): cut, the
+      // step is refused and the run returns its best feasible iterate.
+      for (int ls = 0; ls < 30 && !(ls > 0 && expired()); ++ls, alpha *= 0.5) {
         y = x;
         for (std::size_t k = 0; k + 1 < nn; ++k) {
           y.delta[k] = std::clamp(x.delta[k] + alpha * step[static_cast<Eigen::Index>(k)], 0.0,
@@ -849,7 +870,7 @@ class Designer {
           break;
         }
       }
-      if (!accepted && viol > o_.constraint_tolerance) {
+      if (!accepted && viol > o_.constraint_tolerance && !expired()) {
         // The merit refuses every step along the QP's direction (near the boundary the
         // duration's gain is undone by the curvature of V: Maratos' effect). A restoration
         // step instead: the least change (in the model's metric) that meets the linearised
@@ -860,7 +881,7 @@ class Designer {
         const internal::QpResult rq = internal::solve_small_qp(hess, c0, cm, d);
         if (rq.ok) {
           double beta = 1.0;
-          for (int ls = 0; ls < 4 && !accepted; ++ls, beta *= 0.5) {
+          for (int ls = 0; ls < 4 && !accepted && !(ls > 0 && expired()); ++ls, beta *= 0.5) {
             y = x;
             for (std::size_t k = 0; k + 1 < nn; ++k) {
               y.delta[k] = std::clamp(x.delta[k] + beta * rq.p[static_cast<Eigen::Index>(k)], 0.0, max_gap);
