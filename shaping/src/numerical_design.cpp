@@ -677,15 +677,16 @@ class Designer {
 
   // The peaks of V over every (c) band for impulses at t with amplitudes a, as samples at the
   // design tolerance; returns the largest excess (or -inf without peaks).
+  // `capped`: a trial point's, its peak search stopped past the work budget.
   double band_peaks(const std::vector<double>& t, const std::vector<double>& a,
-                    std::vector<InsensitivitySample>* out) const {
+                    std::vector<InsensitivitySample>* out, bool capped = false) const {
     out->clear();
     double worst = -std::numeric_limits<double>::infinity();
     for (const ModeConstraint& c : o_.constraints) {
       if (c.type != ConstraintType::kSpecifiedInsensitivity) continue;
       const double tol = c.vibration_tolerance * (1.0 - kDesignMargin);
       bool cut = false;
-      const std::uint64_t limit = o_.work_budget ? *o_.work_budget : std::numeric_limits<std::uint64_t>::max();
+      const std::uint64_t limit = capped && o_.work_budget ? *o_.work_budget : std::numeric_limits<std::uint64_t>::max();
       for (const Peak& p : find_peaks(t, a, c, &work_, limit, &cut)) {
         out->push_back({p.omega, p.zeta, tol});
         worst = std::max(worst, excess(p.value, tol));
@@ -722,9 +723,11 @@ class Designer {
     auto sum_error = [&](const Candidate& y) {
       return std::accumulate(y.amps.begin(), y.amps.end(), 0.0) - 1.0;
     };
-    auto merit = [&](const Candidate& y, std::vector<InsensitivitySample>* pk, double* viol) {
+    // `trial`: a line search's point, its peak search bounded by the budget (the start's is
+    // not: a feasible start is kept however little budget is left).
+    auto merit = [&](const Candidate& y, std::vector<InsensitivitySample>* pk, double* viol, bool trial) {
       const std::vector<double> t = times_from(y.delta, t_ref_s_);
-      *viol = std::max({0.0, band_peaks(t, y.amps, pk), std::abs(sum_error(y))});
+      *viol = std::max({0.0, band_peaks(t, y.amps, pk, trial), std::abs(sum_error(y))});
       if (ne > 0) {
         Eigen::VectorXd e;
         block_equalities(y, &e, nullptr);
@@ -750,7 +753,7 @@ class Designer {
     };
 
     double viol = 0.0;
-    double phi = merit(x, &peaks, &viol);
+    double phi = merit(x, &peaks, &viol, false);
     Eigen::MatrixXd grad;
     Eigen::VectorXd value;
     int short_steps = 0;
@@ -767,7 +770,7 @@ class Designer {
     };
     keep_if_feasible(x, viol);
     for (int it = 0; it < kMaxSqpIterations; ++it) {
-      if ((it > 0 || !std::isfinite(viol)) && expired()) break;
+      if (it > 0 && expired()) break;
       ++iterations_;
       gradients(x, peaks, &grad, &value);
       Eigen::VectorXd eq_value;
@@ -864,7 +867,7 @@ class Designer {
           y.amps[i] = std::clamp(x.amps[i] + alpha * step[static_cast<Eigen::Index>(nn - 1 + i)],
                                  o_.amplitude_lower_bound, o_.amplitude_upper_bound);
         }
-        const double phi_y = merit(y, &trial_peaks, &y_viol);
+        const double phi_y = merit(y, &trial_peaks, &y_viol, true);
         if (phi_y <= phi + 1e-4 * alpha * std::min(slope, 0.0)) {
           accepted = true;
           break;
@@ -890,7 +893,7 @@ class Designer {
               y.amps[i] = std::clamp(x.amps[i] + beta * rq.p[static_cast<Eigen::Index>(nn - 1 + i)],
                                      o_.amplitude_lower_bound, o_.amplitude_upper_bound);
             }
-            merit(y, &trial_peaks, &y_viol);
+            merit(y, &trial_peaks, &y_viol, true);
             accepted = y_viol <= 0.5 * viol;
           }
         }

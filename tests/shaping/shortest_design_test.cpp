@@ -184,12 +184,14 @@ TEST(ShortestDesign, TwoModesAtTheBudgetComeNearTheUnlimitedDesign) {
   // design (a candidate and the joint SQP's start) the SQP from the 9-impulse convolution ran
   // out of budget (±5 % ζ 0.1: 0.87 periods, unlimited 0.73), and with the flatness (27) the
   // convolution of flat per-mode designs won (±20 % ζ 0.1: 1.76, the grid's 1.44). Bounds
-  // with a margin for the sanitizer build's rounding; each well under the convolution.
+  // with a margin for the sanitizer build's rounding; each well under the convolution. The
+  // joint designs have V = 0 at each estimate since 22 Dec 2026 (was V <= 1 %): ±5 % ζ 0.2
+  // 0.646 periods, was 0.609 (bound 0.64, now 0.67).
   struct Row {
     double half, zeta, at_most_periods;
   };
   const ShortestDesignOptions o;
-  for (const Row row : {Row{0.02, 0.1, 0.59}, Row{0.05, 0.1, 0.77}, Row{0.05, 0.2, 0.64}, Row{0.2, 0.1, 1.5},
+  for (const Row row : {Row{0.02, 0.1, 0.59}, Row{0.05, 0.1, 0.77}, Row{0.05, 0.2, 0.67}, Row{0.2, 0.1, 1.5},
                         Row{0.3, 0.1, 1.87}}) {
     const UncertainMode modes[] = {uncertain(10.0, row.zeta, row.half / 3.0, row.zeta / 30.0),
                                    uncertain(27.0, row.zeta, row.half / 3.0, row.zeta / 30.0)};
