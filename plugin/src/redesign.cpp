@@ -15,8 +15,6 @@ namespace autoshaper::plugin {
 namespace {
 
 constexpr double kTwoPi = 2.0 * std::numbers::pi;
-// Relative widening of the band the shortest search designs for (not checked against).
-constexpr double kRedesignSlack = 0.0025;
 // Design (c) and EI aim at tolerance × (1 - this): room for placing the impulses on the cycle.
 constexpr double kCycleMargin = 0.005;
 
@@ -100,12 +98,20 @@ double design_frequency_std_hz(const identification::ModeEstimate& e) {
   return std::max(e.frequency_std_hz, half / 3.0);
 }
 
+shaping::UncertainMode uncertain_mode(const identification::ModeEstimate& e) {
+  return {shaping::Mode::from_hz(e.frequency_hz, e.damping_ratio), kTwoPi * design_frequency_std_hz(e),
+          e.damping_ratio_std, !(e.amplitude_dependent || e.position_dependent)};
+}
+
 UncertaintyBand uncertainty_band(const identification::ModeEstimate& e, double drift_margin) {
   const double w = kTwoPi * e.frequency_hz;
-  const double sw = kTwoPi * design_frequency_std_hz(e);
+  shaping::RobustDesignOptions o;
+  o.sigma_multiplier = 3.0;
+  o.frequency_drift_margin = drift_margin;
+  const double dw = shaping::frequency_half_width_rad_s(uncertain_mode(e), o);
   UncertaintyBand b;
-  b.omega_lo_rad_s = std::max(1e-3 * w, w * (1.0 - drift_margin) - 3.0 * sw);
-  b.omega_hi_rad_s = w * (1.0 + drift_margin) + 3.0 * sw;
+  b.omega_lo_rad_s = std::max(1e-3 * w, w - dw);
+  b.omega_hi_rad_s = w + dw;
   b.zeta_lo = std::max(0.0, e.damping_ratio - 3.0 * e.damping_ratio_std);
   b.zeta_hi = std::min(0.99, e.damping_ratio + 3.0 * e.damping_ratio_std);
   return b;
@@ -188,8 +194,7 @@ DesignOutcome design_shaper(std::span<const identification::ModeEstimate> modes,
     // V over the band stays under the tolerance, convolved over the modes).
     std::vector<shaping::UncertainMode> uncertain;
     for (const auto& m : shaped) {
-      uncertain.push_back({shaping::Mode::from_hz(m.frequency_hz, m.damping_ratio),
-                           kTwoPi * design_frequency_std_hz(m), m.damping_ratio_std});
+      uncertain.push_back(uncertain_mode(m));
       design_modes.push_back(uncertain.back().estimate);
     }
     shaping::RobustDesignOptions ro;
@@ -201,10 +206,8 @@ DesignOutcome design_shaper(std::span<const identification::ModeEstimate> modes,
     if (config.redesign.search == RedesignSearch::shortest) {
       shaping::ShortestDesignOptions so;
       so.band = ro;
-      // Designed with a little slack beyond the band: a design at the tolerance on the band's
-      // edge would otherwise fail the keep-check at the next estimate that moves by 0.1 %, and
-      // the axis would churn through redesigns (and verifications at noise level).
-      so.band.frequency_drift_margin = drift + kRedesignSlack;
+      // Exactly the band: the tuner keeps the shaper while the estimates move by their noise
+      // (AxisTuner::redesign), so no slack beyond it is needed against churn.
       so.design_margin = kCycleMargin;
       so.time_budget_s = config.redesign.time_budget_s;
       so.amplitude_lower_bound = config.redesign.negative_amplitudes ? -0.5 : 0.0;

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <exception>
 #include <numeric>
+#include <span>
 
 #include "autoshaper/identification/segmentation.hpp"
 #include "autoshaper/plugin/redesign.hpp"
@@ -19,6 +20,18 @@ constexpr std::int64_t kMovePauseNs = 20'000'000;
 constexpr std::size_t kMovePauseCycles = 4;
 }  // namespace
 namespace {
+
+// Each mode of `modes` is one of `designed` within 3σ (both estimates' σ combined) in
+// frequency and ζ: the two sets differ by the estimates' noise alone.
+bool same_modes(std::span<const identification::ModeEstimate> modes,
+                std::span<const identification::ModeEstimate> designed) {
+  return std::all_of(modes.begin(), modes.end(), [&](const identification::ModeEstimate& m) {
+    return std::any_of(designed.begin(), designed.end(), [&](const identification::ModeEstimate& d) {
+      return std::abs(m.frequency_hz - d.frequency_hz) <= 3.0 * std::hypot(m.frequency_std_hz, d.frequency_std_hz) &&
+             std::abs(m.damping_ratio - d.damping_ratio) <= 3.0 * std::hypot(m.damping_ratio_std, d.damping_ratio_std);
+    });
+  });
+}
 
 constexpr std::size_t kMovesKept = 64;
 constexpr std::size_t kBeforeMoves = 3;
@@ -553,8 +566,15 @@ void AxisTuner::redesign(bool force) {
     log("recommendation", r);
     return;
   }
+  // The shaper in use is kept while it covers the new band, or while it was designed for the
+  // same modes (same_modes) with at least this drift margin: then the bands differ by the
+  // estimates' noise, the one it covers holds the truth as surely as a new one would, and
+  // redesigning would churn the axis through a swap and a verification per identification.
+  // (Designs used to aim 0.25 % beyond the band for that, 2 % of the shaper's length.)
   const double v_current = worst_vibration(current.shaper, modes, drift);
-  if (!force && v_current <= config_.tolerance) {
+  const bool designed_for_these =
+      current.origin == "redesign" && drift <= current.drift_margin && same_modes(modes, current.design_estimates);
+  if (!force && (v_current <= config_.tolerance || designed_for_these)) {
     // The shaper in use still covers the band; change only for a clearly shorter one.
     if (!outcome.design || shorter_swap_blocked_ ||
         !(outcome.design->shaper.duration_s() < 0.9 * current.shaper.duration_s()))
@@ -574,6 +594,7 @@ void AxisTuner::redesign(bool force) {
   r.shaper = outcome.design->shaper;
   r.design_modes = outcome.design->design_modes;
   r.design_estimates = modes;
+  r.drift_margin = drift;
   r.description = outcome.design->description;
   r.family = outcome.design->family;
   r.origin = "redesign";

@@ -45,6 +45,12 @@ std::string RobustDesign::name() const {
   return out.empty() ? "none" : out;
 }
 
+double frequency_half_width_rad_s(const UncertainMode& m, const RobustDesignOptions& options) {
+  const double spread = options.sigma_multiplier * m.frequency_std_rad_s;
+  const double drift = options.frequency_drift_margin * m.estimate.natural_frequency_rad_s;
+  return m.frequency_std_is_random ? std::hypot(spread, drift) : spread + drift;
+}
+
 RobustDesign design_robust_shaper(std::span<const UncertainMode> modes,
                                   const RobustDesignOptions& options) {
   std::string error;
@@ -61,7 +67,7 @@ RobustDesign design_robust_shaper(std::span<const UncertainMode> modes,
       throw InvalidArgument(fmt::format("mode {}: standard deviations must be finite and >= 0", i + 1));
     }
     const double w = m.estimate.natural_frequency_rad_s;
-    const double dw = options.sigma_multiplier * m.frequency_std_rad_s + options.frequency_drift_margin * w;
+    const double dw = frequency_half_width_rad_s(m, options);
     const double w_lo = std::max(w - dw, 1e-3 * w), w_hi = w + dw;
     const double z_lo = std::max(0.0, m.estimate.damping_ratio - options.sigma_multiplier * m.damping_std);
     const double z_hi = std::min(0.99, m.estimate.damping_ratio + options.sigma_multiplier * m.damping_std);

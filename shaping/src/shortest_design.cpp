@@ -287,7 +287,7 @@ ModeBand mode_band(const UncertainMode& m, const RobustDesignOptions& options) {
   ModeBand b;
   b.estimate = m.estimate;
   const double w = m.estimate.natural_frequency_rad_s;
-  const double dw = options.sigma_multiplier * m.frequency_std_rad_s + options.frequency_drift_margin * w;
+  const double dw = frequency_half_width_rad_s(m, options);
   b.omega_lo_rad_s = std::max(w - dw, 1e-3 * w);
   b.omega_hi_rad_s = w + dw;
   b.zeta_lo = std::max(0.0, m.estimate.damping_ratio - options.sigma_multiplier * m.damping_std);

@@ -54,14 +54,11 @@ TEST(DemoAcceptance, AfterThePayloadChangeBackUnderFivePercentWithinThreeMoves) 
 #endif
 }
 
-// Issue 14: in the steady state (before and after the payload change) the shaper is never
-// longer than the ladder's ZVD (one damped period) and the residual vibration stays under 1 %.
-// The issue's goal, at most 0.75 periods, is NOT met (issue 14's note): before the change
-// design (c) gives 0.759 periods (its band: ±5 % + 3σ + the 0.25 % slack, with V <= 1 % at the
-// estimate; residual 0.32 %); after it the first redesign's ZVD (design (c) cut by the time
-// budget) is kept, since a shaper that covers the band is only swapped for one > 10 % shorter.
-// Under a slow build (ASan) the budget can cut design (c) before the change too: ZVD again.
-TEST(DemoAcceptance, TheSteadyStateShaperIsNoLongerThanTheLadderWithUnderOnePercent) {
+// Issue 14: in the steady state (before and after the payload change) the shaper is at most
+// 0.75 damped periods long (the ladder's ZVD: one) and the residual vibration stays under 1 %.
+// Design (c) for the band: ±√((3σ)² + 5 %²) with V <= 1 % at the estimate (0.738 periods).
+// Budget: counted in design work, the same under ASan; only the 8x CPU limit could cut it.
+TEST(DemoAcceptance, TheSteadyStateShaperIsAtMostThreeQuartersOfAPeriodWithUnderOnePercent) {
 #ifndef AUTOSHAPER_REAL_PLUGIN
   FAIL() << "the plugin is not part of this build";
 #else
@@ -73,8 +70,7 @@ TEST(DemoAcceptance, TheSteadyStateShaperIsNoLongerThanTheLadderWithUnderOnePerc
     std::printf("move %zu: %s %.4f s = %.3f periods, residual %.3f %%\n", k + 1,
                 moves[k].shaper.c_str(), moves[k].shaper_duration_s, periods,
                 moves[k].residual_vibration_percent);
-    // A ZVD at the estimate lasts one damped period of it; 2 % for the estimate's error.
-    EXPECT_LE(periods, 1.02) << "move " << k + 1 << ": " << moves[k].shaper;
+    EXPECT_LE(periods, 0.75) << "move " << k + 1 << ": " << moves[k].shaper;
     EXPECT_LE(moves[k].residual_vibration_percent, 1.0) << "move " << k + 1;
   }
 #endif

@@ -1,6 +1,7 @@
 // The tuning loop of one axis in closed loop with an exact plant (worker driven by hand).
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdio>
 #include <chrono>
 #include <cstdlib>
@@ -328,8 +329,15 @@ TEST(ClosedLoop, TwoComparableModesAreShapedByOneShaperForBoth) {
   EXPECT_LE(first, 3);
   const std::string description = loop.tuner().status()["shaper"]["description"];
   const bool convolved = description.find('*') != std::string::npos;
-  const bool joint = description.starts_with("joint-") && description.find("4Hz") != std::string::npos &&
-                     description.find("9Hz") != std::string::npos;
+  // "joint-insensitivity@4Hz+8.984Hz": the estimates as identified, within 1 % of the truth.
+  auto names = [&](double hz) {
+    for (std::size_t at = description.find_first_of("@+"); at != std::string::npos;
+         at = description.find_first_of("@+", at + 1)) {
+      if (std::abs(std::strtod(description.c_str() + at + 1, nullptr) / hz - 1.0) <= 0.01) return true;
+    }
+    return false;
+  };
+  const bool joint = description.starts_with("joint-") && names(4.0) && names(9.0);
   EXPECT_TRUE(convolved || joint) << description;
 }
 
@@ -429,6 +437,25 @@ TEST(ClosedLoop, NoisyEncoderStillConvergesWithinThreeMoves) {
   const int first = moves_until_under(loop, "noisy", 0.05, 3, 2, distance);
   EXPECT_GE(first, 1);
   EXPECT_LE(first, 3);
+}
+
+// Issue 14: designs cover exactly the band (no slack beyond it), and an axis whose estimates
+// move by their noise alone keeps its shaper: no swap and verification per identification.
+TEST(ClosedLoop, ASteadyNoisyAxisKeepsItsShaper) {
+  Loop loop(kOneAxis, {{4.0, 0.02, 1.0}}, 1e-3, 3.0, 7);
+  double distance = 20000.0;
+  ASSERT_GT(moves_until_under(loop, "steady", 0.05, 3, 1, distance), 0);
+  // One more for a clearly shorter design as the estimates sharpen.
+  for (int k = 0; k < 2; ++k, distance = -distance) loop.move(distance);
+  const auto swaps = loop.tuner().status()["swaps_published"].get<std::uint64_t>();
+  const std::uint32_t kept = loop.tuner().active_shaper_id();
+  for (int k = 0; k < 15; ++k, distance = -distance) {
+    const MoveResult r = loop.move(distance);
+    print("steady", k + 1, r, loop.tuner());
+    EXPECT_LE(r.ratio(), 0.05);
+  }
+  EXPECT_EQ(loop.tuner().status()["swaps_published"].get<std::uint64_t>(), swaps);
+  EXPECT_EQ(loop.tuner().active_shaper_id(), kept);
 }
 
 TEST(ClosedLoop, StatusReportsShaperEstimateResidualAndCounts) {

@@ -40,6 +40,27 @@ TEST(RobustDesign, MoreUncertaintyBuysMoreDerivatives) {
   EXPECT_EQ(previous, 3);  // ±27 % needs ZVDDD (band 0.687-1.313 at 5 %)
 }
 
+// The estimate's random error and the drift between identifications are independent: their
+// widths add in quadrature. A band the mode really has adds to the drift.
+TEST(RobustDesign, TheBandAddsRandomErrorAndDriftInQuadratureAndARealSpreadToTheDrift) {
+  RobustDesignOptions o;
+  o.frequency_drift_margin = 0.05;
+  UncertainMode m = uncertain(10.0, 0.02, 0.01);  // 3σ: 3 % of ω
+  const double w = m.estimate.natural_frequency_rad_s;
+  EXPECT_NEAR(frequency_half_width_rad_s(m, o) / w, 0.05831, 1e-5);  // √(3² + 5²) %
+  m.frequency_std_is_random = false;
+  EXPECT_NEAR(frequency_half_width_rad_s(m, o) / w, 0.08, 1e-12);
+  o.frequency_drift_margin = 0.0;
+  m.frequency_std_is_random = true;
+  EXPECT_NEAR(frequency_half_width_rad_s(m, o) / w, 0.03, 1e-12);
+  // The ladder checks that band.
+  o.frequency_drift_margin = 0.05;
+  const RobustDesign d = design_robust_shaper(std::span(&m, 1), o);
+  const double dw = frequency_half_width_rad_s(m, o);
+  EXPECT_NEAR(d.worst_vibration.at(0),
+              worst_residual_vibration(d.shaper, w - dw, w + dw, 0.02, 0.02, o.frequency_points, 1).v, 1e-9);
+}
+
 TEST(RobustDesign, DurationBoundIsEnforcedWithAReason) {
   const UncertainMode m = uncertain(2.0, 0.02, 0.08);
   RobustDesignOptions o;

@@ -223,7 +223,7 @@ void add_design_command(CLI::App& app, Runner& run) {
   cmd->add_option("--damping-std", o->damping_std, "With --robust: σ of the damping ratio")
       ->capture_default_str();
   cmd->add_option("--drift-margin", o->drift_margin,
-                  "With --robust: relative widening of the band beyond ±3σ")
+                  "With --robust: relative widening of the band (its half-width: the root of (3σ)² + (margin × f)²)")
       ->capture_default_str();
   cmd->add_option("--time-budget-s", o->time_budget_s,
                   "With --robust: budget of the numerical designs [s of the reference machine, counted as work, as the plugin's redesign.time_budget_s]; negative: unlimited")

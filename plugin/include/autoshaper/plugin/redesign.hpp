@@ -29,6 +29,11 @@ struct UncertaintyBand {
 // robust family (ZVDD...) and one wider than any family covers is declined.
 double design_frequency_std_hz(const identification::ModeEstimate& estimate);
 
+// The estimate as the shaping module's uncertain mode: design_frequency_std_hz, random (it
+// adds to the drift margin in quadrature) unless the mode has a band of its own.
+shaping::UncertainMode uncertain_mode(const identification::ModeEstimate& estimate);
+
+// The estimate's ±3σ and the drift margin, combined as shaping::frequency_half_width_rad_s.
 UncertaintyBand uncertainty_band(const identification::ModeEstimate& estimate,
                                  double drift_margin);
 

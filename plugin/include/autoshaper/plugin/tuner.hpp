@@ -79,6 +79,7 @@ class AxisTuner {
     // trace in later windows; the next redesign keeps it (with this estimate) until an
     // estimate near it replaces it.
     std::vector<identification::ModeEstimate> design_estimates;
+    double drift_margin = 0.0;  // of a redesign: the margin it was designed with
     std::string description;
     std::string origin;  // initial, redesign, rollback, reset
     std::string family;  // of a redesign: "insensitivity", "zvd", ...

@@ -1,7 +1,8 @@
 // The redesign step: the shortest shaper that keeps the residual vibration under a tolerance
 // for every plant the estimate allows. Given modes with their uncertainty, each mode gets the
 // shortest member of the ZV-D^n family (ZV, ZVD, ZVDD, ...) whose worst V over its band
-// (estimate ± k σ in ω and ζ, widened by a drift margin) stays under the tolerance: the plant
+// (estimate ± k σ in ω and ζ, widened by a drift margin: frequency_half_width_rad_s) stays
+// under the tolerance: the plant
 // then sits on the flat dV/dω = 0 part of the curve, and no more robustness (delay) is bought
 // than the estimate's accuracy calls for. Several modes: the per-mode shapers are convolved;
 // with non-negative impulses each factor has |R| <= 1 at every frequency, so the product keeps
@@ -21,6 +22,12 @@ struct UncertainMode {
   Mode estimate;
   double frequency_std_rad_s = 0.0;  // standard deviation of ω_n
   double damping_std = 0.0;          // standard deviation of ζ
+  // What frequency_std_rad_s stands for, and so how the band's k σ and the drift margin add
+  // up. The estimate's random error (true) is independent of the drift between
+  // identifications: the two add in quadrature, √((kσ)² + (margin ω)²). A spread the mode
+  // really has, such as a position or amplitude band (false), adds to the margin: the mode
+  // can drift from the band's edge.
+  bool frequency_std_is_random = true;
 };
 
 struct RobustDesignOptions {
@@ -28,7 +35,8 @@ struct RobustDesignOptions {
   double vibration_tolerance = 0.05;
   // The band is the estimate ± sigma_multiplier standard deviations ...
   double sigma_multiplier = 3.0;
-  // ... widened by this fraction of ω on both sides (drift between identifications).
+  // ... widened by this fraction of ω on both sides (drift between identifications; how the
+  // two combine: UncertainMode::frequency_std_is_random).
   double frequency_drift_margin = 0.0;
   // Highest derivative order tried (3 = ZVDDD).
   int max_derivatives = 3;
@@ -40,6 +48,10 @@ struct RobustDesignOptions {
 
   bool is_valid(std::string* error) const;
 };
+
+// Half-width of the ω band a design covers for `mode` (about its estimate; the band's lower
+// end is kept above 0.001 ω by its users).
+double frequency_half_width_rad_s(const UncertainMode& mode, const RobustDesignOptions& options);
 
 struct RobustDesign {
   Shaper shaper;                       // the convolution of the per-mode shapers
