@@ -994,15 +994,23 @@ void amplitude_spread(const FreeDecay& decay, const Outcome& out, const Context&
     // (σ²/σ_b² <= 3/4): with less its estimate is too loose to set a spread by, and the
     // extrapolation blows up (clean-baseline seed 5: σ_b of ζ equal to the whole's to 1e-8
     // relative, and σ_ζ widened ×12000).
-    auto spread = [](double x, double sx, double y, double sy) {
-      const double var = sy * sy - sx * sx;
-      if (!(var >= 0.25 * sy * sy)) return 0.0;
-      const double diff = std::abs(x - y);
-      return diff > 3.0 * std::sqrt(var) ? 0.5 * diff / (var / (sy * sy)) : 0.0;
+    // The signed spread and its σ (split), and the spread where the window alone tells it.
+    struct Split {
+      double value = 0.0, std = 0.0;
     };
-    m.amplitude_spread_hz = spread(m.frequency_hz, m.frequency_std_hz, b->frequency_hz, b->frequency_std_hz);
-    m.amplitude_spread_damping =
-        spread(m.damping_ratio, m.damping_ratio_std, b->damping_ratio, b->damping_ratio_std);
+    auto split_of = [](double x, double sx, double y, double sy) {
+      const double var = sy * sy - sx * sx;
+      if (!(var >= 0.25 * sy * sy)) return Split{};
+      const double r = var / (sy * sy);
+      return Split{0.5 * (x - y) / r, 0.5 * std::sqrt(var) / r};
+    };
+    auto spread = [](Split s) { return s.std > 0.0 && std::abs(s.value) > 3.0 * s.std ? std::abs(s.value) : 0.0; };
+    const Split sf = split_of(m.frequency_hz, m.frequency_std_hz, b->frequency_hz, b->frequency_std_hz);
+    const Split sz = split_of(m.damping_ratio, m.damping_ratio_std, b->damping_ratio, b->damping_ratio_std);
+    m.amplitude_split_hz = sf.value, m.amplitude_split_hz_std = sf.std;
+    m.amplitude_split_damping = sz.value, m.amplitude_split_damping_std = sz.std;
+    m.amplitude_spread_hz = spread(sf);
+    m.amplitude_spread_damping = spread(sz);
     if (m.amplitude_spread_hz == 0.0 && m.amplitude_spread_damping == 0.0) continue;
     const double rf = std::hypot(m.frequency_std_hz, m.amplitude_spread_hz) / m.frequency_std_hz;
     const double rz = std::hypot(m.damping_ratio_std, m.amplitude_spread_damping) / m.damping_ratio_std;
@@ -1453,25 +1461,43 @@ IdentificationResult combine(std::vector<DecayEstimate>& estimates,
     }
   };
   // A nonlinearity's spread (amplitude_spread) is the same bias in every window of a mode: the
-  // combined σ gets the windows' RMS spread in quadrature, not reduced by their number.
+  // combined σ gets the windows' RMS spread in quadrature, not reduced by their number. And
+  // the windows' splits together (their weighted mean, signed) tell a bias that no window
+  // alone does: where that mean is beyond 3σ of itself it is the spread, if the larger.
+  // (everything-together's friction axes: 44 -> 49 of 70 z within ±2; a chirp β = 0.01 in 8
+  // windows: ±3σ covers in 9 of 12 trials, 6 with the RMS alone.)
   auto add_amplitude_spread = [&] {
     for (ModeEstimate& m : result.modes) {
       if (m.amplitude_dependent) continue;
       double sf = 0.0, sz = 0.0;
       std::size_t n = 0;
+      // Σ w, Σ w x of the splits, frequency and damping.
+      double wf = 0.0, xf = 0.0, wz = 0.0, xz = 0.0;
       for (const WindowEstimate& w : result.window_estimates) {
         if (!w.consistent) continue;
         for (const ModeEstimate& e : w.modes)
           if (std::abs(std::log(e.frequency_hz / m.frequency_hz)) < 0.1) {
             sf += e.amplitude_spread_hz * e.amplitude_spread_hz;
             sz += e.amplitude_spread_damping * e.amplitude_spread_damping;
+            if (e.amplitude_split_hz_std > 0.0) {
+              const double k = 1.0 / (e.amplitude_split_hz_std * e.amplitude_split_hz_std);
+              wf += k, xf += k * e.amplitude_split_hz;
+            }
+            if (e.amplitude_split_damping_std > 0.0) {
+              const double k = 1.0 / (e.amplitude_split_damping_std * e.amplitude_split_damping_std);
+              wz += k, xz += k * e.amplitude_split_damping;
+            }
             ++n;
             break;
           }
       }
-      if (n == 0 || (sf == 0.0 && sz == 0.0)) continue;
-      m.amplitude_spread_hz = std::sqrt(sf / static_cast<double>(n));
-      m.amplitude_spread_damping = std::sqrt(sz / static_cast<double>(n));
+      if (n == 0) continue;
+      auto pooled = [](double rms, double w, double x) {
+        return w > 0.0 && std::abs(x / w) > 3.0 / std::sqrt(w) ? std::max(rms, std::abs(x / w)) : rms;
+      };
+      m.amplitude_spread_hz = pooled(std::sqrt(sf / static_cast<double>(n)), wf, xf);
+      m.amplitude_spread_damping = pooled(std::sqrt(sz / static_cast<double>(n)), wz, xz);
+      if (m.amplitude_spread_hz == 0.0 && m.amplitude_spread_damping == 0.0) continue;
       const double rf = std::hypot(m.frequency_std_hz, m.amplitude_spread_hz) / m.frequency_std_hz;
       const double rz = std::hypot(m.damping_ratio_std, m.amplitude_spread_damping) / m.damping_ratio_std;
       scale_sigma(m, rf, rz);

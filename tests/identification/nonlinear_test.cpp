@@ -216,6 +216,52 @@ TEST(AmplitudeSpread, WidensAMildlyNonlinearDecayAndLeavesALinearOneAlone) {
   }
 }
 
+// Under the single window's detection limit (β = 0.02: the test above) the bias is the same in
+// every window: eight windows' splits together tell it (add_amplitude_spread's pooled mean),
+// where one window alone seldom does. A linear mode's windows are hardly widened. Measured
+// (12 trials of 8 windows): ±3σ covers the small-amplitude frequency at β 0.01 / 0.02 in 9 /
+// 12 trials (the windows' RMS spread alone: 6 / 10; without the check: 0 / 0); at β 0 in 12,
+// 2 of them widened.
+TEST(AmplitudeSpread, SeveralWindowsTellABiasThatNoWindowAloneDoes) {
+  for (const double beta : {0.0, 0.01, 0.02}) {
+    SCOPED_TRACE(beta);
+    int widened = 0, covered_on = 0, covered_off = 0;
+    const int trials = 12;
+    for (int trial = 0; trial < trials; ++trial) {
+      std::vector<FreeDecay> decays;
+      for (int w = 0; w < 8; ++w) {
+        SynthOptions o;
+        o.duration_s = 2.0;
+        o.noise_std = 0.01;
+        o.seed = 1000 + static_cast<std::uint64_t>(trial * 8 + w);
+        o.start_s = 3.0 * w;
+        SynthMode m{20.37, 0.03, 1.0, 0.5};
+        m.chirp_rad = beta;
+        decays.push_back(synth_decay({m}, o));
+      }
+      IdentificationOptions off;
+      off.confidence.check_amplitude_spread = false;
+      const IdentificationResult a = identify_decays(decays, IdentificationOptions{});
+      const IdentificationResult b = identify_decays(decays, off);
+      ASSERT_EQ(a.modes.size(), 1u) << "trial " << trial;
+      ASSERT_EQ(b.modes.size(), 1u) << "trial " << trial;
+      widened += a.modes[0].frequency_std_hz > b.modes[0].frequency_std_hz;
+      auto covers = [&](const ModeEstimate& e) { return std::abs(e.frequency_hz - 20.37) < 3.0 * e.frequency_std_hz; };
+      covered_on += covers(a.modes[0]);
+      covered_off += covers(b.modes[0]);
+    }
+    std::printf("β %.2f: widened %d of %d, ±3σ covers %d (without the check %d)\n", beta, widened, trials,
+                covered_on, covered_off);
+    if (beta == 0.0) {
+      EXPECT_LE(widened, 3);
+      EXPECT_GE(covered_on, 11);
+    } else {
+      EXPECT_GE(covered_on, beta < 0.015 ? 8 : 11);
+      EXPECT_LE(covered_off, 2) << "without the check the linear σ misses the bias";
+    }
+  }
+}
+
 }  // namespace
 }  // namespace autoshaper::identification
 

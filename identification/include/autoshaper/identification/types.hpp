@@ -143,6 +143,13 @@ struct ModeEstimate {
   // coupling) the linear σ does not cover, and added to it in quadrature. 0: they agree.
   double amplitude_spread_hz = 0.0;
   double amplitude_spread_damping = 0.0;
+  // Of one window: that comparison before its 3σ test, signed (the whole decay's estimate
+  // minus the loud part's, as a spread), with its σ; σ 0 when it was not made. Several windows
+  // that each pass the test can fail it together: a bias that is the same in every window.
+  double amplitude_split_hz = 0.0;
+  double amplitude_split_hz_std = 0.0;
+  double amplitude_split_damping = 0.0;
+  double amplitude_split_damping_std = 0.0;
   bool position_dependent = false;
   double position_slope_hz_per_unit = 0.0;
   double position_slope_std_hz_per_unit = 0.0;
