@@ -38,9 +38,9 @@
 #include <array>
 #include <chrono>
 #include <cmath>
-#include <limits>
 #include <complex>
 #include <ctime>
+#include <limits>
 #include <memory>
 #include <numbers>
 #include <numeric>

@@ -3,6 +3,9 @@
 #include <algorithm>
 #include <cassert>
 #include <cmath>
+#include <complex>
+#include <span>
+#include <vector>
 
 #include <fmt/format.h>
 
@@ -178,15 +181,40 @@ WorstCase worst_residual_vibration(const Shaper& shaper, double omega_lo, double
   auto at = [](double lo, double hi, std::size_t i, std::size_t n) {
     return n == 1 ? lo : lo + (hi - lo) * static_cast<double>(i) / static_cast<double>(n - 1);
   };
+  // Along each damping ratio's line the frequency grid is uniform, so each impulse's term
+  // A e^{ζω(t - T)} e^{iβωt} = A e^{zω}, z = ζ(t - T) + iβt, moves from one point to the next
+  // by the factor e^{zh}: one complex multiply per impulse and point instead of an exp, a cos
+  // and a sin (the check of a 24-impulse design on 401 × 9 points: 2.5-3 ms before). Started
+  // afresh from the exact terms every kReseed points, so that rounding cannot build up; the
+  // worst point's V is computed exactly.
+  constexpr std::size_t kReseed = 64;
+  using Complex = std::complex<double>;
+  const std::span<const Impulse> impulses = shaper.impulses();
+  const double duration = shaper.duration_s();
+  const double h = frequency_points > 1 ? (omega_hi - omega_lo) / static_cast<double>(frequency_points - 1) : 0.0;
+  std::vector<Complex> term(impulses.size()), step(impulses.size());
   WorstCase worst{-1.0, {}};
   for (std::size_t j = 0; j < damping_points; ++j) {
+    const double zeta = at(zeta_lo, zeta_hi, j, damping_points);
+    const double beta = std::sqrt(1.0 - zeta * zeta);
     for (std::size_t i = 0; i < frequency_points; ++i) {
-      const Mode plant{at(omega_lo, omega_hi, i, frequency_points),
-                       at(zeta_lo, zeta_hi, j, damping_points)};
-      const double v = residual_vibration(shaper, plant);
-      if (v > worst.v) worst = {v, plant};
+      const double omega = at(omega_lo, omega_hi, i, frequency_points);
+      Complex sum = 0.0;
+      for (std::size_t k = 0; k < impulses.size(); ++k) {
+        const Complex z(zeta * (impulses[k].time_s - duration), beta * impulses[k].time_s);
+        if (i % kReseed == 0) {
+          term[k] = impulses[k].amplitude * std::exp(z * omega);
+          step[k] = std::exp(z * h);
+        } else {
+          term[k] *= step[k];
+        }
+        sum += term[k];
+      }
+      const double v = std::abs(sum);
+      if (v > worst.v) worst = {v, Mode{omega, zeta}};
     }
   }
+  worst.v = residual_vibration(shaper, worst.plant);
   return worst;
 }
 

@@ -2,6 +2,11 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <numbers>
+#include <utility>
+#include <vector>
+
 #include "autoshaper/shaping/sensitivity.hpp"
 
 namespace autoshaper::shaping {
@@ -59,6 +64,37 @@ TEST(RobustDesign, TheBandAddsRandomErrorAndDriftInQuadratureAndARealSpreadToThe
   const double dw = frequency_half_width_rad_s(m, o);
   EXPECT_NEAR(d.worst_vibration.at(0),
               worst_residual_vibration(d.shaper, w - dw, w + dw, 0.02, 0.02, o.frequency_points, 1).v, 1e-9);
+}
+
+// The band check steps along each damping ratio's frequency line by recurrence; it finds the
+// same worst point as residual_vibration at every grid point does, to rounding, over a long
+// grid (past several restarts of the recurrence) and a shaper of many impulses.
+TEST(RobustDesign, TheBandCheckIsTheWorstOfTheGridPointByPoint) {
+  std::vector<Impulse> impulses;
+  double sum = 0.0;
+  for (int k = 0; k < 24; ++k) {
+    impulses.push_back({0.004 * k + 0.0007 * std::sin(k), 1.0 + 0.5 * std::cos(1.7 * k)});
+    sum += impulses.back().amplitude;
+  }
+  for (Impulse& p : impulses) p.amplitude /= sum;
+  const Shaper s("many", impulses);
+  const double lo = 2 * std::numbers::pi * 7.0, hi = 2 * std::numbers::pi * 13.0;
+  for (const auto& [points, dampings] : {std::pair<std::size_t, std::size_t>{401, 9}, {1, 1}, {2, 3}, {1000, 2}}) {
+    WorstCase brute{-1.0, {}};
+    for (std::size_t j = 0; j < dampings; ++j) {
+      const double zeta = dampings == 1 ? 0.01 : 0.01 + 0.19 * static_cast<double>(j) / static_cast<double>(dampings - 1);
+      for (std::size_t i = 0; i < points; ++i) {
+        const double w = points == 1 ? lo : lo + (hi - lo) * static_cast<double>(i) / static_cast<double>(points - 1);
+        const double v = residual_vibration(s, {w, zeta});
+        if (v > brute.v) brute = {v, {w, zeta}};
+      }
+    }
+    const WorstCase fast = worst_residual_vibration(s, lo, hi, 0.01, dampings == 1 ? 0.01 : 0.2, points, dampings);
+    EXPECT_NEAR(fast.v, brute.v, 1e-12) << points << " x " << dampings;
+    EXPECT_NEAR(fast.plant.natural_frequency_rad_s, brute.plant.natural_frequency_rad_s, 1e-9) << points;
+    EXPECT_NEAR(fast.plant.damping_ratio, brute.plant.damping_ratio, 1e-12) << points;
+    EXPECT_EQ(fast.v, residual_vibration(s, fast.plant)) << "the worst point's V exactly";
+  }
 }
 
 TEST(RobustDesign, DurationBoundIsEnforcedWithAReason) {
