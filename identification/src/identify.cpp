@@ -1000,7 +1000,7 @@ void amplitude_spread(const FreeDecay& decay, const Outcome& out, const Context&
     };
     auto split_of = [](double x, double sx, double y, double sy) {
       const double var = sy * sy - sx * sx;
-      if (!(var >= 0.25 * sy * sy)) return Split{};
+      if (!(sy > 0.0 && var >= 0.25 * sy * sy)) return Split{};
       const double r = var / (sy * sy);
       return Split{0.5 * (x - y) / r, 0.5 * std::sqrt(var) / r};
     };

@@ -21,16 +21,27 @@ constexpr std::size_t kMovePauseCycles = 4;
 }  // namespace
 namespace {
 
-// Each mode of `modes` is one of `designed` within 3σ (both estimates' σ combined) in
-// frequency and ζ: the two sets differ by the estimates' noise alone.
+// Each mode of `modes` is a different one of `designed` within 3σ (both estimates' σ
+// combined) in frequency and ζ, with its σ at most twice that one's, and none has a band of its
+// own (amplitude- or position-dependent: its σ is the band's spread, not noise): the two sets
+// differ by the estimates' noise alone.
 bool same_modes(std::span<const identification::ModeEstimate> modes,
                 std::span<const identification::ModeEstimate> designed) {
-  return std::all_of(modes.begin(), modes.end(), [&](const identification::ModeEstimate& m) {
-    return std::any_of(designed.begin(), designed.end(), [&](const identification::ModeEstimate& d) {
-      return std::abs(m.frequency_hz - d.frequency_hz) <= 3.0 * std::hypot(m.frequency_std_hz, d.frequency_std_hz) &&
-             std::abs(m.damping_ratio - d.damping_ratio) <= 3.0 * std::hypot(m.damping_ratio_std, d.damping_ratio_std);
-    });
-  });
+  auto linear = [](const identification::ModeEstimate& e) { return !(e.amplitude_dependent || e.position_dependent); };
+  std::vector<bool> used(designed.size(), false);
+  for (const identification::ModeEstimate& m : modes) {
+    bool found = false;
+    for (std::size_t k = 0; k < designed.size() && !found; ++k) {
+      const identification::ModeEstimate& d = designed[k];
+      if (used[k] || !linear(m) || !linear(d)) continue;
+      found = std::abs(m.frequency_hz - d.frequency_hz) <= 3.0 * std::hypot(m.frequency_std_hz, d.frequency_std_hz) &&
+              std::abs(m.damping_ratio - d.damping_ratio) <= 3.0 * std::hypot(m.damping_ratio_std, d.damping_ratio_std) &&
+              m.frequency_std_hz <= 2.0 * d.frequency_std_hz && m.damping_ratio_std <= 2.0 * d.damping_ratio_std;
+      if (found) used[k] = true;
+    }
+    if (!found) return false;
+  }
+  return true;
 }
 
 constexpr std::size_t kMovesKept = 64;
@@ -567,13 +578,14 @@ void AxisTuner::redesign(bool force) {
     return;
   }
   // The shaper in use is kept while it covers the new band, or while it was designed for the
-  // same modes (same_modes) with at least this drift margin: then the bands differ by the
+  // same modes (same_modes; not right after a detected change) with at least this drift
+  // margin: then the bands differ by the
   // estimates' noise, the one it covers holds the truth as surely as a new one would, and
   // redesigning would churn the axis through a swap and a verification per identification.
   // (Designs used to aim 0.25 % beyond the band for that, 2 % of the shaper's length.)
   const double v_current = worst_vibration(current.shaper, modes, drift);
-  const bool designed_for_these =
-      current.origin == "redesign" && drift <= current.drift_margin && same_modes(modes, current.design_estimates);
+  const bool designed_for_these = current.origin == "redesign" && !tracker_.changed() &&
+                                  drift <= current.drift_margin && same_modes(modes, current.design_estimates);
   if (!force && (v_current <= config_.tolerance || designed_for_these)) {
     // The shaper in use still covers the band; change only for a clearly shorter one.
     if (!outcome.design || shorter_swap_blocked_ ||

@@ -104,6 +104,9 @@ bool wants_flatness(const ModeBand& b, const ShortestDesignOptions& o) {
 // continuous optimum and its merged impulses start the SQP near it; the bisection costs
 // 2-4 ms (1-2 M units of work).
 constexpr int kGridIntervals = 24;
+// A joint design cut near its tolerance keeps V under this share of the tolerance at each
+// estimate, where its equalities want 0 (Search::insensitivity).
+constexpr double kNearlyZero = 0.02;
 constexpr int kGridPolygonSides = 8;
 constexpr int kGridFrequencySamples = 16;
 constexpr double kGridSampleSpacing = 0.025;
@@ -218,7 +221,15 @@ class Search {
     // Also a result cut a hair outside the design's tolerance (its violation, about V's relative
     // excess, within half the design margin): the check grid has the last word at the
     // tolerance itself. Why: two modes' SQP can crawl there for the rest of the budget.
-    const bool nearly = s.constraint_violation <= 0.5 * o_.design_margin;
+    // Not for the equalities of several modes (V = 0 at each estimate, in (C, S) absolute): a
+    // near miss there is kept only with V under kNearlyZero of the tolerance at every rounded
+    // estimate, a tenth of what a one-mode design may leave there.
+    bool nearly = s.constraint_violation <= 0.5 * o_.design_margin;
+    if (nearly && !s.converged() && bands.size() > 1) {
+      for (std::size_t i = 0; i < bands.size(); ++i) {
+        if (residual_vibration(s.shaper, RoundedBand(bands[i]).estimate()) > kNearlyZero * tol) nearly = false;
+      }
+    }
     if (s.converged() || nearly) shaper = Shaper(family, {s.shaper.impulses().begin(), s.shaper.impulses().end()});
     if (cache_) cache_->insert(key, {shaper, s.deadline_reached});
     std::string note = s.deadline_reached ? "cut by the time budget" : "";
@@ -229,8 +240,13 @@ class Search {
   // The shortest shaper on the time grid (grid_design.hpp) meeting every band's samples (or
   // its flatness (27)), over a duration in [lo, hi] bisected to kGridResolution; none when hi
   // fails or the budget is spent first. With the grid's step; cached like design (c).
+  // The key holds the bands themselves (the samples are theirs, not the rounded bands': rounded
+  // outwards the designs grew, two modes ±5 % ζ 0.2 from 0.646 to 0.778 periods) and [lo, hi]:
+  // a cached design is the one these bands and bounds give, whichever estimate came first.
   DesignCache::Entry grid(std::span<const ModeBand> bands, const std::vector<bool>& flat, double lo, double hi) {
-    const std::string key = "grid|" + cache_key(bands, flat);
+    std::string key = fmt::format("grid|{}|{:.9g}|{:.9g}", cache_key(bands, flat), lo, hi);
+    for (const ModeBand& b : bands)
+      key += fmt::format("|{:.9g},{:.9g},{:.9g},{:.9g}", b.omega_lo_rad_s, b.omega_hi_rad_s, b.zeta_lo, b.zeta_hi);
     if (cache_) {
       if (const DesignCache::Entry* e = cache_->find(key)) return *e;
     }
@@ -241,19 +257,18 @@ class Search {
     g.polygon_sides = kGridPolygonSides;
     g.max_qp_solves = kGridQpSolves;
     for (std::size_t i = 0; i < bands.size(); ++i) {
-      const ModeBand& b = bands[i];
+      const double w_lo = bands[i].omega_lo_rad_s, w_hi = bands[i].omega_hi_rad_s;
+      const double z_lo = bands[i].zeta_lo, z_hi = bands[i].zeta_hi;
       // Samples kGridSampleSpacing of ω̂ apart at most (V between them stays near theirs).
       const int count = std::max(kGridFrequencySamples,
-                                 static_cast<int>(std::ceil(b.relative_width() / kGridSampleSpacing)) + 1);
-      for (double z : {b.zeta_lo, b.zeta_hi}) {
-        for (int j = 0; j < count; ++j) {
-          samples.push_back({b.omega_lo_rad_s + (b.omega_hi_rad_s - b.omega_lo_rad_s) * j / (count - 1), z, tol});
-        }
-        if (b.zeta_hi == b.zeta_lo) break;
+                                 static_cast<int>(std::ceil(bands[i].relative_width() / kGridSampleSpacing)) + 1);
+      for (double z : {z_lo, z_hi}) {
+        for (int j = 0; j < count; ++j) samples.push_back({w_lo + (w_hi - w_lo) * j / (count - 1), z, tol});
+        if (z_hi == z_lo) break;
       }
       // V = 0 at the estimate (with the flatness, its derivative too), at the estimate
       // design (c) and the cache key round it to.
-      (flat[i] ? g.flat : g.zero).push_back(RoundedBand(b).estimate());
+      (flat[i] ? g.flat : g.zero).push_back(RoundedBand(bands[i]).estimate());
     }
     std::optional<Eigen::VectorXd> best;
     double best_d = hi;

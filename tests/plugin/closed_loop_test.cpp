@@ -33,6 +33,18 @@ std::size_t count(const std::string& text, const std::string& what) {
   return n;
 }
 
+// An estimate to inject (the only mode in the window: contribution 1).
+identification::ModeEstimate injected(double frequency_hz, double damping_ratio, double frequency_std_hz,
+                                      double damping_ratio_std) {
+  identification::ModeEstimate e;
+  e.frequency_hz = frequency_hz;
+  e.damping_ratio = damping_ratio;
+  e.frequency_std_hz = frequency_std_hz;
+  e.damping_ratio_std = damping_ratio_std;
+  e.contribution = 1.0;
+  return e;
+}
+
 void print(const char* label, int move, const MoveResult& r, const AxisTuner& tuner) {
   std::printf("%s move %d: shaper %u (%s, %.3f s) residual %.2f %% of unshaped (%.1f / %.1f)\n",
               label, move, r.shaper_id,
@@ -112,12 +124,7 @@ TEST(ClosedLoop, RollsBackWhenASwapMakesThingsWorse) {
   const double good_duration = loop.tuner().active_shaper().duration_s();
   (void)events_of(loop.instance());
   // A confident but wrong estimate (+40 %): the swap to it must be undone.
-  identification::ModeEstimate wrong;
-  wrong.frequency_hz = 5.6;
-  wrong.damping_ratio = 0.02;
-  wrong.frequency_std_hz = 0.005;
-  wrong.damping_ratio_std = 0.002;
-  wrong.contribution = 1.0;
+  const identification::ModeEstimate wrong = injected(5.6, 0.02, 0.005, 0.002);
   loop.tuner().inject_estimates({wrong});
   for (int k = 0; k < 6; ++k) {
     const MoveResult r = loop.move(distance);
@@ -176,12 +183,8 @@ TEST(ClosedLoop, AConfiguredAndARedesignedZvdAtTheSameModeLeaveTheSameVibration)
   // The ladder: a ZVD is what this test compares (the shortest search picks design (c) here).
   Loop redesigned(R"({"axes": [{"node_id": 1, "redesign": {"search": "ladder"}}]})",
                    {{4.0, 0.02, 1.0}}, kPeriod);
-  identification::ModeEstimate e;
-  e.frequency_hz = 4.0;
-  e.damping_ratio = 0.02;
-  e.frequency_std_hz = 0.004;  // with the 5 % drift margin too wide for ZV: a ZVD at 4 Hz
-  e.damping_ratio_std = 0.001;
-  e.contribution = 1.0;
+  // σ 0.004 Hz: with the 5 % drift margin too wide for ZV, a ZVD at 4 Hz.
+  const identification::ModeEstimate e = injected(4.0, 0.02, 0.004, 0.001);
   redesigned.tuner().inject_estimates({e});
   redesigned.move(20000.0);  // unshaped; "identified" by the injection, redesigned
   std::string error;
@@ -349,12 +352,8 @@ TEST(ClosedLoop, AModeThatAppearsAfterTuningIsAddedAndTheShapedOneIsKept) {
   double distance = 20000.0;
   ASSERT_GT(moves_until_under(loop, "tune", 0.05, 3, 1, distance), 0);
   const shaping::Mode strong = shaping::Mode::from_hz(4.0, 0.02);
-  identification::ModeEstimate hidden;
-  hidden.frequency_hz = 13.0;
-  hidden.damping_ratio = 0.02;
-  hidden.frequency_std_hz = 0.01;
-  hidden.damping_ratio_std = 0.002;
-  hidden.contribution = 1.0;  // alone in the window: the 4 Hz mode is shaped away
+  // Alone in the window: the 4 Hz mode is shaped away.
+  identification::ModeEstimate hidden = injected(13.0, 0.02, 0.01, 0.002);
   (void)events_of(loop.instance());
   // Eleven moves in which only the weak mode is measured: the tracker drops the 4 Hz track
   // after ten of them. Then the weak mode moves (by 10-46 %, to where the shaper in use leaves
@@ -456,6 +455,19 @@ TEST(ClosedLoop, ASteadyNoisyAxisKeepsItsShaper) {
   }
   EXPECT_EQ(loop.tuner().status()["swaps_published"].get<std::uint64_t>(), swaps);
   EXPECT_EQ(loop.tuner().active_shaper_id(), kept);
+}
+
+// The keep rule's other side: an estimate that moved beyond its noise (+3 %, σ 0.1 %), whose
+// band the shaper in use no longer covers, is designed for.
+TEST(ClosedLoop, AnEstimateThatMovedBeyondItsNoiseIsRedesignedFor) {
+  Loop loop(kOneAxis, {{4.0, 0.02, 1.0}}, 1e-3, 3.0, 7);
+  double distance = 20000.0;
+  ASSERT_GT(moves_until_under(loop, "moved", 0.05, 3, 3, distance), 0);
+  const auto swaps = loop.tuner().status()["swaps_published"].get<std::uint64_t>();
+  const identification::ModeEstimate moved = injected(4.12, 0.02, 0.004, 0.002);
+  loop.tuner().inject_estimates({moved});
+  loop.move(distance);
+  EXPECT_GT(loop.tuner().status()["swaps_published"].get<std::uint64_t>(), swaps);
 }
 
 TEST(ClosedLoop, StatusReportsShaperEstimateResidualAndCounts) {

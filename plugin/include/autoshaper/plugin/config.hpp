@@ -89,7 +89,7 @@ struct AxisConfig {
   double tolerance = 0.05;       // largest residual vibration V over the uncertainty band
   Bounds bounds;
   TuningMode mode = TuningMode::automatic;
-  double drift_margin = 0.05;    // relative widening of the ω band beyond ±3σ (ζ: ±3σ)
+  double drift_margin = 0.05;    // relative widening of the ω band: √((3σ)² + (margin ω)²) (ζ: ±3σ)
   RedesignSettings redesign;
   SwapOptions swap;
   VerificationOptions verification;
