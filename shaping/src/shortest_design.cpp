@@ -300,13 +300,13 @@ class Search {
     return out;
   }
 
-  // A share of the whole budget in work (none without a budget).
   // A fraction of the budget left (none without a budget).
   std::optional<std::uint64_t> remaining(double fraction) const {
     if (!work_left_) return std::nullopt;
     return static_cast<std::uint64_t>(fraction * static_cast<double>(*work_left_));
   }
 
+  // A share of the whole budget in work (none without a budget).
   std::optional<std::uint64_t> share(double fraction) const {
     if (!work_left_) return std::nullopt;
     return static_cast<std::uint64_t>(fraction * o_.time_budget_s * kDesignWorkPerSecond);
